@@ -1,0 +1,36 @@
+# Two commands do all the set-up: `make run` (main job) and `make test` (tests + lint).
+# Both create .venv once and install the package with its extras.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+export OMP_WAIT_POLICY ?= PASSIVE
+
+.PHONY: venv run test test-all lint bench clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev]'
+	-$(BIN)/rerun analytics disable >/dev/null 2>&1
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/python -m rhddp.demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check rhddp tests benchmarks
+
+test: $(STAMP) lint
+	$(BIN)/python -m pytest -m "not slow" -q
+
+test-all: $(STAMP) lint
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_swimmer.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info
