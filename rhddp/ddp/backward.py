@@ -1,0 +1,92 @@
+"""Regularized backward sweep (DESIGN §4, paper eqs. 5-6), batched over problems.
+
+With ``Qt`` the homogeneous Q-model of a step (see :mod:`rhddp.ddp.qmodel`) split into the
+"state" rows ``s = [1, x]`` and the action rows ``u``:
+
+    Q_us = [Q_u, Q_ux]                               (B, m, 1+n)
+    H    = mu I - Q_uu        (positive definite iff Q_uu - mu I is negative definite)
+    W    = H^{-1} Q_us = [k, K]                      eq. (5): k = -Q~_uu^{-1} Q_u, K = -Q~_uu^{-1} Q_ux
+    Vt   = Qt_ss + W^T Q_uu W + W^T Q_us + Q_us^T W  eq. (6)
+
+``Vt = [[2 V_0, V_x^T], [V_x, V_xx]]``. With ``mu = 0`` the last line is exactly
+``V_0 = Q_0 - 1/2 Q_u^T Q_uu^{-1} Q_u``, ``V_x = Q_x - Q_xu Q_uu^{-1} Q_u``,
+``V_xx = Q_xx - Q_xu Q_uu^{-1} Q_ux``; with ``mu > 0`` it is the value of the regularized
+policy under the *unregularized* model (Tassa, Erez & Todorov 2012), which keeps the
+expected improvement honest. Expected improvement of a step ``alpha k``:
+``dV(alpha) = alpha dV1 + alpha^2 / 2 dV2`` with ``dV1 = sum_k k^T Q_u``,
+``dV2 = sum_k k^T Q_uu k``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+@dataclass
+class Sweep:
+    """Result of one backward sweep for B problems.
+
+    k: (B, N, m) open-loop terms; K: (B, N, m, n) gains; Vt: (B, N+1, 1+n, 1+n) value models;
+    dV1, dV2: (B,) expected-improvement coefficients; ok: (B,) factorization succeeded at
+    every step and everything is finite.
+    """
+
+    k: Tensor
+    K: Tensor
+    Vt: Tensor
+    dV1: Tensor
+    dV2: Tensor
+    ok: Tensor
+
+    def expected(self, alpha: Tensor) -> Tensor:
+        """dV(alpha) for alpha: (A,) -> (B, A)."""
+        return alpha * self.dV1[:, None] + 0.5 * alpha**2 * self.dV2[:, None]
+
+    def assign(self, idx: Tensor, other: Sweep) -> None:
+        """Overwrite the problems idx: (b,) with other (a sweep of b problems)."""
+        for name in ("k", "K", "Vt", "dV1", "dV2", "ok"):
+            getattr(self, name)[idx] = getattr(other, name)
+
+
+def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int) -> Sweep:
+    """One backward sweep.
+
+    model: a Q-model with ``q_tilde(k, Vt)`` and ``r`` (B, N); Vt_N: (B, 1+n, 1+n) final
+    value model; mu: (B,) regularization; n: state dimension.
+    """
+    B, N = model.r.shape
+    s, u = slice(0, 1 + n), slice(1 + n, None)
+    Vt = Vt_N
+    Vts, Ws, Qus, T0s = [Vt_N], [], [], []
+    fail = torch.zeros(B, dtype=torch.bool, device=Vt_N.device)
+    muI = None
+    for k in range(N - 1, -1, -1):
+        Qt = model.q_tilde(k, Vt)
+        Q_uu = Qt[:, u, u]
+        Q_us = Qt[:, u, s]
+        if muI is None:
+            eye = torch.eye(Q_uu.shape[-1], dtype=Vt.dtype, device=Vt.device)
+            muI = mu[:, None, None] * eye
+        L, info = torch.linalg.cholesky_ex(muI - Q_uu)
+        fail |= info != 0
+        W = torch.cholesky_solve(Q_us, L)  # [k, K]
+        T = torch.baddbmm(Q_us, Q_uu, W)  # Q_uu W + Q_us
+        Wt = W.transpose(-1, -2)
+        Vt = torch.baddbmm(torch.baddbmm(Qt[:, s, s], Wt, T), Q_us.transpose(-1, -2), W)
+        Vt = 0.5 * (Vt + Vt.transpose(-1, -2))
+        Vts.append(Vt)
+        Ws.append(W)
+        Qus.append(Q_us[..., 0])
+        T0s.append(T[..., 0])
+    W = torch.stack(Ws[::-1], 1)  # (B, N, m, 1+n)
+    Vt_all = torch.stack(Vts[::-1], 1)  # (B, N+1, 1+n, 1+n)
+    k_ff = W[..., 0]
+    Q_u = torch.stack(Qus[::-1], 1)
+    T0 = torch.stack(T0s[::-1], 1)
+    dV1 = (k_ff * Q_u).sum((1, 2))
+    dV2 = (k_ff * T0).sum((1, 2)) - dV1
+    ok = ~fail & torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
+    return Sweep(k=k_ff, K=W[..., 1:], Vt=Vt_all, dV1=dV1, dV2=dV2, ok=ok)

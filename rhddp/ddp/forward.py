@@ -1,0 +1,59 @@
+"""Forward sweeps: the nominal rollout and the batched line search (paper eq. 7).
+
+For every problem ``b`` and every step size ``alpha_a`` at once (one rollout of shape
+``(B, A, ...)``):
+
+    x^[0] = x[0],   u^[k] = u[k] + alpha k[k] + K[k] (x^[k] - x[k]),   x^[k+1] = F(x^[k], u^[k]).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from rhddp.problem import Problem
+
+
+def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:
+    """J = sum_k r(x_k, u_k) + r_f(x_N). X: (..., N+1, n), U: (..., N, m) -> (...)."""
+    return problem.reward(X[..., :-1, :], U).sum(-1) + problem.final_reward(X[..., -1, :])
+
+
+def _finite(X: Tensor, U: Tensor, J: Tensor) -> Tensor:
+    """(...,) True where the whole trajectory and its reward are finite."""
+    return torch.isfinite(X).all(-1).all(-1) & torch.isfinite(U).all(-1).all(-1) & torch.isfinite(J)
+
+
+def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Open-loop rollout. x0: (B, n), U: (B, N, m) -> X (B, N+1, n), J (B,), finite (B,)."""
+    xs = [x0]
+    for t in range(U.shape[1]):
+        xs.append(problem.step(xs[-1], U[:, t]))
+    X = torch.stack(xs, 1)
+    J = total_reward(problem, X, U)
+    return X, J, _finite(X, U, J)
+
+
+def line_search(
+    problem: Problem, X: Tensor, U: Tensor, k: Tensor, K: Tensor, alphas: Tensor
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Closed-loop rollouts for all step sizes in one batch.
+
+    X: (B, N+1, n), U: (B, N, m) nominal; k: (B, N, m), K: (B, N, m, n); alphas: (A,).
+    Returns X^ (B, A, N+1, n), U^ (B, A, N, m), J (B, A), finite (B, A).
+    """
+    B, N, m = U.shape
+    A = alphas.shape[0]
+    U_ff = U.unsqueeze(1) + alphas[None, :, None, None] * k.unsqueeze(1)  # (B, A, N, m)
+    K_T = K.transpose(-1, -2)  # (B, N, n, m)
+    x = X[:, :1].expand(B, A, X.shape[-1])
+    xs, us = [x], []
+    for t in range(N):
+        u = torch.baddbmm(U_ff[:, :, t], x - X[:, t : t + 1], K_T[:, t])
+        x = problem.step(x, u)
+        xs.append(x)
+        us.append(u)
+    Xh = torch.stack(xs, 2)
+    Uh = torch.stack(us, 2)
+    J = total_reward(problem, Xh, Uh)
+    return Xh, Uh, J, _finite(Xh, Uh, J)

@@ -1,0 +1,314 @@
+"""Quadratic models of Q around a nominal trajectory (DESIGN §4, paper eqs. 3-4).
+
+Both models return, at time step ``k`` and given the value model at ``k+1``, the
+*homogeneous* quadratic
+
+    Qt = [[2 Q_0, Q_z^T],
+          [Q_z,   Q_zz ]]          (B, 1+n+m, 1+n+m),  z = [x, u],
+
+so that ``Q(z + dz) = 1/2 [1, dz]^T Qt [1, dz]``. The value model is carried the same way,
+``Vt = [[2 V_0, V_x^T], [V_x, V_xx]]`` of shape ``(B, 1+n, 1+n)``. Packing the constant, linear
+and quadratic terms into one matrix keeps the backward sweep to a few batched matmuls per step.
+
+* :class:`DerivativeModel` - eq. (4): ``Q_z = r_z + F_z^T V'_x``,
+  ``Q_zz = r_zz + F_z^T V'_xx F_z (+ V'_x . F_zz)``. ``F_z`` and the reward's gradient and
+  Hessian for all ``B*N`` points come from ONE forward-mode ``torch.func.jvp`` call over an
+  extra leading dimension of ``n+m`` directions (forward-over-reverse for the reward). The
+  A problem may instead supply ``step_jacobians(x, u) -> (F, F_x, F_u)`` (e.g. the
+  swimmer's compiled complex-step kernel), which is then used for ``F_z``. The
+  optional second-order term (full DDP) needs ``F_zz`` for all points: one more nested
+  ``jvp`` over ``(n+m)^2`` directions. No ``vmap`` is used on purpose: the problem keeps its
+  first leading dimension as the problem index, so per-problem parameters (a target of
+  shape ``(B, 2)``) broadcast correctly.
+* :class:`CollocationModel` - paper §2.2.2: the values ``q_i = r(z_i) + V'(F(z_i))`` at a cloud
+  of points ``z_i = z_k + s * zeta_i`` are fitted by least squares. The offsets ``zeta_i`` are
+  a FIXED pattern, so the design matrix is the same at every step and for every problem;
+  its pseudo-inverse is computed once (and cached) and the fit of one step is one matmul.
+  All ``N*p`` dynamics and reward evaluations of a sweep are one batched call.
+
+Cloud patterns (``e_i`` the unit vectors of the ``n+m`` scaled coordinates):
+
+* ``"minimal"`` (default): the centre, ``+-e_i`` and ``e_i + e_j`` (``i < j``):
+  ``p = 1 + 2(n+m) + (n+m)(n+m-1)/2``, exactly the number of unknowns. The design matrix is
+  square and invertible, the fit interpolates (exact for a quadratic), and its inverse is
+  sparse (at most 4 samples per coefficient: central differences for ``Q_z`` and the
+  diagonal, a 4-point stencil for the cross terms), the sparse choice the paper advocates.
+  ``Q_z`` and the diagonal of ``Q_zz`` are O(s^2) accurate, the cross terms O(s).
+* ``"symmetric"``: the centre, ``+-e_i`` and ``+-(e_i + e_j)``:
+  ``p = 1 + 2(n+m) + (n+m)(n+m-1)``, an over-determined least-squares fit, O(s^2) accurate
+  in every term, at twice the dynamics evaluations.
+* a tensor ``(p, n+m)`` of offsets in scaled units (any cloud in general position).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from rhddp.problem import Problem
+
+
+def _directions(X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Replicate X: (..., n), U: (..., m) along a new dim of n+m unit tangents.
+
+    Returns Xe: (..., n+m, n), Ue: (..., n+m, m) and their tangents (rows of the identity).
+    """
+    n, m = X.shape[-1], U.shape[-1]
+    eye = torch.eye(n + m, dtype=X.dtype, device=X.device)
+    Xe = X.unsqueeze(-2).expand(*X.shape[:-1], n + m, n).contiguous()
+    Ue = U.unsqueeze(-2).expand(*U.shape[:-1], n + m, m).contiguous()
+    TX = eye[:, :n].expand_as(Xe).contiguous()
+    TU = eye[:, n:].expand_as(Ue).contiguous()
+    return Xe, Ue, TX, TU
+
+
+def _reward_and_grad(problem: Problem, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
+    """Per-row reward (...,) and gradient (..., n+m): rows are independent, so the
+    vector-Jacobian product with ones is the per-row gradient."""
+    r, vjp_fn = torch.func.vjp(problem.reward, X, U)
+    g_x, g_u = vjp_fn(torch.ones_like(r))
+    return r, torch.cat([g_x, g_u], -1)
+
+
+def _jacobian(fn, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
+    """fn(X, U) -> (..., o) row-wise; returns value (..., o) and d/dz (..., o, n+m)."""
+    Xe, Ue, TX, TU = _directions(X, U)
+    val, dval = torch.func.jvp(fn, (Xe, Ue), (TX, TU))
+    return val[..., 0, :], dval.transpose(-1, -2)
+
+
+def final_value(problem: Problem, X_N: Tensor) -> Tensor:
+    """Homogeneous quadratic model of the final reward at X_N: (B, n) -> Vt (B, 1+n, 1+n)."""
+    n = X_N.shape[-1]
+
+    def grad_fn(x: Tensor) -> tuple[Tensor, Tensor]:
+        r, vjp_fn = torch.func.vjp(problem.final_reward, x)
+        return vjp_fn(torch.ones_like(r))[0], r
+
+    eye = torch.eye(n, dtype=X_N.dtype, device=X_N.device)
+    Xe = X_N.unsqueeze(-2).expand(*X_N.shape[:-1], n, n).contiguous()
+    g, dg, r = torch.func.jvp(grad_fn, (Xe,), (eye.expand_as(Xe).contiguous(),), has_aux=True)
+    return _homogeneous(r[..., 0], g[..., 0, :], dg)
+
+
+def _homogeneous(c: Tensor, g: Tensor, H: Tensor) -> Tensor:
+    """[[2c, g^T], [g, H]] from c: (...,), g: (..., d), H: (..., d, d)."""
+    top = torch.cat([2.0 * c.unsqueeze(-1), g], -1).unsqueeze(-2)
+    return torch.cat([top, torch.cat([g.unsqueeze(-1), H], -1)], -2)
+
+
+class _Batched:
+    """Q-models hold per-problem tensors (first dim B) named in ``_batched``."""
+
+    _batched: tuple[str, ...] = ()
+
+    def take(self, idx: Tensor):
+        """The model restricted to the problems idx: (b,)."""
+        out = copy.copy(self)
+        for name in self._batched:
+            value = getattr(self, name)
+            if value is not None:
+                setattr(out, name, value[idx])
+        return out
+
+
+class DerivativeModel(_Batched):
+    """Eq. (4) from derivatives of F and r at the nominal (X, U).
+
+    X: (B, N+1, n) nominal states, U: (B, N, m) nominal actions. ``second_order`` adds the
+    ``V'_x . F_zz`` contraction (full DDP); otherwise Gauss-Newton (iLQR).
+    """
+
+    _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "finite")
+
+    def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
+        Xk = X[:, :-1]
+        n = X.shape[-1]
+        Xe, Ue, TX, TU = _directions(Xk, U)
+        step_jacobians = getattr(problem, "step_jacobians", None)
+        if step_jacobians is not None:
+            # A problem may supply F_x, F_u itself (e.g. a compiled kernel); the reward's
+            # derivatives still come from torch.func, forward-over-reverse.
+            def reward_grad(x: Tensor, u: Tensor):
+                r, g = _reward_and_grad(problem, x, u)
+                return g, r
+
+            g, H, r = torch.func.jvp(reward_grad, (Xe, Ue), (TX, TU), has_aux=True)
+            _, F_x, F_u = step_jacobians(Xk, U)
+            F_z = torch.cat([F_x, F_u], -1).to(X.dtype)
+        else:
+
+            def outputs(x: Tensor, u: Tensor):
+                r, g = _reward_and_grad(problem, x, u)
+                return (problem.step(x, u), g), r
+
+            (_, g), (dF, H), r = torch.func.jvp(outputs, (Xe, Ue), (TX, TU), has_aux=True)
+            F_z = dF.transpose(-1, -2)  # (B, N, n, n+m)
+        self.r = r[..., 0]  # (B, N)
+        # r_tilde: (B, N, 1+n+m, 1+n+m); F_tilde = [[1, 0], [0, F_z]]: (B, N, 1+n, 1+n+m)
+        self.r_tilde = _homogeneous(self.r, g[..., 0, :], 0.5 * (H + H.transpose(-1, -2)))
+        F_tilde = F_z.new_zeros(*F_z.shape[:-2], 1 + n, 1 + F_z.shape[-1])
+        F_tilde[..., 0, 0] = 1.0
+        F_tilde[..., 1:, 1:] = F_z
+        self.F_tilde = F_tilde
+        self.F_tilde_T = F_tilde.transpose(-1, -2)
+        self.F_zz = None
+        if second_order:
+            # F_zz: (B, N, n, n+m, n+m) by forward-over-forward on (n+m)^2 directions.
+            _, dJ = _jacobian(lambda x, u: _jacobian(problem.step, x, u)[1].flatten(-2), Xk, U)
+            self.F_zz = dJ.unflatten(-2, (n, -1))
+        self.finite = torch.isfinite(self.r_tilde).flatten(1).all(1) & torch.isfinite(
+            F_tilde
+        ).flatten(1).all(1)
+        if self.F_zz is not None:
+            self.finite &= torch.isfinite(self.F_zz).flatten(1).all(1)
+
+    def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
+        """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
+        Qt = torch.baddbmm(self.r_tilde[:, k], self.F_tilde_T[:, k], Vt @ self.F_tilde[:, k])
+        if self.F_zz is not None:
+            Qt[:, 1:, 1:] += torch.einsum("bi,bijk->bjk", Vt[:, 1:, 0], self.F_zz[:, k])
+        return Qt
+
+
+def cloud_pattern(pattern: str | Tensor, nz: int, dtype: torch.dtype) -> Tensor:
+    """Offsets zeta: (p, nz) in scaled units for a named pattern (see module docstring)."""
+    if isinstance(pattern, Tensor):
+        return pattern.to(dtype)
+    eye = torch.eye(nz, dtype=torch.float64)
+    i, j = torch.triu_indices(nz, nz, 1)
+    pairs = eye[i] + eye[j]
+    zero = eye.new_zeros(1, nz)
+    if pattern == "minimal":
+        pts = [zero, eye, -eye, pairs]
+    elif pattern == "symmetric":
+        pts = [zero, eye, -eye, pairs, -pairs]
+    else:
+        raise ValueError(f"unknown collocation pattern {pattern!r}")
+    return torch.cat(pts).to(dtype)
+
+
+def n_unknowns(nz: int) -> int:
+    """1 + nz + nz(nz+1)/2 coefficients of a quadratic in nz variables."""
+    return 1 + nz + nz * (nz + 1) // 2
+
+
+@functools.lru_cache(maxsize=32)
+def _fit_operator(pattern_key: str, nz: int, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+    """Pseudo-inverse of the design matrix of a named pattern, cached (computed once)."""
+    return _fit_operator_for(cloud_pattern(pattern_key, nz, torch.float64), dtype)
+
+
+def _fit_operator_for(zeta: Tensor, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+    """Fit operator for offsets zeta: (p, nz) in scaled units.
+
+    The basis is [1, zeta_i, zeta_i zeta_j (i<j), zeta_i^2 / 2], so the coefficients are
+    Q_0, Q_z and the entries of Q_zz directly. Returns P: (p, (1+nz)^2) mapping sample values
+    to the flattened homogeneous matrix Qt (with Qt[0,0] = 2 Q_0) in scaled units, and the
+    matrix's index layout is fixed. Also returns the design matrix (p, n_unknowns).
+    """
+    zeta = zeta.to(torch.float64)
+    p, nz = zeta.shape
+    iu, ju = torch.triu_indices(nz, nz, 1)
+    Phi = torch.cat(
+        [zeta.new_ones(p, 1), zeta, zeta[:, iu] * zeta[:, ju], 0.5 * zeta**2], dim=1
+    )  # (p, n_unknowns)
+    if p < Phi.shape[1] or torch.linalg.matrix_rank(Phi) < Phi.shape[1]:
+        raise ValueError(
+            f"collocation cloud of {p} points does not determine the {Phi.shape[1]} "
+            "coefficients of a quadratic in general position"
+        )
+    theta_of_q = torch.linalg.pinv(Phi)  # (n_unknowns, p)
+    # Map coefficients to the flattened (1+nz, 1+nz) homogeneous matrix.
+    size = 1 + nz
+    G = torch.zeros(Phi.shape[1], size * size, dtype=torch.float64)
+    flat = lambda a, b: a * size + b  # noqa: E731
+    G[0, flat(0, 0)] = 2.0
+    for a in range(nz):
+        G[1 + a, flat(0, 1 + a)] = 1.0
+        G[1 + a, flat(1 + a, 0)] = 1.0
+        G[1 + nz + len(iu) + a, flat(1 + a, 1 + a)] = 1.0
+    for c, (a, b) in enumerate(zip(iu.tolist(), ju.tolist(), strict=True)):
+        G[1 + nz + c, flat(1 + a, 1 + b)] = 1.0
+        G[1 + nz + c, flat(1 + b, 1 + a)] = 1.0
+    P = theta_of_q.T @ G  # (p, size^2)
+    P[P.abs() < 1e-13 * P.abs().max()] = 0.0  # exact zeros of the sparse stencils
+    return P.to(dtype), Phi.to(dtype)
+
+
+class CollocationCloud:
+    """The fixed cloud of a solve: offsets (p, n+m) in true units and the fit operator.
+
+    ``scale``: float or (n+m,) per-dimension cloud radius ``s`` (state dims first);
+    ``pattern``: a name or a (p, n+m) tensor of offsets in scaled units (module docstring).
+    The pseudo-inverse is computed here, once per solve (and cached for named patterns).
+    """
+
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        *,
+        scale: float | Tensor = 1e-3,
+        pattern: str | Tensor = "minimal",
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str | None = None,
+    ):
+        nz = n + m
+        if isinstance(pattern, Tensor):
+            P, _ = _fit_operator_for(pattern, dtype)
+            zeta = pattern.to(dtype)
+        else:
+            P, _ = _fit_operator(pattern, nz, dtype)
+            zeta = cloud_pattern(pattern, nz, dtype)
+        s = torch.as_tensor(scale, dtype=dtype).expand(nz)
+        # Undo the scaling on the fitted matrix: Qt_ab in true units = Qt_ab / (s_a s_b).
+        s_h = torch.cat([s.new_ones(1), s])
+        self.P = (P / (s_h[:, None] * s_h[None, :]).flatten()).contiguous().to(device)
+        self.offsets = (zeta * s).to(device)  # (p, n+m)
+        self.n, self.m = n, m
+
+    @property
+    def size(self) -> int:
+        return 1 + self.n + self.m
+
+
+class CollocationModel(_Batched):
+    """Paper §2.2.2: least-squares fit of q = r + V'(F) on a fixed cloud around (X, U).
+
+    X: (B, N+1, n), U: (B, N, m). All N*p cloud points go through ``problem.step`` and
+    ``problem.reward`` in one call each.
+    """
+
+    _batched = ("r", "rc", "dY", "finite")
+
+    def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
+        n = cloud.n
+        Xk = X[:, :-1]
+        Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
+        Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
+        Fc = problem.step(Xc, Uc)
+        rc = problem.reward(Xc, Uc)
+        self.r = problem.reward(Xk, U)  # (B, N) at the nominal, for Q_0
+        # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous form.
+        self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
+        self.rc = rc
+        self.P = cloud.P
+        self.size = cloud.size
+        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(rc).flatten(
+            1
+        ).all(1)
+
+    def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
+        """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
+        dY = self.dY[:, k]  # (B, p, 1+n)
+        q = self.rc[:, k] + 0.5 * ((dY @ Vt) * dY).sum(-1)  # (B, p), eq. q = r + V'(F)
+        Qt = (q @ self.P).view(-1, self.size, self.size)
+        # Q_0 = r + V'_0 exactly at the centre (the fit's constant only matters off-centre).
+        Qt[:, 0, 0] = 2.0 * self.r[:, k] + Vt[:, 0, 0]
+        return Qt

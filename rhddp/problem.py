@@ -1,0 +1,180 @@
+"""Optimal-control problems the DDP solver accepts.
+
+Notation (shared with :mod:`rhddp.ddp`): ``n`` state dimension, ``m`` action dimension,
+``N`` horizon, ``B`` number of independent problems solved together. Tensors carry the
+problem index first, then any further batch dimensions, then state/action: ``x: (B, ..., n)``,
+``u: (B, ..., m)``, rewards ``(B, ...)``. The objective of one problem is
+
+    J = sum_{k<N} reward(x_k, u_k) + final_reward(x_N),
+
+and it is **maximized** (paper's sign convention).
+
+The solver calls the problem with extra batch dimensions after the first one (line-search
+step sizes, time steps, collocation points, differentiation directions), so
+``step``/``reward``/``final_reward`` must act row-wise on all leading dimensions, and any
+per-problem parameter (e.g. a target of shape ``(B, 2)``) must align with the *first* one.
+
+Optionally a problem may provide ``step_jacobians(x, u) -> (F, F_x, F_u)`` with
+``F_x: (..., n, n)``, ``F_u: (..., n, m)``; the derivative Q-model then uses it instead of
+differentiating ``step`` with torch.func.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
+
+from torch import Tensor
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from rhddp.swimmer import Swimmer
+
+
+@runtime_checkable
+class Problem(Protocol):
+    """A batched discrete-time optimal-control problem (reward maximized)."""
+
+    state_dim: int
+    action_dim: int
+
+    def step(self, x: Tensor, u: Tensor) -> Tensor:
+        """x: (B, ..., n), u: (B, ..., m) -> next state (B, ..., n)."""
+        ...
+
+    def reward(self, x: Tensor, u: Tensor) -> Tensor:
+        """x: (B, ..., n), u: (B, ..., m) -> per-step reward (B, ...)."""
+        ...
+
+    def final_reward(self, x: Tensor) -> Tensor:
+        """x: (B, ..., n) -> terminal reward (B, ...)."""
+        ...
+
+
+def _quad(x: Tensor, M: Tensor) -> Tensor:
+    """0.5 x^T M x over the last dimension. x: (..., n), M: (n, n) -> (...)."""
+    return 0.5 * ((x @ M) * x).sum(-1)
+
+
+class LinearQuadraticProblem:
+    """x' = A x + B u + c; reward = -(1/2 x^T Q x + q^T x + 1/2 u^T R u + u^T S x + s^T u).
+
+    Final reward -(1/2 x^T Qf x + qf^T x). All matrices are shared by the batch.
+
+    A: (n, n), B: (n, m), c: (n,), Q: (n, n), q: (n,), R: (m, m), S: (m, n), s: (m,),
+    Qf: (n, n), qf: (n,). Omitted terms are zero (Qf defaults to Q).
+    """
+
+    def __init__(
+        self,
+        A: Tensor,
+        B: Tensor,
+        Q: Tensor,
+        R: Tensor,
+        *,
+        c: Tensor | None = None,
+        q: Tensor | None = None,
+        S: Tensor | None = None,
+        s: Tensor | None = None,
+        Qf: Tensor | None = None,
+        qf: Tensor | None = None,
+    ) -> None:
+        n, m = B.shape
+        zeros = A.new_zeros
+        self.state_dim, self.action_dim = n, m
+        self.A, self.B, self.Q, self.R = A, B, Q, R
+        self.c = zeros(n) if c is None else c
+        self.q = zeros(n) if q is None else q
+        self.S = zeros(m, n) if S is None else S
+        self.s = zeros(m) if s is None else s
+        self.Qf = Q if Qf is None else Qf
+        self.qf = zeros(n) if qf is None else qf
+
+    def step(self, x: Tensor, u: Tensor) -> Tensor:
+        return x @ self.A.T + u @ self.B.T + self.c
+
+    def reward(self, x: Tensor, u: Tensor) -> Tensor:
+        cost = _quad(x, self.Q) + x @ self.q + _quad(u, self.R)
+        cost = cost + ((u @ self.S) * x).sum(-1) + u @ self.s
+        return -cost
+
+    def final_reward(self, x: Tensor) -> Tensor:
+        return -(_quad(x, self.Qf) + x @ self.qf)
+
+
+def _align(t: Tensor, x: Tensor) -> Tensor:
+    """Align a per-problem tensor t: (B, k) or (k,) with x: (B, ..., n) -> (B, 1.., k)."""
+    if t.dim() == 1:
+        return t
+    return t.reshape(t.shape[0], *([1] * (x.dim() - 2)), t.shape[-1])
+
+
+class SwimmerTask:
+    """Swim the nose of a d-link swimmer to a target (paper eq. 8), as a :class:`Problem`.
+
+    ``coordinates="absolute"``: state ``x`` of dimension ``4 + 2d`` (DESIGN §2), the target
+    ``(2,)`` or per problem ``(B, 2)`` is held by the task.
+    ``coordinates="internal"``: state ``z`` of dimension ``2d + 3`` (DESIGN §3) that already
+    encodes the target; ``step(z, u)`` maps to a pose, steps, and maps back (well defined by
+    the rigid-motion equivariance of the dynamics) and the reward reads ``z[..., :2]`` (the
+    target offset in the nose frame) and ``u`` only. Use :meth:`initial_state` to turn an
+    absolute state into the task's state.
+
+    Reward ``-cx |p|^2 / sqrt(|p|^2 + 1) - cu |u|^2`` per step; final reward
+    ``final_weight`` times its state part.
+    """
+
+    def __init__(
+        self,
+        swimmer: Swimmer,
+        target: Tensor | None = None,
+        *,
+        cx: float = 2.0,
+        cu: float = 0.04,
+        coordinates: Literal["absolute", "internal"] = "absolute",
+        final_weight: float = 1.0,
+    ) -> None:
+        if coordinates not in ("absolute", "internal"):
+            raise ValueError(f"coordinates must be 'absolute' or 'internal', got {coordinates!r}")
+        if coordinates == "absolute" and target is None:
+            raise ValueError("the absolute-coordinate task needs a target")
+        d = swimmer.n_links
+        self.swimmer = swimmer
+        self.target = target
+        self.cx, self.cu, self.final_weight = cx, cu, final_weight
+        self.coordinates = coordinates
+        self.state_dim = 4 + 2 * d if coordinates == "absolute" else 2 * d + 3
+        self.action_dim = d - 1
+
+    def initial_state(self, x: Tensor, target: Tensor | None = None) -> Tensor:
+        """Absolute state x: (B, 4+2d) -> the task's state (B, state_dim)."""
+        if self.coordinates == "absolute":
+            return x
+        from rhddp.coordinates import to_internal
+
+        target = self.target if target is None else target
+        return to_internal(self.swimmer, x, _align(target, x))
+
+    def offset(self, x: Tensor) -> Tensor:
+        """Target offset p: (B, ..., 2) (world frame if absolute, nose frame if internal)."""
+        if self.coordinates == "internal":
+            return x[..., :2]
+        return _align(self.target, x) - self.swimmer.nose(x)
+
+    def step(self, x: Tensor, u: Tensor) -> Tensor:
+        if self.coordinates == "absolute":
+            return self.swimmer.step(x, u)
+        from rhddp.coordinates import from_internal, to_internal
+
+        x_abs, target = from_internal(self.swimmer, x)
+        return to_internal(self.swimmer, self.swimmer.step(x_abs, u), target)
+
+    def reward(self, x: Tensor, u: Tensor) -> Tensor:
+        from rhddp.reward import reward_from_offset
+
+        return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu)
+
+    def final_reward(self, x: Tensor) -> Tensor:
+        from rhddp.reward import reward_from_offset
+
+        p = self.offset(x)
+        u = p.new_zeros(*p.shape[:-1], self.action_dim)
+        return self.final_weight * reward_from_offset(p, u, cx=self.cx, cu=0.0)

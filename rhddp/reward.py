@@ -1,0 +1,51 @@
+"""The swimmer's reward, paper eq. (8), as pure functions (DESIGN §3).
+
+``r(x, u) = −cx |p|² / sqrt(|p|² + 1) − cu |u|²``, with ``p = target − x_nose``: linear in
+``|p|`` far from the target (steady swimming), quadratic near it (braking and stopping).
+Rewards are maximized. Shapes: ``p: (..., 2)``, ``u: (..., m)`` -> ``(...,)``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+CX = 2.0
+CU = 0.04
+
+
+def target_reward(p: torch.Tensor, cx: float = CX) -> torch.Tensor:
+    """``−cx |p|² / sqrt(|p|² + 1)``, eq. (8)'s first term: ``p (..., 2)`` -> ``(...,)``."""
+    p2 = (p * p).sum(-1)
+    return -cx * p2 / torch.sqrt(p2 + 1.0)
+
+
+def action_cost(u: torch.Tensor, cu: float = CU) -> torch.Tensor:
+    """``cu |u|²`` for torques ``u: (..., m)`` -> ``(...,)``."""
+    return cu * (u * u).sum(-1)
+
+
+def reward_from_offset(
+    p: torch.Tensor, u: torch.Tensor, cx: float = CX, cu: float = CU
+) -> torch.Tensor:
+    """Eq. (8) from the nose-to-target offset ``p (..., 2)`` and torques ``u (..., m)``."""
+    return target_reward(p, cx) - action_cost(u, cu)
+
+
+def swimmer_reward(
+    swimmer,
+    x: torch.Tensor,
+    u: torch.Tensor,
+    target: torch.Tensor,
+    cx: float = CX,
+    cu: float = CU,
+) -> torch.Tensor:
+    """Eq. (8) on the absolute state ``x (..., n)`` with a target ``(..., 2)`` per sample."""
+    return reward_from_offset(target - swimmer.nose(x), u, cx, cu)
+
+
+def internal_reward(
+    z: torch.Tensor, u: torch.Tensor, cx: float = CX, cu: float = CU
+) -> torch.Tensor:
+    """Eq. (8) on the internal state ``z (..., 2d+3)``: its first two entries are ``p`` in the
+    nose-link frame, and ``|p|`` does not depend on the frame."""
+    return reward_from_offset(z[..., :2], u, cx, cu)

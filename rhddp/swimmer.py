@@ -1,0 +1,463 @@
+"""The planar d-link swimmer in a viscous fluid (DESIGN §2, paper §3.1).
+
+Notation, fixed for the whole package:
+
+- ``d`` links, absolute state ``x = [x_cm, y_cm, θ_1..θ_d, ẋ_cm, ẏ_cm, θ̇_1..θ̇_d]`` of dimension
+  ``n = 4 + 2d``; action ``u = [τ_1..τ_{d−1}]`` (joint torques), ``m = d − 1``.
+- Tensors carry leading batch dimensions, then the state/action dimension:
+  ``x: (..., n)``, ``u: (..., m)``; leading dimensions of ``x`` and ``u`` broadcast.
+- ``t̂_i = (cos θ_i, sin θ_i)``, ``n̂_i = (sin θ_i, −cos θ_i)``, ``e_i = dt̂_i/dθ_i = −n̂_i``.
+- Link ``i+1`` hangs off the ``+`` end of link ``i``: the joint between them is at
+  ``x_i + ½ l_i t̂_i = x_{i+1} − ½ l_{i+1} t̂_{i+1}``. The nose is the free (``−``) end of link 1.
+
+How ``q̈`` is computed. The Euler–Lagrange equations of DESIGN §2 (Lagrangian ``L`` with the
+dissipation function ``D``, generalized torques ``τ_i − τ_{i−1}``) are those of a chain of rigid
+links joined by pins, each link pushed by its drag force at its centre, its drag torque
+``−kn l³ θ̇ / 12`` and the joint torques. Instead of forming the dense ``d × d`` angular mass
+matrix, we solve the equivalent Newton–Euler system whose unknowns are the ``d − 1`` planar
+joint forces ``f_j``: eliminating the link accelerations leaves a *symmetric block-tridiagonal*
+system with 2 × 2 blocks (one per joint), solved by block Thomas elimination in ``O(d)``.
+The centre of mass separates: ``M c̈ = Σ_i F_i``. The tests compare this with an independent
+symbolic Lagrangian derivation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as tnf
+
+from rhddp.integrators import rk4_step
+
+try:  # the compiled forward kernels are optional: everything falls back to eager torch
+    from rhddp.swimmer_kernel import Kernel as _Kernel
+except ImportError:  # pragma: no cover - numba missing
+    _Kernel = None
+
+BACKENDS = ("auto", "torch", "numba")
+
+_DTYPES = (torch.float32, torch.float64)
+
+
+def _per_link(value: Any, name: str, n_links: int) -> torch.Tensor:
+    """A positive, finite scalar or one value per link -> float64 tensor ``(d,)``."""
+    try:
+        t = torch.as_tensor(value, dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise TypeError(f"{name} must be a number or a sequence of numbers, got {value!r}") from exc
+    if t.ndim == 0:
+        t = t.expand(n_links)
+    if t.shape != (n_links,):
+        raise ValueError(
+            f"{name} must be a scalar or have one value per link ({n_links}), "
+            f"got shape {tuple(t.shape)}: {value!r}"
+        )
+    if not bool(torch.isfinite(t).all()) or bool((t <= 0).any()):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return t.clone()
+
+
+def _positive(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return value
+
+
+class Swimmer:
+    """A planar d-link swimmer: parameters, continuous dynamics, RK4 step and geometry.
+
+    Args:
+        n_links: number of links ``d >= 2`` (the paper uses 3 to 10).
+        link_length: ``l_i``, a scalar or ``d`` values.
+        link_mass: ``m_i``, a scalar or ``d`` values. Inertia ``I_i = m_i l_i² / 12``.
+        kn: normal drag coefficient, ``kn > kt > 0``.
+        kt: tangential drag coefficient.
+        dt: control period, the length of one ``step`` (s).
+        dtype: ``torch.float64`` or ``torch.float32``; inputs must match it.
+        backend: ``"auto"`` (default) steps plain CPU tensors with the compiled numba kernel
+            and anything that needs autograd or torch.func (``requires_grad``, ``vmap``,
+            ``jacfwd``) with the eager torch code; ``"torch"`` always uses torch; ``"numba"``
+            requires the kernel. Both compute the same equations (tested to rounding error).
+    """
+
+    def __init__(
+        self,
+        n_links: int,
+        *,
+        link_length: Any = 1.0,
+        link_mass: Any = 1.0,
+        kn: float = 7.5,
+        kt: float = 0.3,
+        dt: float = 0.05,
+        dtype: torch.dtype = torch.float64,
+        backend: str = "auto",
+    ) -> None:
+        if isinstance(n_links, bool) or not isinstance(n_links, int):
+            raise TypeError(f"n_links must be an int, got {n_links!r}")
+        if n_links < 2:
+            raise ValueError(f"n_links must be at least 2, got {n_links}")
+        if dtype not in _DTYPES:
+            raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype!r}")
+        self.kn = _positive(kn, "kn")
+        self.kt = _positive(kt, "kt")
+        if not self.kn > self.kt:
+            raise ValueError(f"drag must satisfy kn > kt > 0, got kn={kn!r}, kt={kt!r}")
+        self.dt = _positive(dt, "dt")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "numba" and _Kernel is None:
+            raise ValueError("backend='numba' needs the numba package, which is not installed")
+        self.backend = backend
+        self.n_links = d = n_links
+        self.state_dim = 4 + 2 * d
+        self.action_dim = d - 1
+        self.dtype = dtype
+
+        # Named slices of the absolute state (DESIGN §2).
+        self.POS = slice(0, 2)
+        self.ANG = slice(2, 2 + d)
+        self.VEL = slice(2 + d, 4 + d)
+        self.ANGVEL = slice(4 + d, 4 + 2 * d)
+
+        l64 = _per_link(link_length, "link_length", d)
+        m64 = _per_link(link_mass, "link_mass", d)
+        inertia64 = m64 * l64**2 / 12.0
+        # x̄_i = Σ_j B_ij l_j t̂_j: centres relative to the CoM are linear in the l_j t̂_j.
+        # A: x_i − x_1 = ½ l_1 t̂_1 + l_2 t̂_2 + … + ½ l_i t̂_i.
+        idx = torch.arange(d)
+        i, j = idx[:, None], idx[None, :]
+        A = 0.5 * ((j <= i - 1).double() + ((j >= 1) & (j <= i)).double())
+        mu = m64 / m64.sum()
+        B = A - (mu @ A)[None, :]
+
+        def c(t: torch.Tensor) -> torch.Tensor:
+            return t.to(dtype).contiguous()
+
+        self.link_length = c(l64)
+        self.link_mass = c(m64)
+        self.inertia = c(inertia64)
+        self.total_mass = float(m64.sum())
+        self._Bt = c(B.T)
+        self._inv_m = c(1.0 / m64)
+        self._beta = c(l64**2 / (4.0 * inertia64))  # κ g gᵀ = β e eᵀ, with g = ½ l e, κ = 1/I
+        self._h = c(l64 / (2.0 * inertia64))  # κ g = h e
+        self._half_l = c(0.5 * l64)
+        self._rot_drag = c(self.kn * l64**3 / 12.0)
+        self._kn_l = c(self.kn * l64)
+        self._kt_l = c(self.kt * l64)
+        # the same constants as (d, 1) columns for the links-first layout of the dynamics
+        self._B = c(B)
+        cols = (self.link_length, self._inv_m, self._beta, self._h, self._half_l)
+        self._col = tuple(t[:, None].contiguous() for t in cols)
+        self._kn_l_col, self._kt_l_col = self._kn_l[:, None], self._kt_l[:, None]
+        self._rot_drag_col, self._inertia_col = self._rot_drag[:, None], self.inertia[:, None]
+        self._kernel = None
+        if _Kernel is not None and backend != "torch":
+            rows = (l64, 1.0 / m64, l64**2 / (4.0 * inertia64), l64 / (2.0 * inertia64), 0.5 * l64,
+                    self.kn * l64, self.kt * l64, self.kn * l64**3 / 12.0, inertia64)
+            self._kernel = _Kernel(torch.stack(rows).numpy(), mu.numpy(), self.total_mass, self.dt)
+
+    def __repr__(self) -> str:
+        return (
+            f"Swimmer(n_links={self.n_links}, kn={self.kn}, kt={self.kt}, dt={self.dt}, "
+            f"dtype={self.dtype})"
+        )
+
+    # ------------------------------------------------------------------ validation
+    def _check(self, t: Any, name: str, dim: int, label: str) -> torch.Tensor:
+        if not isinstance(t, torch.Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor of shape (..., {dim}), got {type(t)}")
+        if t.dtype != self.dtype:
+            raise TypeError(f"{name} has dtype {t.dtype}, but this Swimmer uses {self.dtype}")
+        if t.ndim == 0 or t.shape[-1] != dim:
+            raise ValueError(
+                f"{name} must have shape (..., {dim}) ({label} of a {self.n_links}-link "
+                f"swimmer), got {tuple(t.shape)}"
+            )
+        if not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{name} contains NaN or inf values")
+        return t
+
+    def check_state(self, x: Any, name: str = "x") -> torch.Tensor:
+        """Validate an absolute state tensor ``(..., 4+2d)``; returns it unchanged."""
+        return self._check(x, name, self.state_dim, "absolute state")
+
+    def check_action(self, u: Any, name: str = "u") -> torch.Tensor:
+        """Validate an action tensor ``(..., d−1)``; returns it unchanged."""
+        return self._check(u, name, self.action_dim, "joint torques")
+
+    def _check_pair(self, x: Any, u: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        self.check_state(x)
+        self.check_action(u)
+        try:
+            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+        except RuntimeError as exc:
+            raise ValueError(
+                f"batch shapes of x {tuple(x.shape)} and u {tuple(u.shape)} do not broadcast"
+            ) from exc
+        return x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+
+    # ------------------------------------------------------------------ dynamics
+    def dynamics(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """Continuous-time dynamics ``xdot = f(x, u)`` (DESIGN §2).
+
+        Args:
+            x: ``(..., 4+2d)`` absolute state.
+            u: ``(..., d−1)`` joint torques.
+            check: validate shapes, dtype and finiteness (turn off inside torch.func
+                transforms and in solvers, which detect non-finite values themselves).
+        Returns:
+            ``(..., 4+2d)`` time derivative ``[q̇, q̈]``.
+        """
+        if check:
+            x, u = self._check_pair(x, u)
+        elif x.shape[:-1] != u.shape[:-1]:
+            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+            x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        if self._use_kernel(x, u):
+            return self._kernel_call(self._kernel.dynamics, x, u)
+        return self._f(x, u)
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """One classical RK4 step of length ``dt`` with ``u`` held constant: ``(..., 4+2d)``."""
+        if check:
+            x, u = self._check_pair(x, u)
+        elif x.shape[:-1] != u.shape[:-1]:
+            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+            x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        if self._use_kernel(x, u):
+            return self._kernel_call(self._kernel.step, x, u)
+        return self._step(x, u)
+
+    def step_jacobians(
+        self, x: torch.Tensor, u: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The step and its Jacobians in float64: ``x_next, F_x, F_u``.
+
+        Shapes ``(..., n)``, ``(..., n, n)``, ``(..., n, m)``.
+
+        With the numba kernel: complex-step differentiation, exact to rounding error; else
+        ``torch.func.jacfwd`` of the torch step. Not differentiable itself.
+        """
+        x, u = self._check_pair(x, u)
+        n, batch = self.state_dim, x.shape[:-1]
+        if self._kernel is not None:
+            X = x.detach().reshape(-1, n).to(torch.float64).numpy()
+            U = u.detach().reshape(-1, self.action_dim).to(torch.float64).numpy()
+            xn, jac = self._kernel.step_jacobian(X, U)
+            xn, jac = torch.from_numpy(xn), torch.from_numpy(jac)
+        else:
+            X = x.detach().reshape(-1, n).to(torch.float64)
+            U = u.detach().reshape(-1, self.action_dim).to(torch.float64)
+            sw = self if self.dtype == torch.float64 else Swimmer(
+                self.n_links, link_length=self.link_length.double(),
+                link_mass=self.link_mass.double(), kn=self.kn, kt=self.kt, dt=self.dt,
+                backend="torch")
+            xu = torch.cat((X, U), -1)
+            one = lambda z: sw._step(z[None, :n], z[None, n:])[0]  # noqa: E731
+            jac = torch.func.vmap(torch.func.jacfwd(one))(xu)
+            xn = sw._step(X, U)
+        jac = jac.reshape(*batch, n, n + self.action_dim)
+        return xn.reshape(*batch, n), jac[..., :n], jac[..., n:]
+
+    def _use_kernel(self, x: torch.Tensor, u: torch.Tensor) -> bool:
+        if self._kernel is None or x.device.type != "cpu":
+            return False
+        if x.requires_grad or u.requires_grad:
+            if self.backend == "numba":
+                raise ValueError("backend='numba' cannot propagate gradients; use 'auto'")
+            return False
+        wrapped = torch._C._functorch.is_functorch_wrapped_tensor
+        return not (wrapped(x) or wrapped(u))
+
+    def _kernel_call(self, fn, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        batch = x.shape[:-1]
+        X = x.reshape(-1, self.state_dim).contiguous().numpy()
+        U = u.reshape(-1, self.action_dim).contiguous().numpy()
+        return torch.from_numpy(fn(X, U)).reshape(*batch, self.state_dim)
+
+    def _f(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """``f`` on ``(..., n)``, ``(..., m)`` with equal batch shapes (no checks)."""
+        batch = x.shape[:-1]
+        xt = x.reshape(-1, self.state_dim).T
+        ut = u.reshape(-1, self.action_dim).T
+        return self._f_links_first(xt, ut).T.reshape(*batch, self.state_dim)
+
+    def _step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """RK4 on ``(..., n)``, ``(..., m)`` with equal batch shapes (no checks).
+
+        The four stages run in the links-first layout ``(n, B)``, where every per-link row
+        is contiguous: transposed once in, once out.
+        """
+        batch = x.shape[:-1]
+        xt = x.reshape(-1, self.state_dim).T.contiguous()
+        ut = u.reshape(-1, self.action_dim).T.contiguous()
+        out = rk4_step(self._f_links_first, xt, ut, self.dt)
+        return out.T.reshape(*batch, self.state_dim)
+
+    def _f_links_first(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """``f`` in the links-first layout: ``x: (n, B)``, ``u: (m, B)`` -> ``(n, B)``.
+
+        Per-link constants are columns ``(d, 1)``; the chain recursion walks rows.
+        """
+        d = self.n_links
+        th, v, w = x[2 : 2 + d], x[2 + d : 4 + d], x[4 + d :]
+        c, s = torch.cos(th), torch.sin(th)
+        length, inv_m, beta, h, half_l = self._col
+        # centre velocities ẋ_i = v_cm + Σ_j B_ij l_j θ̇_j e_j, e_j = (−sin θ_j, cos θ_j)
+        lw = length * w
+        vx = v[:1] - self._B @ (lw * s)
+        vy = v[1:] + self._B @ (lw * c)
+        # drag at the centre: −kn l (ẋ·n̂) n̂ − kt l (ẋ·t̂) t̂
+        an = self._kn_l_col * (vx * s - vy * c)
+        at = self._kt_l_col * (vx * c + vy * s)
+        Fx = -an * s - at * c
+        Fy = an * c - at * s
+        # torque on link i: drag −kn l³ θ̇/12 plus τ_i − τ_{i−1} (τ_0 = τ_d = 0)
+        tau = tnf.pad(u, (0, 0, 1, 1))
+        T = tau[1:] - tau[:-1] - self._rot_drag_col * w
+
+        # Link-wise pieces of the joint equations: C_i = β_i e_i e_iᵀ − I/m_i couples the two
+        # joints of link i; the diagonal block of joint j is D_j = I/m_j + I/m_{j+1} + β e eᵀ
+        # of both links. Joint j: C_j f_{j−1} + D_j f_j + C_{j+1} f_{j+1} = b_j, with
+        # b_j = F_j/m_j − F_{j+1}/m_{j+1} + r_j + r_{j+1},  r_i = κ_i g_i T_i − ½ l_i θ̇_i² t̂_i.
+        Pxx, Pxy, Pyy = beta * s * s, -beta * s * c, beta * c * c
+        hT, lw2 = h * T, half_l * w * w
+        rx, ry = -hT * s - lw2 * c, hT * c - lw2 * s
+        ax, ay = Fx * inv_m, Fy * inv_m
+        bx = ax[:-1] - ax[1:] + rx[:-1] + rx[1:]
+        by = ay[:-1] - ay[1:] + ry[:-1] + ry[1:]
+        im2 = inv_m[:-1] + inv_m[1:]
+        Dxx = im2 + Pxx[:-1] + Pxx[1:]
+        Dxy = Pxy[:-1] + Pxy[1:]
+        Dyy = im2 + Pyy[:-1] + Pyy[1:]
+        fx, fy = _block_thomas(
+            Dxx.unbind(0), Dxy.unbind(0), Dyy.unbind(0),
+            (Pxx - inv_m).unbind(0), Pxy.unbind(0), (Pyy - inv_m).unbind(0),
+            bx.unbind(0), by.unbind(0),
+        )
+        # α_i = κ_i (T_i − g_i·(f_{i−1} + f_i)), f_0 = f_d = 0
+        zero = torch.zeros_like(fx[0])
+        fx, fy = torch.stack((zero, *fx, zero)), torch.stack((zero, *fy, zero))
+        sx, sy = fx[:-1] + fx[1:], fy[:-1] + fy[1:]
+        alpha = (T - half_l * (c * sy - s * sx)) / self._inertia_col
+        acc = torch.stack((Fx.sum(0), Fy.sum(0))) / self.total_mass
+        return torch.cat((v, w, acc, alpha), dim=0)
+
+    # ------------------------------------------------------------------ geometry
+    def link_centres(self, x: torch.Tensor) -> torch.Tensor:
+        """Link centres ``x_i``: ``(..., d, 2)``."""
+        th = x[..., self.ANG]
+        lc, ls = self.link_length * torch.cos(th), self.link_length * torch.sin(th)
+        cm = x[..., self.POS]
+        return torch.stack((lc @ self._Bt, ls @ self._Bt), dim=-1) + cm[..., None, :]
+
+    def joints(self, x: torch.Tensor) -> torch.Tensor:
+        """The ``d+1`` chain points, nose first, then each link's ``+`` end: ``(..., d+1, 2)``."""
+        centres = self.link_centres(x)
+        th = x[..., self.ANG]
+        half = self._half_l[..., :, None] * torch.stack((torch.cos(th), torch.sin(th)), dim=-1)
+        return torch.cat((centres[..., :1, :] - half[..., :1, :], centres + half), dim=-2)
+
+    def nose(self, x: torch.Tensor) -> torch.Tensor:
+        """The nose, the free end of link 1, ``x_1 − ½ l_1 t̂_1``: ``(..., 2)``."""
+        centres = self.link_centres(x)
+        th1 = x[..., 2]
+        t1 = torch.stack((torch.cos(th1), torch.sin(th1)), dim=-1)
+        return centres[..., 0, :] - self._half_l[0] * t1
+
+    def link_velocities(self, x: torch.Tensor) -> torch.Tensor:
+        """Velocities of the link centres ``ẋ_i``: ``(..., d, 2)``."""
+        th, w = x[..., self.ANG], x[..., self.ANGVEL]
+        lw = self.link_length * w
+        vrel = torch.stack((-(lw * torch.sin(th)) @ self._Bt, (lw * torch.cos(th)) @ self._Bt), -1)
+        return vrel + x[..., None, self.VEL]
+
+    def kinetic_energy(self, x: torch.Tensor) -> torch.Tensor:
+        """``½ M |v_cm|² + ½ Σ m_i |d/dt x̄_i|² + ½ Σ I_i θ̇_i²``: ``(...,)``."""
+        vrel = self.link_velocities(x) - x[..., None, self.VEL]
+        w = x[..., self.ANGVEL]
+        return 0.5 * (
+            self.total_mass * (x[..., self.VEL] ** 2).sum(-1)
+            + (self.link_mass * (vrel**2).sum(-1)).sum(-1)
+            + (self.inertia * w**2).sum(-1)
+        )
+
+    def drag_power(self, x: torch.Tensor) -> torch.Tensor:
+        """Power of the drag forces and torques, ``2 D ≤ 0`` (DESIGN §2): ``(...,)``."""
+        v = self.link_velocities(x)
+        th, w = x[..., self.ANG], x[..., self.ANGVEL]
+        c, s = torch.cos(th), torch.sin(th)
+        vn = v[..., 0] * s - v[..., 1] * c
+        vt = v[..., 0] * c + v[..., 1] * s
+        per_link = self._kn_l * vn**2 + self._kt_l * vt**2 + self._rot_drag * w**2
+        return -per_link.sum(-1)
+
+    def joint_power(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Power of the joint torques, ``Σ_i (τ_i − τ_{i−1}) θ̇_i = Σ_j τ_j (θ̇_j − θ̇_{j+1})``."""
+        w = x[..., self.ANGVEL]
+        return (u * (w[..., :-1] - w[..., 1:])).sum(-1)
+
+    # ------------------------------------------------------------------ states
+    def straight_state(
+        self,
+        position: Any = (0.0, 0.0),
+        heading: Any = 0.0,
+        batch_shape: tuple[int, ...] = (),
+    ) -> torch.Tensor:
+        """A straight swimmer at rest, all ``θ_i = heading``, CoM at ``position``: ``(*batch, n)``.
+
+        The nose (free end of link 1) then points along ``−t̂ = −(cos heading, sin heading)``.
+        """
+        x = torch.zeros(*batch_shape, self.state_dim, dtype=self.dtype)
+        x[..., self.POS] = torch.as_tensor(position, dtype=self.dtype)
+        x[..., self.ANG] = torch.as_tensor(heading, dtype=self.dtype)[..., None]
+        return x
+
+
+def _block_thomas(Dxx, Dxy, Dyy, Cxx, Cxy, Cyy, bx, by):
+    """Solve a symmetric block-tridiagonal system with 2 × 2 blocks.
+
+    Rows ``j = 0..J−1``: ``C_j f_{j−1} + D_j f_j + C_{j+1} f_{j+1} = b_j``, where the sequences
+    are tuples of batched tensors: ``D*``, ``b*`` of length ``J`` and ``C*`` of length
+    ``J + 1`` (``C_0`` and ``C_J`` are unused). ``D`` and ``C`` are symmetric, given by their
+    ``xx, xy, yy`` entries. Block Gaussian elimination without pivoting is stable here: the
+    system matrix is symmetric positive definite (it is a Schur complement of the positive
+    mass matrix). Returns the tuples ``fx, fy`` of length ``J``.
+    """
+    J = len(Dxx)
+    inv = []  # inverses of the eliminated diagonal blocks D'_j
+    px, py = [], []  # eliminated right-hand sides b'_j
+    dxx, dxy, dyy, rx, ry = Dxx[0], Dxy[0], Dyy[0], bx[0], by[0]
+    for j in range(J):
+        if j > 0:
+            ixx, ixy, iyy = inv[-1]
+            cxx, cxy, cyy = Cxx[j], Cxy[j], Cyy[j]
+            # W = C_j D'_{j−1}^{-1};  D'_j = D_j − W C_j;  b'_j = b_j − W b'_{j−1}
+            w11, w12 = cxx * ixx + cxy * ixy, cxx * ixy + cxy * iyy
+            w21, w22 = cxy * ixx + cyy * ixy, cxy * ixy + cyy * iyy
+            dxx = Dxx[j] - (w11 * cxx + w12 * cxy)
+            dxy = Dxy[j] - (w11 * cxy + w12 * cyy)
+            dyy = Dyy[j] - (w21 * cxy + w22 * cyy)
+            rx = bx[j] - (w11 * px[-1] + w12 * py[-1])
+            ry = by[j] - (w21 * px[-1] + w22 * py[-1])
+        det = dxx * dyy - dxy * dxy
+        inv.append((dyy / det, -dxy / det, dxx / det))
+        px.append(rx)
+        py.append(ry)
+    fx, fy = [None] * J, [None] * J
+    for j in range(J - 1, -1, -1):
+        rx, ry = px[j], py[j]
+        if j < J - 1:
+            cxx, cxy, cyy = Cxx[j + 1], Cxy[j + 1], Cyy[j + 1]
+            rx = rx - (cxx * fx[j + 1] + cxy * fy[j + 1])
+            ry = ry - (cxy * fx[j + 1] + cyy * fy[j + 1])
+        ixx, ixy, iyy = inv[j]
+        fx[j] = ixx * rx + ixy * ry
+        fy[j] = ixy * rx + iyy * ry
+    return fx, fy

@@ -1,0 +1,252 @@
+"""Compiled (numba) kernels for the swimmer: the same equations as ``Swimmer._f_links_first``.
+
+Why a second implementation: an eager PyTorch step of the 10-link swimmer is ~1900 small tensor
+operations, so it costs milliseconds even for one swimmer, and the DDP line search and the
+collocation clouds call it thousands of times. These kernels do one swimmer at a time in
+compiled loops over the batch (threads over chunks of the batch).
+
+The kernels are generic in the number type: called with ``complex128`` arrays they propagate a
+complex perturbation, which gives *complex-step* derivatives, exact to rounding error
+(``∂F/∂x_k = Im F(x + i h e_k) / h`` with ``h = 1e-30``; no subtractive cancellation), because
+every operation in the dynamics is real-analytic.
+
+Parameter layout ``P`` (float64, shape ``(9, d)``): rows ``length, inv_m, beta, h, half_l,
+kn_l, kt_l, rot_drag, inertia`` (the same constants as in ``Swimmer``), plus ``mu = m / M``
+passed separately, and the total mass ``M``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_N_SCRATCH = 23
+_PARALLEL_MIN_BATCH = 256
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _f_one(x, u, P, mu, total_mass, out, S):
+    """xdot for one swimmer: x (n,), u (m,), writes out (n,). S: scratch (_N_SCRATCH, d).
+
+    Scratch rows (indexed directly: array views cost more than the arithmetic here):
+    0 cos θ, 1 sin θ, 2-3 drag force F, 4 link torque T, 5-6 centre velocity relative to link 1,
+    7-8 r_i, 9-10 F/m, 11-13 β e eᵀ, 14-16 inverses of the eliminated blocks, 17-18 eliminated
+    right-hand sides, 19-20 joint forces f. ``P`` rows: see the module docstring.
+    """
+    d = P.shape[1]
+    J = d - 1
+    v0 = x[2 + d]
+    v1 = x[3 + d]
+    for i in range(d):
+        S[0, i] = np.cos(x[2 + i])
+        S[1, i] = np.sin(x[2 + i])
+    # centre velocities relative to link 1's centre: x_{i+1} − x_i = ½ l_i t̂_i + ½ l_{i+1} t̂_{i+1}
+    S[5, 0] = 0.0
+    S[6, 0] = 0.0
+    meanx = 0.0
+    meany = 0.0
+    for i in range(1, d):
+        wi = P[0, i] * x[4 + d + i]
+        wp = P[0, i - 1] * x[3 + d + i]
+        S[5, i] = S[5, i - 1] - 0.5 * (wp * S[1, i - 1] + wi * S[1, i])
+        S[6, i] = S[6, i - 1] + 0.5 * (wp * S[0, i - 1] + wi * S[0, i])
+        meanx += mu[i] * S[5, i]
+        meany += mu[i] * S[6, i]
+    fsumx = 0.0
+    fsumy = 0.0
+    for i in range(d):
+        w = x[4 + d + i]
+        vx = v0 + S[5, i] - meanx
+        vy = v1 + S[6, i] - meany
+        an = P[5, i] * (vx * S[1, i] - vy * S[0, i])
+        at = P[6, i] * (vx * S[0, i] + vy * S[1, i])
+        S[2, i] = -an * S[1, i] - at * S[0, i]
+        S[3, i] = an * S[0, i] - at * S[1, i]
+        fsumx += S[2, i]
+        fsumy += S[3, i]
+        tau_hi = u[i] if i < J else 0.0
+        tau_lo = u[i - 1] if i > 0 else 0.0
+        S[4, i] = tau_hi - tau_lo - P[7, i] * w
+        S[11, i] = P[2, i] * S[1, i] * S[1, i]
+        S[12, i] = -P[2, i] * S[1, i] * S[0, i]
+        S[13, i] = P[2, i] * S[0, i] * S[0, i]
+        hT = P[3, i] * S[4, i]
+        lw2 = P[4, i] * w * w
+        S[7, i] = -hT * S[1, i] - lw2 * S[0, i]
+        S[8, i] = hT * S[0, i] - lw2 * S[1, i]
+        S[9, i] = S[2, i] * P[1, i]
+        S[10, i] = S[3, i] * P[1, i]
+    # block Thomas on the joint forces (see swimmer._block_thomas)
+    for j in range(J):
+        im2 = P[1, j] + P[1, j + 1]
+        dxx = im2 + S[11, j] + S[11, j + 1]
+        dxy = S[12, j] + S[12, j + 1]
+        dyy = im2 + S[13, j] + S[13, j + 1]
+        bx = S[9, j] - S[9, j + 1] + S[7, j] + S[7, j + 1]
+        by = S[10, j] - S[10, j + 1] + S[8, j] + S[8, j + 1]
+        if j > 0:
+            cxx = S[11, j] - P[1, j]
+            cxy = S[12, j]
+            cyy = S[13, j] - P[1, j]
+            w11 = cxx * S[14, j - 1] + cxy * S[15, j - 1]
+            w12 = cxx * S[15, j - 1] + cxy * S[16, j - 1]
+            w21 = cxy * S[14, j - 1] + cyy * S[15, j - 1]
+            w22 = cxy * S[15, j - 1] + cyy * S[16, j - 1]
+            dxx = dxx - (w11 * cxx + w12 * cxy)
+            dxy = dxy - (w11 * cxy + w12 * cyy)
+            dyy = dyy - (w21 * cxy + w22 * cyy)
+            bx = bx - (w11 * S[17, j - 1] + w12 * S[18, j - 1])
+            by = by - (w21 * S[17, j - 1] + w22 * S[18, j - 1])
+        rdet = 1.0 / (dxx * dyy - dxy * dxy)
+        S[14, j] = dyy * rdet
+        S[15, j] = -dxy * rdet
+        S[16, j] = dxx * rdet
+        S[17, j] = bx
+        S[18, j] = by
+    for j in range(J - 1, -1, -1):
+        bx = S[17, j]
+        by = S[18, j]
+        if j < J - 1:
+            cxx = S[11, j + 1] - P[1, j + 1]
+            cxy = S[12, j + 1]
+            cyy = S[13, j + 1] - P[1, j + 1]
+            bx = bx - (cxx * S[19, j + 1] + cxy * S[20, j + 1])
+            by = by - (cxy * S[19, j + 1] + cyy * S[20, j + 1])
+        S[19, j] = S[14, j] * bx + S[15, j] * by
+        S[20, j] = S[15, j] * bx + S[16, j] * by
+    out[0] = v0
+    out[1] = v1
+    for i in range(d):
+        out[2 + i] = x[4 + d + i]
+        sx = (S[19, i - 1] if i > 0 else 0.0) + (S[19, i] if i < J else 0.0)
+        sy = (S[20, i - 1] if i > 0 else 0.0) + (S[20, i] if i < J else 0.0)
+        out[4 + d + i] = (S[4, i] - P[4, i] * (S[0, i] * sy - S[1, i] * sx)) / P[8, i]
+    out[2 + d] = fsumx / total_mass
+    out[3 + d] = fsumy / total_mass
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_one(x, u, P, mu, total_mass, dt, out, K, S):
+    """One RK4 step for one swimmer; K: scratch (5, n)."""
+    n = x.shape[0]
+    k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
+    _f_one(x, u, P, mu, total_mass, k1, S)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * dt * k1[i]
+    _f_one(xt, u, P, mu, total_mass, k2, S)
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * dt * k2[i]
+    _f_one(xt, u, P, mu, total_mass, k3, S)
+    for i in range(n):
+        xt[i] = x[i] + dt * k3[i]
+    _f_one(xt, u, P, mu, total_mass, k4, S)
+    for i in range(n):
+        out[i] = x[i] + (dt / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_serial(X, U, P, mu, total_mass, dt, out):
+    K = np.empty((5, X.shape[1]), dtype=X.dtype)
+    S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
+    for b in range(X.shape[0]):
+        _rk4_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S)
+
+
+def _chunks(batch: int, n_chunks: int) -> np.ndarray:
+    return np.linspace(0, batch, n_chunks + 1).astype(np.int64)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _rk4_batch(X, U, P, mu, total_mass, dt, out, bounds):
+    n = X.shape[1]
+    d = P.shape[1]
+    for ci in numba.prange(bounds.shape[0] - 1):
+        K = np.empty((5, n), dtype=X.dtype)
+        S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
+        for b in range(bounds[ci], bounds[ci + 1]):
+            _rk4_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _f_batch(X, U, P, mu, total_mass, out, bounds):
+    d = P.shape[1]
+    for ci in numba.prange(bounds.shape[0] - 1):
+        S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
+        for b in range(bounds[ci], bounds[ci + 1]):
+            _f_one(X[b], U[b], P, mu, total_mass, out[b], S)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _rk4_jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, bounds):
+    """Complex-step Jacobian ``[F_x F_u]`` (B, n, n+m) and the step itself (B, n)."""
+    n = X.shape[1]
+    m = U.shape[1]
+    d = P.shape[1]
+    for ci in numba.prange(bounds.shape[0] - 1):
+        K = np.empty((5, n), dtype=np.complex128)
+        S = np.empty((_N_SCRATCH, d), dtype=np.complex128)
+        xc = np.empty(n, dtype=np.complex128)
+        uc = np.empty(m, dtype=np.complex128)
+        yc = np.empty(n, dtype=np.complex128)
+        for b in range(bounds[ci], bounds[ci + 1]):
+            for i in range(n):
+                xc[i] = X[b, i]
+            for i in range(m):
+                uc[i] = U[b, i]
+            for k in range(n + m):
+                if k < n:
+                    xc[k] = X[b, k] + 1j * h
+                else:
+                    uc[k - n] = U[b, k - n] + 1j * h
+                _rk4_one(xc, uc, P, mu, total_mass, dt, yc, K, S)
+                for i in range(n):
+                    Fxu[b, i, k] = yc[i].imag / h
+                if k < n:
+                    xc[k] = X[b, k]
+                else:
+                    uc[k - n] = U[b, k - n]
+            for i in range(n):
+                Xnext[b, i] = yc[i].real
+
+
+class Kernel:
+    """Binds the compiled kernels to one swimmer's parameters (float64 and float32)."""
+
+    def __init__(self, params: np.ndarray, mu: np.ndarray, total_mass: float, dt: float):
+        self.params = {np.float64: params.astype(np.float64), np.float32: params.astype(np.float32)}
+        self.mu = {np.float64: mu.astype(np.float64), np.float32: mu.astype(np.float32)}
+        self.total_mass = float(total_mass)
+        self.dt = float(dt)
+
+    def _bounds(self, batch: int) -> np.ndarray:
+        threads = numba.get_num_threads() if batch >= _PARALLEL_MIN_BATCH else 1
+        return _chunks(batch, max(1, min(threads, batch)))
+
+    def step(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """RK4 steps ``(B, n)`` for contiguous ``X (B, n)``, ``U (B, m)`` of one float dtype."""
+        t = X.dtype.type
+        out = np.empty_like(X)
+        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
+        if X.shape[0] < _PARALLEL_MIN_BATCH or numba.get_num_threads() == 1:
+            _rk4_serial(*args)
+        else:
+            _rk4_batch(*args, self._bounds(X.shape[0]))
+        return out
+
+    def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        t = X.dtype.type
+        out = np.empty_like(X)
+        _f_batch(X, U, self.params[t], self.mu[t], t(self.total_mass), out,
+                 self._bounds(X.shape[0]))
+        return out
+
+    def step_jacobian(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(F(X, U), [F_x F_u])`` in float64 by complex step: ``(B, n)``, ``(B, n, n+m)``."""
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        U = np.ascontiguousarray(U, dtype=np.float64)
+        B, n = X.shape
+        Fxu = np.empty((B, n, n + U.shape[1]))
+        Xn = np.empty((B, n))
+        _rk4_jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
+                       self.dt, 1e-30, Fxu, Xn, _chunks(B, max(1, min(numba.get_num_threads(), B))))
+        return Xn, Fxu
