@@ -21,12 +21,14 @@ differentiating ``step`` with torch.func.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
+import torch
 from torch import Tensor
 
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from rhddp.swimmer import Swimmer
+from rhddp.coordinates import from_internal, to_internal
+from rhddp.reward import reward_from_offset
+from rhddp.swimmer import Swimmer
 
 
 @runtime_checkable
@@ -107,6 +109,31 @@ def _align(t: Tensor, x: Tensor) -> Tensor:
     return t.reshape(t.shape[0], *([1] * (x.dim() - 2)), t.shape[-1])
 
 
+def _jacobians(fn, *args: Tensor) -> tuple[tuple[Tensor, ...], tuple[tuple[Tensor, ...], ...]]:
+    """Row-wise forward-mode Jacobians of fn(*args) -> tuple of (..., o_j) outputs.
+
+    All arguments share the leading dims; one jvp over a new dim of sum(dims) directions.
+    Returns (outputs, J) with J[j][i]: (..., o_j, dim_i) the Jacobian of output j w.r.t. arg i.
+    """
+    dims = [a.shape[-1] for a in args]
+    D = sum(dims)
+    eye = torch.eye(D, dtype=args[0].dtype, device=args[0].device)
+    primals, tangents, start = [], [], 0
+    for a, d in zip(args, dims, strict=True):
+        e = a.unsqueeze(-2).expand(*a.shape[:-1], D, d).contiguous()
+        primals.append(e)
+        tangents.append(eye[:, start : start + d].expand_as(e).contiguous())
+        start += d
+    out, dout = torch.func.jvp(fn, tuple(primals), tuple(tangents))
+    values = tuple(o[..., 0, :] for o in out)
+    bounds = [sum(dims[:i]) for i in range(len(dims) + 1)]
+    jac = tuple(
+        tuple(do.transpose(-1, -2)[..., bounds[i] : bounds[i + 1]] for i in range(len(dims)))
+        for do in dout
+    )
+    return values, jac
+
+
 class SwimmerTask:
     """Swim the nose of a d-link swimmer to a target (paper eq. 8), as a :class:`Problem`.
 
@@ -116,10 +143,11 @@ class SwimmerTask:
     encodes the target; ``step(z, u)`` maps to a pose, steps, and maps back (well defined by
     the rigid-motion equivariance of the dynamics) and the reward reads ``z[..., :2]`` (the
     target offset in the nose frame) and ``u`` only. Use :meth:`initial_state` to turn an
-    absolute state into the task's state.
+    absolute state (and target) into the task's state.
 
     Reward ``-cx |p|^2 / sqrt(|p|^2 + 1) - cu |u|^2`` per step; final reward
-    ``final_weight`` times its state part.
+    ``final_weight`` times its state part. ``step_jacobians`` uses the swimmer's compiled
+    complex-step Jacobians (chained with the coordinate maps' for internal coordinates).
     """
 
     def __init__(
@@ -138,20 +166,18 @@ class SwimmerTask:
             raise ValueError("the absolute-coordinate task needs a target")
         d = swimmer.n_links
         self.swimmer = swimmer
-        self.target = target
+        self.target = None if target is None else torch.as_tensor(target, dtype=swimmer.dtype)
         self.cx, self.cu, self.final_weight = cx, cu, final_weight
         self.coordinates = coordinates
         self.state_dim = 4 + 2 * d if coordinates == "absolute" else 2 * d + 3
         self.action_dim = d - 1
 
     def initial_state(self, x: Tensor, target: Tensor | None = None) -> Tensor:
-        """Absolute state x: (B, 4+2d) -> the task's state (B, state_dim)."""
+        """Absolute state x: (B, 4+2d) (and target (2,) or (B, 2)) -> task state (B, n)."""
         if self.coordinates == "absolute":
             return x
-        from rhddp.coordinates import to_internal
-
-        target = self.target if target is None else target
-        return to_internal(self.swimmer, x, _align(target, x))
+        target = self.target if target is None else torch.as_tensor(target, dtype=x.dtype)
+        return to_internal(self.swimmer, x, _align(target, x).expand(*x.shape[:-1], 2))
 
     def offset(self, x: Tensor) -> Tensor:
         """Target offset p: (B, ..., 2) (world frame if absolute, nose frame if internal)."""
@@ -160,21 +186,38 @@ class SwimmerTask:
         return _align(self.target, x) - self.swimmer.nose(x)
 
     def step(self, x: Tensor, u: Tensor) -> Tensor:
+        sw = self.swimmer
         if self.coordinates == "absolute":
-            return self.swimmer.step(x, u)
-        from rhddp.coordinates import from_internal, to_internal
-
-        x_abs, target = from_internal(self.swimmer, x)
-        return to_internal(self.swimmer, self.swimmer.step(x_abs, u), target)
+            return sw.step(x, u, check=False)
+        x_abs, target = from_internal(sw, x, check=False)
+        return to_internal(sw, sw.step(x_abs, u, check=False), target, check=False)
 
     def reward(self, x: Tensor, u: Tensor) -> Tensor:
-        from rhddp.reward import reward_from_offset
-
         return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu)
 
     def final_reward(self, x: Tensor) -> Tensor:
-        from rhddp.reward import reward_from_offset
-
         p = self.offset(x)
-        u = p.new_zeros(*p.shape[:-1], self.action_dim)
-        return self.final_weight * reward_from_offset(p, u, cx=self.cx, cu=0.0)
+        return self.final_weight * reward_from_offset(p, p[..., :0], cx=self.cx, cu=0.0)
+
+    def step_jacobians(self, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """F (..., n), F_x (..., n, n), F_u (..., n, m); NaN rows where x or u is not finite."""
+        sw = self.swimmer
+        good = torch.isfinite(x).all(-1) & torch.isfinite(u).all(-1)
+        x = torch.where(good[..., None], x, torch.zeros_like(x))
+        u = torch.where(good[..., None], u, torch.zeros_like(u))
+        if self.coordinates == "absolute":
+            F, F_x, F_u = sw.step_jacobians(x, u)
+        else:
+            sl = lambda z: from_internal(sw, z, check=False)  # noqa: E731
+            (x_abs, target), ((J_x,), (J_t,)) = _jacobians(sl, x)
+            y, A_x, A_u = sw.step_jacobians(x_abs, u)
+            back = lambda a, b: (to_internal(sw, a, b, check=False),)  # noqa: E731
+            (F,), ((G_y, G_t),) = _jacobians(back, y.to(x.dtype), target)
+            F_x = G_y @ (A_x.to(x.dtype) @ J_x) + G_t @ J_t
+            F_u = G_y @ A_u.to(x.dtype)
+        nan = torch.tensor(float("nan"), dtype=F.dtype)
+        bad = ~good
+        F = torch.where(bad[..., None], nan, F)
+        F_x = torch.where(bad[..., None, None], nan, F_x)
+        F_u = torch.where(bad[..., None, None], nan, F_u)
+        return F, F_x, F_u

@@ -11,15 +11,15 @@ so that ``Q(z + dz) = 1/2 [1, dz]^T Qt [1, dz]``. The value model is carried the
 and quadratic terms into one matrix keeps the backward sweep to a few batched matmuls per step.
 
 * :class:`DerivativeModel` - eq. (4): ``Q_z = r_z + F_z^T V'_x``,
-  ``Q_zz = r_zz + F_z^T V'_xx F_z (+ V'_x . F_zz)``. ``F_z`` and the reward's gradient and
-  Hessian for all ``B*N`` points come from ONE forward-mode ``torch.func.jvp`` call over an
-  extra leading dimension of ``n+m`` directions (forward-over-reverse for the reward). The
-  A problem may instead supply ``step_jacobians(x, u) -> (F, F_x, F_u)`` (e.g. the
-  swimmer's compiled complex-step kernel), which is then used for ``F_z``. The
-  optional second-order term (full DDP) needs ``F_zz`` for all points: one more nested
-  ``jvp`` over ``(n+m)^2`` directions. No ``vmap`` is used on purpose: the problem keeps its
-  first leading dimension as the problem index, so per-problem parameters (a target of
-  shape ``(B, 2)``) broadcast correctly.
+  ``Q_zz = r_zz + F_z^T V'_xx F_z (+ V'_x . F_zz)``, batched over problems and time.
+  ``F_z`` for all ``B*N`` points comes from ONE forward-mode ``torch.func.jvp`` call over an
+  extra leading dimension of ``n+m`` unit tangents, unless the problem supplies
+  ``step_jacobians(x, u) -> (F, F_x, F_u)`` (the swimmer's compiled complex-step kernel).
+  The reward's gradient and Hessian come from one reverse-over-reverse autograd call with
+  the ``n+m`` unit vectors batched. The optional second-order term (full DDP) needs ``F_zz``
+  for all points: one nested ``jvp`` over ``(n+m)^2`` directions. No ``vmap`` over points
+  is used on purpose: the problem keeps its first leading dimension as the problem index,
+  so per-problem parameters (a target of shape ``(B, 2)``) broadcast correctly.
 * :class:`CollocationModel` - paper §2.2.2: the values ``q_i = r(z_i) + V'(F(z_i))`` at a cloud
   of points ``z_i = z_k + s * zeta_i`` are fitted by least squares. The offsets ``zeta_i`` are
   a FIXED pattern, so the design matrix is the same at every step and for every problem;
@@ -67,12 +67,31 @@ def _directions(X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     return Xe, Ue, TX, TU
 
 
-def _reward_and_grad(problem: Problem, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
-    """Per-row reward (...,) and gradient (..., n+m): rows are independent, so the
-    vector-Jacobian product with ones is the per-row gradient."""
-    r, vjp_fn = torch.func.vjp(problem.reward, X, U)
-    g_x, g_u = vjp_fn(torch.ones_like(r))
-    return r, torch.cat([g_x, g_u], -1)
+def value_grad_hessian(fn, *args: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Value (...,), gradient (..., D) and Hessian (..., D, D) of a row-wise scalar fn(*args).
+
+    ``args`` share their leading dims; ``D`` is the sum of their last dims (concatenated in
+    order). Rows are independent, so the gradient of the sum is the per-row gradient, and
+    the Hessian is reverse-over-reverse with the D unit vectors batched into one backward
+    pass (``is_grads_batched``): much cheaper here than forward-over-reverse, whose
+    decompositions dominate for small tensors.
+    """
+    with torch.enable_grad():
+        args = tuple(a.detach().requires_grad_() for a in args)
+        r = fn(*args)
+        gs = torch.autograd.grad(r.sum(), args, create_graph=True, materialize_grads=True)
+        g = torch.cat(gs, -1)
+        D = g.shape[-1]
+        if g.requires_grad:
+            eye = torch.eye(D, dtype=g.dtype, device=g.device)
+            eye = eye.view(D, *([1] * (g.dim() - 1)), D).expand(D, *g.shape)
+            Hs = torch.autograd.grad(
+                g, args, eye, is_grads_batched=True, materialize_grads=True
+            )
+            H = torch.cat(Hs, -1).movedim(0, -2)
+        else:  # linear in its inputs
+            H = g.new_zeros(*g.shape, D)
+    return r.detach(), g.detach(), 0.5 * (H + H.transpose(-1, -2)).detach()
 
 
 def _jacobian(fn, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
@@ -84,16 +103,7 @@ def _jacobian(fn, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
 
 def final_value(problem: Problem, X_N: Tensor) -> Tensor:
     """Homogeneous quadratic model of the final reward at X_N: (B, n) -> Vt (B, 1+n, 1+n)."""
-    n = X_N.shape[-1]
-
-    def grad_fn(x: Tensor) -> tuple[Tensor, Tensor]:
-        r, vjp_fn = torch.func.vjp(problem.final_reward, x)
-        return vjp_fn(torch.ones_like(r))[0], r
-
-    eye = torch.eye(n, dtype=X_N.dtype, device=X_N.device)
-    Xe = X_N.unsqueeze(-2).expand(*X_N.shape[:-1], n, n).contiguous()
-    g, dg, r = torch.func.jvp(grad_fn, (Xe,), (eye.expand_as(Xe).contiguous(),), has_aux=True)
-    return _homogeneous(r[..., 0], g[..., 0, :], dg)
+    return _homogeneous(*value_grad_hessian(problem.final_reward, X_N))
 
 
 def _homogeneous(c: Tensor, g: Tensor, H: Tensor) -> Tensor:
@@ -129,29 +139,17 @@ class DerivativeModel(_Batched):
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
         Xk = X[:, :-1]
         n = X.shape[-1]
-        Xe, Ue, TX, TU = _directions(Xk, U)
+        r, g, H = value_grad_hessian(problem.reward, Xk, U)
         step_jacobians = getattr(problem, "step_jacobians", None)
         if step_jacobians is not None:
-            # A problem may supply F_x, F_u itself (e.g. a compiled kernel); the reward's
-            # derivatives still come from torch.func, forward-over-reverse.
-            def reward_grad(x: Tensor, u: Tensor):
-                r, g = _reward_and_grad(problem, x, u)
-                return g, r
-
-            g, H, r = torch.func.jvp(reward_grad, (Xe, Ue), (TX, TU), has_aux=True)
+            # A problem may supply F_x, F_u itself (e.g. a compiled kernel).
             _, F_x, F_u = step_jacobians(Xk, U)
             F_z = torch.cat([F_x, F_u], -1).to(X.dtype)
         else:
-
-            def outputs(x: Tensor, u: Tensor):
-                r, g = _reward_and_grad(problem, x, u)
-                return (problem.step(x, u), g), r
-
-            (_, g), (dF, H), r = torch.func.jvp(outputs, (Xe, Ue), (TX, TU), has_aux=True)
-            F_z = dF.transpose(-1, -2)  # (B, N, n, n+m)
-        self.r = r[..., 0]  # (B, N)
+            F_z = _jacobian(problem.step, Xk, U)[1]  # (B, N, n, n+m)
+        self.r = r  # (B, N)
         # r_tilde: (B, N, 1+n+m, 1+n+m); F_tilde = [[1, 0], [0, F_z]]: (B, N, 1+n, 1+n+m)
-        self.r_tilde = _homogeneous(self.r, g[..., 0, :], 0.5 * (H + H.transpose(-1, -2)))
+        self.r_tilde = _homogeneous(r, g, H)
         F_tilde = F_z.new_zeros(*F_z.shape[:-2], 1 + n, 1 + F_z.shape[-1])
         F_tilde[..., 0, 0] = 1.0
         F_tilde[..., 1:, 1:] = F_z
@@ -285,7 +283,7 @@ class CollocationModel(_Batched):
     ``problem.reward`` in one call each.
     """
 
-    _batched = ("r", "rc", "dY", "finite")
+    _batched = ("r", "dr", "dY", "finite")
 
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
         n = cloud.n
@@ -297,18 +295,23 @@ class CollocationModel(_Batched):
         self.r = problem.reward(Xk, U)  # (B, N) at the nominal, for Q_0
         # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous form.
         self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
-        self.rc = rc
+        self.dr = rc - self.r.unsqueeze(-1)
         self.P = cloud.P
         self.size = cloud.size
-        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(rc).flatten(
-            1
-        ).all(1)
+        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(
+            self.dr
+        ).flatten(1).all(1)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
+        V0 = 0.5 * Vt[:, 0, 0]
         dY = self.dY[:, k]  # (B, p, 1+n)
-        q = self.rc[:, k] + 0.5 * ((dY @ Vt) * dY).sum(-1)  # (B, p), eq. q = r + V'(F)
+        # q_i - r(z_k) - V'_0 = (r_i - r(z_k)) + V'(F(z_i)) - V'_0: constants do not change the
+        # fitted Q_z, Q_zz, and leaving them out keeps the differences free of cancellation.
+        Vt = Vt.clone()
+        Vt[:, 0, 0] = 0.0
+        q = self.dr[:, k] + 0.5 * ((dY @ Vt) * dY).sum(-1)  # (B, p)
         Qt = (q @ self.P).view(-1, self.size, self.size)
         # Q_0 = r + V'_0 exactly at the centre (the fit's constant only matters off-centre).
-        Qt[:, 0, 0] = 2.0 * self.r[:, k] + Vt[:, 0, 0]
+        Qt[:, 0, 0] = 2.0 * (self.r[:, k] + V0)
         return Qt

@@ -1,0 +1,95 @@
+"""Controllers on internal states: the library's nearest-neighbour controller, limits (DESIGN §5).
+
+A controller maps a batch of internal states ``z: (B, nz)`` to a :class:`Control` with the
+torques ``u: (B, m)`` and, for library controllers, the index of the nearest stored point.
+The online receding-horizon controller (MPC) lives in :mod:`rhddp.receding`
+(:class:`rhddp.receding.MPCController`) and has the same interface.
+
+Limits (paper §3.4's footnote: bounded torques make viscous dissipation a Lyapunov function;
+limiting angular velocities guarantees non-divergence):
+
+- ``torque``: every ``|τ_j|`` is clipped to the limit.
+- ``angular_velocity``: at a joint whose relative angular velocity ``θ̂̇_j = θ̇_{j+1} − θ̇_j``
+  exceeds the limit in magnitude, a torque that would speed it up further is set to zero.
+  Joint ``j``'s torque does work ``−τ_j θ̂̇_j``, so beyond the limit the torques can only take
+  energy out of the shape motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+
+from rhddp.coordinates import internal_slices
+from rhddp.library import TrajectoryLibrary
+
+
+@dataclass(kw_only=True)
+class Limits:
+    """Hard limits applied to a controller's output. ``None`` disables a limit."""
+
+    torque: float | None = None
+    angular_velocity: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("torque", "angular_velocity"):
+            v = getattr(self, name)
+            if v is not None and not (float(v) > 0.0):
+                raise ValueError(f"limit {name} must be positive or None, got {v!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.torque is not None or self.angular_velocity is not None
+
+
+@dataclass
+class Control:
+    """A controller's output: ``u (B, m)`` and the nearest library index ``(B,)`` (−1 if none)."""
+
+    u: torch.Tensor
+    index: torch.Tensor
+
+
+class Controller(Protocol):
+    def __call__(self, z: torch.Tensor) -> Control: ...
+
+
+def apply_limits(u: torch.Tensor, z: torch.Tensor, limits: Limits | None, n_links: int):
+    """Apply :class:`Limits` to torques ``u (..., m)`` at internal states ``z (..., 2d+3)``."""
+    if limits is None or not limits.active:
+        return u
+    if limits.angular_velocity is not None:
+        w = z[..., internal_slices(n_links)["ANGVEL"]]
+        rel = w[..., 1:] - w[..., :-1]
+        pumping = (rel.abs() > limits.angular_velocity) & (u * rel < 0)
+        u = torch.where(pumping, torch.zeros_like(u), u)
+    if limits.torque is not None:
+        u = u.clamp(-limits.torque, limits.torque)
+    return u
+
+
+class LibraryController:
+    """``u = u_j + K_j (z − z_j)`` for the nearest stored point ``j``, batched over swimmers.
+
+    Args:
+        library: the trajectory library.
+        limits: optional torque / angular-velocity limits.
+        method: nearest-neighbour search, see :meth:`TrajectoryLibrary.nearest`.
+    """
+
+    def __init__(
+        self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto"
+    ) -> None:
+        self.library = library
+        self.limits = limits
+        self.method = method
+
+    def __call__(self, z: torch.Tensor) -> Control:
+        lib = self.library
+        z = z.to(lib.z.dtype)
+        j = lib.nearest(z, method=self.method)
+        dz = z - lib.z[j]
+        u = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
+        return Control(u=apply_limits(u, z, self.limits, lib.n_links), index=j)

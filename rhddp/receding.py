@@ -1,0 +1,288 @@
+"""Receding-horizon DDP (paper §2.3, DESIGN §5), in internal coordinates.
+
+From ``x[1]`` solve the ``N``-step problem; keep the local model at its first step
+``(z, u, k, K, V0, V_z, V_zz)``; apply ``u[1]`` to the plant; warm-start the next problem with
+the shifted controls ``[u[2] … u[N], u[N]]``; re-solve (1–2 sweeps); repeat. All problems are
+posed in internal coordinates (:class:`rhddp.problem.SwimmerTask` with
+``coordinates="internal"``), so the kept models do not depend on where the swimmer is or
+which way it faces. ``B`` runs (different starts and targets) advance together: each DDP call
+solves all of them at once.
+
+Shapes: ``B`` runs, ``T`` receding steps, horizon ``N``; ``n`` absolute and ``nz = 2d+3``
+internal state dimensions, ``m = d − 1`` torques.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import torch
+
+from rhddp.controller import Control, Limits, apply_limits
+from rhddp.coordinates import from_internal, to_internal
+from rhddp.ddp import DDPSettings, DDPStatus, solve
+from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.problem import SwimmerTask
+
+_STATUS = list(DDPStatus)
+
+
+def default_ddp() -> DDPSettings:
+    return DDPSettings(q_model="collocation", max_iterations=100)
+
+
+@dataclass(kw_only=True)
+class RecedingSettings:
+    """Settings of :func:`receding_horizon`.
+
+    horizon: ``N`` steps of each finite-horizon problem.
+    steps: ``T`` receding steps (plant steps of ``dt``).
+    first_iterations: DDP iterations allowed for the first (cold) solve.
+    warm_iterations: DDP iterations allowed for each warm-started re-solve.
+    init_noise: std of seeded Gaussian noise on the cold start's zero controls: a straight
+        swimmer aimed at its target is a symmetric saddle of the reward, where every
+        derivative with respect to the torques vanishes.
+    seed: seed of that noise.
+    plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
+    ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
+    cx, cu: reward weights (eq. 8).
+    """
+
+    horizon: int = 40
+    steps: int = 100
+    first_iterations: int = 100
+    warm_iterations: int = 10
+    init_noise: float = 1e-2
+    seed: int = 0
+    plan_steps: tuple[int, ...] = ()
+    ddp: DDPSettings = field(default_factory=default_ddp)
+    cx: float = 2.0
+    cu: float = 0.04
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "first_iterations", "warm_iterations"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if int(self.steps) < 0:
+            raise ValueError(f"steps must be >= 0, got {self.steps!r}")
+
+
+@dataclass
+class RecedingResult:
+    """A batch of receding-horizon trajectories and the local models kept along them.
+
+    X: (B, T+1, n) absolute plant states; Z: (B, T+1, nz) internal states; U: (B, T, m)
+    applied torques; targets: (B, 2) world targets; k: (B, T, m), K: (B, T, m, nz),
+    V0: (B, T), Vz: (B, T, nz), Vzz: (B, T, nz, nz) the kept models at ``Z[:, :T]``;
+    sweeps: (B, T) DDP iterations of each solve; status: (B, T) index into
+    ``list(DDPStatus)``; plans: receding step -> (B, N+1, nz) internal plan and
+    plans_abs: receding step -> (B, N+1, n) the same plan placed at the plant's pose.
+    """
+
+    X: torch.Tensor
+    Z: torch.Tensor
+    U: torch.Tensor
+    targets: torch.Tensor
+    k: torch.Tensor
+    K: torch.Tensor
+    V0: torch.Tensor
+    Vz: torch.Tensor
+    Vzz: torch.Tensor
+    sweeps: torch.Tensor
+    status: torch.Tensor
+    plans: dict[int, torch.Tensor]
+    plans_abs: dict[int, torch.Tensor]
+
+    def statuses(self) -> list[list[DDPStatus]]:
+        return [[_STATUS[i] for i in row] for row in self.status.tolist()]
+
+    def to_library(self, metadata: dict, *, trajectory_offset: int = 0) -> TrajectoryLibrary:
+        """Pool the kept models of all runs (one trajectory id per run)."""
+        B, T = self.U.shape[:2]
+        nz = self.Z.shape[-1]
+        ids = torch.arange(B).repeat_interleave(T) + trajectory_offset
+        return TrajectoryLibrary(
+            z=self.Z[:, :T].reshape(B * T, nz), u=self.U.reshape(B * T, -1),
+            K=self.K.reshape(B * T, -1, nz), V0=self.V0.reshape(B * T),
+            Vz=self.Vz.reshape(B * T, nz), Vzz=self.Vzz.reshape(B * T, nz, nz),
+            trajectory=ids, metadata=dict(metadata),
+        )
+
+
+def _task(swimmer, st: RecedingSettings) -> SwimmerTask:
+    return SwimmerTask(swimmer, cx=st.cx, cu=st.cu, coordinates="internal")
+
+
+def _cold_start(swimmer, B: int, st: RecedingSettings) -> torch.Tensor:
+    g = torch.Generator().manual_seed(int(st.seed))
+    U = torch.randn(B, st.horizon, swimmer.action_dim, generator=g, dtype=torch.float64)
+    return (st.init_noise * U).to(swimmer.dtype)
+
+
+def shift(U: torch.Tensor) -> torch.Tensor:
+    """Warm start: ``[u[2] … u[N], u[N]]`` for ``U (B, N, m)``."""
+    return torch.cat((U[:, 1:], U[:, -1:]), 1)
+
+
+def receding_horizon(
+    swimmer,
+    x0: torch.Tensor,
+    targets: torch.Tensor,
+    settings: RecedingSettings | None = None,
+    *,
+    U0: torch.Tensor | None = None,
+    progress: bool | None = False,
+) -> RecedingResult:
+    """Run ``B`` receding-horizon DDP trajectories together.
+
+    Args:
+        swimmer: :class:`rhddp.swimmer.Swimmer` (the plant and the model).
+        x0: ``(B, n)`` absolute start states.
+        targets: ``(B, 2)`` or ``(2,)`` world targets, fixed during the run.
+        settings: :class:`RecedingSettings`.
+        U0: ``(B, N, m)`` controls for the cold start (default: seeded small noise).
+        progress: tqdm bar over receding steps (``None``: only on a terminal).
+    """
+    from tqdm.auto import tqdm
+
+    st = RecedingSettings() if settings is None else settings
+    swimmer.check_state(x0, "x0")
+    if x0.ndim != 2:
+        raise ValueError(f"x0 must have shape (B, {swimmer.state_dim}), got {tuple(x0.shape)}")
+    B, n = x0.shape
+    targets = torch.as_tensor(targets, dtype=swimmer.dtype).expand(B, 2).clone()
+    N, T, m = st.horizon, st.steps, swimmer.action_dim
+    nz = 2 * swimmer.n_links + 3
+    task = _task(swimmer, st)
+    U = _cold_start(swimmer, B, st) if U0 is None else U0.to(swimmer.dtype).clone()
+    if U.shape != (B, N, m):
+        raise ValueError(f"U0 must have shape {(B, N, m)}, got {tuple(U.shape)}")
+    cold = dataclasses.replace(st.ddp, max_iterations=st.first_iterations)
+    warm = dataclasses.replace(st.ddp, max_iterations=st.warm_iterations)
+
+    new = x0.new_zeros
+    X, Z = new(B, T + 1, n), new(B, T + 1, nz)
+    Ua, k, K = new(B, T, m), new(B, T, m), new(B, T, m, nz)
+    V0, Vz, Vzz = new(B, T), new(B, T, nz), new(B, T, nz, nz)
+    sweeps = torch.zeros(B, T, dtype=torch.long)
+    status = torch.zeros(B, T, dtype=torch.long)
+    plans: dict[int, torch.Tensor] = {}
+    plans_abs: dict[int, torch.Tensor] = {}
+    x = x0.clone()
+    X[:, 0] = x
+    Z[:, 0] = to_internal(swimmer, x, targets, check=False)
+    for t in tqdm(range(T), disable=None if progress is None else not progress,
+                  desc="receding horizon", leave=False):
+        res = solve(task, Z[:, t], U, cold if t == 0 else warm)
+        u = res.U[:, 0]
+        Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
+        V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]
+        sweeps[:, t] = res.iterations
+        status[:, t] = torch.tensor([_STATUS.index(s) for s in res.status])
+        if t in st.plan_steps:
+            plans[t] = res.X.clone()
+            pose = torch.cat((swimmer.nose(x), x[:, 2:3]), -1)[:, None].expand(B, N + 1, 3)
+            plans_abs[t] = from_internal(swimmer, res.X, pose, check=False)[0]
+        x = swimmer.step(x, u, check=False)
+        X[:, t + 1] = x
+        Z[:, t + 1] = to_internal(swimmer, x, targets, check=False)
+        U = shift(res.U)
+    return RecedingResult(
+        X=X, Z=Z, U=Ua, targets=targets, k=k, K=K, V0=V0, Vz=Vz, Vzz=Vzz, sweeps=sweeps,
+        status=status, plans=plans, plans_abs=plans_abs,
+    )
+
+
+# ---------------------------------------------------------------------- libraries
+def sample_tasks(
+    swimmer, count: int, *, seed: int, distance: tuple[float, float] = (2.0, 8.0),
+    angle_jitter: float = 0.3,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Seeded starts and targets for extra library trajectories: ``(count, n)``, ``(count, 2)``.
+
+    Each start is a swimmer at rest at the origin with random heading and relative angles
+    jittered by ``U(−angle_jitter, angle_jitter)``; its target lies at a uniform distance in
+    ``distance`` from the nose in a uniformly random direction (so ahead, aside or behind).
+    """
+    g = torch.Generator().manual_seed(int(seed))
+    dt = swimmer.dtype
+    uni = lambda *s: torch.rand(*s, generator=g, dtype=torch.float64)  # noqa: E731
+    heading = (uni(count) * 2 - 1) * torch.pi
+    rel = (uni(count, swimmer.n_links - 1) * 2 - 1) * angle_jitter
+    th = heading[:, None] + torch.cat((torch.zeros(count, 1, dtype=torch.float64),
+                                       torch.cumsum(rel, -1)), -1)
+    x = torch.zeros(count, swimmer.state_dim, dtype=torch.float64)
+    x[:, swimmer.ANG] = th
+    x = x.to(dt)
+    r = distance[0] + (distance[1] - distance[0]) * uni(count)
+    phi = (uni(count) * 2 - 1) * torch.pi
+    targets = swimmer.nose(x) + (r[:, None] * torch.stack((phi.cos(), phi.sin()), -1)).to(dt)
+    return x, targets
+
+
+def base_task(swimmer, distance: float = 5.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """The library's first trajectory: a straight swimmer at rest, target ``distance`` ahead."""
+    x = swimmer.straight_state(batch_shape=(1,))
+    ahead = torch.tensor([[-distance, 0.0]], dtype=swimmer.dtype)  # the nose points along −x
+    return x, swimmer.nose(x) + ahead
+
+
+def build_library(
+    swimmer,
+    size: int,
+    settings: RecedingSettings | None = None,
+    *,
+    seed: int = 0,
+    distance: tuple[float, float] = (2.0, 8.0),
+    progress: bool | None = False,
+) -> tuple[TrajectoryLibrary, RecedingResult]:
+    """A library of ``size`` receding-horizon trajectories: the base one and ``size − 1``
+    from :func:`sample_tasks` (seeded), all run in one batch."""
+    st = RecedingSettings() if settings is None else settings
+    if size < 1:
+        raise ValueError(f"library size must be >= 1, got {size}")
+    x0, tg = base_task(swimmer)
+    if size > 1:
+        xs, ts = sample_tasks(swimmer, size - 1, seed=seed, distance=distance)
+        x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))
+    res = receding_horizon(swimmer, x0, tg, st, progress=progress)
+    meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
+    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed)
+    return res.to_library(meta), res
+
+
+# ---------------------------------------------------------------------- online MPC
+class MPCController:
+    """Online receding-horizon DDP as a controller (same interface as the library's).
+
+    Each call solves the ``N``-step problem from the given internal states, warm-started by
+    the previous call's shifted controls (cold start on the first call or when the batch
+    size changes), and returns the first control.
+    """
+
+    def __init__(
+        self, swimmer, settings: RecedingSettings | None = None, limits: Limits | None = None
+    ) -> None:
+        self.swimmer = swimmer
+        self.settings = RecedingSettings() if settings is None else settings
+        self.limits = limits
+        self.task = _task(swimmer, self.settings)
+        self.U: torch.Tensor | None = None
+        self.last_sweeps: torch.Tensor | None = None
+
+    def reset(self) -> None:
+        self.U = None
+
+    def __call__(self, z: torch.Tensor) -> Control:
+        st = self.settings
+        B = z.shape[0]
+        cold = self.U is None or self.U.shape[0] != B
+        U = _cold_start(self.swimmer, B, st) if cold else self.U
+        its = st.first_iterations if cold else st.warm_iterations
+        res = solve(self.task, z.to(self.swimmer.dtype), U,
+                    dataclasses.replace(st.ddp, max_iterations=its))
+        self.U = shift(res.U)
+        self.last_sweeps = res.iterations
+        u = apply_limits(res.U[:, 0], z, self.limits, self.swimmer.n_links)
+        return Control(u=u, index=torch.full((B,), -1, dtype=torch.long))

@@ -1,0 +1,292 @@
+"""Batched closed-loop simulation: many swimmers, target schedules, divergence detection.
+
+The runner owns time: at each control step ``t`` it asks the target schedule for the targets
+``(B, 2)``, maps the absolute states to internal coordinates, asks the controller for
+torques, checks for divergence, and steps the swimmers that are still alive. A swimmer that
+diverges is frozen at its last finite state and its reason is recorded; the others go on.
+
+Shapes: ``B`` swimmers, ``T`` steps; records are ``(B, T+1, n)`` states,
+``(B, T, nz)`` internal states, ``(B, T, m)`` actions, ``(B, T)`` rewards / indices.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import torch
+
+from rhddp.controller import Controller
+from rhddp.coordinates import to_internal
+from rhddp.reward import swimmer_reward
+
+
+class Divergence(enum.IntEnum):
+    """Why a swimmer was stopped (0: it was not)."""
+
+    NONE = 0
+    NON_FINITE = 1
+    TORQUE = 2
+    ANGULAR_VELOCITY = 3
+    ENERGY = 4
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    Divergence.NONE: "",
+    Divergence.NON_FINITE: "non-finite state or torque",
+    Divergence.TORQUE: "torque beyond the divergence bound",
+    Divergence.ANGULAR_VELOCITY: "angular velocity beyond the divergence bound",
+    Divergence.ENERGY: "kinetic energy beyond the divergence bound",
+}
+
+
+@dataclass(kw_only=True)
+class DivergenceBounds:
+    """A swimmer has diverged when any bound is exceeded (or a value is non-finite)."""
+
+    max_torque: float = 100.0
+    max_angular_velocity: float = 30.0
+    max_energy: float = 1e3
+
+
+# ---------------------------------------------------------------------- targets
+class TargetSchedule(Protocol):
+    def __call__(self, t: int, x: torch.Tensor, nose: torch.Tensor) -> torch.Tensor:
+        """Targets ``(B, 2)`` at step ``t`` given the states ``x (B, n)`` and noses ``(B, 2)``."""
+        ...
+
+
+@dataclass
+class FixedTargets:
+    """The same target for the whole episode: ``targets (B, 2)`` or ``(2,)``."""
+
+    targets: torch.Tensor
+
+    def __call__(self, t, x, nose):
+        return self.targets.to(x.dtype).expand(x.shape[0], 2)
+
+    def change_steps(self) -> list[int]:
+        return [0]
+
+
+@dataclass
+class JumpingTargets:
+    """Targets that jump at the given steps to surprising places relative to the swimmer.
+
+    At each jump the new target is placed at distance ``r ~ U(radius)`` from the nose, at an
+    angle ``φ ~ U(−angle, angle)`` from the direction *opposite* to the nose's heading (so
+    ``angle = π`` is anywhere, small angles are behind the swimmer). Offsets are drawn at
+    construction from ``seed``: the schedule is deterministic.
+    """
+
+    initial: torch.Tensor
+    jump_steps: tuple[int, ...]
+    batch: int
+    seed: int = 0
+    radius: tuple[float, float] = (2.0, 5.0)
+    angle: float = math.pi
+    _offsets: torch.Tensor = field(init=False, repr=False)
+    _current: torch.Tensor | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        g = torch.Generator().manual_seed(int(self.seed))
+        k = len(self.jump_steps)
+        r = torch.empty(self.batch, k, dtype=torch.float64).uniform_(*self.radius, generator=g)
+        phi = torch.empty(self.batch, k, dtype=torch.float64).uniform_(
+            -self.angle, self.angle, generator=g
+        )
+        self._offsets = torch.stack((r, phi), -1)
+
+    def __call__(self, t, x, nose):
+        if t == 0 or self._current is None:
+            self._current = self.initial.to(x.dtype).expand(x.shape[0], 2).clone()
+        if t in self.jump_steps:
+            r, phi = self._offsets[:, self.jump_steps.index(t)].to(x.dtype).unbind(-1)
+            # the nose points along −t̂_1; "behind" is +t̂_1
+            heading = x[:, 2] + phi
+            self._current = nose + r[:, None] * torch.stack(
+                (torch.cos(heading), torch.sin(heading)), -1
+            )
+        return self._current
+
+    def change_steps(self) -> list[int]:
+        return [0, *self.jump_steps]
+
+
+@dataclass
+class MovingTargets:
+    """A target moving on a circle ``centre + radius (cos ωt, sin ωt)`` at ``speed`` m/s."""
+
+    centre: torch.Tensor
+    radius: float = 3.0
+    speed: float = 0.1
+    dt: float = 0.05
+
+    def __call__(self, t, x, nose):
+        w = self.speed / self.radius * t * self.dt
+        c = self.centre.to(x.dtype).expand(x.shape[0], 2)
+        return c + self.radius * torch.tensor([math.cos(w), math.sin(w)], dtype=x.dtype)
+
+    def change_steps(self) -> list[int]:
+        return [0]
+
+
+# ---------------------------------------------------------------------- simulation
+@dataclass
+class SimulationResult:
+    """Per-step records and per-swimmer outcome of a closed-loop simulation.
+
+    states: (B, T+1, n); internal: (B, T, nz); actions: (B, T, m); rewards: (B, T);
+    targets: (B, T, 2); index: (B, T) nearest library point (−1 if none); alive: (B, T) the
+    swimmer was simulated at that step; reason: (B,) :class:`Divergence` codes;
+    diverged_step: (B,) step of divergence (−1 if none); change_steps: steps at which the
+    target schedule changed the target.
+    """
+
+    states: torch.Tensor
+    internal: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    targets: torch.Tensor
+    index: torch.Tensor
+    alive: torch.Tensor
+    reason: torch.Tensor
+    diverged_step: torch.Tensor
+    noses: torch.Tensor
+    dt: float
+    change_steps: list[int]
+
+    @property
+    def diverged(self) -> torch.Tensor:
+        return self.reason != Divergence.NONE
+
+    def reasons(self) -> list[str]:
+        return [Divergence(int(r)).message for r in self.reason]
+
+    def metrics(self, reach_radius: float = 0.3) -> dict[str, torch.Tensor]:
+        """Per-episode metrics ``(B,)``.
+
+        final_distance: nose to target at the end; final_speed: CoM speed at the end;
+        time_to_target: seconds from the last target change until the nose first came
+        within ``reach_radius`` (NaN if never); total_reward: sum of rewards while alive;
+        diverged, diverged_time (s, NaN if not).
+        """
+        T = self.actions.shape[1]
+        dist = torch.linalg.vector_norm(self.targets - self.noses[:, 1:], dim=-1)  # (B, T)
+        last = max(s for s in self.change_steps if s < max(T, 1)) if self.change_steps else 0
+        within = (dist[:, last:] <= reach_radius) & self.alive[:, last:]
+        first = torch.where(within.any(1), within.float().argmax(1).double() + 1, math.nan)
+        n = self.states.shape[-1]
+        d = (n - 4) // 2
+        v = self.states[:, -1, 2 + d : 4 + d]
+        return {
+            "final_distance": dist[:, -1] if T else torch.full_like(first, math.nan),
+            "final_speed": torch.linalg.vector_norm(v, dim=-1),
+            "time_to_target": first * self.dt,
+            "total_reward": (self.rewards * self.alive).sum(1),
+            "diverged": self.diverged,
+            "diverged_time": torch.where(
+                self.diverged_step >= 0, self.diverged_step.double() * self.dt, math.nan
+            ),
+        }
+
+
+def simulate(
+    swimmer,
+    controller: Controller,
+    x0: torch.Tensor,
+    targets: TargetSchedule,
+    steps: int,
+    *,
+    bounds: DivergenceBounds | None = None,
+    cx: float = 2.0,
+    cu: float = 0.04,
+    progress: bool | None = False,
+) -> SimulationResult:
+    """Run ``B`` swimmers in closed loop for ``steps`` control steps.
+
+    Args:
+        swimmer: the plant (:class:`rhddp.swimmer.Swimmer`).
+        controller: maps internal states ``(B, nz)`` to a :class:`rhddp.controller.Control`.
+        x0: ``(B, n)`` initial absolute states.
+        targets: a target schedule (:class:`FixedTargets`, :class:`JumpingTargets`, ...).
+        bounds: divergence bounds (defaults of :class:`DivergenceBounds`).
+        progress: show a tqdm bar (``None``: only on a terminal).
+    """
+    from tqdm.auto import tqdm
+
+    if steps < 0:
+        raise ValueError(f"steps must be >= 0, got {steps}")
+    swimmer.check_state(x0, "x0")
+    if x0.ndim != 2:
+        raise ValueError(f"x0 must have shape (B, {swimmer.state_dim}), got {tuple(x0.shape)}")
+    bounds = DivergenceBounds() if bounds is None else bounds
+    B, n = x0.shape
+    d, m = swimmer.n_links, swimmer.action_dim
+    nz = 2 * d + 3
+    dt = swimmer.dtype
+    states = x0.new_zeros(B, steps + 1, n)
+    noses = x0.new_zeros(B, steps + 1, 2)
+    internal = x0.new_full((B, steps, nz), math.nan)
+    actions = x0.new_full((B, steps, m), math.nan)
+    rewards = x0.new_zeros(B, steps)
+    tg = x0.new_zeros(B, steps, 2)
+    index = torch.full((B, steps), -1, dtype=torch.long)
+    alive_rec = torch.zeros(B, steps, dtype=torch.bool)
+    reason = torch.zeros(B, dtype=torch.long)
+    div_step = torch.full((B,), -1, dtype=torch.long)
+    x = x0.clone()
+    states[:, 0] = x
+    noses[:, 0] = swimmer.nose(x)
+    alive = torch.ones(B, dtype=torch.bool)
+
+    def kill(mask: torch.Tensor, why: Divergence, t: int) -> None:
+        new = mask & alive
+        reason[new] = int(why)
+        div_step[new] = t
+        alive.logical_and_(~new)
+
+    disable = None if progress is None else not progress
+    for t in tqdm(range(steps), disable=disable, desc="simulate", leave=False):
+        nose = noses[:, t]
+        target = targets(t, x, nose).to(dt)
+        tg[:, t] = target
+        if not bool(alive.any()):
+            continue
+        z = to_internal(swimmer, x, target, check=False)
+        out = controller(z)
+        u = out.u.to(dt)
+        finite_u = torch.isfinite(u).all(-1)
+        kill(~finite_u, Divergence.NON_FINITE, t)
+        kill(u.abs().amax(-1) > bounds.max_torque, Divergence.TORQUE, t)
+        act = alive.clone()
+        alive_rec[:, t] = act
+        internal[act, t] = z[act]
+        actions[act, t] = u[act]
+        index[act, t] = out.index[act].long() if out.index.numel() else -1
+        rewards[act, t] = swimmer_reward(swimmer, x[act], u[act], target[act], cx, cu)
+        x_next = x.clone()
+        if bool(act.any()):
+            x_next[act] = swimmer.step(x[act], u[act], check=False)
+        finite_x = torch.isfinite(x_next).all(-1)
+        kill(act & ~finite_x, Divergence.NON_FINITE, t)
+        safe = torch.where(finite_x[:, None], x_next, x)
+        w = safe[:, swimmer.ANGVEL]
+        kill(act & (w.abs().amax(-1) > bounds.max_angular_velocity), Divergence.ANGULAR_VELOCITY, t)
+        kill(act & (swimmer.kinetic_energy(safe) > bounds.max_energy), Divergence.ENERGY, t)
+        x = torch.where(alive[:, None], safe, x)
+        states[:, t + 1] = x
+        noses[:, t + 1] = swimmer.nose(x)
+
+    change = targets.change_steps() if hasattr(targets, "change_steps") else [0]
+    return SimulationResult(
+        states=states, internal=internal, actions=actions, rewards=rewards, targets=tg,
+        index=index, alive=alive_rec, reason=reason, diverged_step=div_step, noses=noses,
+        dt=swimmer.dt, change_steps=list(change),
+    )
