@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import torch
 
 from rhddp.controller import Control, Limits, apply_limits
-from rhddp.coordinates import from_internal, to_internal
+from rhddp.coordinates import to_internal
 from rhddp.ddp import DDPSettings, DDPStatus, solve
 from rhddp.library import TrajectoryLibrary, swimmer_metadata
 from rhddp.problem import SwimmerTask
@@ -120,6 +120,17 @@ def _cold_start(swimmer, B: int, st: RecedingSettings) -> torch.Tensor:
     return (st.init_noise * U).to(swimmer.dtype)
 
 
+def rollout(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
+    """Absolute states ``(B, N+1, n)`` from ``x (B, n)`` under the controls ``U (B, N, m)``.
+
+    By rigid-motion equivariance this is the internal plan placed at the plant's pose.
+    """
+    X = [x]
+    for k in range(U.shape[1]):
+        X.append(swimmer.step(X[-1], U[:, k], check=False))
+    return torch.stack(X, 1)
+
+
 def shift(U: torch.Tensor) -> torch.Tensor:
     """Warm start: ``[u[2] … u[N], u[N]]`` for ``U (B, N, m)``."""
     return torch.cat((U[:, 1:], U[:, -1:]), 1)
@@ -182,8 +193,7 @@ def receding_horizon(
         status[:, t] = torch.tensor([_STATUS.index(s) for s in res.status])
         if t in st.plan_steps:
             plans[t] = res.X.clone()
-            pose = torch.cat((swimmer.nose(x), x[:, 2:3]), -1)[:, None].expand(B, N + 1, 3)
-            plans_abs[t] = from_internal(swimmer, res.X, pose, check=False)[0]
+            plans_abs[t] = rollout(swimmer, x, res.U)
         x = swimmer.step(x, u, check=False)
         X[:, t + 1] = x
         Z[:, t + 1] = to_internal(swimmer, x, targets, check=False)

@@ -161,7 +161,9 @@ def test_collocation_fit_of_a_quadratic_is_exact(pattern: str, scale: float) -> 
     cloud = CollocationCloud(4, 3, scale=s, pattern=zeta, dtype=DT)
     dz = cloud.offsets
     q = c + dz @ grad + 0.5 * ((dz @ H) * dz).sum(-1)
-    Qt = (q @ cloud.P).view(1 + nz, 1 + nz)
+    Qt = cloud.fit(q[None]).view(1 + nz, 1 + nz)
+    # the sparse (gather) application equals the dense pseudo-inverse
+    torch.testing.assert_close(Qt.flatten(), q @ cloud.P, atol=1e-12 / scale**2, rtol=1e-12)
     expected = torch.zeros(1 + nz, 1 + nz, dtype=DT)
     expected[0, 0] = 2 * c
     expected[0, 1:] = expected[1:, 0] = grad
@@ -177,6 +179,7 @@ def test_minimal_cloud_is_square_and_sparse() -> None:
     # each coefficient of Q_z, Q_zz uses at most 4 samples (central / 4-point differences)
     nnz_per_entry = (cloud.P != 0).sum(0).view(1 + nz, 1 + nz)[1:, :]
     assert int(nnz_per_entry.max()) <= 4
+    assert cloud.gather is not None
 
 
 def test_cloud_too_small_is_rejected() -> None:

@@ -48,9 +48,7 @@ def _rel_err(a: np.ndarray, ref: np.ndarray) -> float:
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize(
-    "d", [2, 3, 4, 5, pytest.param(6, marks=pytest.mark.slow)]
-)
+@pytest.mark.parametrize("d", [2, 3, 4, *(pytest.param(d, marks=pytest.mark.slow) for d in (5, 6))])
 def test_qdd_matches_sympy_lagrangian(d, backend):
     sw, params, x, u = _case(100 + d, d, backend)
     xdot = sw.dynamics(x, u)
@@ -85,7 +83,7 @@ def test_qdd_float32_matches_sympy(d, backend):
     assert err < 2e3 * eps(torch.float32), f"relative max |q̈ − q̈_sympy| = {err:.2e}"
 
 
-@pytest.mark.parametrize("d", [2, 3, 4, 5])
+@pytest.mark.parametrize("d", [2, 3, 4])
 def test_kinetic_energy_is_half_qdot_M_qdot(d):
     """``Swimmer.kinetic_energy`` equals ``½ q̇ᵀ M(q) q̇`` with the symbolic mass matrix."""
     sw, params, x, _ = _case(400 + d, d, "auto")

@@ -267,9 +267,25 @@ class CollocationCloud:
         s = torch.as_tensor(scale, dtype=dtype).expand(nz)
         # Undo the scaling on the fitted matrix: Qt_ab in true units = Qt_ab / (s_a s_b).
         s_h = torch.cat([s.new_ones(1), s])
-        self.P = (P / (s_h[:, None] * s_h[None, :]).flatten()).contiguous().to(device)
+        P = P / (s_h[:, None] * s_h[None, :]).flatten()
+        self.P = P.contiguous().to(device)
         self.offsets = (zeta * s).to(device)  # (p, n+m)
         self.n, self.m = n, m
+        # A sparse fit operator (the minimal pattern: <= 4 samples per entry) is applied as a
+        # gather of its few samples per entry, (B, p) -> (B, size^2, nnz), instead of a matmul.
+        nnz = (P != 0).sum(0)
+        self.gather = None
+        if int(nnz.max()) * 8 <= P.shape[0]:
+            width = int(nnz.max())
+            rows = torch.argsort((P == 0).to(torch.int8), dim=0, stable=True)[:width].T
+            self.gather = (rows.contiguous().to(device), P.gather(0, rows.T).T.contiguous().to(device))
+
+    def fit(self, q: Tensor) -> Tensor:
+        """Sample values q: (B, p) -> the flattened homogeneous Qt: (B, size^2)."""
+        if self.gather is None:
+            return q @ self.P
+        rows, weights = self.gather
+        return (q[:, rows] * weights).sum(-1)
 
     @property
     def size(self) -> int:
@@ -296,7 +312,7 @@ class CollocationModel(_Batched):
         # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous form.
         self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
         self.dr = rc - self.r.unsqueeze(-1)
-        self.P = cloud.P
+        self.fit = cloud.fit
         self.size = cloud.size
         self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(
             self.dr
@@ -311,7 +327,7 @@ class CollocationModel(_Batched):
         Vt = Vt.clone()
         Vt[:, 0, 0] = 0.0
         q = self.dr[:, k] + 0.5 * ((dY @ Vt) * dY).sum(-1)  # (B, p)
-        Qt = (q @ self.P).view(-1, self.size, self.size)
+        Qt = self.fit(q).view(-1, self.size, self.size)
         # Q_0 = r + V'_0 exactly at the centre (the fit's constant only matters off-centre).
         Qt[:, 0, 0] = 2.0 * (self.r[:, k] + V0)
         return Qt

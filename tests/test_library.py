@@ -1,0 +1,130 @@
+"""TrajectoryLibrary: nearest neighbour against a plain loop, save/load round trip, bad files."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.swimmer import Swimmer
+
+
+def make_library(n_links=3, points=50, seed=0, scale=None) -> TrajectoryLibrary:
+    g = torch.Generator().manual_seed(seed)
+    nz, m = 2 * n_links + 3, n_links - 1
+    r = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
+    meta = swimmer_metadata(Swimmer(n_links), cx=2.0, cu=0.04)
+    return TrajectoryLibrary(
+        z=r(points, nz), u=r(points, m), K=r(points, m, nz), V0=r(points), Vz=r(points, nz),
+        Vzz=r(points, nz, nz), trajectory=torch.arange(points) // 10, scale=scale,
+        metadata=meta,
+    )
+
+
+def nearest_loop(lib: TrajectoryLibrary, q: torch.Tensor) -> list[int]:
+    out = []
+    for row in q:
+        best, best_d = -1, float("inf")
+        for j in range(len(lib)):
+            dist = float((((row - lib.z[j]) * lib.scale) ** 2).sum())
+            if dist < best_d:
+                best, best_d = j, dist
+        out.append(best)
+    return out
+
+
+@pytest.mark.parametrize("method", ["brute", "kdtree", "auto"])
+def test_nearest_matches_plain_loop(method):
+    lib = make_library(points=80)
+    q = torch.randn(30, lib.z.shape[1], generator=torch.Generator().manual_seed(1),
+                    dtype=torch.float64)
+    assert lib.nearest(q, method).tolist() == nearest_loop(lib, q)
+
+
+def test_nearest_scaled_metric_and_batch_shape():
+    scale = torch.linspace(0.1, 3.0, 9, dtype=torch.float64)
+    lib = make_library(scale=scale)
+    q = torch.randn(4, 5, 9, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
+    idx = lib.nearest(q)
+    assert idx.shape == (4, 5)
+    assert idx.flatten().tolist() == nearest_loop(lib, q.reshape(-1, 9))
+    # a stored point is its own nearest neighbour
+    assert lib.nearest(lib.z[7]).item() == 7
+
+
+def test_save_load_round_trip_exact(tmp_path):
+    lib = make_library(scale=torch.full((9,), 0.5, dtype=torch.float64))
+    path = lib.save(tmp_path / "lib.npz")
+    back = TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(3), cx=2.0, cu=0.04))
+    for name in ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale"):
+        assert torch.equal(getattr(back, name), getattr(lib, name)), name
+    assert back.metadata["n_links"] == 3 and back.metadata["format_version"] == 1
+    assert not list(tmp_path.glob(".*tmp")), "temporary file left behind"
+
+
+def test_load_for_other_swimmer_fails(tmp_path):
+    path = make_library(n_links=5).save(tmp_path / "five.npz")
+    with pytest.raises(ValueError, match="n_links=5.*n_links=6"):
+        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(6), cx=2.0, cu=0.04))
+    with pytest.raises(ValueError, match="cu"):
+        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(5), cx=2.0, cu=0.1))
+
+
+def test_truncated_and_foreign_files_fail_clearly(tmp_path):
+    path = make_library().save(tmp_path / "lib.npz")
+    data = path.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        TrajectoryLibrary.load(tmp_path / "cut.npz")
+    (tmp_path / "text.npz").write_text("not a library")
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        TrajectoryLibrary.load(tmp_path / "text.npz")
+    with pytest.raises(FileNotFoundError, match="no library file"):
+        TrajectoryLibrary.load(tmp_path / "missing.npz")
+
+
+def test_wrong_version_or_missing_fields_fail(tmp_path):
+    lib = make_library()
+    arrays = {k: getattr(lib, k).numpy() for k in ("z", "u", "K", "V0", "Vz", "Vzz",
+                                                     "trajectory", "scale")}
+    meta = dict(lib.metadata, format_version=99, coordinates="internal")
+    np.savez(tmp_path / "v99.npz", **arrays, metadata=np.array(json.dumps(meta)))
+    with pytest.raises(ValueError, match="format_version 99"):
+        TrajectoryLibrary.load(tmp_path / "v99.npz")
+    del arrays["K"]
+    meta["format_version"] = 1
+    np.savez(tmp_path / "noK.npz", **arrays, metadata=np.array(json.dumps(meta)))
+    with pytest.raises(ValueError, match="lacks \\['K'\\]"):
+        TrajectoryLibrary.load(tmp_path / "noK.npz")
+    # shape mismatch inside an otherwise valid archive
+    arrays["K"] = np.zeros((3, 2, 9))
+    np.savez(tmp_path / "badK.npz", **arrays, metadata=np.array(json.dumps(meta)))
+    with pytest.raises(ValueError, match="field K must have shape"):
+        TrajectoryLibrary.load(tmp_path / "badK.npz")
+    assert zipfile.is_zipfile(tmp_path / "badK.npz")
+
+
+def test_merge_and_subset():
+    a, b = make_library(points=20, seed=0), make_library(points=30, seed=1)
+    ab = a.merge(b)
+    assert len(ab) == 50 and ab.n_trajectories == a.n_trajectories + b.n_trajectories
+    assert torch.equal(ab.z[20:], b.z)
+    assert torch.equal(ab.subset([0]).z, a.z[:10])
+    with pytest.raises(ValueError, match="n_links"):
+        a.merge(make_library(n_links=4))
+
+
+def test_constructor_validates_shapes():
+    lib = make_library()
+    with pytest.raises(ValueError, match="field u must have shape"):
+        TrajectoryLibrary(z=lib.z, u=lib.u[:, :1], K=lib.K, metadata=lib.metadata)
+    with pytest.raises(ValueError, match="columns"):
+        TrajectoryLibrary(z=lib.z[:, :5], u=lib.u, K=lib.K, metadata=lib.metadata)
+    bad = lib.z.clone()
+    bad[0, 0] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        TrajectoryLibrary(z=bad, u=lib.u, K=lib.K, metadata=lib.metadata)

@@ -1,0 +1,136 @@
+"""Receding-horizon DDP: consistency of kept models, rigid-motion invariance, batching, and
+the paper's task: a library from one trajectory swims to the target, brakes and stops."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from rhddp.controller import LibraryController
+from rhddp.ddp import DDPSettings
+from rhddp.receding import (
+    MPCController,
+    RecedingSettings,
+    base_task,
+    receding_horizon,
+    shift,
+)
+from rhddp.simulate import FixedTargets, simulate
+from rhddp.swimmer import Swimmer
+
+
+def rotate(sw: Swimmer, x: torch.Tensor, target: torch.Tensor, phi: float, shift_xy):
+    c, s = math.cos(phi), math.sin(phi)
+    R = torch.tensor([[c, -s], [s, c]], dtype=x.dtype)
+    off = torch.tensor(shift_xy, dtype=x.dtype)
+    y = x.clone()
+    y[..., sw.POS] = x[..., sw.POS] @ R.T + off
+    y[..., sw.ANG] = x[..., sw.ANG] + phi
+    y[..., sw.VEL] = x[..., sw.VEL] @ R.T
+    return y, target @ R.T + off
+
+
+def test_shift_repeats_the_last_control():
+    U = torch.arange(6.0).reshape(1, 3, 2)
+    assert shift(U).tolist() == [[[2.0, 3.0], [4.0, 5.0], [4.0, 5.0]]]
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    sw = Swimmer(3)
+    st = RecedingSettings(horizon=20, steps=6, plan_steps=(0, 3))
+    x0, tg = base_task(sw)
+    x0 = x0.expand(2, -1).clone()
+    tg = torch.cat((tg, tg + torch.tensor([[1.0, 2.0]], dtype=sw.dtype)))
+    return sw, st, x0, tg, receding_horizon(sw, x0, tg, st)
+
+
+def test_kept_models_are_consistent_with_the_plant(short_runs):
+    sw, st, x0, tg, res = short_runs
+    B, T = 2, st.steps
+    assert res.X.shape == (B, T + 1, sw.state_dim) and res.Z.shape == (B, T + 1, 9)
+    assert res.K.shape == (B, T, 2, 9) and res.Vzz.shape == (B, T, 9, 9)
+    assert set(res.plans) == {0, 3} and res.plans[0].shape == (B, st.horizon + 1, 9)
+    # the plan starts where the plant is, and its first step is where the plant goes
+    torch.testing.assert_close(res.plans[3][:, 0], res.Z[:, 3])
+    torch.testing.assert_close(res.plans[3][:, 1], res.Z[:, 4], rtol=1e-9, atol=1e-9)
+    # the absolute plan is the internal one placed at the plant's pose
+    torch.testing.assert_close(res.plans_abs[3][:, 1], res.X[:, 4], rtol=1e-9, atol=1e-9)
+    assert bool(torch.isfinite(res.K).all()) and bool((res.sweeps[:, 0] >= 1).all())
+    assert bool((res.sweeps[:, 1:] <= st.warm_iterations).all())
+
+
+def test_batch_equals_one_at_a_time(short_runs):
+    sw, st, x0, tg, res = short_runs
+    one = receding_horizon(sw, x0[1:], tg[1:], st, U0=None)
+    # the cold-start noise is drawn for the whole batch: give the lone run the same noise
+    g = torch.Generator().manual_seed(st.seed)
+    U = st.init_noise * torch.randn(2, st.horizon, 2, generator=g, dtype=torch.float64)
+    one = receding_horizon(sw, x0[1:], tg[1:], st, U0=U[1:])
+    torch.testing.assert_close(one.U[0], res.U[1], rtol=1e-8, atol=1e-10)
+    torch.testing.assert_close(one.K[0], res.K[1], rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("q_model", ["derivatives", "collocation"])
+def test_kept_models_are_rigid_motion_invariant(short_runs, q_model):
+    sw, st, x0, tg, res = short_runs
+    st = dataclasses.replace(st, first_iterations=20, warm_iterations=3,
+                             ddp=DDPSettings(q_model=q_model))
+    a = receding_horizon(sw, x0, tg, st)
+    y0, tg2 = rotate(sw, x0, tg, 2.1, (3.0, -7.0))
+    b = receding_horizon(sw, y0, tg2, st)
+    assert torch.equal(a.sweeps, b.sweeps)
+    if q_model == "derivatives":
+        # exact derivatives: the internal problems are the same to rounding error
+        tol = dict(rtol=1e-10, atol=1e-10)
+        torch.testing.assert_close(b.K, a.K, **tol)
+        torch.testing.assert_close(b.Vzz, a.Vzz, **tol)
+    else:
+        # the fit of values at offsets of 1e-3 amplifies rounding in the start state
+        # (~1e-15) to ~1e-6 in the fitted second derivatives, and so in K
+        torch.testing.assert_close(b.K, a.K, rtol=0, atol=1e-5 * float(a.K.abs().max()))
+        tol = dict(rtol=1e-7, atol=1e-7)
+    torch.testing.assert_close(b.Z, a.Z, **tol)
+    torch.testing.assert_close(b.U, a.U, **tol)
+
+
+def test_mpc_controller_warm_starts():
+    sw = Swimmer(3)
+    st = RecedingSettings(horizon=15, first_iterations=30, warm_iterations=5)
+    x0, tg = base_task(sw)
+    mpc = MPCController(sw, st)
+    res = simulate(sw, mpc, x0, FixedTargets(tg), 4)
+    assert not bool(res.diverged.any())
+    assert mpc.U.shape == (1, 15, 2) and int(mpc.last_sweeps.max()) <= 5
+
+
+def swim_and_stop(n_links: int, target_offset, steps: int, horizon: int = 40):
+    """Build a one-trajectory library for the task, then control the swimmer with it."""
+    sw = Swimmer(n_links)
+    st = RecedingSettings(horizon=horizon, steps=steps)
+    x0 = sw.straight_state(batch_shape=(1,))
+    tg = sw.nose(x0) + torch.tensor([target_offset], dtype=sw.dtype)
+    rh = receding_horizon(sw, x0, tg, st)
+    lib = rh.to_library({"n_links": n_links})
+    sim = simulate(sw, LibraryController(lib), x0, FixedTargets(tg), steps)
+    return rh, sim.metrics()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("n_links", "offset", "steps"),
+    [(3, (-5.0, 0.0), 300), (5, (-5.0, 0.0), 300), (3, (5.0, 0.5), 400), (5, (5.0, 0.5), 400),
+     (10, (-5.0, 0.0), 300)],
+    ids=["3-ahead", "5-ahead", "3-behind", "5-behind", "10-ahead"],
+)
+def test_library_controller_swims_brakes_and_stops(n_links, offset, steps):
+    rh, m = swim_and_stop(n_links, offset, steps)
+    assert not bool(m["diverged"].item())
+    assert m["final_distance"].item() < 0.3
+    assert m["final_speed"].item() < 0.05
+    # the warm-started re-solves take few sweeps on most steps
+    sweeps = rh.sweeps[:, 1:].flatten().double()
+    assert sweeps.median().item() <= 3
