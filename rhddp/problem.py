@@ -26,7 +26,7 @@ from typing import Literal, Protocol, runtime_checkable
 import torch
 from torch import Tensor
 
-from rhddp.coordinates import from_internal, to_internal
+from rhddp.coordinates import to_internal
 from rhddp.reward import reward_from_offset
 from rhddp.swimmer import Swimmer
 
@@ -189,8 +189,7 @@ class SwimmerTask:
         sw = self.swimmer
         if self.coordinates == "absolute":
             return sw.step(x, u, check=False)
-        x_abs, target = from_internal(sw, x, check=False)
-        return to_internal(sw, sw.step(x_abs, u, check=False), target, check=False)
+        return sw.step_internal(x, u, check=False)
 
     def reward(self, x: Tensor, u: Tensor) -> Tensor:
         return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu)
@@ -208,13 +207,7 @@ class SwimmerTask:
         if self.coordinates == "absolute":
             F, F_x, F_u = sw.step_jacobians(x, u)
         else:
-            sl = lambda z: from_internal(sw, z, check=False)  # noqa: E731
-            (x_abs, target), ((J_x,), (J_t,)) = _jacobians(sl, x)
-            y, A_x, A_u = sw.step_jacobians(x_abs, u)
-            back = lambda a, b: (to_internal(sw, a, b, check=False),)  # noqa: E731
-            (F,), ((G_y, G_t),) = _jacobians(back, y.to(x.dtype), target)
-            F_x = G_y @ (A_x.to(x.dtype) @ J_x) + G_t @ J_t
-            F_u = G_y @ A_u.to(x.dtype)
+            F, F_x, F_u = (t.to(x.dtype) for t in sw.step_internal_jacobians(x, u))
         nan = torch.tensor(float("nan"), dtype=F.dtype)
         bad = ~good
         F = torch.where(bad[..., None], nan, F)

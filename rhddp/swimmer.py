@@ -239,30 +239,67 @@ class Swimmer:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The step and its Jacobians in float64: ``x_next, F_x, F_u``.
 
-        Shapes ``(..., n)``, ``(..., n, n)``, ``(..., n, m)``.
-
-        With the numba kernel: complex-step differentiation, exact to rounding error; else
-        ``torch.func.jacfwd`` of the torch step. Not differentiable itself.
+        Shapes ``(..., n)``, ``(..., n, n)``, ``(..., n, m)``. With the numba kernel:
+        complex-step differentiation, exact to rounding error; else ``torch.func.jacfwd`` of
+        the torch step. Not differentiable itself.
         """
         x, u = self._check_pair(x, u)
-        n, batch = self.state_dim, x.shape[:-1]
+        return self._jacobians(x, u, internal=False)
+
+    def step_internal(self, z: torch.Tensor, u: torch.Tensor, *, check: bool = True):
+        """One step in internal coordinates (DESIGN §3): ``z (..., 2d+3)`` -> ``(..., 2d+3)``.
+
+        Well defined because the dynamics are equivariant under rigid motions: ``z`` is placed
+        at any pose (here the nose at the origin, ``θ_1 = 0``), stepped, and mapped back.
+        """
+        if check:
+            z, u = self._check_internal_pair(z, u)
+        if self._use_kernel(z, u):
+            Z = z.reshape(-1, z.shape[-1]).contiguous().numpy()
+            U = u.reshape(-1, self.action_dim).contiguous().numpy()
+            return torch.from_numpy(self._kernel.step(Z, U, internal=True)).reshape(z.shape)
+        return self._step_internal_torch(z, u)
+
+    def step_internal_jacobians(self, z: torch.Tensor, u: torch.Tensor):
+        """:meth:`step_internal` and its Jacobians ``F_z (..., nz, nz)``, ``F_u (..., nz, m)``."""
+        z, u = self._check_internal_pair(z, u)
+        return self._jacobians(z, u, internal=True)
+
+    def _step_internal_torch(self, z: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        from rhddp.coordinates import from_internal, to_internal
+
+        x, target = from_internal(self, z, check=False)
+        return to_internal(self, self._step(x, u), target, check=False)
+
+    def _check_internal_pair(self, z, u):
+        self._check(z, "z", 2 * self.n_links + 3, "internal state")
+        self.check_action(u)
+        try:
+            batch = torch.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+        except RuntimeError as exc:
+            raise ValueError(
+                f"batch shapes of z {tuple(z.shape)} and u {tuple(u.shape)} do not broadcast"
+            ) from exc
+        return z.expand(*batch, z.shape[-1]), u.expand(*batch, self.action_dim)
+
+    def _jacobians(self, x: torch.Tensor, u: torch.Tensor, internal: bool):
+        n, m, batch = x.shape[-1], self.action_dim, x.shape[:-1]
+        X = x.detach().reshape(-1, n).to(torch.float64)
+        U = u.detach().reshape(-1, m).to(torch.float64)
         if self._kernel is not None:
-            X = x.detach().reshape(-1, n).to(torch.float64).numpy()
-            U = u.detach().reshape(-1, self.action_dim).to(torch.float64).numpy()
-            xn, jac = self._kernel.step_jacobian(X, U)
+            xn, jac = self._kernel.step_jacobian(X.numpy(), U.numpy(), internal=internal)
             xn, jac = torch.from_numpy(xn), torch.from_numpy(jac)
         else:
-            X = x.detach().reshape(-1, n).to(torch.float64)
-            U = u.detach().reshape(-1, self.action_dim).to(torch.float64)
             sw = self if self.dtype == torch.float64 else Swimmer(
                 self.n_links, link_length=self.link_length.double(),
                 link_mass=self.link_mass.double(), kn=self.kn, kt=self.kt, dt=self.dt,
                 backend="torch")
+            fn = sw._step_internal_torch if internal else sw._step
             xu = torch.cat((X, U), -1)
-            one = lambda z: sw._step(z[None, :n], z[None, n:])[0]  # noqa: E731
+            one = lambda v: fn(v[None, :n], v[None, n:])[0]  # noqa: E731
             jac = torch.func.vmap(torch.func.jacfwd(one))(xu)
-            xn = sw._step(X, U)
-        jac = jac.reshape(*batch, n, n + self.action_dim)
+            xn = fn(X, U)
+        jac = jac.reshape(*batch, n, n + m)
         return xn.reshape(*batch, n), jac[..., :n], jac[..., n:]
 
     def _use_kernel(self, x: torch.Tensor, u: torch.Tensor) -> bool:

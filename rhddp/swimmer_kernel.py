@@ -145,11 +145,78 @@ def _rk4_one(x, u, P, mu, total_mass, dt, out, K, S):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_serial(X, U, P, mu, total_mass, dt, out):
-    K = np.empty((5, X.shape[1]), dtype=X.dtype)
+def _nose_offset(th, P, mu, R):
+    """Nose minus CoM for angles ``th (d,)``: returns (x, y). R: scratch (2, d)."""
+    d = th.shape[0]
+    R[0, 0] = 0.0
+    R[1, 0] = 0.0
+    meanx = 0.0 * th[0]
+    meany = 0.0 * th[0]
+    for i in range(1, d):
+        R[0, i] = R[0, i - 1] + 0.5 * (P[0, i - 1] * np.cos(th[i - 1]) + P[0, i] * np.cos(th[i]))
+        R[1, i] = R[1, i - 1] + 0.5 * (P[0, i - 1] * np.sin(th[i - 1]) + P[0, i] * np.sin(th[i]))
+        meanx += mu[i] * R[0, i]
+        meany += mu[i] * R[1, i]
+    # x̄_1 − ½ l_1 t̂_1 with x̄_1 = −mean (link 1's centre is the origin of R)
+    return -meanx - P[4, 0] * np.cos(th[0]), -meany - P[4, 0] * np.sin(th[0])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _internal_step_one(z, u, P, mu, total_mass, dt, out, K, S, W):
+    """Internal-coordinate step: place ``z`` at the nose-origin pose, RK4, map back.
+
+    W: scratch (4, n) (rows 0-1 absolute states, 2-3 position scratch).
+    """
+    d = P.shape[1]
+    xa, xb, R = W[0], W[1], W[2:4]
+    # from_internal with θ_1 = 0 and the nose at the origin: t̂_1 = (1, 0), n̂_1 = (0, −1)
+    xa[2] = 0.0 * z[0]
+    for i in range(1, d):
+        xa[2 + i] = xa[1 + i] + z[1 + i]
+    ox, oy = _nose_offset(xa[2 : 2 + d], P, mu, R)
+    xa[0] = -ox
+    xa[1] = -oy
+    xa[2 + d] = z[d + 1]
+    xa[3 + d] = -z[d + 2]
+    for i in range(d):
+        xa[4 + d + i] = z[d + 3 + i]
+    tx = z[0]
+    ty = -z[1]
+    _rk4_one(xa, u, P, mu, total_mass, dt, xb, K, S)
+    # to_internal
+    c0 = np.cos(xb[2])
+    s0 = np.sin(xb[2])
+    ox, oy = _nose_offset(xb[2 : 2 + d], P, mu, R)
+    px = tx - (xb[0] + ox)
+    py = ty - (xb[1] + oy)
+    out[0] = px * c0 + py * s0
+    out[1] = px * s0 - py * c0
+    for i in range(d - 1):
+        out[2 + i] = xb[3 + i] - xb[2 + i]
+    vx = xb[2 + d]
+    vy = xb[3 + d]
+    out[d + 1] = vx * c0 + vy * s0
+    out[d + 2] = vx * s0 - vy * c0
+    for i in range(d):
+        out[d + 3 + i] = xb[4 + d + i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _any_step_one(x, u, P, mu, total_mass, dt, out, K, S, W, internal):
+    if internal:
+        _internal_step_one(x, u, P, mu, total_mass, dt, out, K, S, W)
+    else:
+        _rk4_one(x, u, P, mu, total_mass, dt, out, K, S)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step_serial(X, U, P, mu, total_mass, dt, out, internal):
+    n = 4 + 2 * P.shape[1]
+    K = np.empty((5, n), dtype=X.dtype)
     S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
+    W = np.empty((4, n), dtype=X.dtype)
     for b in range(X.shape[0]):
-        _rk4_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S)
+        _any_step_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S, W, internal)
 
 
 def _chunks(batch: int, n_chunks: int) -> np.ndarray:
@@ -157,14 +224,15 @@ def _chunks(batch: int, n_chunks: int) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _rk4_batch(X, U, P, mu, total_mass, dt, out, bounds):
-    n = X.shape[1]
+def _step_batch(X, U, P, mu, total_mass, dt, out, internal, bounds):
+    n = 4 + 2 * P.shape[1]
     d = P.shape[1]
     for ci in numba.prange(bounds.shape[0] - 1):
         K = np.empty((5, n), dtype=X.dtype)
         S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
+        W = np.empty((4, n), dtype=X.dtype)
         for b in range(bounds[ci], bounds[ci + 1]):
-            _rk4_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S)
+            _any_step_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S, W, internal)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
@@ -177,14 +245,16 @@ def _f_batch(X, U, P, mu, total_mass, out, bounds):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _rk4_jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, bounds):
+def _jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, bounds):
     """Complex-step Jacobian ``[F_x F_u]`` (B, n, n+m) and the step itself (B, n)."""
     n = X.shape[1]
     m = U.shape[1]
     d = P.shape[1]
+    na = 4 + 2 * d
     for ci in numba.prange(bounds.shape[0] - 1):
-        K = np.empty((5, n), dtype=np.complex128)
+        K = np.empty((5, na), dtype=np.complex128)
         S = np.empty((_N_SCRATCH, d), dtype=np.complex128)
+        W = np.empty((4, na), dtype=np.complex128)
         xc = np.empty(n, dtype=np.complex128)
         uc = np.empty(m, dtype=np.complex128)
         yc = np.empty(n, dtype=np.complex128)
@@ -198,7 +268,7 @@ def _rk4_jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, bounds):
                     xc[k] = X[b, k] + 1j * h
                 else:
                     uc[k - n] = U[b, k - n] + 1j * h
-                _rk4_one(xc, uc, P, mu, total_mass, dt, yc, K, S)
+                _any_step_one(xc, uc, P, mu, total_mass, dt, yc, K, S, W, internal)
                 for i in range(n):
                     Fxu[b, i, k] = yc[i].imag / h
                 if k < n:
@@ -222,15 +292,18 @@ class Kernel:
         threads = numba.get_num_threads() if batch >= _PARALLEL_MIN_BATCH else 1
         return _chunks(batch, max(1, min(threads, batch)))
 
-    def step(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """RK4 steps ``(B, n)`` for contiguous ``X (B, n)``, ``U (B, m)`` of one float dtype."""
+    def step(self, X: np.ndarray, U: np.ndarray, internal: bool = False) -> np.ndarray:
+        """Steps ``(B, n)`` for contiguous ``X (B, n)``, ``U (B, m)`` of one float dtype.
+
+        ``internal``: ``X`` holds internal states (``n = 2d+3``), see ``_internal_step_one``.
+        """
         t = X.dtype.type
         out = np.empty_like(X)
-        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
+        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or numba.get_num_threads() == 1:
-            _rk4_serial(*args)
+            _step_serial(*args)
         else:
-            _rk4_batch(*args, self._bounds(X.shape[0]))
+            _step_batch(*args, self._bounds(X.shape[0]))
         return out
 
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -240,13 +313,16 @@ class Kernel:
                  self._bounds(X.shape[0]))
         return out
 
-    def step_jacobian(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step_jacobian(
+        self, X: np.ndarray, U: np.ndarray, internal: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(F(X, U), [F_x F_u])`` in float64 by complex step: ``(B, n)``, ``(B, n, n+m)``."""
         X = np.ascontiguousarray(X, dtype=np.float64)
         U = np.ascontiguousarray(U, dtype=np.float64)
         B, n = X.shape
         Fxu = np.empty((B, n, n + U.shape[1]))
         Xn = np.empty((B, n))
-        _rk4_jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
-                       self.dt, 1e-30, Fxu, Xn, _chunks(B, max(1, min(numba.get_num_threads(), B))))
+        threads = numba.get_num_threads() if B >= 8 else 1
+        _jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
+                   self.dt, 1e-30, Fxu, Xn, internal, _chunks(B, max(1, min(threads, B))))
         return Xn, Fxu

@@ -140,7 +140,7 @@ def _monomials(dz: Tensor) -> Tensor:
 
 
 def _cloud_samples(problem, x, u, x_next, st: DDPSettings):
-    """The cloud around (x, u): offsets (p, n+m), rewards r_i and F(z_i) - x_next, point by point."""
+    """The cloud around (x, u), point by point: offsets (p, n+m), r_i and F(z_i) - x_next."""
     n, m = x.shape[0], u.shape[0]
     scale = torch.as_tensor(st.collocation_scale, dtype=x.dtype).expand(n + m)
     offsets = cloud_pattern(st.collocation_pattern, n + m, x.dtype) * scale
@@ -173,11 +173,16 @@ def _collocation_q(samples, n: int, V0n, Vxn, Vxxn):
 
 
 def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
-    """Solve ONE problem. x0: (n,), U0: (N, m). Returns X, U, k, K, Vx, Vxx, J, iterations, status."""
+    """Solve ONE problem. x0: (n,), U0: (N, m).
+
+    Returns a dict with X, U, k, K, Vx, Vxx, J, iterations and status.
+    """
     N, m = U0.shape
     n = x0.shape[0]
-    alphas = [10.0 ** (math.log10(st.alpha_min) * i / (st.line_search_steps - 1))
-              for i in range(st.line_search_steps)]
+    alphas = [
+        10.0 ** (math.log10(st.alpha_min) * i / (st.line_search_steps - 1))
+        for i in range(st.line_search_steps)
+    ]
     U = U0.clone()
     X, J = reference_rollout(problem, x0, U)
     out = dict(X=X, U=U, k=torch.zeros(N, m), K=torch.zeros(N, m, n), J=J, iterations=0)
@@ -218,8 +223,16 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
         finite = all(bool(torch.isfinite(t).all()) for d in derivs for t in d)
         finite = finite and bool(torch.isfinite(V_x_N).all() & torch.isfinite(V_xx_N).all())
         if not finite:
-            return {**out, "X": X, "U": U, "k": k, "K": K, "J": J, "iterations": iterations,
-                    "status": _F["nan"]}
+            return {
+                **out,
+                "X": X,
+                "U": U,
+                "k": k,
+                "K": K,
+                "J": J,
+                "iterations": iterations,
+                "status": _F["nan"],
+            }
         while True:
             ok = True
             V0n, Vxn, Vxxn = V0_N, V_x_N, V_xx_N
@@ -239,8 +252,9 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
                     Q_ux = r_ux + F_u.T @ Vxxn @ F_x
                     if st.second_order:
                         z = torch.cat([x, u])
-                        Vx_next = Vxn
-                        Hf = hessian(lambda zz: Vx_next @ _one(problem.step, zz[:n], zz[n:]), z)
+                        Hf = hessian(
+                            lambda zz, lam=Vxn: lam @ _one(problem.step, zz[:n], zz[n:]), z
+                        )
                         Q_xx = Q_xx + Hf[:n, :n]
                         Q_uu = Q_uu + Hf[n:, n:]
                         Q_ux = Q_ux + Hf[n:, :n]
@@ -248,9 +262,10 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
                     Q_x, Q_u, Q_xx, Q_uu, Q_ux = _collocation_q(derivs[t], n, V0n, Vxn, Vxxn)
                 Q_uu = 0.5 * (Q_uu + Q_uu.T)
                 Q_uu_reg = Q_uu - mu * torch.eye(m, dtype=x0.dtype)
-                if not bool(torch.isfinite(Q_uu_reg).all()) or torch.linalg.eigvalsh(
-                    Q_uu_reg
-                ).max() >= 0:
+                if (
+                    not bool(torch.isfinite(Q_uu_reg).all())
+                    or torch.linalg.eigvalsh(Q_uu_reg).max() >= 0
+                ):
                     ok = False
                     break
                 kt = -torch.linalg.solve(Q_uu_reg, Q_u)  # eq. (5)
@@ -267,8 +282,16 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
                 break
             increase()
             if mu > st.mu_max:
-                return {**out, "X": X, "U": U, "k": k, "K": K, "J": J,
-                        "iterations": iterations, "status": _F["reg"]}
+                return {
+                    **out,
+                    "X": X,
+                    "U": U,
+                    "k": k,
+                    "K": K,
+                    "J": J,
+                    "iterations": iterations,
+                    "status": _F["reg"],
+                }
         k, K = torch.stack(ks), torch.stack(Ks)
         Vx, Vxx = torch.stack(Vxs), torch.stack(Vxxs)
         # Rule 3: convergence.
@@ -276,8 +299,17 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
         small = dV <= st.tol_expected * (1 + abs(J)) and float(k.abs().max()) <= (
             st.tol_control * (1 + float(U.abs().max()))
         )
-        result = {**out, "X": X, "U": U, "k": k, "K": K, "Vx": Vx, "Vxx": Vxx, "J": J,
-                  "iterations": iterations}
+        result = {
+            **out,
+            "X": X,
+            "U": U,
+            "k": k,
+            "K": K,
+            "Vx": Vx,
+            "Vxx": Vxx,
+            "J": J,
+            "iterations": iterations,
+        }
         if small and mu <= st.mu_min:
             return {**result, "status": _F["converged"]}
         # Rule 4: iteration limit.
@@ -306,6 +338,8 @@ def reference_solve(problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> dict:
         if best is not None:
             J, X, U = best
             decrease()
+        elif dV <= 100 * torch.finfo(x0.dtype).eps * (1 + abs(J)):
+            return {**result, "iterations": iterations, "status": _F["converged"]}
         else:
             increase()
             if mu > st.mu_max:

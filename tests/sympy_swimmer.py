@@ -25,7 +25,7 @@ import numpy as np
 import sympy as sp
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _lambdified(d: int):
     q = sp.symbols(f"q0:{2 + d}", real=True)
     qd = sp.symbols(f"qd0:{2 + d}", real=True)

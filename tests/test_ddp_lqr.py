@@ -84,7 +84,9 @@ SETTINGS = {
         q_model="collocation", max_iterations=1, collocation_scale=1e-2
     ),
     "collocation symmetric": DDPSettings(
-        q_model="collocation", max_iterations=1, collocation_pattern="symmetric",
+        q_model="collocation",
+        max_iterations=1,
+        collocation_pattern="symmetric",
         collocation_scale=(0.5, 1.0, 2.0, 1.0, 0.3, 1.5),
     ),  # fmt: skip
 }

@@ -28,7 +28,9 @@ SETTINGS = {
     "full DDP": DDPSettings(q_model="derivatives", second_order=True, max_iterations=40),
     "collocation": DDPSettings(q_model="collocation", max_iterations=40, collocation_scale=1e-2),
     "collocation symmetric": DDPSettings(
-        q_model="collocation", max_iterations=40, collocation_scale=3e-2,
+        q_model="collocation",
+        max_iterations=40,
+        collocation_scale=3e-2,
         collocation_pattern="symmetric",
     ),  # fmt: skip
     "damped start": DDPSettings(q_model="derivatives", max_iterations=40, mu_init=10.0),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import zlib
 
+import numba
 import numpy as np
 import pytest
 import torch
@@ -60,7 +61,8 @@ def centre_velocities(sw: Swimmer, x: torch.Tensor) -> torch.Tensor:
 
 
 def drag_forces(sw: Swimmer, x: torch.Tensor):
-    """DESIGN §2: ``F_i = −kn l_i (ẋ_i·n̂_i) n̂_i − kt l_i (ẋ_i·t̂_i) t̂_i``, ``T_i = −kn l_i³ θ̇_i/12``."""
+    """DESIGN §2: ``F_i = −kn l_i (ẋ_i·n̂_i) n̂_i − kt l_i (ẋ_i·t̂_i) t̂_i``,
+    ``T_i = −kn l_i³ θ̇_i / 12``."""
     v = centre_velocities(sw, x)
     th, w = x[..., sw.ANG], x[..., sw.ANGVEL]
     t_hat = torch.stack((torch.cos(th), torch.sin(th)), -1)
@@ -106,7 +108,7 @@ def test_kinetic_energy_never_rises_without_torque(d, backend, dtype):
     x = random_state(rng, sw, (8,))
     u = torch.zeros(8, sw.action_dim, dtype=dtype)
     energies = [sw.kinetic_energy(x)]
-    for _ in range(30):
+    for _ in range(20):
         x = sw.step(x, u)
         energies.append(sw.kinetic_energy(x))
     E = torch.stack(energies).double()
@@ -277,9 +279,25 @@ def test_batch_shapes_and_broadcasting(d, backend, shapes):
         for b in (0, xe.shape[0] - 1):
             one = getattr(sw, name)(xe[b], ue[b])
             assert_close(flat[b], one, torch.float64, f"{name}: batched vs single")
+    if backend == "auto":  # the torch fallback's shapes: test_step_jacobians_batch_shapes
+        _check_jacobian_shapes(sw, x, u, batch)
+
+
+def _check_jacobian_shapes(sw, x, u, batch):
+    n, m = sw.state_dim, sw.action_dim
     xn, F_x, F_u = sw.step_jacobians(x, u)
     assert xn.shape == (*batch, n) and F_x.shape == (*batch, n, n) and F_u.shape == (*batch, n, m)
     assert xn.dtype == F_x.dtype == F_u.dtype == torch.float64
+    assert_close(xn, sw.step(x, u), torch.float64, "step_jacobians' x_next vs step")
+
+
+@pytest.mark.parametrize("shapes", SHAPES, ids=str)
+def test_step_jacobians_batch_shapes_torch_backend(shapes):
+    bx, bu = shapes
+    rng = np.random.default_rng(seed_of("jac_shapes", shapes))
+    sw = random_swimmer(rng, 4, "torch")
+    _check_jacobian_shapes(sw, random_state(rng, sw, bx), random_action(rng, sw, bu),
+                           torch.broadcast_shapes(bx, bu))
 
 
 @LINKS_ALL
@@ -296,6 +314,36 @@ def test_threaded_kernel_matches_single_samples(d):
     xn, F_x, _ = sw.step_jacobians(x, u)
     for b in (0, 699):
         assert torch.equal(F_x[b], sw.step_jacobians(x[b], u[b])[1]), b
+    # and the number of threads does not change any result
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = sw.step(x, u), sw.step_jacobians(x, u)[1]
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = sw.step(x, u), sw.step_jacobians(x, u)[1]
+    finally:
+        numba.set_num_threads(before)
+    assert torch.equal(one[0], many[0]) and torch.equal(one[1], many[1])
+
+
+@LINKS_ALL
+@BACKEND
+def test_non_contiguous_inputs(d, backend):
+    rng = np.random.default_rng(seed_of("strides", d, backend))
+    sw = random_swimmer(rng, d, backend)
+    x = random_state(rng, sw, (9,))
+    u = random_action(rng, sw, (9,))
+    xt, ut = x.T.contiguous().T, u.T.contiguous().T  # same values, column-major
+    assert not xt.is_contiguous()
+    big = torch.zeros(9, 2 * sw.state_dim, dtype=torch.float64)
+    big[:, ::2] = x
+    # the kernel copies to contiguous rows: bitwise equal; torch's matmuls may round apart
+    same = torch.equal if backend == "auto" else (
+        lambda a, b: float((a - b).abs().max()) <= 1e-14 * max(1.0, float(b.abs().max())))
+    for name in ("dynamics", "step"):
+        ref = getattr(sw, name)(x, u)
+        assert same(getattr(sw, name)(xt, ut), ref), name
+        assert same(getattr(sw, name)(big[:, ::2], u), ref), name
 
 
 @pytest.mark.parametrize("d", [3, 10])

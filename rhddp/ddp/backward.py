@@ -3,18 +3,21 @@
 With ``Qt`` the homogeneous Q-model of a step (see :mod:`rhddp.ddp.qmodel`) split into the
 "state" rows ``s = [1, x]`` and the action rows ``u``:
 
-    Q_us = [Q_u, Q_ux]                               (B, m, 1+n)
-    H    = mu I - Q_uu        (positive definite iff Q_uu - mu I is negative definite)
-    W    = H^{-1} Q_us = [k, K]                      eq. (5): k = -Q~_uu^{-1} Q_u, K = -Q~_uu^{-1} Q_ux
-    Vt   = Qt_ss + W^T Q_uu W + W^T Q_us + Q_us^T W  eq. (6)
+    Q_us = [Q_u, Q_ux]                            (B, m, 1+n)
+    H    = mu I - Q_uu = L L^T    (Cholesky; exists iff Q_uu - mu I is negative definite)
+    W    = H^{-1} Q_us = [k, K]                   eq. (5): k = -Q~_uu^{-1} Q_u, K = -Q~_uu^{-1} Q_ux
+    Vt   = Qt_ss + W^T Q_uu W + W^T Q_us + Q_us^T W
+         = Qt_ss + Y^T Y + mu W^T W,   Y = L^{-1} Q_us                  eq. (6)
 
-``Vt = [[2 V_0, V_x^T], [V_x, V_xx]]``. With ``mu = 0`` the last line is exactly
+``Vt = [[2 V_0, V_x^T], [V_x, V_xx]]``. With ``mu = 0`` this is exactly
 ``V_0 = Q_0 - 1/2 Q_u^T Q_uu^{-1} Q_u``, ``V_x = Q_x - Q_xu Q_uu^{-1} Q_u``,
 ``V_xx = Q_xx - Q_xu Q_uu^{-1} Q_ux``; with ``mu > 0`` it is the value of the regularized
 policy under the *unregularized* model (Tassa, Erez & Todorov 2012), which keeps the
-expected improvement honest. Expected improvement of a step ``alpha k``:
-``dV(alpha) = alpha dV1 + alpha^2 / 2 dV2`` with ``dV1 = sum_k k^T Q_u``,
-``dV2 = sum_k k^T Q_uu k``.
+expected improvement honest. The second form (using ``Q_us = H W``) is symmetric by
+construction and costs two triangular solves and two products per step. Expected
+improvement of a step ``alpha k``: ``dV(alpha) = alpha dV1 + alpha^2 / 2 dV2`` with
+``dV1 = sum_k k^T Q_u = sum_k |y_k|^2`` and ``dV2 = sum_k k^T Q_uu k = sum_k mu |k|^2 - |y_k|^2``
+(``y = Y[:, :, 0]``).
 """
 
 from __future__ import annotations
@@ -60,33 +63,30 @@ def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int) -> Sweep:
     B, N = model.r.shape
     s, u = slice(0, 1 + n), slice(1 + n, None)
     Vt = Vt_N
-    Vts, Ws, Qus, T0s = [Vt_N], [], [], []
-    fail = torch.zeros(B, dtype=torch.bool, device=Vt_N.device)
+    Vts, Ws, Ys, infos = [Vt_N], [], [], []
+    mu3 = mu[:, None, None]
     muI = None
     for k in range(N - 1, -1, -1):
         Qt = model.q_tilde(k, Vt)
         Q_uu = Qt[:, u, u]
         Q_us = Qt[:, u, s]
         if muI is None:
-            eye = torch.eye(Q_uu.shape[-1], dtype=Vt.dtype, device=Vt.device)
-            muI = mu[:, None, None] * eye
+            muI = mu3 * torch.eye(Q_uu.shape[-1], dtype=Vt.dtype, device=Vt.device)
         L, info = torch.linalg.cholesky_ex(muI - Q_uu)
-        fail |= info != 0
-        W = torch.cholesky_solve(Q_us, L)  # [k, K]
-        T = torch.baddbmm(Q_us, Q_uu, W)  # Q_uu W + Q_us
-        Wt = W.transpose(-1, -2)
-        Vt = torch.baddbmm(torch.baddbmm(Qt[:, s, s], Wt, T), Q_us.transpose(-1, -2), W)
-        Vt = 0.5 * (Vt + Vt.transpose(-1, -2))
+        Y = torch.linalg.solve_triangular(L, Q_us, upper=False)
+        W = torch.linalg.solve_triangular(L.transpose(-1, -2), Y, upper=True)  # [k, K]
+        Vt = torch.baddbmm(Qt[:, s, s], Y.transpose(-1, -2), Y)
+        Vt = torch.baddbmm(Vt, (mu3 * W).transpose(-1, -2), W)
         Vts.append(Vt)
         Ws.append(W)
-        Qus.append(Q_us[..., 0])
-        T0s.append(T[..., 0])
+        Ys.append(Y[..., 0])
+        infos.append(info)
     W = torch.stack(Ws[::-1], 1)  # (B, N, m, 1+n)
     Vt_all = torch.stack(Vts[::-1], 1)  # (B, N+1, 1+n, 1+n)
     k_ff = W[..., 0]
-    Q_u = torch.stack(Qus[::-1], 1)
-    T0 = torch.stack(T0s[::-1], 1)
-    dV1 = (k_ff * Q_u).sum((1, 2))
-    dV2 = (k_ff * T0).sum((1, 2)) - dV1
-    ok = ~fail & torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
+    y2 = (torch.stack(Ys, 1) ** 2).sum((1, 2))
+    dV1 = y2
+    dV2 = mu * (k_ff**2).sum((1, 2)) - y2
+    ok = (torch.stack(infos, 1) == 0).all(1)
+    ok &= torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
     return Sweep(k=k_ff, K=W[..., 1:], Vt=Vt_all, dV1=dV1, dV2=dV2, ok=ok)

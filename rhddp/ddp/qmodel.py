@@ -85,9 +85,7 @@ def value_grad_hessian(fn, *args: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         if g.requires_grad:
             eye = torch.eye(D, dtype=g.dtype, device=g.device)
             eye = eye.view(D, *([1] * (g.dim() - 1)), D).expand(D, *g.shape)
-            Hs = torch.autograd.grad(
-                g, args, eye, is_grads_batched=True, materialize_grads=True
-            )
+            Hs = torch.autograd.grad(g, args, eye, is_grads_batched=True, materialize_grads=True)
             H = torch.cat(Hs, -1).movedim(0, -2)
         else:  # linear in its inputs
             H = g.new_zeros(*g.shape, D)
@@ -278,7 +276,10 @@ class CollocationCloud:
         if int(nnz.max()) * 8 <= P.shape[0]:
             width = int(nnz.max())
             rows = torch.argsort((P == 0).to(torch.int8), dim=0, stable=True)[:width].T
-            self.gather = (rows.contiguous().to(device), P.gather(0, rows.T).T.contiguous().to(device))
+            self.gather = (
+                rows.contiguous().to(device),
+                P.gather(0, rows.T).T.contiguous().to(device),
+            )
 
     def fit(self, q: Tensor) -> Tensor:
         """Sample values q: (B, p) -> the flattened homogeneous Qt: (B, size^2)."""
@@ -314,9 +315,9 @@ class CollocationModel(_Batched):
         self.dr = rc - self.r.unsqueeze(-1)
         self.fit = cloud.fit
         self.size = cloud.size
-        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(
-            self.dr
-        ).flatten(1).all(1)
+        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(self.dr).flatten(
+            1
+        ).all(1)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""

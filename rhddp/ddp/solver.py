@@ -24,7 +24,7 @@ from rhddp.problem import Problem
 class DDPStatus(enum.Enum):
     """Why a problem stopped. The values are messages."""
 
-    CONVERGED = "converged: negligible expected improvement and update at minimal regularization"
+    CONVERGED = "converged: the expected improvement and the policy update are negligible"
     MAX_ITERATIONS = "stopped at the maximum number of iterations"
     REGULARIZATION_LIMIT = "stopped: regularization mu exceeded mu_max without an improving step"
     NON_FINITE = "stopped: non-finite dynamics, reward or derivatives (last finite iterate kept)"
@@ -77,7 +77,9 @@ class DDPSettings:
 
     def __post_init__(self) -> None:
         if self.q_model not in ("derivatives", "collocation"):
-            raise ValueError(f"q_model must be 'derivatives' or 'collocation', got {self.q_model!r}")
+            raise ValueError(
+                f"q_model must be 'derivatives' or 'collocation', got {self.q_model!r}"
+            )
         if self.max_iterations < 0:
             raise ValueError("max_iterations must be >= 0")
         if not (0.0 < self.mu_shrink < 1.0 < self.mu_growth):
@@ -182,8 +184,10 @@ def solve(
     5. **Line search.** All ``alpha`` (log-spaced 1 .. alpha_min) are rolled out in one
        batch. A step is acceptable when its rollout is finite, its actual improvement is
        positive and at least ``accept_ratio`` times the expected ``dV(alpha)``. The
-       acceptable step with the highest reward replaces the nominal and ``mu`` shrinks;
-       if none is acceptable the nominal is kept and ``mu`` grows (past ``mu_max``:
+       acceptable step with the highest reward replaces the nominal and ``mu`` shrinks.
+       If none is acceptable the nominal is kept; if then ``dV <= 100 eps (1 + |J|)``, below
+       the floating-point resolution of the reward, the problem stops with CONVERGED
+       (nothing measurable is left to gain); otherwise ``mu`` grows (past ``mu_max``:
        REGULARIZATION_LIMIT). Hence the reward never decreases.
 
     A stopped problem no longer changes.
@@ -192,6 +196,7 @@ def solve(
     B, N, m = U0.shape
     n = x0.shape[-1]
     dtype, device = x0.dtype, x0.device
+    eps = torch.finfo(dtype).eps
     alphas = torch.logspace(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
@@ -292,6 +297,9 @@ def solve(
             J = torch.where(accepted, J_new, J)
             mu, delta = _decrease(mu, delta, accepted, st)
             rejected = search & ~accepted
+            # Below the reward's floating-point resolution no improvement is measurable.
+            stop(rejected & (dV <= 100.0 * eps * (1.0 + J.abs())), DDPStatus.CONVERGED)
+            rejected &= code == _RUNNING
             mu, delta = _increase(mu, delta, rejected, st)
             stop(rejected & (mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
         mu, delta = _decrease(mu, delta, soften, st)

@@ -1,0 +1,48 @@
+# The pipeline's primary config: `python -m experiments.run` (the main job),
+# `python -m experiments.build_library`, `python -m experiments.evaluate`.
+# Schema: experiments/config.py (RunConfig). docs/pipeline.md describes every group.
+defaults:
+  - run_schema
+  - _self_
+  - swimmer: default
+  - solver: collocation
+  - receding: default
+  - library: small
+  - targets: jumps
+  - evaluate: default
+  - experiment: null
+  - sweep: null
+
+name: main
+seed: 0
+out_dir: outputs
+
+reward:
+  cx: 2.0
+  cu: 0.04
+
+runtime:
+  threads: 1
+  progress: null
+  record: true
+
+hydra:
+  job:
+    chdir: false
+    env_set:
+      OMP_WAIT_POLICY: ${oc.env:OMP_WAIT_POLICY,PASSIVE}
+    config:
+      override_dirname:
+        # what names a run directory; these keys name the experiment or change no result
+        exclude_keys: [name, out_dir, experiment, sweep, runtime.threads, runtime.progress,
+                       runtime.record]
+  # Deterministic run directories (run key = overrides + config hash): a restarted sweep
+  # finds its finished runs, and a single run with the same config as a sweep job reuses it.
+  run:
+    dir: ${out_dir}/${hydra:job.name}/${name}/${rhddp_run_key:${hydra:job.override_dirname}}
+  sweep:
+    dir: ${out_dir}/${hydra:job.name}/${name}
+    subdir: ${rhddp_run_key:${hydra:job.override_dirname}}
+  callbacks:
+    pipeline:
+      _target_: experiments.callbacks.PipelineCallback

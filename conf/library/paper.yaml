@@ -1,0 +1,4 @@
+# The paper's divergence remedy: the base trajectory and 20 additional ones.
+size: 21
+seed: ${seed}
+distance: [2.0, 8.0]

@@ -1,0 +1,398 @@
+"""Dataclass schemas of the pipeline's Hydra configs (one per config group), and validation.
+
+Every group under ``conf/`` merges into one field of :class:`RunConfig`, registered in Hydra's
+ConfigStore as ``run_schema`` and listed first in ``conf/config.yaml``'s defaults. OmegaConf
+then rejects, at composition, an unknown key (``swimmer.nlinks=3``), a value of the wrong
+type (``swimmer.n_links=three``) and an unknown enum value (``solver.q_model=newton``);
+Hydra itself rejects an unknown group or option. Ranges (``3 <= n_links <= 10``, ``dt > 0``,
+...) are checked by each dataclass's ``__post_init__``, which runs in :func:`validate`
+(``OmegaConf.to_object``). The entry points validate every job before any work starts
+(:mod:`experiments.callbacks`).
+
+This module imports neither torch nor the library, so that a bad override fails in about a
+second.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from hydra.errors import CompactHydraException
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+#: Link counts the pipeline accepts (the paper's range).
+MIN_LINKS, MAX_LINKS = 3, 10
+
+#: Top-level keys that do not change a run's results: left out of the config hash and of
+#: the run directory's name (see :func:`config_hash`).
+NON_RESULT_KEYS = ("name", "out_dir", "runtime")
+
+
+class ConfigError(CompactHydraException, ValueError):
+    """An invalid configuration value. Hydra prints just the message and exits with 1."""
+
+
+def _check(ok: bool, key: str, message: str, value: Any) -> None:
+    if not ok:
+        raise ConfigError(f"invalid config: {key} {message}, got {value!r}")
+
+
+def _positive(obj: Any, prefix: str, *names: str) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        _check(v is not None and math.isfinite(v) and v > 0, f"{prefix}.{name}",
+               "must be positive and finite", v)
+
+
+def _range(obj: Any, prefix: str, name: str) -> None:
+    v = list(getattr(obj, name))
+    _check(len(v) == 2 and 0 < v[0] <= v[1], f"{prefix}.{name}",
+           "must be [low, high] with 0 < low <= high", v)
+
+
+class QModel(enum.Enum):
+    """How DDP models the Q-function (paper §2.2): derivatives (eq. 4) or collocation."""
+
+    derivatives = "derivatives"
+    collocation = "collocation"
+
+
+class TargetKind(enum.Enum):
+    fixed = "fixed"
+    jumps = "jumps"
+    moving = "moving"
+
+
+# ---------------------------------------------------------------------- groups
+@dataclass
+class SwimmerConfig:
+    """``swimmer/``: the plant (DESIGN §2). Lengths and masses: a number or one per link."""
+
+    n_links: int = 3
+    link_length: Any = 1.0
+    link_mass: Any = 1.0
+    kn: float = 7.5
+    kt: float = 0.3
+    dt: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
+               f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
+        _positive(self, "swimmer", "kn", "kt", "dt")
+        _check(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
+        for name in ("link_length", "link_mass"):
+            v = getattr(self, name)
+            values = list(v) if isinstance(v, list | tuple) else [v]
+            ok = (len(values) in (1, self.n_links) and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                and x > 0 for x in values))
+            _check(ok, f"swimmer.{name}",
+                   f"must be a positive number or {self.n_links} positive numbers", v)
+
+
+@dataclass
+class SolverConfig:
+    """``solver/``: DDP settings (:class:`rhddp.ddp.DDPSettings`).
+
+    max_iterations: iterations of a solve from scratch (the first receding-horizon step);
+    warm re-solves get ``receding.warm_iterations``.
+    """
+
+    q_model: QModel = QModel.collocation
+    max_iterations: int = 100
+    second_order: bool = False
+    collocation_scale: float = 1e-3
+    collocation_pattern: str = "minimal"
+    mu_init: float = 0.0
+    mu_min: float = 1e-6
+    mu_max: float = 1e10
+    mu_growth: float = 2.0
+    mu_shrink: float = 0.5
+    line_search_steps: int = 11
+    alpha_min: float = 1e-3
+    accept_ratio: float = 0.1
+    tol_expected: float = 1e-10
+    tol_control: float = 1e-6
+
+    def __post_init__(self) -> None:
+        _check(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
+               self.max_iterations)
+        _check(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
+               self.line_search_steps)
+        _positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
+                  "tol_control")
+        _check(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
+               "must be >= 0", (self.mu_init, self.mu_min))
+        _check(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
+        _check(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
+        _check(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
+        _check(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
+               "must be 'minimal' or 'symmetric'", self.collocation_pattern)
+
+
+@dataclass
+class RecedingConfig:
+    """``receding/``: receding-horizon DDP (:class:`rhddp.receding.RecedingSettings`).
+
+    horizon: ``N``; steps: receding steps ``T`` per library trajectory; warm_iterations: DDP
+    iterations of each warm re-solve; init_noise/seed: the cold start's control noise;
+    plan_steps: receding steps whose whole finite-horizon plan is recorded (Fig. 1a).
+    """
+
+    horizon: int = 30
+    steps: int = 100
+    warm_iterations: int = 10
+    init_noise: float = 1e-2
+    seed: int = 0
+    plan_steps: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "steps", "warm_iterations"):
+            v = getattr(self, name)
+            _check(v >= 1, f"receding.{name}", "must be >= 1", v)
+        _check(self.init_noise >= 0, "receding.init_noise", "must be >= 0", self.init_noise)
+        bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
+        _check(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
+               list(self.plan_steps))
+
+
+@dataclass
+class LibraryConfig:
+    """``library/``: how many receding-horizon trajectories, and how the extra ones are drawn.
+
+    size: trajectories (1: only the base one, a straight swimmer with its target 5 m ahead);
+    the ``size − 1`` others start at rest with a random heading and jittered shape, target at
+    a distance uniform in ``distance`` in a random direction (:func:`rhddp.receding.sample_tasks`),
+    drawn from ``seed``.
+    """
+
+    size: int = 4
+    seed: int = 0
+    distance: list[float] = field(default_factory=lambda: [2.0, 8.0])
+
+    def __post_init__(self) -> None:
+        _check(self.size >= 1, "library.size", "must be >= 1", self.size)
+        _range(self, "library", "distance")
+
+
+@dataclass
+class TargetsConfig:
+    """``targets/``: the target schedule of the closed-loop episodes.
+
+    Every episode starts from a straight swimmer at rest; its first target lies at a distance
+    uniform in ``distance`` from the nose, in a direction uniform within ``±angle`` (rad) of
+    straight ahead. Then, by ``kind``:
+
+    - ``fixed``: the target stays.
+    - ``jumps``: at each of ``jump_steps`` it jumps to a distance uniform in ``jump_radius``
+      from the nose, at an angle uniform within ``±jump_angle`` of straight *behind*
+      (:class:`rhddp.simulate.JumpingTargets`).
+    - ``moving``: it moves on a circle of radius ``radius`` at ``speed`` m/s, starting from
+      the first target (:class:`rhddp.simulate.MovingTargets`).
+    """
+
+    kind: TargetKind = TargetKind.fixed
+    distance: list[float] = field(default_factory=lambda: [5.0, 5.0])
+    angle: float = 0.0
+    jump_steps: list[int] = field(default_factory=list)
+    jump_radius: list[float] = field(default_factory=lambda: [2.0, 5.0])
+    jump_angle: float = math.pi
+    radius: float = 3.0
+    speed: float = 0.1
+
+    def __post_init__(self) -> None:
+        _range(self, "targets", "distance")
+        _range(self, "targets", "jump_radius")
+        _check(0 <= self.angle <= math.pi + 1e-9, "targets.angle", "must be in [0, pi]",
+               self.angle)
+        _check(0 <= self.jump_angle <= math.pi + 1e-9, "targets.jump_angle",
+               "must be in [0, pi]", self.jump_angle)
+        _positive(self, "targets", "radius", "speed")
+        _check(self.kind != TargetKind.jumps or len(self.jump_steps) > 0, "targets.jump_steps",
+               "must not be empty for targets.kind=jumps", list(self.jump_steps))
+        _check(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
+               list(self.jump_steps))
+
+
+@dataclass
+class LimitsConfig:
+    """Hard limits on the controller's output (:class:`rhddp.controller.Limits`); null: off."""
+
+    torque: float | None = None
+    angular_velocity: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("torque", "angular_velocity"):
+            v = getattr(self, name)
+            _check(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
+                   "must be positive or null", v)
+
+
+@dataclass
+class BoundsConfig:
+    """Divergence bounds (:class:`rhddp.simulate.DivergenceBounds`)."""
+
+    max_torque: float = 100.0
+    max_angular_velocity: float = 30.0
+    max_energy: float = 1e3
+
+    def __post_init__(self) -> None:
+        _positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
+
+
+@dataclass
+class EvaluateConfig:
+    """``evaluate/``: closed-loop episodes of the library's nearest-neighbour controller.
+
+    library_file: for ``experiments.evaluate``: the library to evaluate (``experiments.run``
+    evaluates the library it has just built and ignores this); record_episodes: how many of
+    the episodes go into the Rerun recording (the tables hold all); trail_steps: length of
+    the nose trail drawn there; reach_radius: "reached the target" radius (m) of the metrics.
+    """
+
+    episodes: int = 16
+    steps: int = 300
+    seed: int = 0
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    bounds: BoundsConfig = field(default_factory=BoundsConfig)
+    reach_radius: float = 0.3
+    record_episodes: int = 8
+    trail_steps: int = 100
+    library_file: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "steps"):
+            v = getattr(self, name)
+            _check(v >= 1, f"evaluate.{name}", "must be >= 1", v)
+        _check(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
+               self.record_episodes)
+        _check(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
+        _positive(self, "evaluate", "reach_radius")
+
+
+@dataclass
+class RewardConfig:
+    """Reward weights of eq. (8): ``r = −cx |p|²/sqrt(|p|²+1) − cu |u|²``."""
+
+    cx: float = 2.0
+    cu: float = 0.04
+
+    def __post_init__(self) -> None:
+        _positive(self, "reward", "cx", "cu")
+
+
+@dataclass
+class RuntimeConfig:
+    """How to run, not what: left out of the config hash and the run directory's name.
+
+    threads: torch and numba threads per run (1 on shared machines and in parallel sweeps);
+    progress: tqdm bars (null: only on a terminal; TQDM_DISABLE=1 silences them);
+    record: write the Rerun recording.
+    """
+
+    threads: int = 1
+    progress: bool | None = None
+    record: bool = True
+
+    def __post_init__(self) -> None:
+        _check(self.threads >= 1, "runtime.threads", "must be >= 1", self.threads)
+
+
+@dataclass
+class RunConfig:
+    """The whole configuration of one run (``conf/config.yaml``).
+
+    name: experiment name, the directory under ``out_dir/<entry point>/`` its runs go to;
+    seed: the default of ``library.seed`` and ``evaluate.seed`` (and the ``seed`` column).
+    """
+
+    swimmer: SwimmerConfig = field(default_factory=SwimmerConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    receding: RecedingConfig = field(default_factory=RecedingConfig)
+    library: LibraryConfig = field(default_factory=LibraryConfig)
+    targets: TargetsConfig = field(default_factory=TargetsConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    name: str = "main"
+    seed: int = 0
+    out_dir: str = "outputs"
+
+    def __post_init__(self) -> None:
+        _check(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
+               "name", "must be a non-empty name without '/'", self.name)
+        late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
+        _check(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
+               list(self.targets.jump_steps))
+
+
+def register() -> None:
+    """Register the schema in Hydra's ConfigStore (idempotent)."""
+    ConfigStore.instance().store(name="run_schema", node=RunConfig)
+
+
+register()
+
+
+# ---------------------------------------------------------------------- validation
+def task_part(cfg: DictConfig) -> DictConfig:
+    """``cfg`` without Hydra's own ``hydra`` node (a copy)."""
+    c = cfg.copy()
+    if "hydra" in c:
+        with open_dict(c):
+            del c["hydra"]
+    return c
+
+
+def validate(cfg: DictConfig) -> RunConfig:
+    """The config as a :class:`RunConfig`, with every range check run; else ConfigError."""
+    try:
+        obj = OmegaConf.to_object(task_part(cfg))
+    except ConfigError:
+        raise
+    except Exception as exc:  # an OmegaConf error (missing value, bad interpolation, ...)
+        raise ConfigError(f"invalid config: {exc}") from exc
+    if not isinstance(obj, RunConfig):
+        raise ConfigError(f"the config is not a RunConfig (got {type(obj).__name__}); "
+                          "does conf/config.yaml list run_schema first in its defaults?")
+    return obj
+
+
+def config_hash(cfg: DictConfig, length: int = 8) -> str:
+    """A short stable hash of everything that changes a run's results.
+
+    The resolved config without ``hydra`` and :data:`NON_RESULT_KEYS`, as sorted JSON.
+    """
+    c = task_part(cfg)
+    data = OmegaConf.to_container(c, resolve=True, enum_to_str=True)
+    for key in NON_RESULT_KEYS:
+        data.pop(key, None)
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:length]
+
+
+def run_key(override_dirname: str, cfg: DictConfig) -> str:
+    """The run directory's name: the overrides that define it, then the config hash.
+
+    ``receding.horizon=20,swimmer.n_links=4_1a2b3c4d``, or ``defaults_1a2b3c4d`` without
+    overrides. Deterministic, so a restarted sweep finds its finished runs; the hash keeps a
+    run from landing in the directory of a run with the same overrides but other defaults.
+    """
+    key = override_dirname.replace("/", "|") or "defaults"
+    if len(key) > 180:
+        key = key[:180]
+    return f"{key}_{config_hash(cfg)}"
+
+
+def _run_key_resolver(override_dirname: str, *, _root_: DictConfig) -> str:
+    return run_key(str(override_dirname), _root_)
+
+
+if not OmegaConf.has_resolver("rhddp_run_key"):
+    OmegaConf.register_new_resolver("rhddp_run_key", _run_key_resolver)

@@ -1,0 +1,321 @@
+"""The pipeline's stages on validated configs: build a library, evaluate it, write the outputs.
+
+The entry points (:mod:`experiments.build_library`, :mod:`experiments.evaluate`,
+:mod:`experiments.run`) compose these. Each stage takes the :class:`RunConfig` and returns
+records; :func:`write_build` and :func:`write_evaluation` turn records into parquet tables
+(:mod:`experiments.sinks.parquet_sink`) and Rerun logs (:mod:`experiments.sinks.rerun_sink`).
+
+Files of a run directory: ``library.npz``, ``recording.rrd``, ``tables/*.parquet``,
+``config.yaml`` (the resolved config), then ``done.json`` (:mod:`experiments.rundir`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from experiments.config import RunConfig, TargetKind
+from experiments.rundir import RunContext, atomic_path
+from experiments.sinks import parquet_sink as pqs
+from rhddp.controller import LibraryController, Limits
+from rhddp.coordinates import internal_slices
+from rhddp.ddp import DDPSettings, DDPStatus
+from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.receding import RecedingResult, RecedingSettings, build_library
+from rhddp.simulate import (
+    DivergenceBounds,
+    FixedTargets,
+    JumpingTargets,
+    MovingTargets,
+    SimulationResult,
+    simulate,
+)
+from rhddp.swimmer import Swimmer
+
+log = logging.getLogger(__name__)
+
+LIBRARY_FILE = "library.npz"
+RECORDING_FILE = "recording.rrd"
+_STATUS = [s.name for s in DDPStatus]
+
+
+# ---------------------------------------------------------------------- set-up
+def set_threads(n: int) -> None:
+    """Use ``n`` threads in torch and in the numba swimmer kernels."""
+    torch.set_num_threads(n)
+    try:
+        import numba
+
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    except ImportError:  # pragma: no cover - numba is a dependency
+        pass
+
+
+def make_swimmer(spec: RunConfig) -> Swimmer:
+    s = spec.swimmer
+    return Swimmer(s.n_links, link_length=s.link_length, link_mass=s.link_mass, kn=s.kn,
+                   kt=s.kt, dt=s.dt)
+
+
+def receding_settings(spec: RunConfig) -> RecedingSettings:
+    s, r = spec.solver, spec.receding
+    ddp = DDPSettings(
+        q_model=s.q_model.value, max_iterations=s.max_iterations, second_order=s.second_order,
+        collocation_scale=s.collocation_scale, collocation_pattern=s.collocation_pattern,
+        mu_init=s.mu_init, mu_min=s.mu_min, mu_max=s.mu_max, mu_growth=s.mu_growth,
+        mu_shrink=s.mu_shrink, line_search_steps=s.line_search_steps, alpha_min=s.alpha_min,
+        accept_ratio=s.accept_ratio, tol_expected=s.tol_expected, tol_control=s.tol_control,
+    )
+    return RecedingSettings(
+        horizon=r.horizon, steps=r.steps, first_iterations=s.max_iterations,
+        warm_iterations=r.warm_iterations, init_noise=r.init_noise, seed=r.seed,
+        plan_steps=tuple(r.plan_steps), ddp=ddp, cx=spec.reward.cx, cu=spec.reward.cu,
+    )
+
+
+def config_columns(spec: RunConfig, ctx: RunContext, *, horizon: int, library_size: int,
+                   q_model: str) -> dict[str, Any]:
+    """The config columns every table row carries (:data:`parquet_sink.CONFIG_SCHEMA`)."""
+    lim = spec.evaluate.limits
+    return {
+        "run_id": ctx.run_id, "experiment": spec.name, "config_hash": ctx.config_hash,
+        "n_links": spec.swimmer.n_links, "horizon": int(horizon),
+        "library_size": int(library_size), "seed": spec.seed, "q_model": q_model,
+        "targets": spec.targets.kind.value, "torque_limit": lim.torque,
+        "angular_velocity_limit": lim.angular_velocity,
+    }
+
+
+def save_config(cfg, ctx: RunContext) -> None:
+    with atomic_path(ctx.dir / "config.yaml") as tmp:
+        OmegaConf.save(cfg, tmp, resolve=True)
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().cpu().numpy()
+
+
+# ---------------------------------------------------------------------- build
+def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, RecedingResult]:
+    """The library of ``library.size`` receding-horizon trajectories (one batch)."""
+    lib, res = build_library(
+        swimmer, spec.library.size, receding_settings(spec), seed=spec.library.seed,
+        distance=tuple(spec.library.distance), progress=spec.runtime.progress,
+    )
+    sweeps = res.sweeps[:, 1:].float() if res.sweeps.shape[1] > 1 else res.sweeps.float()
+    log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); warm "
+             "re-solves took %.2f DDP sweeps on average (%.0f%% in 1-2)", spec.library.size,
+             spec.receding.steps, len(lib), spec.receding.horizon, sweeps.mean().item(),
+             100 * (sweeps <= 2).float().mean().item())
+    return lib, res
+
+
+def build_summary(lib: TrajectoryLibrary, res: RecedingResult, swimmer: Swimmer) -> dict:
+    dist = torch.linalg.vector_norm(swimmer.nose(res.X[:, -1]) - res.targets, dim=-1)
+    return {"library_points": len(lib), "library_trajectories": lib.n_trajectories,
+            "mean_sweeps": float(res.sweeps.float().mean()),
+            "receding_final_distance": [round(float(v), 4) for v in dist]}
+
+
+def write_build(ctx: RunContext, config: dict, swimmer: Swimmer, lib: TrajectoryLibrary,
+                res: RecedingResult) -> dict[str, Path]:
+    """Library file and the ``receding``/``plans`` tables."""
+    paths = {"library": lib.save(ctx.dir / LIBRARY_FILE)}
+    B, T = res.U.shape[:2]
+    d = swimmer.n_links
+    X = res.X[:, :T]
+    nose = _np(swimmer.nose(X))
+    w = _np(X[..., swimmer.ANGVEL])
+    reward = _np(_reward(swimmer, X, res.U, res.targets[:, None].expand(B, T, 2), config))
+    cols = {
+        "trajectory": np.repeat(np.arange(B), T), "step": np.tile(np.arange(T), B),
+        "time": np.tile(np.arange(T) * swimmer.dt, B), "reward": reward.reshape(-1),
+        "V0": _np(res.V0).reshape(-1), "sweeps": _np(res.sweeps).reshape(-1),
+        "status": [_STATUS[i] for i in _np(res.status).reshape(-1)],
+        "target_x": np.repeat(_np(res.targets[:, 0]), T),
+        "target_y": np.repeat(_np(res.targets[:, 1]), T),
+        "nose_x": nose[..., 0].reshape(-1), "nose_y": nose[..., 1].reshape(-1),
+        "torque": _np(res.U).reshape(B * T, -1), "angular_velocity": w.reshape(B * T, d),
+        "state": _np(X).reshape(B * T, -1), "internal": _np(res.Z[:, :T]).reshape(B * T, -1),
+    }
+    paths["receding"] = pqs.write_table(ctx.dir, "receding",
+                                        pqs.make_table("receding", config, cols))
+    rows: dict[str, list] = {k: [] for k in ("trajectory", "plan_step", "k", "time", "state",
+                                             "internal", "angular_velocity")}
+    wz = internal_slices(d)["ANGVEL"]
+    for t in sorted(res.plans):
+        Zp, Xp = _np(res.plans[t]), _np(res.plans_abs[t])
+        N1 = Zp.shape[1]
+        rows["trajectory"].append(np.repeat(np.arange(B), N1))
+        rows["plan_step"].append(np.full(B * N1, t))
+        rows["k"].append(np.tile(np.arange(N1), B))
+        rows["time"].append(np.tile((t + np.arange(N1)) * swimmer.dt, B))
+        rows["state"].append(Xp.reshape(B * N1, -1))
+        rows["internal"].append(Zp.reshape(B * N1, -1))
+        rows["angular_velocity"].append(Zp[..., wz].reshape(B * N1, -1))
+    nz, n = res.Z.shape[-1], res.X.shape[-1]
+    empty = {"state": (0, n), "internal": (0, nz), "angular_velocity": (0, d)}
+    cols = {k: (np.concatenate(v) if v else np.zeros(empty.get(k, (0,)))) for k, v in
+            rows.items()}
+    paths["plans"] = pqs.write_table(ctx.dir, "plans", pqs.make_table("plans", config, cols))
+    return paths
+
+
+def _reward(swimmer, X, U, targets, config) -> torch.Tensor:
+    from rhddp.reward import swimmer_reward
+
+    return swimmer_reward(swimmer, X, U, targets, config["_cx"], config["_cu"])
+
+
+# ---------------------------------------------------------------------- evaluate
+def episode_starts(spec: RunConfig, swimmer: Swimmer, seed: int):
+    """Straight swimmers at rest and their first targets: ``(E, n)``, ``(E, 2)``."""
+    E, tg = spec.evaluate.episodes, spec.targets
+    g = torch.Generator().manual_seed(seed)
+    x0 = swimmer.straight_state(batch_shape=(E,))
+    lo, hi = tg.distance
+    r = lo + (hi - lo) * torch.rand(E, generator=g, dtype=torch.float64)
+    phi = (2 * torch.rand(E, generator=g, dtype=torch.float64) - 1) * tg.angle
+    # the nose points along −t̂_1 = (−1, 0) for a straight swimmer with heading 0
+    ahead = torch.stack((-torch.cos(phi), -torch.sin(phi)), -1)
+    return x0, swimmer.nose(x0) + (r[:, None] * ahead).to(swimmer.dtype)
+
+
+def target_schedule(spec: RunConfig, swimmer: Swimmer, initial: torch.Tensor, seed: int):
+    tg = spec.targets
+    if tg.kind == TargetKind.fixed:
+        return FixedTargets(initial)
+    if tg.kind == TargetKind.jumps:
+        return JumpingTargets(initial, jump_steps=tuple(tg.jump_steps), batch=initial.shape[0],
+                              seed=seed, radius=tuple(tg.jump_radius), angle=tg.jump_angle)
+    centre = initial - torch.tensor([tg.radius, 0.0], dtype=initial.dtype)
+    return MovingTargets(centre, radius=tg.radius, speed=tg.speed, dt=swimmer.dt)
+
+
+@dataclass
+class Evaluation:
+    """Closed-loop episodes: the simulation, the library value model along them ``(E, T)``,
+    and the first targets' distances ``(E,)``."""
+
+    sim: SimulationResult
+    value: np.ndarray
+    start_distance: np.ndarray
+
+
+def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor) -> np.ndarray:
+    """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``."""
+    ok = index >= 0
+    j = index.clamp(min=0)
+    dz = torch.nan_to_num(z.to(lib.z.dtype) - lib.z[j])
+    v = lib.V0[j] + (lib.Vz[j] * dz).sum(-1) + 0.5 * (dz[..., None, :] @ lib.Vzz[j]
+                                                       @ dz[..., :, None])[..., 0, 0]
+    return _np(torch.where(ok, v, torch.full_like(v, math.nan)))
+
+
+def evaluate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
+    """Run ``evaluate.episodes`` closed-loop episodes together."""
+    ev = spec.evaluate
+    start_seed, jump_seed = (int(s.generate_state(1)[0])
+                             for s in np.random.SeedSequence(ev.seed).spawn(2))
+    x0, first = episode_starts(spec, swimmer, start_seed)
+    limits = Limits(torque=ev.limits.torque, angular_velocity=ev.limits.angular_velocity)
+    bounds = DivergenceBounds(max_torque=ev.bounds.max_torque,
+                              max_angular_velocity=ev.bounds.max_angular_velocity,
+                              max_energy=ev.bounds.max_energy)
+    sim = simulate(swimmer, LibraryController(lib, limits), x0,
+                   target_schedule(spec, swimmer, first, jump_seed), ev.steps, bounds=bounds,
+                   cx=spec.reward.cx, cu=spec.reward.cu, progress=spec.runtime.progress)
+    start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
+    return Evaluation(sim=sim, value=library_value(lib, sim.internal, sim.index),
+                      start_distance=start)
+
+
+def evaluation_summary(spec: RunConfig, ev: Evaluation) -> dict[str, Any]:
+    m = ev.sim.metrics(spec.evaluate.reach_radius)
+    reached = torch.isfinite(m["time_to_target"])
+    summary = {
+        "episodes": int(m["diverged"].numel()),
+        "diverged_fraction": float(m["diverged"].float().mean()),
+        "reached_fraction": float(reached.float().mean()),
+        "median_final_distance": float(m["final_distance"].median()),
+        "mean_total_reward": float(m["total_reward"].mean()),
+    }
+    log.info("evaluation: %d episodes of %d steps: %.0f%% reached the target (%.1f m), "
+             "%.0f%% diverged, median final distance %.3f m", summary["episodes"],
+             spec.evaluate.steps, 100 * summary["reached_fraction"], spec.evaluate.reach_radius,
+             100 * summary["diverged_fraction"], summary["median_final_distance"])
+    return summary
+
+
+def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,
+                     lib: TrajectoryLibrary, ev: Evaluation) -> dict[str, Path]:
+    """The ``episodes`` and ``steps`` tables."""
+    sim = ev.sim
+    E, T = sim.rewards.shape
+    m = sim.metrics(spec.evaluate.reach_radius)
+    cols = {
+        "episode": np.arange(E), "steps": np.full(E, T), "start_distance": ev.start_distance,
+        **{k: _np(m[k]) for k in ("final_distance", "final_speed", "time_to_target",
+                                  "total_reward", "diverged", "diverged_time")},
+        "diverged_step": _np(sim.diverged_step), "reason": sim.reasons(),
+        "library_points": np.full(E, len(lib)),
+    }
+    paths = {"episodes": pqs.write_table(ctx.dir, "episodes",
+                                         pqs.make_table("episodes", config, cols))}
+    X = sim.states[:, :T]
+    alive = _np(sim.alive)
+    nose, tgt = _np(sim.noses[:, :T]), _np(sim.targets)
+    idx = _np(sim.index)
+    traj = np.where(idx >= 0, _np(lib.trajectory)[np.clip(idx, 0, None)], -1)
+    flat = lambda a: a.reshape(E * T, *a.shape[2:])  # noqa: E731
+    cols = {
+        "episode": np.repeat(np.arange(E), T), "step": np.tile(np.arange(T), E),
+        "time": np.tile(np.arange(T) * swimmer.dt, E), "alive": flat(alive),
+        "reward": flat(np.where(alive, _np(sim.rewards), np.nan)), "value": flat(ev.value),
+        "nn_index": flat(idx), "nn_trajectory": flat(traj),
+        "distance": flat(np.linalg.norm(tgt - nose, axis=-1)),
+        "nose_x": flat(nose[..., 0]), "nose_y": flat(nose[..., 1]),
+        "target_x": flat(tgt[..., 0]), "target_y": flat(tgt[..., 1]),
+        "com_x": flat(_np(X[..., 0])), "com_y": flat(_np(X[..., 1])),
+        "heading": flat(_np(X[..., 2])),
+        "speed": flat(_np(torch.linalg.vector_norm(X[..., swimmer.VEL], dim=-1))),
+        "torque": flat(_np(sim.actions)), "angular_velocity": flat(_np(X[..., swimmer.ANGVEL])),
+        "state": flat(_np(X)), "internal": flat(_np(sim.internal)),
+    }
+    paths["steps"] = pqs.write_table(ctx.dir, "steps", pqs.make_table("steps", config, cols))
+    return paths
+
+
+# ---------------------------------------------------------------------- recording
+def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
+                    res: RecedingResult | None = None, lib: TrajectoryLibrary | None = None,
+                    ev: Evaluation | None = None) -> Path:
+    """``recording.rrd``: the library's trajectories (``res``) and/or the episodes (``ev``)."""
+    from experiments.sinks import rerun_sink as rs
+
+    path = ctx.dir / RECORDING_FILE
+    with rs.recording(path, application_id=f"rhddp/{spec.name}", recording_id=ctx.run_id,
+                      default_blueprint=rs.blueprint(library=res is not None)) as rec:
+        if res is not None:
+            rs.log_library(rec, joints=_np(swimmer.joints(res.X)), targets=_np(res.targets),
+                           V0=_np(res.V0), sweeps=_np(res.sweeps))
+        if ev is not None:
+            sim, k = ev.sim, min(spec.evaluate.record_episodes, ev.sim.rewards.shape[0])
+            if k:
+                rs.log_episodes(
+                    rec, joints=_np(swimmer.joints(sim.states[:k])), targets=_np(sim.targets[:k]),
+                    torque=_np(sim.actions[:k]),
+                    angular_velocity=_np(sim.states[:k, :-1, swimmer.ANGVEL]),
+                    reward=_np(sim.rewards[:k]), value=ev.value[:k], nn_index=_np(sim.index[:k]),
+                    alive=_np(sim.alive[:k]), dt=swimmer.dt,
+                    reach_radius=spec.evaluate.reach_radius,
+                    trail_steps=spec.evaluate.trail_steps,
+                )
+    return path

@@ -1,0 +1,193 @@
+"""Rerun recordings of a run: the swimmers in 2-D over time, the library, time series.
+
+Only :func:`recording` opens a recording (a file sink, no viewer, never ``rr.init``); every
+``log_*`` helper takes the :class:`rerun.RecordingStream` explicitly and plain numpy arrays,
+and sends whole series at once with ``send_columns``.
+
+Entities (``e`` = episode ``000``, ``001``, …; ``k`` = library trajectory):
+
+- ``/world/e/swimmer`` line strip of the links, ``/world/e/nose`` point, ``/world/e/trail``
+  the nose's last positions, ``/world/e/target`` a ring of the reach radius;
+- ``/plots/{torque,angular_velocity,reward,value,nn_index,distance}/e`` scalars;
+- ``/library/k/swimmer`` (timeline ``receding_step``), ``/library/k/nose_path`` and
+  ``/library/k/target`` (static), ``/library/stored`` the nose positions of every stored
+  point; ``/library_plots/{V0,sweeps}/k`` scalars.
+
+Timelines: ``step`` (control step), ``time`` (s) for the episodes; ``receding_step`` for the
+library's trajectories. Read back without a viewer with ``rerun.chunk.RrdReader``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from experiments.rundir import atomic_path
+
+PLOTS = ("torque", "angular_velocity", "reward", "value", "nn_index", "distance")
+
+_PALETTE = np.array([
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+], dtype=np.uint8)
+
+
+def color(i: int) -> np.ndarray:
+    return _PALETTE[i % len(_PALETTE)]
+
+
+def blueprint(*, library: bool = True) -> rrb.Blueprint:
+    """A 2-D view of the swimmers (and one of the library) beside the time series."""
+    spatial = [rrb.Spatial2DView(origin="/world", name="swimmers")]
+    if library:
+        spatial.append(rrb.Spatial2DView(origin="/library", name="library trajectories"))
+    plots = [rrb.TimeSeriesView(origin=f"/plots/{p}", name=p.replace("_", " "))
+             for p in PLOTS]
+    parts = [rrb.Vertical(*spatial, row_shares=[3, 2][: len(spatial)]), rrb.Vertical(*plots)]
+    if library:
+        parts.append(rrb.Vertical(
+            rrb.TimeSeriesView(origin="/library_plots/V0", name="library V0"),
+            rrb.TimeSeriesView(origin="/library_plots/sweeps", name="DDP sweeps per step"),
+        ))
+    return rrb.Blueprint(rrb.Horizontal(*parts, column_shares=[3, 2, 2][: len(parts)]),
+                         collapse_panels=False)
+
+
+@contextlib.contextmanager
+def recording(path: str | os.PathLike, *, application_id: str = "rhddp",
+              recording_id: str | None = None,
+              default_blueprint: rrb.Blueprint | None = None) -> Iterator[rr.RecordingStream]:
+    """A recording saved to ``path`` (``.rrd``): written to a temporary file, renamed at the end.
+
+    No viewer is spawned; the blueprint is stored in the file.
+    """
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        rec.save(tmp, default_blueprint=default_blueprint)
+        rec.set_log_time_enabled(False)
+        try:
+            yield rec
+        finally:
+            rec.flush()
+            rec.disconnect()
+
+
+def _index(steps: np.ndarray, dt: float) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn("step", sequence=steps),
+            rr.TimeColumn("time", duration=steps.astype(np.float64) * dt)]
+
+
+def _scalars(rec: rr.RecordingStream, path: str, index: list[rr.TimeColumn],
+             values: np.ndarray, names: Sequence[str] | None = None) -> None:
+    if names is not None:
+        rec.log(path, rr.SeriesLines(names=list(names)), static=True)
+    rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
+
+
+def log_episodes(
+    rec: rr.RecordingStream,
+    *,
+    joints: np.ndarray,
+    targets: np.ndarray,
+    torque: np.ndarray,
+    angular_velocity: np.ndarray,
+    reward: np.ndarray,
+    value: np.ndarray,
+    nn_index: np.ndarray,
+    alive: np.ndarray,
+    dt: float,
+    reach_radius: float = 0.3,
+    trail_steps: int = 100,
+) -> None:
+    """Log ``E`` closed-loop episodes of ``T`` steps.
+
+    Args:
+        joints: ``(E, T+1, d+1, 2)`` link end points, the nose first.
+        targets: ``(E, T, 2)``; torque ``(E, T, m)``; angular_velocity ``(E, T, d)``;
+            reward, value ``(E, T)``; nn_index ``(E, T)`` int; alive ``(E, T)`` bool.
+        dt: control period (s), for the ``time`` timeline.
+    """
+    E, T1 = joints.shape[:2]
+    m, d = torque.shape[-1], angular_velocity.shape[-1]
+    noses = joints[:, :, 0]
+    distance = np.linalg.norm(targets - noses[:, 1:], axis=-1)  # after each step, as metrics
+    for e in range(E):
+        tag = f"{e:03d}"
+        live = np.flatnonzero(alive[e])
+        # The state after the last live action is still drawn (the frozen swimmer).
+        frames = np.arange(T1) if len(live) == T1 - 1 else np.arange(live[-1] + 2 if len(
+            live) else 1)
+        index = _index(frames, dt)
+        c = np.tile(np.append(color(e), 255).astype(np.uint8), (len(frames), 1))
+        rec.send_columns(f"/world/{tag}/swimmer", indexes=index, columns=rr.LineStrips2D.columns(
+            strips=list(joints[e, frames]), colors=c, radii=np.full(len(frames), 0.04)))
+        rec.send_columns(f"/world/{tag}/nose", indexes=index, columns=rr.Points2D.columns(
+            positions=noses[e, frames], colors=c, radii=np.full(len(frames), 0.07)))
+        trail = [noses[e, max(0, t - trail_steps): t + 1] for t in frames]
+        rec.send_columns(f"/world/{tag}/trail", indexes=index, columns=rr.LineStrips2D.columns(
+            strips=trail, colors=c, radii=np.full(len(frames), 0.015)))
+        steps = np.arange(targets.shape[1])
+        tindex = _index(steps, dt)
+        rec.send_columns(f"/world/{tag}/target", indexes=tindex, columns=rr.Ellipses2D.columns(
+            centers=targets[e], half_sizes=np.full((len(steps), 2), reach_radius),
+            colors=np.tile(np.append(color(e), 255).astype(np.uint8), (len(steps), 1))))
+        if not len(live):
+            continue
+        lindex = _index(live, dt)
+        _scalars(rec, f"/plots/torque/{tag}", lindex, torque[e, live],
+                 [f"e{tag} tau{j + 1}" for j in range(m)])
+        _scalars(rec, f"/plots/angular_velocity/{tag}", lindex, angular_velocity[e, live],
+                 [f"e{tag} w{j + 1}" for j in range(d)])
+        for name, series in (("reward", reward), ("value", value), ("distance", distance)):
+            _scalars(rec, f"/plots/{name}/{tag}", lindex, series[e, live], [f"e{tag}"])
+        _scalars(rec, f"/plots/nn_index/{tag}", lindex, nn_index[e, live].astype(np.float64),
+                 [f"e{tag}"])
+
+
+def log_library(
+    rec: rr.RecordingStream,
+    *,
+    joints: np.ndarray,
+    targets: np.ndarray,
+    V0: np.ndarray,
+    sweeps: np.ndarray,
+) -> None:
+    """Log the library's ``L`` receding-horizon trajectories of ``T`` steps.
+
+    Args:
+        joints: ``(L, T+1, d+1, 2)`` link end points along each run (nose first).
+        targets: ``(L, 2)`` each run's target; V0, sweeps: ``(L, T)`` the kept value and the
+            DDP iterations at each receding step. The stored points are ``joints[:, :T]``.
+    """
+    L, T1 = joints.shape[:2]
+    steps = np.arange(T1)
+    for k in range(L):
+        tag = f"{k:03d}"
+        c = np.append(color(k), 255).astype(np.uint8)
+        rec.send_columns(f"/library/{tag}/swimmer",
+                         indexes=[rr.TimeColumn("receding_step", sequence=steps)],
+                         columns=rr.LineStrips2D.columns(strips=list(joints[k]),
+                                                         colors=np.tile(c, (T1, 1))))
+        rec.log(f"/library/{tag}/nose_path", rr.LineStrips2D([joints[k, :, 0]], colors=[c],
+                                                             radii=[0.02]), static=True)
+        rec.log(f"/library/{tag}/target", rr.Ellipses2D(centers=[targets[k]],
+                                                         half_sizes=[[0.3, 0.3]], colors=[c]),
+                static=True)
+        index = [rr.TimeColumn("receding_step", sequence=steps[:-1])]
+        rec.log(f"/library_plots/V0/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
+        rec.send_columns(f"/library_plots/V0/{tag}", indexes=index,
+                         columns=rr.Scalars.columns(scalars=V0[k]))
+        rec.log(f"/library_plots/sweeps/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
+        rec.send_columns(f"/library_plots/sweeps/{tag}", indexes=index,
+                         columns=rr.Scalars.columns(scalars=sweeps[k].astype(np.float64)))
+    stored = joints[:, :-1, 0].reshape(-1, 2)
+    colors = np.repeat(np.stack([np.append(color(k), 255) for k in range(L)]).astype(np.uint8),
+                       T1 - 1, axis=0)
+    rec.log("/library/stored", rr.Points2D(stored, colors=colors, radii=0.03), static=True)
