@@ -63,7 +63,7 @@ def row(name, d, B, wall, iters, rewards, statuses="", batched=False):
 def bench_ours(d: int, B: int, q_model: str) -> str:
     _, task, x0, U0 = make(d, B)
     st = DDPSettings(q_model=q_model, max_iterations=200)
-    solve(task, x0[:1], U0[:1], DDPSettings(q_model=q_model, max_iterations=2))  # warm-up
+    solve(task, x0, U0, DDPSettings(q_model=q_model, max_iterations=1))  # warm-up
     t = time.perf_counter()
     res = solve(task, x0, U0, st)
     wall = time.perf_counter() - t

@@ -48,7 +48,7 @@ def sweep_jobs(config: DictConfig) -> list[list[str]] | None:
 
 class PipelineCallback(Callback):
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        validate(config)
+        validate(config, job=config.hydra.job.name)
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
@@ -62,7 +62,8 @@ class PipelineCallback(Callback):
             tic = time.perf_counter()
             for job in jobs:
                 try:
-                    validate(loader.load_sweep_config(config, list(job)))
+                    validate(loader.load_sweep_config(config, list(job)),
+                             job=config.hydra.job.name)
                 except ConfigError as exc:
                     raise ConfigError(f"sweep job [{' '.join(job)}]: {exc}") from None
             log.info("validated the configs of %d jobs in %.1f s", len(jobs),

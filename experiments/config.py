@@ -350,8 +350,11 @@ def task_part(cfg: DictConfig) -> DictConfig:
     return c
 
 
-def validate(cfg: DictConfig) -> RunConfig:
-    """The config as a :class:`RunConfig`, with every range check run; else ConfigError."""
+def validate(cfg: DictConfig, job: str | None = None) -> RunConfig:
+    """The config as a :class:`RunConfig`, with every range check run; else ConfigError.
+
+    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements.
+    """
     try:
         obj = OmegaConf.to_object(task_part(cfg))
     except ConfigError:
@@ -361,6 +364,9 @@ def validate(cfg: DictConfig) -> RunConfig:
     if not isinstance(obj, RunConfig):
         raise ConfigError(f"the config is not a RunConfig (got {type(obj).__name__}); "
                           "does conf/config.yaml list run_schema first in its defaults?")
+    if job == "evaluate" and not obj.evaluate.library_file:
+        raise ConfigError("invalid config: experiments.evaluate needs a library: pass "
+                          "evaluate.library_file=path/to/library.npz")
     return obj
 
 

@@ -29,6 +29,7 @@ from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPSettings, DDPStatus
 from rhddp.library import TrajectoryLibrary, swimmer_metadata
 from rhddp.receding import RecedingResult, RecedingSettings, build_library
+from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
     DivergenceBounds,
     FixedTargets,
@@ -109,6 +110,7 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
         swimmer, spec.library.size, receding_settings(spec), seed=spec.library.seed,
         distance=tuple(spec.library.distance), progress=spec.runtime.progress,
     )
+    lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed)
     sweeps = res.sweeps[:, 1:].float() if res.sweeps.shape[1] > 1 else res.sweeps.float()
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); warm "
              "re-solves took %.2f DDP sweeps on average (%.0f%% in 1-2)", spec.library.size,
@@ -124,8 +126,8 @@ def build_summary(lib: TrajectoryLibrary, res: RecedingResult, swimmer: Swimmer)
             "receding_final_distance": [round(float(v), 4) for v in dist]}
 
 
-def write_build(ctx: RunContext, config: dict, swimmer: Swimmer, lib: TrajectoryLibrary,
-                res: RecedingResult) -> dict[str, Path]:
+def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,
+                lib: TrajectoryLibrary, res: RecedingResult) -> dict[str, Path]:
     """Library file and the ``receding``/``plans`` tables."""
     paths = {"library": lib.save(ctx.dir / LIBRARY_FILE)}
     B, T = res.U.shape[:2]
@@ -133,7 +135,8 @@ def write_build(ctx: RunContext, config: dict, swimmer: Swimmer, lib: Trajectory
     X = res.X[:, :T]
     nose = _np(swimmer.nose(X))
     w = _np(X[..., swimmer.ANGVEL])
-    reward = _np(_reward(swimmer, X, res.U, res.targets[:, None].expand(B, T, 2), config))
+    reward = _np(swimmer_reward(swimmer, X, res.U, res.targets[:, None].expand(B, T, 2),
+                                spec.reward.cx, spec.reward.cu))
     cols = {
         "trajectory": np.repeat(np.arange(B), T), "step": np.tile(np.arange(T), B),
         "time": np.tile(np.arange(T) * swimmer.dt, B), "reward": reward.reshape(-1),
@@ -166,12 +169,6 @@ def write_build(ctx: RunContext, config: dict, swimmer: Swimmer, lib: Trajectory
             rows.items()}
     paths["plans"] = pqs.write_table(ctx.dir, "plans", pqs.make_table("plans", config, cols))
     return paths
-
-
-def _reward(swimmer, X, U, targets, config) -> torch.Tensor:
-    from rhddp.reward import swimmer_reward
-
-    return swimmer_reward(swimmer, X, U, targets, config["_cx"], config["_cu"])
 
 
 # ---------------------------------------------------------------------- evaluate

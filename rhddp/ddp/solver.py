@@ -213,6 +213,11 @@ def solve(
 
     U = U0.clone()
     X, J, finite = rollout(problem, x0, U)
+    if X.shape[0] != B or J.shape != (B,):
+        raise ValueError(
+            f"the problem maps a batch of {B} to {tuple(J.shape)} rewards: its per-problem "
+            "parameters must have the batch size of x0 and U0"
+        )
     J0 = J.clone()
     code = torch.zeros(B, dtype=torch.long, device=device)
     code[~finite] = _CODE[DDPStatus.NON_FINITE]

@@ -1,0 +1,223 @@
+"""The swimmer task shared by the single and the vector environment (batched, no Gymnasium).
+
+Both environments hold ``B`` swimmers (``B = 1`` for :class:`~rhddp.envs.SwimmerEnv`) and
+call the same two functions, so they have the same semantics by construction:
+
+- :meth:`SwimmerTask.sample_start` draws one episode's start and target from a
+  ``numpy.random.Generator`` (the seeded rule, one generator per sub-environment);
+- :meth:`SwimmerTask.transition` steps ``B`` swimmers in one batched call.
+
+Shapes: ``x (B, n)`` absolute states (float64, DESIGN §2), ``target (B, 2)`` world targets,
+``z (B, nz)`` internal states (DESIGN §3, ``nz = 2d + 3``), ``u (B, m)`` torques, ``t (B,)``
+steps taken in the episode. Rewards are maximized.
+
+The step (numbered as implemented):
+
+1. Actions are cast to float64. A row with a non-finite entry terminates with
+   ``NON_FINITE``; it is not simulated and its torque cost is that of the torque limit on
+   every joint. Other actions are clipped to ``[-max_torque, max_torque]``.
+2. A clipped torque beyond ``bounds.max_torque`` terminates with ``TORQUE`` (only possible
+   when the action limit exceeds that bound); that swimmer is not simulated either.
+3. Reward: eq. (8) at the state *before* the step, ``r(x_t, u_t)``, as in the paper's
+   objective and :func:`rhddp.simulate.simulate`.
+4. One RK4 step of all swimmers at once (:meth:`rhddp.swimmer.Swimmer.step`). A non-finite
+   result terminates with ``NON_FINITE`` (the swimmer keeps its last finite state); then an
+   angular velocity or kinetic energy beyond :class:`~rhddp.simulate.DivergenceBounds`
+   terminates with ``ANGULAR_VELOCITY`` / ``ENERGY`` (in that order of precedence).
+5. A terminated swimmer is charged, on top of its last reward, the position term of eq. (8)
+   at its final state for every step left in the episode: as if it stayed frozen there.
+   All rewards are negative, so without this charge ending the episode early by diverging
+   would pay.
+6. Truncation once ``t`` reaches the time limit (also on a terminating step, as Gymnasium's
+   ``TimeLimit`` does).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from rhddp.coordinates import internal_slices, to_internal
+from rhddp.reward import CU, CX, action_cost, target_reward
+from rhddp.simulate import Divergence, DivergenceBounds
+from rhddp.swimmer import Swimmer
+
+# Messages by Divergence code, for vectorised lookup.
+REASONS = np.array([Divergence(c).message for c in range(len(Divergence))], dtype=object)
+
+
+@dataclass(kw_only=True)
+class TaskConfig:
+    """Everything the environments share but the swimmer's own parameters.
+
+    max_torque: action limit ``|τ_j| <= max_torque`` (N m); the action space's bounds.
+    time_limit: episode length in seconds; truncation after ``round(time_limit / dt)`` steps.
+    target_distance: ``(lo, hi)`` m, the start target's distance from the nose, uniform.
+    target_angle: the target's direction is uniform within ``±target_angle`` of the
+        direction the nose points; ``π`` (default) is any direction, behind included.
+    shape_noise: the start's relative angles are uniform in ``±shape_noise`` (rad).
+    cx, cu: reward weights of eq. (8).
+    bounds: divergence bounds (terminate when exceeded).
+    success_radius, success_speed: ``is_success`` when the nose is within
+        ``success_radius`` m of the target and the centre of mass slower than
+        ``success_speed`` m/s.
+    """
+
+    max_torque: float = 10.0
+    time_limit: float = 15.0
+    target_distance: tuple[float, float] = (1.0, 4.0)
+    target_angle: float = math.pi
+    shape_noise: float = 0.1
+    cx: float = CX
+    cu: float = CU
+    bounds: DivergenceBounds = field(default_factory=DivergenceBounds)
+    success_radius: float = 0.3
+    success_speed: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("max_torque", "time_limit", "success_radius", "success_speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        lo, hi = (float(v) for v in self.target_distance)
+        if not 0.0 <= lo <= hi or not math.isfinite(hi):
+            raise ValueError(f"target_distance must be (lo, hi) with 0 <= lo <= hi, "
+                             f"got {self.target_distance!r}")
+        self.target_distance = (lo, hi)
+        if not 0.0 <= self.target_angle <= math.pi:
+            raise ValueError(f"target_angle must lie in [0, π], got {self.target_angle!r}")
+        if self.shape_noise < 0:
+            raise ValueError(f"shape_noise must be >= 0, got {self.shape_noise!r}")
+
+
+@dataclass
+class Transition:
+    """The result of :meth:`SwimmerTask.transition` for ``B`` swimmers.
+
+    x: (B, n) next states (a terminated swimmer keeps its last finite state); z: (B, nz)
+    their internal states; reward: (B,) float64; reason: (B,) :class:`Divergence` codes
+    (0: none); terminated, truncated: (B,) bool; t: (B,) steps taken.
+    """
+
+    x: torch.Tensor
+    z: torch.Tensor
+    reward: np.ndarray
+    reason: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    t: np.ndarray
+
+
+class SwimmerTask:
+    """The swimmer, the task's rules and the batched step (module docstring)."""
+
+    def __init__(self, swimmer: Swimmer, config: TaskConfig) -> None:
+        if swimmer.dtype != torch.float64:
+            raise TypeError("the environments simulate in float64; pass a float64 Swimmer")
+        self.swimmer = swimmer
+        self.config = config
+        self.max_steps = max(1, round(config.time_limit / swimmer.dt))
+        sl = internal_slices(swimmer.n_links)
+        self.Z_TARGET, self.Z_VEL, self.Z_ANGVEL = sl["TARGET"], sl["VEL"], sl["ANGVEL"]
+        self.obs_dim = 2 * swimmer.n_links + 3
+
+    # ------------------------------------------------------------------ starts
+    def sample_start(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """One episode's start: a swimmer at rest with its nose at the origin, heading
+        uniform, relative angles uniform in ``±shape_noise``; the target at a uniform
+        distance in ``target_distance`` and a uniform angle within ``±target_angle`` of the
+        nose's direction. Returns ``x (n,)``, ``target (2,)`` as float64 arrays."""
+        sw, cfg = self.swimmer, self.config
+        d = sw.n_links
+        heading = rng.uniform(-math.pi, math.pi)
+        rel = rng.uniform(-cfg.shape_noise, cfg.shape_noise, size=d - 1)
+        r = rng.uniform(*cfg.target_distance)
+        phi = rng.uniform(-cfg.target_angle, cfg.target_angle)
+        x = torch.zeros(sw.state_dim, dtype=torch.float64)
+        x[sw.ANG] = heading + torch.cat((torch.zeros(1, dtype=torch.float64),
+                                         torch.cumsum(torch.from_numpy(rel), 0)))
+        x[sw.POS] = -sw.nose(x)
+        # the nose points along −t̂_1 (DESIGN §3)
+        nose_dir = float(x[2]) + math.pi + phi
+        target = np.array([r * math.cos(nose_dir), r * math.sin(nose_dir)])
+        return x.numpy(), target
+
+    def check_start(self, x, target) -> tuple[torch.Tensor, torch.Tensor]:
+        """Validate user-given starts ``x (B, n)``, ``target (B, 2)`` -> float64 tensors."""
+        x = torch.as_tensor(np.asarray(x, dtype=np.float64))
+        target = torch.as_tensor(np.asarray(target, dtype=np.float64))
+        self.swimmer.check_state(x, "options['state']")
+        if target.shape != (*x.shape[:-1], 2) or not bool(torch.isfinite(target).all()):
+            raise ValueError(f"options['target'] must be finite with shape "
+                             f"{(*x.shape[:-1], 2)}, got {tuple(target.shape)}")
+        return x, target
+
+    def observe(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Internal coordinates ``(B, nz)`` float64 of ``x (B, n)`` with targets ``(B, 2)``."""
+        return to_internal(self.swimmer, x, target, check=False)
+
+    def measures(self, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nose-to-target distance, CoM speed and success, each ``(B,)``, from ``z (B, nz)``."""
+        dist = torch.linalg.vector_norm(z[:, self.Z_TARGET], dim=-1).numpy()
+        speed = torch.linalg.vector_norm(z[:, self.Z_VEL], dim=-1).numpy()
+        cfg = self.config
+        return dist, speed, (dist <= cfg.success_radius) & (speed <= cfg.success_speed)
+
+    # ------------------------------------------------------------------ step
+    def transition(
+        self,
+        x: torch.Tensor,
+        z: torch.Tensor,
+        target: torch.Tensor,
+        t: np.ndarray,
+        actions: np.ndarray,
+    ) -> Transition:
+        """Step ``B`` swimmers (module docstring, steps 1-6).
+
+        Args:
+            x: (B, n) states; z: (B, nz) their internal states; target: (B, 2);
+            t: (B,) steps taken so far; actions: (B, m) torques, any real dtype.
+        """
+        sw, cfg, bounds = self.swimmer, self.config, self.config.bounds
+        u = torch.from_numpy(np.asarray(actions, dtype=np.float64).reshape(-1, sw.action_dim))
+        reason = torch.zeros(u.shape[0], dtype=torch.long)
+        # 1. non-finite actions; clip the others
+        finite_u = torch.isfinite(u).all(-1)
+        lim = float(cfg.max_torque)
+        u = torch.where(finite_u[:, None], u, lim).clamp(-lim, lim)
+        reason[~finite_u] = Divergence.NON_FINITE
+        # 2. torque bound
+        over = (u.abs().amax(-1) > bounds.max_torque) & (reason == 0)
+        reason[over] = Divergence.TORQUE
+        # 3. eq. (8) at the state before the step; |p| does not depend on the frame
+        reward = target_reward(z[:, self.Z_TARGET], cfg.cx) - action_cost(u, cfg.cu)
+        # 4. one batched RK4 step; frozen rows keep their state
+        moving = reason == 0
+        if bool(moving.all()):
+            x_next = sw.step(x, u, check=False)
+        else:
+            x_next = x.clone()
+            if bool(moving.any()):
+                x_next[moving] = sw.step(x[moving], u[moving], check=False)
+        finite_x = torch.isfinite(x_next).all(-1)
+        reason[moving & ~finite_x] = Divergence.NON_FINITE
+        x_next = torch.where(finite_x[:, None], x_next, x)
+        w_max = x_next[:, sw.ANGVEL].abs().amax(-1)
+        fresh = moving & finite_x
+        reason[fresh & (w_max > bounds.max_angular_velocity)] = Divergence.ANGULAR_VELOCITY
+        fresh &= reason == 0
+        reason[fresh & (sw.kinetic_energy(x_next) > bounds.max_energy)] = Divergence.ENERGY
+        z_next = self.observe(x_next, target)
+        t_next = t + 1
+        terminated = (reason != 0).numpy()
+        # 5. charge the steps left to a terminated swimmer, frozen where it stopped
+        left = torch.from_numpy(np.maximum(self.max_steps - t_next, 0)).to(torch.float64)
+        frozen = target_reward(z_next[:, self.Z_TARGET], cfg.cx) * left
+        reward = torch.where(torch.from_numpy(terminated), reward + frozen, reward)
+        # 6. time limit
+        truncated = t_next >= self.max_steps
+        return Transition(x=x_next, z=z_next, reward=reward.numpy(), reason=reason.numpy(),
+                          terminated=terminated, truncated=truncated, t=t_next)
