@@ -39,10 +39,10 @@ hydra:
   # Deterministic run directories (run key = overrides + config hash): a restarted sweep
   # finds its finished runs, and a single run with the same config as a sweep job reuses it.
   run:
-    dir: ${out_dir}/${hydra:job.name}/${name}/${rhddp_run_key:${hydra:job.override_dirname}}
+    dir: ${out_dir}/${hydra.job.name}/${name}/${rhddp_run_key:${hydra.job.override_dirname}}
   sweep:
-    dir: ${out_dir}/${hydra:job.name}/${name}
-    subdir: ${rhddp_run_key:${hydra:job.override_dirname}}
+    dir: ${out_dir}/${hydra.job.name}/${name}
+    subdir: ${rhddp_run_key:${hydra.job.override_dirname}}
   callbacks:
     pipeline:
       _target_: experiments.callbacks.PipelineCallback

@@ -15,6 +15,7 @@ process:
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from experiments.config import ConfigError, validate
+from experiments.config import ConfigError, task_part, validate
 from experiments.rundir import DONE, ERROR
 
 log = logging.getLogger(__name__)
@@ -46,9 +47,41 @@ def sweep_jobs(config: DictConfig) -> list[list[str]] | None:
     return [job for batch in BasicSweeper.split_arguments(overrides, None) for job in batch]
 
 
+def job_config(master: DictConfig, job: list[str]) -> DictConfig | None:
+    """A job's task config from the multirun's master config, cheaply.
+
+    When every override of the job that the master lacks sets a leaf value (``key=value``),
+    those are applied to a copy, as Hydra applies command-line values last (a composition
+    costs ~0.1 s, this ~1 ms). None if the job needs a full composition: a config-group
+    choice such as ``library=paper``, or ``+key``/``~key``.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    cfg = task_part(master)
+    applied = set(master.hydra.overrides.task)  # the master config has these already
+    for ov in OverridesParser.create().parse_overrides([o for o in job if o not in applied]):
+        if ov.key_or_group.startswith("hydra") or not ov.is_force_add() and (
+                ov.is_add() or ov.is_delete()) or ov.package is not None:
+            return None
+        key = ov.key_or_group
+        node = OmegaConf.select(cfg, key, default=_MISSING, throw_on_missing=False)
+        if node is _MISSING or isinstance(node, DictConfig):
+            return None
+        OmegaConf.update(cfg, key, ov.value(), merge=False)
+    return cfg
+
+
+_MISSING = object()
+
+
 class PipelineCallback(Callback):
+    # Hydra turns an exception raised by a callback into a warning and goes on; SystemExit
+    # is not an Exception, so it ends the command (exit status 1, the message on stderr).
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        validate(config, job=config.hydra.job.name)
+        try:
+            validate(config, job=config.hydra.job.name)
+        except ConfigError as exc:
+            raise SystemExit(f"error: {exc}") from None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
@@ -62,10 +95,15 @@ class PipelineCallback(Callback):
             tic = time.perf_counter()
             for job in jobs:
                 try:
-                    validate(loader.load_sweep_config(config, list(job)),
-                             job=config.hydra.job.name)
+                    cfg = None
+                    with contextlib.suppress(Exception):  # anything odd: compose it
+                        cfg = job_config(config, list(job))
+                    if cfg is None:
+                        cfg = loader.load_sweep_config(config, list(job))
+                    validate(cfg, job=config.hydra.job.name)
                 except ConfigError as exc:
-                    raise ConfigError(f"sweep job [{' '.join(job)}]: {exc}") from None
+                    raise SystemExit(f"error: sweep job [{' '.join(job)}]: {exc}; no job was "
+                                     "started") from None
             log.info("validated the configs of %d jobs in %.1f s", len(jobs),
                      time.perf_counter() - tic)
         sweep_dir = Path(str(config.hydra.sweep.dir))

@@ -27,7 +27,7 @@ from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController, Limits
 from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPSettings, DDPStatus
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, RecedingSettings, build_library
 from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
@@ -298,7 +298,7 @@ def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
     from experiments.sinks import rerun_sink as rs
 
     path = ctx.dir / RECORDING_FILE
-    with rs.recording(path, application_id=f"rhddp/{spec.name}", recording_id=ctx.run_id,
+    with rs.recording(path, application_id=f"rhddp-{spec.name}", recording_id=ctx.run_id,
                       default_blueprint=rs.blueprint(library=res is not None)) as rec:
         if res is not None:
             rs.log_library(rec, joints=_np(swimmer.joints(res.X)), targets=_np(res.targets),

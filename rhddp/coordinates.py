@@ -60,8 +60,16 @@ def to_internal(swimmer, x: torch.Tensor, target: torch.Tensor, *, check: bool =
     if check:
         swimmer.check_state(x)
         _check_points(target, "target", swimmer.dtype)
+    if check:
+        try:
+            torch.broadcast_shapes(x.shape[:-1], target.shape[:-1])
+        except RuntimeError as exc:
+            raise ValueError(
+                f"batch shapes of x {tuple(x.shape)} and target {tuple(target.shape)} "
+                "do not broadcast"
+            ) from exc
     t1, n1 = _frame(x[..., 2])
-    p = target - swimmer.nose(x)
+    p = target - swimmer.nose(x, check=False)
     v = x[..., swimmer.VEL]
     th = x[..., swimmer.ANG]
     p_local = torch.stack(((p * t1).sum(-1), (p * n1).sum(-1)), -1)
@@ -86,13 +94,29 @@ def from_internal(swimmer, z: torch.Tensor, pose: Any = None, *, check: bool = T
                 f"z must have shape (..., {internal_dim(d)}) (internal state of a {d}-link "
                 f"swimmer), got {tuple(z.shape)}"
             )
+        if not bool(torch.isfinite(z).all()):
+            raise ValueError("z contains NaN or inf values")
     if pose is None:
         pose = torch.zeros(3, dtype=z.dtype)
-    pose = torch.as_tensor(pose, dtype=z.dtype)
-    if pose.shape[-1] != 3:
-        raise ValueError(
-            f"pose must have shape (..., 3) (nose x, nose y, θ_1), got {tuple(pose.shape)}"
-        )
+    if check:
+        try:
+            pose = torch.as_tensor(pose, dtype=z.dtype)
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise TypeError(f"pose must be a (..., 3) tensor or sequence, got {pose!r}") from exc
+        if pose.ndim == 0 or pose.shape[-1] != 3:
+            raise ValueError(
+                f"pose must have shape (..., 3) (nose x, nose y, θ_1), got {tuple(pose.shape)}"
+            )
+        if not bool(torch.isfinite(pose).all()):
+            raise ValueError("pose contains NaN or inf values")
+        try:
+            torch.broadcast_shapes(z.shape[:-1], pose.shape[:-1])
+        except RuntimeError as exc:
+            raise ValueError(
+                f"batch shapes of z {tuple(z.shape)} and pose {tuple(pose.shape)} do not broadcast"
+            ) from exc
+    else:
+        pose = torch.as_tensor(pose, dtype=z.dtype)
     sl = internal_slices(d)
     batch = torch.broadcast_shapes(z.shape[:-1], pose.shape[:-1])
     z, pose = z.expand(*batch, z.shape[-1]), pose.expand(*batch, 3)
@@ -108,6 +132,6 @@ def from_internal(swimmer, z: torch.Tensor, pose: Any = None, *, check: bool = T
         -1,
     )
     # place the CoM so that the nose lands on the requested point
-    x = torch.cat((nose - swimmer.nose(x), x[..., 2:]), -1)
+    x = torch.cat((nose - swimmer.nose(x, check=False), x[..., 2:]), -1)
     target = nose + p_l[..., :1] * t1 + p_l[..., 1:] * n1
     return x, target

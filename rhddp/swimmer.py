@@ -170,6 +170,16 @@ class Swimmer:
 
     # ------------------------------------------------------------------ validation
     def _check(self, t: Any, name: str, dim: int, label: str) -> torch.Tensor:
+        self._check_geometry(t, name, dim, label)
+        if not bool(torch.isfinite(t).all()):
+            raise ValueError(f"{name} contains NaN or inf values")
+        return t
+
+    def _check_geometry(self, t: Any, name: str = "x", dim: int | None = None,
+                        label: str = "absolute state") -> None:
+        """Type, dtype and shape checks without a data-dependent finiteness test (cheap, and
+        allowed inside torch.func transforms)."""
+        dim = self.state_dim if dim is None else dim
         if not isinstance(t, torch.Tensor):
             raise TypeError(f"{name} must be a torch.Tensor of shape (..., {dim}), got {type(t)}")
         if t.dtype != self.dtype:
@@ -179,9 +189,6 @@ class Swimmer:
                 f"{name} must have shape (..., {dim}) ({label} of a {self.n_links}-link "
                 f"swimmer), got {tuple(t.shape)}"
             )
-        if not bool(torch.isfinite(t).all()):
-            raise ValueError(f"{name} contains NaN or inf values")
-        return t
 
     def check_state(self, x: Any, name: str = "x") -> torch.Tensor:
         """Validate an absolute state tensor ``(..., 4+2d)``; returns it unchanged."""
@@ -286,7 +293,9 @@ class Swimmer:
         n, m, batch = x.shape[-1], self.action_dim, x.shape[:-1]
         X = x.detach().reshape(-1, n).to(torch.float64)
         U = u.detach().reshape(-1, m).to(torch.float64)
-        if self._kernel is not None:
+        if X.shape[0] == 0:
+            xn, jac = X.clone(), X.new_zeros(0, n, n + m)
+        elif self._kernel is not None:
             xn, jac = self._kernel.step_jacobian(X.numpy(), U.numpy(), internal=internal)
             xn, jac = torch.from_numpy(xn), torch.from_numpy(jac)
         else:
@@ -310,7 +319,11 @@ class Swimmer:
                 raise ValueError("backend='numba' cannot propagate gradients; use 'auto'")
             return False
         wrapped = torch._C._functorch.is_functorch_wrapped_tensor
-        return not (wrapped(x) or wrapped(u))
+        if wrapped(x) or wrapped(u):
+            return False
+        # forward-mode AD dual tensors carry a tangent the kernel would drop
+        unpack = torch.autograd.forward_ad.unpack_dual
+        return unpack(x).tangent is None and unpack(u).tangent is None
 
     def _kernel_call(self, fn, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         batch = x.shape[:-1]
@@ -387,37 +400,47 @@ class Swimmer:
         return torch.cat((v, w, acc, alpha), dim=0)
 
     # ------------------------------------------------------------------ geometry
-    def link_centres(self, x: torch.Tensor) -> torch.Tensor:
+    def link_centres(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Link centres ``x_i``: ``(..., d, 2)``."""
+        if check:
+            self._check_geometry(x)
         th = x[..., self.ANG]
         lc, ls = self.link_length * torch.cos(th), self.link_length * torch.sin(th)
         cm = x[..., self.POS]
         return torch.stack((lc @ self._Bt, ls @ self._Bt), dim=-1) + cm[..., None, :]
 
-    def joints(self, x: torch.Tensor) -> torch.Tensor:
+    def joints(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """The ``d+1`` chain points, nose first, then each link's ``+`` end: ``(..., d+1, 2)``."""
-        centres = self.link_centres(x)
+        if check:
+            self._check_geometry(x)
+        centres = self.link_centres(x, check=False)
         th = x[..., self.ANG]
         half = self._half_l[..., :, None] * torch.stack((torch.cos(th), torch.sin(th)), dim=-1)
         return torch.cat((centres[..., :1, :] - half[..., :1, :], centres + half), dim=-2)
 
-    def nose(self, x: torch.Tensor) -> torch.Tensor:
+    def nose(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """The nose, the free end of link 1, ``x_1 − ½ l_1 t̂_1``: ``(..., 2)``."""
-        centres = self.link_centres(x)
+        if check:
+            self._check_geometry(x)
+        centres = self.link_centres(x, check=False)
         th1 = x[..., 2]
         t1 = torch.stack((torch.cos(th1), torch.sin(th1)), dim=-1)
         return centres[..., 0, :] - self._half_l[0] * t1
 
-    def link_velocities(self, x: torch.Tensor) -> torch.Tensor:
+    def link_velocities(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Velocities of the link centres ``ẋ_i``: ``(..., d, 2)``."""
+        if check:
+            self._check_geometry(x)
         th, w = x[..., self.ANG], x[..., self.ANGVEL]
         lw = self.link_length * w
         vrel = torch.stack((-(lw * torch.sin(th)) @ self._Bt, (lw * torch.cos(th)) @ self._Bt), -1)
         return vrel + x[..., None, self.VEL]
 
-    def kinetic_energy(self, x: torch.Tensor) -> torch.Tensor:
+    def kinetic_energy(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """``½ M |v_cm|² + ½ Σ m_i |d/dt x̄_i|² + ½ Σ I_i θ̇_i²``: ``(...,)``."""
-        vrel = self.link_velocities(x) - x[..., None, self.VEL]
+        if check:
+            self._check_geometry(x)
+        vrel = self.link_velocities(x, check=False) - x[..., None, self.VEL]
         w = x[..., self.ANGVEL]
         return 0.5 * (
             self.total_mass * (x[..., self.VEL] ** 2).sum(-1)
@@ -425,9 +448,11 @@ class Swimmer:
             + (self.inertia * w**2).sum(-1)
         )
 
-    def drag_power(self, x: torch.Tensor) -> torch.Tensor:
+    def drag_power(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Power of the drag forces and torques, ``2 D ≤ 0`` (DESIGN §2): ``(...,)``."""
-        v = self.link_velocities(x)
+        if check:
+            self._check_geometry(x)
+        v = self.link_velocities(x, check=False)
         th, w = x[..., self.ANG], x[..., self.ANGVEL]
         c, s = torch.cos(th), torch.sin(th)
         vn = v[..., 0] * s - v[..., 1] * c
@@ -435,8 +460,11 @@ class Swimmer:
         per_link = self._kn_l * vn**2 + self._kt_l * vt**2 + self._rot_drag * w**2
         return -per_link.sum(-1)
 
-    def joint_power(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    def joint_power(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Power of the joint torques, ``Σ_i (τ_i − τ_{i−1}) θ̇_i = Σ_j τ_j (θ̇_j − θ̇_{j+1})``."""
+        if check:
+            self._check_geometry(x)
+            self._check_geometry(u, "u", self.action_dim, "joint torques")
         w = x[..., self.ANGVEL]
         return (u * (w[..., :-1] - w[..., 1:])).sum(-1)
 

@@ -15,6 +15,7 @@ import torch
 from swimmer_random import DTYPES, LINKS, eps, random_action, random_state, random_swimmer
 
 from rhddp import (
+    Swimmer,
     from_internal,
     internal_dim,
     internal_reward,
@@ -201,3 +202,43 @@ def test_straight_state(d):
     seg = j[..., 1:, :] - j[..., :-1, :]
     _close(seg, sw.link_length[:, None] * direction, torch.float64, "straight segments")
     assert bool((sw.kinetic_energy(x) == 0).all())
+
+
+# ---------------------------------------------------------------------------- internal step
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+@pytest.mark.parametrize("d", [3, 6, 10])
+def test_step_internal_is_the_absolute_step_seen_internally(d, backend):
+    """``step_internal(z)`` = ``to_internal(step(x), target)`` for ``x, target`` placed from
+    ``z`` at *any* pose (equivariance makes it well defined)."""
+    rng, sw, x, target = _case(d, torch.float64, 900 + d)
+    sw = Swimmer(d, link_length=sw.link_length, link_mass=sw.link_mass, kn=sw.kn, kt=sw.kt,
+                 backend=backend)
+    u = random_action(rng, sw, (16,))
+    z = to_internal(sw, x, target)
+    x2, t2 = from_internal(sw, z, torch.from_numpy(rng.normal(0.0, 3.0, (16, 3))))
+    expected = to_internal(sw, sw.step(x2, u), t2)
+    _close(sw.step_internal(z, u), expected, torch.float64, "step_internal, random pose")
+    _close(sw.step_internal(z, u), to_internal(sw, sw.step(x, u), target), torch.float64,
+           "step_internal, the true pose")
+    assert sw.step_internal(z[0], u[0]).shape == (internal_dim(d),)
+
+
+@pytest.mark.parametrize("d", [3, 10])
+def test_step_internal_jacobians_match_jacfwd(d):
+    rng = np.random.default_rng(950 + d)
+    params = {"link_length": rng.uniform(0.5, 1.5, d).tolist(), "kn": 6.0, "kt": 0.4}
+    fast, slow = Swimmer(d, **params), Swimmer(d, **params, backend="torch")
+    x = random_state(rng, fast, (4,))
+    target = torch.from_numpy(rng.normal(0.0, 3.0, (4, 2)))
+    z, u = to_internal(fast, x, target), random_action(rng, fast, (4,))
+    nz = internal_dim(d)
+
+    def one(zu):
+        return slow.step_internal(zu[None, :nz], zu[None, nz:], check=False)[0]
+
+    J = torch.func.vmap(torch.func.jacfwd(one))(torch.cat((z, u), -1))
+    for sw in (fast, slow):
+        zn, F_z, F_u = sw.step_internal_jacobians(z, u)
+        _close(zn, slow.step_internal(z, u), torch.float64, f"{sw.backend}: z_next")
+        _close(F_z, J[..., :nz], torch.float64, f"{sw.backend}: F_z")
+        _close(F_u, J[..., nz:], torch.float64, f"{sw.backend}: F_u")

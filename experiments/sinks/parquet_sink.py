@@ -102,7 +102,8 @@ SCHEMAS: dict[str, pa.Schema] = {
 
 def _column(values: Any, typ: pa.DataType, rows: int) -> pa.Array:
     if pa.types.is_list(typ):
-        a = np.asarray(values, dtype=np.float64).reshape(rows, -1)
+        a = np.asarray(values, dtype=np.float64)
+        a = a.reshape(rows, -1) if rows else a.reshape(0, 0)
         offsets = np.arange(rows + 1, dtype=np.int32) * a.shape[1]
         return pa.ListArray.from_arrays(pa.array(offsets), pa.array(a.reshape(-1)))
     if np.isscalar(values) or values is None:

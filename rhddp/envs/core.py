@@ -3,9 +3,9 @@
 Both environments hold ``B`` swimmers (``B = 1`` for :class:`~rhddp.envs.SwimmerEnv`) and
 call the same two functions, so they have the same semantics by construction:
 
-- :meth:`SwimmerTask.sample_start` draws one episode's start and target from a
+- :meth:`EnvTask.sample_start` draws one episode's start and target from a
   ``numpy.random.Generator`` (the seeded rule, one generator per sub-environment);
-- :meth:`SwimmerTask.transition` steps ``B`` swimmers in one batched call.
+- :meth:`EnvTask.transition` steps ``B`` swimmers in one batched call.
 
 Shapes: ``x (B, n)`` absolute states (float64, DESIGN §2), ``target (B, 2)`` world targets,
 ``z (B, nz)`` internal states (DESIGN §3, ``nz = 2d + 3``), ``u (B, m)`` torques, ``t (B,)``
@@ -47,6 +47,9 @@ from rhddp.swimmer import Swimmer
 
 # Messages by Divergence code, for vectorised lookup.
 REASONS = np.array([Divergence(c).message for c in range(len(Divergence))], dtype=object)
+# plain ints: numpy converts IntEnum members several times slower
+_NON_FINITE, _TORQUE = int(Divergence.NON_FINITE), int(Divergence.TORQUE)
+_ANGULAR_VELOCITY, _ENERGY = int(Divergence.ANGULAR_VELOCITY), int(Divergence.ENERGY)
 
 
 @dataclass(kw_only=True)
@@ -67,7 +70,7 @@ class TaskConfig:
     """
 
     max_torque: float = 10.0
-    time_limit: float = 15.0
+    time_limit: float = 10.0
     target_distance: tuple[float, float] = (1.0, 4.0)
     target_angle: float = math.pi
     shape_noise: float = 0.1
@@ -95,7 +98,7 @@ class TaskConfig:
 
 @dataclass
 class Transition:
-    """The result of :meth:`SwimmerTask.transition` for ``B`` swimmers.
+    """The result of :meth:`EnvTask.transition` for ``B`` swimmers.
 
     x: (B, n) next states (a terminated swimmer keeps its last finite state); z: (B, nz)
     their internal states; reward: (B,) float64; reason: (B,) :class:`Divergence` codes
@@ -111,7 +114,7 @@ class Transition:
     t: np.ndarray
 
 
-class SwimmerTask:
+class EnvTask:
     """The swimmer, the task's rules and the batched step (module docstring)."""
 
     def __init__(self, swimmer: Swimmer, config: TaskConfig) -> None:
@@ -182,42 +185,51 @@ class SwimmerTask:
             t: (B,) steps taken so far; actions: (B, m) torques, any real dtype.
         """
         sw, cfg, bounds = self.swimmer, self.config, self.config.bounds
-        u = torch.from_numpy(np.asarray(actions, dtype=np.float64).reshape(-1, sw.action_dim))
-        reason = torch.zeros(u.shape[0], dtype=torch.long)
+        # bookkeeping in numpy: masked assignment on tiny torch tensors costs more than a step
+        u = np.asarray(actions, dtype=np.float64).reshape(-1, sw.action_dim)
         # 1. non-finite actions; clip the others
-        finite_u = torch.isfinite(u).all(-1)
+        finite_u = np.isfinite(u).all(-1)
         lim = float(cfg.max_torque)
-        u = torch.where(finite_u[:, None], u, lim).clamp(-lim, lim)
-        reason[~finite_u] = Divergence.NON_FINITE
+        if not finite_u.all():
+            u = np.where(finite_u[:, None], u, lim)
+        u = np.minimum(np.maximum(u, -lim), lim)
+        reason = np.where(finite_u, 0, _NON_FINITE)
         # 2. torque bound
-        over = (u.abs().amax(-1) > bounds.max_torque) & (reason == 0)
-        reason[over] = Divergence.TORQUE
+        over = (np.abs(u).max(-1, initial=0.0) > bounds.max_torque) & (reason == 0)
+        reason[over] = _TORQUE
         # 3. eq. (8) at the state before the step; |p| does not depend on the frame
-        reward = target_reward(z[:, self.Z_TARGET], cfg.cx) - action_cost(u, cfg.cu)
+        ut = torch.from_numpy(u)
+        reward = (target_reward(z[:, self.Z_TARGET], cfg.cx) - action_cost(ut, cfg.cu)).numpy()
         # 4. one batched RK4 step; frozen rows keep their state
         moving = reason == 0
-        if bool(moving.all()):
-            x_next = sw.step(x, u, check=False)
+        if moving.all():
+            x_next = sw.step(x, ut, check=False)
         else:
             x_next = x.clone()
-            if bool(moving.any()):
-                x_next[moving] = sw.step(x[moving], u[moving], check=False)
-        finite_x = torch.isfinite(x_next).all(-1)
-        reason[moving & ~finite_x] = Divergence.NON_FINITE
-        x_next = torch.where(finite_x[:, None], x_next, x)
-        w_max = x_next[:, sw.ANGVEL].abs().amax(-1)
-        fresh = moving & finite_x
-        reason[fresh & (w_max > bounds.max_angular_velocity)] = Divergence.ANGULAR_VELOCITY
+            if moving.any():
+                rows = torch.from_numpy(moving)
+                x_next[rows] = sw.step(x[rows], ut[rows], check=False)
+        xn = x_next.numpy()
+        finite_x = np.isfinite(xn).all(-1)
+        if not finite_x.all():
+            reason[moving & ~finite_x] = _NON_FINITE
+            x_next = torch.where(torch.from_numpy(finite_x)[:, None], x_next, x)
+            xn = x_next.numpy()
+        fresh = reason == 0
+        w_max = np.abs(xn[:, sw.ANGVEL]).max(-1)
+        reason[fresh & (w_max > bounds.max_angular_velocity)] = _ANGULAR_VELOCITY
         fresh &= reason == 0
-        reason[fresh & (sw.kinetic_energy(x_next) > bounds.max_energy)] = Divergence.ENERGY
+        energy = sw.kinetic_energy(x_next).numpy()
+        reason[fresh & (energy > bounds.max_energy)] = _ENERGY
         z_next = self.observe(x_next, target)
         t_next = t + 1
-        terminated = (reason != 0).numpy()
+        terminated = reason != 0
         # 5. charge the steps left to a terminated swimmer, frozen where it stopped
-        left = torch.from_numpy(np.maximum(self.max_steps - t_next, 0)).to(torch.float64)
-        frozen = target_reward(z_next[:, self.Z_TARGET], cfg.cx) * left
-        reward = torch.where(torch.from_numpy(terminated), reward + frozen, reward)
+        if terminated.any():
+            left = np.maximum(self.max_steps - t_next, 0).astype(np.float64)
+            frozen = target_reward(z_next[:, self.Z_TARGET], cfg.cx).numpy() * left
+            reward = np.where(terminated, reward + frozen, reward)
         # 6. time limit
         truncated = t_next >= self.max_steps
-        return Transition(x=x_next, z=z_next, reward=reward.numpy(), reason=reason.numpy(),
+        return Transition(x=x_next, z=z_next, reward=reward, reason=reason.astype(np.int64),
                           terminated=terminated, truncated=truncated, t=t_next)

@@ -1,0 +1,239 @@
+"""The matplotlib window of the real-time interaction: artists, events, the frame timer.
+
+:class:`InteractView` draws an :class:`rhddp.interact.InteractionSession` in one axes (the
+swimmer's links, its nose, the nose trail, the ring-shaped target and a text readout) and
+wires matplotlib's own events to it with ``mpl_connect``: the left button's press / motion /
+release move the target, keys go to :meth:`InteractionSession.key`. A canvas timer fires
+every control period; each frame ticks the session with the wall-clock time since the last
+frame (so the simulation keeps real time even when frames come late), updates the artists
+and draws the canvas. The next interval is shortened by the time the frame took, so frames
+come at the control period whenever the work fits in it.
+
+Works with any backend: ``TkAgg`` (or another interactive one) for a window, ``Agg`` for
+tests and benchmarks, which call :meth:`InteractView.frame` themselves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+from matplotlib.backend_bases import MouseButton
+from matplotlib.patches import Circle
+
+from rhddp.interact import Frame, InteractionSession
+
+SWIMMER = "#1f77b4"
+DIVERGED = "#ff7f0e"
+TARGET = "#d62728"
+TRAIL = "#7f7f7f"
+NOSE = "#000000"
+TITLE = "rhddp interact"
+
+
+class InteractView:
+    """A figure showing ``session``; see the module docstring.
+
+    Args:
+        session: the interaction logic.
+        figsize, dpi: the figure's size (inches) and resolution.
+        target_radius: radius of the ring marking the target (m).
+        on_frame: called with each drawn :class:`Frame` and the view (recording, status).
+        max_frames: close the figure after this many frames (None: run until closed).
+    """
+
+    def __init__(
+        self,
+        session: InteractionSession,
+        *,
+        figsize: tuple[float, float] = (8.0, 6.0),
+        dpi: float = 100.0,
+        target_radius: float = 0.3,
+        on_frame: Callable[[Frame, InteractView], None] | None = None,
+        max_frames: int | None = None,
+    ) -> None:
+        import matplotlib.pyplot as plt
+
+        self.session = session
+        self.on_frame = on_frame
+        self.max_frames = max_frames
+        self.period = session.swimmer.dt
+        with plt.rc_context({"toolbar": "None"}):  # no pan/zoom modes fighting the drag
+            self.fig = plt.figure(num=TITLE, figsize=figsize, dpi=dpi)
+        self.fig.clear()
+        self.ax = self.fig.add_axes((0.06, 0.06, 0.92, 0.92))
+        ax = self.ax
+        ax.set_aspect("equal", adjustable="box")
+        ax.grid(True, color="#dddddd", linewidth=0.8)
+        ax.set_axisbelow(True)
+        self.trail_line, = ax.plot([], [], color=TRAIL, linewidth=1.2, alpha=0.8)
+        self.body, = ax.plot([], [], color=SWIMMER, linewidth=4, marker="o", markersize=4,
+                             solid_capstyle="round")
+        self.nose_dot, = ax.plot([], [], "o", color=NOSE, markersize=6)
+        self.ring = Circle((0.0, 0.0), target_radius, fill=False, edgecolor=TARGET,
+                           linewidth=3)
+        ax.add_patch(self.ring)
+        self.text = ax.text(0.01, 0.99, "", transform=ax.transAxes, va="top", ha="left",
+                            family="monospace", fontsize=9,
+                            bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85,
+                                  "edgecolor": "#cccccc"})
+        self.help = ax.text(0.99, 0.01, "drag: target   space: pause   r: reset   +/-: speed"
+                            "   l: limits   m: controller   c: clear trail   q: quit",
+                            transform=ax.transAxes, va="bottom", ha="right", fontsize=7,
+                            color="#555555")
+        canvas = self.fig.canvas
+        manager = canvas.manager
+        for attr in ("key_press_handler_id", "button_press_handler_id"):
+            cid = getattr(manager, attr, None) if manager is not None else None
+            if cid is not None:  # matplotlib's default keys (l: log scale, q: quit, ...)
+                canvas.mpl_disconnect(cid)
+        self._cids = [
+            canvas.mpl_connect("button_press_event", self._on_press),
+            canvas.mpl_connect("motion_notify_event", self._on_motion),
+            canvas.mpl_connect("button_release_event", self._on_release),
+            canvas.mpl_connect("key_press_event", self._on_key),
+            canvas.mpl_connect("close_event", self._on_close),
+        ]
+        self.frames = 0
+        self.frame_times: list[float] = []
+        self.closed = False
+        self.last: Frame | None = None
+        self._last_tick: float | None = None
+        self.timer = canvas.new_timer(interval=max(1, round(1e3 * self.period)))
+        self.timer.add_callback(self._on_timer)
+        self.draw(session.frame())
+
+    # ------------------------------------------------------------------ events
+    def _on_press(self, event) -> None:
+        if event.inaxes is self.ax and event.button == MouseButton.LEFT:
+            self.session.press(event.xdata, event.ydata)
+
+    def _on_motion(self, event) -> None:
+        if event.inaxes is self.ax:
+            self.session.drag(event.xdata, event.ydata)
+
+    def _on_release(self, event) -> None:
+        if event.button == MouseButton.LEFT:
+            self.session.release()
+
+    def _on_key(self, event) -> None:
+        if self.session.key(event.key) == "quit":
+            self.close()
+
+    def _on_close(self, event) -> None:
+        self.closed = True
+        self.timer.stop()
+
+    # ------------------------------------------------------------------ frames
+    def frame(self) -> Frame:
+        """One frame: tick the session with the wall-clock time since the last frame, draw."""
+        start = time.perf_counter()
+        elapsed = None if self._last_tick is None else start - self._last_tick
+        self._last_tick = start
+        f = self.session.tick(elapsed)
+        self.draw(f)
+        self.fig.canvas.draw()
+        self.frames += 1
+        self.frame_times.append(time.perf_counter() - start)
+        if self.on_frame is not None:
+            self.on_frame(f, self)
+        if self.max_frames is not None and self.frames >= self.max_frames:
+            self.close()
+        return f
+
+    def _on_timer(self) -> None:
+        if self.closed:
+            return
+        self.frame()
+        # frame pacing: the next frame one control period after this one started
+        spent = self.frame_times[-1] if self.frame_times else 0.0
+        self.timer.interval = max(1, round(1e3 * (self.period - spent)))
+
+    def draw(self, f: Frame) -> None:
+        """Update the artists from ``f`` (does not render)."""
+        self.last = f
+        self.trail_line.set_data(f.trail[:, 0], f.trail[:, 1])
+        self.body.set_data(f.joints[:, 0], f.joints[:, 1])
+        self.body.set_color(DIVERGED if f.diverged else SWIMMER)
+        self.nose_dot.set_data([f.nose[0]], [f.nose[1]])
+        self.ring.center = (float(f.target[0]), float(f.target[1]))
+        self.text.set_text(f.readout())
+        self.text.set_color(DIVERGED if f.diverged else "black")
+        (x0, x1), (y0, y1) = f.view
+        self.ax.set_xlim(x0, x1)
+        self.ax.set_ylim(y0, y1)
+
+    # ------------------------------------------------------------------ running
+    def run(self) -> None:
+        """Show the window and run matplotlib's event loop until it is closed.
+
+        Non-interactive backends (Agg) have no event loop: there the frames are drawn one
+        after another, ``max_frames`` of them (required).
+        """
+        import matplotlib.pyplot as plt
+
+        if not self.fig.canvas.manager or _non_interactive():
+            if self.max_frames is None:
+                raise ValueError("a non-interactive backend needs max_frames")
+            while not self.closed:
+                self.frame()
+            return
+        self.timer.start()
+        self._focus()
+        plt.show(block=True)
+
+    def close(self) -> None:
+        import matplotlib.pyplot as plt
+
+        if not self.closed:
+            self.closed = True
+            self.timer.stop()
+            plt.close(self.fig)
+
+    def _focus(self) -> None:
+        widget = getattr(self.fig.canvas, "get_tk_widget", None)
+        if widget is not None:  # TkAgg: keys go to the canvas only when it has the focus
+            widget().focus_set()
+
+    # ------------------------------------------------------------------ geometry
+    def geometry(self) -> dict:
+        """Where the axes lie on the canvas and on the screen, for scripted input.
+
+        ``axes_px``: the axes' box ``[x0, y0, x1, y1]`` in canvas pixels (origin bottom left);
+        ``canvas_px``: the canvas's ``[width, height]``; ``screen_origin``: the canvas's top
+        left corner on the screen (Tk only, else None); ``xlim``, ``ylim``: the data limits.
+        """
+        canvas = self.fig.canvas
+        w, h = canvas.get_width_height()
+        box = self.ax.get_window_extent()
+        origin = None
+        widget = getattr(canvas, "get_tk_widget", None)
+        if widget is not None:
+            tkw = widget()
+            origin = [int(tkw.winfo_rootx()), int(tkw.winfo_rooty())]
+        return {
+            "axes_px": [float(box.x0), float(box.y0), float(box.x1), float(box.y1)],
+            "canvas_px": [int(w), int(h)], "screen_origin": origin,
+            "xlim": list(self.ax.get_xlim()), "ylim": list(self.ax.get_ylim()),
+        }
+
+    def to_pixels(self, x: float, y: float) -> tuple[float, float]:
+        """The canvas pixel (origin bottom left) of the world point ``(x, y)``."""
+        px, py = self.ax.transData.transform((x, y))
+        return float(px), float(py)
+
+    def frame_stats(self) -> dict[str, float]:
+        """Median, 95th percentile and max frame time (s), frames, over this view's frames."""
+        t = np.asarray(self.frame_times[1:] or self.frame_times)  # the first one warms up
+        if not len(t):
+            return {"frames": 0, "median": math.nan, "p95": math.nan, "max": math.nan}
+        return {"frames": int(len(self.frame_times)), "median": float(np.median(t)),
+                "p95": float(np.percentile(t, 95)), "max": float(t.max())}
+
+
+def _non_interactive() -> bool:
+    import matplotlib
+
+    return matplotlib.get_backend().lower() in ("agg", "pdf", "svg", "ps", "cairo", "template")

@@ -1,0 +1,415 @@
+"""The real-time interaction's logic, free of any GUI toolkit (issue 7, DESIGN §6).
+
+One swimmer, one target the user moves with the mouse, a set of named controllers to switch
+between (the library's nearest-neighbour controller, online receding-horizon DDP), optional
+angular-velocity limits, and a divergence indicator. A GUI (``experiments/interact_view.py``)
+turns its toolkit's events into calls of :class:`InteractionSession` and draws the
+:class:`Frame` that :meth:`InteractionSession.tick` returns; tests call the same methods with
+synthetic events.
+
+- ``press(x, y)`` puts the target at the world point ``(x, y)`` (m) and starts a drag;
+  ``drag(x, y)`` moves it while the button is held; ``release()`` ends the drag.
+- ``key(k)`` runs the action bound to key ``k`` in :data:`KEYS` (pause, reset, faster,
+  slower, limits, mode, clear, quit).
+- ``tick(elapsed)`` advances the simulation by the control steps due (``speed`` steps per
+  call, or ``speed · elapsed / dt`` when the caller passes the wall-clock time since the
+  last tick) and returns what to draw.
+
+Each control step: internal state ``z = to_internal(x, target)``, torques ``u`` from the
+active controller, limits, divergence check, plant step. A step that diverges (the checks
+and bounds of :func:`rhddp.simulate.simulate`) is not applied: the swimmer freezes at its last
+finite state until ``reset``.
+
+Shapes: one swimmer, no batch dimension in this API: ``x (n,)``, positions ``(2,)``,
+``joints (d+1, 2)`` nose first, ``trail (K, 2)``, torques ``(m,)``; controllers are called on
+``(1, nz)`` batches.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from rhddp.controller import Controller, Limits, apply_limits
+from rhddp.coordinates import to_internal
+from rhddp.simulate import Divergence, DivergenceBounds
+
+#: Speed-up factors (simulated seconds per wall-clock second) the ``faster``/``slower`` keys
+#: step through.
+SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+#: Key (as matplotlib names it) -> action.
+KEYS: dict[str, str] = {
+    " ": "pause", "p": "pause",
+    "r": "reset",
+    "+": "faster", "=": "faster", "up": "faster",
+    "-": "slower", "down": "slower",
+    "l": "limits",
+    "m": "mode",
+    "c": "clear",
+    "q": "quit", "escape": "quit",
+}
+
+
+def check_step(
+    swimmer, u: torch.Tensor, x_next: torch.Tensor, bounds: DivergenceBounds
+) -> Divergence:
+    """Why a step with torques ``u (m,)`` to ``x_next (n,)`` diverged, or ``NONE``.
+
+    The checks of :func:`rhddp.simulate.simulate`, in its order, for one swimmer.
+    """
+    if not bool(torch.isfinite(u).all()):
+        return Divergence.NON_FINITE
+    if float(u.abs().max()) > bounds.max_torque:
+        return Divergence.TORQUE
+    if not bool(torch.isfinite(x_next).all()):
+        return Divergence.NON_FINITE
+    if float(x_next[swimmer.ANGVEL].abs().max()) > bounds.max_angular_velocity:
+        return Divergence.ANGULAR_VELOCITY
+    if float(swimmer.kinetic_energy(x_next)) > bounds.max_energy:
+        return Divergence.ENERGY
+    return Divergence.NONE
+
+
+@dataclass
+class Camera:
+    """The visible world box: centre ``(2,)`` and half extents (m).
+
+    :meth:`follow` pans by the least amount that keeps the given points inside the box
+    shrunk by ``margin`` (a fraction of each half extent), so the view moves only when the
+    swimmer nears an edge and the world under a dragging mouse stays put otherwise.
+    """
+
+    centre: np.ndarray
+    half_width: float = 8.0
+    half_height: float = 6.0
+    margin: float = 0.25
+
+    def follow(self, points: np.ndarray) -> None:
+        """Pan so that all ``points (K, 2)`` lie in the inner box (when they fit in it)."""
+        if not np.isfinite(points).all():
+            return
+        half = np.array([self.half_width, self.half_height]) * (1.0 - self.margin)
+        lo, hi = points.min(0), points.max(0)
+        below = np.minimum(lo - (self.centre - half), 0.0)  # <= 0: past the low edge
+        above = np.maximum(hi - (self.centre + half), 0.0)  # >= 0: past the high edge
+        fits = hi - lo <= 2 * half
+        self.centre = np.where(fits, self.centre + below + above, 0.5 * (lo + hi))
+
+    @property
+    def limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """``((x_min, x_max), (y_min, y_max))``."""
+        cx, cy = (float(c) for c in self.centre)
+        return ((cx - self.half_width, cx + self.half_width),
+                (cy - self.half_height, cy + self.half_height))
+
+
+@dataclass(frozen=True)
+class Frame:
+    """What to draw after a tick.
+
+    t: simulated time (s); step: control steps since the last reset; joints ``(d+1, 2)``;
+    nose ``(2,)``; trail ``(K, 2)`` the nose's last positions; target ``(2,)``; distance:
+    nose to target (m); torque ``(m,)`` the last applied torques; mode: the active
+    controller's name; limits_on / angular_velocity_limit: the limits' state; paused; speed:
+    the speed-up factor; divergence: :class:`Divergence` (``NONE`` while all is well);
+    steps: control steps taken by this tick; control_time: mean wall-clock seconds of one
+    controller call in this tick (NaN if none); realtime: achieved simulated seconds per
+    wall-clock second (smoothed; NaN until ``tick`` gets ``elapsed``); view: the camera's
+    ``((x_min, x_max), (y_min, y_max))``.
+    """
+
+    t: float
+    step: int
+    joints: np.ndarray
+    nose: np.ndarray
+    trail: np.ndarray
+    target: np.ndarray
+    distance: float
+    torque: np.ndarray
+    mode: str
+    limits_on: bool
+    angular_velocity_limit: float
+    paused: bool
+    speed: float
+    divergence: Divergence
+    steps: int
+    control_time: float
+    realtime: float
+    view: tuple[tuple[float, float], tuple[float, float]]
+
+    @property
+    def torque_norm(self) -> float:
+        return float(np.linalg.norm(self.torque))
+
+    @property
+    def diverged(self) -> bool:
+        return self.divergence != Divergence.NONE
+
+    def readout(self) -> str:
+        """The on-screen text: time, distance, torque, controller, limits, status."""
+        state = "paused" if self.paused else f"x{self.speed:g}"
+        if math.isfinite(self.realtime) and not self.paused:
+            state += f" (achieved x{self.realtime:.2f})"
+        ctl = self.mode
+        if math.isfinite(self.control_time):
+            ctl += f"  {1e3 * self.control_time:.0f} ms/step"
+        lim = (f"on (|joint rate| <= {self.angular_velocity_limit:g} rad/s)"
+               if self.limits_on else "off")
+        status = (f"DIVERGED: {self.divergence.message} (r: reset)" if self.diverged
+                  else "ok")
+        return "\n".join((
+            f"t {self.t:7.2f} s   {state}",
+            f"distance {self.distance:6.2f} m   |torque| {self.torque_norm:6.2f}",
+            f"controller {ctl}",
+            f"limits {lim}",
+            f"status {status}",
+        ))
+
+    def as_dict(self) -> dict:
+        """A JSON-ready summary (no arrays but the positions)."""
+        return {
+            "t": self.t, "step": self.step, "nose": self.nose.tolist(),
+            "target": self.target.tolist(), "distance": self.distance,
+            "torque_norm": self.torque_norm, "mode": self.mode, "limits_on": self.limits_on,
+            "paused": self.paused, "speed": self.speed, "divergence": self.divergence.name,
+            "view": [list(v) for v in self.view],
+        }
+
+
+class InteractionSession:
+    """One interactively controlled swimmer; see the module docstring.
+
+    Args:
+        swimmer: the plant (:class:`rhddp.swimmer.Swimmer`).
+        controllers: name -> controller on internal states ``(1, nz)``; the ``mode`` key
+            cycles through them in this order. Limits are applied here, so build them
+            without limits. A controller with a ``reset()`` method (the MPC warm start) is
+            reset when it becomes active and on ``reset``.
+        mode: the first active controller (default: the first one).
+        angular_velocity_limit: the limit (rad/s) the ``limits`` key switches on and off.
+        limits_on: whether the limit is on at the start.
+        bounds: divergence bounds (:class:`rhddp.simulate.DivergenceBounds`).
+        x0: ``(n,)`` start state (default: straight, at rest, at the origin).
+        target: ``(2,)`` first target (default: 5 m ahead of the nose).
+        trail_length: nose positions kept for the trail.
+        speed: the speed-up factor at the start (one of :data:`SPEEDS`).
+        camera: the view (default: centred between the nose and the target).
+    """
+
+    def __init__(
+        self,
+        swimmer,
+        controllers: Mapping[str, Controller],
+        *,
+        mode: str | None = None,
+        angular_velocity_limit: float = 2.0,
+        limits_on: bool = False,
+        bounds: DivergenceBounds | None = None,
+        x0: torch.Tensor | None = None,
+        target=None,
+        trail_length: int = 200,
+        speed: float = 1.0,
+        camera: Camera | None = None,
+    ) -> None:
+        if not controllers:
+            raise ValueError("at least one controller is needed")
+        self.swimmer = swimmer
+        self.controllers = dict(controllers)
+        self.modes = list(self.controllers)
+        mode = self.modes[0] if mode is None else mode
+        if mode not in self.controllers:
+            raise ValueError(f"mode must be one of {self.modes}, got {mode!r}")
+        if speed not in SPEEDS:
+            raise ValueError(f"speed must be one of {SPEEDS}, got {speed!r}")
+        self.limits_value = float(angular_velocity_limit)
+        Limits(angular_velocity=self.limits_value)  # validates the value
+        self.limits_on = bool(limits_on)
+        self.bounds = DivergenceBounds() if bounds is None else bounds
+        dt = swimmer.dtype
+        self.x0 = (swimmer.straight_state() if x0 is None else x0.to(dt)).clone()
+        swimmer.check_state(self.x0, "x0")
+        if self.x0.ndim != 1:
+            raise ValueError(f"x0 must have shape ({swimmer.state_dim},), got "
+                             f"{tuple(self.x0.shape)}")
+        nose0 = swimmer.nose(self.x0)
+        self.target0 = (nose0 + torch.tensor([-5.0, 0.0], dtype=dt) if target is None
+                        else torch.as_tensor(target, dtype=dt).clone())
+        if self.target0.shape != (2,):
+            raise ValueError(f"target must have shape (2,), got {tuple(self.target0.shape)}")
+        self.trail_length = int(trail_length)
+        if camera is None:
+            mid = 0.5 * (nose0 + self.target0).numpy()
+            camera = Camera(centre=mid)
+        self.camera = camera
+        self.speed = float(speed)
+        self.mode = mode
+        self.paused = False
+        self.dragging = False
+        self.quit_requested = False
+        self._realtime = math.nan
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to the start state and first target; clears divergence, trail, time."""
+        self.x = self.x0.clone()
+        self.target = self.target0.clone()
+        self.step_count = 0
+        self.divergence = Divergence.NONE
+        self.u = torch.zeros(self.swimmer.action_dim, dtype=self.swimmer.dtype)
+        self.trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
+        self.trail.append(self.nose_np())
+        self._due = 0.0
+        self._reset_controller()
+
+    @property
+    def t(self) -> float:
+        return self.step_count * self.swimmer.dt
+
+    @property
+    def limits(self) -> Limits | None:
+        return Limits(angular_velocity=self.limits_value) if self.limits_on else None
+
+    def nose_np(self) -> np.ndarray:
+        return self.swimmer.nose(self.x).numpy().copy()
+
+    def distance(self) -> float:
+        return float(torch.linalg.vector_norm(self.target - self.swimmer.nose(self.x)))
+
+    def _reset_controller(self) -> None:
+        reset = getattr(self.controllers[self.mode], "reset", None)
+        if callable(reset):
+            reset()
+
+    # ------------------------------------------------------------------ events
+    def press(self, x: float, y: float) -> None:
+        """Button down at the world point ``(x, y)``: the target jumps there; a drag starts."""
+        self.dragging = True
+        self._set_target(x, y)
+
+    def drag(self, x: float, y: float) -> bool:
+        """Pointer moved to ``(x, y)``: moves the target while dragging. Returns whether it did."""
+        if not self.dragging:
+            return False
+        self._set_target(x, y)
+        return True
+
+    def release(self) -> None:
+        self.dragging = False
+
+    def _set_target(self, x: float, y: float) -> None:
+        if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
+            return  # outside the axes: keep the last target
+        self.target = torch.tensor([float(x), float(y)], dtype=self.swimmer.dtype)
+
+    def key(self, k: str | None) -> str | None:
+        """Run the action bound to key ``k`` (see :data:`KEYS`); return its name, or None."""
+        action = KEYS.get(k or "")
+        if action == "pause":
+            self.paused = not self.paused
+        elif action == "reset":
+            self.reset()
+        elif action in ("faster", "slower"):
+            i = SPEEDS.index(self.speed) + (1 if action == "faster" else -1)
+            self.speed = SPEEDS[min(max(i, 0), len(SPEEDS) - 1)]
+        elif action == "limits":
+            self.limits_on = not self.limits_on
+        elif action == "mode":
+            self.set_mode(self.modes[(self.modes.index(self.mode) + 1) % len(self.modes)])
+        elif action == "clear":
+            self.trail.clear()
+            self.trail.append(self.nose_np())
+        elif action == "quit":
+            self.quit_requested = True
+        return action
+
+    def set_mode(self, mode: str) -> None:
+        if mode not in self.controllers:
+            raise ValueError(f"mode must be one of {self.modes}, got {mode!r}")
+        self.mode = mode
+        self._reset_controller()
+
+    # ------------------------------------------------------------------ time
+    def control_step(self) -> float:
+        """One control step of ``dt``; returns the controller's wall-clock time (s).
+
+        Does nothing (returns 0) once diverged.
+        """
+        if self.divergence != Divergence.NONE:
+            return 0.0
+        sw = self.swimmer
+        z = to_internal(sw, self.x[None], self.target[None], check=False)
+        t0 = time.perf_counter()
+        out = self.controllers[self.mode](z)
+        spent = time.perf_counter() - t0
+        u = apply_limits(out.u.to(sw.dtype), z, self.limits, sw.n_links)[0]
+        self.u = u
+        if bool(torch.isfinite(u).all()):
+            x_next = sw.step(self.x, u, check=False)
+        else:
+            x_next = torch.full_like(self.x, math.nan)
+        why = check_step(sw, u, x_next, self.bounds)
+        if why != Divergence.NONE:
+            self.divergence = why  # frozen at the last finite state, as in simulate()
+            return spent
+        self.x = x_next
+        self.step_count += 1
+        self.trail.append(self.nose_np())
+        return spent
+
+    def tick(self, elapsed: float | None = None) -> Frame:
+        """Advance by the control steps due and return the frame to draw.
+
+        Args:
+            elapsed: wall-clock seconds since the previous tick. ``None``: one frame of one
+                control period (``speed`` steps, fractional speeds accumulate). Given, the
+                simulation keeps real time times ``speed``: ``speed · elapsed / dt`` steps
+                are due, at most ``ceil(speed) + 1`` per tick (``ceil(speed)`` when the
+                controller cannot keep up); the rest is dropped, not accumulated.
+        """
+        dt = self.swimmer.dt
+        steps, spent = 0, 0.0
+        if not self.paused and self.divergence == Divergence.NONE:
+            self._due += self.speed * (1.0 if elapsed is None else elapsed / dt)
+            n = math.floor(self._due + 1e-9)
+            if elapsed is not None:
+                slow = self._last_control_time() > dt
+                n = min(n, math.ceil(self.speed) + (0 if slow else 1))
+            self._due = min(self._due - n, 1.0)
+            for _ in range(n):
+                if self.divergence != Divergence.NONE:
+                    break
+                spent += self.control_step()
+                steps += 1
+            if elapsed is not None and elapsed > 0:
+                rt = steps * dt / elapsed
+                self._realtime = rt if math.isnan(self._realtime) else (
+                    0.8 * self._realtime + 0.2 * rt)
+        self._control_time = spent / steps if steps else math.nan
+        return self.frame(steps=steps)
+
+    def _last_control_time(self) -> float:
+        t = getattr(self, "_control_time", math.nan)
+        return t if math.isfinite(t) else 0.0
+
+    def frame(self, steps: int = 0) -> Frame:
+        """The current frame, without stepping."""
+        joints = self.swimmer.joints(self.x).numpy().copy()
+        self.camera.follow(joints)
+        nose = joints[0]
+        return Frame(
+            t=self.t, step=self.step_count, joints=joints, nose=nose,
+            trail=np.array(self.trail), target=self.target.numpy().copy(),
+            distance=self.distance(), torque=self.u.numpy().copy(), mode=self.mode,
+            limits_on=self.limits_on, angular_velocity_limit=self.limits_value,
+            paused=self.paused, speed=self.speed, divergence=self.divergence, steps=steps,
+            control_time=getattr(self, "_control_time", math.nan), realtime=self._realtime,
+            view=self.camera.limits,
+        )
