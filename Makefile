@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m rhddp.demo
+	$(BIN)/python -m experiments.run
 
 lint: $(STAMP)
 	$(BIN)/ruff check rhddp tests benchmarks

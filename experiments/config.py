@@ -146,7 +146,7 @@ class RecedingConfig:
     """
 
     horizon: int = 30
-    steps: int = 100
+    steps: int = 150
     warm_iterations: int = 10
     init_noise: float = 1e-2
     seed: int = 0
@@ -172,7 +172,7 @@ class LibraryConfig:
     drawn from ``seed``.
     """
 
-    size: int = 4
+    size: int = 6
     seed: int = 0
     distance: list[float] = field(default_factory=lambda: [2.0, 8.0])
 
@@ -390,7 +390,7 @@ def run_key(override_dirname: str, cfg: DictConfig) -> str:
     overrides. Deterministic, so a restarted sweep finds its finished runs; the hash keeps a
     run from landing in the directory of a run with the same overrides but other defaults.
     """
-    key = override_dirname.replace("/", "|") or "defaults"
+    key = override_dirname.replace("/", "%2F") or "defaults"
     if len(key) > 180:
         key = key[:180]
     return f"{key}_{config_hash(cfg)}"

@@ -9,6 +9,15 @@ frame (so the simulation keeps real time even when frames come late), updates th
 and draws the canvas. The next interval is shortened by the time the frame took, so frames
 come at the control period whenever the work fits in it.
 
+Drawing blits (matplotlib's "faster rendering by using blitting"): the moving artists are
+``animated``; a full draw (the first, after a resize, or when the view pans) renders the
+still background (axes, grid, tick labels, help line) once and keeps a copy of it, and each
+frame restores that copy and draws only the moving artists over it. Rendering the tick
+labels' text was most of a full draw's time. The readout's text is the costliest moving
+artist (~100 glyphs), so it is re-rendered at most every ``text_every`` frames (at once when
+the controller, limits, pause, speed or divergence change) and restored from a pixel copy in
+between.
+
 Works with any backend: ``TkAgg`` (or another interactive one) for a window, ``Agg`` for
 tests and benchmarks, which call :meth:`InteractView.frame` themselves.
 """
@@ -42,6 +51,7 @@ class InteractView:
         target_radius: radius of the ring marking the target (m).
         on_frame: called with each drawn :class:`Frame` and the view (recording, status).
         max_frames: close the figure after this many frames (None: run until closed).
+        text_every: re-render the readout every this many frames (see the module docstring).
     """
 
     def __init__(
@@ -53,6 +63,7 @@ class InteractView:
         target_radius: float = 0.3,
         on_frame: Callable[[Frame, InteractView], None] | None = None,
         max_frames: int | None = None,
+        text_every: int = 4,
     ) -> None:
         import matplotlib.pyplot as plt
 
@@ -79,6 +90,17 @@ class InteractView:
                             family="monospace", fontsize=9,
                             bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85,
                                   "edgecolor": "#cccccc"})
+        self.moving = (self.trail_line, self.body, self.nose_dot, self.ring)
+        self.animated = (*self.moving, self.text)
+        for a in self.animated:
+            a.set_animated(True)
+        self.text_every = max(1, int(text_every))
+        self._text_patch = None  # pixels of the rendered readout
+        self._text_key = None  # what forces a re-render when it changes
+        self._text_age = 0
+        self._background = None
+        self._view = None
+        self._saving = False
         self.help = ax.text(0.99, 0.01, "drag: target   space: pause   r: reset   +/-: speed"
                             "   l: limits   m: controller   c: clear trail   q: quit",
                             transform=ax.transAxes, va="bottom", ha="right", fontsize=7,
@@ -95,6 +117,7 @@ class InteractView:
             canvas.mpl_connect("button_release_event", self._on_release),
             canvas.mpl_connect("key_press_event", self._on_key),
             canvas.mpl_connect("close_event", self._on_close),
+            canvas.mpl_connect("draw_event", self._on_draw),
         ]
         self.frames = 0
         self.frame_times: list[float] = []
@@ -126,15 +149,29 @@ class InteractView:
         self.closed = True
         self.timer.stop()
 
+    def _on_draw(self, event) -> None:
+        # a full draw (ours, or the toolkit's on resize / expose): keep the background
+        if self._saving:
+            return
+        canvas = self.fig.canvas
+        self._background = canvas.copy_from_bbox(self.fig.bbox)
+        self._text_patch = None
+        self._draw_animated()
+
     # ------------------------------------------------------------------ frames
-    def frame(self) -> Frame:
-        """One frame: tick the session with the wall-clock time since the last frame, draw."""
+    def frame(self, paced: bool = True) -> Frame:
+        """One frame: tick the session, update the artists, render.
+
+        paced: tick with the wall-clock time since the last frame (real time, for a window);
+        False: one control period per frame whatever the wall clock says (headless runs,
+        tests, benchmarks: deterministic).
+        """
         start = time.perf_counter()
-        elapsed = None if self._last_tick is None else start - self._last_tick
+        elapsed = None if self._last_tick is None or not paced else start - self._last_tick
         self._last_tick = start
         f = self.session.tick(elapsed)
         self.draw(f)
-        self.fig.canvas.draw()
+        self.render()
         self.frames += 1
         self.frame_times.append(time.perf_counter() - start)
         if self.on_frame is not None:
@@ -159,18 +196,59 @@ class InteractView:
         self.body.set_color(DIVERGED if f.diverged else SWIMMER)
         self.nose_dot.set_data([f.nose[0]], [f.nose[1]])
         self.ring.center = (float(f.target[0]), float(f.target[1]))
-        self.text.set_text(f.readout())
-        self.text.set_color(DIVERGED if f.diverged else "black")
-        (x0, x1), (y0, y1) = f.view
-        self.ax.set_xlim(x0, x1)
-        self.ax.set_ylim(y0, y1)
+        key = (f.mode, f.limits_on, f.paused, f.speed, f.divergence)
+        self._text_age += 1
+        if key != self._text_key or self._text_age >= self.text_every:
+            self.text.set_text(f.readout())
+            self.text.set_color(DIVERGED if f.diverged else "black")
+            self._text_key, self._text_age = key, 0
+            self._text_patch = None
+        if f.view != self._view:
+            (x0, x1), (y0, y1) = self._view = f.view
+            self.ax.set_xlim(x0, x1)
+            self.ax.set_ylim(y0, y1)
+            self._background = None  # the background moved with the view
+
+    def render(self) -> None:
+        """Put the current artists on the canvas: blit over the kept background, or draw all."""
+        canvas = self.fig.canvas
+        if self._background is None:
+            canvas.draw()  # -> _on_draw: new background, moving artists drawn and blitted
+            return
+        canvas.restore_region(self._background)
+        self._draw_animated()
+
+    def _draw_animated(self) -> None:
+        canvas = self.fig.canvas
+        for a in self.moving:
+            self.fig.draw_artist(a)
+        if self._text_patch is None:
+            self.fig.draw_artist(self.text)
+            box = self.text.get_bbox_patch().get_window_extent().padded(3)
+            self._text_patch = canvas.copy_from_bbox(box)
+        else:  # the readout box is drawn over the swimmer in either case
+            canvas.restore_region(self._text_patch)
+        canvas.blit(self.fig.bbox)
+
+    def savefig(self, path) -> None:
+        """Save the figure with the moving artists (savefig leaves animated artists out)."""
+        self._saving = True
+        for a in self.animated:
+            a.set_animated(False)
+        try:
+            self.fig.savefig(path)
+        finally:
+            for a in self.animated:
+                a.set_animated(True)
+            self._saving = False
+            self._background = None
 
     # ------------------------------------------------------------------ running
     def run(self) -> None:
         """Show the window and run matplotlib's event loop until it is closed.
 
-        Non-interactive backends (Agg) have no event loop: there the frames are drawn one
-        after another, ``max_frames`` of them (required).
+        Non-interactive backends (Agg) have no event loop: there ``max_frames`` frames
+        (required) are drawn one after another, one control period each.
         """
         import matplotlib.pyplot as plt
 
@@ -178,7 +256,7 @@ class InteractView:
             if self.max_frames is None:
                 raise ValueError("a non-interactive backend needs max_frames")
             while not self.closed:
-                self.frame()
+                self.frame(paced=False)
             return
         self.timer.start()
         self._focus()

@@ -1,6 +1,6 @@
 """The main job: build a trajectory library, evaluate it in closed loop, record everything.
 
-    python -m experiments.run                  # the embedded defaults: 3 links, 4 trajectories
+    python -m experiments.run                  # the embedded defaults: 3 links, 6 trajectories
     python -m experiments.run experiment=tiny  # a few seconds
     python -m experiments.run -m swimmer.n_links=3,4 library.size=1,6 hydra/launcher=joblib
 

@@ -81,26 +81,32 @@ def check_step(
 class Camera:
     """The visible world box: centre ``(2,)`` and half extents (m).
 
-    :meth:`follow` pans by the least amount that keeps the given points inside the box
-    shrunk by ``margin`` (a fraction of each half extent), so the view moves only when the
-    swimmer nears an edge and the world under a dragging mouse stays put otherwise.
+    :meth:`follow` pans when the given points leave the box shrunk by ``margin`` (a fraction
+    of each half extent), by the shift that brings them back rounded up to a multiple of
+    ``pan_step`` (a fraction of each half extent): the view moves in a few jumps only when
+    the swimmer nears an edge (each pan redraws the whole background), and the world under
+    a dragging mouse stays put otherwise.
     """
 
     centre: np.ndarray
     half_width: float = 8.0
     half_height: float = 6.0
     margin: float = 0.25
+    pan_step: float = 0.25
 
     def follow(self, points: np.ndarray) -> None:
         """Pan so that all ``points (K, 2)`` lie in the inner box (when they fit in it)."""
         if not np.isfinite(points).all():
             return
-        half = np.array([self.half_width, self.half_height]) * (1.0 - self.margin)
+        extent = np.array([self.half_width, self.half_height])
+        half = extent * (1.0 - self.margin)
         lo, hi = points.min(0), points.max(0)
         below = np.minimum(lo - (self.centre - half), 0.0)  # <= 0: past the low edge
         above = np.maximum(hi - (self.centre + half), 0.0)  # >= 0: past the high edge
+        step = extent * self.pan_step
+        shift = np.sign(below + above) * np.ceil(np.abs(below + above) / step) * step
         fits = hi - lo <= 2 * half
-        self.centre = np.where(fits, self.centre + below + above, 0.5 * (lo + hi))
+        self.centre = np.where(fits, self.centre + shift, 0.5 * (lo + hi))
 
     @property
     def limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -120,7 +126,7 @@ class Frame:
     controller's name; limits_on / angular_velocity_limit: the limits' state; paused; speed:
     the speed-up factor; divergence: :class:`Divergence` (``NONE`` while all is well);
     steps: control steps taken by this tick; control_time: mean wall-clock seconds of one
-    controller call in this tick (NaN if none); realtime: achieved simulated seconds per
+    controller call in the last tick that stepped (NaN before the first); realtime: achieved simulated seconds per
     wall-clock second (smoothed; NaN until ``tick`` gets ``elapsed``); view: the camera's
     ``((x_min, x_max), (y_min, y_max))``.
     """
@@ -267,6 +273,7 @@ class InteractionSession:
         self.trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
         self.trail.append(self.nose_np())
         self._due = 0.0
+        self._control_time = math.nan
         self._reset_controller()
 
     @property
@@ -392,12 +399,12 @@ class InteractionSession:
                 rt = steps * dt / elapsed
                 self._realtime = rt if math.isnan(self._realtime) else (
                     0.8 * self._realtime + 0.2 * rt)
-        self._control_time = spent / steps if steps else math.nan
+        if steps:
+            self._control_time = spent / steps
         return self.frame(steps=steps)
 
     def _last_control_time(self) -> float:
-        t = getattr(self, "_control_time", math.nan)
-        return t if math.isfinite(t) else 0.0
+        return self._control_time if math.isfinite(self._control_time) else 0.0
 
     def frame(self, steps: int = 0) -> Frame:
         """The current frame, without stepping."""
@@ -410,6 +417,6 @@ class InteractionSession:
             distance=self.distance(), torque=self.u.numpy().copy(), mode=self.mode,
             limits_on=self.limits_on, angular_velocity_limit=self.limits_value,
             paused=self.paused, speed=self.speed, divergence=self.divergence, steps=steps,
-            control_time=getattr(self, "_control_time", math.nan), realtime=self._realtime,
+            control_time=self._control_time, realtime=self._realtime,
             view=self.camera.limits,
         )

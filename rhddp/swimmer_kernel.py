@@ -17,8 +17,15 @@ passed separately, and the total mass ``M``.
 
 from __future__ import annotations
 
+import os
+
 import numba
 import numpy as np
+
+# numba's OpenMP threading layer makes later MKL calls in the same process (torch's batched
+# Cholesky in the DDP backward sweep) 10–100× slower; its own work-queue layer does not.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 _N_SCRATCH = 23
 _PARALLEL_MIN_BATCH = 256

@@ -52,7 +52,7 @@ def test_every_group_has_options():
 def test_defaults_are_the_main_job():
     spec = validate(compose("config"))
     assert isinstance(spec, RunConfig)
-    assert spec.name == "main" and spec.swimmer.n_links == 3 and spec.library.size == 4
+    assert spec.name == "main" and spec.swimmer.n_links == 3 and spec.library.size == 6
     assert spec.solver.q_model.value == "collocation" and spec.runtime.threads == 1
 
 

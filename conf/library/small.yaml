@@ -1,4 +1,4 @@
-# The main job's library: the base trajectory and 3 seeded extra ones.
-size: 4
+# The main job's library: the base trajectory and 5 seeded extra ones.
+size: 6
 seed: ${seed}
 distance: [2.0, 8.0]

@@ -1,6 +1,6 @@
 # Receding-horizon DDP (paper §2.3): horizon N, T receding steps per library trajectory.
 horizon: 30
-steps: 100
+steps: 150
 warm_iterations: 10
 init_noise: 1.0e-2
 seed: 0
