@@ -279,12 +279,14 @@ class InteractView:
     def geometry(self) -> dict:
         """Where the axes lie on the canvas and on the screen, for scripted input.
 
-        ``axes_px``: the axes' box ``[x0, y0, x1, y1]`` in canvas pixels (origin bottom left);
-        ``canvas_px``: the canvas's ``[width, height]``; ``screen_origin``: the canvas's top
-        left corner on the screen (Tk only, else None); ``xlim``, ``ylim``: the data limits.
+        ``axes_px``: the axes' box ``[x0, y0, x1, y1]`` in the canvas's physical pixels
+        (origin bottom left); ``canvas_px``: the canvas's ``[width, height]`` in physical
+        pixels (logical ones times the screen's device pixel ratio); ``screen_origin``: the
+        canvas's top left corner on the screen (Tk only, else None); ``xlim``, ``ylim``: the
+        data limits.
         """
         canvas = self.fig.canvas
-        w, h = canvas.get_width_height()
+        w, h = canvas.get_width_height(physical=True)
         box = self.ax.get_window_extent()
         origin = None
         widget = getattr(canvas, "get_tk_widget", None)

@@ -296,25 +296,23 @@ class InteractionSession:
             reset()
 
     # ------------------------------------------------------------------ events
-    def press(self, x: float, y: float) -> None:
+    def press(self, x: float | None, y: float | None) -> None:
         """Button down at the world point ``(x, y)``: the target jumps there; a drag starts."""
         self.dragging = True
         self._set_target(x, y)
 
-    def drag(self, x: float, y: float) -> bool:
+    def drag(self, x: float | None, y: float | None) -> bool:
         """Pointer moved to ``(x, y)``: moves the target while dragging. Returns whether it did."""
-        if not self.dragging:
-            return False
-        self._set_target(x, y)
-        return True
+        return self.dragging and self._set_target(x, y)
 
     def release(self) -> None:
         self.dragging = False
 
-    def _set_target(self, x: float, y: float) -> None:
+    def _set_target(self, x: float | None, y: float | None) -> bool:
         if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
-            return  # outside the axes: keep the last target
+            return False  # outside the axes: keep the last target
         self.target = torch.tensor([float(x), float(y)], dtype=self.swimmer.dtype)
+        return True
 
     def key(self, k: str | None) -> str | None:
         """Run the action bound to key ``k`` (see :data:`KEYS`); return its name, or None."""
@@ -385,11 +383,12 @@ class InteractionSession:
         steps, spent = 0, 0.0
         if not self.paused and self.divergence == Divergence.NONE:
             self._due += self.speed * (1.0 if elapsed is None else elapsed / dt)
-            n = math.floor(self._due + 1e-9)
+            due = math.floor(self._due + 1e-9)
+            self._due -= due  # the fraction carries over; steps past the cap are dropped
+            n = due
             if elapsed is not None:
                 slow = self._last_control_time() > dt
                 n = min(n, math.ceil(self.speed) + (0 if slow else 1))
-            self._due = min(self._due - n, 1.0)
             for _ in range(n):
                 if self.divergence != Divergence.NONE:
                     break

@@ -29,7 +29,12 @@ _STATUS = list(DDPStatus)
 
 
 def default_ddp() -> DDPSettings:
-    return DDPSettings(q_model="collocation", max_iterations=100)
+    """Collocation (the paper's Q-model: second order, converges in ~10 iterations where
+    Gauss–Newton needs ~70 and stalls in internal coordinates), with stopping tolerances for
+    warm-started re-solves: a relative expected improvement of 1e-8 is far below what one
+    more sweep changes in the closed loop, and makes the re-solves stop after 1–2 sweeps."""
+    return DDPSettings(q_model="collocation", max_iterations=100, tol_expected=1e-8,
+                       tol_control=1e-4)
 
 
 @dataclass(kw_only=True)

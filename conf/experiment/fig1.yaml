@@ -1,5 +1,6 @@
 # @package _global_
-# Fig. 1: a long 3-link receding-horizon run (limit cycle), plans kept at three moments:
+# Fig. 1: a long 3-link receding-horizon run (swims 5 m to its target, brakes, stops), the
+# finite-horizon plans kept at three moments (tables/plans.parquet):
 #   python -m experiments.run experiment=fig1
 defaults:
   - override /receding: long
@@ -9,9 +10,7 @@ defaults:
 name: fig1
 swimmer:
   n_links: 3
-targets:
-  distance: [30.0, 30.0]
 evaluate:
   episodes: 1
-  steps: 100
+  steps: 200
   record_episodes: 1

@@ -114,16 +114,15 @@ def log_episodes(
             reward, value ``(E, T)``; nn_index ``(E, T)`` int; alive ``(E, T)`` bool.
         dt: control period (s), for the ``time`` timeline.
     """
-    E, T1 = joints.shape[:2]
+    E = joints.shape[0]
     m, d = torque.shape[-1], angular_velocity.shape[-1]
     noses = joints[:, :, 0]
-    distance = np.linalg.norm(targets - noses[:, 1:], axis=-1)  # after each step, as metrics
+    distance = np.linalg.norm(targets - noses[:, :-1], axis=-1)  # as the steps table
     for e in range(E):
         tag = f"{e:03d}"
         live = np.flatnonzero(alive[e])
-        # The state after the last live action is still drawn (the frozen swimmer).
-        frames = np.arange(T1) if len(live) == T1 - 1 else np.arange(live[-1] + 2 if len(
-            live) else 1)
+        # drawn up to the state after the last live action (a diverged swimmer is frozen)
+        frames = np.arange(live[-1] + 2 if len(live) else 1)
         index = _index(frames, dt)
         c = np.tile(np.append(color(e), 255).astype(np.uint8), (len(frames), 1))
         rec.send_columns(f"/world/{tag}/swimmer", indexes=index, columns=rr.LineStrips2D.columns(

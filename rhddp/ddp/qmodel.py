@@ -237,6 +237,9 @@ def _fit_operator_for(zeta: Tensor, dtype: torch.dtype) -> tuple[Tensor, Tensor]
     return P.to(dtype), Phi.to(dtype)
 
 
+_CLOUDS: dict[tuple, CollocationCloud] = {}
+
+
 class CollocationCloud:
     """The fixed cloud of a solve: offsets (p, n+m) in true units and the fit operator.
 
@@ -280,6 +283,25 @@ class CollocationCloud:
                 rows.contiguous().to(device),
                 P.gather(0, rows.T).T.contiguous().to(device),
             )
+
+    @classmethod
+    def cached(cls, n: int, m: int, *, scale, pattern, dtype, device=None) -> CollocationCloud:
+        """The same cloud as the constructor's, reused across solves for named patterns.
+
+        Receding-horizon DDP calls ``solve`` every control step with the same cloud; building
+        the fit operator's gather tables each time cost more than a warm solve itself.
+        """
+        if isinstance(pattern, Tensor):
+            return cls(n, m, scale=scale, pattern=pattern, dtype=dtype, device=device)
+        s = torch.as_tensor(scale, dtype=torch.float64).expand(n + m)
+        key = (n, m, tuple(s.tolist()), pattern, dtype, str(device))
+        cloud = _CLOUDS.get(key)
+        if cloud is None:
+            if len(_CLOUDS) >= 64:
+                _CLOUDS.clear()
+            cloud = _CLOUDS[key] = cls(n, m, scale=scale, pattern=pattern, dtype=dtype,
+                                       device=device)
+        return cloud
 
     def fit(self, q: Tensor) -> Tensor:
         """Sample values q: (B, p) -> the flattened homogeneous Qt: (B, size^2)."""

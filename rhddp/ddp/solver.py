@@ -202,7 +202,7 @@ def solve(
     )
     cloud = None
     if st.q_model == "collocation":
-        cloud = CollocationCloud(
+        cloud = CollocationCloud.cached(
             n,
             m,
             scale=torch.as_tensor(st.collocation_scale, dtype=dtype),
