@@ -100,7 +100,7 @@ class InteractLimitsConfig:
 
 @dataclass
 class InteractBoundsConfig:
-    """``bounds``: when the divergence indicator trips (:class:`rhddp.simulate.DivergenceBounds`)."""
+    """``bounds``: the divergence indicator's bounds (:class:`rhddp.simulate.DivergenceBounds`)."""
 
     max_torque: float = 100.0
     max_angular_velocity: float = 30.0
@@ -183,6 +183,17 @@ def register() -> None:
 
 
 register()
+
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+def compose_spec(overrides: list[str] | tuple[str, ...] = ()) -> InteractConfig:
+    """``conf/interact.yaml`` with ``overrides``, validated (Hydra's compose API; for scripts)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return validate(compose("interact", overrides=list(overrides)))
 
 
 def validate(cfg: DictConfig) -> InteractConfig:
@@ -306,9 +317,14 @@ def _write_status(path: Path, data: dict) -> None:
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Open the window (or, headless, draw ``max_frames`` frames); return a summary."""
     spec = validate(cfg)
-    import matplotlib
+    import matplotlib.pyplot as plt
 
-    matplotlib.use(spec.view.backend, force=True)
+    try:  # before the library is built: no display should fail in a second, not a minute
+        plt.switch_backend(spec.view.backend)
+    except ImportError as exc:
+        raise ConfigError(f"cannot use view.backend={spec.view.backend} ({exc}); without a "
+                          "display pass view.backend=Agg max_frames=N, or run under "
+                          "xvfb-run") from exc
     import torch
 
     torch.set_num_threads(spec.threads)

@@ -126,9 +126,11 @@ class Frame:
     controller's name; limits_on / angular_velocity_limit: the limits' state; paused; speed:
     the speed-up factor; divergence: :class:`Divergence` (``NONE`` while all is well);
     steps: control steps taken by this tick; control_time: mean wall-clock seconds of one
-    controller call in the last tick that stepped (NaN before the first); realtime: achieved simulated seconds per
-    wall-clock second (smoothed; NaN until ``tick`` gets ``elapsed``); view: the camera's
-    ``((x_min, x_max), (y_min, y_max))``.
+    controller call in the last tick that stepped (NaN before the first); index: the nearest
+    library point of the last control (−1: none, e.g. MPC); sweeps: the DDP iterations of
+    the last control (controllers with ``last_sweeps``, i.e. MPC; else None); realtime:
+    achieved simulated seconds per wall-clock second (smoothed; NaN until ``tick`` gets
+    ``elapsed``); view: the camera's ``((x_min, x_max), (y_min, y_max))``.
     """
 
     t: float
@@ -147,6 +149,8 @@ class Frame:
     divergence: Divergence
     steps: int
     control_time: float
+    index: int
+    sweeps: int | None
     realtime: float
     view: tuple[tuple[float, float], tuple[float, float]]
 
@@ -165,7 +169,11 @@ class Frame:
             state += f" (achieved x{self.realtime:.2f})"
         ctl = self.mode
         if math.isfinite(self.control_time):
-            ctl += f"  {1e3 * self.control_time:.0f} ms/step"
+            ctl += f"  {1e3 * self.control_time:.1f} ms/step"
+        if self.index >= 0:
+            ctl += f"  nearest point {self.index}"
+        if self.sweeps is not None:
+            ctl += f"  {self.sweeps} DDP sweep{'s' if self.sweeps != 1 else ''}"
         lim = (f"on (|joint rate| <= {self.angular_velocity_limit:g} rad/s)"
                if self.limits_on else "off")
         status = (f"DIVERGED: {self.divergence.message} (r: reset)" if self.diverged
@@ -183,7 +191,8 @@ class Frame:
         return {
             "t": self.t, "step": self.step, "nose": self.nose.tolist(),
             "target": self.target.tolist(), "distance": self.distance,
-            "torque_norm": self.torque_norm, "mode": self.mode, "limits_on": self.limits_on,
+            "torque_norm": self.torque_norm, "mode": self.mode, "index": self.index,
+            "sweeps": self.sweeps, "limits_on": self.limits_on,
             "paused": self.paused, "speed": self.speed, "divergence": self.divergence.name,
             "view": [list(v) for v in self.view],
         }
@@ -270,6 +279,7 @@ class InteractionSession:
         self.step_count = 0
         self.divergence = Divergence.NONE
         self.u = torch.zeros(self.swimmer.action_dim, dtype=self.swimmer.dtype)
+        self.index, self.sweeps = -1, None
         self.trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
         self.trail.append(self.nose_np())
         self._due = 0.0
@@ -356,6 +366,9 @@ class InteractionSession:
         spent = time.perf_counter() - t0
         u = apply_limits(out.u.to(sw.dtype), z, self.limits, sw.n_links)[0]
         self.u = u
+        self.index = int(out.index[0]) if out.index.numel() else -1
+        sweeps = getattr(self.controllers[self.mode], "last_sweeps", None)
+        self.sweeps = int(sweeps[0]) if sweeps is not None else None
         if bool(torch.isfinite(u).all()):
             x_next = sw.step(self.x, u, check=False)
         else:
@@ -416,6 +429,7 @@ class InteractionSession:
             distance=self.distance(), torque=self.u.numpy().copy(), mode=self.mode,
             limits_on=self.limits_on, angular_velocity_limit=self.limits_value,
             paused=self.paused, speed=self.speed, divergence=self.divergence, steps=steps,
-            control_time=self._control_time, realtime=self._realtime,
+            control_time=self._control_time, index=self.index, sweeps=self.sweeps,
+            realtime=self._realtime,
             view=self.camera.limits,
         )

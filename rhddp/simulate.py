@@ -174,7 +174,8 @@ class SimulationResult:
 
         final_distance: nose to target at the end; final_speed: CoM speed at the end;
         time_to_target: seconds from the last target change until the nose first came
-        within ``reach_radius`` (NaN if never); total_reward: sum of rewards while alive;
+        within ``reach_radius`` (NaN if never); total_reward: sum of rewards while alive
+        (rewards are negative, so compare it only between episodes that did not diverge);
         diverged, diverged_time (s, NaN if not).
         """
         T = self.actions.shape[1]

@@ -174,6 +174,8 @@ def test_swimmer_follows_the_target_exactly_as_in_simulate(swimmer, library):
     ref = simulate(swimmer, ctl, s.x0[None], FixedTargets(s.target), T)
     torch.testing.assert_close(s.x, ref.states[0, -1], rtol=0, atol=1e-12)
     np.testing.assert_allclose(frames[-1].trail[-1], ref.noses[0, -1].numpy(), atol=1e-12)
+    assert frames[-1].index == int(ref.index[0, -1]) >= 0
+    assert f"nearest point {frames[-1].index}" in frames[-1].readout()
     d = np.array([f.distance for f in frames])
     assert d[0] > 5.0 and d[-1] < d[0] - 1.0
     assert (d[20::20] < d[0:-20:20]).all()  # and keeps shrinking
@@ -239,7 +241,10 @@ def test_switch_to_mpc_and_back(swimmer, library):
     assert s.mode == "mpc" and mpc.U is None
     f = s.tick()
     assert f.mode == "mpc" and f.steps == 1 and mpc.U is not None
-    assert math.isfinite(f.control_time) and "mpc" in f.readout()
+    assert math.isfinite(f.control_time) and "controller mpc" in f.readout()
+    assert f.index == -1 and 1 <= f.sweeps <= 5  # the cold solve: first_iterations
+    f = s.tick()
+    assert f.sweeps == 1 and "1 DDP sweep\n" in f.readout()  # a warm one
     s.key("m")
     s.key("m")
     assert mpc.U is None  # a fresh cold start each time it becomes active
@@ -362,6 +367,21 @@ def test_config_defaults_and_typos():
     for bad in ("speed=3", "swimmer.n_links=11", "view.trail=0", "max_frames=0"):
         with pytest.raises(ConfigError):
             validate(compose(bad))
+
+
+def test_no_display_is_a_clear_error(monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from experiments.config import ConfigError
+    from experiments.interact import run
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    try:
+        with pytest.raises(ConfigError, match="view.backend=Agg max_frames"):
+            run(compose("view.backend=TkAgg", "library.file=/nonexistent.npz"))
+    finally:
+        plt.switch_backend("Agg")
 
 
 def test_headless_run_records_and_reports(library_file, tmp_path):

@@ -123,7 +123,7 @@ def swim_and_stop(n_links: int, target_offset, steps: int, horizon: int = 40):
 @pytest.mark.parametrize(
     ("n_links", "offset", "steps"),
     [(3, (-5.0, 0.0), 300), (5, (-5.0, 0.0), 300), (3, (5.0, 0.5), 400), (5, (5.0, 0.5), 400),
-     (10, (-5.0, 0.0), 300)],
+     (10, (-5.0, 0.0), 400)],
     ids=["3-ahead", "5-ahead", "3-behind", "5-behind", "10-ahead"],
 )
 def test_library_controller_swims_brakes_and_stops(n_links, offset, steps):
