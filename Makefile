@@ -21,7 +21,7 @@ run: $(STAMP)
 	$(BIN)/python -m experiments.run
 
 lint: $(STAMP)
-	$(BIN)/ruff check rhddp tests benchmarks
+	$(BIN)/ruff check rhddp tests benchmarks experiments analysis conftest.py
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -m "not slow" -q

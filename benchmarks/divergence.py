@@ -15,10 +15,13 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections import Counter
+from pathlib import Path
 
 import torch
 
 from rhddp.controller import LibraryController, Limits
+from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingSettings, build_library
 from rhddp.simulate import DivergenceBounds, JumpingTargets, simulate
 from rhddp.swimmer import Swimmer
@@ -43,27 +46,40 @@ def main() -> None:
     ap.add_argument("--episode-steps", type=int, default=300)
     ap.add_argument("--jumps", type=int, nargs="+", default=[100, 200])
     ap.add_argument("--angvel-limit", type=float, default=6.0)
+    ap.add_argument("--torque-limit", type=float, default=None,
+                    help="also clip torques in the limited runs")
+    ap.add_argument("--save-dir", default=None, help="save the libraries here")
+    ap.add_argument("--load-dir", default=None, help="reuse libraries saved by --save-dir")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=None, help="also write the markdown table here")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    rows = ["| links | library | limits | diverged | fraction | 95% CI | reached (of non-diverged) |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| links | library | limits | diverged | fraction | 95% CI | reasons | "
+            "reached (of non-diverged) |", "|---|---|---|---|---|---|---|---|"]
     for d in args.links:
         sw = Swimmer(d)
         t0 = time.perf_counter()
-        full, _ = build_library(sw, 1 + args.extra, RecedingSettings(steps=args.build_steps),
-                                seed=args.seed, progress=None)
-        print(f"[{d} links] built {full.n_trajectories} trajectories ({len(full)} points) "
-              f"in {time.perf_counter() - t0:.0f} s", flush=True)
+        name = f"library_{d}links_{1 + args.extra}.npz"
+        if args.load_dir:
+            full = TrajectoryLibrary.load(Path(args.load_dir) / name)
+        else:
+            full, rh = build_library(sw, 1 + args.extra, RecedingSettings(steps=args.build_steps),
+                                     seed=args.seed, progress=None)
+            dist = torch.linalg.vector_norm(rh.targets - sw.nose(rh.X[:, -1]), dim=-1)
+            print(f"[{d} links] built {full.n_trajectories} trajectories ({len(full)} points) "
+                  f"in {time.perf_counter() - t0:.0f} s; final distances of the receding-horizon "
+                  f"runs: median {dist.median():.3f} m, max {dist.max():.3f} m", flush=True)
+            if args.save_dir:
+                full.save(Path(args.save_dir) / name)
         single = full.subset([0])
         x0 = sw.straight_state(batch_shape=(args.episodes,))
         start_target = sw.nose(x0) + torch.tensor([-5.0, 0.0], dtype=sw.dtype)
         bounds = DivergenceBounds()
-        for name, lib in (("1", single), (f"1+{args.extra}", full)):
-            for limits in (None, Limits(angular_velocity=args.angvel_limit)):
+        for lib_name, lib in (("1", single), (f"1+{args.extra}", full)):
+            for limits in (None, Limits(angular_velocity=args.angvel_limit,
+                                        torque=args.torque_limit)):
                 targets = JumpingTargets(start_target, tuple(args.jumps), args.episodes,
                                          seed=args.seed + 1)
                 res = simulate(sw, LibraryController(lib, limits), x0, targets,
@@ -74,8 +90,12 @@ def main() -> None:
                 ok = ~m["diverged"]
                 reached = int((m["final_distance"][ok] < 0.3).sum())
                 lim = "none" if limits is None else f"|θ̂̇| ≤ {args.angvel_limit:g}"
-                rows.append(f"| {d} | {name} | {lim} | {k}/{args.episodes} | "
-                            f"{k / args.episodes:.3f} | [{lo:.3f}, {hi:.3f}] | "
+                if limits is not None and args.torque_limit is not None:
+                    lim += f", |τ| ≤ {args.torque_limit:g}"
+                why = Counter(r for r in res.reasons() if r)
+                why_s = "; ".join(f"{v}× {k}" for k, v in why.items()) or "—"
+                rows.append(f"| {d} | {lib_name} | {lim} | {k}/{args.episodes} | "
+                            f"{k / args.episodes:.3f} | [{lo:.3f}, {hi:.3f}] | {why_s} | "
                             f"{reached}/{int(ok.sum())} |")
                 print(rows[-1], flush=True)
     table = "\n".join(rows)

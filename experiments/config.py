@@ -101,7 +101,8 @@ class SolverConfig:
     """``solver/``: DDP settings (:class:`rhddp.ddp.DDPSettings`).
 
     max_iterations: iterations of a solve from scratch (the first receding-horizon step);
-    warm re-solves get ``receding.warm_iterations``.
+    warm re-solves get ``receding.warm_iterations``. The defaults are those of
+    :func:`rhddp.receding.default_ddp`.
     """
 
     q_model: QModel = QModel.collocation
@@ -117,8 +118,8 @@ class SolverConfig:
     line_search_steps: int = 11
     alpha_min: float = 1e-3
     accept_ratio: float = 0.1
-    tol_expected: float = 1e-10
-    tol_control: float = 1e-6
+    tol_expected: float = 1e-8
+    tol_control: float = 1e-4
 
     def __post_init__(self) -> None:
         _check(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",

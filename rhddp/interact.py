@@ -247,15 +247,15 @@ class InteractionSession:
         Limits(angular_velocity=self.limits_value)  # validates the value
         self.limits_on = bool(limits_on)
         self.bounds = DivergenceBounds() if bounds is None else bounds
-        dt = swimmer.dtype
-        self.x0 = (swimmer.straight_state() if x0 is None else x0.to(dt)).clone()
+        dtype = swimmer.dtype
+        self.x0 = (swimmer.straight_state() if x0 is None else x0.to(dtype)).clone()
         swimmer.check_state(self.x0, "x0")
         if self.x0.ndim != 1:
             raise ValueError(f"x0 must have shape ({swimmer.state_dim},), got "
                              f"{tuple(self.x0.shape)}")
         nose0 = swimmer.nose(self.x0)
-        self.target0 = (nose0 + torch.tensor([-5.0, 0.0], dtype=dt) if target is None
-                        else torch.as_tensor(target, dtype=dt).clone())
+        self.target0 = (nose0 + torch.tensor([-5.0, 0.0], dtype=dtype) if target is None
+                        else torch.as_tensor(target, dtype=dtype).clone())
         if self.target0.shape != (2,):
             raise ValueError(f"target must have shape (2,), got {tuple(self.target0.shape)}")
         self.trail_length = int(trail_length)
@@ -419,7 +419,7 @@ class InteractionSession:
         return self._control_time if math.isfinite(self._control_time) else 0.0
 
     def frame(self, steps: int = 0) -> Frame:
-        """The current frame, without stepping."""
+        """The current frame, without stepping (the camera follows the swimmer)."""
         joints = self.swimmer.joints(self.x).numpy().copy()
         self.camera.follow(joints)
         nose = joints[0]

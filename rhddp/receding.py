@@ -250,14 +250,16 @@ def build_library(
     *,
     seed: int = 0,
     distance: tuple[float, float] = (2.0, 8.0),
+    base_distance: float = 5.0,
     progress: bool | None = False,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
-    """A library of ``size`` receding-horizon trajectories: the base one and ``size − 1``
-    from :func:`sample_tasks` (seeded), all run in one batch."""
+    """A library of ``size`` receding-horizon trajectories: the base one (target
+    ``base_distance`` ahead) and ``size − 1`` from :func:`sample_tasks` (seeded), all run in
+    one batch."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
         raise ValueError(f"library size must be >= 1, got {size}")
-    x0, tg = base_task(swimmer)
+    x0, tg = base_task(swimmer, base_distance)
     if size > 1:
         xs, ts = sample_tasks(swimmer, size - 1, seed=seed, distance=distance)
         x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))

@@ -156,6 +156,16 @@ def test_build_library_entry_point(tmp_path):
     assert not (tmp_path / "b/recording.rrd").exists()
 
 
+def test_default_solver_config_is_the_library_default():
+    from experiments.config import validate
+    from experiments.pipeline import receding_settings
+    from rhddp.receding import default_ddp
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        spec = validate(compose("config"))
+    assert receding_settings(spec).ddp == default_ddp()
+
+
 # ---------------------------------------------------------------------- run directories
 def ctx(path: Path, multirun: bool) -> rundir.RunContext:
     return rundir.RunContext(dir=path, run_id="x/y", config_hash="abc", multirun=multirun)

@@ -8,3 +8,5 @@ mu_max: 1.0e10
 line_search_steps: 11
 alpha_min: 1.0e-3
 accept_ratio: 0.1
+tol_expected: 1.0e-8
+tol_control: 1.0e-4

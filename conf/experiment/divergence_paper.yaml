@@ -1,0 +1,24 @@
+# @package _global_
+# The divergence study (paper §4) at the paper's horizon N = 40, one library:
+#   python -m experiments.run experiment=divergence_paper library.size=21
+# The whole study: build the libraries once (sweep=divergence_paper with
+# experiments.build_library), then evaluate each with evaluate.library_file=<library.npz>
+# and evaluate.limits.angular_velocity=null / 2.0 (experiments.evaluate); `python -m
+# analysis.all` does exactly that. (`experiments.run experiment=divergence_paper
+# sweep=divergence` gives the same grid but builds every library twice.)
+# Why not N = 30 (the `divergence` preset): there the base trajectory - a straight swimmer at
+# rest with its target straight ahead - is a local optimum of DDP: it never starts swimming,
+# and the single-trajectory library is one point repeated.
+defaults:
+  - override /library: single
+  - override /targets: jumps
+  - override /evaluate: divergence
+
+name: divergence_paper
+receding:
+  horizon: 40
+  steps: 150
+targets:
+  distance: [3.0, 6.0]
+  jump_steps: [150, 250]
+  jump_angle: 1.0
