@@ -440,8 +440,14 @@ def read_xwd(path: Path) -> np.ndarray:
     return np.stack(out, -1)
 
 
-def test_real_window_under_xvfb_drag_and_screenshot(library_file, tmp_path):
-    xvfb, xdotool, xwd = _need("Xvfb"), _need("xdotool"), _need("xwd")
+@pytest.fixture(scope="module")
+def x_tools() -> tuple[str, str, str]:
+    """Xvfb, xdotool, xwd (skips before the library fixture is built if one is missing)."""
+    return _need("Xvfb"), _need("xdotool"), _need("xwd")
+
+
+def test_real_window_under_xvfb_drag_and_screenshot(x_tools, library_file, tmp_path):
+    xvfb, xdotool, xwd = x_tools
     display_r, display_w = os.pipe()
     server = subprocess.Popen([xvfb, "-displayfd", str(display_w), "-screen", "0",
                                "1024x768x24", "-nolisten", "tcp"], pass_fds=(display_w,),

@@ -1,0 +1,253 @@
+"""Regenerate every figure: run the experiments they need (reusing finished runs), then
+every figure script, then ``docs/results.md``.
+
+    python -m analysis.all            # the default profile: ~20-30 min on 2 cores
+    python -m analysis.all --quick    # a few minutes: fewer, shorter runs
+    python -m analysis.all --profile full   # the presets at full size (hours)
+    make figures                      # = python -m analysis.all
+
+Experiments go through the pipeline's entry points, in this process, into the run directories
+the command line would use (:mod:`analysis.jobs`): ``<out>/run/fig1/<run key>/`` and so on; a
+run whose directory holds a finished run is reused, so a second call only redraws. Each
+profile names its runs ``<preset name><suffix>`` (``fig1``, ``fig1-quick``, ...), so profiles
+never mix. What each script read is written to ``<out>/analysis/manifest.json``, which the
+scripts (and their notebooks) use by default.
+
+Experiments of a profile (the presets are in ``conf/experiment/``):
+
+- ``fig1``: experiment=fig1 (3 links, N = 40, plans kept at three moments) -> Fig. 1a;
+- ``fig1b``: experiment=fig1b (3 links, far targets: the limit cycle) -> Fig. 1b;
+- ``fig2``: experiment=fig2 (5 links swimming to targets 5 m away) -> Fig. 2a;
+- ``divergence``: experiment=divergence_paper: for each link count and library size one
+  ``build_library`` run, then one ``evaluate`` run of its library per angular-velocity
+  limit (null, 2.0) -> divergence vs. library size;
+- ``links``: experiment=links for each link count -> time to target, final error;
+- ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import runpy
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("TQDM_DISABLE", "1")
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
+
+from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
+from analysis.solver_runs import SolverRuns  # noqa: E402
+
+log = logging.getLogger("analysis.all")
+
+#: The figure scripts, in order, and the experiments each reads.
+SCRIPTS = {
+    "fig1a": ("fig1",),
+    "fig1b": ("fig1b",),
+    "fig2a": ("fig2",),
+    "fig2b": (),
+    "divergence": ("divergence",),
+    "sweeps": ("fig1", "fig1b", "fig2", "divergence_build", "links"),
+    "convergence": ("solver",),
+    "links": ("links",),
+    "speed": ("solver",),
+}
+LIMITS = ("null", "2.0")  # evaluate.limits.angular_velocity: none, and the paper's remedy
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """The libraries of one link count: ``sizes`` and overrides for its build + evaluation."""
+
+    n_links: int
+    sizes: tuple[int, ...]
+    overrides: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Profile:
+    """The experiments of one profile, as overrides of the presets."""
+
+    suffix: str
+    fig1: tuple[str, ...] = ("experiment=fig1",)
+    fig1b: tuple[str, ...] = ("experiment=fig1b",)
+    fig2: tuple[str, ...] = ("experiment=fig2",)
+    divergence: tuple[str, ...] = ("experiment=divergence_paper",)
+    divergence_runs: tuple[Divergence, ...] = (
+        Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
+        Divergence(10, (1, 2, 6, 11, 21, 41)))
+    links: tuple[str, ...] = ("experiment=links",)
+    link_counts: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
+    solver: SolverRuns = field(default_factory=SolverRuns)
+    common: tuple[str, ...] = ("runtime.record=false",)
+
+
+PROFILES: dict[str, Profile] = {
+    # The presets as they are: the brief's full grid (hours on 2 cores).
+    "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
+    # ~20-30 min on 2 cores: shorter library trajectories for the divergence study and fewer
+    # libraries for 10 links (a 10-link receding step costs ~0.8 s), link counts up to 8.
+    "default": Profile(
+        suffix="",
+        divergence=("experiment=divergence_paper", "receding.steps=80"),
+        divergence_runs=(Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21)),
+                         Divergence(10, (1, 2, 6), ("receding.steps=60",))),
+        links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
+        link_counts=(3, 4, 5, 6, 7, 8),
+        solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
+    ),
+    # A few minutes: everything, small.
+    "quick": Profile(
+        suffix="-quick",
+        fig1=("experiment=fig1", "receding.steps=200", "receding.plan_steps=[40,100,160]",
+              "evaluate.steps=100"),
+        fig1b=("experiment=fig1b", "library.size=3", "receding.steps=160"),
+        fig2=("experiment=fig2", "library.size=2", "receding.steps=120", "evaluate.episodes=4",
+              "evaluate.steps=200"),
+        divergence=("experiment=divergence_paper", "receding.steps=40", "evaluate.episodes=64",
+                    "evaluate.steps=300", "targets.jump_steps=[100,200]"),
+        divergence_runs=(Divergence(3, (1, 2, 6)), Divergence(5, (1, 6))),
+        links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
+        link_counts=(3, 4, 5),
+        solver=SolverRuns(convergence_links=(3,), convergence_batch=2, convergence_iterations=60,
+                          speed_links=(3, 5, 7, 10), speed_iterations=2),
+    ),
+    # Seconds: the tests' dataset (tiny preset with overrides).
+    "tiny": Profile(
+        suffix="-tiny",
+        fig1=("experiment=tiny", "receding.plan_steps=[2,4,6]", "library.size=1"),
+        fig1b=("experiment=tiny", "receding.steps=16"),
+        fig2=("experiment=tiny", "swimmer.n_links=5", "targets=fixed", "library.size=1"),
+        divergence=("experiment=tiny", "evaluate.episodes=8"),
+        divergence_runs=(Divergence(3, (1, 2)),),
+        links=("experiment=tiny", "targets=fixed", "library.size=1"),
+        link_counts=(3, 4),
+        solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,
+                          horizon=10, speed_links=(3, 4), speed_iterations=1),
+    ),
+}
+
+
+def _name(overrides: tuple[str, ...], base: str, p: Profile, out: Path) -> list[str]:
+    return [*overrides, *p.common, f"name={base}{p.suffix}", f"out_dir={out}"]
+
+
+def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
+    """Run (or reuse) every experiment of profile ``p``; the run directories per experiment."""
+    from analysis.jobs import run_job
+    from analysis.solver_runs import run as solver_run
+
+    dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
+                                                   "divergence_build", "links", "solver")}
+    for key in ("fig1", "fig1b", "fig2"):
+        dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
+    for div in p.divergence_runs:
+        base = (*p.divergence, f"swimmer.n_links={div.n_links}", *div.overrides)
+        for size in div.sizes:
+            build = run_job("build_library",
+                            _name((*base, f"library.size={size}"), "divergence_paper", p, out))
+            dirs["divergence_build"].append(str(build))
+            for lim in LIMITS:
+                ev = (*base, f"evaluate.library_file={_rel(build / 'library.npz')}",
+                      f"evaluate.limits.angular_velocity={lim}")
+                dirs["divergence"].append(str(run_job("evaluate",
+                                                      _name(ev, "divergence_paper", p, out))))
+    for d in p.link_counts:
+        dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
+                                                      "links", p, out))))
+    solver_dir = out / "analysis" / f"solver{p.suffix}"
+    tic = time.perf_counter()
+    dirs["solver"].append(str(solver_run(solver_dir, p.solver)))
+    log.info("solver tables: %s (%.0f s)", solver_dir, time.perf_counter() - tic)
+    return dirs
+
+
+def _rel(path: Path) -> str:
+    """A path relative to the repository when inside it (shorter, stable run keys)."""
+    try:
+        return str(path.resolve().relative_to(REPO))
+    except ValueError:
+        return str(path)
+
+
+def write_manifest(path: Path, dirs: dict[str, list[str]]) -> dict[str, list[str]]:
+    manifest = {script: [d for key in keys for d in dirs[key]] for script, keys in SCRIPTS.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+def run_scripts(manifest: dict[str, list[str]], figures: Path, manifest_path: Path,
+                only: list[str] | None = None) -> dict[str, float]:
+    """Run each figure script as ``python -m analysis.<script>`` would (in this process)."""
+    times = {}
+    for script in SCRIPTS:
+        if only and script not in only:
+            continue
+        argv = [f"analysis.{script}", "--figures", str(figures), "--manifest", str(manifest_path)]
+        if manifest[script]:
+            argv += ["--data", *manifest[script]]
+        tic = time.perf_counter()
+        saved = sys.argv
+        try:
+            sys.argv = argv
+            runpy.run_module(f"analysis.{script}", run_name="__main__", alter_sys=True)
+        finally:
+            sys.argv = saved
+        times[script] = time.perf_counter() - tic
+        log.info("figure script %s: %.1f s", script, times[script])
+    return times
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m analysis.all",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--profile", choices=sorted(PROFILES), default="default")
+    ap.add_argument("--quick", action="store_const", dest="profile", const="quick",
+                    help="= --profile quick (a few minutes)")
+    ap.add_argument("--out", type=Path, default=OUTPUTS, help="pipeline output root")
+    ap.add_argument("--figures", type=Path, default=FIGURES)
+    ap.add_argument("--results", type=Path, default=REPO / "docs" / "results.md",
+                    help="the results page to render ('-': none)")
+    ap.add_argument("--only", nargs="+", choices=sorted(SCRIPTS), help="only these scripts")
+    ap.add_argument("--no-run", action="store_true",
+                    help="do not run experiments: redraw from the manifest's runs")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
+                        datefmt="%H:%M:%S")
+    import torch
+
+    torch.set_num_threads(1)
+    p = PROFILES[a.profile]
+    out = a.out.resolve()
+    manifest_path = out / "analysis" / "manifest.json"
+    tic = time.perf_counter()
+    if a.no_run:
+        manifest = json.loads(manifest_path.read_text())
+    else:
+        dirs = run_experiments(p, out)
+        manifest = write_manifest(manifest_path, dirs)
+    t_exp = time.perf_counter() - tic
+    a.figures.mkdir(parents=True, exist_ok=True)
+    run_scripts(manifest, a.figures, manifest_path, a.only)
+    from analysis import common, results
+
+    common.update_numbers(a.figures, "run", {
+        "profile": a.profile, "experiments_s": round(t_exp, 1),
+        "total_s": round(time.perf_counter() - tic, 1)})
+    if str(a.results) != "-":
+        results.render(a.figures / common.NUMBERS, a.results, figures=a.figures)
+        log.info("results page: %s", a.results)
+    log.info("profile %s: experiments %.0f s, all %.0f s; figures in %s", a.profile, t_exp,
+             time.perf_counter() - tic, a.figures)
+
+
+if __name__ == "__main__":
+    main()
+
