@@ -154,7 +154,7 @@ def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
                             _name((*base, f"library.size={size}"), "divergence_paper", p, out))
             dirs["divergence_build"].append(str(build))
             for lim in LIMITS:
-                ev = (*base, f"evaluate.library_file={_rel(build / 'library.npz')}",
+                ev = (*base, f"evaluate.library_file='{_rel(build / 'library.npz')}'",
                       f"evaluate.limits.angular_velocity={lim}")
                 dirs["divergence"].append(str(run_job("evaluate",
                                                       _name(ev, "divergence_paper", p, out))))

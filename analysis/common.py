@@ -40,10 +40,12 @@ DONE = "done.json"  # the pipeline's completion marker (experiments.rundir.DONE)
 
 
 # ---------------------------------------------------------------------- arguments
-def parse_args(key: str, description: str, argv: list[str] | None = None) -> argparse.Namespace:
+def parse_args(key: str, description: str, argv: list[str] | None = None, *,
+               needs_data: bool = True) -> argparse.Namespace:
     """``--data``, ``--figures``, ``--manifest`` of script ``key``; defaults in a notebook.
 
-    ``data`` comes back as a list of run directories (finished runs only).
+    ``data`` comes back as a list of run directories (finished runs only); a script with
+    ``needs_data=False`` reads none and accepts the options only for uniformity.
     """
     p = argparse.ArgumentParser(prog=f"python -m analysis.{key}", description=description)
     p.add_argument("--data", nargs="+", type=Path, default=None,
@@ -54,7 +56,9 @@ def parse_args(key: str, description: str, argv: list[str] | None = None) -> arg
     if argv is None:
         argv = [] if _in_notebook() else sys.argv[1:]
     args = p.parse_args(argv)
-    if args.data is None:
+    if not needs_data:
+        args.data = []
+    elif args.data is None:
         args.data = manifest_entry(args.manifest, key)
     args.data = run_dirs(args.data)
     args.figures.mkdir(parents=True, exist_ok=True)

@@ -259,27 +259,31 @@ def first_within(distance: np.ndarray, radius: float, dt: float, *, start: int =
 
 @dataclass(frozen=True)
 class Phases:
-    """Steps of a swim to a target: fastest (braking starts), reached (within the radius),
+    """Steps of a swim to a target: braking (the last step, before the target is reached, at
+    which the speed is within ``peak_fraction`` of its peak), reached (within the radius),
     stopped (reached and slower than the stop speed); -1 when it did not happen."""
 
-    fastest: int
+    braking: int
     reached: int
     stopped: int
 
 
 def swim_phases(distance: np.ndarray, speed: np.ndarray, *, radius: float = 0.3,
-                stop_speed: float = 0.05) -> Phases:
+                stop_speed: float = 0.05, peak_fraction: float = 0.95) -> Phases:
     """The phases of a swim from ``distance (T,)`` to the target and CoM ``speed (T,)``."""
     d, v = np.asarray(distance, dtype=float), np.asarray(speed, dtype=float)
     hit = np.flatnonzero(d <= radius)
     reached = int(hit[0]) if len(hit) else -1
     upto = reached + 1 if reached >= 0 else len(v)
-    fastest = int(np.nanargmax(v[:upto])) if upto > 0 else -1
+    braking = -1
+    if upto > 0 and np.isfinite(v[:upto]).any():
+        fast = np.flatnonzero(v[:upto] >= peak_fraction * np.nanmax(v[:upto]))
+        braking = int(fast[-1])
     stopped = -1
     if reached >= 0:
         slow = np.flatnonzero((v[reached:] < stop_speed) & (d[reached:] <= radius))
         stopped = int(reached + slow[0]) if len(slow) else -1
-    return Phases(fastest=fastest, reached=reached, stopped=stopped)
+    return Phases(braking=braking, reached=reached, stopped=stopped)
 
 
 # ---------------------------------------------------------------------- solver

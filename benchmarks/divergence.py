@@ -4,8 +4,8 @@ For each link count: build a library of ``1 + extra`` receding-horizon trajector
 task: straight swimmer, target 5 m ahead; the extras from seeded random starts/targets), then
 run ``episodes`` closed-loop episodes in which the target jumps to surprising places (anywhere
 within 2–5 m of the nose) at two moments, with the single-trajectory library and with the full
-one, each without limits and with the angular-velocity limit. Prints the fraction of diverging
-episodes with a 95% Wilson interval.
+one, each without limits, with the angular-velocity limit, with a torque limit and with both.
+Prints the fraction of diverging episodes with a 95% Wilson interval and their reasons.
 
     python benchmarks/divergence.py --links 3 5 --episodes 200 --extra 20
 """
@@ -46,8 +46,7 @@ def main() -> None:
     ap.add_argument("--episode-steps", type=int, default=300)
     ap.add_argument("--jumps", type=int, nargs="+", default=[100, 200])
     ap.add_argument("--angvel-limit", type=float, default=6.0)
-    ap.add_argument("--torque-limit", type=float, default=None,
-                    help="also clip torques in the limited runs")
+    ap.add_argument("--torque-limit", type=float, default=10.0)
     ap.add_argument("--save-dir", default=None, help="save the libraries here")
     ap.add_argument("--load-dir", default=None, help="reuse libraries saved by --save-dir")
     ap.add_argument("--seed", type=int, default=0)
@@ -78,8 +77,9 @@ def main() -> None:
         start_target = sw.nose(x0) + torch.tensor([-5.0, 0.0], dtype=sw.dtype)
         bounds = DivergenceBounds()
         for lib_name, lib in (("1", single), (f"1+{args.extra}", full)):
-            for limits in (None, Limits(angular_velocity=args.angvel_limit,
-                                        torque=args.torque_limit)):
+            for limits in (None, Limits(angular_velocity=args.angvel_limit),
+                           Limits(torque=args.torque_limit),
+                           Limits(angular_velocity=args.angvel_limit, torque=args.torque_limit)):
                 targets = JumpingTargets(start_target, tuple(args.jumps), args.episodes,
                                          seed=args.seed + 1)
                 res = simulate(sw, LibraryController(lib, limits), x0, targets,
@@ -89,9 +89,10 @@ def main() -> None:
                 lo, hi = wilson(k, args.episodes)
                 ok = ~m["diverged"]
                 reached = int((m["final_distance"][ok] < 0.3).sum())
-                lim = "none" if limits is None else f"|θ̂̇| ≤ {args.angvel_limit:g}"
-                if limits is not None and args.torque_limit is not None:
-                    lim += f", |τ| ≤ {args.torque_limit:g}"
+                parts = [] if limits is None else [
+                    *([f"|θ̂̇| ≤ {limits.angular_velocity:g}"] if limits.angular_velocity else []),
+                    *([f"|τ| ≤ {limits.torque:g}"] if limits.torque else [])]
+                lim = ", ".join(parts) or "none"
                 why = Counter(r for r in res.reasons() if r)
                 why_s = "; ".join(f"{v}× {k}" for k, v in why.items()) or "—"
                 rows.append(f"| {d} | {lib_name} | {lim} | {k}/{args.episodes} | "

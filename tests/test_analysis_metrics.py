@@ -163,7 +163,8 @@ def test_first_within_and_swim_phases():
     assert math.isnan(M.first_within(dist, -1.0, DT))
     assert M.first_within(dist, 10.0, DT, start=100) == 0.0
     ph = M.swim_phases(dist, speed, radius=0.3, stop_speed=0.05)
-    assert 80 <= ph.fastest <= 160 and ph.reached == int(np.argmax(dist <= 0.3))
+    # braking starts where the speed falls below 95% of its peak: t = 8.1 s
+    assert ph.braking == 162 and ph.reached == int(np.argmax(dist <= 0.3))
     assert ph.stopped > ph.reached and speed[ph.stopped] < 0.05
     never = M.swim_phases(dist + 10, speed)
     assert never.reached == -1 and never.stopped == -1
