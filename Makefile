@@ -34,3 +34,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# Every figure of docs/results.md from the pipeline's data (finished runs are reused):
+# ~20-30 min on 2 cores the first time; `$(BIN)/python -m analysis.all --quick`: a few minutes.
+.PHONY: figures
+figures: $(STAMP)
+	TQDM_DISABLE=1 $(BIN)/python -m analysis.all

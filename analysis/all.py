@@ -4,14 +4,18 @@ every figure script, then ``docs/results.md``.
     python -m analysis.all            # the default profile: ~20-30 min on 2 cores
     python -m analysis.all --quick    # a few minutes: fewer, shorter runs
     python -m analysis.all --profile full   # the presets at full size (hours)
+    python -m analysis.all --no-run --only fig1b   # redraw one figure from the last runs
     make figures                      # = python -m analysis.all
 
 Experiments go through the pipeline's entry points, in this process, into the run directories
 the command line would use (:mod:`analysis.jobs`): ``<out>/run/fig1/<run key>/`` and so on; a
 run whose directory holds a finished run is reused, so a second call only redraws. Each
 profile names its runs ``<preset name><suffix>`` (``fig1``, ``fig1-quick``, ...), so profiles
-never mix. What each script read is written to ``<out>/analysis/manifest.json``, which the
-scripts (and their notebooks) use by default.
+never mix. The default profile draws into ``docs/figures/`` and renders ``docs/results.md``;
+another profile ``p`` into ``docs/figures/p/`` (results page included). The run directories
+each script read go to ``<out>/analysis/manifest<suffix>.json``; a script run on its own
+(or its notebook) reads ``manifest.json``, the default profile's, unless given ``--data`` or
+``--manifest``.
 
 Experiments of a profile (the presets are in ``conf/experiment/``):
 
@@ -19,8 +23,9 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
 - ``fig1b``: experiment=fig1b (3 links, far targets: the limit cycle) -> Fig. 1b;
 - ``fig2``: experiment=fig2 (5 links swimming to targets 5 m away) -> Fig. 2a;
 - ``divergence``: experiment=divergence_paper: for each link count and library size one
-  ``build_library`` run, then one ``evaluate`` run of its library per angular-velocity
-  limit (null, 2.0) -> divergence vs. library size;
+  ``build_library`` run, then one ``evaluate`` run of its library per limit setting
+  (:data:`LIMITS`: none, angular velocity 2.0 rad/s, torque 10 N m) -> divergence vs.
+  library size;
 - ``links``: experiment=links for each link count -> time to target, final error;
 - ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
 """
@@ -58,7 +63,13 @@ SCRIPTS = {
     "links": ("links",),
     "speed": ("solver",),
 }
-LIMITS = ("null", "2.0")  # evaluate.limits.angular_velocity: none, and the paper's remedy
+#: The limit settings each divergence library is evaluated under: none; the paper's remedy
+#: (angular-velocity limits, conf/evaluate/limited.yaml's 2.0 rad/s); a torque limit (the
+#: bound under which the paper's non-divergence argument holds; 10 N m, as in
+#: benchmarks/divergence.py, about twice the torques of the library trajectories).
+LIMITS = (("evaluate.limits.angular_velocity=null",),
+          ("evaluate.limits.angular_velocity=2.0",),
+          ("evaluate.limits.torque=10.0",))
 
 
 @dataclass(frozen=True)
@@ -79,6 +90,7 @@ class Profile:
     fig1b: tuple[str, ...] = ("experiment=fig1b",)
     fig2: tuple[str, ...] = ("experiment=fig2",)
     divergence: tuple[str, ...] = ("experiment=divergence_paper",)
+    divergence_eval: tuple[str, ...] = ()  # evaluation only: a library does not depend on them
     divergence_runs: tuple[Divergence, ...] = (
         Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
         Divergence(10, (1, 2, 6, 11, 21, 41)))
@@ -91,13 +103,14 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
-    # ~20-30 min on 2 cores: shorter library trajectories for the divergence study and fewer
-    # libraries for 10 links (a 10-link receding step costs ~0.8 s), link counts up to 8.
+    # ~20-30 min on 2 cores: shorter library trajectories for the divergence study (80 steps,
+    # 4 s, instead of 150) and only 1, 2, 6 trajectories for 10 links (one 10-link receding step
+    # costs ~0.5 s of one core per trajectory), link counts 3-8 for time to target.
     "default": Profile(
         suffix="",
         divergence=("experiment=divergence_paper", "receding.steps=80"),
-        divergence_runs=(Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21)),
-                         Divergence(10, (1, 2, 6), ("receding.steps=60",))),
+        divergence_runs=(Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
+                         Divergence(10, (1, 2, 6))),
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
         link_counts=(3, 4, 5, 6, 7, 8),
         solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
@@ -110,13 +123,15 @@ PROFILES: dict[str, Profile] = {
         fig1b=("experiment=fig1b", "library.size=3", "receding.steps=160"),
         fig2=("experiment=fig2", "library.size=2", "receding.steps=120", "evaluate.episodes=4",
               "evaluate.steps=200"),
-        divergence=("experiment=divergence_paper", "receding.steps=40", "evaluate.episodes=64",
-                    "evaluate.steps=300", "targets.jump_steps=[100,200]"),
+        divergence=("experiment=divergence_paper", "receding.steps=40"),
+        divergence_eval=("evaluate.episodes=64", "evaluate.steps=300",
+                         "targets.jump_steps=[100,200]"),
         divergence_runs=(Divergence(3, (1, 2, 6)), Divergence(5, (1, 6))),
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
         link_counts=(3, 4, 5),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=2, convergence_iterations=60,
-                          speed_links=(3, 5, 7, 10), speed_iterations=2),
+                          speed_links=(3, 5, 7, 10), speed_iterations=2,
+                          receding_links=(3, 5, 10), receding_steps=4),
     ),
     # Seconds: the tests' dataset (tiny preset with overrides).
     "tiny": Profile(
@@ -124,12 +139,14 @@ PROFILES: dict[str, Profile] = {
         fig1=("experiment=tiny", "receding.plan_steps=[2,4,6]", "library.size=1"),
         fig1b=("experiment=tiny", "receding.steps=16"),
         fig2=("experiment=tiny", "swimmer.n_links=5", "targets=fixed", "library.size=1"),
-        divergence=("experiment=tiny", "evaluate.episodes=8"),
+        divergence=("experiment=tiny",),
+        divergence_eval=("evaluate.episodes=8",),
         divergence_runs=(Divergence(3, (1, 2)),),
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,
-                          horizon=10, speed_links=(3, 4), speed_iterations=1),
+                          horizon=10, speed_links=(3, 4), speed_iterations=1,
+                          receding_links=(3,), receding_steps=2),
     ),
 }
 
@@ -154,8 +171,8 @@ def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
                             _name((*base, f"library.size={size}"), "divergence_paper", p, out))
             dirs["divergence_build"].append(str(build))
             for lim in LIMITS:
-                ev = (*base, f"evaluate.library_file='{_rel(build / 'library.npz')}'",
-                      f"evaluate.limits.angular_velocity={lim}")
+                lib = _rel(build / "library.npz")
+                ev = (*base, *p.divergence_eval, f"evaluate.library_file='{lib}'", *lim)
                 dirs["divergence"].append(str(run_job("evaluate",
                                                       _name(ev, "divergence_paper", p, out))))
     for d in p.link_counts:
@@ -212,9 +229,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_const", dest="profile", const="quick",
                     help="= --profile quick (a few minutes)")
     ap.add_argument("--out", type=Path, default=OUTPUTS, help="pipeline output root")
-    ap.add_argument("--figures", type=Path, default=FIGURES)
-    ap.add_argument("--results", type=Path, default=REPO / "docs" / "results.md",
-                    help="the results page to render ('-': none)")
+    ap.add_argument("--figures", type=Path, default=None,
+                    help="default: docs/figures (other profiles: docs/figures/<profile>)")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="the results page to render ('-': none; default: docs/results.md, "
+                         "other profiles: <figures>/results.md)")
     ap.add_argument("--only", nargs="+", choices=sorted(SCRIPTS), help="only these scripts")
     ap.add_argument("--no-run", action="store_true",
                     help="do not run experiments: redraw from the manifest's runs")
@@ -226,7 +245,12 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     p = PROFILES[a.profile]
     out = a.out.resolve()
-    manifest_path = out / "analysis" / "manifest.json"
+    default = a.profile == "default"
+    if a.figures is None:
+        a.figures = FIGURES if default else FIGURES / a.profile
+    if a.results is None:
+        a.results = REPO / "docs" / "results.md" if default else a.figures / "results.md"
+    manifest_path = out / "analysis" / f"manifest{p.suffix}.json"
     tic = time.perf_counter()
     if a.no_run:
         manifest = json.loads(manifest_path.read_text())

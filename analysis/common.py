@@ -5,8 +5,9 @@ A script reads only the parquet tables of finished runs (``<run_dir>/tables/*.pa
 schema of :mod:`experiments.sinks.parquet_sink`) and, for the geometry of a drawing, the run's
 resolved ``config.yaml``. Which runs: ``--data`` (run directories, or sweep directories whose
 finished runs are all read); without it, the run directories that ``python -m analysis.all``
-last used for that script (``outputs/analysis/manifest.json``), so that a script, or the
-notebook jupytext opens from it, can be re-run on its own.
+last used for that script in the default profile (``outputs/analysis/manifest.json``; other
+profiles: ``manifest-<profile>.json``, pass ``--manifest``), so that a script, or the notebook
+jupytext opens from it, can be re-run on its own.
 
 Numbers go into ``<figures>/numbers.json``, one section per script, which
 :mod:`analysis.results` quotes in ``docs/results.md``.

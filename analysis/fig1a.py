@@ -48,7 +48,7 @@ for t0 in moments:
     rms = lambda a: float(np.sqrt(np.mean(a**2))) if a.size else float("nan")  # noqa: E731
     departures[int(t0)] = {"time_s": float(t0 * dt), "rms_first_half": rms(diff[half]),
                            "rms_second_half": rms(diff[~half]), "compared_steps": int(ok.sum())}
-departures
+departures  # noqa: B018 (the notebook cell's output)
 
 # %%
 fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -71,7 +71,11 @@ fig.tight_layout()
 common.save(fig, args.figures, "fig1a")
 
 # %%
+rows = ["| plan made at | RMS departure, k < N/2 | RMS departure, k >= N/2 |", "|---:|---:|---:|"]
+rows += [f"| {v['time_s']:.1f} s | {common.fmt(v['rms_first_half'])} rad/s | "
+         f"{common.fmt(v['rms_second_half'])} rad/s |" for v in departures.values()]
 common.update_numbers(args.figures, "fig1a", {
+    "table_md": "\n".join(rows),
     "run": run.name, "n_links": int(rh.n_links.iloc[0]), "horizon": N,
     "receding_steps": len(rh), "plan_steps": [int(m) for m in moments],
     "scale_rms": scale, "departures": departures,

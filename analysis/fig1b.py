@@ -18,7 +18,9 @@
 # transient (the first third of the run): the gait period (autocorrelation), how close
 # successive cycles come (return distance after one period, relative to the orbit's RMS
 # size), how close the different trajectories' final cycles are to each other, and the
-# steady swimming speed.
+# steady swimming speed. Verdict rule: "converge to one limit cycle" when every steady
+# trajectory's last return distance and the distance between the trajectories' last cycles
+# are below 5 % of the orbit's size.
 #
 #     python -m analysis.fig1b [--data RUN_DIR] [--figures docs/figures]
 
@@ -42,7 +44,7 @@ dist = {j: np.hypot(g.nose_x - g.target_x, g.nose_y - g.target_y).to_numpy()
 # %%
 pca = M.pca(np.concatenate(list(body.values())), 3)
 proj = {j: pca.project(b) for j, b in body.items()}
-pca.explained
+pca.explained  # noqa: B018 (the notebook cell's output)
 
 # %% [markdown]
 # ## The limit cycle, measured
@@ -80,11 +82,20 @@ summary = {
                              if np.isfinite(c.final_return)), default=None),
     "first_return": {j: (float(c.returns[0]) if len(c.returns) else None)
                      for j, c in cycles.items()},
+    "median_first_return": float(np.median([c.returns[0] for c in cycles.values()
+                                            if len(c.returns)]))
+    if any(len(c.returns) for c in cycles.values()) else None,
+    "median_cycles": float(np.median([len(c.returns) for c in cycles.values()]))
+    if cycles else None,
+    "n_steady": len(far),
     "between_trajectories": float(np.max(between)) if between else None,
     "steady_speed_m_s": float(np.median(list(speeds.values()))) if speeds else None,
     "n_links": d, "run": run.name,
 }
-summary
+summary["verdict"] = (
+    "agrees" if summary["max_final_return"] is not None and summary["max_final_return"] < 0.05
+    and (summary["between_trajectories"] or 0.0) < 0.05 else "differs (or too short a run)")
+summary  # noqa: B018 (the notebook cell's output)
 
 # %%
 fig = plt.figure(figsize=(11, 4.8))
@@ -93,14 +104,14 @@ colors = plt.cm.tab10(np.arange(len(proj)) % 10)
 for c, (j, y) in zip(colors, proj.items(), strict=True):
     ax.plot(*y.T, lw=0.9, color=c, label=f"trajectory {j}" + ("" if j in far else " (stops)"))
     ax.scatter(*y[0], color=c, marker="o", s=18)
-ax.set_xlabel("PC 1")
-ax.set_ylabel("PC 2")
-ax.set_zlabel("PC 3")
+for k, setter in enumerate((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)):
+    setter(f"PC {k + 1} ({100 * pca.explained[k]:.1f}%)", fontsize=8)
+ax.view_init(elev=28, azim=-55)
 ax.set_title(f"{d}-link RH trajectories, 3 leading eigenvectors\n"
-             f"({100 * pca.explained.sum():.0f}% of the variance; o: start)", fontsize=9)
+             f"({100 * pca.explained.sum():.1f}% of the variance; o: start)", fontsize=9)
 ax.legend(fontsize=7, loc="upper left")
 ax2 = fig.add_subplot(1, 2, 2)
-for c, (j, lc) in zip(colors, cycles.items(), strict=False):
+for j, lc in cycles.items():
     if len(lc.returns):
         k = np.arange(len(lc.returns))
         ax2.semilogy(skip_steps * dt + k * lc.period, np.maximum(lc.returns, 1e-6), "o-",
@@ -109,7 +120,7 @@ ax2.set_xlabel("time of the cycle's start (s)")
 ax2.set_ylabel("return distance after one period / orbit size")
 ax2.set_title(f"successive cycles (period {common.fmt(P)} s)", fontsize=9)
 ax2.grid(alpha=0.3, which="both")
-if cycles:
+if any(len(lc.returns) for lc in cycles.values()):
     ax2.legend(fontsize=7)
 fig.tight_layout()
 common.save(fig, args.figures, "fig1b")

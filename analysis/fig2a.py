@@ -53,7 +53,7 @@ joints = swimmer.joints(X, check=False).numpy()  # (T, d+1, 2), nose first
 dist, speed = g.distance.to_numpy(), g.speed.to_numpy()
 phases = M.swim_phases(dist, speed, radius=reach)
 target = g[["target_x", "target_y"]].to_numpy()[0]
-phases
+phases  # noqa: B018 (the notebook cell's output)
 
 # %%
 end = min(len(g) - 1, (phases.stopped + 20) if phases.stopped >= 0 else len(g) - 1)

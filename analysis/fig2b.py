@@ -32,7 +32,7 @@ R = target_reward(torch.tensor(np.stack([r, np.zeros_like(r)], 1)), cx=1.0).nump
 r_quad, r_lin = M.reward_regimes(TOL)
 slope = np.gradient(-R, r)  # d|r|/dr: -> 1 far away
 far_slope_5m = float(np.interp(5.0, r, slope))
-r_quad, r_lin, far_slope_5m
+r_quad, r_lin, far_slope_5m  # noqa: B018 (the notebook cell's output)
 
 # %%
 fig = plt.figure(figsize=(11, 4.2))

@@ -10,6 +10,10 @@ Writes, into ``--out``:
   ``status``, ``iterations`` and ``wall_s`` (the whole batched solve).
 - ``tables/solver_speed.parquet``: one row per (link count, Q-model, batch):
   ``n_links, state_dim, q_model, batch, horizon, iterations, wall_s, s_per_iteration``.
+- ``tables/receding_speed.parquet``: one row per link count: seconds per warm-started
+  receding-horizon step of one swimmer (``rhddp.receding``, internal coordinates,
+  collocation, the base task): ``n_links, internal_dim, horizon, steps, s_per_step_mean,
+  mean_sweeps, cold_s`` (the cold solve alone).
 - ``params.json`` and, last, ``done.json``: a directory with a ``done.json`` of the same
   parameters is reused.
 
@@ -49,6 +53,8 @@ class SolverRuns:
     speed_links: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     speed_batches: tuple[int, ...] = (1,)
     speed_iterations: int = 3
+    receding_links: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
+    receding_steps: int = 6
     q_models: tuple[str, ...] = field(default=Q_MODELS)
 
 
@@ -119,6 +125,33 @@ def speed(p: SolverRuns) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _timed_receding(swimmer, steps: int, horizon: int):
+    from rhddp.ddp import DDPSettings
+    from rhddp.receding import RecedingSettings, base_task, receding_horizon
+
+    x, tg = base_task(swimmer)
+    st = RecedingSettings(horizon=horizon, steps=steps, ddp=DDPSettings(q_model="collocation"))
+    tic = time.perf_counter()
+    res = receding_horizon(swimmer, x, tg, st)
+    return time.perf_counter() - tic, res
+
+
+def receding_speed(p: SolverRuns) -> pd.DataFrame:
+    from rhddp.swimmer import Swimmer
+
+    rows = []
+    for d in p.receding_links:
+        sw = Swimmer(d)
+        _timed_receding(sw, 1, p.horizon)  # JIT and caches warm-up
+        cold, _ = _timed_receding(sw, 1, p.horizon)  # the cold solve alone
+        wall, res = _timed_receding(sw, 1 + p.receding_steps, p.horizon)
+        rows.append({"n_links": d, "internal_dim": 2 * d + 3, "horizon": p.horizon,
+                     "steps": p.receding_steps,
+                     "s_per_step_mean": (wall - cold) / p.receding_steps,
+                     "mean_sweeps": float(res.sweeps[0, 1:].double().mean()), "cold_s": cold})
+    return pd.DataFrame(rows)
+
+
 def run(out: Path, p: SolverRuns) -> Path:
     """Write both tables into ``out`` (reused when ``out/done.json`` has the same params)."""
     import torch
@@ -132,7 +165,8 @@ def run(out: Path, p: SolverRuns) -> Path:
     (out / "tables").mkdir(parents=True, exist_ok=True)
     done.unlink(missing_ok=True)
     tic = time.perf_counter()
-    for name, table in (("ddp_convergence", convergence(p)), ("solver_speed", speed(p))):
+    for name, table in (("ddp_convergence", convergence(p)), ("solver_speed", speed(p)),
+                        ("receding_speed", receding_speed(p))):
         tmp = out / "tables" / f".{name}.parquet.tmp"
         table.to_parquet(tmp, index=False)
         os.replace(tmp, out / "tables" / f"{name}.parquet")

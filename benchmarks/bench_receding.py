@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
@@ -19,15 +20,14 @@ import torch
 
 from rhddp.controller import LibraryController
 from rhddp.coordinates import to_internal
-from rhddp.ddp import DDPSettings
 from rhddp.library import TrajectoryLibrary
-from rhddp.receding import MPCController, RecedingSettings, base_task
+from rhddp.receding import MPCController, RecedingSettings, base_task, default_ddp
 from rhddp.swimmer import Swimmer
 
 
 def rh_step_times(d: int, steps: int, q_model: str) -> tuple[list[float], list[int], float]:
     sw = Swimmer(d)
-    st = RecedingSettings(ddp=DDPSettings(q_model=q_model))
+    st = RecedingSettings(ddp=dataclasses.replace(default_ddp(), q_model=q_model))
     x, tg = base_task(sw)
     mpc = MPCController(sw, st)
     times, sweeps = [], []

@@ -177,7 +177,9 @@ class TrajectoryLibrary:
         elif method == "kdtree":
             tree = self._kdtree()
             qs = (q * self.scale).detach().cpu().numpy()
-            _, idx = tree.query(qs, k=1, workers=torch.get_num_threads())
+            # a second worker thread costs more than it saves below a few thousand queries
+            workers = torch.get_num_threads() if len(qs) >= 4096 else 1
+            _, idx = tree.query(qs, k=1, workers=workers)
             idx = torch.from_numpy(np.asarray(idx, dtype=np.int64))
         else:
             raise ValueError(f"method must be 'auto', 'brute' or 'kdtree', got {method!r}")

@@ -1,0 +1,89 @@
+"""Render the results page from the figure scripts' numbers.
+
+    python -m analysis.results [--numbers docs/figures/numbers.json] [--out docs/results.md]
+
+The page is ``analysis/results_template.md`` with every ``{{section.key:format}}`` replaced by
+the value at that path in ``numbers.json`` (written by the figure scripts), formatted with
+Python's format spec (``{{fig1b.period_s:.2f}}``); a missing or null value renders as
+``n/a``. ``{{figures}}`` is the figures directory relative to the page. Nothing on the page
+is typed in by hand that no command reproduces: the prose quotes the paper and states rules,
+the numbers come from the data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+from analysis.common import FIGURES, NUMBERS, REPO
+
+TEMPLATE = Path(__file__).with_name("results_template.md")
+FIELD = re.compile(r"\{\{\s*([A-Za-z0-9_.\-]+)\s*(?::([^}]*))?\}\}")
+MISSING = "n/a"
+
+
+def lookup(numbers: dict[str, Any], path: str) -> Any:
+    """``numbers["a"]["b"]...`` for ``"a.b..."``; None where a key is missing."""
+    node: Any = numbers
+    for part in path.split("."):
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.lstrip("-").isdigit() and -len(node) <= int(
+                part) < len(node):
+            node = node[int(part)]
+        else:
+            return None
+    return node
+
+
+def _format(value: Any, spec: str | None) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return MISSING
+    if not spec:
+        return str(value)
+    try:
+        return format(value, spec)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def fill(template: str, numbers: dict[str, Any], figures: str) -> str:
+    """The template with its fields replaced (see the module docstring)."""
+
+    def sub(m: re.Match) -> str:
+        if m.group(1) == "figures":
+            return figures
+        return _format(lookup(numbers, m.group(1)), m.group(2))
+
+    return FIELD.sub(sub, template)
+
+
+def render(numbers_path: Path, out: Path, *, figures: Path | None = None,
+           template: Path = TEMPLATE) -> Path:
+    numbers = json.loads(Path(numbers_path).read_text())
+    figures = Path(figures or Path(numbers_path).parent)
+    rel = os.path.relpath(figures.resolve(), Path(out).resolve().parent)
+    text = fill(Path(template).read_text(), numbers, rel)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--numbers", type=Path, default=FIGURES / NUMBERS)
+    ap.add_argument("--out", type=Path, default=REPO / "docs" / "results.md")
+    a = ap.parse_args(argv)
+    print(render(a.numbers, a.out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Every analysis script on a tiny dataset made by the pipeline, end to end.
+
+``python -m analysis.all --profile tiny`` (in process): tiny runs of every experiment (the
+``tiny`` preset with overrides) into ``tmp_path``, then every figure script, then the results
+page. Checks: each script wrote its PNG and PDF and its section of ``numbers.json``; the page
+has every field filled; a second call reuses every run; a script runs on its own from the
+command line; each script is a percent-format notebook for jupytext.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from analysis import all as analysis_all
+from analysis import results
+
+REPO = Path(__file__).resolve().parents[1]
+FIGURES = ["fig1a", "fig1b", "fig2a", "fig2b", "divergence", "sweeps", "convergence", "links",
+           "speed"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("analysis")
+    out, figures, page = root / "outputs", root / "figures", root / "results.md"
+    argv = ["--profile", "tiny", "--out", str(out), "--figures", str(figures),
+            "--results", str(page)]
+    analysis_all.main(argv)
+    return out, figures, page, argv
+
+
+def test_every_script_makes_its_figure_and_numbers(tiny):
+    _, figures, _, _ = tiny
+    assert list(analysis_all.SCRIPTS) == FIGURES
+    numbers = json.loads((figures / "numbers.json").read_text())
+    for name in FIGURES:
+        for ext in ("png", "pdf"):
+            f = figures / f"{name}.{ext}"
+            assert f.is_file() and f.stat().st_size > 1000, f
+        assert name in numbers, name
+    assert numbers["run"]["profile"] == "tiny"
+    # a few numbers from the tiny data, through the tested metrics
+    assert numbers["divergence"]["per_links"]["3"]["single"] is not None
+    assert 0.0 <= numbers["fig1b"]["explained_3"] <= 1.0
+    assert numbers["sweeps"]["overall"]["n"] > 0
+    assert set(numbers["convergence"]["per_links"]["3"]) == {"derivatives", "collocation"}
+
+
+def test_results_page_is_filled(tiny):
+    _, figures, page, _ = tiny
+    text = page.read_text()
+    assert "{{" not in text and "}}" not in text
+    for name in FIGURES:
+        assert f"]({os.path.relpath(figures, page.parent)}/{name}.png)" in text
+    assert "tiny" in text
+
+
+def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
+    out, figures, _, argv = tiny
+    manifest = json.loads((out / "analysis" / "manifest-tiny.json").read_text())
+    assert set(manifest) == set(FIGURES)
+    dirs = {d for v in manifest.values() for d in v}
+    assert dirs and all((Path(d) / "done.json").is_file() for d in dirs)
+    # 2 divergence libraries x 3 limit settings (none, angular velocity, torque)
+    assert len(manifest["divergence"]) == 2 * len(analysis_all.LIMITS) == 6
+    stamp = {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs}
+    analysis_all.main([*argv, "--only", "fig2b"])
+    assert {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs} == stamp
+
+
+def test_a_script_runs_on_its_own(tiny):
+    out, _, _, _ = tiny
+    manifest = json.loads((out / "analysis" / "manifest-tiny.json").read_text())
+    figs = out / "alone"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MPLBACKEND": "Agg"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "analysis.fig1a", "--figures", str(figs), "--data",
+         *manifest["fig1a"]], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (figs / "fig1a.png").is_file()
+    assert json.loads((figs / "numbers.json").read_text())["fig1a"]["horizon"] == 10
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_scripts_are_percent_notebooks(name):
+    jupytext = pytest.importorskip("jupytext")
+    nb = jupytext.read(REPO / "analysis" / f"{name}.py")
+    kinds = [c.cell_type for c in nb.cells]
+    assert kinds[0] == "markdown" and kinds.count("code") >= 2
+
+
+def test_results_fill_formats_and_marks_missing_values():
+    numbers = {"a": {"x": 0.25, "n": None, "l": [1, 2]}}
+    text = results.fill("{{a.x:.1%}} {{a.n:.2f}} {{a.y}} {{a.l.1}} {{figures}}", numbers, "f")
+    assert text == "25.0% n/a n/a 2 f"
