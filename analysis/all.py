@@ -104,15 +104,14 @@ PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
     # ~20-30 min on 2 cores: shorter library trajectories for the divergence study (80 steps,
-    # 4 s, instead of 150) and only 1, 2, 6 trajectories for 10 links (one 10-link receding step
-    # costs ~0.5 s of one core per trajectory), link counts 3-8 for time to target.
+    # 4 s, instead of 150), only 1, 2, 6 trajectories for 10 links (one 10-link receding step
+    # costs ~0.4 s of one core per trajectory), 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         divergence=("experiment=divergence_paper", "receding.steps=80"),
         divergence_runs=(Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
                          Divergence(10, (1, 2, 6))),
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
-        link_counts=(3, 4, 5, 6, 7, 8),
         solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
     ),
     # A few minutes: everything, small.
@@ -222,6 +221,14 @@ def run_scripts(manifest: dict[str, list[str]], figures: Path, manifest_path: Pa
     return times
 
 
+def runs_compute(manifest: dict[str, list[str]]) -> dict[str, float]:
+    """How many runs the figures rest on and their compute time (their ``done.json``)."""
+    dirs = {d for v in manifest.values() for d in v}
+    walls = [json.loads((Path(d) / "done.json").read_text()).get("wall_time_s", 0.0)
+             for d in dirs if (Path(d) / "done.json").is_file()]
+    return {"runs": len(walls), "runs_compute_s": round(float(sum(walls)), 1)}
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m analysis.all",
                                  description=__doc__.split("\n\n")[0])
@@ -264,7 +271,8 @@ def main(argv: list[str] | None = None) -> None:
 
     common.update_numbers(a.figures, "run", {
         "profile": a.profile, "experiments_s": round(t_exp, 1),
-        "total_s": round(time.perf_counter() - tic, 1)})
+        "total_s": round(time.perf_counter() - tic, 1),
+        **runs_compute(manifest)})
     if str(a.results) != "-":
         results.render(a.figures / common.NUMBERS, a.results, figures=a.figures)
         log.info("results page: %s", a.results)

@@ -92,10 +92,11 @@ def run_dirs(paths: Iterable[str | os.PathLike]) -> list[Path]:
 
 
 # ---------------------------------------------------------------------- reading
-def read(dirs: Iterable[Path], table: str) -> pd.DataFrame:
-    """Table ``table`` of the given runs, concatenated (runs without it are skipped)."""
+def read(dirs: Iterable[Path], table: str, columns: list[str] | None = None) -> pd.DataFrame:
+    """Table ``table`` of the given runs, concatenated (runs without it are skipped);
+    ``columns``: only these (the ``steps`` tables are large)."""
     files = [d / "tables" / f"{table}.parquet" for d in dirs]
-    frames = [pd.read_parquet(f) for f in files if f.is_file()]
+    frames = [pd.read_parquet(f, columns=columns) for f in files if f.is_file()]
     if not frames:
         raise FileNotFoundError(f"none of {len(files)} runs has tables/{table}.parquet")
     return pd.concat(frames, ignore_index=True)

@@ -64,8 +64,9 @@ for lim in sorted(set(table.limits) - {"none"}):
 shift = {lim: 1.04 ** (i - (len(styles) - 1) / 2) for i, lim in enumerate(styles)}
 for j, d in enumerate(links):
     ax, axr = axes[0, j], axes[1, j]
-    for lim, g in table[table.n_links == d].groupby("limits"):
-        st = styles[lim]
+    sub = table[table.n_links == d]
+    for lim in [k for k in styles if k in set(sub.limits)]:
+        g, st = sub[sub.limits == lim], styles[lim]
         g = g.sort_values("library_size")
         x = g.library_size.to_numpy() * shift[lim]
         yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
@@ -89,6 +90,36 @@ fig.suptitle(f"Divergence under surprise target jumps vs. library size ({n_ep} e
              "per point)", fontsize=11)
 fig.tight_layout()
 common.save(fig, args.figures, "divergence")
+
+# %% [markdown]
+# ## What precedes a divergence: switching between library trajectories
+# From the `steps` tables (only the columns needed): the rate at which the nearest library
+# point jumps to another trajectory (`nn_trajectory` changes), in the last second before a
+# divergence, against the rate over the whole of the episodes that did not diverge, for the
+# runs without limits and with more than one trajectory.
+
+# %%
+cols = ["run_id", "episode", "step", "alive", "nn_trajectory", "library_size",
+        "angular_velocity_limit", "torque_limit"]
+st = common.read(args.data, "steps", columns=cols)
+st = st[(st.library_size > 1) & st.angular_velocity_limit.isna() & st.torque_limit.isna()
+        & st.alive]
+st = st.sort_values(["run_id", "episode", "step"])
+st["switch"] = (st.groupby(["run_id", "episode"]).nn_trajectory.diff().fillna(0) != 0)
+div = ep[ep.diverged & ep.angular_velocity_limit.isna() & ep.torque_limit.isna()
+         & (ep.library_size > 1)][["run_id", "episode", "diverged_step"]]
+st = st.merge(div, on=["run_id", "episode"], how="left")
+dt = 0.05
+last = st[st.diverged_step.notna() & (st.step >= st.diverged_step - 20)]
+calm = st[st.diverged_step.isna()]
+switching = {
+    "before_divergence_per_s": float(last.switch.mean() / dt) if len(last) else None,
+    "non_diverged_per_s": float(calm.switch.mean() / dt) if len(calm) else None,
+    "diverged_episodes": int(len(div)),
+    "with_a_switch_in_last_s": float(last.groupby(["run_id", "episode"]).switch.any().mean())
+    if len(last) else None,
+}
+switching  # noqa: B018 (the notebook cell's output)
 
 # %% [markdown]
 # ## The numbers, and the paper's two claims
@@ -116,8 +147,13 @@ for d in links:
         verdict = ("agrees" if with21 <= 0.05 and with21 <= single else "differs")
     else:
         verdict = "not measured (no 21-trajectory library in this profile)"
+    # trend from 1 trajectory to the largest library: CP intervals disjoint or not
+    one, big = t.loc[t.index.min()], t.loc[t.index.max()]
+    trend = ("more divergence with more trajectories" if big.cp_lo > one.cp_hi else
+             "less divergence with more trajectories" if big.cp_hi < one.cp_lo else
+             "no significant change")
     per_links[int(d)] = {
-        "single": single, "with_21": with21 if np.isfinite(with21) else None,
+        "trend": trend, "single": single, "with_21": with21 if np.isfinite(with21) else None,
         "largest_size": int(t.index.max()), "at_largest": float(t.fraction.iloc[-1]),
         "min_fraction": float(t.fraction.min()),
         "size_of_min": int(t.fraction.idxmin()),
@@ -142,7 +178,10 @@ summary = {
     "sizes": {int(d): [int(s) for s in sorted(table[table.n_links == d].library_size.unique())]
               for d in links},
     "per_links": per_links, "table_md": "\n".join(rows),
-    "by_limit": by_limit,
+    "by_limit": by_limit, "switching": switching,
+    "sizes_text": "; ".join(f"{int(d)} links: " + ", ".join(
+        str(int(x)) for x in sorted(table[table.n_links == d].library_size.unique()))
+        for d in links),
     "angvel": {"diverged": pick(angvel, "diverged"), "episodes": pick(angvel, "episodes"),
                "verdict": pick(angvel, "verdict")},
     "torque": {"diverged": pick(torque, "diverged"), "episodes": pick(torque, "episodes"),

@@ -10,9 +10,11 @@
 # Data: the `receding` table of the `fig1b` run (`experiment=fig1b`: 3 links, N = 40, the base
 # trajectory to a target 5 m ahead and extra ones to far targets, 15-25 m away, from jittered
 # starts at rest). The state is the **body state**: the internal state without the target
-# offset (relative angles, CoM velocity in the nose-link frame, angular velocities, 2d+1
-# numbers). The absolute state's position and heading, and the target offset, drift while the
-# swimmer swims, so they would turn any cycle into a helix.
+# offset (relative angles, CoM velocity in the nose-link frame, angular velocities). The
+# absolute state's position and heading, and the target offset, drift while the swimmer
+# swims, so they would turn any cycle into a helix. Relative angles enter as
+# `(cos θ̂_j, sin θ̂_j)`: they are stored unwrapped (`rhddp.coordinates`), and during the start
+# a joint may turn by a full 2π, which leaves the same shape 2π away.
 #
 # Measured, on the trajectories that stay in the linear regime (target > 2 m away) after a
 # transient (the first third of the run): the gait period (autocorrelation), how close
@@ -37,7 +39,14 @@ rh = common.read([run], "receding").sort_values(["trajectory", "step"])
 d = int(rh.n_links.iloc[0])
 dt = float(rh.time[rh.step == 1].iloc[0]) if (rh.step == 1).any() else 0.05
 trajs = {int(j): g for j, g in rh.groupby("trajectory")}
-body = {j: common.stack(g.internal)[:, 2:] for j, g in trajs.items()}
+def body_state(z):
+    """``[cos θ̂, sin θ̂, v_t, v_n, θ̇]``: the internal state without the target offset, with the
+    relative angles on the circle (see above): ``(T, 2(d−1) + 2 + d)``."""
+    rel = z[:, 2 : d + 1]
+    return np.concatenate([np.cos(rel), np.sin(rel), z[:, d + 1 :]], 1)
+
+
+body = {j: body_state(common.stack(g.internal)) for j, g in trajs.items()}
 dist = {j: np.hypot(g.nose_x - g.target_x, g.nose_y - g.target_y).to_numpy()
         for j, g in trajs.items()}
 

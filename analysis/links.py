@@ -55,7 +55,7 @@ axes[0].set_ylabel(f"time to within {RADIUS} m (s)")
 axes[1].semilogy(d, np.maximum(get("rh_final_distance_m"), 1e-4), "o-", label="receding-horizon")
 axes[1].semilogy(d, np.maximum(get("lib_final_distance_m"), 1e-4), "s--", label="library")
 axes[1].axhline(RADIUS, color="gray", ls=":", lw=0.8)
-axes[1].set_ylabel("final nose-target distance (m)")
+axes[1].set_ylabel("final nose-target distance (m, floor 1e-4)")
 axes[2].plot(d, get("rh_peak_speed_m_s"), "o-")
 axes[2].set_ylabel("peak CoM speed (m/s)")
 for ax in axes:

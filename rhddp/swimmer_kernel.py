@@ -21,6 +21,7 @@ import os
 
 import numba
 import numpy as np
+from numba.extending import overload
 
 # numba's OpenMP threading layer makes later MKL calls in the same process (torch's batched
 # Cholesky in the DDP backward sweep) 10–100× slower; its own work-queue layer does not.
@@ -28,6 +29,52 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 _N_SCRATCH = 23
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _sincos_real(x):
+    """``(sin x, cos x)`` for a float: Cody–Waite reduction by π/2 and fdlibm's kernel
+    polynomials; within 2 ulp of libm for |x| < 1e5 and about twice as fast as two libm
+    calls, with NaN in, NaN out. The dynamics spend most of their time here."""
+    k = np.floor(x * 6.36619772367581382433e-01 + 0.5)
+    r = x - k * 1.57079632673412561417e00
+    r = r - k * 6.07710050630396597660e-11
+    r = r - k * 2.02226624871116645580e-21
+    z = r * r
+    s = r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (
+        -1.98412698298579493134e-04 + z * (2.75573137070700676789e-06 + z * (
+            -2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))))
+    c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (
+        -1.38888888888741095749e-03 + z * (2.48015872894767294178e-05 + z * (
+            -2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
+                                               + z * -1.13596475577881948265e-11)))))
+    q = k - 4.0 * np.floor(0.25 * k)
+    if q == 0.0:
+        return s, c
+    if q == 1.0:
+        return c, -s
+    if q == 2.0:
+        return -s, -c
+    return -c, s
+
+
+def sincos(x):  # pragma: no cover - replaced by the overload inside compiled code
+    return np.sin(x), np.cos(x)
+
+
+@overload(sincos, inline="always")
+def _sincos_overload(x):
+    if isinstance(x, numba.types.Complex):
+        def impl(x):
+            # sin(a+ib) = sin a cosh b + i cos a sinh b; cos(a+ib) = cos a cosh b − i sin a sinh b
+            s, c = _sincos_real(x.real)
+            ch, sh = np.cosh(x.imag), np.sinh(x.imag)
+            return complex(s * ch, c * sh), complex(c * ch, -s * sh)
+        return impl
+
+    def impl(x):
+        return _sincos_real(x)
+    return impl
 _PARALLEL_MIN_BATCH = 256
 
 
@@ -45,8 +92,7 @@ def _f_one(x, u, P, mu, total_mass, out, S):
     v0 = x[2 + d]
     v1 = x[3 + d]
     for i in range(d):
-        S[0, i] = np.cos(x[2 + i])
-        S[1, i] = np.sin(x[2 + i])
+        S[1, i], S[0, i] = sincos(x[2 + i])
     # centre velocities relative to link 1's centre: x_{i+1} − x_i = ½ l_i t̂_i + ½ l_{i+1} t̂_{i+1}
     S[5, 0] = 0.0
     S[6, 0] = 0.0
@@ -159,13 +205,17 @@ def _nose_offset(th, P, mu, R):
     R[1, 0] = 0.0
     meanx = 0.0 * th[0]
     meany = 0.0 * th[0]
+    s0, c0 = sincos(th[0])
+    sp, cp = s0, c0
     for i in range(1, d):
-        R[0, i] = R[0, i - 1] + 0.5 * (P[0, i - 1] * np.cos(th[i - 1]) + P[0, i] * np.cos(th[i]))
-        R[1, i] = R[1, i - 1] + 0.5 * (P[0, i - 1] * np.sin(th[i - 1]) + P[0, i] * np.sin(th[i]))
+        si, ci = sincos(th[i])
+        R[0, i] = R[0, i - 1] + 0.5 * (P[0, i - 1] * cp + P[0, i] * ci)
+        R[1, i] = R[1, i - 1] + 0.5 * (P[0, i - 1] * sp + P[0, i] * si)
         meanx += mu[i] * R[0, i]
         meany += mu[i] * R[1, i]
+        sp, cp = si, ci
     # x̄_1 − ½ l_1 t̂_1 with x̄_1 = −mean (link 1's centre is the origin of R)
-    return -meanx - P[4, 0] * np.cos(th[0]), -meany - P[4, 0] * np.sin(th[0])
+    return -meanx - P[4, 0] * c0, -meany - P[4, 0] * s0
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -191,8 +241,7 @@ def _internal_step_one(z, u, P, mu, total_mass, dt, out, K, S, W):
     ty = -z[1]
     _rk4_one(xa, u, P, mu, total_mass, dt, xb, K, S)
     # to_internal
-    c0 = np.cos(xb[2])
-    s0 = np.sin(xb[2])
+    s0, c0 = sincos(xb[2])
     ox, oy = _nose_offset(xb[2 : 2 + d], P, mu, R)
     px = tx - (xb[0] + ox)
     py = ty - (xb[1] + oy)
