@@ -62,7 +62,7 @@ def sincos(x):  # pragma: no cover - replaced by the overload inside compiled co
     return np.sin(x), np.cos(x)
 
 
-@overload(sincos, inline="always")
+@overload(sincos)
 def _sincos_overload(x):
     if isinstance(x, numba.types.Complex):
         def impl(x):
