@@ -20,8 +20,8 @@ Writes, into ``--out``:
 The task is the swimmer benchmark's (``benchmarks/bench_ddp.py``): a straight swimmer at rest,
 a target 5 m from its nose at angle ``2 + 2 pi b / B`` for problem ``b`` (not straight ahead,
 where zero controls are a symmetric saddle), ``N`` steps, zero initial controls, absolute
-coordinates, the pipeline's default solver settings of each Q-model
-(``conf/solver/*.yaml``).
+coordinates, each Q-model with the pipeline's solver settings (``conf/solver/<q>.yaml``,
+read at run time and kept in ``params.json``).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 Q_MODELS = ("derivatives", "collocation")
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 @dataclass(frozen=True)
@@ -71,11 +72,23 @@ def _problem(d: int, B: int, N: int):
     return SwimmerTask(sw, target), x0, torch.zeros(B, N, d - 1, dtype=torch.float64)
 
 
+def solver_conf(q_model: str) -> dict:
+    """The pipeline's solver group ``conf/solver/<q_model>.yaml`` as DDPSettings fields."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    from rhddp.ddp import DDPSettings
+
+    conf = OmegaConf.to_container(OmegaConf.load(CONF / "solver" / f"{q_model}.yaml"))
+    names = {f.name for f in dataclasses.fields(DDPSettings)}
+    return {k: v for k, v in conf.items() if k in names}
+
+
 def _settings(q_model: str, iterations: int):
     from rhddp.ddp import DDPSettings
 
-    # the pipeline's solver groups (conf/solver/*.yaml): their values are the defaults
-    return DDPSettings(q_model=q_model, max_iterations=iterations)
+    return DDPSettings(**{**solver_conf(q_model), "max_iterations": iterations})
 
 
 def convergence(p: SolverRuns) -> pd.DataFrame:
@@ -126,11 +139,10 @@ def speed(p: SolverRuns) -> pd.DataFrame:
 
 
 def _timed_receding(swimmer, steps: int, horizon: int):
-    from rhddp.ddp import DDPSettings
     from rhddp.receding import RecedingSettings, base_task, receding_horizon
 
     x, tg = base_task(swimmer)
-    st = RecedingSettings(horizon=horizon, steps=steps, ddp=DDPSettings(q_model="collocation"))
+    st = RecedingSettings(horizon=horizon, steps=steps, ddp=_settings("collocation", 100))
     tic = time.perf_counter()
     res = receding_horizon(swimmer, x, tg, st)
     return time.perf_counter() - tic, res
@@ -157,7 +169,8 @@ def run(out: Path, p: SolverRuns) -> Path:
     import torch
 
     out = Path(out)
-    params = json.loads(json.dumps(asdict(p)))
+    # the solver groups are part of what was measured: a change there re-measures
+    params = json.loads(json.dumps({**asdict(p), "solver": {q: solver_conf(q) for q in Q_MODELS}}))
     done = out / "done.json"
     if done.is_file() and json.loads(done.read_text()).get("params") == params:
         return out

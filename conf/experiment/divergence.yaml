@@ -12,7 +12,7 @@ defaults:
 
 name: divergence
 receding:
-  horizon: 30
+  horizon: 40
   steps: 150
 targets:
   distance: [3.0, 6.0]
