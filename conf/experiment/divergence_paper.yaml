@@ -6,9 +6,9 @@
 # and evaluate.limits.angular_velocity=null / 2.0 (experiments.evaluate); `python -m
 # analysis.all` does exactly that. (`experiments.run experiment=divergence_paper
 # sweep=divergence` gives the same grid but builds every library twice.)
-# Why not N = 30 (the `divergence` preset): there the base trajectory - a straight swimmer at
-# rest with its target straight ahead - is a local optimum of DDP: it never starts swimming,
-# and the single-trajectory library is one point repeated.
+# Why N = 40: at N = 30 the base trajectory - a straight swimmer at rest with its target
+# straight ahead - is a local optimum of DDP: it never starts swimming, and the
+# single-trajectory library is one point repeated (the receding default is now N = 40 too).
 defaults:
   - override /library: single
   - override /targets: jumps
