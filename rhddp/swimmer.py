@@ -198,6 +198,15 @@ class Swimmer:
         """Validate an action tensor ``(..., d−1)``; returns it unchanged."""
         return self._check(u, name, self.action_dim, "joint torques")
 
+    def _pair(self, x, u, check: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """Validated (or, unchecked, only broadcast) state and action of one batch shape."""
+        if check:
+            return self._check_pair(x, u)
+        if x.shape[:-1] != u.shape[:-1]:
+            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+            x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        return x, u
+
     def _check_pair(self, x: Any, u: Any) -> tuple[torch.Tensor, torch.Tensor]:
         self.check_state(x)
         self.check_action(u)
@@ -221,22 +230,14 @@ class Swimmer:
         Returns:
             ``(..., 4+2d)`` time derivative ``[q̇, q̈]``.
         """
-        if check:
-            x, u = self._check_pair(x, u)
-        elif x.shape[:-1] != u.shape[:-1]:
-            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-            x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        x, u = self._pair(x, u, check)
         if self._use_kernel(x, u):
             return self._kernel_call(self._kernel.dynamics, x, u)
         return self._f(x, u)
 
     def step(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """One classical RK4 step of length ``dt`` with ``u`` held constant: ``(..., 4+2d)``."""
-        if check:
-            x, u = self._check_pair(x, u)
-        elif x.shape[:-1] != u.shape[:-1]:
-            batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-            x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        x, u = self._pair(x, u, check)
         if self._use_kernel(x, u):
             return self._kernel_call(self._kernel.step, x, u)
         return self._step(x, u)
