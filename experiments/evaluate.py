@@ -18,18 +18,13 @@ import hydra
 from omegaconf import DictConfig
 
 from experiments import rundir
-from experiments.config import validate
-from experiments.run import report
+from experiments.run import run_job
 
 log = logging.getLogger(__name__)
 
 
 def run(cfg: DictConfig, output_dir: str | os.PathLike | None = None) -> dict[str, Any]:
-    spec = validate(cfg, job="evaluate")
-    ctx = rundir.context(cfg, output_dir)
-    summary = rundir.guarded(ctx, lambda: _work(cfg, spec, ctx))
-    report(ctx, summary)
-    return summary
+    return run_job(cfg, output_dir, "evaluate", _work)
 
 
 def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:

@@ -29,14 +29,21 @@ def run(cfg: DictConfig, output_dir: str | os.PathLike | None = None) -> dict[st
 
     output_dir: where to write (default: Hydra's run directory).
     """
-    spec = validate(cfg)
+    return run_job(cfg, output_dir, None, _work)
+
+
+def run_job(cfg: DictConfig, output_dir, job: str | None, work) -> dict[str, Any]:
+    """Validate ``cfg`` (before any work), then ``work(cfg, spec, ctx)`` guarded by the run
+    directory's completion marker, and report the outputs. Shared by the three entry points."""
+    spec = validate(cfg) if job is None else validate(cfg, job=job)
     ctx = rundir.context(cfg, output_dir)
-    summary = rundir.guarded(ctx, lambda: _work(cfg, spec, ctx))
+    summary = rundir.guarded(ctx, lambda: work(cfg, spec, ctx))
     report(ctx, summary)
     return summary
 
 
-def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:
+def _work(cfg: DictConfig, spec, ctx: rundir.RunContext, evaluate: bool = True) -> dict[str, Any]:
+    """Build a library and, with ``evaluate``, evaluate it in closed loop; write and record."""
     from experiments import pipeline as pl
 
     pl.set_threads(spec.runtime.threads)
@@ -47,11 +54,14 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:
                                library_size=spec.library.size,
                                q_model=spec.solver.q_model.value)
     paths = pl.write_build(ctx, config, spec, swimmer, lib, res)
-    ev = pl.evaluate(spec, swimmer, lib)
-    paths |= pl.write_evaluation(ctx, config, spec, swimmer, lib, ev)
+    ev, ev_summary = None, {}
+    if evaluate:
+        ev = pl.evaluate(spec, swimmer, lib)
+        paths |= pl.write_evaluation(ctx, config, spec, swimmer, lib, ev)
+        ev_summary = pl.evaluation_summary(spec, ev)
     if spec.runtime.record:
         paths["recording"] = pl.write_recording(ctx, spec, swimmer, res=res, lib=lib, ev=ev)
-    return {**pl.build_summary(lib, res, swimmer), **pl.evaluation_summary(spec, ev),
+    return {**pl.build_summary(lib, res, swimmer), **ev_summary,
             "outputs": {k: str(p.relative_to(ctx.dir)) for k, p in paths.items()}}
 
 
