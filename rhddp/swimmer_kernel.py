@@ -76,6 +76,7 @@ def _sincos_overload(x):
         return _sincos_real(x)
     return impl
 _PARALLEL_MIN_BATCH = 256
+_BLOCKED_MIN_BATCH = 16
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -355,6 +356,15 @@ class Kernel:
         """
         t = X.dtype.type
         out = np.empty_like(X)
+        if not internal and X.shape[0] >= _BLOCKED_MIN_BATCH:
+            args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
+            n_blocks = -(-X.shape[0] // _BLOCK)
+            threads = numba.get_num_threads()
+            if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
+                _rk4_blocked_range(*args, 0, n_blocks)
+            else:
+                _rk4_blocked_batch(*args, max(1, min(threads, n_blocks)))
+            return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or numba.get_num_threads() == 1:
             _step_serial(*args)
@@ -382,3 +392,218 @@ class Kernel:
         _jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
                    self.dt, 1e-30, Fxu, Xn, internal, _chunks(B, max(1, min(threads, B))))
         return Xn, Fxu
+
+
+# ---------------------------------------------------------------------------------------
+# Blocked kernels: the same equations for a block of L samples at a time, samples innermost
+# (links-first layout ``(n, L)``), so that every statement is a loop over samples that LLVM
+# vectorizes (SIMD) — the serial chain recursion and the trigonometry then run on several
+# swimmers per instruction. Used for plain float batches; the per-sample kernels above remain
+# for complex-step differentiation and the internal-coordinate step.
+_BLOCK = 64
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sincos_select(x):
+    """Branch-free variant of ``_sincos_real`` (the quadrant by selects), vectorizable."""
+    k = np.floor(x * 6.36619772367581382433e-01 + 0.5)
+    r = x - k * 1.57079632673412561417e00
+    r = r - k * 6.07710050630396597660e-11
+    r = r - k * 2.02226624871116645580e-21
+    z = r * r
+    s = r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (
+        -1.98412698298579493134e-04 + z * (2.75573137070700676789e-06 + z * (
+            -2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))))
+    c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (
+        -1.38888888888741095749e-03 + z * (2.48015872894767294178e-05 + z * (
+            -2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
+                                               + z * -1.13596475577881948265e-11)))))
+    q = k - 4.0 * np.floor(0.25 * k)
+    odd = (q == 1.0) | (q == 3.0)
+    ss = c if odd else s
+    cc = s if odd else c
+    ss = -ss if q >= 2.0 else ss
+    cc = -cc if (q == 1.0) | (q == 2.0) else cc
+    return ss, cc
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _f_block(x, u, P, mu, total_mass, out, S, L):
+    """xdot for the first ``L`` columns of ``x (n, _BLOCK)``, ``u (m, _BLOCK)`` into ``out``.
+
+    S: scratch (_N_SCRATCH + 2, d, _BLOCK); rows as in ``_f_one``, plus 21 (CoM-relative
+    velocity means, x/y in columns 0/1) and 22 (drag force sums).
+    """
+    d = P.shape[1]
+    J = d - 1
+    for i in range(d):
+        for b in range(L):
+            s_, c_ = _sincos_select(x[2 + i, b])
+            S[0, i, b] = c_
+            S[1, i, b] = s_
+    for b in range(L):
+        S[5, 0, b] = 0.0
+        S[6, 0, b] = 0.0
+        S[21, 0, b] = 0.0
+        S[21, 1, b] = 0.0
+        S[22, 0, b] = 0.0
+        S[22, 1, b] = 0.0
+    for i in range(1, d):
+        for b in range(L):
+            wi = P[0, i] * x[4 + d + i, b]
+            wp = P[0, i - 1] * x[3 + d + i, b]
+            S[5, i, b] = S[5, i - 1, b] - 0.5 * (wp * S[1, i - 1, b] + wi * S[1, i, b])
+            S[6, i, b] = S[6, i - 1, b] + 0.5 * (wp * S[0, i - 1, b] + wi * S[0, i, b])
+            S[21, 0, b] += mu[i] * S[5, i, b]
+            S[21, 1, b] += mu[i] * S[6, i, b]
+    for i in range(d):
+        lo = i > 0
+        hi = i < J
+        for b in range(L):
+            w = x[4 + d + i, b]
+            c = S[0, i, b]
+            s = S[1, i, b]
+            vx = x[2 + d, b] + S[5, i, b] - S[21, 0, b]
+            vy = x[3 + d, b] + S[6, i, b] - S[21, 1, b]
+            an = P[5, i] * (vx * s - vy * c)
+            at = P[6, i] * (vx * c + vy * s)
+            Fx = -an * s - at * c
+            Fy = an * c - at * s
+            S[22, 0, b] += Fx
+            S[22, 1, b] += Fy
+            tau_hi = u[min(i, J - 1), b] if hi else 0.0
+            tau_lo = u[max(i - 1, 0), b] if lo else 0.0
+            T = tau_hi - tau_lo - P[7, i] * w
+            S[4, i, b] = T
+            S[11, i, b] = P[2, i] * s * s
+            S[12, i, b] = -P[2, i] * s * c
+            S[13, i, b] = P[2, i] * c * c
+            hT = P[3, i] * T
+            lw2 = P[4, i] * w * w
+            S[7, i, b] = -hT * s - lw2 * c
+            S[8, i, b] = hT * c - lw2 * s
+            S[9, i, b] = Fx * P[1, i]
+            S[10, i, b] = Fy * P[1, i]
+    for j in range(J):
+        im2 = P[1, j] + P[1, j + 1]
+        if j == 0:
+            for b in range(L):
+                dxx = im2 + S[11, 0, b] + S[11, 1, b]
+                dxy = S[12, 0, b] + S[12, 1, b]
+                dyy = im2 + S[13, 0, b] + S[13, 1, b]
+                rdet = 1.0 / (dxx * dyy - dxy * dxy)
+                S[14, 0, b] = dyy * rdet
+                S[15, 0, b] = -dxy * rdet
+                S[16, 0, b] = dxx * rdet
+                S[17, 0, b] = S[9, 0, b] - S[9, 1, b] + S[7, 0, b] + S[7, 1, b]
+                S[18, 0, b] = S[10, 0, b] - S[10, 1, b] + S[8, 0, b] + S[8, 1, b]
+        else:
+            for b in range(L):
+                dxx = im2 + S[11, j, b] + S[11, j + 1, b]
+                dxy = S[12, j, b] + S[12, j + 1, b]
+                dyy = im2 + S[13, j, b] + S[13, j + 1, b]
+                bx = S[9, j, b] - S[9, j + 1, b] + S[7, j, b] + S[7, j + 1, b]
+                by = S[10, j, b] - S[10, j + 1, b] + S[8, j, b] + S[8, j + 1, b]
+                cxx = S[11, j, b] - P[1, j]
+                cxy = S[12, j, b]
+                cyy = S[13, j, b] - P[1, j]
+                w11 = cxx * S[14, j - 1, b] + cxy * S[15, j - 1, b]
+                w12 = cxx * S[15, j - 1, b] + cxy * S[16, j - 1, b]
+                w21 = cxy * S[14, j - 1, b] + cyy * S[15, j - 1, b]
+                w22 = cxy * S[15, j - 1, b] + cyy * S[16, j - 1, b]
+                dxx = dxx - (w11 * cxx + w12 * cxy)
+                dxy = dxy - (w11 * cxy + w12 * cyy)
+                dyy = dyy - (w21 * cxy + w22 * cyy)
+                rdet = 1.0 / (dxx * dyy - dxy * dxy)
+                S[14, j, b] = dyy * rdet
+                S[15, j, b] = -dxy * rdet
+                S[16, j, b] = dxx * rdet
+                S[17, j, b] = bx - (w11 * S[17, j - 1, b] + w12 * S[18, j - 1, b])
+                S[18, j, b] = by - (w21 * S[17, j - 1, b] + w22 * S[18, j - 1, b])
+    for j in range(J - 1, -1, -1):
+        if j == J - 1:
+            for b in range(L):
+                bx = S[17, j, b]
+                by = S[18, j, b]
+                S[19, j, b] = S[14, j, b] * bx + S[15, j, b] * by
+                S[20, j, b] = S[15, j, b] * bx + S[16, j, b] * by
+        else:
+            for b in range(L):
+                cxx = S[11, j + 1, b] - P[1, j + 1]
+                cxy = S[12, j + 1, b]
+                cyy = S[13, j + 1, b] - P[1, j + 1]
+                bx = S[17, j, b] - (cxx * S[19, j + 1, b] + cxy * S[20, j + 1, b])
+                by = S[18, j, b] - (cxy * S[19, j + 1, b] + cyy * S[20, j + 1, b])
+                S[19, j, b] = S[14, j, b] * bx + S[15, j, b] * by
+                S[20, j, b] = S[15, j, b] * bx + S[16, j, b] * by
+    for b in range(L):
+        out[0, b] = x[2 + d, b]
+        out[1, b] = x[3 + d, b]
+        out[2 + d, b] = S[22, 0, b] / total_mass
+        out[3 + d, b] = S[22, 1, b] / total_mass
+    for i in range(d):
+        lo = i > 0
+        hi = i < J
+        for b in range(L):
+            out[2 + i, b] = x[4 + d + i, b]
+            sx = (S[19, max(i - 1, 0), b] if lo else 0.0) + (S[19, min(i, J - 1), b] if hi else 0.0)
+            sy = (S[20, max(i - 1, 0), b] if lo else 0.0) + (S[20, min(i, J - 1), b] if hi else 0.0)
+            torque = S[4, i, b] - P[4, i] * (S[0, i, b] * sy - S[1, i, b] * sx)
+            out[4 + d + i, b] = torque / P[8, i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_block(x, u, P, mu, total_mass, dt, out, K, S, L):
+    """One RK4 step for the first ``L`` columns of ``x (n, _BLOCK)``; K: (5, n, _BLOCK)."""
+    n = x.shape[0]
+    k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
+    _f_block(x, u, P, mu, total_mass, k1, S, L)
+    for i in range(n):
+        for b in range(L):
+            xt[i, b] = x[i, b] + 0.5 * dt * k1[i, b]
+    _f_block(xt, u, P, mu, total_mass, k2, S, L)
+    for i in range(n):
+        for b in range(L):
+            xt[i, b] = x[i, b] + 0.5 * dt * k2[i, b]
+    _f_block(xt, u, P, mu, total_mass, k3, S, L)
+    for i in range(n):
+        for b in range(L):
+            xt[i, b] = x[i, b] + dt * k3[i, b]
+    _f_block(xt, u, P, mu, total_mass, k4, S, L)
+    for i in range(n):
+        for b in range(L):
+            out[i, b] = x[i, b] + (dt / 6.0) * (k1[i, b] + 2.0 * (k2[i, b] + k3[i, b]) + k4[i, b])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_blocked_range(X, U, P, mu, total_mass, dt, out, blk0, blk1):
+    """RK4 for the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``, ``U (B, m)``."""
+    B, n = X.shape
+    m = U.shape[1]
+    d = P.shape[1]
+    xb = np.empty((n, _BLOCK), dtype=X.dtype)
+    ub = np.empty((m, _BLOCK), dtype=X.dtype)
+    ob = np.empty((n, _BLOCK), dtype=X.dtype)
+    K = np.empty((5, n, _BLOCK), dtype=X.dtype)
+    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=X.dtype)
+    for blk in range(blk0, blk1):
+        b0 = blk * _BLOCK
+        L = min(_BLOCK, B - b0)
+        for b in range(L):
+            for i in range(n):
+                xb[i, b] = X[b0 + b, i]
+            for i in range(m):
+                ub[i, b] = U[b0 + b, i]
+        _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+        for b in range(L):
+            for i in range(n):
+                out[b0 + b, i] = ob[i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _rk4_blocked_batch(X, U, P, mu, total_mass, dt, out, n_chunks):
+    """:func:`_rk4_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
+    n_blocks = (X.shape[0] + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        _rk4_blocked_range(X, U, P, mu, total_mass, dt, out, ci * n_blocks // n_chunks,
+                           (ci + 1) * n_blocks // n_chunks)
