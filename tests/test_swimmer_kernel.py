@@ -1,0 +1,44 @@
+"""The blocked (SIMD) RK4 kernel against the one-swimmer-at-a-time kernel and against torch,
+across block boundaries, both float types, with NaN propagation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rhddp.swimmer import Swimmer
+from rhddp.swimmer_kernel import _BLOCK, _step_serial
+
+
+@pytest.mark.parametrize("n_links", [2, 3, 5, 10])
+@pytest.mark.parametrize("batch", [16, _BLOCK - 1, _BLOCK, _BLOCK + 1, 2 * _BLOCK + 3])
+def test_blocked_step_equals_per_sample_kernel_and_torch(n_links, batch):
+    g = torch.Generator().manual_seed(n_links * 1000 + batch)
+    lengths = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    masses = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    sw = Swimmer(n_links, link_length=lengths, link_mass=masses)
+    ref = Swimmer(n_links, link_length=lengths, link_mass=masses, backend="torch")
+    x = torch.randn(batch, sw.state_dim, generator=g, dtype=torch.float64)
+    x[:, sw.ANG] *= 4.0  # angles in every quadrant of the polynomial sincos
+    u = torch.randn(batch, sw.action_dim, generator=g, dtype=torch.float64)
+    blocked = sw.step(x, u)
+    kern = sw._kernel
+    per_sample = np.empty_like(x.numpy())
+    _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
+                 kern.total_mass, kern.dt, per_sample, False)
+    torch.testing.assert_close(blocked, torch.from_numpy(per_sample), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(blocked, ref.step(x, u), rtol=1e-12, atol=1e-12)
+
+
+def test_blocked_step_float32_and_nan_rows():
+    sw = Swimmer(6, dtype=torch.float32)
+    ref = Swimmer(6, dtype=torch.float32, backend="torch")
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(100, sw.state_dim, generator=g).float()
+    u = torch.randn(100, sw.action_dim, generator=g).float()
+    torch.testing.assert_close(sw.step(x, u), ref.step(x, u), rtol=2e-5, atol=2e-5)
+    x[7] = float("nan")
+    out = sw.step(x, u, check=False)
+    assert bool(torch.isnan(out[7]).all())
+    assert bool(torch.isfinite(out[torch.arange(100) != 7]).all())
