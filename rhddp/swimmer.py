@@ -143,6 +143,9 @@ class Swimmer:
         self.inertia = c(inertia64)
         self.total_mass = float(m64.sum())
         self._Bt = c(B.T)
+        nose_row = B[0] * l64
+        nose_row[0] -= 0.5 * l64[0]
+        self._nose_row = c(nose_row)
         self._inv_m = c(1.0 / m64)
         self._beta = c(l64**2 / (4.0 * inertia64))  # κ g gᵀ = β e eᵀ, with g = ½ l e, κ = 1/I
         self._h = c(l64 / (2.0 * inertia64))  # κ g = h e
@@ -423,10 +426,10 @@ class Swimmer:
         """The nose, the free end of link 1, ``x_1 − ½ l_1 t̂_1``: ``(..., 2)``."""
         if check:
             self._check_geometry(x)
-        centres = self.link_centres(x, check=False)
-        th1 = x[..., 2]
-        t1 = torch.stack((torch.cos(th1), torch.sin(th1)), dim=-1)
-        return centres[..., 0, :] - self._half_l[0] * t1
+        # x_1 − ½ l_1 t̂_1 = x_cm + Σ_j (B_1j l_j − ½ l_1 δ_1j) t̂_j: one row of B, not all centres
+        th = x[..., self.ANG]
+        a = self._nose_row
+        return x[..., self.POS] + torch.stack((torch.cos(th) @ a, torch.sin(th) @ a), dim=-1)
 
     def link_velocities(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Velocities of the link centres ``ẋ_i``: ``(..., d, 2)``."""

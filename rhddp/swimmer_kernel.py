@@ -336,6 +336,14 @@ def _jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, bounds):
                 Xnext[b, i] = yc[i].real
 
 
+def _threads() -> int:
+    """Threads for the kernels: numba's setting, capped by torch's, so that one thread count
+    (``torch.set_num_threads``, the pipeline's ``runtime.threads``) governs both."""
+    import torch
+
+    return max(1, min(numba.get_num_threads(), torch.get_num_threads()))
+
+
 class Kernel:
     """Binds the compiled kernels to one swimmer's parameters (float64 and float32)."""
 
@@ -346,7 +354,7 @@ class Kernel:
         self.dt = float(dt)
 
     def _bounds(self, batch: int) -> np.ndarray:
-        threads = numba.get_num_threads() if batch >= _PARALLEL_MIN_BATCH else 1
+        threads = _threads() if batch >= _PARALLEL_MIN_BATCH else 1
         return _chunks(batch, max(1, min(threads, batch)))
 
     def step(self, X: np.ndarray, U: np.ndarray, internal: bool = False) -> np.ndarray:
@@ -359,14 +367,14 @@ class Kernel:
         if not internal and X.shape[0] >= _BLOCKED_MIN_BATCH:
             args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
             n_blocks = -(-X.shape[0] // _BLOCK)
-            threads = numba.get_num_threads()
+            threads = _threads()
             if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
                 _rk4_blocked_range(*args, 0, n_blocks)
             else:
                 _rk4_blocked_batch(*args, max(1, min(threads, n_blocks)))
             return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
-        if X.shape[0] < _PARALLEL_MIN_BATCH or numba.get_num_threads() == 1:
+        if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
             _step_serial(*args)
         else:
             _step_batch(*args, self._bounds(X.shape[0]))
@@ -388,7 +396,7 @@ class Kernel:
         B, n = X.shape
         Fxu = np.empty((B, n, n + U.shape[1]))
         Xn = np.empty((B, n))
-        threads = numba.get_num_threads() if B >= 8 else 1
+        threads = _threads() if B >= 8 else 1
         _jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
                    self.dt, 1e-30, Fxu, Xn, internal, _chunks(B, max(1, min(threads, B))))
         return Xn, Fxu
