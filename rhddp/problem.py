@@ -109,31 +109,6 @@ def _align(t: Tensor, x: Tensor) -> Tensor:
     return t.reshape(t.shape[0], *([1] * (x.dim() - 2)), t.shape[-1])
 
 
-def _jacobians(fn, *args: Tensor) -> tuple[tuple[Tensor, ...], tuple[tuple[Tensor, ...], ...]]:
-    """Row-wise forward-mode Jacobians of fn(*args) -> tuple of (..., o_j) outputs.
-
-    All arguments share the leading dims; one jvp over a new dim of sum(dims) directions.
-    Returns (outputs, J) with J[j][i]: (..., o_j, dim_i) the Jacobian of output j w.r.t. arg i.
-    """
-    dims = [a.shape[-1] for a in args]
-    D = sum(dims)
-    eye = torch.eye(D, dtype=args[0].dtype, device=args[0].device)
-    primals, tangents, start = [], [], 0
-    for a, d in zip(args, dims, strict=True):
-        e = a.unsqueeze(-2).expand(*a.shape[:-1], D, d).contiguous()
-        primals.append(e)
-        tangents.append(eye[:, start : start + d].expand_as(e).contiguous())
-        start += d
-    out, dout = torch.func.jvp(fn, tuple(primals), tuple(tangents))
-    values = tuple(o[..., 0, :] for o in out)
-    bounds = [sum(dims[:i]) for i in range(len(dims) + 1)]
-    jac = tuple(
-        tuple(do.transpose(-1, -2)[..., bounds[i] : bounds[i + 1]] for i in range(len(dims)))
-        for do in dout
-    )
-    return values, jac
-
-
 class SwimmerTask:
     """Swim the nose of a d-link swimmer to a target (paper eq. 8), as a :class:`Problem`.
 
