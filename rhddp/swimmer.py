@@ -210,16 +210,19 @@ class Swimmer:
             x, u = x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
         return x, u
 
-    def _check_pair(self, x: Any, u: Any) -> tuple[torch.Tensor, torch.Tensor]:
-        self.check_state(x)
+    def _check_pair(self, x: Any, u: Any, name: str = "x", dim: int | None = None,
+                    label: str = "absolute state") -> tuple[torch.Tensor, torch.Tensor]:
+        """Validate a state (absolute by default) and an action and broadcast their batches."""
+        dim = self.state_dim if dim is None else dim
+        self._check(x, name, dim, label)
         self.check_action(u)
         try:
             batch = torch.broadcast_shapes(x.shape[:-1], u.shape[:-1])
         except RuntimeError as exc:
             raise ValueError(
-                f"batch shapes of x {tuple(x.shape)} and u {tuple(u.shape)} do not broadcast"
+                f"batch shapes of {name} {tuple(x.shape)} and u {tuple(u.shape)} do not broadcast"
             ) from exc
-        return x.expand(*batch, self.state_dim), u.expand(*batch, self.action_dim)
+        return x.expand(*batch, dim), u.expand(*batch, self.action_dim)
 
     # ------------------------------------------------------------------ dynamics
     def dynamics(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
@@ -283,15 +286,7 @@ class Swimmer:
         return to_internal(self, self._step(x, u), target, check=False)
 
     def _check_internal_pair(self, z, u):
-        self._check(z, "z", 2 * self.n_links + 3, "internal state")
-        self.check_action(u)
-        try:
-            batch = torch.broadcast_shapes(z.shape[:-1], u.shape[:-1])
-        except RuntimeError as exc:
-            raise ValueError(
-                f"batch shapes of z {tuple(z.shape)} and u {tuple(u.shape)} do not broadcast"
-            ) from exc
-        return z.expand(*batch, z.shape[-1]), u.expand(*batch, self.action_dim)
+        return self._check_pair(z, u, "z", 2 * self.n_links + 3, "internal state")
 
     def _jacobians(self, x: torch.Tensor, u: torch.Tensor, internal: bool):
         n, m, batch = x.shape[-1], self.action_dim, x.shape[:-1]

@@ -31,11 +31,12 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 _N_SCRATCH = 23
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _sincos_real(x):
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sincos_select(x):
     """``(sin x, cos x)`` for a float: Cody–Waite reduction by π/2 and fdlibm's kernel
-    polynomials; within 2 ulp of libm for |x| < 1e5 and about twice as fast as two libm
-    calls, with NaN in, NaN out. The dynamics spend most of their time here."""
+    polynomials, within 2 ulp of libm for |x| < 1e5, NaN in, NaN out. The quadrant is picked
+    by selects, not branches, so loops over samples vectorize (SIMD); about 10× two libm calls
+    there, ~2× in scalar code. The dynamics spend much of their time here."""
     k = np.floor(x * 6.36619772367581382433e-01 + 0.5)
     r = x - k * 1.57079632673412561417e00
     r = r - k * 6.07710050630396597660e-11
@@ -49,13 +50,12 @@ def _sincos_real(x):
             -2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
                                                + z * -1.13596475577881948265e-11)))))
     q = k - 4.0 * np.floor(0.25 * k)
-    if q == 0.0:
-        return s, c
-    if q == 1.0:
-        return c, -s
-    if q == 2.0:
-        return -s, -c
-    return -c, s
+    odd = (q == 1.0) | (q == 3.0)
+    ss = c if odd else s
+    cc = s if odd else c
+    ss = -ss if q >= 2.0 else ss
+    cc = -cc if (q == 1.0) | (q == 2.0) else cc
+    return ss, cc
 
 
 def sincos(x):  # pragma: no cover - replaced by the overload inside compiled code
@@ -67,13 +67,13 @@ def _sincos_overload(x):
     if isinstance(x, numba.types.Complex):
         def impl(x):
             # sin(a+ib) = sin a cosh b + i cos a sinh b; cos(a+ib) = cos a cosh b − i sin a sinh b
-            s, c = _sincos_real(x.real)
+            s, c = _sincos_select(x.real)
             ch, sh = np.cosh(x.imag), np.sinh(x.imag)
             return complex(s * ch, c * sh), complex(c * ch, -s * sh)
         return impl
 
     def impl(x):
-        return _sincos_real(x)
+        return _sincos_select(x)
     return impl
 _PARALLEL_MIN_BATCH = 256
 _BLOCKED_MIN_BATCH = 16
@@ -409,30 +409,6 @@ class Kernel:
 # swimmers per instruction. Used for plain float batches; the per-sample kernels above remain
 # for complex-step differentiation and the internal-coordinate step.
 _BLOCK = 64
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sincos_select(x):
-    """Branch-free variant of ``_sincos_real`` (the quadrant by selects), vectorizable."""
-    k = np.floor(x * 6.36619772367581382433e-01 + 0.5)
-    r = x - k * 1.57079632673412561417e00
-    r = r - k * 6.07710050630396597660e-11
-    r = r - k * 2.02226624871116645580e-21
-    z = r * r
-    s = r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03 + z * (
-        -1.98412698298579493134e-04 + z * (2.75573137070700676789e-06 + z * (
-            -2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))))
-    c = 1.0 - 0.5 * z + z * z * (4.16666666666666019037e-02 + z * (
-        -1.38888888888741095749e-03 + z * (2.48015872894767294178e-05 + z * (
-            -2.75573143513906633035e-07 + z * (2.08757232129817482790e-09
-                                               + z * -1.13596475577881948265e-11)))))
-    q = k - 4.0 * np.floor(0.25 * k)
-    odd = (q == 1.0) | (q == 3.0)
-    ss = c if odd else s
-    cc = s if odd else c
-    ss = -ss if q >= 2.0 else ss
-    cc = -cc if (q == 1.0) | (q == 2.0) else cc
-    return ss, cc
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
