@@ -364,14 +364,16 @@ class Kernel:
         """
         t = X.dtype.type
         out = np.empty_like(X)
-        if not internal and X.shape[0] >= _BLOCKED_MIN_BATCH:
+        if X.shape[0] >= _BLOCKED_MIN_BATCH:
             args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
             n_blocks = -(-X.shape[0] // _BLOCK)
             threads = _threads()
+            serial, batch = ((_internal_blocked_range, _internal_blocked_batch) if internal
+                             else (_rk4_blocked_range, _rk4_blocked_batch))
             if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
-                _rk4_blocked_range(*args, 0, n_blocks)
+                serial(*args, 0, n_blocks)
             else:
-                _rk4_blocked_batch(*args, max(1, min(threads, n_blocks)))
+                batch(*args, max(1, min(threads, n_blocks)))
             return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
@@ -406,8 +408,8 @@ class Kernel:
 # Blocked kernels: the same equations for a block of L samples at a time, samples innermost
 # (links-first layout ``(n, L)``), so that every statement is a loop over samples that LLVM
 # vectorizes (SIMD) — the serial chain recursion and the trigonometry then run on several
-# swimmers per instruction. Used for plain float batches; the per-sample kernels above remain
-# for complex-step differentiation and the internal-coordinate step.
+# swimmers per instruction. Used for plain float batches of absolute and internal states; the
+# per-sample kernels above remain for small batches and complex-step differentiation.
 _BLOCK = 64
 
 
@@ -591,3 +593,105 @@ def _rk4_blocked_batch(X, U, P, mu, total_mass, dt, out, n_chunks):
     for ci in numba.prange(n_chunks):
         _rk4_blocked_range(X, U, P, mu, total_mass, dt, out, ci * n_blocks // n_chunks,
                            (ci + 1) * n_blocks // n_chunks)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _nose_offset_block(th, P, mu, R, ox, oy, c0, L):
+    """:func:`_nose_offset` for the columns of ``th (d, _BLOCK)``: writes ``ox, oy (_BLOCK,)``
+    and ``c0 = [cos θ_1; sin θ_1]`` (2, _BLOCK). R: scratch (4, _BLOCK)."""
+    d = th.shape[0]
+    rx, ry, cp, sp = R[0], R[1], R[2], R[3]
+    for b in range(L):
+        s, c = sincos(th[0, b])
+        c0[0, b] = c
+        c0[1, b] = s
+        cp[b] = c
+        sp[b] = s
+        rx[b] = 0.0
+        ry[b] = 0.0
+        ox[b] = 0.0
+        oy[b] = 0.0
+    for i in range(1, d):
+        a0 = 0.5 * P[0, i - 1]
+        a1 = 0.5 * P[0, i]
+        w = mu[i]
+        for b in range(L):
+            si, ci = sincos(th[i, b])
+            rx[b] += a0 * cp[b] + a1 * ci
+            ry[b] += a0 * sp[b] + a1 * si
+            ox[b] += w * rx[b]
+            oy[b] += w * ry[b]
+            cp[b] = ci
+            sp[b] = si
+    h = P[4, 0]
+    for b in range(L):
+        ox[b] = -ox[b] - h * c0[0, b]
+        oy[b] = -oy[b] - h * c0[1, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, blk0, blk1):
+    """:func:`_internal_step_one` for the sample blocks ``blk0 <= k < blk1`` of ``Z (B, 2d+3)``:
+    place each state at the nose-origin pose, blocked RK4, map back (samples innermost)."""
+    B, nz = Z.shape
+    m = U.shape[1]
+    d = P.shape[1]
+    n = 4 + 2 * d
+    zb = np.empty((nz, _BLOCK), dtype=Z.dtype)
+    xa = np.empty((n, _BLOCK), dtype=Z.dtype)
+    xo = np.empty((n, _BLOCK), dtype=Z.dtype)
+    ub = np.empty((m, _BLOCK), dtype=Z.dtype)
+    K = np.empty((5, n, _BLOCK), dtype=Z.dtype)
+    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=Z.dtype)
+    R = np.empty((4, _BLOCK), dtype=Z.dtype)
+    c0 = np.empty((2, _BLOCK), dtype=Z.dtype)
+    ox = np.empty(_BLOCK, dtype=Z.dtype)
+    oy = np.empty(_BLOCK, dtype=Z.dtype)
+    for blk in range(blk0, blk1):
+        b0 = blk * _BLOCK
+        L = min(_BLOCK, B - b0)
+        for b in range(L):
+            for i in range(nz):
+                zb[i, b] = Z[b0 + b, i]
+            for i in range(m):
+                ub[i, b] = U[b0 + b, i]
+        # from_internal with θ_1 = 0 and the nose at the origin
+        for b in range(L):
+            xa[2, b] = 0.0
+        for i in range(1, d):
+            for b in range(L):
+                xa[2 + i, b] = xa[1 + i, b] + zb[1 + i, b]
+        _nose_offset_block(xa[2 : 2 + d], P, mu, R, ox, oy, c0, L)
+        for b in range(L):
+            xa[0, b] = -ox[b]
+            xa[1, b] = -oy[b]
+            xa[2 + d, b] = zb[d + 1, b]
+            xa[3 + d, b] = -zb[d + 2, b]
+        for i in range(d):
+            for b in range(L):
+                xa[4 + d + i, b] = zb[d + 3 + i, b]
+        _rk4_block(xa, ub, P, mu, total_mass, dt, xo, K, S, L)
+        # to_internal, relative to the target (z_0, −z_1) of the nose-origin frame
+        _nose_offset_block(xo[2 : 2 + d], P, mu, R, ox, oy, c0, L)
+        for b in range(L):
+            c, s = c0[0, b], c0[1, b]
+            px = zb[0, b] - (xo[0, b] + ox[b])
+            py = -zb[1, b] - (xo[1, b] + oy[b])
+            out[b0 + b, 0] = px * c + py * s
+            out[b0 + b, 1] = px * s - py * c
+            for i in range(d - 1):
+                out[b0 + b, 2 + i] = xo[3 + i, b] - xo[2 + i, b]
+            vx, vy = xo[2 + d, b], xo[3 + d, b]
+            out[b0 + b, d + 1] = vx * c + vy * s
+            out[b0 + b, d + 2] = vx * s - vy * c
+            for i in range(d):
+                out[b0 + b, d + 3 + i] = xo[4 + d + i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _internal_blocked_batch(Z, U, P, mu, total_mass, dt, out, n_chunks):
+    """:func:`_internal_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
+    n_blocks = (Z.shape[0] + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, ci * n_blocks // n_chunks,
+                                (ci + 1) * n_blocks // n_chunks)

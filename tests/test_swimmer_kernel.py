@@ -42,3 +42,41 @@ def test_blocked_step_float32_and_nan_rows():
     out = sw.step(x, u, check=False)
     assert bool(torch.isnan(out[7]).all())
     assert bool(torch.isfinite(out[torch.arange(100) != 7]).all())
+
+
+@pytest.mark.parametrize("n_links", [2, 3, 5, 10])
+@pytest.mark.parametrize("batch", [16, _BLOCK + 1, 2 * _BLOCK + 3])
+def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch):
+    """The blocked internal-coordinate step (placement, RK4, map back in SIMD blocks) against
+    the per-sample kernel and the torch composition from_internal -> step -> to_internal."""
+    g = torch.Generator().manual_seed(n_links * 100 + batch)
+    lengths = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    masses = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    sw = Swimmer(n_links, link_length=lengths, link_mass=masses)
+    ref = Swimmer(n_links, link_length=lengths, link_mass=masses, backend="torch")
+    nz = 2 * n_links + 3
+    z = torch.randn(batch, nz, generator=g, dtype=torch.float64)
+    z[:, :2] *= 5.0  # targets metres away
+    z[:, 2 : n_links + 1] *= 2.0  # relative angles in every quadrant
+    u = torch.randn(batch, sw.action_dim, generator=g, dtype=torch.float64)
+    blocked = sw.step_internal(z, u)
+    kern = sw._kernel
+    per_sample = np.empty_like(z.numpy())
+    _step_serial(z.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
+                 kern.total_mass, kern.dt, per_sample, True)
+    torch.testing.assert_close(blocked, torch.from_numpy(per_sample), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(blocked, ref.step_internal(z, u), rtol=1e-12, atol=1e-12)
+
+
+def test_blocked_internal_step_float32_and_nan_rows():
+    sw = Swimmer(4, dtype=torch.float32)
+    ref = Swimmer(4, dtype=torch.float32, backend="torch")
+    g = torch.Generator().manual_seed(1)
+    z = torch.randn(70, 11, generator=g).float()
+    u = torch.randn(70, 3, generator=g).float()
+    torch.testing.assert_close(sw.step_internal(z, u), ref.step_internal(z, u), rtol=2e-5,
+                               atol=2e-5)
+    z[3, 5] = float("nan")
+    out = sw.step_internal(z, u, check=False)
+    assert bool(torch.isnan(out[3]).any())
+    assert bool(torch.isfinite(out[torch.arange(70) != 3]).all())
