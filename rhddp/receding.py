@@ -21,7 +21,7 @@ import torch
 
 from rhddp.controller import Control, Limits, apply_limits
 from rhddp.coordinates import to_internal
-from rhddp.ddp import DDPSettings, DDPStatus, solve
+from rhddp.ddp import DDPSettings, DDPStatus, ModelCache, solve
 from rhddp.library import TrajectoryLibrary, swimmer_metadata
 from rhddp.problem import SwimmerTask
 
@@ -188,9 +188,10 @@ def receding_horizon(
     x = x0.clone()
     X[:, 0] = x
     Z[:, 0] = to_internal(swimmer, x, targets, check=False)
+    cache = ModelCache()  # the plant is the model: each re-solve reuses N-1 steps of the model
     for t in tqdm(range(T), disable=None if progress is None else not progress,
                   desc="receding horizon", leave=False):
-        res = solve(task, Z[:, t], U, cold if t == 0 else warm)
+        res = solve(task, Z[:, t], U, cold if t == 0 else warm, cache=cache)
         u = res.U[:, 0]
         Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
         V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]
@@ -287,9 +288,11 @@ class MPCController:
         self.task = _task(swimmer, self.settings)
         self.U: torch.Tensor | None = None
         self.last_sweeps: torch.Tensor | None = None
+        self.cache = ModelCache()
 
     def reset(self) -> None:
         self.U = None
+        self.cache.clear()
 
     def __call__(self, z: torch.Tensor) -> Control:
         st = self.settings
@@ -298,7 +301,7 @@ class MPCController:
         U = _cold_start(self.swimmer, B, st) if cold else self.U
         its = st.first_iterations if cold else st.warm_iterations
         res = solve(self.task, z.to(self.swimmer.dtype), U,
-                    dataclasses.replace(st.ddp, max_iterations=its))
+                    dataclasses.replace(st.ddp, max_iterations=its), cache=self.cache)
         self.U = shift(res.U)
         self.last_sweeps = res.iterations
         u = apply_limits(res.U[:, 0], z, self.limits, self.swimmer.n_links)

@@ -1,5 +1,5 @@
 """Batched DDP with derivative or collocation Q-models (DESIGN §4, paper §2.2)."""
 
-from rhddp.ddp.solver import DDPHistory, DDPResult, DDPSettings, DDPStatus, solve
+from rhddp.ddp.solver import DDPHistory, DDPResult, DDPSettings, DDPStatus, ModelCache, solve
 
-__all__ = ["DDPHistory", "DDPResult", "DDPSettings", "DDPStatus", "solve"]
+__all__ = ["DDPHistory", "DDPResult", "DDPSettings", "DDPStatus", "ModelCache", "solve"]

@@ -104,6 +104,16 @@ def final_value(problem: Problem, X_N: Tensor) -> Tensor:
     return _homogeneous(*value_grad_hessian(problem.final_reward, X_N))
 
 
+def _finite_steps(a: Tensor) -> Tensor:
+    """(B, N) bool: every entry of ``a (B, N, ...)`` at that problem and step is finite.
+
+    Tested on the sum (NaN and ±inf propagate; ``inf - inf`` is NaN), 10× cheaper than an
+    element-wise test of the large cloud tensors. A sum can also overflow from finite entries
+    of ~1e308, which is a blow-up just the same.
+    """
+    return torch.isfinite(a.flatten(2).sum(2))
+
+
 def _homogeneous(c: Tensor, g: Tensor, H: Tensor) -> Tensor:
     """[[2c, g^T], [g, H]] from c: (...,), g: (..., d), H: (..., d, d)."""
     top = torch.cat([2.0 * c.unsqueeze(-1), g], -1).unsqueeze(-2)
@@ -111,9 +121,32 @@ def _homogeneous(c: Tensor, g: Tensor, H: Tensor) -> Tensor:
 
 
 class _Batched:
-    """Q-models hold per-problem tensors (first dim B) named in ``_batched``."""
+    """Q-models hold per-problem tensors (first dim B) named in ``_batched``; those of them
+    named in ``_timed`` are per time step too (second dim N), and ``finite_t (B, N)`` says
+    which steps' raw data are finite."""
 
     _batched: tuple[str, ...] = ()
+    _timed: tuple[str, ...] = ()
+    finite_t: Tensor
+
+    @property
+    def finite(self) -> Tensor:
+        """(B,) bool: all of the problem's model data are finite."""
+        return self.finite_t.all(1)
+
+    def shifted(self, tail):
+        """The model of the nominal shifted by one step: this model's steps ``1..N-1`` followed
+        by ``tail``'s (a model of the same kind built for the new last step only).
+
+        Valid because the raw data of a step (cloud values, derivatives) depend only on
+        ``(x_k, u_k, x_{k+1})``, not on the value function.
+        """
+        out = copy.copy(self)
+        for name in self._timed:
+            value = getattr(self, name)
+            if value is not None:
+                setattr(out, name, torch.cat((value[:, 1:], getattr(tail, name)), 1))
+        return out
 
     def take(self, idx: Tensor):
         """The model restricted to the problems idx: (b,)."""
@@ -132,7 +165,8 @@ class DerivativeModel(_Batched):
     ``V'_x . F_zz`` contraction (full DDP); otherwise Gauss-Newton (iLQR).
     """
 
-    _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "finite")
+    _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "finite_t")
+    _timed = _batched
 
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
         Xk = X[:, :-1]
@@ -158,11 +192,9 @@ class DerivativeModel(_Batched):
             # F_zz: (B, N, n, n+m, n+m) by forward-over-forward on (n+m)^2 directions.
             _, dJ = _jacobian(lambda x, u: _jacobian(problem.step, x, u)[1].flatten(-2), Xk, U)
             self.F_zz = dJ.unflatten(-2, (n, -1))
-        self.finite = torch.isfinite(self.r_tilde).flatten(1).all(1) & torch.isfinite(
-            F_tilde
-        ).flatten(1).all(1)
+        self.finite_t = _finite_steps(self.r_tilde) & _finite_steps(F_tilde)
         if self.F_zz is not None:
-            self.finite &= torch.isfinite(self.F_zz).flatten(1).all(1)
+            self.finite_t &= _finite_steps(self.F_zz)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
@@ -322,7 +354,8 @@ class CollocationModel(_Batched):
     ``problem.reward`` in one call each.
     """
 
-    _batched = ("r", "dr", "dY", "finite")
+    _batched = ("r", "dr", "dY", "finite_t")
+    _timed = _batched
 
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
         n = cloud.n
@@ -337,9 +370,7 @@ class CollocationModel(_Batched):
         self.dr = rc - self.r.unsqueeze(-1)
         self.fit = cloud.fit
         self.size = cloud.size
-        self.finite = torch.isfinite(self.dY).flatten(1).all(1) & torch.isfinite(self.dr).flatten(
-            1
-        ).all(1)
+        self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""

@@ -158,18 +158,82 @@ def _model(problem: Problem, X: Tensor, U: Tensor, st: DDPSettings, cloud):
     return DerivativeModel(problem, X, U, second_order=st.second_order)
 
 
+class ModelCache:
+    """Carries the Q-model from one :func:`solve` into the next (receding-horizon re-solves).
+
+    Pass the same cache to successive ``solve(problem, x0, U0, settings, cache=cache)`` calls
+    on the same ``problem``. After a solve it holds the final nominal ``(X, U)`` and the
+    Q-model there. When the next solve's initial rollout repeats that nominal one step later
+    (receding horizon with ``U0 = shift(U)`` and ``x0 = X[:, 1]``: ``X'_k = X_{k+1}`` for
+    ``k < N`` to a relative ``rtol``, ``U'_k = U_{k+1}`` for ``k < N-1``) for every problem,
+    the model's steps ``1..N-1`` become the new steps ``0..N-2`` and only the new last step is
+    evaluated: a step's raw data (cloud values or derivatives) depend only on
+    ``(x_k, u_k, x_{k+1})``, not on the value function. Otherwise the model is built in full.
+    A mismatch in ``rtol`` changes the model by ``O(rtol)``, far below the collocation fit's
+    own ``O(s)`` error. ``hits`` / ``misses`` count the two cases.
+    """
+
+    def __init__(self, rtol: float = 1e-9) -> None:
+        self.rtol = float(rtol)
+        self.hits = 0
+        self.misses = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the stored model (the next solve builds its own)."""
+        self._entry: tuple | None = None
+
+    def _key(self, problem: Problem, st: DDPSettings) -> tuple:
+        scale = st.collocation_scale
+        scale = tuple(torch.as_tensor(scale).flatten().tolist())
+        pattern = st.collocation_pattern
+        pattern = pattern if isinstance(pattern, str) else id(pattern)
+        return (id(problem), st.q_model, st.second_order, scale, pattern)
+
+    def store(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, model) -> None:
+        self._entry = (self._key(problem, st), problem, X, U, model)
+
+    def shifted_model(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, cloud):
+        """The model at ``(X, U)`` from the stored one, or None when it does not apply."""
+        if self._entry is None:
+            return None
+        key, stored_problem, Xp, Up, model = self._entry
+        if (key != self._key(problem, st) or stored_problem is not problem
+                or Xp.shape != X.shape or Up.shape != U.shape or Xp.dtype != X.dtype
+                or U.shape[1] < 2):
+            self.misses += 1
+            return None
+        same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= self.rtol * (1.0 + Xp[:, 1:].abs())
+        same_u = U[:, :-1] == Up[:, 1:]
+        if not (bool(same_x.all()) and bool(same_u.all())):
+            self.misses += 1
+            return None
+        self.hits += 1
+        N = U.shape[1]
+        return model.shifted(_model(problem, X[:, N - 1 :], U[:, N - 1 :], st, cloud))
+
+
 def solve(
-    problem: Problem, x0: Tensor, U0: Tensor, settings: DDPSettings | None = None
+    problem: Problem,
+    x0: Tensor,
+    U0: Tensor,
+    settings: DDPSettings | None = None,
+    *,
+    cache: ModelCache | None = None,
 ) -> DDPResult:
     """Maximize ``sum_k r(x_k, u_k) + r_f(x_N)`` for B problems at once by DDP.
 
     x0: (B, n) initial states; U0: (B, N, m) initial actions. Every problem has its own
-    ``mu``, line search and status; nothing loops over B. Each iteration applies, to every
+    ``mu``, line search and status; nothing loops over B. ``cache``: a :class:`ModelCache`
+    shared by successive receding-horizon solves of the same problem (optional; the answer is
+    the same up to ``cache.rtol`` effects, only cheaper). Each iteration applies, to every
     problem still running, these rules in this order:
 
-    1. **Model.** Build the Q-model (derivatives or collocation) at the nominal (X, U). A
-       problem whose model (derivatives, cloud values) or initial rollout is non-finite stops
-       with NON_FINITE, keeping its last finite iterate.
+    1. **Model.** Build the Q-model (derivatives or collocation) at the nominal (X, U): in
+       full, or from the cache's shifted model on the first iteration, or not at all when no
+       problem's nominal changed since the last iteration (the model is a function of the
+       nominal only). A problem whose model (derivatives, cloud values) or initial rollout is
+       non-finite stops with NON_FINITE, keeping its last finite iterate.
     2. **Backward sweep** with its current ``mu``. If ``mu I - Q_uu`` is not positive
        definite at some step (batched Cholesky) or the sweep is non-finite, ``mu`` grows and
        the sweep is repeated for those problems only; once ``mu > mu_max`` the problem stops
@@ -235,12 +299,16 @@ def solve(
     def stop(mask: Tensor, status: DDPStatus) -> None:
         code[mask & (code == _RUNNING)] = _CODE[status]
 
+    model = None
     for it in range(st.max_iterations + 1):
         running = code == _RUNNING
         if not bool(running.any()):
             break
-        # Rule 1: model at the nominal.
-        model = _model(problem, X, U, st, cloud)
+        # Rule 1: model at the nominal (reused while no nominal changed).
+        if model is None and cache is not None and it == 0:
+            model = cache.shifted_model(problem, st, X, U, cloud)
+        if model is None:
+            model = _model(problem, X, U, st, cloud)
         stop(running & ~model.finite, DDPStatus.NON_FINITE)
         # Rule 2: regularized backward sweep, repeated where the factorization fails.
         Vt_N = final_value(problem, X[:, -1])
@@ -308,6 +376,8 @@ def solve(
             mu, delta = _increase(mu, delta, rejected, st)
             stop(rejected & (mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
         mu, delta = _decrease(mu, delta, soften, st)
+        if bool(accepted.any()):
+            model = None  # a nominal moved: rebuild at the next iteration
         iterations += running.long()
         for key, value in (
             ("reward", J),
@@ -319,6 +389,12 @@ def solve(
             ("running", running),
         ):
             hist[key].append(value.clone())
+
+    if cache is not None:
+        if model is None:  # the last iteration moved the nominal without a sweep after it
+            cache.clear()
+        else:
+            cache.store(problem, st, X, U, model)
 
     def stacked(key: str, like: Tensor) -> Tensor:
         return torch.stack(hist[key]) if hist[key] else like.new_zeros(0, B)

@@ -1,0 +1,133 @@
+"""Model reuse across receding-horizon re-solves (``solve(..., cache=ModelCache())``) and
+within a solve: the reused model equals the one built afresh at the shifted nominal, and a
+receding-horizon run gives the same answers with and without the cache."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from rhddp.coordinates import to_internal
+from rhddp.ddp import DDPSettings, ModelCache, solve
+from rhddp.ddp.forward import rollout
+from rhddp.ddp.qmodel import CollocationCloud
+from rhddp.ddp.solver import _model
+from rhddp.problem import SwimmerTask
+from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
+from rhddp.swimmer import Swimmer
+
+
+@pytest.fixture(scope="module")
+def solved():
+    sw = Swimmer(3)
+    task = SwimmerTask(sw, coordinates="internal")
+    x, tg = base_task(sw)
+    z = to_internal(sw, x, tg)
+    U0 = 0.01 * torch.randn(1, 20, 2, generator=torch.Generator().manual_seed(0),
+                            dtype=torch.float64)
+    return sw, task, x, tg, z, U0
+
+
+@pytest.mark.parametrize("q_model", ["collocation", "derivatives"])
+def test_shifted_model_equals_the_model_built_at_the_shifted_nominal(solved, q_model):
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model=q_model, max_iterations=30)
+    cache = ModelCache()
+    res = solve(task, z, U0, st, cache=cache)
+    # the plant takes the first planned step; the next problem starts there, warm-started
+    z1 = to_internal(sw, sw.step(x, res.U[:, 0]), tg)
+    U1 = shift(res.U)
+    X1, _, _ = rollout(task, z1, U1)
+    cloud = CollocationCloud.cached(z.shape[-1], 2, scale=torch.tensor(1e-3), pattern="minimal",
+                                    dtype=torch.float64)
+    reused = cache.shifted_model(task, st, X1, U1, cloud)
+    assert reused is not None and cache.hits == 1
+    fresh = _model(task, X1, U1, st, cloud)
+    for name in fresh._timed:
+        a, b = getattr(reused, name), getattr(fresh, name)
+        if a is None:
+            assert b is None
+            continue
+        assert a.shape == b.shape, name
+        if a.dtype == torch.bool:
+            assert bool((a == b).all()), name
+        else:
+            torch.testing.assert_close(a, b, rtol=1e-7, atol=1e-9, msg=name)
+
+
+def test_cache_misses_when_the_start_or_the_problem_differs(solved):
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model="collocation", max_iterations=30)
+    cache = ModelCache()
+    res = solve(task, z, U0, st, cache=cache)
+    cloud = CollocationCloud.cached(9, 2, scale=torch.tensor(1e-3), pattern="minimal",
+                                    dtype=torch.float64)
+    # a start that is not the plan's second state (a disturbance) is not reused
+    z1 = res.X[:, 1] + 1e-4
+    X1, _, _ = rollout(task, z1, shift(res.U))
+    assert cache.shifted_model(task, st, X1, shift(res.U), cloud) is None
+    # nor a different problem object, nor other Q-model settings
+    X1, _, _ = rollout(task, res.X[:, 1], shift(res.U))
+    other = SwimmerTask(sw, coordinates="internal")
+    assert cache.shifted_model(other, st, X1, shift(res.U), cloud) is None
+    assert cache.shifted_model(task, dataclasses.replace(st, q_model="derivatives"), X1,
+                               shift(res.U), cloud) is None
+    assert cache.misses == 3 and cache.hits == 0
+    assert cache.shifted_model(task, st, X1, shift(res.U), cloud) is not None
+
+
+@pytest.mark.parametrize("q_model", ["collocation", "derivatives"])
+def test_receding_horizon_is_the_same_with_and_without_model_reuse(monkeypatch, q_model):
+    """Trajectories agree to 1e-9; the kept models agree to within the models' own rounding
+    noise, measured here as the change that a 1e-15 perturbation of the start causes (the
+    collocation fit divides rounding errors by s^2 = 1e-6)."""
+    sw = Swimmer(3)
+    st = RecedingSettings(horizon=20, steps=8)
+    st.ddp = dataclasses.replace(st.ddp, q_model=q_model)
+    x0, tg = base_task(sw)
+    with_cache = receding_horizon(sw, x0, tg, st)
+
+    class NoCache(ModelCache):
+        def shifted_model(self, *args, **kwargs):
+            self.misses += 1
+            return None
+
+    monkeypatch.setattr("rhddp.receding.ModelCache", NoCache)
+    without = receding_horizon(sw, x0, tg, st)
+    g = torch.Generator().manual_seed(1)
+    nudged = receding_horizon(sw, x0 + 1e-15 * torch.randn(x0.shape, generator=g,
+                                                           dtype=x0.dtype), tg, st)
+    for name in ("X", "U"):
+        torch.testing.assert_close(getattr(with_cache, name), getattr(without, name),
+                                   rtol=1e-9, atol=1e-9, msg=name)
+    for name in ("K", "Vz", "Vzz"):
+        diff = (getattr(with_cache, name) - getattr(without, name)).abs().max()
+        noise = (getattr(nudged, name) - getattr(without, name)).abs().max()
+        scale = getattr(without, name).abs().max()
+        assert diff <= 2.0 * noise + 1e-12 * scale, (name, float(diff), float(noise))
+        assert diff <= 1e-5 * scale, (name, float(diff), float(scale))
+
+
+def test_model_is_not_rebuilt_while_the_nominal_does_not_move(monkeypatch, solved):
+    """Rejected steps and mu-softening iterations reuse the model (a function of the
+    nominal only): every build follows an accepted step, apart from the first."""
+    sw, task, x, tg, z, U0 = solved
+    import rhddp.ddp.solver as solver
+
+    builds = []
+    real = solver._model
+
+    def counting(*args):
+        builds.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(solver, "_model", counting)
+    # From zero controls at the straight swimmer's saddle nothing moves at first: the model
+    # predicts no improvement, and a damped model (mu_init = 1) must first be softened.
+    st = DDPSettings(q_model="collocation", max_iterations=40, mu_init=1.0)
+    res = solve(task, z, torch.zeros_like(U0), st)
+    accepted = int(res.history.accepted.sum())
+    assert int(res.iterations) >= accepted + 3  # iterations that did not move the nominal
+    assert len(builds) == 1 + accepted
