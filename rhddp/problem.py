@@ -21,6 +21,7 @@ differentiating ``step`` with torch.func.
 
 from __future__ import annotations
 
+import copy
 from typing import Literal, Protocol, runtime_checkable
 
 import torch
@@ -49,6 +50,13 @@ class Problem(Protocol):
     def final_reward(self, x: Tensor) -> Tensor:
         """x: (B, ..., n) -> terminal reward (B, ...)."""
         ...
+
+
+def take_problems(problem: Problem, idx: Tensor) -> Problem | None:
+    """The problem restricted to the batch rows ``idx`` (an optional ``take(idx)`` method;
+    a problem without per-problem parameters may return itself), or None if it has none."""
+    take = getattr(problem, "take", None)
+    return None if take is None else take(idx)
 
 
 def _quad(x: Tensor, M: Tensor) -> Tensor:
@@ -101,6 +109,10 @@ class LinearQuadraticProblem:
     def final_reward(self, x: Tensor) -> Tensor:
         return -(_quad(x, self.Qf) + x @ self.qf)
 
+    def take(self, idx: Tensor) -> LinearQuadraticProblem:
+        """The batch rows ``idx``: the matrices are shared, so the same problem."""
+        return self
+
 
 def _align(t: Tensor, x: Tensor) -> Tensor:
     """Align a per-problem tensor t: (B, k) or (k,) with x: (B, ..., n) -> (B, 1.., k)."""
@@ -146,6 +158,14 @@ class SwimmerTask:
         self.coordinates = coordinates
         self.state_dim = 4 + 2 * d if coordinates == "absolute" else 2 * d + 3
         self.action_dim = d - 1
+
+    def take(self, idx: Tensor) -> SwimmerTask:
+        """The task of the batch rows ``idx`` (a per-problem target ``(B, 2)`` is indexed)."""
+        if self.target is None or self.target.dim() == 1:
+            return self
+        out = copy.copy(self)
+        out.target = self.target[idx]
+        return out
 
     def initial_state(self, x: Tensor, target: Tensor | None = None) -> Tensor:
         """Absolute state x: (B, 4+2d) (and target (2,) or (B, 2)) -> task state (B, n)."""

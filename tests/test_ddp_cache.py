@@ -131,3 +131,39 @@ def test_model_is_not_rebuilt_while_the_nominal_does_not_move(monkeypatch, solve
     accepted = int(res.history.accepted.sum())
     assert int(res.iterations) >= accepted + 3  # iterations that did not move the nominal
     assert len(builds) == 1 + accepted
+
+
+def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
+    """In a batch, only running problems whose nominal moved get a new model (through the
+    problem's ``take``); without ``take`` the whole batch is rebuilt. Same answers."""
+    sw = Swimmer(3)
+    x = sw.straight_state(batch_shape=(3,))
+    targets = torch.tensor([[-5.0, 0.5], [-3.0, -2.0], [-1.0, 0.2]], dtype=torch.float64)
+    task = SwimmerTask(sw, targets)
+    U0 = 0.01 * torch.randn(3, 20, 2, generator=torch.Generator().manual_seed(2),
+                            dtype=torch.float64)
+    st = DDPSettings(q_model="collocation", max_iterations=25)
+    import rhddp.ddp.solver as solver
+
+    sizes = []
+    real = solver._model
+
+    def counting(problem, X, U, *args):
+        sizes.append(X.shape[0])
+        return real(problem, X, U, *args)
+
+    monkeypatch.setattr(solver, "_model", counting)
+    partial = solve(task, x, U0, st)
+    assert min(sizes) < 3  # some rebuilds were partial
+
+    class NoTake:
+        state_dim, action_dim = task.state_dim, task.action_dim
+        step, reward, final_reward = task.step, task.reward, task.final_reward
+
+    sizes.clear()
+    full = solve(NoTake(), x, U0, st)
+    assert min(sizes) == 3
+    assert partial.status == full.status and torch.equal(partial.iterations, full.iterations)
+    for name in ("X", "U", "K", "Vxx", "total_reward"):
+        torch.testing.assert_close(getattr(partial, name), getattr(full, name), rtol=1e-9,
+                                   atol=1e-9, msg=name)

@@ -54,12 +54,19 @@ class Sweep:
             getattr(self, name)[idx] = getattr(other, name)
 
 
-def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int) -> Sweep:
+def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int, *, fused: bool = True) -> Sweep:
     """One backward sweep.
 
     model: a Q-model with ``q_tilde(k, Vt)`` and ``r`` (B, N); Vt_N: (B, 1+n, 1+n) final
-    value model; mu: (B,) regularization; n: state dimension.
+    value model; mu: (B,) regularization; n: state dimension. ``fused``: let a model that
+    has one (``model.fused_sweep``, the collocation model on CPU) run its compiled sweep of
+    the same equations; otherwise the torch loop below.
     """
+    if fused and getattr(model, "fused_sweep", None) is not None:
+        out = model.fused_sweep(Vt_N, mu)
+        if out is not None:
+            W, Vt_all, y0, info = out
+            return _finish(W, Vt_all, y0, info == 0, mu)
     B, N = model.r.shape
     s, u = slice(0, 1 + n), slice(1 + n, None)
     Vt = Vt_N
@@ -83,10 +90,15 @@ def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int) -> Sweep:
         infos.append(info)
     W = torch.stack(Ws[::-1], 1)  # (B, N, m, 1+n)
     Vt_all = torch.stack(Vts[::-1], 1)  # (B, N+1, 1+n, 1+n)
+    ok = (torch.stack(infos, 1) == 0).all(1)
+    return _finish(W, Vt_all, torch.stack(Ys[::-1], 1), ok, mu)
+
+
+def _finish(W: Tensor, Vt_all: Tensor, y0: Tensor, ok: Tensor, mu: Tensor) -> Sweep:
+    """The sweep from W (B, N, m, 1+n), Vt_all (B, N+1, 1+n, 1+n), y0 (B, N, m), ok (B,)."""
     k_ff = W[..., 0]
-    y2 = (torch.stack(Ys, 1) ** 2).sum((1, 2))
+    y2 = (y0**2).sum((1, 2))
     dV1 = y2
     dV2 = mu * (k_ff**2).sum((1, 2)) - y2
-    ok = (torch.stack(infos, 1) == 0).all(1)
-    ok &= torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
+    ok = ok & torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
     return Sweep(k=k_ff, K=W[..., 1:], Vt=Vt_all, dV1=dV1, dV2=dV2, ok=ok)

@@ -134,6 +134,13 @@ class _Batched:
         """(B,) bool: all of the problem's model data are finite."""
         return self.finite_t.all(1)
 
+    def assign(self, idx: Tensor, other) -> None:
+        """Overwrite the problems ``idx (b,)`` with ``other`` (a model of those b problems)."""
+        for name in self._batched:
+            value = getattr(self, name)
+            if value is not None:
+                value[idx] = getattr(other, name)
+
     def shifted(self, tail):
         """The model of the nominal shifted by one step: this model's steps ``1..N-1`` followed
         by ``tail``'s (a model of the same kind built for the new last step only).
@@ -369,8 +376,26 @@ class CollocationModel(_Batched):
         self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
         self.dr = rc - self.r.unsqueeze(-1)
         self.fit = cloud.fit
+        self.gather = cloud.gather
+        self.P = cloud.P
         self.size = cloud.size
         self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)
+
+    def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
+        """The backward sweep in one compiled loop (:mod:`rhddp.ddp.backward_kernel`) for CPU
+        float tensors, else None. Returns numpy-backed tensors (W, Vt_all, y0, info)."""
+        if (self.dY.device.type != "cpu" or self.dY.dtype not in (torch.float32, torch.float64)
+                or self.dY.requires_grad or Vt_N.requires_grad):
+            return None
+        from rhddp.ddp.backward_kernel import collocation_sweep
+
+        np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
+        gather = None if self.gather is None else (np_(self.gather[0]), np_(self.gather[1]))
+        P = None if self.gather is not None else np_(self.P)
+        m = self.size - self.dY.shape[-1]
+        out = collocation_sweep(np_(self.dY), np_(self.dr), np_(self.r), gather, P,
+                                np_(Vt_N), np_(mu), m)
+        return tuple(torch.from_numpy(a) for a in out)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""

@@ -18,7 +18,7 @@ from torch import Tensor
 from rhddp.ddp.backward import Sweep, backward_sweep
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel, DerivativeModel, final_value
-from rhddp.problem import Problem
+from rhddp.problem import Problem, take_problems
 
 
 class DDPStatus(enum.Enum):
@@ -156,6 +156,23 @@ def _model(problem: Problem, X: Tensor, U: Tensor, st: DDPSettings, cloud):
     if st.q_model == "collocation":
         return CollocationModel(problem, X, U, cloud)
     return DerivativeModel(problem, X, U, second_order=st.second_order)
+
+
+def _update_model(model, need: Tensor, problem: Problem, X: Tensor, U: Tensor,
+                  st: DDPSettings, cloud):
+    """The model at (X, U): built in full when there is none, rebuilt for the problems
+    ``need`` only when the problem can be restricted to them (``take``), else in full."""
+    if model is None:
+        return _model(problem, X, U, st, cloud)
+    if not bool(need.any()):
+        return model
+    if not bool(need.all()):
+        idx = need.nonzero().squeeze(1)
+        sub = take_problems(problem, idx)
+        if sub is not None:
+            model.assign(idx, _model(sub, X[idx], U[idx], st, cloud))
+            return model
+    return _model(problem, X, U, st, cloud)
 
 
 class ModelCache:
@@ -300,15 +317,16 @@ def solve(
         code[mask & (code == _RUNNING)] = _CODE[status]
 
     model = None
+    stale = torch.ones(B, dtype=torch.bool, device=device)  # nominal moved since the model
     for it in range(st.max_iterations + 1):
         running = code == _RUNNING
         if not bool(running.any()):
             break
-        # Rule 1: model at the nominal (reused while no nominal changed).
+        # Rule 1: model at the nominal, rebuilt only where a running problem's nominal moved.
         if model is None and cache is not None and it == 0:
             model = cache.shifted_model(problem, st, X, U, cloud)
-        if model is None:
-            model = _model(problem, X, U, st, cloud)
+        model = _update_model(model, running & stale, problem, X, U, st, cloud)
+        stale[:] = False
         stop(running & ~model.finite, DDPStatus.NON_FINITE)
         # Rule 2: regularized backward sweep, repeated where the factorization fails.
         Vt_N = final_value(problem, X[:, -1])
@@ -376,8 +394,7 @@ def solve(
             mu, delta = _increase(mu, delta, rejected, st)
             stop(rejected & (mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
         mu, delta = _decrease(mu, delta, soften, st)
-        if bool(accepted.any()):
-            model = None  # a nominal moved: rebuild at the next iteration
+        stale |= accepted
         iterations += running.long()
         for key, value in (
             ("reward", J),
@@ -391,7 +408,7 @@ def solve(
             hist[key].append(value.clone())
 
     if cache is not None:
-        if model is None:  # the last iteration moved the nominal without a sweep after it
+        if model is None or bool(stale.any()):  # a nominal moved after the last model
             cache.clear()
         else:
             cache.store(problem, st, X, U, model)

@@ -1,0 +1,129 @@
+"""The backward sweep of the collocation model as one compiled (numba) loop.
+
+The same equations as :func:`rhddp.ddp.backward.backward_sweep` with
+:meth:`rhddp.ddp.qmodel.CollocationModel.q_tilde` (see those docstrings), fused: per problem
+and step, the cloud values ``q_i = dr_i + 1/2 dY_i^T V' dY_i`` (one BLAS product), the fit
+(the sparse gather of the minimal cloud or the dense operator), the regularized Cholesky of
+``mu I - Q_uu``, the gains and the value update. The torch sweep issues ~25 small tensor
+operations per step, whose overhead dominated a receding-horizon re-solve (40 steps, 2-3
+sweeps); here a step is a few microseconds plus the product. Used for CPU float tensors; the
+torch sweep remains the reference (the tests compare the two) and serves every other case.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sweep(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, W, Vt_all, y0, info):
+    """dY (B, N, p, s1), dr (B, N, p), r (B, N); the fit: ``rows, weights (size^2, w)`` if
+    ``use_gather`` else the dense ``P (p, size^2)``; Vt_N (B, s1, s1), mu (B,).
+
+    Writes W (B, N, m, s1) = [k, K], Vt_all (B, N+1, s1, s1), y0 (B, N, m) (first column of
+    ``Y = L^{-1} Q_us``) and info (B,): 0, or 1 + the step whose factorization failed.
+    """
+    B, N, p, s1 = dY.shape
+    m = W.shape[2]
+    size = s1 + m
+    nnz = rows.shape[1]
+    V = np.empty((s1, s1), dtype=dY.dtype)
+    q = np.empty(p, dtype=dY.dtype)
+    Qt = np.empty(size * size, dtype=dY.dtype)
+    L = np.empty((m, m), dtype=dY.dtype)
+    Y = np.empty((m, s1), dtype=dY.dtype)
+    for b in range(B):
+        info[b] = 0
+        for i in range(s1):
+            for j in range(s1):
+                Vt_all[b, N, i, j] = Vt_N[b, i, j]
+        mub = mu[b]
+        for k in range(N - 1, -1, -1):
+            for i in range(s1):
+                for j in range(s1):
+                    V[i, j] = Vt_all[b, k + 1, i, j]
+            V0 = 0.5 * V[0, 0]
+            V[0, 0] = 0.0
+            Dk = dY[b, k]
+            A = np.dot(Dk, V)  # (p, s1)
+            for i in range(p):
+                acc = 0.0
+                for j in range(s1):
+                    acc += A[i, j] * Dk[i, j]
+                q[i] = dr[b, k, i] + 0.5 * acc
+            if use_gather:
+                for e in range(size * size):
+                    acc = 0.0
+                    for w in range(nnz):
+                        acc += q[rows[e, w]] * weights[e, w]
+                    Qt[e] = acc
+            else:
+                Qt[:] = np.dot(q, P)
+            Qt[0] = 2.0 * (r[b, k] + V0)
+            # Cholesky of H = mu I - Q_uu (lower), Q_uu = Qt[s1:, s1:]
+            failed = False
+            for i in range(m):
+                for j in range(i + 1):
+                    acc = -Qt[(s1 + i) * size + s1 + j]
+                    if i == j:
+                        acc += mub
+                    for t in range(j):
+                        acc -= L[i, t] * L[j, t]
+                    if i == j:
+                        if not acc > 0.0:  # also catches NaN
+                            failed = True
+                            break
+                        L[i, i] = np.sqrt(acc)
+                    else:
+                        L[i, j] = acc / L[j, j]
+                if failed:
+                    break
+            if failed:
+                info[b] = 1 + k
+                break
+            # Y = L^{-1} Q_us, Q_us = Qt[s1:, :s1]
+            for c in range(s1):
+                for i in range(m):
+                    acc = Qt[(s1 + i) * size + c]
+                    for t in range(i):
+                        acc -= L[i, t] * Y[t, c]
+                    Y[i, c] = acc / L[i, i]
+            # W = L^{-T} Y
+            for c in range(s1):
+                for i in range(m - 1, -1, -1):
+                    acc = Y[i, c]
+                    for t in range(i + 1, m):
+                        acc -= L[t, i] * W[b, k, t, c]
+                    W[b, k, i, c] = acc / L[i, i]
+            for i in range(m):
+                y0[b, k, i] = Y[i, 0]
+            # Vt = Qt_ss + Y^T Y + mu W^T W
+            for i in range(s1):
+                for j in range(i, s1):
+                    acc = Qt[i * size + j]
+                    for t in range(m):
+                        acc += Y[t, i] * Y[t, j] + mub * W[b, k, t, i] * W[b, k, t, j]
+                    Vt_all[b, k, i, j] = acc
+                    Vt_all[b, k, j, i] = acc
+
+
+def collocation_sweep(dY, dr, r, fit_gather, P, Vt_N, mu, m):
+    """Run :func:`_sweep` on numpy arrays; returns (W, Vt_all, y0, info) as numpy arrays."""
+    B, N, p, s1 = dY.shape
+    dtype = dY.dtype
+    if fit_gather is not None:
+        rows, weights = fit_gather
+        use_gather = True
+        P = np.zeros((1, 1), dtype=dtype)
+    else:
+        rows = np.zeros((1, 1), dtype=np.int64)
+        weights = np.zeros((1, 1), dtype=dtype)
+        use_gather = False
+    W = np.zeros((B, N, m, s1), dtype=dtype)
+    Vt_all = np.zeros((B, N + 1, s1, s1), dtype=dtype)
+    y0 = np.zeros((B, N, m), dtype=dtype)
+    info = np.zeros(B, dtype=np.int64)
+    _sweep(dY, dr, r, rows, weights.astype(dtype), P.astype(dtype), use_gather,
+           Vt_N.astype(dtype), mu.astype(dtype), W, Vt_all, y0, info)
+    return W, Vt_all, y0, info
