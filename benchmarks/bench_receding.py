@@ -2,7 +2,8 @@
 
 1. One RH-DDP step = warm start + DDP sweeps from the plant's current state, for one swimmer
    (B = 1), N = 40: mean, median and 95th percentile over a run swimming to a target 5 m
-   away, after the cold first solve. Compared with the control period dt = 0.05 s.
+   away, after the cold first solve. Compared with the control period dt = 0.05 s, and with
+   a baseline in the same run: no cross-step model reuse, the torch backward sweep.
 2. The library controller for 1024 swimmers against a 10,000-point library (built by
    pooling receding-horizon points), brute force vs KD-tree, per control step.
 
@@ -12,24 +13,46 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import statistics
 import time
+from unittest import mock
 
 import torch
 
 from rhddp.controller import LibraryController
 from rhddp.coordinates import to_internal
+from rhddp.ddp import ModelCache
+from rhddp.ddp.qmodel import CollocationModel
 from rhddp.library import TrajectoryLibrary
 from rhddp.receding import MPCController, RecedingSettings, base_task, default_ddp
 from rhddp.swimmer import Swimmer
 
 
-def rh_step_times(d: int, steps: int, q_model: str) -> tuple[list[float], list[int], float]:
+class _NoReuse(ModelCache):
+    """Baseline: every re-solve builds its first model in full."""
+
+    def shifted_model(self, *args, **kwargs):
+        return None
+
+
+def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True
+                  ) -> tuple[list[float], list[int], float]:
+    """``fast=False``: the baseline without the cross-step model reuse (ModelCache) and
+    without the compiled collocation backward sweep (the torch sweep instead)."""
     sw = Swimmer(d)
     st = RecedingSettings(ddp=dataclasses.replace(default_ddp(), q_model=q_model))
     x, tg = base_task(sw)
     mpc = MPCController(sw, st)
+    with contextlib.ExitStack() as stack:
+        if not fast:
+            mpc.cache = _NoReuse()
+            stack.enter_context(mock.patch.object(CollocationModel, "fused_sweep", None))
+        return _run(sw, mpc, x, tg, steps)
+
+
+def _run(sw, mpc, x, tg, steps):
     times, sweeps = [], []
     t0 = time.perf_counter()
     mpc(to_internal(sw, x, tg))  # cold start, not counted
@@ -72,6 +95,9 @@ def main() -> None:
     ap.add_argument("--q-models", nargs="+", default=["collocation", "derivatives"])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time the baseline (no cross-step model reuse, torch backward "
+                         "sweep) in the same run")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:
@@ -81,18 +107,25 @@ def main() -> None:
     except ImportError:
         pass
     lines = [f"threads: {args.threads}", "",
-             "| links | Q-model | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
-             "sweeps median | sweeps ≤ 2 |", "|---|---|---|---|---|---|---|---|"]
+             "| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
+             "sweeps median | sweeps ≤ 2 | median / baseline |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for d in args.links:
         for qm in args.q_models:
-            ts, sw, cold = rh_step_times(d, args.steps, qm)
-            ts_ms = sorted(1e3 * t for t in ts)
-            p95 = ts_ms[int(0.95 * (len(ts_ms) - 1))]
-            frac = sum(s <= 2 for s in sw) / len(sw)
-            lines.append(f"| {d} | {qm} | {cold:.2f} | {statistics.mean(ts_ms):.1f} | "
-                         f"{statistics.median(ts_ms):.1f} | {p95:.1f} | "
-                         f"{statistics.median(sw):.0f} | {frac:.0%} |")
-            print(lines[-1], flush=True)
+            base = None
+            for fast in (False, True) if args.baseline else (True,):
+                ts, sw, cold = rh_step_times(d, args.steps, qm, fast)
+                ts_ms = sorted(1e3 * t for t in ts)
+                p95 = ts_ms[int(0.95 * (len(ts_ms) - 1))]
+                frac = sum(s <= 2 for s in sw) / len(sw)
+                med = statistics.median(ts_ms)
+                base = med if not fast else base
+                ratio = f"{med / base:.2f}" if base is not None else "-"
+                variant = "rhddp" if fast else "baseline"
+                lines.append(f"| {d} | {qm} | {variant} | {cold:.2f} | "
+                             f"{statistics.mean(ts_ms):.1f} | {med:.1f} | {p95:.1f} | "
+                             f"{statistics.median(sw):.0f} | {frac:.0%} | {ratio} |")
+                print(lines[-1], flush=True)
     lines += ["", "| controller | swimmers | library points | median per step (ms) |",
               "|---|---|---|---|"]
     for method in ("kdtree", "brute"):

@@ -167,3 +167,31 @@ def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
     for name in ("X", "U", "K", "Vxx", "total_reward"):
         torch.testing.assert_close(getattr(partial, name), getattr(full, name), rtol=1e-9,
                                    atol=1e-9, msg=name)
+
+
+def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(monkeypatch):
+    """MPC re-solve: the first model is the cached one shifted plus a one-step tail; every
+    later model (one per accepted step) is built in full."""
+    from rhddp.receding import MPCController
+
+    sw = Swimmer(3)
+    mpc = MPCController(sw, RecedingSettings(horizon=20))
+    x, tg = base_task(sw)
+    u = mpc(to_internal(sw, x, tg)).u
+    import rhddp.ddp.solver as solver
+
+    lengths = []
+    real = solver._model
+
+    def counting(problem, X, U, *args):
+        lengths.append(U.shape[1])
+        return real(problem, X, U, *args)
+
+    monkeypatch.setattr(solver, "_model", counting)
+    for _ in range(3):
+        x = sw.step(x, u)
+        lengths.clear()
+        u = mpc(to_internal(sw, x, tg)).u
+        assert lengths[0] == 1, lengths
+        assert lengths[1:] == [20] * int(mpc.last_sweeps[0]), lengths
+    assert mpc.cache.hits == 3 and mpc.cache.misses == 0

@@ -325,6 +325,8 @@ def solve(
         # Rule 1: model at the nominal, rebuilt only where a running problem's nominal moved.
         if model is None and cache is not None and it == 0:
             model = cache.shifted_model(problem, st, X, U, cloud)
+            if model is not None:
+                stale[:] = False
         model = _update_model(model, running & stale, problem, X, U, st, cloud)
         stale[:] = False
         stop(running & ~model.finite, DDPStatus.NON_FINITE)
