@@ -1,7 +1,7 @@
 """Regenerate every figure: run the experiments they need (reusing finished runs), then
 every figure script, then ``docs/results.md``.
 
-    python -m analysis.all            # the default profile: ~20-30 min on 2 cores
+    python -m analysis.all            # the default profile: ~30-40 min on 2 cores
     python -m analysis.all --quick    # a few minutes: fewer, shorter runs
     python -m analysis.all --profile full   # the presets at full size (hours)
     python -m analysis.all --no-run --only fig1b   # redraw one figure from the last runs
@@ -103,14 +103,11 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
-    # ~20-30 min on 2 cores: shorter library trajectories for the divergence study (80 steps,
-    # 4 s, instead of 150), only 1, 2, 6 trajectories for 10 links (one 10-link receding step
-    # costs ~0.4 s of one core per trajectory), 240 receding steps for time to target.
+    # ~30-40 min on 2 cores from scratch: shorter library trajectories for the divergence
+    # study (80 steps, 4 s, instead of 150), 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         divergence=("experiment=divergence_paper", "receding.steps=80"),
-        divergence_runs=(Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
-                         Divergence(10, (1, 2, 6))),
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
         solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
     ),

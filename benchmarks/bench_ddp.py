@@ -202,12 +202,69 @@ def bench_lbfgs(d: int, B: int, budget: float) -> str:
     return row("scipy L-BFGS-B", d, B, wall, iters, rewards)
 
 
-def bench_mpc(d: int, B: int) -> str:
+def bench_mpc(d: int, B: int, budget: float) -> str:
+    """locuslab's mpc.pytorch on the same problem: its box-DDP/iLQR with autograd dynamics
+    Jacobians (``GradMethods.AUTO_DIFF``) and autograd cost Hessians, no control bounds.
+
+    Its cost is one module applied at every one of T time steps to ``[x_t, u_t]``, so T = N+1
+    with cost ``-reward(x, u)``: at t = N that is ``-final_reward(x_N) + cu |u_N|^2`` (the
+    swimmer task's final reward is the state part of the step reward), minimized by
+    ``u_N = 0``, so its optimum is ours. It is called one LQR iteration at a time, warm-started
+    with its last controls, until the budget runs out or the reward stops improving
+    (relative change < 1e-9), so its iterations can be timed and cut off like the others'.
+    """
     try:
         import mpc  # noqa: F401
+        from mpc import mpc as mpc_mod
     except Exception as exc:  # noqa: BLE001 - report whatever prevents it from running
         return f"| {d:2d} | {B:3d} | mpc.pytorch | not run: {type(exc).__name__}: {exc} |"
-    return f"| {d:2d} | {B:3d} | mpc.pytorch | imported; adapter not written |"
+    _, task, x0, U0 = make(d, B)
+    n, m = task.state_dim, task.action_dim
+
+    class Dynamics(torch.nn.Module):
+        def forward(self, x, u):
+            return task.step(x, u)
+
+    class Cost(torch.nn.Module):
+        def forward(self, tau):
+            return -task.reward(tau[..., :n], tau[..., n:])
+
+    def reward(U):  # (T, B, m) -> (B,) our objective of the first N controls
+        x, J = x0, torch.zeros(B, dtype=DT)
+        for k in range(N):
+            J = J + task.reward(x, U[k])
+            x = task.step(x, U[k])
+        return J + task.final_reward(x)
+
+    u = torch.zeros(N + 1, B, m, dtype=DT)
+    with torch.no_grad():
+        J = reward(u)
+    it, status, t = 0, "budget", time.perf_counter()
+    try:
+        while time.perf_counter() - t < budget and it < 200:
+            solver = mpc_mod.MPC(n, m, N + 1, u_init=u, lqr_iter=1, n_batch=B,
+                                 grad_method=mpc_mod.GradMethods.AUTO_DIFF,
+                                 exit_unconverged=False, backprop=False, verbose=-1)
+            _, u_new, _ = solver(x0, Cost(), Dynamics())
+            u_new = u_new.detach()
+            with torch.no_grad():
+                J_new = reward(u_new)
+            it += 1
+            if not bool(torch.isfinite(J_new).all()):
+                status = "non-finite"
+                break
+            done = bool(((J_new - J).abs() <= 1e-9 * J.abs()).all())
+            u, J = u_new, J_new
+            if done:
+                status = "stalled"
+                break
+    except Exception as exc:  # noqa: BLE001 - report the peer's failure plainly
+        wall = time.perf_counter() - t
+        return (f"| {d:2d} | {B:3d} | mpc.pytorch | crashed after {it} iterations "
+                f"({wall:.1f} s): {type(exc).__name__}: {str(exc)[:80]} |")
+    wall = time.perf_counter() - t
+    return row("mpc.pytorch (AUTO_DIFF)", d, B, wall, [it] * B, J.tolist(), status,
+               batched=True)
 
 
 def main() -> None:
@@ -232,7 +289,7 @@ def main() -> None:
             if "plain" in args.peers:
                 print(bench_plain(d, Bp, args.peer_budget), flush=True)
             if "mpc" in args.peers:
-                print(bench_mpc(d, Bp), flush=True)
+                print(bench_mpc(d, Bp, args.peer_budget * Bp), flush=True)
             if "lbfgs" in args.peers:
                 print(bench_lbfgs(d, Bp, args.peer_budget), flush=True)
 
