@@ -10,6 +10,9 @@ Peers, in the same run:
 * ``plain``: a torch.func iLQR written the way a researcher would (per-step ``jacfwd`` and
   ``hessian`` in a Python loop over time, one problem at a time, a Python line search,
   stop on a small relative improvement);
+* ``plain-batched``: the same iLQR for the whole batch at once (``vmap`` over the problems of
+  the per-step derivatives, per-problem acceptance and ``mu``), budget ``peer_budget * min(B,
+  8)`` for the batch;
 * ``mpc``: locuslab's mpc.pytorch (PyPI ``mpc``) if it imports (reported plainly if not);
 * ``lbfgs``: scipy's L-BFGS-B on the open-loop controls, autograd gradient.
 
@@ -60,13 +63,17 @@ def row(name, d, B, wall, iters, rewards, statuses="", batched=False):
     )
 
 
-def bench_ours(d: int, B: int, q_model: str) -> str:
+def bench_ours(d: int, B: int, q_model: str, repeats: int = 1) -> str:
+    """The median wall time of ``repeats`` identical solves (the machine is shared)."""
     _, task, x0, U0 = make(d, B)
     st = DDPSettings(q_model=q_model, max_iterations=200)
     solve(task, x0, U0, DDPSettings(q_model=q_model, max_iterations=1))  # warm-up
-    t = time.perf_counter()
-    res = solve(task, x0, U0, st)
-    wall = time.perf_counter() - t
+    walls = []
+    for _ in range(max(1, repeats)):
+        t = time.perf_counter()
+        res = solve(task, x0, U0, st)
+        walls.append(time.perf_counter() - t)
+    wall = sorted(walls)[len(walls) // 2]
     counts = {}
     for s in res.status:
         counts[s.name] = counts.get(s.name, 0) + 1
@@ -147,6 +154,98 @@ def plain_ilqr(task: SwimmerTask, x0: torch.Tensor, U: torch.Tensor, budget: flo
         if done:
             return -J, it, "converged"
     return -J, it, "budget"
+
+
+def plain_ilqr_batched(sw, x0: torch.Tensor, targets: torch.Tensor, U: torch.Tensor,
+                       budget: float):
+    """The same textbook iLQR for B problems at once, the way a researcher would batch it:
+    ``torch.func.vmap`` over the problems of the per-step ``jacfwd`` / ``hessian`` / ``grad``
+    (still a Python loop over time), a Python line search over step sizes with a per-problem
+    acceptance and ``mu``, stop per problem on a small relative improvement."""
+    from rhddp.reward import reward_from_offset
+
+    B, n, m = x0.shape[0], sw.state_dim, sw.action_dim
+
+    def f(x, u):
+        return sw.step(x[None], u[None], check=False)[0]
+
+    def c(z, tg):
+        x, u = z[:n], z[n:]
+        return -reward_from_offset(tg - sw.nose(x[None], check=False)[0], u)
+
+    def cf(x, tg):
+        return -reward_from_offset(tg - sw.nose(x[None], check=False)[0], x[:0])
+
+    jac = torch.func.vmap(torch.func.jacfwd(f, argnums=(0, 1)))
+    grad = torch.func.vmap(torch.func.grad(c))
+    hess = torch.func.vmap(torch.func.hessian(c))
+    grad_f = torch.func.vmap(torch.func.grad(cf))
+    hess_f = torch.func.vmap(torch.func.hessian(cf))
+
+    def rollout(U):
+        xs, J = [x0], torch.zeros(B, dtype=DT)
+        for k in range(N):
+            J = J + torch.func.vmap(c)(torch.cat([xs[-1], U[:, k]], -1), targets)
+            xs.append(sw.step(xs[-1], U[:, k], check=False))
+        return torch.stack(xs, 1), J + torch.func.vmap(cf)(xs[-1], targets)
+
+    X, J = rollout(U)
+    mu = torch.full((B,), 1e-6, dtype=DT)
+    running = torch.ones(B, dtype=torch.bool)
+    iters = torch.zeros(B, dtype=torch.long)
+    t0, it = time.perf_counter(), 0
+    eye = torch.eye(m, dtype=DT)
+    while time.perf_counter() - t0 < budget and it < 200 and bool(running.any()):
+        it += 1
+        iters += running.long()
+        Vx, Vxx = grad_f(X[:, N], targets), hess_f(X[:, N], targets)
+        ks, Ks = [None] * N, [None] * N
+        for k in range(N - 1, -1, -1):
+            fx, fu = jac(X[:, k], U[:, k])
+            z = torch.cat([X[:, k], U[:, k]], -1)
+            g, H = grad(z, targets), hess(z, targets)
+            fxT, fuT = fx.transpose(1, 2), fu.transpose(1, 2)
+            Qx = g[:, :n] + (fxT @ Vx[..., None])[..., 0]
+            Qu = g[:, n:] + (fuT @ Vx[..., None])[..., 0]
+            Qxx = H[:, :n, :n] + fxT @ Vxx @ fx
+            Quu = H[:, n:, n:] + fuT @ Vxx @ fu + mu[:, None, None] * eye
+            Qux = H[:, n:, :n] + fuT @ Vxx @ fx
+            ks[k] = -torch.linalg.solve(Quu, Qu)
+            Ks[k] = -torch.linalg.solve(Quu, Qux)
+            KT = Ks[k].transpose(1, 2)
+            Vx = Qx + (KT @ Quu @ ks[k][..., None])[..., 0] + (KT @ Qu[..., None])[..., 0] \
+                + (Qux.transpose(1, 2) @ ks[k][..., None])[..., 0]
+            Vxx = Qxx + KT @ Quu @ Ks[k] + KT @ Qux + Qux.transpose(1, 2) @ Ks[k]
+            Vxx = 0.5 * (Vxx + Vxx.transpose(1, 2))
+        accepted = torch.zeros(B, dtype=torch.bool)
+        Xn, Un, Jn = X.clone(), U.clone(), J.clone()
+        for alpha in (1.0, 0.5, 0.25, 0.1, 0.05, 0.01):
+            xs, us = [x0], []
+            for k in range(N):
+                du = (Ks[k] @ (xs[-1] - X[:, k])[..., None])[..., 0]
+                us.append(U[:, k] + alpha * ks[k] + du)
+                xs.append(sw.step(xs[-1], us[-1], check=False))
+            Xa, Ja = rollout(torch.stack(us, 1))
+            take = running & ~accepted & (Ja < J)
+            Xn[take], Un[take], Jn[take] = Xa[take], torch.stack(us, 1)[take], Ja[take]
+            accepted |= take
+            if bool((accepted | ~running).all()):
+                break
+        mu = torch.where(accepted, torch.clamp(mu / 10.0, min=1e-6), mu * 10.0)
+        done = accepted & ((J - Jn).abs() < 1e-6 * J.abs())
+        X, U, J = Xn, Un, Jn
+        running &= ~done & (mu < 1e10)
+    return (-J).tolist(), iters.tolist(), "running" if bool(running.any()) else "converged"
+
+
+def bench_plain_batched(d: int, B: int, budget: float) -> str:
+    sw, task, x0, U0 = make(d, B)
+    t = time.perf_counter()
+    rewards, iters, status = plain_ilqr_batched(sw, x0, task.target, U0.clone(), budget)
+    wall = time.perf_counter() - t
+    name = "plain iLQR, vmap batch"
+    return row(name, d, B, wall, iters, rewards, "budget" if status == "running" else status,
+               batched=True)
 
 
 def bench_plain(d: int, B: int, budget: float) -> str:
@@ -271,8 +370,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 64])
-    ap.add_argument("--peers", nargs="*", default=["plain", "mpc", "lbfgs"])
+    ap.add_argument("--peers", nargs="*", default=["plain", "plain-batched", "mpc", "lbfgs"])
     ap.add_argument("--peer-budget", type=float, default=20.0, help="seconds per problem")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="batch 1: the median of this many rhddp solves")
     ap.add_argument("--peer-max-batch", type=int, default=4,
                     help="peers solve at most this many problems of a batch")  # fmt: skip
     args = ap.parse_args()
@@ -284,10 +385,12 @@ def main() -> None:
     for d in args.links:
         for B in args.batch:
             for q_model in ("derivatives", "collocation"):
-                print(bench_ours(d, B, q_model), flush=True)
+                print(bench_ours(d, B, q_model, args.repeats if B == 1 else 1), flush=True)
             Bp = min(B, args.peer_max_batch)
             if "plain" in args.peers:
                 print(bench_plain(d, Bp, args.peer_budget), flush=True)
+            if "plain-batched" in args.peers:
+                print(bench_plain_batched(d, B, args.peer_budget * min(B, 8)), flush=True)
             if "mpc" in args.peers:
                 print(bench_mpc(d, Bp, args.peer_budget * Bp), flush=True)
             if "lbfgs" in args.peers:
