@@ -35,6 +35,7 @@ def test_fused_sweep_equals_the_torch_sweep(d, B, pattern, mu):
     model, Vt_N, n = _model(d, B, pattern)
     assert (model.gather is not None) == (pattern == "minimal")
     mu_t = torch.full((B,), mu, dtype=torch.float64)
+    assert model.fused_sweep(Vt_N, mu_t) is not None  # the compiled path is the one compared
     ref = backward_sweep(model, Vt_N, mu_t, n, fused=False)
     out = backward_sweep(model, Vt_N, mu_t, n)
     assert bool(ref.ok.any())
@@ -75,3 +76,9 @@ def test_fused_sweep_reports_failed_factorizations_like_the_torch_sweep():
     out = backward_sweep(model, Vt_N, mu, n)
     assert ref.ok.tolist() == [True, False, True, False]
     assert torch.equal(out.ok, ref.ok)
+
+
+def test_fused_sweep_is_not_used_off_cpu_floats_or_under_autograd():
+    model, Vt_N, n = _model(3, 2, "minimal")
+    mu = torch.zeros(2, dtype=torch.float64)
+    assert model.fused_sweep(Vt_N.requires_grad_(), mu) is None

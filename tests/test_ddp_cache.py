@@ -195,3 +195,18 @@ def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(monkeypatch):
         assert lengths[0] == 1, lengths
         assert lengths[1:] == [20] * int(mpc.last_sweeps[0]), lengths
     assert mpc.cache.hits == 3 and mpc.cache.misses == 0
+
+
+def test_float32_re_solves_reuse_the_model():
+    """float32 plant and model states differ by rounding (~1e-7): the tolerance follows the
+    dtype, so float32 re-solves hit the cache too."""
+    from rhddp.receding import MPCController
+
+    sw = Swimmer(3, dtype=torch.float32)
+    mpc = MPCController(sw, RecedingSettings(horizon=20))
+    x, tg = base_task(sw)
+    for _ in range(5):
+        u = mpc(to_internal(sw, x, tg)).u
+        x = sw.step(x, u)
+    assert mpc.cache.hits == 4 and mpc.cache.misses == 0
+    assert u.dtype == torch.float32 and bool(torch.isfinite(u).all())

@@ -187,7 +187,9 @@ class ModelCache:
     evaluated: a step's raw data (cloud values or derivatives) depend only on
     ``(x_k, u_k, x_{k+1})``, not on the value function. Otherwise the model is built in full.
     A mismatch in ``rtol`` changes the model by ``O(rtol)``, far below the collocation fit's
-    own ``O(s)`` error. ``hits`` / ``misses`` count the two cases.
+    own ``O(s)`` error; the tolerance used is ``max(rtol, 100 eps)`` of the states' dtype
+    (float32 plant and model states differ by rounding of ~1e-7). ``hits`` / ``misses`` count
+    the two cases.
     """
 
     def __init__(self, rtol: float = 1e-9) -> None:
@@ -220,7 +222,8 @@ class ModelCache:
                 or U.shape[1] < 2):
             self.misses += 1
             return None
-        same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= self.rtol * (1.0 + Xp[:, 1:].abs())
+        tol = max(self.rtol, 100.0 * torch.finfo(X.dtype).eps)
+        same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= tol * (1.0 + Xp[:, 1:].abs())
         same_u = U[:, :-1] == Up[:, 1:]
         if not (bool(same_x.all()) and bool(same_u.all())):
             self.misses += 1
