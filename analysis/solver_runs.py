@@ -41,6 +41,9 @@ import pandas as pd  # noqa: E402
 
 Q_MODELS = ("derivatives", "collocation")
 CONF = Path(__file__).resolve().parents[1] / "conf"
+#: Bumped when what the tables measure changes, so that older tables are not reused
+#: (2: warm receding steps timed one by one).
+METHOD = 2
 
 
 @dataclass(frozen=True)
@@ -138,29 +141,36 @@ def speed(p: SolverRuns) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _timed_receding(swimmer, steps: int, horizon: int):
-    from rhddp.receding import RecedingSettings, base_task, receding_horizon
-
-    x, tg = base_task(swimmer)
-    st = RecedingSettings(horizon=horizon, steps=steps, ddp=_settings("collocation", 100))
-    tic = time.perf_counter()
-    res = receding_horizon(swimmer, x, tg, st)
-    return time.perf_counter() - tic, res
-
-
 def receding_speed(p: SolverRuns) -> pd.DataFrame:
+    """Each warm receding-horizon step timed on its own (``MPCController``, the plant stepped
+    between calls), after a cold solve that is timed separately: the mean of the warm steps.
+    (Subtracting a separately timed cold solve from a whole run's time, as this did before,
+    was noise-dominated once warm steps became a few milliseconds.)"""
+    from rhddp.coordinates import to_internal
+    from rhddp.receding import MPCController, RecedingSettings, base_task
     from rhddp.swimmer import Swimmer
 
     rows = []
     for d in p.receding_links:
         sw = Swimmer(d)
-        _timed_receding(sw, 1, p.horizon)  # JIT and caches warm-up
-        cold, _ = _timed_receding(sw, 1, p.horizon)  # the cold solve alone
-        wall, res = _timed_receding(sw, 1 + p.receding_steps, p.horizon)
+        st = RecedingSettings(horizon=p.horizon, ddp=_settings("collocation", 100))
+        times, sweeps, cold = [], [], 0.0
+        for warm_up in (True, False):  # the first pass pays JIT and cache warm-up
+            mpc = MPCController(sw, st)
+            x, tg = base_task(sw)
+            tic = time.perf_counter()
+            u = mpc(to_internal(sw, x, tg)).u
+            cold = time.perf_counter() - tic
+            for _ in range(p.receding_steps):
+                x = sw.step(x, u)
+                tic = time.perf_counter()
+                u = mpc(to_internal(sw, x, tg)).u
+                if not warm_up:
+                    times.append(time.perf_counter() - tic)
+                    sweeps.append(float(mpc.last_sweeps[0]))
         rows.append({"n_links": d, "internal_dim": 2 * d + 3, "horizon": p.horizon,
-                     "steps": p.receding_steps,
-                     "s_per_step_mean": (wall - cold) / p.receding_steps,
-                     "mean_sweeps": float(res.sweeps[0, 1:].double().mean()), "cold_s": cold})
+                     "steps": p.receding_steps, "s_per_step_mean": float(np.mean(times)),
+                     "mean_sweeps": float(np.mean(sweeps)), "cold_s": cold})
     return pd.DataFrame(rows)
 
 
@@ -170,7 +180,8 @@ def run(out: Path, p: SolverRuns) -> Path:
 
     out = Path(out)
     # the solver groups are part of what was measured: a change there re-measures
-    params = json.loads(json.dumps({**asdict(p), "solver": {q: solver_conf(q) for q in Q_MODELS}}))
+    params = json.loads(json.dumps({**asdict(p), "solver": {q: solver_conf(q) for q in Q_MODELS},
+                                    "method": METHOD}))
     done = out / "done.json"
     if done.is_file() and json.loads(done.read_text()).get("params") == params:
         return out
