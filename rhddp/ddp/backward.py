@@ -100,5 +100,6 @@ def _finish(W: Tensor, Vt_all: Tensor, y0: Tensor, ok: Tensor, mu: Tensor) -> Sw
     y2 = (y0**2).sum((1, 2))
     dV1 = y2
     dV2 = mu * (k_ff**2).sum((1, 2)) - y2
-    ok = ok & torch.isfinite(W).flatten(1).all(1) & torch.isfinite(Vt_all).flatten(1).all(1)
+    # finite sums <=> finite entries (NaN and inf propagate; an overflowing sum is a blow-up)
+    ok = ok & torch.isfinite(W.flatten(1).sum(1)) & torch.isfinite(Vt_all.flatten(1).sum(1))
     return Sweep(k=k_ff, K=W[..., 1:], Vt=Vt_all, dV1=dV1, dV2=dV2, ok=ok)

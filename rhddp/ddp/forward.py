@@ -20,8 +20,10 @@ def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:
 
 
 def _finite(X: Tensor, U: Tensor, J: Tensor) -> Tensor:
-    """(...,) True where the whole trajectory and its reward are finite."""
-    return torch.isfinite(X).all(-1).all(-1) & torch.isfinite(U).all(-1).all(-1) & torch.isfinite(J)
+    """(...,) True where the whole trajectory and its reward are finite (tested on sums: NaN
+    and inf propagate, and a sum that overflows means a blow-up too)."""
+    return (torch.isfinite(X.sum((-1, -2))) & torch.isfinite(U.sum((-1, -2)))
+            & torch.isfinite(J))
 
 
 def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
