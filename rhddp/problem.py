@@ -28,7 +28,7 @@ import torch
 from torch import Tensor
 
 from rhddp.coordinates import to_internal
-from rhddp.reward import reward_from_offset
+from rhddp.reward import action_cost, reward_from_offset, target_reward_derivatives
 from rhddp.swimmer import Swimmer
 
 
@@ -192,6 +192,56 @@ class SwimmerTask:
     def final_reward(self, x: Tensor) -> Tensor:
         p = self.offset(x)
         return self.final_weight * reward_from_offset(p, p[..., :0], cx=self.cx, cu=0.0)
+
+    def _state_reward_derivatives(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The target term of the reward and its gradient (..., n) and Hessian (..., n, n) in
+        the task's state, analytically (the chain rule through the nose in absolute
+        coordinates, where ``nose = pos + Σ_j a_j (cos θ_j, sin θ_j)``)."""
+        p = self.offset(x)
+        T, gp, Hp = target_reward_derivatives(p, self.cx)
+        n = x.shape[-1]
+        grad = x.new_zeros(*x.shape)
+        hess = x.new_zeros(*x.shape, n)
+        if self.coordinates == "internal":  # p = z[:2]
+            grad[..., :2] = gp
+            hess[..., :2, :2] = Hp
+            return T, grad, hess
+        sw = self.swimmer
+        th = x[..., sw.ANG]
+        a = sw._nose_row.to(x.dtype)
+        d = sw.n_links
+        # J = d nose / d [pos, θ] (..., 2, 2+d); p = target − nose, so dp/dx = −J
+        J = x.new_zeros(*x.shape[:-1], 2, 2 + d)
+        J[..., 0, 0] = 1.0
+        J[..., 1, 1] = 1.0
+        J[..., 0, 2:] = -a * torch.sin(th)
+        J[..., 1, 2:] = a * torch.cos(th)
+        grad[..., : 2 + d] = -(J.transpose(-1, -2) @ gp[..., None])[..., 0]
+        # ∂²nose/∂θ_j² = −a_j (cos θ_j, sin θ_j); the p-curvature term: −Σ_c gp_c ∂²nose_c
+        curv = a * (gp[..., 0:1] * torch.cos(th) + gp[..., 1:2] * torch.sin(th))
+        H = J.transpose(-1, -2) @ Hp @ J
+        H[..., 2:, 2:] += torch.diag_embed(curv)
+        hess[..., : 2 + d, : 2 + d] = H
+        return T, grad, hess
+
+    def reward_derivatives(self, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The reward (...,), its gradient (..., n+m) and Hessian (..., n+m, n+m) in
+        ``[x, u]``, analytically (the derivative Q-model uses them instead of autograd)."""
+        T, gx, Hx = self._state_reward_derivatives(x)
+        n, m = x.shape[-1], u.shape[-1]
+        value = T - action_cost(u, self.cu)
+        grad = torch.cat((gx, -2.0 * self.cu * u), -1)
+        hess = x.new_zeros(*x.shape[:-1], n + m, n + m)
+        hess[..., :n, :n] = Hx
+        idx = torch.arange(n, n + m, device=x.device)
+        hess[..., idx, idx] = -2.0 * self.cu
+        return value, grad, hess
+
+    def final_reward_derivatives(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`final_reward` with its gradient (..., n) and Hessian (..., n, n)."""
+        T, g, H = self._state_reward_derivatives(x)
+        w = self.final_weight
+        return w * T, w * g, w * H
 
     def step_jacobians(self, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """F (..., n), F_x (..., n, n), F_u (..., n, m); NaN rows where x or u is not finite."""

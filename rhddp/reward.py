@@ -19,6 +19,27 @@ def target_reward(p: torch.Tensor, cx: float = CX) -> torch.Tensor:
     return -cx * p2 / torch.sqrt(p2 + 1.0)
 
 
+def target_reward_derivatives(
+    p: torch.Tensor, cx: float = CX
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`target_reward` and its gradient ``(..., 2)`` and Hessian ``(..., 2, 2)`` in ``p``.
+
+    With ``s = |p|²`` and ``g(s) = s / sqrt(s + 1)``: ``g' = (s + 2) / (2 (s + 1)^{3/2})``,
+    ``g'' = −(s + 4) / (4 (s + 1)^{5/2})``; ``∇ = −cx 2 g' p``, ``∇² = −cx (2 g' I + 4 g'' p pᵀ)``.
+    """
+    s = (p * p).sum(-1)
+    q = s + 1.0
+    sq = torch.sqrt(q)
+    g1 = (s + 2.0) / (2.0 * q * sq)
+    g2 = -(s + 4.0) / (4.0 * q * q * sq)
+    value = -cx * s / sq
+    grad = (-2.0 * cx * g1)[..., None] * p
+    eye = torch.eye(2, dtype=p.dtype, device=p.device)
+    hess = -cx * (2.0 * g1[..., None, None] * eye
+                  + 4.0 * g2[..., None, None] * p[..., :, None] * p[..., None, :])
+    return value, grad, hess
+
+
 def action_cost(u: torch.Tensor, cu: float = CU) -> torch.Tensor:
     """``cu |u|²`` for torques ``u: (..., m)`` -> ``(...,)``."""
     return cu * (u * u).sum(-1)

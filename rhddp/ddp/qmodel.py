@@ -100,7 +100,13 @@ def _jacobian(fn, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def final_value(problem: Problem, X_N: Tensor) -> Tensor:
-    """Homogeneous quadratic model of the final reward at X_N: (B, n) -> Vt (B, 1+n, 1+n)."""
+    """Homogeneous quadratic model of the final reward at X_N: (B, n) -> Vt (B, 1+n, 1+n).
+
+    From the problem's optional ``final_reward_derivatives(x) -> (r, r_x, r_xx)``, else by
+    autograd."""
+    derivatives = getattr(problem, "final_reward_derivatives", None)
+    if derivatives is not None:
+        return _homogeneous(*derivatives(X_N))
     return _homogeneous(*value_grad_hessian(problem.final_reward, X_N))
 
 
@@ -178,7 +184,11 @@ class DerivativeModel(_Batched):
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
         Xk = X[:, :-1]
         n = X.shape[-1]
-        r, g, H = value_grad_hessian(problem.reward, Xk, U)
+        reward_derivatives = getattr(problem, "reward_derivatives", None)
+        if reward_derivatives is not None:  # analytic (optional problem hook)
+            r, g, H = reward_derivatives(Xk, U)
+        else:
+            r, g, H = value_grad_hessian(problem.reward, Xk, U)
         step_jacobians = getattr(problem, "step_jacobians", None)
         if step_jacobians is not None:
             # A problem may supply F_x, F_u itself (e.g. a compiled kernel).
