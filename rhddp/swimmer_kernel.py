@@ -3,12 +3,15 @@
 Why a second implementation: an eager PyTorch step of the 10-link swimmer is ~1900 small tensor
 operations, so it costs milliseconds even for one swimmer, and the DDP line search and the
 collocation clouds call it thousands of times. These kernels do one swimmer at a time in
-compiled loops over the batch (threads over chunks of the batch).
+compiled loops over the batch (threads over chunks of the batch), or, for batches of 16 and
+more, in SIMD blocks of 64 samples (see the blocked kernels below).
 
 The kernels are generic in the number type: called with ``complex128`` arrays they propagate a
 complex perturbation, which gives *complex-step* derivatives, exact to rounding error
 (``∂F/∂x_k = Im F(x + i h e_k) / h`` with ``h = 1e-30``; no subtractive cancellation), because
-every operation in the dynamics is real-analytic.
+every operation in the dynamics is real-analytic. Complex inputs are only ever such
+perturbations (the complex ``sincos`` assumes a tiny imaginary part); the Jacobians of a batch
+run the B (n+m) perturbed copies through the blocked kernels.
 
 Parameter layout ``P`` (float64, shape ``(9, d)``): rows ``length, inv_m, beta, h, half_l,
 kn_l, kt_l, rot_drag, inertia`` (the same constants as in ``Swimmer``), plus ``mu = m / M``
@@ -66,9 +69,15 @@ def sincos(x):  # pragma: no cover - replaced by the overload inside compiled co
 def _sincos_overload(x):
     if isinstance(x, numba.types.Complex):
         def impl(x):
-            # sin(a+ib) = sin a cosh b + i cos a sinh b; cos(a+ib) = cos a cosh b − i sin a sinh b
+            # sin(a+ib) = sin a cosh b + i cos a sinh b; cos(a+ib) = cos a cosh b − i sin a sinh b.
+            # The kernels see complex numbers only as complex-step perturbations (|b| ~ 1e-30
+            # times a derivative), where cosh b = 1 + b²/2 and sinh b = b (1 + b²/6) are exact
+            # in float64; no libm call, so the blocked loops stay vectorizable.
             s, c = _sincos_select(x.real)
-            ch, sh = np.cosh(x.imag), np.sinh(x.imag)
+            b = x.imag
+            b2 = b * b
+            ch = 1.0 + 0.5 * b2
+            sh = b * (1.0 + b2 / 6.0)
             return complex(s * ch, c * sh), complex(c * ch, -s * sh)
         return impl
 
@@ -396,11 +405,21 @@ class Kernel:
         X = np.ascontiguousarray(X, dtype=np.float64)
         U = np.ascontiguousarray(U, dtype=np.float64)
         B, n = X.shape
-        Fxu = np.empty((B, n, n + U.shape[1]))
+        D = n + U.shape[1]
+        Fxu = np.empty((B, n, D))
         Xn = np.empty((B, n))
+        args = (X, U, self.params[np.float64], self.mu[np.float64], self.total_mass, self.dt,
+                1e-30, Fxu, Xn, internal)
+        if B * D >= _BLOCK:  # blocked: the B (n+m) perturbed copies, 64 at a time
+            n_blocks = -(-(B * D) // _BLOCK)
+            threads = _threads() if B * D >= 4 * _PARALLEL_MIN_BATCH else 1
+            if threads == 1:
+                _jac_blocked_range(*args, 0, B * D)
+            else:
+                _jac_blocked_batch(*args, max(1, min(threads, n_blocks)))
+            return Xn, Fxu
         threads = _threads() if B >= 8 else 1
-        _jac_batch(X, U, self.params[np.float64], self.mu[np.float64], self.total_mass,
-                   self.dt, 1e-30, Fxu, Xn, internal, _chunks(B, max(1, min(threads, B))))
+        _jac_batch(*args, _chunks(B, max(1, min(threads, B))))
         return Xn, Fxu
 
 
@@ -409,7 +428,7 @@ class Kernel:
 # (links-first layout ``(n, L)``), so that every statement is a loop over samples that LLVM
 # vectorizes (SIMD) — the serial chain recursion and the trigonometry then run on several
 # swimmers per instruction. Used for plain float batches of absolute and internal states; the
-# per-sample kernels above remain for small batches and complex-step differentiation.
+# per-sample kernels above remain for small batches.
 _BLOCK = 64
 
 
@@ -424,7 +443,7 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
     J = d - 1
     for i in range(d):
         for b in range(L):
-            s_, c_ = _sincos_select(x[2 + i, b])
+            s_, c_ = sincos(x[2 + i, b])
             S[0, i, b] = c_
             S[1, i, b] = s_
     for b in range(L):
@@ -630,23 +649,61 @@ def _nose_offset_block(th, P, mu, R, ox, oy, c0, L):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, oy, L):
+    """:func:`_internal_step_one` for the first ``L`` columns of ``zb (nz, _BLOCK)`` into
+    ``zo``: place each state at the nose-origin pose, blocked RK4, map back. xa, xo: scratch
+    (n, _BLOCK) absolute states; R (4, _BLOCK), c0 (2, _BLOCK), ox, oy (_BLOCK,)."""
+    d = P.shape[1]
+    # from_internal with θ_1 = 0 and the nose at the origin
+    for b in range(L):
+        xa[2, b] = 0.0
+    for i in range(1, d):
+        for b in range(L):
+            xa[2 + i, b] = xa[1 + i, b] + zb[1 + i, b]
+    _nose_offset_block(xa[2 : 2 + d], P, mu, R, ox, oy, c0, L)
+    for b in range(L):
+        xa[0, b] = -ox[b]
+        xa[1, b] = -oy[b]
+        xa[2 + d, b] = zb[d + 1, b]
+        xa[3 + d, b] = -zb[d + 2, b]
+    for i in range(d):
+        for b in range(L):
+            xa[4 + d + i, b] = zb[d + 3 + i, b]
+    _rk4_block(xa, ub, P, mu, total_mass, dt, xo, K, S, L)
+    # to_internal, relative to the target (z_0, −z_1) of the nose-origin frame
+    _nose_offset_block(xo[2 : 2 + d], P, mu, R, ox, oy, c0, L)
+    for b in range(L):
+        c, s = c0[0, b], c0[1, b]
+        px = zb[0, b] - (xo[0, b] + ox[b])
+        py = -zb[1, b] - (xo[1, b] + oy[b])
+        zo[0, b] = px * c + py * s
+        zo[1, b] = px * s - py * c
+        vx, vy = xo[2 + d, b], xo[3 + d, b]
+        zo[d + 1, b] = vx * c + vy * s
+        zo[d + 2, b] = vx * s - vy * c
+    for i in range(d - 1):
+        for b in range(L):
+            zo[2 + i, b] = xo[3 + i, b] - xo[2 + i, b]
+    for i in range(d):
+        for b in range(L):
+            zo[d + 3 + i, b] = xo[4 + d + i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, blk0, blk1):
-    """:func:`_internal_step_one` for the sample blocks ``blk0 <= k < blk1`` of ``Z (B, 2d+3)``:
-    place each state at the nose-origin pose, blocked RK4, map back (samples innermost)."""
+    """:func:`_internal_block` for the sample blocks ``blk0 <= k < blk1`` of ``Z (B, 2d+3)``."""
     B, nz = Z.shape
     m = U.shape[1]
     d = P.shape[1]
     n = 4 + 2 * d
-    zb = np.empty((nz, _BLOCK), dtype=Z.dtype)
-    xa = np.empty((n, _BLOCK), dtype=Z.dtype)
-    xo = np.empty((n, _BLOCK), dtype=Z.dtype)
-    ub = np.empty((m, _BLOCK), dtype=Z.dtype)
-    K = np.empty((5, n, _BLOCK), dtype=Z.dtype)
-    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=Z.dtype)
-    R = np.empty((4, _BLOCK), dtype=Z.dtype)
-    c0 = np.empty((2, _BLOCK), dtype=Z.dtype)
-    ox = np.empty(_BLOCK, dtype=Z.dtype)
-    oy = np.empty(_BLOCK, dtype=Z.dtype)
+    t = Z.dtype
+    zb, zo = np.empty((nz, _BLOCK), dtype=t), np.empty((nz, _BLOCK), dtype=t)
+    xa, xo = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
+    ub = np.empty((m, _BLOCK), dtype=t)
+    K = np.empty((5, n, _BLOCK), dtype=t)
+    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=t)
+    R, c0 = np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t)
+    ox, oy = np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t)
     for blk in range(blk0, blk1):
         b0 = blk * _BLOCK
         L = min(_BLOCK, B - b0)
@@ -655,37 +712,67 @@ def _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, blk0, blk1):
                 zb[i, b] = Z[b0 + b, i]
             for i in range(m):
                 ub[i, b] = U[b0 + b, i]
-        # from_internal with θ_1 = 0 and the nose at the origin
+        _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, oy, L)
         for b in range(L):
-            xa[2, b] = 0.0
-        for i in range(1, d):
-            for b in range(L):
-                xa[2 + i, b] = xa[1 + i, b] + zb[1 + i, b]
-        _nose_offset_block(xa[2 : 2 + d], P, mu, R, ox, oy, c0, L)
-        for b in range(L):
-            xa[0, b] = -ox[b]
-            xa[1, b] = -oy[b]
-            xa[2 + d, b] = zb[d + 1, b]
-            xa[3 + d, b] = -zb[d + 2, b]
-        for i in range(d):
-            for b in range(L):
-                xa[4 + d + i, b] = zb[d + 3 + i, b]
-        _rk4_block(xa, ub, P, mu, total_mass, dt, xo, K, S, L)
-        # to_internal, relative to the target (z_0, −z_1) of the nose-origin frame
-        _nose_offset_block(xo[2 : 2 + d], P, mu, R, ox, oy, c0, L)
-        for b in range(L):
-            c, s = c0[0, b], c0[1, b]
-            px = zb[0, b] - (xo[0, b] + ox[b])
-            py = -zb[1, b] - (xo[1, b] + oy[b])
-            out[b0 + b, 0] = px * c + py * s
-            out[b0 + b, 1] = px * s - py * c
-            for i in range(d - 1):
-                out[b0 + b, 2 + i] = xo[3 + i, b] - xo[2 + i, b]
-            vx, vy = xo[2 + d, b], xo[3 + d, b]
-            out[b0 + b, d + 1] = vx * c + vy * s
-            out[b0 + b, d + 2] = vx * s - vy * c
-            for i in range(d):
-                out[b0 + b, d + 3 + i] = xo[4 + d + i, b]
+            for i in range(nz):
+                out[b0 + b, i] = zo[i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_, c1_):
+    """Complex-step Jacobians in SIMD blocks: the columns ``c0_ <= c < c1_`` of the B (n+m)
+    perturbed copies (sample ``c // (n+m)``, direction ``c % (n+m)``), 64 per block, through
+    the blocked kernels in complex128. Writes ``Fxu (B, n, n+m)`` and ``Xnext (B, n)``."""
+    n = X.shape[1]
+    m = U.shape[1]
+    D = n + m
+    d = P.shape[1]
+    na = 4 + 2 * d
+    t = np.complex128
+    xb, ob = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
+    ub = np.empty((m, _BLOCK), dtype=t)
+    xa, xo = np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t)
+    K = np.empty((5, na, _BLOCK), dtype=t)
+    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=t)
+    R, cc = np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t)
+    ox, oy = np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t)
+    for g0 in range(c0_, c1_, _BLOCK):
+        L = min(_BLOCK, c1_ - g0)
+        for j in range(L):
+            b = (g0 + j) // D
+            k = (g0 + j) % D
+            for i in range(n):
+                xb[i, j] = X[b, i]
+            for i in range(m):
+                ub[i, j] = U[b, i]
+            if k < n:
+                xb[k, j] = X[b, k] + 1j * h
+            else:
+                ub[k - n, j] = U[b, k - n] + 1j * h
+        if internal:
+            _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, cc, ox, oy, L)
+        else:
+            _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+        for j in range(L):
+            b = (g0 + j) // D
+            k = (g0 + j) % D
+            for i in range(n):
+                Fxu[b, i, k] = ob[i, j].imag / h
+            if k == 0:
+                for i in range(n):
+                    Xnext[b, i] = ob[i, j].real
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_chunks):
+    """:func:`_jac_blocked_range` over all columns, ``n_chunks`` chunks of whole blocks in
+    parallel."""
+    cols = X.shape[0] * (X.shape[1] + U.shape[1])
+    n_blocks = (cols + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        a = (ci * n_blocks // n_chunks) * _BLOCK
+        b = min(cols, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, a, b)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)

@@ -80,3 +80,36 @@ def test_blocked_internal_step_float32_and_nan_rows():
     out = sw.step_internal(z, u, check=False)
     assert bool(torch.isnan(out[3]).any())
     assert bool(torch.isfinite(out[torch.arange(70) != 3]).all())
+
+
+@pytest.mark.parametrize("internal", [False, True])
+@pytest.mark.parametrize("n_links,batch", [(3, 7), (5, 7), (10, 3)])
+def test_blocked_complex_step_jacobians(n_links, batch, internal):
+    """The blocked complex-step Jacobians (B (n+m) perturbed copies, 64 per block, blocks not
+    aligned with samples) equal the per-sample complex-step kernel and torch's jacfwd."""
+    from rhddp.swimmer_kernel import _chunks, _jac_batch
+
+    g = torch.Generator().manual_seed(n_links + 10 * batch)
+    sw = Swimmer(n_links, link_length=0.5 + torch.rand(n_links, generator=g,
+                                                        dtype=torch.float64))
+    n = 2 * n_links + (3 if internal else 4)
+    x = torch.randn(batch, n, generator=g, dtype=torch.float64)
+    x[:, :2] *= 4.0
+    u = torch.randn(batch, n_links - 1, generator=g, dtype=torch.float64)
+    assert batch * (n + n_links - 1) >= _BLOCK  # the blocked path
+    if internal:
+        xn, F_x, F_u = sw.step_internal_jacobians(x, u)
+    else:
+        xn, F_x, F_u = sw.step_jacobians(x, u)
+    kern = sw._kernel
+    F_ref = np.empty((batch, n, n + n_links - 1))
+    X_ref = np.empty((batch, n))
+    _jac_batch(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
+               kern.total_mass, kern.dt, 1e-30, F_ref, X_ref, internal, _chunks(batch, 1))
+    assert torch.equal(torch.cat((F_x, F_u), -1), torch.from_numpy(F_ref))
+    assert torch.equal(xn, torch.from_numpy(X_ref))
+    ref = Swimmer(n_links, link_length=sw.link_length, backend="torch")
+    fn = ref._step_internal_torch if internal else ref._step
+    jac = torch.func.vmap(torch.func.jacfwd(lambda v: fn(v[None, :n], v[None, n:])[0]))(
+        torch.cat((x, u), -1))
+    torch.testing.assert_close(torch.cat((F_x, F_u), -1), jac, rtol=1e-10, atol=1e-10)
