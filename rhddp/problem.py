@@ -14,9 +14,12 @@ step sizes, time steps, collocation points, differentiation directions), so
 ``step``/``reward``/``final_reward`` must act row-wise on all leading dimensions, and any
 per-problem parameter (e.g. a target of shape ``(B, 2)``) must align with the *first* one.
 
-Optionally a problem may provide ``step_jacobians(x, u) -> (F, F_x, F_u)`` with
-``F_x: (..., n, n)``, ``F_u: (..., n, m)``; the derivative Q-model then uses it instead of
-differentiating ``step`` with torch.func.
+Optional hooks: ``step_jacobians(x, u) -> (F, F_x, F_u)`` with ``F_x: (..., n, n)``,
+``F_u: (..., n, m)``, used by the derivative Q-model instead of differentiating ``step`` with
+torch.func; ``reward_derivatives(x, u) -> (r, r_z, r_zz)`` (``z = [x, u]``) and
+``final_reward_derivatives(x) -> (r, r_x, r_xx)``, used instead of autograd; ``take(idx)``,
+the problem restricted to the batch rows ``idx``, which lets the solver rebuild the Q-model
+of only the problems whose nominal moved.
 """
 
 from __future__ import annotations
