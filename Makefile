@@ -6,7 +6,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: venv run test test-all lint bench clean
+.PHONY: venv run test test-all lint bench bench-ddp clean
 
 venv: $(STAMP)
 
@@ -32,11 +32,17 @@ test-all: $(STAMP) lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_swimmer.py
 
+# The DDP benchmark with its published peer: locuslab's mpc.pytorch (PyPI mpc 0.0.6) pins
+# numpy<2 in its metadata but runs with numpy 2, so it is installed without its dependencies.
+bench-ddp: $(STAMP)
+	$(BIN)/pip install --quiet --no-deps 'mpc==0.0.6'
+	$(BIN)/python benchmarks/bench_ddp.py --links 3 5 10 --batch 1 --peer-budget 15 --peer-max-batch 1
+
 clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Every figure of docs/results.md from the pipeline's data (finished runs are reused):
-# ~20-30 min on 2 cores the first time; `$(BIN)/python -m analysis.all --quick`: a few minutes.
+# ~30 min on 2 cores the first time; `$(BIN)/python -m analysis.all --quick`: a few minutes.
 .PHONY: figures
 figures: $(STAMP)
 	TQDM_DISABLE=1 $(BIN)/python -m analysis.all
