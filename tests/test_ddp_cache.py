@@ -156,9 +156,11 @@ def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
     partial = solve(task, x, U0, st)
     assert min(sizes) < 3  # some rebuilds were partial
 
-    class NoTake:
+    class NoTake:  # the same problem without ``take``
         state_dim, action_dim = task.state_dim, task.action_dim
         step, reward, final_reward = task.step, task.reward, task.final_reward
+        reward_derivatives = task.reward_derivatives
+        final_reward_derivatives = task.final_reward_derivatives
 
     sizes.clear()
     full = solve(NoTake(), x, U0, st)
