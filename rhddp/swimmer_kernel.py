@@ -374,15 +374,14 @@ class Kernel:
         t = X.dtype.type
         out = np.empty_like(X)
         if X.shape[0] >= _BLOCKED_MIN_BATCH:
-            args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out)
+            args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out,
+                    internal)
             n_blocks = -(-X.shape[0] // _BLOCK)
             threads = _threads()
-            serial, batch = ((_internal_blocked_range, _internal_blocked_batch) if internal
-                             else (_rk4_blocked_range, _rk4_blocked_batch))
             if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
-                serial(*args, 0, n_blocks)
+                _blocked_range(*args, 0, n_blocks)
             else:
-                batch(*args, max(1, min(threads, n_blocks)))
+                _blocked_batch(*args, max(1, min(threads, n_blocks)))
             return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
@@ -581,40 +580,6 @@ def _rk4_block(x, u, P, mu, total_mass, dt, out, K, S, L):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_blocked_range(X, U, P, mu, total_mass, dt, out, blk0, blk1):
-    """RK4 for the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``, ``U (B, m)``."""
-    B, n = X.shape
-    m = U.shape[1]
-    d = P.shape[1]
-    xb = np.empty((n, _BLOCK), dtype=X.dtype)
-    ub = np.empty((m, _BLOCK), dtype=X.dtype)
-    ob = np.empty((n, _BLOCK), dtype=X.dtype)
-    K = np.empty((5, n, _BLOCK), dtype=X.dtype)
-    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=X.dtype)
-    for blk in range(blk0, blk1):
-        b0 = blk * _BLOCK
-        L = min(_BLOCK, B - b0)
-        for b in range(L):
-            for i in range(n):
-                xb[i, b] = X[b0 + b, i]
-            for i in range(m):
-                ub[i, b] = U[b0 + b, i]
-        _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
-        for b in range(L):
-            for i in range(n):
-                out[b0 + b, i] = ob[i, b]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _rk4_blocked_batch(X, U, P, mu, total_mass, dt, out, n_chunks):
-    """:func:`_rk4_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
-    n_blocks = (X.shape[0] + _BLOCK - 1) // _BLOCK
-    for ci in numba.prange(n_chunks):
-        _rk4_blocked_range(X, U, P, mu, total_mass, dt, out, ci * n_blocks // n_chunks,
-                           (ci + 1) * n_blocks // n_chunks)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _nose_offset_block(th, P, mu, R, ox, oy, c0, L):
     """:func:`_nose_offset` for the columns of ``th (d, _BLOCK)``: writes ``ox, oy (_BLOCK,)``
     and ``c0 = [cos θ_1; sin θ_1]`` (2, _BLOCK). R: scratch (4, _BLOCK)."""
@@ -690,17 +655,19 @@ def _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, 
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, blk0, blk1):
-    """:func:`_internal_block` for the sample blocks ``blk0 <= k < blk1`` of ``Z (B, 2d+3)``."""
-    B, nz = Z.shape
+def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
+    """Steps of the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``, ``U (B, m)``: RK4
+    (:func:`_rk4_block`) or, ``internal``, the internal-coordinate step
+    (:func:`_internal_block`, ``n = 2d+3``)."""
+    B, n = X.shape
     m = U.shape[1]
     d = P.shape[1]
-    n = 4 + 2 * d
-    t = Z.dtype
-    zb, zo = np.empty((nz, _BLOCK), dtype=t), np.empty((nz, _BLOCK), dtype=t)
-    xa, xo = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
+    na = 4 + 2 * d
+    t = X.dtype
+    xb, ob = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
     ub = np.empty((m, _BLOCK), dtype=t)
-    K = np.empty((5, n, _BLOCK), dtype=t)
+    xa, xo = np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t)
+    K = np.empty((5, na, _BLOCK), dtype=t)
     S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=t)
     R, c0 = np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t)
     ox, oy = np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t)
@@ -708,14 +675,26 @@ def _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, blk0, blk1):
         b0 = blk * _BLOCK
         L = min(_BLOCK, B - b0)
         for b in range(L):
-            for i in range(nz):
-                zb[i, b] = Z[b0 + b, i]
+            for i in range(n):
+                xb[i, b] = X[b0 + b, i]
             for i in range(m):
                 ub[i, b] = U[b0 + b, i]
-        _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, oy, L)
+        if internal:
+            _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, c0, ox, oy, L)
+        else:
+            _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
         for b in range(L):
-            for i in range(nz):
-                out[b0 + b, i] = zo[i, b]
+            for i in range(n):
+                out[b0 + b, i] = ob[i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _blocked_batch(X, U, P, mu, total_mass, dt, out, internal, n_chunks):
+    """:func:`_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
+    n_blocks = (X.shape[0] + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        _blocked_range(X, U, P, mu, total_mass, dt, out, internal, ci * n_blocks // n_chunks,
+                       (ci + 1) * n_blocks // n_chunks)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -773,12 +752,3 @@ def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_c
         a = (ci * n_blocks // n_chunks) * _BLOCK
         b = min(cols, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
         _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, a, b)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _internal_blocked_batch(Z, U, P, mu, total_mass, dt, out, n_chunks):
-    """:func:`_internal_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
-    n_blocks = (Z.shape[0] + _BLOCK - 1) // _BLOCK
-    for ci in numba.prange(n_chunks):
-        _internal_blocked_range(Z, U, P, mu, total_mass, dt, out, ci * n_blocks // n_chunks,
-                                (ci + 1) * n_blocks // n_chunks)
