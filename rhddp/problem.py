@@ -163,8 +163,9 @@ class SwimmerTask:
         self.action_dim = d - 1
 
     def take(self, idx: Tensor) -> SwimmerTask:
-        """The task of the batch rows ``idx`` (a per-problem target ``(B, 2)`` is indexed)."""
-        if self.target is None or self.target.dim() == 1:
+        """The task of the batch rows ``idx`` (a per-problem target ``(B, 2)`` is indexed; a
+        shared one, ``(2,)`` or ``(1, 2)``, is kept)."""
+        if self.target is None or self.target.dim() == 1 or self.target.shape[0] == 1:
             return self
         out = copy.copy(self)
         out.target = self.target[idx]

@@ -212,3 +212,18 @@ def test_float32_re_solves_reuse_the_model():
         x = sw.step(x, u)
     assert mpc.cache.hits == 4 and mpc.cache.misses == 0
     assert u.dtype == torch.float32 and bool(torch.isfinite(u).all())
+
+
+def test_partial_rebuilds_with_a_shared_target_of_shape_1_2():
+    """A target (1, 2) is shared by the batch: ``take`` keeps it (it used to be indexed)."""
+    from rhddp.receding import sample_tasks
+
+    sw = Swimmer(3)
+    x, _ = sample_tasks(sw, 4, seed=0)  # different headings and shapes
+    task = SwimmerTask(sw, torch.tensor([[-4.0, 1.0]], dtype=torch.float64))
+    assert task.take(torch.tensor([2, 3])) is task
+    g = torch.Generator().manual_seed(3)
+    U0 = 0.05 * torch.randn(4, 15, 2, generator=g, dtype=torch.float64)
+    res = solve(task, x, U0, DDPSettings(q_model="collocation", max_iterations=15))
+    assert len(set(res.iterations.tolist())) > 1  # problems stopped at different iterations
+    assert all(s.name in ("CONVERGED", "MAX_ITERATIONS") for s in res.status)

@@ -179,7 +179,9 @@ class ModelCache:
     """Carries the Q-model from one :func:`solve` into the next (receding-horizon re-solves).
 
     Pass the same cache to successive ``solve(problem, x0, U0, settings, cache=cache)`` calls
-    on the same ``problem``. After a solve it holds the final nominal ``(X, U)`` and the
+    on the same ``problem`` object, unchanged between them (the cache recognises the problem by
+    identity: after changing its parameters, e.g. an absolute task's target, call
+    :meth:`clear`). After a solve it holds the final nominal ``(X, U)`` and the
     Q-model there. When the next solve's initial rollout repeats that nominal one step later
     (receding horizon with ``U0 = shift(U)`` and ``x0 = X[:, 1]``: ``X'_k = X_{k+1}`` for
     ``k < N`` to a relative ``rtol``, ``U'_k = U_{k+1}`` for ``k < N-1``) for every problem,
