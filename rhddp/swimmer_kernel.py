@@ -655,22 +655,38 @@ def _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, 
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_work(like, d):
+    """Scratch of one blocked step for ``d`` links, of ``like``'s dtype: absolute states
+    ``xa, xo (n, _BLOCK)``, RK4 stages ``K``, dynamics scratch ``S``, and the placement
+    scratch ``R, c0, ox, oy`` of the internal-coordinate step."""
+    na = 4 + 2 * d
+    t = like.dtype
+    return (np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t),
+            np.empty((5, na, _BLOCK), dtype=t), np.empty((_N_SCRATCH, d, _BLOCK), dtype=t),
+            np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t),
+            np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L):
+    """One step of the first ``L`` columns of ``xb`` into ``ob``: RK4 (:func:`_rk4_block`)
+    or, ``internal``, the internal-coordinate step (:func:`_internal_block`)."""
+    xa, xo, K, S, R, c0, ox, oy = work
+    if internal:
+        _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, c0, ox, oy, L)
+    else:
+        _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
-    """Steps of the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``, ``U (B, m)``: RK4
-    (:func:`_rk4_block`) or, ``internal``, the internal-coordinate step
-    (:func:`_internal_block`, ``n = 2d+3``)."""
+    """Steps (:func:`_step_block`) of the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``,
+    ``U (B, m)``."""
     B, n = X.shape
     m = U.shape[1]
-    d = P.shape[1]
-    na = 4 + 2 * d
-    t = X.dtype
-    xb, ob = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
-    ub = np.empty((m, _BLOCK), dtype=t)
-    xa, xo = np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t)
-    K = np.empty((5, na, _BLOCK), dtype=t)
-    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=t)
-    R, c0 = np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t)
-    ox, oy = np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t)
+    xb, ob = np.empty((n, _BLOCK), dtype=X.dtype), np.empty((n, _BLOCK), dtype=X.dtype)
+    ub = np.empty((m, _BLOCK), dtype=X.dtype)
+    work = _block_work(X, P.shape[1])
     for blk in range(blk0, blk1):
         b0 = blk * _BLOCK
         L = min(_BLOCK, B - b0)
@@ -679,10 +695,7 @@ def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
                 xb[i, b] = X[b0 + b, i]
             for i in range(m):
                 ub[i, b] = U[b0 + b, i]
-        if internal:
-            _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, c0, ox, oy, L)
-        else:
-            _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L)
         for b in range(L):
             for i in range(n):
                 out[b0 + b, i] = ob[i, b]
@@ -705,16 +718,10 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
     n = X.shape[1]
     m = U.shape[1]
     D = n + m
-    d = P.shape[1]
-    na = 4 + 2 * d
     t = np.complex128
     xb, ob = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
     ub = np.empty((m, _BLOCK), dtype=t)
-    xa, xo = np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t)
-    K = np.empty((5, na, _BLOCK), dtype=t)
-    S = np.empty((_N_SCRATCH, d, _BLOCK), dtype=t)
-    R, cc = np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t)
-    ox, oy = np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t)
+    work = _block_work(xb, P.shape[1])
     for g0 in range(c0_, c1_, _BLOCK):
         L = min(_BLOCK, c1_ - g0)
         for j in range(L):
@@ -728,10 +735,7 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
                 xb[k, j] = X[b, k] + 1j * h
             else:
                 ub[k - n, j] = U[b, k - n] + 1j * h
-        if internal:
-            _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, cc, ox, oy, L)
-        else:
-            _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L)
         for j in range(L):
             b = (g0 + j) // D
             k = (g0 + j) % D

@@ -33,7 +33,7 @@ def _model(d: int, B: int, pattern: str, dtype=torch.float64):
 @pytest.mark.parametrize("mu", [3.0, 100.0])  # random controls: Q_uu needs damping
 def test_fused_sweep_equals_the_torch_sweep(d, B, pattern, mu):
     model, Vt_N, n = _model(d, B, pattern)
-    assert (model.gather is not None) == (pattern == "minimal")
+    assert (model.cloud.gather is not None) == (pattern == "minimal")
     mu_t = torch.full((B,), mu, dtype=torch.float64)
     assert model.fused_sweep(Vt_N, mu_t) is not None  # the compiled path is the one compared
     ref = backward_sweep(model, Vt_N, mu_t, n, fused=False)
@@ -59,8 +59,8 @@ def test_fused_sweep_float32():
     exact_model = copy.copy(model)
     for name in ("r", "dr", "dY"):
         setattr(exact_model, name, getattr(model, name).double())
-    exact_model.gather = (model.gather[0], model.gather[1].double())
-    exact_model.fit = lambda q: (q[:, exact_model.gather[0]] * exact_model.gather[1]).sum(-1)
+    exact_model.cloud = CollocationCloud(n, 3, scale=1e-2, pattern="minimal",
+                                         dtype=torch.float64)
     exact = backward_sweep(exact_model, Vt_N.double(), mu.double(), n, fused=False)
     assert out.K.dtype == torch.float32 and torch.equal(out.ok, ref.ok) and bool(ref.ok.all())
     err_fused = float((out.K.double() - exact.K).abs().max())

@@ -19,6 +19,22 @@ from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
 from rhddp.swimmer import Swimmer
 
 
+@pytest.fixture
+def builds(monkeypatch):
+    """The (batch, horizon) of every Q-model the solver builds from now on."""
+    import rhddp.ddp.solver as solver
+
+    shapes: list[tuple[int, int]] = []
+    real = solver._model
+
+    def counting(problem, X, U, *args):
+        shapes.append(tuple(U.shape[:2]))
+        return real(problem, X, U, *args)
+
+    monkeypatch.setattr(solver, "_model", counting)
+    return shapes
+
+
 @pytest.fixture(scope="module")
 def solved():
     sw = Swimmer(3)
@@ -110,20 +126,10 @@ def test_receding_horizon_is_the_same_with_and_without_model_reuse(monkeypatch, 
         assert diff <= 1e-5 * scale, (name, float(diff), float(scale))
 
 
-def test_model_is_not_rebuilt_while_the_nominal_does_not_move(monkeypatch, solved):
+def test_model_is_not_rebuilt_while_the_nominal_does_not_move(builds, solved):
     """Rejected steps and mu-softening iterations reuse the model (a function of the
     nominal only): every build follows an accepted step, apart from the first."""
     sw, task, x, tg, z, U0 = solved
-    import rhddp.ddp.solver as solver
-
-    builds = []
-    real = solver._model
-
-    def counting(*args):
-        builds.append(1)
-        return real(*args)
-
-    monkeypatch.setattr(solver, "_model", counting)
     # From zero controls at the straight swimmer's saddle nothing moves at first: the model
     # predicts no improvement, and a damped model (mu_init = 1) must first be softened.
     st = DDPSettings(q_model="collocation", max_iterations=40, mu_init=1.0)
@@ -133,7 +139,7 @@ def test_model_is_not_rebuilt_while_the_nominal_does_not_move(monkeypatch, solve
     assert len(builds) == 1 + accepted
 
 
-def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
+def test_partial_rebuilds_equal_full_rebuilds(builds):
     """In a batch, only running problems whose nominal moved get a new model (through the
     problem's ``take``); without ``take`` the whole batch is rebuilt. Same answers."""
     sw = Swimmer(3)
@@ -143,18 +149,8 @@ def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
     U0 = 0.01 * torch.randn(3, 20, 2, generator=torch.Generator().manual_seed(2),
                             dtype=torch.float64)
     st = DDPSettings(q_model="collocation", max_iterations=25)
-    import rhddp.ddp.solver as solver
-
-    sizes = []
-    real = solver._model
-
-    def counting(problem, X, U, *args):
-        sizes.append(X.shape[0])
-        return real(problem, X, U, *args)
-
-    monkeypatch.setattr(solver, "_model", counting)
     partial = solve(task, x, U0, st)
-    assert min(sizes) < 3  # some rebuilds were partial
+    assert min(b for b, _ in builds) < 3  # some rebuilds were partial
 
     class NoTake:  # the same problem without ``take``
         state_dim, action_dim = task.state_dim, task.action_dim
@@ -162,16 +158,16 @@ def test_partial_rebuilds_equal_full_rebuilds(monkeypatch):
         reward_derivatives = task.reward_derivatives
         final_reward_derivatives = task.final_reward_derivatives
 
-    sizes.clear()
+    builds.clear()
     full = solve(NoTake(), x, U0, st)
-    assert min(sizes) == 3
+    assert min(b for b, _ in builds) == 3
     assert partial.status == full.status and torch.equal(partial.iterations, full.iterations)
     for name in ("X", "U", "K", "Vxx", "total_reward"):
         torch.testing.assert_close(getattr(partial, name), getattr(full, name), rtol=1e-9,
                                    atol=1e-9, msg=name)
 
 
-def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(monkeypatch):
+def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(builds):
     """MPC re-solve: the first model is the cached one shifted plus a one-step tail; every
     later model (one per accepted step) is built in full."""
     from rhddp.receding import MPCController
@@ -180,22 +176,13 @@ def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(monkeypatch):
     mpc = MPCController(sw, RecedingSettings(horizon=20))
     x, tg = base_task(sw)
     u = mpc(to_internal(sw, x, tg)).u
-    import rhddp.ddp.solver as solver
-
-    lengths = []
-    real = solver._model
-
-    def counting(problem, X, U, *args):
-        lengths.append(U.shape[1])
-        return real(problem, X, U, *args)
-
-    monkeypatch.setattr(solver, "_model", counting)
     for _ in range(3):
         x = sw.step(x, u)
-        lengths.clear()
+        builds.clear()
         u = mpc(to_internal(sw, x, tg)).u
-        assert lengths[0] == 1, lengths
-        assert lengths[1:] == [20] * int(mpc.last_sweeps[0]), lengths
+        horizons = [N for _, N in builds]
+        assert horizons[0] == 1, horizons
+        assert horizons[1:] == [20] * int(mpc.last_sweeps[0]), horizons
     assert mpc.cache.hits == 3 and mpc.cache.misses == 0
 
 

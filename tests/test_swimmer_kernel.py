@@ -11,23 +11,33 @@ from rhddp.swimmer import Swimmer
 from rhddp.swimmer_kernel import _BLOCK, _step_serial
 
 
+def _swimmers(n_links: int, g: torch.Generator) -> tuple[Swimmer, Swimmer]:
+    """A swimmer with random link lengths and masses (kernels) and its torch twin."""
+    lengths = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    masses = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
+    return (Swimmer(n_links, link_length=lengths, link_mass=masses),
+            Swimmer(n_links, link_length=lengths, link_mass=masses, backend="torch"))
+
+
+def _per_sample(sw: Swimmer, x: torch.Tensor, u: torch.Tensor, internal: bool) -> torch.Tensor:
+    """The one-swimmer-at-a-time kernel's steps of a float64 batch."""
+    kern = sw._kernel
+    out = np.empty_like(x.numpy())
+    _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
+                 kern.total_mass, kern.dt, out, internal)
+    return torch.from_numpy(out)
+
+
 @pytest.mark.parametrize("n_links", [2, 3, 5, 10])
 @pytest.mark.parametrize("batch", [16, _BLOCK - 1, _BLOCK, _BLOCK + 1, 2 * _BLOCK + 3])
 def test_blocked_step_equals_per_sample_kernel_and_torch(n_links, batch):
     g = torch.Generator().manual_seed(n_links * 1000 + batch)
-    lengths = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
-    masses = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
-    sw = Swimmer(n_links, link_length=lengths, link_mass=masses)
-    ref = Swimmer(n_links, link_length=lengths, link_mass=masses, backend="torch")
+    sw, ref = _swimmers(n_links, g)
     x = torch.randn(batch, sw.state_dim, generator=g, dtype=torch.float64)
     x[:, sw.ANG] *= 4.0  # angles in every quadrant of the polynomial sincos
     u = torch.randn(batch, sw.action_dim, generator=g, dtype=torch.float64)
     blocked = sw.step(x, u)
-    kern = sw._kernel
-    per_sample = np.empty_like(x.numpy())
-    _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
-                 kern.total_mass, kern.dt, per_sample, False)
-    torch.testing.assert_close(blocked, torch.from_numpy(per_sample), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(blocked, _per_sample(sw, x, u, False), rtol=1e-13, atol=1e-13)
     torch.testing.assert_close(blocked, ref.step(x, u), rtol=1e-12, atol=1e-12)
 
 
@@ -50,21 +60,14 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
     """The blocked internal-coordinate step (placement, RK4, map back in SIMD blocks) against
     the per-sample kernel and the torch composition from_internal -> step -> to_internal."""
     g = torch.Generator().manual_seed(n_links * 100 + batch)
-    lengths = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
-    masses = 0.5 + torch.rand(n_links, generator=g, dtype=torch.float64)
-    sw = Swimmer(n_links, link_length=lengths, link_mass=masses)
-    ref = Swimmer(n_links, link_length=lengths, link_mass=masses, backend="torch")
+    sw, ref = _swimmers(n_links, g)
     nz = 2 * n_links + 3
     z = torch.randn(batch, nz, generator=g, dtype=torch.float64)
     z[:, :2] *= 5.0  # targets metres away
     z[:, 2 : n_links + 1] *= 2.0  # relative angles in every quadrant
     u = torch.randn(batch, sw.action_dim, generator=g, dtype=torch.float64)
     blocked = sw.step_internal(z, u)
-    kern = sw._kernel
-    per_sample = np.empty_like(z.numpy())
-    _step_serial(z.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
-                 kern.total_mass, kern.dt, per_sample, True)
-    torch.testing.assert_close(blocked, torch.from_numpy(per_sample), rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(blocked, _per_sample(sw, z, u, True), rtol=1e-13, atol=1e-13)
     torch.testing.assert_close(blocked, ref.step_internal(z, u), rtol=1e-12, atol=1e-12)
 
 

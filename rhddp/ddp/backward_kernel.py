@@ -124,6 +124,7 @@ def collocation_sweep(dY, dr, r, fit_gather, P, Vt_N, mu, m):
     Vt_all = np.zeros((B, N + 1, s1, s1), dtype=dtype)
     y0 = np.zeros((B, N, m), dtype=dtype)
     info = np.zeros(B, dtype=np.int64)
-    _sweep(dY, dr, r, rows, weights.astype(dtype), P.astype(dtype), use_gather,
-           Vt_N.astype(dtype), mu.astype(dtype), W, Vt_all, y0, info)
+    cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731 - no copy when it is already
+    _sweep(dY, dr, r, rows, cast(weights), cast(P), use_gather, cast(Vt_N), cast(mu), W,
+           Vt_all, y0, info)
     return W, Vt_all, y0, info

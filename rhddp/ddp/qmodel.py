@@ -385,10 +385,7 @@ class CollocationModel(_Batched):
         # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous form.
         self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
         self.dr = rc - self.r.unsqueeze(-1)
-        self.fit = cloud.fit
-        self.gather = cloud.gather
-        self.P = cloud.P
-        self.size = cloud.size
+        self.cloud = cloud
         self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)
 
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
@@ -400,9 +397,10 @@ class CollocationModel(_Batched):
         from rhddp.ddp.backward_kernel import collocation_sweep
 
         np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
-        gather = None if self.gather is None else (np_(self.gather[0]), np_(self.gather[1]))
-        P = None if self.gather is not None else np_(self.P)
-        m = self.size - self.dY.shape[-1]
+        cloud = self.cloud
+        gather = None if cloud.gather is None else (np_(cloud.gather[0]), np_(cloud.gather[1]))
+        P = None if cloud.gather is not None else np_(cloud.P)
+        m = cloud.size - self.dY.shape[-1]
         out = collocation_sweep(np_(self.dY), np_(self.dr), np_(self.r), gather, P,
                                 np_(Vt_N), np_(mu), m)
         return tuple(torch.from_numpy(a) for a in out)
@@ -416,7 +414,8 @@ class CollocationModel(_Batched):
         Vt = Vt.clone()
         Vt[:, 0, 0] = 0.0
         q = self.dr[:, k] + 0.5 * ((dY @ Vt) * dY).sum(-1)  # (B, p)
-        Qt = self.fit(q).view(-1, self.size, self.size)
+        size = self.cloud.size
+        Qt = self.cloud.fit(q).view(-1, size, size)
         # Q_0 = r + V'_0 exactly at the centre (the fit's constant only matters off-centre).
         Qt[:, 0, 0] = 2.0 * (self.r[:, k] + V0)
         return Qt
