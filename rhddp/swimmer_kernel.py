@@ -3,7 +3,7 @@
 Why a second implementation: an eager PyTorch step of the 10-link swimmer is ~1900 small tensor
 operations, so it costs milliseconds even for one swimmer, and the DDP line search and the
 collocation clouds call it thousands of times. These kernels do one swimmer at a time in
-compiled loops over the batch (threads over chunks of the batch), or, for batches of 16 and
+compiled loops over the batch (threads over chunks of the batch), or, for batches of 10 and
 more, in SIMD blocks of 64 samples (see the blocked kernels below).
 
 The kernels are generic in the number type: called with ``complex128`` arrays they propagate a
@@ -85,7 +85,7 @@ def _sincos_overload(x):
         return _sincos_select(x)
     return impl
 _PARALLEL_MIN_BATCH = 256
-_BLOCKED_MIN_BATCH = 16
+_BLOCKED_MIN_BATCH = 10
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -435,125 +435,162 @@ _BLOCK = 64
 def _f_block(x, u, P, mu, total_mass, out, S, L):
     """xdot for the first ``L`` columns of ``x (n, _BLOCK)``, ``u (m, _BLOCK)`` into ``out``.
 
-    S: scratch (_N_SCRATCH + 2, d, _BLOCK); rows as in ``_f_one``, plus 21 (CoM-relative
-    velocity means, x/y in columns 0/1) and 22 (drag force sums).
+    S: scratch (_N_SCRATCH d, _BLOCK): row ``r d + i`` holds entry ``(r, i)`` of ``_f_one``'s
+    scratch, and rows ``21 d, 21 d + 1`` the CoM-relative velocity means (x, y), ``22 d,
+    22 d + 1`` the drag force sums; rows 17 d.. and 18 d.. are reused for the net joint forces
+    once the back substitution is done.
+
+    Written for LLVM's loop vectorizer, which gives up on a loop that needs too many run-time
+    alias checks (it cannot tell the rows of S, P and x apart): 2-D rows rather than a 3-D
+    (r, i, b) scratch, the parameters read into scalars before each sample loop, few store
+    streams per loop, and no conditional loads inside one (measured here: 1.7× the speed of a
+    dynamics with the 3-D scratch, those loops unvectorized: 185 ns per sample, now 109).
     """
     d = P.shape[1]
     J = d - 1
     for i in range(d):
         for b in range(L):
             s_, c_ = sincos(x[2 + i, b])
-            S[0, i, b] = c_
-            S[1, i, b] = s_
+            S[i, b] = c_
+            S[d + i, b] = s_
     for b in range(L):
-        S[5, 0, b] = 0.0
-        S[6, 0, b] = 0.0
-        S[21, 0, b] = 0.0
-        S[21, 1, b] = 0.0
-        S[22, 0, b] = 0.0
-        S[22, 1, b] = 0.0
+        S[5 * d, b] = 0.0
+        S[6 * d, b] = 0.0
+        S[21 * d, b] = 0.0
+        S[21 * d + 1, b] = 0.0
+        S[22 * d, b] = 0.0
+        S[22 * d + 1, b] = 0.0
     for i in range(1, d):
+        li, lp, mui = P[0, i], P[0, i - 1], mu[i]
         for b in range(L):
-            wi = P[0, i] * x[4 + d + i, b]
-            wp = P[0, i - 1] * x[3 + d + i, b]
-            S[5, i, b] = S[5, i - 1, b] - 0.5 * (wp * S[1, i - 1, b] + wi * S[1, i, b])
-            S[6, i, b] = S[6, i - 1, b] + 0.5 * (wp * S[0, i - 1, b] + wi * S[0, i, b])
-            S[21, 0, b] += mu[i] * S[5, i, b]
-            S[21, 1, b] += mu[i] * S[6, i, b]
+            wi = li * x[4 + d + i, b]
+            wp = lp * x[3 + d + i, b]
+            S[5 * d + i, b] = S[5 * d + i - 1, b] - 0.5 * (wp * S[d + i - 1, b] + wi * S[d + i, b])
+            S[6 * d + i, b] = S[6 * d + i - 1, b] + 0.5 * (wp * S[i - 1, b] + wi * S[i, b])
+            S[21 * d, b] += mui * S[5 * d + i, b]
+            S[21 * d + 1, b] += mui * S[6 * d + i, b]
     for i in range(d):
-        lo = i > 0
-        hi = i < J
-        for b in range(L):
-            w = x[4 + d + i, b]
-            c = S[0, i, b]
-            s = S[1, i, b]
-            vx = x[2 + d, b] + S[5, i, b] - S[21, 0, b]
-            vy = x[3 + d, b] + S[6, i, b] - S[21, 1, b]
-            an = P[5, i] * (vx * s - vy * c)
-            at = P[6, i] * (vx * c + vy * s)
-            Fx = -an * s - at * c
-            Fy = an * c - at * s
-            S[22, 0, b] += Fx
-            S[22, 1, b] += Fy
-            tau_hi = u[min(i, J - 1), b] if hi else 0.0
-            tau_lo = u[max(i - 1, 0), b] if lo else 0.0
-            T = tau_hi - tau_lo - P[7, i] * w
-            S[4, i, b] = T
-            S[11, i, b] = P[2, i] * s * s
-            S[12, i, b] = -P[2, i] * s * c
-            S[13, i, b] = P[2, i] * c * c
-            hT = P[3, i] * T
-            lw2 = P[4, i] * w * w
-            S[7, i, b] = -hT * s - lw2 * c
-            S[8, i, b] = hT * c - lw2 * s
-            S[9, i, b] = Fx * P[1, i]
-            S[10, i, b] = Fy * P[1, i]
-    for j in range(J):
-        im2 = P[1, j] + P[1, j + 1]
-        if j == 0:
+        # the joint torques on link i, tau_i - tau_{i-1} (none below link 1 or above link d),
+        # in a loop of their own: a conditional load in the loop below stops it vectorizing
+        r4 = 4 * d + i
+        if i == 0:
             for b in range(L):
-                dxx = im2 + S[11, 0, b] + S[11, 1, b]
-                dxy = S[12, 0, b] + S[12, 1, b]
-                dyy = im2 + S[13, 0, b] + S[13, 1, b]
-                rdet = 1.0 / (dxx * dyy - dxy * dxy)
-                S[14, 0, b] = dyy * rdet
-                S[15, 0, b] = -dxy * rdet
-                S[16, 0, b] = dxx * rdet
-                S[17, 0, b] = S[9, 0, b] - S[9, 1, b] + S[7, 0, b] + S[7, 1, b]
-                S[18, 0, b] = S[10, 0, b] - S[10, 1, b] + S[8, 0, b] + S[8, 1, b]
+                S[r4, b] = u[0, b] - 0.0
+        elif i == J:
+            for b in range(L):
+                S[r4, b] = 0.0 - u[J - 1, b]
         else:
             for b in range(L):
-                dxx = im2 + S[11, j, b] + S[11, j + 1, b]
-                dxy = S[12, j, b] + S[12, j + 1, b]
-                dyy = im2 + S[13, j, b] + S[13, j + 1, b]
-                bx = S[9, j, b] - S[9, j + 1, b] + S[7, j, b] + S[7, j + 1, b]
-                by = S[10, j, b] - S[10, j + 1, b] + S[8, j, b] + S[8, j + 1, b]
-                cxx = S[11, j, b] - P[1, j]
-                cxy = S[12, j, b]
-                cyy = S[13, j, b] - P[1, j]
-                w11 = cxx * S[14, j - 1, b] + cxy * S[15, j - 1, b]
-                w12 = cxx * S[15, j - 1, b] + cxy * S[16, j - 1, b]
-                w21 = cxy * S[14, j - 1, b] + cyy * S[15, j - 1, b]
-                w22 = cxy * S[15, j - 1, b] + cyy * S[16, j - 1, b]
+                S[r4, b] = u[i, b] - u[i - 1, b]
+        inv_m, beta, h, half_l = P[1, i], P[2, i], P[3, i], P[4, i]
+        kn, kt, rot = P[5, i], P[6, i], P[7, i]
+        for b in range(L):  # drag forces (few store streams per loop: LLVM vectorizes it)
+            c = S[i, b]
+            s = S[d + i, b]
+            vx = x[2 + d, b] + S[5 * d + i, b] - S[21 * d, b]
+            vy = x[3 + d, b] + S[6 * d + i, b] - S[21 * d + 1, b]
+            an = kn * (vx * s - vy * c)
+            at = kt * (vx * c + vy * s)
+            Fx = -an * s - at * c
+            Fy = an * c - at * s
+            S[22 * d, b] += Fx
+            S[22 * d + 1, b] += Fy
+            S[9 * d + i, b] = Fx * inv_m
+            S[10 * d + i, b] = Fy * inv_m
+        for b in range(L):  # link torques and the joint-constraint terms
+            w = x[4 + d + i, b]
+            c = S[i, b]
+            s = S[d + i, b]
+            T = S[r4, b] - rot * w
+            S[r4, b] = T
+            S[11 * d + i, b] = beta * s * s
+            S[12 * d + i, b] = -beta * s * c
+            S[13 * d + i, b] = beta * c * c
+            hT = h * T
+            lw2 = half_l * w * w
+            S[7 * d + i, b] = -hT * s - lw2 * c
+            S[8 * d + i, b] = hT * c - lw2 * s
+    for j in range(J):
+        inv_mj = P[1, j]  # constants hoisted: LLVM cannot tell that P is not S
+        im2 = inv_mj + P[1, j + 1]
+        if j == 0:
+            for b in range(L):
+                dxx = im2 + S[11 * d, b] + S[11 * d + 1, b]
+                dxy = S[12 * d, b] + S[12 * d + 1, b]
+                dyy = im2 + S[13 * d, b] + S[13 * d + 1, b]
+                rdet = 1.0 / (dxx * dyy - dxy * dxy)
+                S[14 * d, b] = dyy * rdet
+                S[15 * d, b] = -dxy * rdet
+                S[16 * d, b] = dxx * rdet
+                S[17 * d, b] = S[9 * d, b] - S[9 * d + 1, b] + S[7 * d, b] + S[7 * d + 1, b]
+                S[18 * d, b] = S[10 * d, b] - S[10 * d + 1, b] + S[8 * d, b] + S[8 * d + 1, b]
+        else:
+            for b in range(L):
+                dxx = im2 + S[11 * d + j, b] + S[11 * d + j + 1, b]
+                dxy = S[12 * d + j, b] + S[12 * d + j + 1, b]
+                dyy = im2 + S[13 * d + j, b] + S[13 * d + j + 1, b]
+                bx = S[9 * d + j, b] - S[9 * d + j + 1, b] + S[7 * d + j, b] + S[7 * d + j + 1, b]
+                by = S[10 * d + j, b] - S[10 * d + j + 1, b] + S[8 * d + j, b] + S[8 * d + j + 1, b]
+                cxx = S[11 * d + j, b] - inv_mj
+                cxy = S[12 * d + j, b]
+                cyy = S[13 * d + j, b] - inv_mj
+                w11 = cxx * S[14 * d + j - 1, b] + cxy * S[15 * d + j - 1, b]
+                w12 = cxx * S[15 * d + j - 1, b] + cxy * S[16 * d + j - 1, b]
+                w21 = cxy * S[14 * d + j - 1, b] + cyy * S[15 * d + j - 1, b]
+                w22 = cxy * S[15 * d + j - 1, b] + cyy * S[16 * d + j - 1, b]
                 dxx = dxx - (w11 * cxx + w12 * cxy)
                 dxy = dxy - (w11 * cxy + w12 * cyy)
                 dyy = dyy - (w21 * cxy + w22 * cyy)
                 rdet = 1.0 / (dxx * dyy - dxy * dxy)
-                S[14, j, b] = dyy * rdet
-                S[15, j, b] = -dxy * rdet
-                S[16, j, b] = dxx * rdet
-                S[17, j, b] = bx - (w11 * S[17, j - 1, b] + w12 * S[18, j - 1, b])
-                S[18, j, b] = by - (w21 * S[17, j - 1, b] + w22 * S[18, j - 1, b])
+                S[14 * d + j, b] = dyy * rdet
+                S[15 * d + j, b] = -dxy * rdet
+                S[16 * d + j, b] = dxx * rdet
+                S[17 * d + j, b] = bx - (w11 * S[17 * d + j - 1, b] + w12 * S[18 * d + j - 1, b])
+                S[18 * d + j, b] = by - (w21 * S[17 * d + j - 1, b] + w22 * S[18 * d + j - 1, b])
     for j in range(J - 1, -1, -1):
         if j == J - 1:
             for b in range(L):
-                bx = S[17, j, b]
-                by = S[18, j, b]
-                S[19, j, b] = S[14, j, b] * bx + S[15, j, b] * by
-                S[20, j, b] = S[15, j, b] * bx + S[16, j, b] * by
+                bx = S[17 * d + j, b]
+                by = S[18 * d + j, b]
+                S[19 * d + j, b] = S[14 * d + j, b] * bx + S[15 * d + j, b] * by
+                S[20 * d + j, b] = S[15 * d + j, b] * bx + S[16 * d + j, b] * by
         else:
+            inv_mn = P[1, j + 1]
             for b in range(L):
-                cxx = S[11, j + 1, b] - P[1, j + 1]
-                cxy = S[12, j + 1, b]
-                cyy = S[13, j + 1, b] - P[1, j + 1]
-                bx = S[17, j, b] - (cxx * S[19, j + 1, b] + cxy * S[20, j + 1, b])
-                by = S[18, j, b] - (cxy * S[19, j + 1, b] + cyy * S[20, j + 1, b])
-                S[19, j, b] = S[14, j, b] * bx + S[15, j, b] * by
-                S[20, j, b] = S[15, j, b] * bx + S[16, j, b] * by
+                cxx = S[11 * d + j + 1, b] - inv_mn
+                cxy = S[12 * d + j + 1, b]
+                cyy = S[13 * d + j + 1, b] - inv_mn
+                bx = S[17 * d + j, b] - (cxx * S[19 * d + j + 1, b] + cxy * S[20 * d + j + 1, b])
+                by = S[18 * d + j, b] - (cxy * S[19 * d + j + 1, b] + cyy * S[20 * d + j + 1, b])
+                S[19 * d + j, b] = S[14 * d + j, b] * bx + S[15 * d + j, b] * by
+                S[20 * d + j, b] = S[15 * d + j, b] * bx + S[16 * d + j, b] * by
     for b in range(L):
         out[0, b] = x[2 + d, b]
         out[1, b] = x[3 + d, b]
-        out[2 + d, b] = S[22, 0, b] / total_mass
-        out[3 + d, b] = S[22, 1, b] / total_mass
+        out[2 + d, b] = S[22 * d, b] / total_mass
+        out[3 + d, b] = S[22 * d + 1, b] / total_mass
     for i in range(d):
-        lo = i > 0
-        hi = i < J
+        # net joint force on link i, f_i + f_{i-1} (none below link 1 or above link d),
+        # again in a loop of its own
+        lo = max(i - 1, 0)
+        if i == 0:
+            for b in range(L):
+                S[17 * d + i, b] = 0.0 + S[19 * d, b]
+                S[18 * d + i, b] = 0.0 + S[20 * d, b]
+        elif i == J:
+            for b in range(L):
+                S[17 * d + i, b] = S[19 * d + lo, b] + 0.0
+                S[18 * d + i, b] = S[20 * d + lo, b] + 0.0
+        else:
+            for b in range(L):
+                S[17 * d + i, b] = S[19 * d + lo, b] + S[19 * d + i, b]
+                S[18 * d + i, b] = S[20 * d + lo, b] + S[20 * d + i, b]
+        half_l, inertia = P[4, i], P[8, i]
         for b in range(L):
             out[2 + i, b] = x[4 + d + i, b]
-            sx = (S[19, max(i - 1, 0), b] if lo else 0.0) + (S[19, min(i, J - 1), b] if hi else 0.0)
-            sy = (S[20, max(i - 1, 0), b] if lo else 0.0) + (S[20, min(i, J - 1), b] if hi else 0.0)
-            torque = S[4, i, b] - P[4, i] * (S[0, i, b] * sy - S[1, i, b] * sx)
-            out[4 + d + i, b] = torque / P[8, i]
+            torque = S[4 * d + i, b] - half_l * (S[i, b] * S[18 * d + i, b]
+                                                 - S[d + i, b] * S[17 * d + i, b])
+            out[4 + d + i, b] = torque / inertia
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -662,7 +699,7 @@ def _block_work(like, d):
     na = 4 + 2 * d
     t = like.dtype
     return (np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t),
-            np.empty((5, na, _BLOCK), dtype=t), np.empty((_N_SCRATCH, d, _BLOCK), dtype=t),
+            np.empty((5, na, _BLOCK), dtype=t), np.empty((_N_SCRATCH * d, _BLOCK), dtype=t),
             np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t),
             np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t))
 
@@ -678,14 +715,23 @@ def _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L):
         _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _padded(L):
+    """Columns to compute for ``L`` samples: ``L`` rounded up to a multiple of 16, at most
+    ``_BLOCK``. LLVM vectorizes the sample loops 4 wide and interleaved 4 times, so a loop of
+    fewer than 16 iterations runs as scalar code: computing the padding columns (zeros or an
+    earlier block's samples, whose results are discarded) is cheaper."""
+    return min(_BLOCK, (L + 15) // 16 * 16)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
     """Steps (:func:`_step_block`) of the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``,
     ``U (B, m)``."""
     B, n = X.shape
     m = U.shape[1]
-    xb, ob = np.empty((n, _BLOCK), dtype=X.dtype), np.empty((n, _BLOCK), dtype=X.dtype)
-    ub = np.empty((m, _BLOCK), dtype=X.dtype)
+    xb, ob = np.zeros((n, _BLOCK), dtype=X.dtype), np.empty((n, _BLOCK), dtype=X.dtype)
+    ub = np.zeros((m, _BLOCK), dtype=X.dtype)
     work = _block_work(X, P.shape[1])
     for blk in range(blk0, blk1):
         b0 = blk * _BLOCK
@@ -695,7 +741,7 @@ def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
                 xb[i, b] = X[b0 + b, i]
             for i in range(m):
                 ub[i, b] = U[b0 + b, i]
-        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L)
+        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
         for b in range(L):
             for i in range(n):
                 out[b0 + b, i] = ob[i, b]
@@ -719,8 +765,8 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
     m = U.shape[1]
     D = n + m
     t = np.complex128
-    xb, ob = np.empty((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
-    ub = np.empty((m, _BLOCK), dtype=t)
+    xb, ob = np.zeros((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
+    ub = np.zeros((m, _BLOCK), dtype=t)
     work = _block_work(xb, P.shape[1])
     for g0 in range(c0_, c1_, _BLOCK):
         L = min(_BLOCK, c1_ - g0)
@@ -735,7 +781,7 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
                 xb[k, j] = X[b, k] + 1j * h
             else:
                 ub[k - n, j] = U[b, k - n] + 1j * h
-        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L)
+        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
         for j in range(L):
             b = (g0 + j) // D
             k = (g0 + j) % D

@@ -1,5 +1,6 @@
 """The blocked (SIMD) RK4 kernel against the one-swimmer-at-a-time kernel and against torch,
-across block boundaries, both float types, with NaN propagation."""
+across block boundaries and for blocks padded to 16 columns (batches of 10 to 15, tails), both
+float types, with NaN propagation."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 import torch
 
 from rhddp.swimmer import Swimmer
-from rhddp.swimmer_kernel import _BLOCK, _step_serial
+from rhddp.swimmer_kernel import _BLOCK, _BLOCKED_MIN_BATCH, _step_serial
 
 
 def _swimmers(n_links: int, g: torch.Generator) -> tuple[Swimmer, Swimmer]:
@@ -29,7 +30,8 @@ def _per_sample(sw: Swimmer, x: torch.Tensor, u: torch.Tensor, internal: bool) -
 
 
 @pytest.mark.parametrize("n_links", [2, 3, 5, 10])
-@pytest.mark.parametrize("batch", [16, _BLOCK - 1, _BLOCK, _BLOCK + 1, 2 * _BLOCK + 3])
+@pytest.mark.parametrize("batch", [_BLOCKED_MIN_BATCH, 11, 16, _BLOCK - 1, _BLOCK, _BLOCK + 1,
+                                   2 * _BLOCK + 3])
 def test_blocked_step_equals_per_sample_kernel_and_torch(n_links, batch):
     g = torch.Generator().manual_seed(n_links * 1000 + batch)
     sw, ref = _swimmers(n_links, g)
@@ -55,7 +57,7 @@ def test_blocked_step_float32_and_nan_rows():
 
 
 @pytest.mark.parametrize("n_links", [2, 3, 5, 10])
-@pytest.mark.parametrize("batch", [16, _BLOCK + 1, 2 * _BLOCK + 3])
+@pytest.mark.parametrize("batch", [11, 16, _BLOCK + 1, 2 * _BLOCK + 3])
 def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch):
     """The blocked internal-coordinate step (placement, RK4, map back in SIMD blocks) against
     the per-sample kernel and the torch composition from_internal -> step -> to_internal."""
