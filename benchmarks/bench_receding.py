@@ -3,7 +3,9 @@
 1. One RH-DDP step = warm start + DDP sweeps from the plant's current state, for one swimmer
    (B = 1), N = 40: mean, median and 95th percentile over a run swimming to a target 5 m
    away, after the cold first solve. Compared with the control period dt = 0.05 s, and with
-   a baseline in the same run: no cross-step model reuse, the torch backward sweep.
+   a baseline in the same run: no cross-step model reuse, the torch backward sweep, and the
+   solver's generic torch loops for the line search and the collocation cloud instead of the
+   swimmer task's compiled hooks (``policy_rollout``, ``cloud_samples``).
 2. The library controller for 1024 swimmers against a 10,000-point library (built by
    pooling receding-horizon points), brute force vs KD-tree, per control step.
 
@@ -26,6 +28,7 @@ from rhddp.coordinates import to_internal
 from rhddp.ddp import ModelCache
 from rhddp.ddp.qmodel import CollocationModel
 from rhddp.library import TrajectoryLibrary
+from rhddp.problem import SwimmerTask
 from rhddp.receding import MPCController, RecedingSettings, base_task, default_ddp
 from rhddp.swimmer import Swimmer
 
@@ -39,8 +42,9 @@ class _NoReuse(ModelCache):
 
 def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True
                   ) -> tuple[list[float], list[int], float]:
-    """``fast=False``: the baseline without the cross-step model reuse (ModelCache) and
-    without the compiled collocation backward sweep (the torch sweep instead)."""
+    """``fast=False``: the baseline without the cross-step model reuse (ModelCache), without
+    the compiled collocation backward sweep (the torch sweep instead) and without the task's
+    compiled line-search and cloud hooks."""
     sw = Swimmer(d)
     st = RecedingSettings(ddp=dataclasses.replace(default_ddp(), q_model=q_model))
     x, tg = base_task(sw)
@@ -49,6 +53,8 @@ def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True
         if not fast:
             mpc.cache = _NoReuse()
             stack.enter_context(mock.patch.object(CollocationModel, "fused_sweep", None))
+            for hook in ("policy_rollout", "cloud_samples"):
+                stack.enter_context(mock.patch.object(SwimmerTask, hook, None))
         return _run(sw, mpc, x, tg, steps)
 
 

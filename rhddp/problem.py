@@ -19,7 +19,13 @@ Optional hooks: ``step_jacobians(x, u) -> (F, F_x, F_u)`` with ``F_x: (..., n, n
 torch.func; ``reward_derivatives(x, u) -> (r, r_z, r_zz)`` (``z = [x, u]``) and
 ``final_reward_derivatives(x) -> (r, r_x, r_xx)``, used instead of autograd; ``take(idx)``,
 the problem restricted to the batch rows ``idx``, which lets the solver rebuild the Q-model
-of only the problems whose nominal moved.
+of only the problems whose nominal moved; ``policy_rollout(X, U_ff, K) -> (X^, U^) | None``,
+the line search's closed-loop rollouts ``u_t = U_ff[:, a, t] + K_t (x_t − X_t)`` from
+``X[:, 0]`` (``X: (B, N+1, n)``, ``U_ff: (B, A, N, m)``, ``K: (B, N, m, n)``) done by the
+problem itself (None: the solver's own loop over ``step``); ``cloud_samples(X, U, offsets)
+-> (dY, r) | None``, the collocation Q-model's samples ``dY = [1, step(x_k + dx_i, u_k + du_i)
+− x_{k+1}]`` ``(B, N, p, 1+n)`` and ``r = reward(x_k + dx_i, u_k + du_i)`` ``(B, N, p)`` for
+``offsets: (p, n+m)``.
 """
 
 from __future__ import annotations
@@ -189,6 +195,26 @@ class SwimmerTask:
         if self.coordinates == "absolute":
             return sw.step(x, u, check=False)
         return sw.step_internal(x, u, check=False)
+
+    def cloud_samples(self, X: Tensor, U: Tensor, offsets: Tensor):
+        """The collocation cloud's samples in compiled code (optional hook, see the module
+        docstring): ``dY (B, N, p, 1+n)`` and the rewards ``(B, N, p)``, or None."""
+        dY = self.swimmer.cloud_residuals(X, U, offsets,
+                                          internal=self.coordinates == "internal")
+        if dY is None:
+            return None
+        n = X.shape[-1]
+        Uc = U.unsqueeze(2) + offsets[:, n:]
+        if self.coordinates == "internal":  # the reward needs only p = z[:2]
+            p = X[:, :-1, None, :2] + offsets[:, :2]
+            return dY, reward_from_offset(p, Uc, cx=self.cx, cu=self.cu)
+        return dY, self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
+
+    def policy_rollout(self, X: Tensor, U_ff: Tensor, K: Tensor):
+        """The line search's closed-loop rollouts in compiled code (optional hook, see the
+        module docstring), or None."""
+        return self.swimmer.policy_rollout(X[:, 0], X, U_ff, K,
+                                           internal=self.coordinates == "internal")
 
     def reward(self, x: Tensor, u: Tensor) -> Tensor:
         return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu)

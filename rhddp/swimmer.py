@@ -26,15 +26,17 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as tnf
 
 from rhddp.integrators import rk4_step
 
 try:  # the compiled forward kernels are optional: everything falls back to eager torch
+    from rhddp.swimmer_kernel import _BLOCKED_MIN_BATCH
     from rhddp.swimmer_kernel import Kernel as _Kernel
 except ImportError:  # pragma: no cover - numba missing
-    _Kernel = None
+    _Kernel, _BLOCKED_MIN_BATCH = None, 0
 
 BACKENDS = ("auto", "torch", "numba")
 
@@ -273,6 +275,45 @@ class Swimmer:
             U = u.reshape(-1, self.action_dim).contiguous().numpy()
             return torch.from_numpy(self._kernel.step(Z, U, internal=True)).reshape(z.shape)
         return self._step_internal_torch(z, u)
+
+    def policy_rollout(self, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,
+                       K: torch.Tensor, *, internal: bool = False):
+        """Closed-loop rollouts of the policies ``u_t = U_ff[b, a, t] + K[b, t] (x_t − X[b, t])``
+        from ``x0 (B, n)`` (absolute or, ``internal``, internal states), in compiled code.
+
+        X: (B, N+1, n) nominal; U_ff: (B, A, N, m); K: (B, N, m, n) ->
+        ``(X^ (B, A, N+1, n), U^ (B, A, N, m))``, or None where the compiled kernel does not
+        apply (torch backend, gradients, non-CPU tensors, fewer than 10 rollouts).
+        """
+        B, A, N, m = U_ff.shape
+        if B * A < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U_ff) or K.requires_grad:
+            return None
+        dt = self.dtype
+        c = lambda t: t.detach().to(dt).contiguous().numpy()  # noqa: E731
+        owner = np.repeat(np.arange(B, dtype=np.int64), A)
+        x0s = np.repeat(c(x0), A, axis=0)
+        Xh, Uh = self._kernel.policy_rollout(x0s, c(X), c(U_ff).reshape(B * A, N, m), c(K),
+                                             owner, internal=internal)
+        n = X.shape[-1]
+        return (torch.from_numpy(Xh).reshape(B, A, N + 1, n),
+                torch.from_numpy(Uh).reshape(B, A, N, m))
+
+    def cloud_residuals(self, X: torch.Tensor, U: torch.Tensor, offsets: torch.Tensor, *,
+                        internal: bool = False):
+        """The collocation cloud's next-state residuals in compiled code.
+
+        X: (B, N+1, n) nominal (absolute or, ``internal``, internal states), U: (B, N, m),
+        offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``,
+        or None where the compiled kernel does not apply.
+        """
+        B, N1, n = X.shape
+        p = offsets.shape[0]
+        if (B * (N1 - 1) * p < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U)
+                or offsets.requires_grad or X.dtype != self.dtype or U.dtype != self.dtype):
+            return None
+        c = lambda t: t.detach().to(self.dtype).contiguous().numpy()  # noqa: E731
+        dY = self._kernel.cloud_residuals(c(X), c(U), c(offsets), internal=internal)
+        return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
 
     def step_internal_jacobians(self, z: torch.Tensor, u: torch.Tensor):
         """:meth:`step_internal` and its Jacobians ``F_z (..., nz, nz)``, ``F_u (..., nz, m)``."""

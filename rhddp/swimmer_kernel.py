@@ -390,6 +390,43 @@ class Kernel:
             _step_batch(*args, self._bounds(X.shape[0]))
         return out
 
+    def policy_rollout(self, x0: np.ndarray, Xn: np.ndarray, Uff: np.ndarray, K: np.ndarray,
+                       owner: np.ndarray, internal: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Closed-loop rollouts ``(S, N+1, n)``, ``(S, N, m)`` (see
+        :func:`_policy_rollout_range`) for contiguous arrays of one float dtype."""
+        t = x0.dtype.type
+        S, N, m = Uff.shape
+        Xout = np.empty((S, N + 1, x0.shape[1]), dtype=x0.dtype)
+        Uout = np.empty((S, N, m), dtype=x0.dtype)
+        args = (x0, Xn, Uff, K, owner, self.params[t], self.mu[t], t(self.total_mass),
+                t(self.dt), internal, Xout, Uout)
+        n_blocks = -(-S // _BLOCK)
+        threads = _threads() if S >= _PARALLEL_MIN_BATCH else 1
+        if threads == 1:
+            _policy_rollout_range(*args, 0, S)
+        else:
+            _policy_rollout_batch(*args, max(1, min(threads, n_blocks)))
+        return Xout, Uout
+
+    def cloud_residuals(self, X: np.ndarray, U: np.ndarray, offs: np.ndarray,
+                        internal: bool = False) -> np.ndarray:
+        """``[1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]`` as ``(B N p, 1+n)`` (see
+        :func:`_cloud_range`) for contiguous arrays of one float dtype."""
+        t = X.dtype.type
+        B, N1, n = X.shape
+        S = B * (N1 - 1) * offs.shape[0]
+        dY = np.empty((S, 1 + n), dtype=X.dtype)
+        args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.dt),
+                internal, dY)
+        n_blocks = -(-S // _BLOCK)
+        threads = _threads() if S >= _PARALLEL_MIN_BATCH else 1
+        if threads == 1:
+            _cloud_range(*args, 0, S)
+        else:
+            _cloud_batch(*args, max(1, min(threads, n_blocks)))
+        return dY
+
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         t = X.dtype.type
         out = np.empty_like(X)
@@ -802,3 +839,109 @@ def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_c
         a = (ci * n_blocks // n_chunks) * _BLOCK
         b = min(cols, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
         _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, a, b)
+
+
+# ---------------------------------------------------------------------------------------
+# Closed-loop rollouts (the DDP line search) in compiled code: every sample of a block follows
+# its own policy u_t = u_ff[s, t] + K[b, t] (x_t - X[b, t]) (b = owner[s], the problem whose
+# nominal X and gains K it uses), one blocked step per time step.
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout, Uout,
+                          s0, s1):
+    """Rollouts of the samples ``s0 <= s < s1``: ``x0 (S, n)``, nominal ``Xn (B, N+1, n)``,
+    ``Uff (S, N, m)``, gains ``K (B, N, m, n)``, ``owner (S,)`` -> ``Xout (S, N+1, n)``,
+    ``Uout (S, N, m)``."""
+    N, m = Uff.shape[1], Uff.shape[2]
+    n = x0.shape[1]
+    t_ = x0.dtype
+    xb, ob = np.zeros((n, _BLOCK), dtype=t_), np.empty((n, _BLOCK), dtype=t_)
+    ub = np.zeros((m, _BLOCK), dtype=t_)
+    dx = np.empty(n, dtype=t_)
+    work = _block_work(xb, P.shape[1])
+    for g0 in range(s0, s1, _BLOCK):
+        L = min(_BLOCK, s1 - g0)
+        for j in range(L):
+            for i in range(n):
+                xb[i, j] = x0[g0 + j, i]
+                Xout[g0 + j, 0, i] = x0[g0 + j, i]
+        for t in range(N):
+            for j in range(L):
+                s = g0 + j
+                b = owner[s]
+                for i in range(n):
+                    dx[i] = xb[i, j] - Xn[b, t, i]
+                for i in range(m):
+                    acc = 0.0
+                    for c in range(n):
+                        acc += K[b, t, i, c] * dx[c]
+                    ub[i, j] = Uff[s, t, i] + acc
+                    Uout[s, t, i] = ub[i, j]
+            _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+            for j in range(L):
+                for i in range(n):
+                    xb[i, j] = ob[i, j]
+                    Xout[g0 + j, t + 1, i] = ob[i, j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout, Uout,
+                          n_chunks):
+    """:func:`_policy_rollout_range` over all samples, ``n_chunks`` chunks of whole blocks in
+    parallel."""
+    S = x0.shape[0]
+    n_blocks = (S + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        a = (ci * n_blocks // n_chunks) * _BLOCK
+        b = min(S, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout,
+                              Uout, a, b)
+
+
+# ---------------------------------------------------------------------------------------
+# Collocation clouds: the samples (x_k + dx_i, u_k + du_i) of every time step, stepped in
+# blocks, written straight into the homogeneous residuals [1, F - x_{k+1}] the Q-model fits.
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
+    """Cloud samples ``s0 <= s < s1`` of ``X (B, N+1, n)``, ``U (B, N, m)``, offsets
+    ``offs (p, n+m)``: sample ``s`` is point ``s % p`` of step ``s // p`` (problem-major).
+    Writes ``dY (B N p, 1+n)``."""
+    N, n = X.shape[1] - 1, X.shape[2]
+    m = U.shape[2]
+    p = offs.shape[0]
+    t_ = X.dtype
+    xb, ob = np.zeros((n, _BLOCK), dtype=t_), np.empty((n, _BLOCK), dtype=t_)
+    ub = np.zeros((m, _BLOCK), dtype=t_)
+    work = _block_work(xb, P.shape[1])
+    for g0 in range(s0, s1, _BLOCK):
+        L = min(_BLOCK, s1 - g0)
+        for j in range(L):
+            s = g0 + j
+            bk = s // p
+            i = s - bk * p
+            b = bk // N
+            k = bk - b * N
+            for c in range(n):
+                xb[c, j] = X[b, k, c] + offs[i, c]
+            for c in range(m):
+                ub[c, j] = U[b, k, c] + offs[i, n + c]
+        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+        for j in range(L):
+            s = g0 + j
+            bk = s // p
+            b = bk // N
+            k = bk - b * N
+            dY[s, 0] = 1.0
+            for c in range(n):
+                dY[s, 1 + c] = ob[c, j] - X[b, k + 1, c]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _cloud_batch(X, U, offs, P, mu, total_mass, dt, internal, dY, n_chunks):
+    """:func:`_cloud_range` over all samples, ``n_chunks`` chunks of whole blocks in
+    parallel."""
+    S = dY.shape[0]
+    n_blocks = (S + _BLOCK - 1) // _BLOCK
+    for ci in numba.prange(n_chunks):
+        a = (ci * n_blocks // n_chunks) * _BLOCK
+        b = min(S, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, a, b)

@@ -47,6 +47,12 @@ def line_search(
     B, N, m = U.shape
     A = alphas.shape[0]
     U_ff = U.unsqueeze(1) + alphas[None, :, None, None] * k.unsqueeze(1)  # (B, A, N, m)
+    hook = getattr(problem, "policy_rollout", None)
+    fused = None if hook is None else hook(X, U_ff, K)
+    if fused is not None:  # the problem's own (compiled) rollouts
+        Xh, Uh = fused
+        J = total_reward(problem, Xh, Uh)
+        return Xh, Uh, J, _finite(Xh, Uh, J)
     K_T = K.transpose(-1, -2)  # (B, N, n, m)
     x = X[:, :1].expand(B, A, X.shape[-1])
     xs, us = [x], []

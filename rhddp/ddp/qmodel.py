@@ -377,13 +377,20 @@ class CollocationModel(_Batched):
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
         n = cloud.n
         Xk = X[:, :-1]
-        Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
-        Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
-        Fc = problem.step(Xc, Uc)
-        rc = problem.reward(Xc, Uc)
+        hook = getattr(problem, "cloud_samples", None)
+        samples = None if hook is None else hook(X, U, cloud.offsets)
+        if samples is not None:  # the problem's own (compiled) cloud, the same numbers
+            self.dY, rc = samples
+        else:
+            Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
+            Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
+            Fc = problem.step(Xc, Uc)
+            rc = problem.reward(Xc, Uc)
+            # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous
+            # form.
+            self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1),
+                                 Fc - X[:, 1:].unsqueeze(2)], -1)
         self.r = problem.reward(Xk, U)  # (B, N) at the nominal, for Q_0
-        # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous form.
-        self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1), Fc - X[:, 1:].unsqueeze(2)], -1)
         self.dr = rc - self.r.unsqueeze(-1)
         self.cloud = cloud
         self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)

@@ -1,0 +1,131 @@
+"""The swimmer task's compiled solver hooks against the solver's generic torch paths.
+
+``SwimmerTask.policy_rollout`` (the line search's closed-loop rollouts) and
+``SwimmerTask.cloud_samples`` (the collocation cloud) are optional Problem hooks; with them
+disabled the solver steps the problem through ``step`` and ``reward``. Both routes must give the
+same numbers: the cloud bitwise (the same float operations), the rollouts to rounding (the
+feedback term is summed in another order than torch's baddbmm).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from unittest import mock
+
+import pytest
+import torch
+
+from rhddp.ddp import DDPSettings, solve
+from rhddp.ddp.forward import line_search, rollout
+from rhddp.ddp.qmodel import CollocationCloud, CollocationModel
+from rhddp.problem import SwimmerTask
+from rhddp.receding import base_task
+from rhddp.swimmer import Swimmer
+
+
+@contextlib.contextmanager
+def _generic(*hooks: str):
+    """Disable the named hooks of SwimmerTask (the solver then uses its torch paths)."""
+    with contextlib.ExitStack() as stack:
+        for h in hooks:
+            stack.enter_context(mock.patch.object(SwimmerTask, h, lambda *a, **k: None))
+        yield
+
+
+def _problem(n_links: int, coords: str, batch: int, dtype=torch.float64, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    sw = Swimmer(n_links, dtype=dtype)
+    x, _ = base_task(sw)
+    x = x.expand(batch, -1).clone()
+    x[:, sw.ANG] += 0.3 * torch.randn(batch, n_links, generator=g, dtype=torch.float64).to(dtype)
+    targets = sw.nose(x) + torch.randn(batch, 2, generator=g, dtype=torch.float64).to(dtype) * 3
+    task = SwimmerTask(sw, target=targets, coordinates=coords)
+    x0 = task.initial_state(x)
+    U = 0.3 * torch.randn(batch, 12, n_links - 1, generator=g, dtype=torch.float64).to(dtype)
+    X, _, _ = rollout(task, x0, U)
+    return task, X, U, g
+
+
+@pytest.mark.parametrize("coords", ["internal", "absolute"])
+@pytest.mark.parametrize("n_links,batch", [(3, 1), (5, 2), (10, 1), (10, 7)])
+def test_policy_rollout_equals_the_solver_loop(coords, n_links, batch):
+    task, X, U, g = _problem(n_links, coords, batch)
+    n, m = X.shape[-1], U.shape[-1]
+    k = 0.2 * torch.randn(U.shape, generator=g, dtype=torch.float64)
+    K = 0.2 * torch.randn(batch, U.shape[1], m, n, generator=g, dtype=torch.float64)
+    alphas = torch.logspace(0.0, -3.0, 11, dtype=torch.float64)
+    U_ff = U.unsqueeze(1) + alphas[None, :, None, None] * k.unsqueeze(1)
+    assert task.policy_rollout(X, U_ff, K) is not None  # the compiled path is taken
+    fused = line_search(task, X, U, k, K, alphas)
+    with _generic("policy_rollout"):
+        ref = line_search(task, X, U, k, K, alphas)
+    for a, b in zip(fused, ref, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
+    # alpha = 0 with K = 0 is the open-loop nominal
+    Xh, Uh = task.policy_rollout(X, U.unsqueeze(1).expand(-1, 10, -1, -1).contiguous(),
+                                 torch.zeros_like(K))
+    torch.testing.assert_close(Xh[:, 3], X, rtol=1e-13, atol=1e-13)
+
+
+def test_policy_rollout_float32_nan_and_small_batches():
+    task, X, U, g = _problem(4, "internal", 2, dtype=torch.float32)
+    n, m = X.shape[-1], U.shape[-1]
+    K = 0.1 * torch.randn(2, U.shape[1], m, n, generator=g).float()
+    U_ff = U.unsqueeze(1).expand(-1, 6, -1, -1).clone()
+    U_ff[1, 2, 5] = float("nan")  # one rollout of problem 1 goes non-finite from step 5 on
+    Xh, Uh = task.policy_rollout(X, U_ff, K)
+    assert Xh.dtype == torch.float32
+    assert bool(torch.isnan(Xh[1, 2, 6:]).all()) and bool(torch.isfinite(Xh[1, 2, :6]).all())
+    ok = torch.ones(2, 6, dtype=torch.bool)
+    ok[1, 2] = False
+    assert bool(torch.isfinite(Xh[ok]).all())
+    with _generic("policy_rollout"):
+        ref = line_search(task, X, U, torch.zeros_like(U), K,
+                          torch.zeros(6, dtype=torch.float32))
+    torch.testing.assert_close(Xh[0], ref[0][0], rtol=1e-5, atol=1e-5)
+    # fewer than 10 rollouts: not worth the compiled path, the solver's loop is used
+    assert task.policy_rollout(X[:1], U_ff[:1, :5], K[:1]) is None
+
+
+@pytest.mark.parametrize("coords", ["internal", "absolute"])
+@pytest.mark.parametrize("n_links,batch,pattern", [(3, 2, "minimal"), (5, 1, "symmetric"),
+                                                   (10, 1, "minimal")])
+def test_cloud_samples_equal_the_generic_cloud_bitwise(coords, n_links, batch, pattern):
+    task, X, U, _ = _problem(n_links, coords, batch, seed=n_links)
+    n, m = X.shape[-1], U.shape[-1]
+    cloud = CollocationCloud(n, m, scale=1e-3, pattern=pattern)
+    assert task.cloud_samples(X, U, cloud.offsets) is not None
+    fused = CollocationModel(task, X, U, cloud)
+    with _generic("cloud_samples"):
+        ref = CollocationModel(task, X, U, cloud)
+    for name in ("dY", "dr", "r", "finite_t"):
+        assert torch.equal(getattr(fused, name), getattr(ref, name)), name
+
+
+def test_cloud_samples_float32_and_non_finite_steps():
+    task, X, U, _ = _problem(4, "internal", 2, dtype=torch.float32)
+    cloud = CollocationCloud(X.shape[-1], U.shape[-1], scale=1e-2, dtype=torch.float32)
+    U = U.clone()
+    U[1, 4, 0] = float("inf")
+    fused = CollocationModel(task, X, U, cloud)
+    with _generic("cloud_samples"):
+        ref = CollocationModel(task, X, U, cloud)
+    assert fused.dY.dtype == torch.float32
+    assert torch.equal(fused.finite_t, ref.finite_t)
+    assert not bool(fused.finite_t[1, 4]) and int((~fused.finite_t).sum()) == 1
+    good = fused.finite_t
+    assert torch.equal(fused.dY[good], ref.dY[good])
+
+
+@pytest.mark.parametrize("q_model", ["collocation", "derivatives"])
+def test_solve_with_and_without_the_hooks(q_model):
+    """A whole DDP solve: same iterations, status and optimum either way."""
+    task, X, U, _ = _problem(5, "internal", 2, seed=3)
+    st = DDPSettings(q_model=q_model, max_iterations=8)
+    fused = solve(task, X[:, 0], U, st)
+    with _generic("policy_rollout", "cloud_samples"):
+        ref = solve(task, X[:, 0], U, st)
+    assert fused.status == ref.status
+    assert torch.equal(fused.iterations, ref.iterations)
+    torch.testing.assert_close(fused.total_reward, ref.total_reward, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(fused.U, ref.U, rtol=1e-8, atol=1e-8)
