@@ -158,7 +158,8 @@ class TrajectoryLibrary:
         """Indices of the nearest stored points: ``zq (..., nz)`` -> ``(...,)`` long.
 
         method: ``"brute"`` (one batched distance computation), ``"kdtree"`` (scipy's
-        cKDTree, built once per library), or ``"auto"`` (brute for small libraries).
+        cKDTree with sliding-midpoint splits, built once per library), or ``"auto"`` (brute
+        for small libraries).
         Both are exact; ties resolve to the lower index in ``brute``.
         """
         if zq.shape[-1] != self.z.shape[1]:
@@ -189,7 +190,11 @@ class TrajectoryLibrary:
         if self._tree is None:
             from scipy.spatial import cKDTree
 
-            self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy())
+            # sliding-midpoint splits (balanced_tree=False): trajectory points are clustered
+            # along curves, where median splits make poorer cells; queries measured 1.5x
+            # faster on trajectory-like libraries (benchmarks/bench_receding.py), same answers
+            self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy(),
+                                 balanced_tree=False)
         return self._tree
 
     # ------------------------------------------------------------------ I/O

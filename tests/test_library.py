@@ -45,6 +45,25 @@ def test_nearest_matches_plain_loop(method):
     assert lib.nearest(q, method).tolist() == nearest_loop(lib, q)
 
 
+def test_kdtree_equals_brute_force_on_a_trajectory_like_library():
+    """Clustered points along random walks (how library points lie), queries near them and
+    far away: the KD-tree (sliding-midpoint splits) finds the same nearest points."""
+    g = torch.Generator().manual_seed(5)
+    nz = 23
+    z = torch.cumsum(0.1 * torch.randn(30, 100, nz, generator=g, dtype=torch.float64), 1)
+    lib = TrajectoryLibrary(z=z.reshape(-1, nz), u=torch.zeros(3000, 9, dtype=torch.float64),
+                            K=torch.zeros(3000, 9, nz, dtype=torch.float64),
+                            metadata={"n_links": 10})
+    near = lib.z[torch.randint(0, 3000, (400,), generator=g)]
+    q = torch.cat((near + 0.05 * torch.randn(400, nz, generator=g, dtype=torch.float64),
+                   3.0 * torch.randn(100, nz, generator=g, dtype=torch.float64)))
+    brute = lib.nearest(q, "brute")
+    tree = lib.nearest(q, "kdtree")
+    d = lambda idx: ((q - lib.z[idx]) ** 2).sum(-1)  # noqa: E731
+    assert torch.equal(d(tree), d(brute))  # same distances (a tie may pick another index)
+    assert (tree == brute).float().mean() > 0.99
+
+
 def test_nearest_scaled_metric_and_batch_shape():
     scale = torch.linspace(0.1, 3.0, 9, dtype=torch.float64)
     lib = make_library(scale=scale)
