@@ -10,6 +10,7 @@
    pooling receding-horizon points), brute force vs KD-tree, per control step.
 
     python benchmarks/bench_receding.py [--links 3 5 10] [--steps 100] [--threads 1]
+        [--warm-iterations 10 2] [--q-models collocation] [--no-baseline]
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import torch
 
 from rhddp.controller import LibraryController
 from rhddp.coordinates import to_internal
-from rhddp.ddp import ModelCache
+from rhddp.ddp import ModelCache, solve
 from rhddp.ddp.qmodel import CollocationModel
 from rhddp.library import TrajectoryLibrary
 from rhddp.problem import SwimmerTask
@@ -40,13 +41,15 @@ class _NoReuse(ModelCache):
         return None
 
 
-def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True
-                  ) -> tuple[list[float], list[int], float]:
+def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True, warm: int = 10
+                  ) -> tuple[list[float], list[int], float, list[float]]:
     """``fast=False``: the baseline without the cross-step model reuse (ModelCache), without
     the compiled collocation backward sweep (the torch sweep instead) and without the task's
-    compiled line-search and cloud hooks."""
+    compiled line-search and cloud hooks. ``warm``: most DDP iterations per re-solve.
+    Returns step times, sweeps, the cold solve's time and the applied torques (T, m)."""
     sw = Swimmer(d)
-    st = RecedingSettings(ddp=dataclasses.replace(default_ddp(), q_model=q_model))
+    st = RecedingSettings(ddp=dataclasses.replace(default_ddp(), q_model=q_model),
+                          warm_iterations=warm)
     x, tg = base_task(sw)
     mpc = MPCController(sw, st)
     with contextlib.ExitStack() as stack:
@@ -59,18 +62,27 @@ def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True
 
 
 def _run(sw, mpc, x, tg, steps):
-    times, sweeps = [], []
+    """Times of ``steps`` warm control steps after a cold one. With capped re-solves
+    (``warm_iterations < 10``) each step's torque is also compared with a re-solve converged
+    to the tolerance from the same state and warm start (not timed)."""
+    times, sweeps, gaps = [], [], []
     t0 = time.perf_counter()
     mpc(to_internal(sw, x, tg))  # cold start, not counted
     cold = time.perf_counter() - t0
+    st = mpc.settings
+    converged = dataclasses.replace(st.ddp, max_iterations=10)
     for _ in range(steps):
         z = to_internal(sw, x, tg)
+        U_warm = mpc.U.clone()
         t0 = time.perf_counter()
         u = mpc(z).u
         times.append(time.perf_counter() - t0)
         sweeps.append(int(mpc.last_sweeps[0]))
+        if st.warm_iterations < 10:
+            ref = solve(mpc.task, z, U_warm, converged)
+            gaps.append(float((u - ref.U[:, 0]).abs().max()))
         x = sw.step(x, u)
-    return times, sweeps, cold
+    return times, sweeps, cold, gaps
 
 
 def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) -> float:
@@ -104,6 +116,10 @@ def main() -> None:
     ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
                     help="also time the baseline (no cross-step model reuse, torch backward "
                          "sweep) in the same run")
+    ap.add_argument("--warm-iterations", type=int, nargs="+", default=[10],
+                    help="most DDP iterations per warm re-solve (one row each; the default "
+                         "10 lets re-solves converge to the tolerance, 2 bounds a step's "
+                         "time); the baseline uses the first")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:
@@ -114,24 +130,32 @@ def main() -> None:
         pass
     lines = [f"threads: {args.threads}", "",
              "| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
-             "sweeps median | sweeps ≤ 2 | median / baseline |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "sweeps median | sweeps ≤ 2 | median / baseline | torque vs converged: median / max |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    first = args.warm_iterations[0]
     for d in args.links:
         for qm in args.q_models:
             base = None
-            for fast in (False, True) if args.baseline else (True,):
-                ts, sw, cold = rh_step_times(d, args.steps, qm, fast)
+            runs = [(False, first)] if args.baseline else []
+            runs += [(True, w) for w in args.warm_iterations]
+            for fast, warm in runs:
+                ts, sw, cold, gaps = rh_step_times(d, args.steps, qm, fast, warm)
                 ts_ms = sorted(1e3 * t for t in ts)
                 p95 = ts_ms[int(0.95 * (len(ts_ms) - 1))]
                 frac = sum(s <= 2 for s in sw) / len(sw)
                 med = statistics.median(ts_ms)
                 base = med if not fast else base
                 ratio = f"{med / base:.2f}" if base is not None else "-"
-                variant = "rhddp" if fast else "baseline"
+                variant = "baseline" if not fast else (
+                    "rhddp" if warm == 10 else f"rhddp, ≤ {warm} sweeps")
+                du = (f"{statistics.median(gaps):.1e} / {max(gaps):.1e}" if gaps else "-")
                 lines.append(f"| {d} | {qm} | {variant} | {cold:.2f} | "
                              f"{statistics.mean(ts_ms):.1f} | {med:.1f} | {p95:.1f} | "
-                             f"{statistics.median(sw):.0f} | {frac:.0%} | {ratio} |")
+                             f"{statistics.median(sw):.0f} | {frac:.0%} | {ratio} | {du} |")
                 print(lines[-1], flush=True)
+    lines += ["", "torque vs converged: per step, the largest |u − u*| of the applied torques "
+              "against a re-solve from the same state and warm start run to the tolerance "
+              "(≤ 10 iterations); only for capped re-solves (≤ 2 sweeps)."]
     lines += ["", "| controller | swimmers | library points | median per step (ms) |",
               "|---|---|---|---|"]
     for method in ("kdtree", "brute"):
