@@ -42,8 +42,9 @@ import pandas as pd  # noqa: E402
 Q_MODELS = ("derivatives", "collocation")
 CONF = Path(__file__).resolve().parents[1] / "conf"
 #: Bumped when what the tables measure changes, so that older tables are not reused
-#: (2: warm receding steps timed one by one).
-METHOD = 2
+#: (2: warm receding steps timed one by one; 3: re-measured after the vectorized blocked
+#: kernels and the compiled line-search and cloud hooks, which made the solver ~1.6× faster).
+METHOD = 3
 
 
 @dataclass(frozen=True)

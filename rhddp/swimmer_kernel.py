@@ -742,6 +742,23 @@ def _block_work(like, d):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_buffers(like, n, m, d):
+    """One block's columns ``xb (n, _BLOCK)``, ``ub (m, _BLOCK)`` (zeroed: padding columns
+    start as finite numbers), its output ``ob`` and the step's scratch, of ``like``'s dtype."""
+    t = like.dtype
+    return (np.zeros((n, _BLOCK), dtype=t), np.zeros((m, _BLOCK), dtype=t),
+            np.empty((n, _BLOCK), dtype=t), _block_work(like, d))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _chunk_span(ci, n_chunks, total):
+    """Samples ``[a, b)`` of chunk ``ci`` of ``n_chunks`` chunks of whole blocks."""
+    n_blocks = (total + _BLOCK - 1) // _BLOCK
+    return ((ci * n_blocks // n_chunks) * _BLOCK,
+            min(total, ((ci + 1) * n_blocks // n_chunks) * _BLOCK))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L):
     """One step of the first ``L`` columns of ``xb`` into ``ob``: RK4 (:func:`_rk4_block`)
     or, ``internal``, the internal-coordinate step (:func:`_internal_block`)."""
@@ -767,9 +784,7 @@ def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
     ``U (B, m)``."""
     B, n = X.shape
     m = U.shape[1]
-    xb, ob = np.zeros((n, _BLOCK), dtype=X.dtype), np.empty((n, _BLOCK), dtype=X.dtype)
-    ub = np.zeros((m, _BLOCK), dtype=X.dtype)
-    work = _block_work(X, P.shape[1])
+    xb, ub, ob, work = _block_buffers(X, n, m, P.shape[1])
     for blk in range(blk0, blk1):
         b0 = blk * _BLOCK
         L = min(_BLOCK, B - b0)
@@ -801,10 +816,7 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
     n = X.shape[1]
     m = U.shape[1]
     D = n + m
-    t = np.complex128
-    xb, ob = np.zeros((n, _BLOCK), dtype=t), np.empty((n, _BLOCK), dtype=t)
-    ub = np.zeros((m, _BLOCK), dtype=t)
-    work = _block_work(xb, P.shape[1])
+    xb, ub, ob, work = _block_buffers(np.empty(1, dtype=np.complex128), n, m, P.shape[1])
     for g0 in range(c0_, c1_, _BLOCK):
         L = min(_BLOCK, c1_ - g0)
         for j in range(L):
@@ -834,10 +846,8 @@ def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_c
     """:func:`_jac_blocked_range` over all columns, ``n_chunks`` chunks of whole blocks in
     parallel."""
     cols = X.shape[0] * (X.shape[1] + U.shape[1])
-    n_blocks = (cols + _BLOCK - 1) // _BLOCK
     for ci in numba.prange(n_chunks):
-        a = (ci * n_blocks // n_chunks) * _BLOCK
-        b = min(cols, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        a, b = _chunk_span(ci, n_chunks, cols)
         _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, a, b)
 
 
@@ -853,11 +863,8 @@ def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal
     ``Uout (S, N, m)``."""
     N, m = Uff.shape[1], Uff.shape[2]
     n = x0.shape[1]
-    t_ = x0.dtype
-    xb, ob = np.zeros((n, _BLOCK), dtype=t_), np.empty((n, _BLOCK), dtype=t_)
-    ub = np.zeros((m, _BLOCK), dtype=t_)
-    dx = np.empty(n, dtype=t_)
-    work = _block_work(xb, P.shape[1])
+    xb, ub, ob, work = _block_buffers(x0, n, m, P.shape[1])
+    dx = np.empty(n, dtype=x0.dtype)
     for g0 in range(s0, s1, _BLOCK):
         L = min(_BLOCK, s1 - g0)
         for j in range(L):
@@ -888,11 +895,8 @@ def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal
                           n_chunks):
     """:func:`_policy_rollout_range` over all samples, ``n_chunks`` chunks of whole blocks in
     parallel."""
-    S = x0.shape[0]
-    n_blocks = (S + _BLOCK - 1) // _BLOCK
     for ci in numba.prange(n_chunks):
-        a = (ci * n_blocks // n_chunks) * _BLOCK
-        b = min(S, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        a, b = _chunk_span(ci, n_chunks, x0.shape[0])
         _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout,
                               Uout, a, b)
 
@@ -908,10 +912,7 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
     N, n = X.shape[1] - 1, X.shape[2]
     m = U.shape[2]
     p = offs.shape[0]
-    t_ = X.dtype
-    xb, ob = np.zeros((n, _BLOCK), dtype=t_), np.empty((n, _BLOCK), dtype=t_)
-    ub = np.zeros((m, _BLOCK), dtype=t_)
-    work = _block_work(xb, P.shape[1])
+    xb, ub, ob, work = _block_buffers(X, n, m, P.shape[1])
     for g0 in range(s0, s1, _BLOCK):
         L = min(_BLOCK, s1 - g0)
         for j in range(L):
@@ -939,9 +940,6 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
 def _cloud_batch(X, U, offs, P, mu, total_mass, dt, internal, dY, n_chunks):
     """:func:`_cloud_range` over all samples, ``n_chunks`` chunks of whole blocks in
     parallel."""
-    S = dY.shape[0]
-    n_blocks = (S + _BLOCK - 1) // _BLOCK
     for ci in numba.prange(n_chunks):
-        a = (ci * n_blocks // n_chunks) * _BLOCK
-        b = min(S, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
+        a, b = _chunk_span(ci, n_chunks, dY.shape[0])
         _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, a, b)
