@@ -353,6 +353,16 @@ def _threads() -> int:
     return max(1, min(numba.get_num_threads(), torch.get_num_threads()))
 
 
+def _over_samples(range_fn, batch_fn, args: tuple, total: int) -> None:
+    """``range_fn(*args, 0, total)`` on one thread, or ``batch_fn(*args, n_chunks)`` (chunks
+    of whole blocks in parallel) for large batches when several threads are allowed."""
+    threads = _threads() if total >= _PARALLEL_MIN_BATCH else 1
+    if threads == 1:
+        range_fn(*args, 0, total)
+    else:
+        batch_fn(*args, max(1, min(threads, -(-total // _BLOCK))))
+
+
 class Kernel:
     """Binds the compiled kernels to one swimmer's parameters (float64 and float32)."""
 
@@ -401,12 +411,7 @@ class Kernel:
         Uout = np.empty((S, N, m), dtype=x0.dtype)
         args = (x0, Xn, Uff, K, owner, self.params[t], self.mu[t], t(self.total_mass),
                 t(self.dt), internal, Xout, Uout)
-        n_blocks = -(-S // _BLOCK)
-        threads = _threads() if S >= _PARALLEL_MIN_BATCH else 1
-        if threads == 1:
-            _policy_rollout_range(*args, 0, S)
-        else:
-            _policy_rollout_batch(*args, max(1, min(threads, n_blocks)))
+        _over_samples(_policy_rollout_range, _policy_rollout_batch, args, S)
         return Xout, Uout
 
     def cloud_residuals(self, X: np.ndarray, U: np.ndarray, offs: np.ndarray,
@@ -419,12 +424,7 @@ class Kernel:
         dY = np.empty((S, 1 + n), dtype=X.dtype)
         args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.dt),
                 internal, dY)
-        n_blocks = -(-S // _BLOCK)
-        threads = _threads() if S >= _PARALLEL_MIN_BATCH else 1
-        if threads == 1:
-            _cloud_range(*args, 0, S)
-        else:
-            _cloud_batch(*args, max(1, min(threads, n_blocks)))
+        _over_samples(_cloud_range, _cloud_batch, args, S)
         return dY
 
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:

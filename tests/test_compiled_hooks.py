@@ -129,3 +129,29 @@ def test_solve_with_and_without_the_hooks(q_model):
     assert torch.equal(fused.iterations, ref.iterations)
     torch.testing.assert_close(fused.total_reward, ref.total_reward, rtol=1e-10, atol=1e-10)
     torch.testing.assert_close(fused.U, ref.U, rtol=1e-8, atol=1e-8)
+
+
+def test_hooks_give_the_same_numbers_on_any_number_of_threads():
+    """Batches above the threading threshold run in chunks of whole blocks in parallel: the
+    results are those of one thread, bit for bit."""
+    import numba
+
+    task, X, U, g = _problem(5, "internal", 3, seed=7)
+    n, m = X.shape[-1], U.shape[-1]
+    K = 0.1 * torch.randn(3, U.shape[1], m, n, generator=g, dtype=torch.float64)
+    U_ff = U.unsqueeze(1) + 0.1 * torch.randn(3, 100, *U.shape[1:], generator=g,
+                                              dtype=torch.float64)
+    cloud = CollocationCloud(n, m, scale=1e-3)
+    before = numba.get_num_threads(), torch.get_num_threads()
+    out = []
+    try:
+        for threads in (1, numba.config.NUMBA_NUM_THREADS):
+            numba.set_num_threads(threads)
+            torch.set_num_threads(max(threads, 1))
+            out.append((*task.policy_rollout(X, U_ff, K),
+                        task.cloud_samples(X, U, cloud.offsets)[0]))
+    finally:
+        numba.set_num_threads(before[0])
+        torch.set_num_threads(before[1])
+    for a, b in zip(*out, strict=True):
+        assert torch.equal(a, b)
