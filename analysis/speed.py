@@ -102,4 +102,5 @@ common.update_numbers(args.figures, "speed", {
     "table_md": "\n".join(md),
     "fits": fits, "collocation_over_derivatives": {int(k): v for k, v in ratio.items()},
     "receding": rh, "dt_s": DT, "horizon": int(s.horizon.iloc[0]),
+    "receding_steps": int(rs.steps.iloc[0]) if len(rs) else 0,
 })
