@@ -24,7 +24,7 @@ from unittest import mock
 
 import torch
 
-from rhddp.controller import LibraryController
+from rhddp.controller import LibraryController, apply_limits
 from rhddp.coordinates import to_internal
 from rhddp.ddp import ModelCache, solve
 from rhddp.ddp.qmodel import CollocationModel
@@ -80,7 +80,8 @@ def _run(sw, mpc, x, tg, steps):
         sweeps.append(int(mpc.last_sweeps[0]))
         if st.warm_iterations < 10:
             ref = solve(mpc.task, z, U_warm, converged)
-            gaps.append(float((u - ref.U[:, 0]).abs().max()))
+            u_ref = apply_limits(ref.U[:, 0], z, mpc.limits, sw.n_links)  # as mpc(z) applies
+            gaps.append(float((u - u_ref).abs().max()))
         x = sw.step(x, u)
     return times, sweeps, cold, gaps
 

@@ -192,7 +192,8 @@ class TrajectoryLibrary:
 
             # sliding-midpoint splits (balanced_tree=False): trajectory points are clustered
             # along curves, where median splits make poorer cells; queries measured 1.5x
-            # faster on trajectory-like libraries (benchmarks/bench_receding.py), same answers
+            # faster on trajectory-like libraries (benchmarks/bench_receding.py); the search
+            # stays exact (a tie between equidistant points may resolve to another index)
             self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy(),
                                  balanced_tree=False)
         return self._tree

@@ -283,13 +283,15 @@ class Swimmer:
 
         X: (B, N+1, n) nominal; U_ff: (B, A, N, m); K: (B, N, m, n) ->
         ``(X^ (B, A, N+1, n), U^ (B, A, N, m))``, or None where the compiled kernel does not
-        apply (torch backend, gradients, non-CPU tensors, fewer than 10 rollouts).
+        apply (torch backend, gradients or dual tangents, non-CPU tensors, tensors not of the
+        swimmer's dtype, fewer than 10 rollouts).
         """
         B, A, N, m = U_ff.shape
-        if B * A < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U_ff) or K.requires_grad:
+        if (B * A < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U_ff)
+                or not self._use_kernel(x0, K)
+                or any(t.dtype != self.dtype for t in (x0, X, U_ff, K))):
             return None
-        dt = self.dtype
-        c = lambda t: t.detach().to(dt).contiguous().numpy()  # noqa: E731
+        c = lambda t: t.contiguous().numpy()  # noqa: E731
         owner = np.repeat(np.arange(B, dtype=np.int64), A)
         x0s = np.repeat(c(x0), A, axis=0)
         Xh, Uh = self._kernel.policy_rollout(x0s, c(X), c(U_ff).reshape(B * A, N, m), c(K),
@@ -304,14 +306,15 @@ class Swimmer:
 
         X: (B, N+1, n) nominal (absolute or, ``internal``, internal states), U: (B, N, m),
         offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``,
-        or None where the compiled kernel does not apply.
+        or None where the compiled kernel does not apply (as for :meth:`policy_rollout`).
         """
         B, N1, n = X.shape
         p = offsets.shape[0]
         if (B * (N1 - 1) * p < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U)
-                or offsets.requires_grad or X.dtype != self.dtype or U.dtype != self.dtype):
+                or not self._use_kernel(offsets, offsets)
+                or any(t.dtype != self.dtype for t in (X, U, offsets))):
             return None
-        c = lambda t: t.detach().to(self.dtype).contiguous().numpy()  # noqa: E731
+        c = lambda t: t.contiguous().numpy()  # noqa: E731
         dY = self._kernel.cloud_residuals(c(X), c(U), c(offsets), internal=internal)
         return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
 

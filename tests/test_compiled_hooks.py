@@ -136,6 +136,9 @@ def test_hooks_give_the_same_numbers_on_any_number_of_threads():
     results are those of one thread, bit for bit."""
     import numba
 
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one CPU: no parallel path to compare")
+
     task, X, U, g = _problem(5, "internal", 3, seed=7)
     n, m = X.shape[-1], U.shape[-1]
     K = 0.1 * torch.randn(3, U.shape[1], m, n, generator=g, dtype=torch.float64)
@@ -155,3 +158,26 @@ def test_hooks_give_the_same_numbers_on_any_number_of_threads():
         torch.set_num_threads(before[1])
     for a, b in zip(*out, strict=True):
         assert torch.equal(a, b)
+
+
+def test_hooks_fall_back_for_other_dtypes_and_dual_tangents():
+    """Tensors the kernel would convert or whose tangents it would drop go the generic way."""
+    import torch.autograd.forward_ad as fwAD
+
+    task, X, U, g = _problem(4, "internal", 2)
+    n, m = X.shape[-1], U.shape[-1]
+    K = 0.1 * torch.randn(2, U.shape[1], m, n, generator=g, dtype=torch.float64)
+    U_ff = U.unsqueeze(1).expand(-1, 6, -1, -1).contiguous()
+    offsets = CollocationCloud(n, m, scale=1e-3).offsets
+    assert task.policy_rollout(X, U_ff, K) is not None
+    assert task.policy_rollout(X.float(), U_ff.float(), K.float()) is None
+    assert task.cloud_samples(X.float(), U.float(), offsets.float()) is None
+    with fwAD.dual_level():
+        dual_K = fwAD.make_dual(K, torch.ones_like(K))
+        assert task.policy_rollout(X, U_ff, dual_K) is None
+        dual_off = fwAD.make_dual(offsets, torch.ones_like(offsets))
+        assert task.cloud_samples(X, U, dual_off) is None
+        # the generic line search carries the tangent of K through to the rewards
+        _, _, J, _ = line_search(task, X, U, torch.zeros_like(U), dual_K,
+                                 torch.ones(6, dtype=torch.float64))
+        assert fwAD.unpack_dual(J).tangent is not None

@@ -60,7 +60,9 @@ def test_kdtree_equals_brute_force_on_a_trajectory_like_library():
     brute = lib.nearest(q, "brute")
     tree = lib.nearest(q, "kdtree")
     d = lambda idx: ((q - lib.z[idx]) ** 2).sum(-1)  # noqa: E731
-    assert torch.equal(d(tree), d(brute))  # same distances (a tie may pick another index)
+    # the same nearest distances (brute force ranks by cdist, whose rounding differs from the
+    # exact distances in a near-tie; an exact tie may pick another index)
+    torch.testing.assert_close(d(tree), d(brute), rtol=1e-12, atol=0.0)
     assert (tree == brute).float().mean() > 0.99
 
 

@@ -368,7 +368,8 @@ class CollocationModel(_Batched):
     """Paper §2.2.2: least-squares fit of q = r + V'(F) on a fixed cloud around (X, U).
 
     X: (B, N+1, n), U: (B, N, m). All N*p cloud points go through ``problem.step`` and
-    ``problem.reward`` in one call each.
+    ``problem.reward`` in one call each, or through the problem's optional ``cloud_samples``
+    hook (the same numbers, computed by the problem; see :mod:`rhddp.problem`).
     """
 
     _batched = ("r", "dr", "dY", "finite_t")
