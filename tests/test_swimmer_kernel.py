@@ -43,16 +43,21 @@ def test_blocked_step_equals_per_sample_kernel_and_torch(n_links, batch):
     torch.testing.assert_close(blocked, ref.step(x, u), rtol=1e-12, atol=1e-12)
 
 
-def test_blocked_step_float32_and_nan_rows():
-    sw = Swimmer(6, dtype=torch.float32)
-    ref = Swimmer(6, dtype=torch.float32, backend="torch")
-    g = torch.Generator().manual_seed(0)
-    x = torch.randn(100, sw.state_dim, generator=g).float()
+@pytest.mark.parametrize("internal", [False, True])
+def test_blocked_step_float32_and_nan_rows(internal):
+    """float32 blocks (absolute or internal states) against torch, and a non-finite input
+    row stays in its own row."""
+    sw = Swimmer(5, dtype=torch.float32)
+    ref = Swimmer(5, dtype=torch.float32, backend="torch")
+    step = (lambda s: s.step_internal) if internal else (lambda s: s.step)  # noqa: E731
+    n = 2 * 5 + 3 if internal else sw.state_dim
+    g = torch.Generator().manual_seed(int(internal))
+    x = torch.randn(100, n, generator=g).float()
     u = torch.randn(100, sw.action_dim, generator=g).float()
-    torch.testing.assert_close(sw.step(x, u), ref.step(x, u), rtol=2e-5, atol=2e-5)
-    x[7] = float("nan")
-    out = sw.step(x, u, check=False)
-    assert bool(torch.isnan(out[7]).all())
+    torch.testing.assert_close(step(sw)(x, u), step(ref)(x, u), rtol=2e-5, atol=2e-5)
+    x[7, 3] = float("nan")
+    out = step(sw)(x, u, check=False)
+    assert bool(torch.isnan(out[7]).any())
     assert bool(torch.isfinite(out[torch.arange(100) != 7]).all())
 
 
@@ -71,20 +76,6 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
     blocked = sw.step_internal(z, u)
     torch.testing.assert_close(blocked, _per_sample(sw, z, u, True), rtol=1e-13, atol=1e-13)
     torch.testing.assert_close(blocked, ref.step_internal(z, u), rtol=1e-12, atol=1e-12)
-
-
-def test_blocked_internal_step_float32_and_nan_rows():
-    sw = Swimmer(4, dtype=torch.float32)
-    ref = Swimmer(4, dtype=torch.float32, backend="torch")
-    g = torch.Generator().manual_seed(1)
-    z = torch.randn(70, 11, generator=g).float()
-    u = torch.randn(70, 3, generator=g).float()
-    torch.testing.assert_close(sw.step_internal(z, u), ref.step_internal(z, u), rtol=2e-5,
-                               atol=2e-5)
-    z[3, 5] = float("nan")
-    out = sw.step_internal(z, u, check=False)
-    assert bool(torch.isnan(out[3]).any())
-    assert bool(torch.isfinite(out[torch.arange(70) != 3]).all())
 
 
 @pytest.mark.parametrize("internal", [False, True])
