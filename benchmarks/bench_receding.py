@@ -33,6 +33,9 @@ from rhddp.problem import SwimmerTask
 from rhddp.receding import MPCController, RecedingSettings, base_task, default_ddp
 from rhddp.swimmer import Swimmer
 
+#: The receding default of iterations per warm re-solve, enough to converge to the tolerance.
+_CONVERGED = RecedingSettings().warm_iterations
+
 
 class _NoReuse(ModelCache):
     """Baseline: every re-solve builds its first model in full."""
@@ -41,7 +44,8 @@ class _NoReuse(ModelCache):
         return None
 
 
-def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True, warm: int = 10
+def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True,
+                  warm: int = _CONVERGED
                   ) -> tuple[list[float], list[int], float, list[float]]:
     """``fast=False``: the baseline without the cross-step model reuse (ModelCache), without
     the compiled collocation backward sweep (the torch sweep instead) and without the task's
@@ -70,7 +74,7 @@ def _run(sw, mpc, x, tg, steps):
     mpc(to_internal(sw, x, tg))  # cold start, not counted
     cold = time.perf_counter() - t0
     st = mpc.settings
-    converged = dataclasses.replace(st.ddp, max_iterations=10)
+    converged = dataclasses.replace(st.ddp, max_iterations=_CONVERGED)
     for _ in range(steps):
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
@@ -78,7 +82,7 @@ def _run(sw, mpc, x, tg, steps):
         u = mpc(z).u
         times.append(time.perf_counter() - t0)
         sweeps.append(int(mpc.last_sweeps[0]))
-        if st.warm_iterations < 10:
+        if st.warm_iterations < _CONVERGED:
             ref = solve(mpc.task, z, U_warm, converged)
             u_ref = apply_limits(ref.U[:, 0], z, mpc.limits, sw.n_links)  # as mpc(z) applies
             gaps.append(float((u - u_ref).abs().max()))
@@ -86,25 +90,36 @@ def _run(sw, mpc, x, tg, steps):
     return times, sweeps, cold, gaps
 
 
-def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) -> float:
+def trajectory_library(points: int, queries: int, d: int
+                       ) -> tuple[TrajectoryLibrary, torch.Tensor]:
+    """A trajectory-like library (100 seeded random walks of ``points // 100`` internal states)
+    and ``queries`` query states near its points."""
     g = torch.Generator().manual_seed(0)
     nz, m = 2 * d + 3, d - 1
-    # trajectory-like clouds: 100 random walks
     walks = torch.randn(100, points // 100, nz, generator=g, dtype=torch.float64) * 0.1
     z = torch.cumsum(walks, 1).reshape(-1, nz)
     lib = TrajectoryLibrary(z=z, u=torch.randn(len(z), m, generator=g, dtype=torch.float64),
                             K=torch.randn(len(z), m, nz, generator=g, dtype=torch.float64),
                             metadata={"n_links": d})
-    ctl = LibraryController(lib, method=method)
     q = z[torch.randint(0, len(z), (queries,), generator=g)]
-    q = q + 0.05 * torch.randn(queries, nz, generator=g, dtype=torch.float64)
-    ctl(q)
+    return lib, q + 0.05 * torch.randn(queries, nz, generator=g, dtype=torch.float64)
+
+
+def median_time(fn, repeats: int = 20) -> float:
+    """Median seconds of ``repeats`` calls of ``fn()`` after one untimed call."""
+    fn()
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        ctl(q)
+        fn()
         ts.append(time.perf_counter() - t0)
     return statistics.median(ts)
+
+
+def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) -> float:
+    lib, q = trajectory_library(points, queries, d)
+    ctl = LibraryController(lib, method=method)
+    return median_time(lambda: ctl(q), repeats)
 
 
 def main() -> None:
@@ -117,7 +132,7 @@ def main() -> None:
     ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
                     help="also time the baseline (no cross-step model reuse, torch backward "
                          "sweep) in the same run")
-    ap.add_argument("--warm-iterations", type=int, nargs="+", default=[10],
+    ap.add_argument("--warm-iterations", type=int, nargs="+", default=[_CONVERGED],
                     help="most DDP iterations per warm re-solve (one row each; the default "
                          "10 lets re-solves converge to the tolerance, 2 bounds a step's "
                          "time); the baseline uses the first")
@@ -148,7 +163,7 @@ def main() -> None:
                 base = med if not fast else base
                 ratio = f"{med / base:.2f}" if base is not None else "-"
                 variant = "baseline" if not fast else (
-                    "rhddp" if warm == 10 else f"rhddp, ≤ {warm} sweeps")
+                    "rhddp" if warm == _CONVERGED else f"rhddp, ≤ {warm} sweeps")
                 du = (f"{statistics.median(gaps):.1e} / {max(gaps):.1e}" if gaps else "-")
                 lines.append(f"| {d} | {qm} | {variant} | {cold:.2f} | "
                              f"{statistics.mean(ts_ms):.1f} | {med:.1f} | {p95:.1f} | "

@@ -191,8 +191,8 @@ class TrajectoryLibrary:
             from scipy.spatial import cKDTree
 
             # sliding-midpoint splits (balanced_tree=False): trajectory points are clustered
-            # along curves, where median splits make poorer cells; queries measured 1.5x
-            # faster on trajectory-like libraries (benchmarks/bench_receding.py); the search
+            # along curves, where median splits make poorer cells; queries measured 1.1-1.5x
+            # faster on trajectory-like libraries (benchmarks/bench_components.py); the search
             # stays exact (a tie between equidistant points may resolve to another index)
             self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy(),
                                  balanced_tree=False)

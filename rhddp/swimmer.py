@@ -287,9 +287,7 @@ class Swimmer:
         swimmer's dtype, fewer than 10 rollouts).
         """
         B, A, N, m = U_ff.shape
-        if (B * A < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U_ff)
-                or not self._use_kernel(x0, K)
-                or any(t.dtype != self.dtype for t in (x0, X, U_ff, K))):
+        if not self._compiled_batch(B * A, x0, X, U_ff, K):
             return None
         c = lambda t: t.contiguous().numpy()  # noqa: E731
         owner = np.repeat(np.arange(B, dtype=np.int64), A)
@@ -310,9 +308,7 @@ class Swimmer:
         """
         B, N1, n = X.shape
         p = offsets.shape[0]
-        if (B * (N1 - 1) * p < _BLOCKED_MIN_BATCH or not self._use_kernel(X, U)
-                or not self._use_kernel(offsets, offsets)
-                or any(t.dtype != self.dtype for t in (X, U, offsets))):
+        if not self._compiled_batch(B * (N1 - 1) * p, X, U, offsets):
             return None
         c = lambda t: t.contiguous().numpy()  # noqa: E731
         dY = self._kernel.cloud_residuals(c(X), c(U), c(offsets), internal=internal)
@@ -354,19 +350,26 @@ class Swimmer:
         jac = jac.reshape(*batch, n, n + m)
         return xn.reshape(*batch, n), jac[..., :n], jac[..., n:]
 
-    def _use_kernel(self, x: torch.Tensor, u: torch.Tensor) -> bool:
-        if self._kernel is None or x.device.type != "cpu":
+    def _use_kernel(self, *tensors: torch.Tensor) -> bool:
+        """Whether the compiled kernel may take these tensors: CPU, no gradients, no functorch
+        wrappers or forward-mode tangents (the kernel would drop them)."""
+        if self._kernel is None or any(t.device.type != "cpu" for t in tensors):
             return False
-        if x.requires_grad or u.requires_grad:
+        if any(t.requires_grad for t in tensors):
             if self.backend == "numba":
                 raise ValueError("backend='numba' cannot propagate gradients; use 'auto'")
             return False
         wrapped = torch._C._functorch.is_functorch_wrapped_tensor
-        if wrapped(x) or wrapped(u):
+        if any(wrapped(t) for t in tensors):
             return False
-        # forward-mode AD dual tensors carry a tangent the kernel would drop
         unpack = torch.autograd.forward_ad.unpack_dual
-        return unpack(x).tangent is None and unpack(u).tangent is None
+        return all(unpack(t).tangent is None for t in tensors)
+
+    def _compiled_batch(self, count: int, *tensors: torch.Tensor) -> bool:
+        """The compiled batch kernels (rollouts, clouds) apply: ``count`` samples, at least a
+        blocked batch, and tensors the kernel takes as they are (the swimmer's dtype)."""
+        return (count >= _BLOCKED_MIN_BATCH and self._use_kernel(*tensors)
+                and all(t.dtype == self.dtype for t in tensors))
 
     def _kernel_call(self, fn, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         batch = x.shape[:-1]

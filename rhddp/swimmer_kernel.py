@@ -480,8 +480,8 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
     Written for LLVM's loop vectorizer, which gives up on a loop that needs too many run-time
     alias checks (it cannot tell the rows of S, P and x apart): 2-D rows rather than a 3-D
     (r, i, b) scratch, the parameters read into scalars before each sample loop, few store
-    streams per loop, and no conditional loads inside one (measured here: 1.7× the speed of a
-    dynamics with the 3-D scratch, those loops unvectorized: 185 ns per sample, now 109).
+    streams per loop, and no conditional loads inside one (10-link steps at batch 4096 went
+    from 1.06e6 to 1.56e6 per second with this layout: ``benchmarks/bench_swimmer.py``).
     """
     d = P.shape[1]
     J = d - 1

@@ -51,17 +51,16 @@ def line_search(
     fused = None if hook is None else hook(X, U_ff, K)
     if fused is not None:  # the problem's own (compiled) rollouts
         Xh, Uh = fused
-        J = total_reward(problem, Xh, Uh)
-        return Xh, Uh, J, _finite(Xh, Uh, J)
-    K_T = K.transpose(-1, -2)  # (B, N, n, m)
-    x = X[:, :1].expand(B, A, X.shape[-1])
-    xs, us = [x], []
-    for t in range(N):
-        u = torch.baddbmm(U_ff[:, :, t], x - X[:, t : t + 1], K_T[:, t])
-        x = problem.step(x, u)
-        xs.append(x)
-        us.append(u)
-    Xh = torch.stack(xs, 2)
-    Uh = torch.stack(us, 2)
+    else:
+        K_T = K.transpose(-1, -2)  # (B, N, n, m)
+        x = X[:, :1].expand(B, A, X.shape[-1])
+        xs, us = [x], []
+        for t in range(N):
+            u = torch.baddbmm(U_ff[:, :, t], x - X[:, t : t + 1], K_T[:, t])
+            x = problem.step(x, u)
+            xs.append(x)
+            us.append(u)
+        Xh = torch.stack(xs, 2)
+        Uh = torch.stack(us, 2)
     J = total_reward(problem, Xh, Uh)
     return Xh, Uh, J, _finite(Xh, Uh, J)
