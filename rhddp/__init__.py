@@ -1,22 +1,46 @@
 """rhddp: Receding-Horizon Differential Dynamic Programming (Tassa, Erez & Smart, NIPS 2007).
 
-Conventions shared by every module: tensors carry leading batch dimensions, then time (where
-there is one), then the state/action dimension; ``n`` is the state dimension, ``m`` the action
-dimension, ``N`` the horizon; rewards are maximized.
+Conventions shared by every module (docs/design.md): tensors carry leading batch dimensions,
+then time (where there is one), then the state/action dimension; ``n`` is the state
+dimension, ``m`` the action dimension, ``N`` the horizon; rewards are maximized.
+
+The paper's pipeline, in the order data flows through it::
+
+    Swimmer -> SwimmerTask -> solve (DDPSettings) -> receding_horizon (RecedingSettings)
+            -> build_library -> TrajectoryLibrary -> LibraryController (Limits) -> simulate
+
+Names are imported lazily (PEP 562): ``import rhddp.ddp`` does not import the swimmer.
 """
 
-from rhddp.coordinates import from_internal, internal_dim, internal_slices, to_internal
-from rhddp.reward import internal_reward, reward_from_offset, swimmer_reward, target_reward
-from rhddp.swimmer import Swimmer
+from rhddp._lazy import lazy_exports
 
-__all__ = [
-    "Swimmer",
-    "from_internal",
-    "internal_dim",
-    "internal_reward",
-    "internal_slices",
-    "reward_from_offset",
-    "swimmer_reward",
-    "target_reward",
-    "to_internal",
-]
+_EXPORTS = {
+    # the swimmer: physics, coordinates, reward, task
+    "Swimmer": "rhddp.swimmer",
+    "SwimmerTask": "rhddp.swimmer",
+    "from_internal": "rhddp.swimmer",
+    "internal_dim": "rhddp.swimmer",
+    "internal_slices": "rhddp.swimmer",
+    "to_internal": "rhddp.swimmer",
+    "internal_reward": "rhddp.swimmer",
+    "reward_from_offset": "rhddp.swimmer",
+    "swimmer_reward": "rhddp.swimmer",
+    "target_reward": "rhddp.swimmer",
+    # the solver
+    "solve": "rhddp.ddp",
+    "DDPSettings": "rhddp.ddp",
+    "DDPResult": "rhddp.ddp",
+    "DDPStatus": "rhddp.ddp",
+    "QModel": "rhddp.ddp",
+    # receding horizon, library, control, closed loop
+    "receding_horizon": "rhddp.receding",
+    "RecedingSettings": "rhddp.receding",
+    "build_library": "rhddp.receding",
+    "MPCController": "rhddp.receding",
+    "TrajectoryLibrary": "rhddp.library",
+    "LibraryController": "rhddp.controller",
+    "Limits": "rhddp.controller",
+    "simulate": "rhddp.simulate",  # the module, callable as its simulate()
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -31,96 +31,15 @@ problem itself (None: the solver's own loop over ``step``); ``cloud_samples(X, U
 from __future__ import annotations
 
 import copy
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal
 
 import torch
 from torch import Tensor
 
 from rhddp.coordinates import to_internal
+from rhddp.ddp.problem import LinearQuadraticProblem, Problem, take_problems  # noqa: F401
 from rhddp.reward import action_cost, reward_from_offset, target_reward_derivatives
 from rhddp.swimmer import Swimmer
-
-
-@runtime_checkable
-class Problem(Protocol):
-    """A batched discrete-time optimal-control problem (reward maximized)."""
-
-    state_dim: int
-    action_dim: int
-
-    def step(self, x: Tensor, u: Tensor) -> Tensor:
-        """x: (B, ..., n), u: (B, ..., m) -> next state (B, ..., n)."""
-        ...
-
-    def reward(self, x: Tensor, u: Tensor) -> Tensor:
-        """x: (B, ..., n), u: (B, ..., m) -> per-step reward (B, ...)."""
-        ...
-
-    def final_reward(self, x: Tensor) -> Tensor:
-        """x: (B, ..., n) -> terminal reward (B, ...)."""
-        ...
-
-
-def take_problems(problem: Problem, idx: Tensor) -> Problem | None:
-    """The problem restricted to the batch rows ``idx`` (an optional ``take(idx)`` method;
-    a problem without per-problem parameters may return itself), or None if it has none."""
-    take = getattr(problem, "take", None)
-    return None if take is None else take(idx)
-
-
-def _quad(x: Tensor, M: Tensor) -> Tensor:
-    """0.5 x^T M x over the last dimension. x: (..., n), M: (n, n) -> (...)."""
-    return 0.5 * ((x @ M) * x).sum(-1)
-
-
-class LinearQuadraticProblem:
-    """x' = A x + B u + c; reward = -(1/2 x^T Q x + q^T x + 1/2 u^T R u + u^T S x + s^T u).
-
-    Final reward -(1/2 x^T Qf x + qf^T x). All matrices are shared by the batch.
-
-    A: (n, n), B: (n, m), c: (n,), Q: (n, n), q: (n,), R: (m, m), S: (m, n), s: (m,),
-    Qf: (n, n), qf: (n,). Omitted terms are zero (Qf defaults to Q).
-    """
-
-    def __init__(
-        self,
-        A: Tensor,
-        B: Tensor,
-        Q: Tensor,
-        R: Tensor,
-        *,
-        c: Tensor | None = None,
-        q: Tensor | None = None,
-        S: Tensor | None = None,
-        s: Tensor | None = None,
-        Qf: Tensor | None = None,
-        qf: Tensor | None = None,
-    ) -> None:
-        n, m = B.shape
-        zeros = A.new_zeros
-        self.state_dim, self.action_dim = n, m
-        self.A, self.B, self.Q, self.R = A, B, Q, R
-        self.c = zeros(n) if c is None else c
-        self.q = zeros(n) if q is None else q
-        self.S = zeros(m, n) if S is None else S
-        self.s = zeros(m) if s is None else s
-        self.Qf = Q if Qf is None else Qf
-        self.qf = zeros(n) if qf is None else qf
-
-    def step(self, x: Tensor, u: Tensor) -> Tensor:
-        return x @ self.A.T + u @ self.B.T + self.c
-
-    def reward(self, x: Tensor, u: Tensor) -> Tensor:
-        cost = _quad(x, self.Q) + x @ self.q + _quad(u, self.R)
-        cost = cost + ((u @ self.S) * x).sum(-1) + u @ self.s
-        return -cost
-
-    def final_reward(self, x: Tensor) -> Tensor:
-        return -(_quad(x, self.Qf) + x @ self.qf)
-
-    def take(self, idx: Tensor) -> LinearQuadraticProblem:
-        """The batch rows ``idx``: the matrices are shared, so the same problem."""
-        return self
 
 
 def _align(t: Tensor, x: Tensor) -> Tensor:

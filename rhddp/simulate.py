@@ -18,6 +18,7 @@ from typing import Protocol
 
 import torch
 
+from rhddp._lazy import callable_module
 from rhddp.controller import Controller
 from rhddp.coordinates import to_internal
 from rhddp.reward import swimmer_reward
@@ -291,3 +292,6 @@ def simulate(
         index=index, alive=alive_rec, reason=reason, diverged_step=div_step, noses=noses,
         dt=swimmer.dt, change_steps=list(change),
     )
+
+
+callable_module(__name__, simulate)  # ``rhddp.simulate(...)`` is this module's simulate()

@@ -1,5 +1,29 @@
-"""Batched DDP with derivative or collocation Q-models (DESIGN §4, paper §2.2)."""
+"""Batched DDP with derivative or collocation Q-models (docs/design.md §4, paper §2.2).
 
-from rhddp.ddp.solver import DDPHistory, DDPResult, DDPSettings, DDPStatus, ModelCache, solve
+Self-contained: nothing here imports the swimmer. A problem is anything that satisfies
+:class:`Problem` (see :mod:`rhddp.ddp.problem` for the optional capabilities). Names are
+imported lazily (PEP 562): ``rhddp.ddp.settings`` can be read without importing torch.
+"""
 
-__all__ = ["DDPHistory", "DDPResult", "DDPSettings", "DDPStatus", "ModelCache", "solve"]
+from rhddp._lazy import lazy_exports
+
+_EXPORTS = {
+    "DDPHistory": ".solver",
+    "DDPResult": ".solver",
+    "DDPStatus": ".solver",
+    "solve": ".solver",
+    "ModelCache": ".cache",
+    "DDPSettings": ".settings",
+    "QModel": ".settings",
+    "Problem": ".problem",
+    "LinearQuadraticProblem": ".problem",
+    "StepJacobians": ".problem",
+    "RewardDerivatives": ".problem",
+    "FinalRewardDerivatives": ".problem",
+    "Restrictable": ".problem",
+    "PolicyRollout": ".problem",
+    "CloudSamples": ".problem",
+    "capability": ".problem",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

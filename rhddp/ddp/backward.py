@@ -23,9 +23,21 @@ improvement of a step ``alpha k``: ``dV(alpha) = alpha dV1 + alpha^2 / 2 dV2`` w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import torch
 from torch import Tensor
+
+
+@runtime_checkable
+class FusedSweep(Protocol):
+    """A Q-model capability: the whole backward sweep below in compiled code (the collocation
+    model on CPU, :mod:`rhddp.ddp.backward_kernel`)."""
+
+    def fused_sweep(self, Vt_N: Tensor, mu: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor] | None:
+        """Vt_N: (B, 1+n, 1+n), mu: (B,) -> W (B, N, m, 1+n), Vt_all (B, N+1, 1+n, 1+n),
+        y0 (B, N, m), info (B,) (0 where every factorization succeeded); None declines."""
+        ...
 
 
 @dataclass
@@ -59,10 +71,10 @@ def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int, *, fused: bool = Tru
 
     model: a Q-model with ``q_tilde(k, Vt)`` and ``r`` (B, N); Vt_N: (B, 1+n, 1+n) final
     value model; mu: (B,) regularization; n: state dimension. ``fused``: let a model that
-    has one (``model.fused_sweep``, the collocation model on CPU) run its compiled sweep of
+    has one (:class:`FusedSweep`, the collocation model on CPU) run its compiled sweep of
     the same equations; otherwise the torch loop below.
     """
-    if fused and getattr(model, "fused_sweep", None) is not None:
+    if fused and isinstance(model, FusedSweep):
         out = model.fused_sweep(Vt_N, mu)
         if out is not None:
             W, Vt_all, y0, info = out

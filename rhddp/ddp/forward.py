@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from rhddp.problem import Problem
+from rhddp.ddp.problem import Problem
 
 
 def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:

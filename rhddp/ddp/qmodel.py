@@ -49,8 +49,17 @@ from typing import TYPE_CHECKING
 import torch
 from torch import Tensor
 
+from rhddp.ddp.problem import (
+    CloudSamples,
+    FinalRewardDerivatives,
+    RewardDerivatives,
+    StepJacobians,
+    capability,
+)
+from rhddp.ddp.settings import DDPSettings, QModel
+
 if TYPE_CHECKING:  # pragma: no cover - typing only
-    from rhddp.problem import Problem
+    from rhddp.ddp.problem import Problem
 
 
 def _directions(X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -104,9 +113,9 @@ def final_value(problem: Problem, X_N: Tensor) -> Tensor:
 
     From the problem's optional ``final_reward_derivatives(x) -> (r, r_x, r_xx)``, else by
     autograd."""
-    derivatives = getattr(problem, "final_reward_derivatives", None)
-    if derivatives is not None:
-        return _homogeneous(*derivatives(X_N))
+    hook = capability(problem, FinalRewardDerivatives)
+    if hook is not None:
+        return _homogeneous(*hook.final_reward_derivatives(X_N))
     return _homogeneous(*value_grad_hessian(problem.final_reward, X_N))
 
 
@@ -181,18 +190,27 @@ class DerivativeModel(_Batched):
     _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "finite_t")
     _timed = _batched
 
+    @classmethod
+    def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> None:
+        """What every model of one solve shares: nothing."""
+        return None
+
+    @classmethod
+    def build(cls, problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings,
+              context: None) -> DerivativeModel:
+        return cls(problem, X, U, second_order=settings.second_order)
+
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
         Xk = X[:, :-1]
         n = X.shape[-1]
-        reward_derivatives = getattr(problem, "reward_derivatives", None)
-        if reward_derivatives is not None:  # analytic (optional problem hook)
-            r, g, H = reward_derivatives(Xk, U)
+        analytic = capability(problem, RewardDerivatives)
+        if analytic is not None:
+            r, g, H = analytic.reward_derivatives(Xk, U)
         else:
             r, g, H = value_grad_hessian(problem.reward, Xk, U)
-        step_jacobians = getattr(problem, "step_jacobians", None)
-        if step_jacobians is not None:
-            # A problem may supply F_x, F_u itself (e.g. a compiled kernel).
-            _, F_x, F_u = step_jacobians(Xk, U)
+        jacobians = capability(problem, StepJacobians)
+        if jacobians is not None:  # e.g. a compiled kernel
+            _, F_x, F_u = jacobians.step_jacobians(Xk, U)
             F_z = torch.cat([F_x, F_u], -1).to(X.dtype)
         else:
             F_z = _jacobian(problem.step, Xk, U)[1]  # (B, N, n, n+m)
@@ -369,17 +387,29 @@ class CollocationModel(_Batched):
 
     X: (B, N+1, n), U: (B, N, m). All N*p cloud points go through ``problem.step`` and
     ``problem.reward`` in one call each, or through the problem's optional ``cloud_samples``
-    hook (the same numbers, computed by the problem; see :mod:`rhddp.problem`).
+    hook (the same numbers, computed by the problem; see :mod:`rhddp.ddp.problem`).
     """
 
     _batched = ("r", "dr", "dY", "finite_t")
     _timed = _batched
 
+    @classmethod
+    def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> CollocationCloud:
+        """What every model of one solve shares: the cloud and its fit operator."""
+        return CollocationCloud.cached(
+            n, m, scale=torch.as_tensor(settings.collocation_scale, dtype=dtype),
+            pattern=settings.collocation_pattern, dtype=dtype, device=device)
+
+    @classmethod
+    def build(cls, problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings,
+              context: CollocationCloud) -> CollocationModel:
+        return cls(problem, X, U, context)
+
     def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
         n = cloud.n
         Xk = X[:, :-1]
-        hook = getattr(problem, "cloud_samples", None)
-        samples = None if hook is None else hook(X, U, cloud.offsets)
+        hook = capability(problem, CloudSamples)
+        samples = None if hook is None else hook.cloud_samples(X, U, cloud.offsets)
         if samples is not None:  # the problem's own (compiled) cloud, the same numbers
             self.dY, rc = samples
         else:
@@ -427,3 +457,23 @@ class CollocationModel(_Batched):
         # Q_0 = r + V'_0 exactly at the centre (the fit's constant only matters off-centre).
         Qt[:, 0, 0] = 2.0 * (self.r[:, k] + V0)
         return Qt
+
+
+#: The class that builds each kind of Q-model. A model class offers ``context(n, m, settings,
+#: dtype, device)`` (what one solve's models share), ``build(problem, X, U, settings,
+#: context)``, ``q_tilde(k, Vt)``, ``r``, ``finite`` / ``finite_t`` and the batch operations
+#: of :class:`_Batched`; optionally ``fused_sweep`` (:class:`rhddp.ddp.backward.FusedSweep`).
+Q_MODELS: dict[QModel, type[DerivativeModel] | type[CollocationModel]] = {
+    QModel.derivatives: DerivativeModel,
+    QModel.collocation: CollocationModel,
+}
+
+
+def model_context(n: int, m: int, settings: DDPSettings, dtype, device):
+    """The per-solve context of ``settings.q_model`` (the collocation cloud, or None)."""
+    return Q_MODELS[QModel(settings.q_model)].context(n, m, settings, dtype, device)
+
+
+def build_model(problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings, context):
+    """The Q-model of kind ``settings.q_model`` at the nominal X: (B, N+1, n), U: (B, N, m)."""
+    return Q_MODELS[QModel(settings.q_model)].build(problem, X, U, settings, context)

@@ -10,15 +10,16 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import Literal
 
 import torch
 from torch import Tensor
 
 from rhddp.ddp.backward import Sweep, backward_sweep
+from rhddp.ddp.cache import ModelCache
 from rhddp.ddp.forward import line_search, rollout
-from rhddp.ddp.qmodel import CollocationCloud, CollocationModel, DerivativeModel, final_value
-from rhddp.problem import Problem, take_problems
+from rhddp.ddp.problem import Problem, take_problems
+from rhddp.ddp.qmodel import build_model, final_value, model_context
+from rhddp.ddp.settings import DDPSettings, QModel  # noqa: F401
 
 
 class DDPStatus(enum.Enum):
@@ -34,56 +35,6 @@ class DDPStatus(enum.Enum):
 _RUNNING = 0
 _CODES = (None, *DDPStatus)
 _CODE = {s: i for i, s in enumerate(_CODES) if s is not None}
-
-
-@dataclass(kw_only=True)
-class DDPSettings:
-    """Settings of :func:`solve` (the horizon comes from ``U0``).
-
-    q_model: ``"derivatives"`` (eq. 4) or ``"collocation"`` (paper §2.2.2).
-    max_iterations: most iterations (backward sweep + line search) per problem.
-    second_order: derivative model only: add ``V'_x . F_zz`` (full DDP) instead of
-        Gauss-Newton (iLQR).
-    collocation_scale: cloud radius, a float or one per dimension of ``[x, u]`` (n+m,).
-    collocation_pattern: ``"minimal"``, ``"symmetric"`` or a (p, n+m) tensor of offsets in
-        units of the scale (see :mod:`rhddp.ddp.qmodel`).
-    mu_init, mu_min, mu_max, mu_growth, mu_shrink: Levenberg-Marquardt schedule on ``Q_uu``
-        (Tassa et al. 2012): on failure ``delta = max(growth, delta*growth)``,
-        ``mu = max(mu_min, mu*delta)``; on success ``delta = min(shrink, delta*shrink)``,
-        ``mu = mu*delta``, set to 0 once below ``mu_min``.
-    line_search_steps, alpha_min: step sizes ``alpha``, log-spaced from 1 to ``alpha_min``,
-        all tried in one batched rollout.
-    accept_ratio: accept ``alpha`` when actual / expected improvement >= this.
-    tol_expected: converged when the full step's expected improvement is at most
-        ``tol_expected * (1 + |J|)`` ...
-    tol_control: ... and ``max |k| <= tol_control * (1 + max |U|)`` (with ``mu <= mu_min``).
-    """
-
-    q_model: Literal["derivatives", "collocation"] = "derivatives"
-    max_iterations: int = 200
-    second_order: bool = False
-    collocation_scale: float | tuple[float, ...] | Tensor = 1e-3
-    collocation_pattern: str | Tensor = "minimal"
-    mu_init: float = 0.0
-    mu_min: float = 1e-6
-    mu_max: float = 1e10
-    mu_growth: float = 2.0
-    mu_shrink: float = 0.5
-    line_search_steps: int = 11
-    alpha_min: float = 1e-3
-    accept_ratio: float = 0.1
-    tol_expected: float = 1e-10
-    tol_control: float = 1e-6
-
-    def __post_init__(self) -> None:
-        if self.q_model not in ("derivatives", "collocation"):
-            raise ValueError(
-                f"q_model must be 'derivatives' or 'collocation', got {self.q_model!r}"
-            )
-        if self.max_iterations < 0:
-            raise ValueError("max_iterations must be >= 0")
-        if not (0.0 < self.mu_shrink < 1.0 < self.mu_growth):
-            raise ValueError("need 0 < mu_shrink < 1 < mu_growth")
 
 
 @dataclass
@@ -152,87 +103,21 @@ def _decrease(mu: Tensor, delta: Tensor, mask: Tensor, st: DDPSettings) -> tuple
     return torch.where(mask, m, mu), torch.where(mask, d, delta)
 
 
-def _model(problem: Problem, X: Tensor, U: Tensor, st: DDPSettings, cloud):
-    if st.q_model == "collocation":
-        return CollocationModel(problem, X, U, cloud)
-    return DerivativeModel(problem, X, U, second_order=st.second_order)
-
-
 def _update_model(model, need: Tensor, problem: Problem, X: Tensor, U: Tensor,
                   st: DDPSettings, cloud):
     """The model at (X, U): built in full when there is none, rebuilt for the problems
     ``need`` only when the problem can be restricted to them (``take``), else in full."""
     if model is None:
-        return _model(problem, X, U, st, cloud)
+        return build_model(problem, X, U, st, cloud)
     if not bool(need.any()):
         return model
     if not bool(need.all()):
         idx = need.nonzero().squeeze(1)
         sub = take_problems(problem, idx)
         if sub is not None:
-            model.assign(idx, _model(sub, X[idx], U[idx], st, cloud))
+            model.assign(idx, build_model(sub, X[idx], U[idx], st, cloud))
             return model
-    return _model(problem, X, U, st, cloud)
-
-
-class ModelCache:
-    """Carries the Q-model from one :func:`solve` into the next (receding-horizon re-solves).
-
-    Pass the same cache to successive ``solve(problem, x0, U0, settings, cache=cache)`` calls
-    on the same ``problem`` object, unchanged between them (the cache recognises the problem by
-    identity: after changing its parameters, e.g. an absolute task's target, call
-    :meth:`clear`). After a solve it holds the final nominal ``(X, U)`` and the
-    Q-model there. When the next solve's initial rollout repeats that nominal one step later
-    (receding horizon with ``U0 = shift(U)`` and ``x0 = X[:, 1]``: ``X'_k = X_{k+1}`` for
-    ``k < N`` to a relative ``rtol``, ``U'_k = U_{k+1}`` for ``k < N-1``) for every problem,
-    the model's steps ``1..N-1`` become the new steps ``0..N-2`` and only the new last step is
-    evaluated: a step's raw data (cloud values or derivatives) depend only on
-    ``(x_k, u_k, x_{k+1})``, not on the value function. Otherwise the model is built in full.
-    A mismatch in ``rtol`` changes the model by ``O(rtol)``, far below the collocation fit's
-    own ``O(s)`` error; the tolerance used is ``max(rtol, 100 eps)`` of the states' dtype
-    (float32 plant and model states differ by rounding of ~1e-7). ``hits`` / ``misses`` count
-    the two cases.
-    """
-
-    def __init__(self, rtol: float = 1e-9) -> None:
-        self.rtol = float(rtol)
-        self.hits = 0
-        self.misses = 0
-        self.clear()
-
-    def clear(self) -> None:
-        """Forget the stored model (the next solve builds its own)."""
-        self._entry: tuple | None = None
-
-    def _key(self, problem: Problem, st: DDPSettings) -> tuple:
-        scale = st.collocation_scale
-        scale = tuple(torch.as_tensor(scale).flatten().tolist())
-        pattern = st.collocation_pattern
-        pattern = pattern if isinstance(pattern, str) else id(pattern)
-        return (id(problem), st.q_model, st.second_order, scale, pattern)
-
-    def store(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, model) -> None:
-        self._entry = (self._key(problem, st), problem, X, U, model)
-
-    def shifted_model(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, cloud):
-        """The model at ``(X, U)`` from the stored one, or None when it does not apply."""
-        if self._entry is None:
-            return None
-        key, stored_problem, Xp, Up, model = self._entry
-        if (key != self._key(problem, st) or stored_problem is not problem
-                or Xp.shape != X.shape or Up.shape != U.shape or Xp.dtype != X.dtype
-                or U.shape[1] < 2):
-            self.misses += 1
-            return None
-        tol = max(self.rtol, 100.0 * torch.finfo(X.dtype).eps)
-        same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= tol * (1.0 + Xp[:, 1:].abs())
-        same_u = U[:, :-1] == Up[:, 1:]
-        if not (bool(same_x.all()) and bool(same_u.all())):
-            self.misses += 1
-            return None
-        self.hits += 1
-        N = U.shape[1]
-        return model.shifted(_model(problem, X[:, N - 1 :], U[:, N - 1 :], st, cloud))
+    return build_model(problem, X, U, st, cloud)
 
 
 def solve(
@@ -286,16 +171,7 @@ def solve(
     alphas = torch.logspace(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
-    cloud = None
-    if st.q_model == "collocation":
-        cloud = CollocationCloud.cached(
-            n,
-            m,
-            scale=torch.as_tensor(st.collocation_scale, dtype=dtype),
-            pattern=st.collocation_pattern,
-            dtype=dtype,
-            device=device,
-        )
+    cloud = model_context(n, m, st, dtype, device)
 
     U = U0.clone()
     X, J, finite = rollout(problem, x0, U)

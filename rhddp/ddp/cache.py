@@ -1,0 +1,71 @@
+"""Carrying a Q-model from one solve to the next (receding-horizon re-solves,
+docs/design.md §5)."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from rhddp.ddp.problem import Problem
+from rhddp.ddp.qmodel import build_model
+from rhddp.ddp.settings import DDPSettings
+
+
+class ModelCache:
+    """Carries the Q-model from one :func:`solve` into the next (receding-horizon re-solves).
+
+    Pass the same cache to successive ``solve(problem, x0, U0, settings, cache=cache)`` calls
+    on the same ``problem`` object, unchanged between them (the cache recognises the problem by
+    identity: after changing its parameters, e.g. an absolute task's target, call
+    :meth:`clear`). After a solve it holds the final nominal ``(X, U)`` and the
+    Q-model there. When the next solve's initial rollout repeats that nominal one step later
+    (receding horizon with ``U0 = shift(U)`` and ``x0 = X[:, 1]``: ``X'_k = X_{k+1}`` for
+    ``k < N`` to a relative ``rtol``, ``U'_k = U_{k+1}`` for ``k < N-1``) for every problem,
+    the model's steps ``1..N-1`` become the new steps ``0..N-2`` and only the new last step is
+    evaluated: a step's raw data (cloud values or derivatives) depend only on
+    ``(x_k, u_k, x_{k+1})``, not on the value function. Otherwise the model is built in full.
+    A mismatch in ``rtol`` changes the model by ``O(rtol)``, far below the collocation fit's
+    own ``O(s)`` error; the tolerance used is ``max(rtol, 100 eps)`` of the states' dtype
+    (float32 plant and model states differ by rounding of ~1e-7). ``hits`` / ``misses`` count
+    the two cases.
+    """
+
+    def __init__(self, rtol: float = 1e-9) -> None:
+        self.rtol = float(rtol)
+        self.hits = 0
+        self.misses = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the stored model (the next solve builds its own)."""
+        self._entry: tuple | None = None
+
+    def _key(self, problem: Problem, st: DDPSettings) -> tuple:
+        scale = st.collocation_scale
+        scale = tuple(torch.as_tensor(scale).flatten().tolist())
+        pattern = st.collocation_pattern
+        pattern = pattern if isinstance(pattern, str) else id(pattern)
+        return (id(problem), st.q_model, st.second_order, scale, pattern)
+
+    def store(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, model) -> None:
+        self._entry = (self._key(problem, st), problem, X, U, model)
+
+    def shifted_model(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, cloud):
+        """The model at ``(X, U)`` from the stored one, or None when it does not apply."""
+        if self._entry is None:
+            return None
+        key, stored_problem, Xp, Up, model = self._entry
+        if (key != self._key(problem, st) or stored_problem is not problem
+                or Xp.shape != X.shape or Up.shape != U.shape or Xp.dtype != X.dtype
+                or U.shape[1] < 2):
+            self.misses += 1
+            return None
+        tol = max(self.rtol, 100.0 * torch.finfo(X.dtype).eps)
+        same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= tol * (1.0 + Xp[:, 1:].abs())
+        same_u = U[:, :-1] == Up[:, 1:]
+        if not (bool(same_x.all()) and bool(same_u.all())):
+            self.misses += 1
+            return None
+        self.hits += 1
+        N = U.shape[1]
+        return model.shifted(build_model(problem, X[:, N - 1 :], U[:, N - 1 :], st, cloud))
