@@ -12,8 +12,7 @@ import torch
 from rhddp.coordinates import to_internal
 from rhddp.ddp import DDPSettings, ModelCache, solve
 from rhddp.ddp.forward import rollout
-from rhddp.ddp.qmodel import CollocationCloud
-from rhddp.ddp.solver import _model
+from rhddp.ddp.qmodel import CollocationCloud, build_model
 from rhddp.problem import SwimmerTask
 from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
 from rhddp.swimmer import Swimmer
@@ -22,16 +21,19 @@ from rhddp.swimmer import Swimmer
 @pytest.fixture
 def builds(monkeypatch):
     """The (batch, horizon) of every Q-model the solver builds from now on."""
+    import rhddp.ddp.cache as cache
+    import rhddp.ddp.qmodel as qmodel
     import rhddp.ddp.solver as solver
 
     shapes: list[tuple[int, int]] = []
-    real = solver._model
+    real = qmodel.build_model
 
     def counting(problem, X, U, *args):
         shapes.append(tuple(U.shape[:2]))
         return real(problem, X, U, *args)
 
-    monkeypatch.setattr(solver, "_model", counting)
+    for module in (solver, cache):  # every caller of build_model
+        monkeypatch.setattr(module, "build_model", counting)
     return shapes
 
 
@@ -60,7 +62,7 @@ def test_shifted_model_equals_the_model_built_at_the_shifted_nominal(solved, q_m
                                     dtype=torch.float64)
     reused = cache.shifted_model(task, st, X1, U1, cloud)
     assert reused is not None and cache.hits == 1
-    fresh = _model(task, X1, U1, st, cloud)
+    fresh = build_model(task, X1, U1, st, cloud)
     for name in fresh._timed:
         a, b = getattr(reused, name), getattr(fresh, name)
         if a is None:

@@ -8,9 +8,9 @@ imported lazily (PEP 562): ``rhddp.ddp.settings`` can be read without importing 
 from rhddp._lazy import lazy_exports
 
 _EXPORTS = {
-    "DDPHistory": ".solver",
-    "DDPResult": ".solver",
-    "DDPStatus": ".solver",
+    "DDPHistory": ".result",
+    "DDPResult": ".result",
+    "DDPStatus": ".result",
     "solve": ".solver",
     "ModelCache": ".cache",
     "DDPSettings": ".settings",

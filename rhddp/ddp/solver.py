@@ -1,13 +1,19 @@
-"""DDP solver: settings, ``solve``, result and status (DESIGN §4, paper §2.2).
+"""DDP solver: ``solve`` as named stages over one iteration state (docs/design.md §4, paper
+§2.2).
 
 Notation: ``B`` independent problems, horizon ``N``, state dim ``n``, action dim ``m``;
 tensors are ``(B, [N or N+1], ...)``. The objective (sum of rewards plus final reward) is
 **maximized**; ``V0, Vx, Vxx`` are the quadratic model of the reward-to-go.
+
+One iteration is five stages, each a function named for its rule in :func:`solve`'s
+docstring: :func:`build_or_reuse_model` (rule 1), :func:`regularized_sweep` (rule 2),
+:func:`converged` (rule 3), the iteration limit (rule 4, in :func:`solve`),
+:func:`try_steps` and :func:`accept_or_reject` (rule 5). Every stage acts on all problems at
+once through masks; a stopped problem no longer changes.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
 
@@ -19,105 +25,219 @@ from rhddp.ddp.cache import ModelCache
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.problem import Problem, take_problems
 from rhddp.ddp.qmodel import build_model, final_value, model_context
-from rhddp.ddp.settings import DDPSettings, QModel  # noqa: F401
+from rhddp.ddp.result import DDPHistory, DDPResult, DDPStatus
+from rhddp.ddp.settings import DDPSettings
 
+__all__ = ["DDPHistory", "DDPResult", "DDPSettings", "DDPStatus", "ModelCache", "solve"]
 
-class DDPStatus(enum.Enum):
-    """Why a problem stopped. The values are messages."""
-
-    CONVERGED = "converged: the expected improvement and the policy update are negligible"
-    MAX_ITERATIONS = "stopped at the maximum number of iterations"
-    REGULARIZATION_LIMIT = "stopped: regularization mu exceeded mu_max without an improving step"
-    NON_FINITE = "stopped: non-finite dynamics, reward or derivatives (last finite iterate kept)"
-
-
-# Internal integer codes, 0 = still running.
+# Status codes of the iteration state; 0 = still running.
 _RUNNING = 0
 _CODES = (None, *DDPStatus)
 _CODE = {s: i for i, s in enumerate(_CODES) if s is not None}
+_HISTORY = ("reward", "expected", "actual", "mu", "alpha", "accepted", "running")
 
 
 @dataclass
-class DDPHistory:
-    """Per-iteration record, tensors of shape (I, B) for I iterations run.
+class Iterate:
+    """The state of one solve of B problems, updated in place by the stages.
 
-    reward: J after the iteration; expected / actual: improvement predicted by the model for
-    the chosen step (for alpha = 1 if none was accepted) and obtained; mu: regularization
-    the sweep used; alpha: accepted step size (0 if none); accepted: a step was taken;
-    running: the problem was still iterating.
-    """
-
-    reward: Tensor
-    expected: Tensor
-    actual: Tensor
-    mu: Tensor
-    alpha: Tensor
-    accepted: Tensor
-    running: Tensor
-
-
-@dataclass
-class DDPResult:
-    """Solution of B problems.
-
-    X: (B, N+1, n) states; U: (B, N, m) actions; k: (B, N, m) open-loop terms;
-    K: (B, N, m, n) gains; V0: (B, N+1), Vx: (B, N+1, n), Vxx: (B, N+1, n, n) value model;
-    total_reward: (B,) J; iterations: (B,) iterations run; status: one DDPStatus per
-    problem; mu: (B,) final regularization; expected_improvement: (B,) of a full step
-    under the final model; initial_reward: (B,) J of U0; history: per iteration.
-    ``k, K, V*`` come from the last successful backward sweep, at the final (X, U) unless the
-    problem stopped with NON_FINITE or REGULARIZATION_LIMIT during that sweep.
+    X: (B, N+1, n), U: (B, N, m) nominal; J: (B,) its objective; code: (B,) status code
+    (0 running); mu, delta: (B,) Levenberg-Marquardt regularization and its growth factor;
+    iterations: (B,) iterations run; k, K, Vt: the last successful sweep's policy and
+    homogeneous value model of each problem; dV_full: (B,) that sweep's full-step expected
+    improvement; model: the Q-model at the nominal (None before the first); stale: (B,) the
+    nominal moved since the model was built.
     """
 
     X: Tensor
     U: Tensor
+    J: Tensor
+    code: Tensor
+    mu: Tensor
+    delta: Tensor
     k: Tensor
     K: Tensor
-    V0: Tensor
-    Vx: Tensor
-    Vxx: Tensor
-    total_reward: Tensor
+    Vt: Tensor
     iterations: Tensor
-    status: list[DDPStatus]
-    mu: Tensor
-    expected_improvement: Tensor
-    initial_reward: Tensor
-    history: DDPHistory = field(repr=False)
+    dV_full: Tensor
+    stale: Tensor
+    model: object = None
+    history: dict[str, list[Tensor]] = field(default_factory=lambda: {k: [] for k in _HISTORY})
 
     @property
-    def converged(self) -> Tensor:
-        """(B,) bool."""
-        return torch.tensor([s is DDPStatus.CONVERGED for s in self.status])
+    def running(self) -> Tensor:
+        """(B,) bool: still iterating."""
+        return self.code == _RUNNING
+
+    def stop(self, mask: Tensor, status: DDPStatus) -> None:
+        """Give the running problems in ``mask`` their final status."""
+        self.code[mask & (self.code == _RUNNING)] = _CODE[status]
 
 
-def _increase(mu: Tensor, delta: Tensor, mask: Tensor, st: DDPSettings) -> tuple[Tensor, Tensor]:
-    d = torch.clamp(delta * st.mu_growth, min=st.mu_growth)
-    m = torch.clamp(mu * d, min=st.mu_min)
-    return torch.where(mask, m, mu), torch.where(mask, d, delta)
+def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> Iterate:
+    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped."""
+    B, N, m = U0.shape
+    n = x0.shape[-1]
+    U = U0.clone()
+    X, J, finite = rollout(problem, x0, U)
+    if X.shape[0] != B or J.shape != (B,):
+        raise ValueError(
+            f"the problem maps a batch of {B} to {tuple(J.shape)} rewards: its per-problem "
+            "parameters must have the batch size of x0 and U0"
+        )
+    dtype, device = x0.dtype, x0.device
+    code = torch.zeros(B, dtype=torch.long, device=device)
+    code[~finite] = _CODE[DDPStatus.NON_FINITE]
+    return Iterate(
+        X=X, U=U, J=J, code=code,
+        mu=torch.full((B,), st.mu_init, dtype=dtype, device=device),
+        delta=torch.ones(B, dtype=dtype, device=device),
+        k=U.new_zeros(B, N, m), K=U.new_zeros(B, N, m, n),
+        Vt=U.new_zeros(B, N + 1, 1 + n, 1 + n),
+        iterations=torch.zeros(B, dtype=torch.long, device=device),
+        dV_full=U.new_zeros(B),
+        stale=torch.ones(B, dtype=torch.bool, device=device),
+    )
 
 
-def _decrease(mu: Tensor, delta: Tensor, mask: Tensor, st: DDPSettings) -> tuple[Tensor, Tensor]:
-    d = torch.clamp(delta * st.mu_shrink, max=st.mu_shrink)
-    m = mu * d
+def increase_regularization(s: Iterate, mask: Tensor, st: DDPSettings) -> None:
+    """``delta = max(growth, delta*growth)``, ``mu = max(mu_min, mu*delta)`` where ``mask``;
+    a problem pushed past ``mu_max`` stops with REGULARIZATION_LIMIT."""
+    d = torch.clamp(s.delta * st.mu_growth, min=st.mu_growth)
+    m = torch.clamp(s.mu * d, min=st.mu_min)
+    s.mu, s.delta = torch.where(mask, m, s.mu), torch.where(mask, d, s.delta)
+    s.stop(mask & (s.mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
+
+
+def decrease_regularization(s: Iterate, mask: Tensor, st: DDPSettings) -> None:
+    """``delta = min(shrink, delta*shrink)``, ``mu = mu*delta`` (0 below ``mu_min``) where
+    ``mask``."""
+    d = torch.clamp(s.delta * st.mu_shrink, max=st.mu_shrink)
+    m = s.mu * d
     m = torch.where(m > st.mu_min, m, torch.zeros_like(m))
-    return torch.where(mask, m, mu), torch.where(mask, d, delta)
+    s.mu, s.delta = torch.where(mask, m, s.mu), torch.where(mask, d, s.delta)
 
 
-def _update_model(model, need: Tensor, problem: Problem, X: Tensor, U: Tensor,
-                  st: DDPSettings, cloud):
-    """The model at (X, U): built in full when there is none, rebuilt for the problems
-    ``need`` only when the problem can be restricted to them (``take``), else in full."""
-    if model is None:
-        return build_model(problem, X, U, st, cloud)
-    if not bool(need.any()):
-        return model
-    if not bool(need.all()):
-        idx = need.nonzero().squeeze(1)
-        sub = take_problems(problem, idx)
+def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
+                         cache: ModelCache | None) -> None:
+    """Rule 1: the Q-model at the nominal. On the first iteration the cache's shifted model
+    may serve; afterwards only the running problems whose nominal moved are rebuilt (all of
+    them when the problem is not :class:`~rhddp.ddp.problem.Restrictable`). A problem whose
+    model data are non-finite stops with NON_FINITE."""
+    running = s.running
+    if s.model is None and cache is not None:
+        s.model = cache.shifted_model(problem, st, s.X, s.U, context)
+        if s.model is not None:
+            s.stale[:] = False
+    need = running & s.stale
+    if s.model is None:
+        s.model = build_model(problem, s.X, s.U, st, context)
+    elif bool(need.any()):
+        sub = None
+        if not bool(need.all()):
+            idx = need.nonzero().squeeze(1)
+            sub = take_problems(problem, idx)
         if sub is not None:
-            model.assign(idx, build_model(sub, X[idx], U[idx], st, cloud))
-            return model
-    return build_model(problem, X, U, st, cloud)
+            s.model.assign(idx, build_model(sub, s.X[idx], s.U[idx], st, context))
+        else:
+            s.model = build_model(problem, s.X, s.U, st, context)
+    s.stale[:] = False
+    s.stop(running & ~s.model.finite, DDPStatus.NON_FINITE)
+
+
+def regularized_sweep(s: Iterate, problem: Problem, st: DDPSettings) -> Sweep:
+    """Rule 2: the backward sweep with each problem's ``mu``, repeated with a larger ``mu``
+    for the problems whose factorization failed (until it succeeds or ``mu > mu_max``).
+    The running problems keep the sweep's policy and value model."""
+    n = s.X.shape[-1]
+    Vt_N = final_value(problem, s.X[:, -1])
+    s.stop(~torch.isfinite(Vt_N).flatten(1).all(1), DDPStatus.NON_FINITE)
+    sweep = backward_sweep(s.model, Vt_N, s.mu, n)
+    fail = s.running & ~sweep.ok
+    while bool(fail.any()):
+        increase_regularization(s, fail, st)
+        fail &= s.running
+        if not bool(fail.any()):
+            break
+        idx = fail.nonzero().squeeze(1)
+        sub = backward_sweep(s.model.take(idx), Vt_N[idx], s.mu[idx], n)
+        sweep.assign(idx, sub)
+        fail[idx] = ~sub.ok
+    r3 = s.running[:, None, None]
+    s.k = torch.where(r3, sweep.k, s.k)
+    s.K = torch.where(r3[..., None], sweep.K, s.K)
+    s.Vt = torch.where(r3[..., None], sweep.Vt, s.Vt)
+    s.dV_full = torch.where(s.running, sweep.dV1 + 0.5 * sweep.dV2, s.dV_full)
+    return sweep
+
+
+def converged(s: Iterate, sweep: Sweep, st: DDPSettings) -> Tensor:
+    """Rule 3: (B,) the full step is negligible (expected improvement and policy update);
+    such a problem stops with CONVERGED if its model is undamped (``mu <= mu_min``)."""
+    dV = sweep.dV1 + 0.5 * sweep.dV2
+    small = (dV <= st.tol_expected * (1.0 + s.J.abs())) & (
+        s.k.abs().flatten(1).amax(1) <= st.tol_control * (1.0 + s.U.abs().flatten(1).amax(1))
+    )
+    s.stop(s.running & small & (s.mu <= st.mu_min), DDPStatus.CONVERGED)
+    return small
+
+
+@dataclass
+class Steps:
+    """Rule 5's candidate steps: rollouts Xh (B, A, N+1, n), Uh (B, A, N, m), their objective
+    Jh (B, A), finiteness (B, A) and expected improvement (B, A) for each step size."""
+
+    Xh: Tensor
+    Uh: Tensor
+    Jh: Tensor
+    finite: Tensor
+    expected: Tensor
+
+
+def try_steps(s: Iterate, problem: Problem, sweep: Sweep, alphas: Tensor) -> Steps:
+    """Rule 5, first half: every step size ``alpha`` rolled out in one batch."""
+    Xh, Uh, Jh, finite = line_search(problem, s.X, s.U, s.k, s.K, alphas)
+    return Steps(Xh, Uh, Jh, finite, sweep.expected(alphas))
+
+
+def accept_or_reject(s: Iterate, steps: Steps, search: Tensor, dV: Tensor, alphas: Tensor,
+                     st: DDPSettings) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Rule 5, second half, for the problems ``search``: a step is acceptable when finite and
+    its actual improvement is positive and at least ``accept_ratio`` times expected; the
+    acceptable step of highest objective becomes the nominal and ``mu`` shrinks. Without
+    one, a problem whose expected improvement is below the objective's rounding stops with
+    CONVERGED, the others' ``mu`` grows. Returns (accepted, alpha, actual, expected), (B,)."""
+    B = s.J.shape[0]
+    eps = torch.finfo(s.J.dtype).eps
+    dJ = steps.Jh - s.J[:, None]
+    ok = (steps.finite & (dJ > 0) & (dJ >= st.accept_ratio * steps.expected)
+          & search[:, None])
+    best = torch.where(ok, steps.Jh, torch.full_like(steps.Jh, -math.inf)).argmax(1)
+    accepted = ok.any(1)
+    rows = torch.arange(B, device=s.J.device)
+    acc3 = accepted[:, None, None]
+    s.X = torch.where(acc3, steps.Xh[rows, best], s.X)
+    s.U = torch.where(acc3, steps.Uh[rows, best], s.U)
+    J_new = steps.Jh[rows, best]
+    zero = torch.zeros_like(s.J)
+    actual = torch.where(accepted, J_new - s.J, zero)
+    expected = torch.where(accepted, steps.expected[rows, best],
+                           torch.where(search, dV, zero))
+    alpha = torch.where(accepted, alphas[best], zero)
+    s.J = torch.where(accepted, J_new, s.J)
+    decrease_regularization(s, accepted, st)
+    rejected = search & ~accepted
+    # Below the objective's floating-point resolution no improvement is measurable.
+    s.stop(rejected & (dV <= 100.0 * eps * (1.0 + s.J.abs())), DDPStatus.CONVERGED)
+    increase_regularization(s, rejected & s.running, st)
+    s.stale |= accepted
+    return accepted, alpha, actual, expected
+
+
+def record(s: Iterate, **values: Tensor) -> None:
+    """Append one iteration's per-problem values to the history."""
+    for key in _HISTORY:
+        s.history[key].append(values[key].clone())
 
 
 def solve(
@@ -136,30 +256,33 @@ def solve(
     the same up to ``cache.rtol`` effects, only cheaper). Each iteration applies, to every
     problem still running, these rules in this order:
 
-    1. **Model.** Build the Q-model (derivatives or collocation) at the nominal (X, U): in
-       full, or from the cache's shifted model on the first iteration, or not at all when no
-       problem's nominal changed since the last iteration (the model is a function of the
-       nominal only). A problem whose model (derivatives, cloud values) or initial rollout is
-       non-finite stops with NON_FINITE, keeping its last finite iterate.
-    2. **Backward sweep** with its current ``mu``. If ``mu I - Q_uu`` is not positive
-       definite at some step (batched Cholesky) or the sweep is non-finite, ``mu`` grows and
-       the sweep is repeated for those problems only; once ``mu > mu_max`` the problem stops
-       with REGULARIZATION_LIMIT.
-    3. **Convergence.** Let ``dV`` be the full step's expected improvement. The problem stops
-       with CONVERGED when ``dV <= tol_expected (1 + |J|)`` AND
-       ``max|k| <= tol_control (1 + max|U|)`` AND ``mu <= mu_min``. If the first two hold
-       but ``mu > mu_min``, ``mu`` shrinks and the iteration ends without a step: a damped
-       model in a shallow region predicts little and must not be taken for convergence.
+    1. **Model** (:func:`build_or_reuse_model`). Build the Q-model (derivatives or
+       collocation) at the nominal (X, U): in full, or from the cache's shifted model on the
+       first iteration, or not at all when no problem's nominal changed since the last
+       iteration (the model is a function of the nominal only). A problem whose model
+       (derivatives, cloud values) or initial rollout is non-finite stops with NON_FINITE,
+       keeping its last finite iterate.
+    2. **Backward sweep** (:func:`regularized_sweep`) with its current ``mu``. If
+       ``mu I - Q_uu`` is not positive definite at some step (batched Cholesky) or the sweep
+       is non-finite, ``mu`` grows and the sweep is repeated for those problems only; once
+       ``mu > mu_max`` the problem stops with REGULARIZATION_LIMIT.
+    3. **Convergence** (:func:`converged`). Let ``dV`` be the full step's expected
+       improvement. The problem stops with CONVERGED when ``dV <= tol_expected (1 + |J|)``
+       AND ``max|k| <= tol_control (1 + max|U|)`` AND ``mu <= mu_min``. If the first two
+       hold but ``mu > mu_min``, ``mu`` shrinks and the iteration ends without a step: a
+       damped model in a shallow region predicts little and must not be taken for
+       convergence.
     4. **Iteration limit.** A problem still running after ``max_iterations`` iterations
        stops with MAX_ITERATIONS (after the sweep of rule 2, so k, K, V match X, U).
-    5. **Line search.** All ``alpha`` (log-spaced 1 .. alpha_min) are rolled out in one
-       batch. A step is acceptable when its rollout is finite, its actual improvement is
-       positive and at least ``accept_ratio`` times the expected ``dV(alpha)``. The
-       acceptable step with the highest reward replaces the nominal and ``mu`` shrinks.
-       If none is acceptable the nominal is kept; if then ``dV <= 100 eps (1 + |J|)``, below
-       the floating-point resolution of the reward, the problem stops with CONVERGED
-       (nothing measurable is left to gain); otherwise ``mu`` grows (past ``mu_max``:
-       REGULARIZATION_LIMIT). Hence the reward never decreases.
+    5. **Line search** (:func:`try_steps`, :func:`accept_or_reject`). All ``alpha``
+       (log-spaced 1 .. alpha_min) are rolled out in one batch. A step is acceptable when
+       its rollout is finite, its actual improvement is positive and at least
+       ``accept_ratio`` times the expected ``dV(alpha)``. The acceptable step with the
+       highest reward replaces the nominal and ``mu`` shrinks. If none is acceptable the
+       nominal is kept; if then ``dV <= 100 eps (1 + |J|)``, below the floating-point
+       resolution of the reward, the problem stops with CONVERGED (nothing measurable is
+       left to gain); otherwise ``mu`` grows (past ``mu_max``: REGULARIZATION_LIMIT).
+       Hence the reward never decreases.
 
     A stopped problem no longer changes.
     """
@@ -167,160 +290,70 @@ def solve(
     B, N, m = U0.shape
     n = x0.shape[-1]
     dtype, device = x0.dtype, x0.device
-    eps = torch.finfo(dtype).eps
     alphas = torch.logspace(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
-    cloud = model_context(n, m, st, dtype, device)
-
-    U = U0.clone()
-    X, J, finite = rollout(problem, x0, U)
-    if X.shape[0] != B or J.shape != (B,):
-        raise ValueError(
-            f"the problem maps a batch of {B} to {tuple(J.shape)} rewards: its per-problem "
-            "parameters must have the batch size of x0 and U0"
-        )
-    J0 = J.clone()
-    code = torch.zeros(B, dtype=torch.long, device=device)
-    code[~finite] = _CODE[DDPStatus.NON_FINITE]
-    mu = torch.full((B,), st.mu_init, dtype=dtype, device=device)
-    delta = torch.ones(B, dtype=dtype, device=device)
-    iterations = torch.zeros(B, dtype=torch.long, device=device)
-    k = U.new_zeros(B, N, m)
-    K = U.new_zeros(B, N, m, n)
-    Vt = U.new_zeros(B, N + 1, 1 + n, 1 + n)
-    dV_full = U.new_zeros(B)
-    hist: dict[str, list[Tensor]] = {
-        key: [] for key in ("reward", "expected", "actual", "mu", "alpha", "accepted", "running")
-    }
-
-    def stop(mask: Tensor, status: DDPStatus) -> None:
-        code[mask & (code == _RUNNING)] = _CODE[status]
-
-    model = None
-    stale = torch.ones(B, dtype=torch.bool, device=device)  # nominal moved since the model
+    context = model_context(n, m, st, dtype, device)
+    s = initial_iterate(problem, x0, U0, st)
+    J0 = s.J.clone()
     for it in range(st.max_iterations + 1):
-        running = code == _RUNNING
-        if not bool(running.any()):
+        if not bool(s.running.any()):
             break
-        # Rule 1: model at the nominal, rebuilt only where a running problem's nominal moved.
-        if model is None and cache is not None and it == 0:
-            model = cache.shifted_model(problem, st, X, U, cloud)
-            if model is not None:
-                stale[:] = False
-        model = _update_model(model, running & stale, problem, X, U, st, cloud)
-        stale[:] = False
-        stop(running & ~model.finite, DDPStatus.NON_FINITE)
-        # Rule 2: regularized backward sweep, repeated where the factorization fails.
-        Vt_N = final_value(problem, X[:, -1])
-        stop(~torch.isfinite(Vt_N).flatten(1).all(1), DDPStatus.NON_FINITE)
-        sweep: Sweep = backward_sweep(model, Vt_N, mu, n)
-        fail = (code == _RUNNING) & ~sweep.ok
-        while bool(fail.any()):
-            mu, delta = _increase(mu, delta, fail, st)
-            stop(fail & (mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
-            fail &= code == _RUNNING
-            if not bool(fail.any()):
-                break
-            idx = fail.nonzero().squeeze(1)
-            sub = backward_sweep(model.take(idx), Vt_N[idx], mu[idx], n)
-            sweep.assign(idx, sub)
-            fail[idx] = ~sub.ok
-        running = code == _RUNNING
-        r3 = running[:, None, None]
-        k = torch.where(r3, sweep.k, k)
-        K = torch.where(r3[..., None], sweep.K, K)
-        Vt = torch.where(r3[..., None], sweep.Vt, Vt)
-        dV = sweep.dV1 + 0.5 * sweep.dV2
-        dV_full = torch.where(running, dV, dV_full)
-        # Rule 3: convergence, judged only on an undamped model.
-        small = (dV <= st.tol_expected * (1.0 + J.abs())) & (
-            k.abs().flatten(1).amax(1) <= st.tol_control * (1.0 + U.abs().flatten(1).amax(1))
-        )
-        stop(running & small & (mu <= st.mu_min), DDPStatus.CONVERGED)
-        # Rule 4: iteration limit.
-        if it == st.max_iterations:
-            stop(code == _RUNNING, DDPStatus.MAX_ITERATIONS)
+        build_or_reuse_model(s, problem, st, context, cache if it == 0 else None)
+        sweep = regularized_sweep(s, problem, st)
+        small = converged(s, sweep, st)
+        if it == st.max_iterations:  # rule 4
+            s.stop(s.running, DDPStatus.MAX_ITERATIONS)
             break
-        running = code == _RUNNING
+        running = s.running
         if not bool(running.any()):
             break
         soften = running & small
         search = running & ~soften
-        mu_used = mu.clone()
-        alpha = U.new_zeros(B)
-        actual = U.new_zeros(B)
-        expected = torch.where(search, dV, torch.zeros_like(dV))
+        mu_used = s.mu.clone()
+        dV = sweep.dV1 + 0.5 * sweep.dV2
+        zero = torch.zeros_like(s.J)
         accepted = torch.zeros(B, dtype=torch.bool, device=device)
-        # Rule 5: batched line search.
+        alpha, actual, expected = zero, zero, torch.where(search, dV, zero)
         if bool(search.any()):
-            Xh, Uh, Jh, fin = line_search(problem, X, U, k, K, alphas)
-            exp_a = sweep.expected(alphas)  # (B, A)
-            dJ = Jh - J[:, None]
-            ok = fin & (dJ > 0) & (dJ >= st.accept_ratio * exp_a) & search[:, None]
-            best = torch.where(ok, Jh, torch.full_like(Jh, -math.inf)).argmax(1)
-            accepted = ok.any(1)
-            rows = torch.arange(B, device=device)
-            acc3 = accepted[:, None, None]
-            X = torch.where(acc3, Xh[rows, best], X)
-            U = torch.where(acc3, Uh[rows, best], U)
-            J_new = Jh[rows, best]
-            actual = torch.where(accepted, J_new - J, actual)
-            expected = torch.where(accepted, exp_a[rows, best], expected)
-            alpha = torch.where(accepted, alphas[best], alpha)
-            J = torch.where(accepted, J_new, J)
-            mu, delta = _decrease(mu, delta, accepted, st)
-            rejected = search & ~accepted
-            # Below the reward's floating-point resolution no improvement is measurable.
-            stop(rejected & (dV <= 100.0 * eps * (1.0 + J.abs())), DDPStatus.CONVERGED)
-            rejected &= code == _RUNNING
-            mu, delta = _increase(mu, delta, rejected, st)
-            stop(rejected & (mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
-        mu, delta = _decrease(mu, delta, soften, st)
-        stale |= accepted
-        iterations += running.long()
-        for key, value in (
-            ("reward", J),
-            ("expected", expected),
-            ("actual", actual),
-            ("mu", mu_used),
-            ("alpha", alpha),
-            ("accepted", accepted),
-            ("running", running),
-        ):
-            hist[key].append(value.clone())
+            steps = try_steps(s, problem, sweep, alphas)
+            accepted, alpha, actual, expected = accept_or_reject(s, steps, search, dV, alphas,
+                                                                 st)
+        decrease_regularization(s, soften, st)
+        s.iterations += running.long()
+        record(s, reward=s.J, expected=expected, actual=actual, mu=mu_used, alpha=alpha,
+               accepted=accepted, running=running)
 
     if cache is not None:
-        if model is None or bool(stale.any()):  # a nominal moved after the last model
+        if s.model is None or bool(s.stale.any()):  # a nominal moved after the last model
             cache.clear()
         else:
-            cache.store(problem, st, X, U, model)
+            cache.store(problem, st, s.X, s.U, s.model)
+    return _result(s, J0)
+
+
+def _result(s: Iterate, J0: Tensor) -> DDPResult:
+    B = s.J.shape[0]
 
     def stacked(key: str, like: Tensor) -> Tensor:
-        return torch.stack(hist[key]) if hist[key] else like.new_zeros(0, B)
+        return torch.stack(s.history[key]) if s.history[key] else like.new_zeros(0, B)
 
-    history = DDPHistory(
-        reward=stacked("reward", J),
-        expected=stacked("expected", J),
-        actual=stacked("actual", J),
-        mu=stacked("mu", J),
-        alpha=stacked("alpha", J),
-        accepted=stacked("accepted", code.bool()),
-        running=stacked("running", code.bool()),
-    )
+    flags = s.code.bool()
+    history = DDPHistory(**{key: stacked(key, flags if key in ("accepted", "running") else s.J)
+                            for key in _HISTORY})
     return DDPResult(
-        X=X,
-        U=U,
-        k=k,
-        K=K,
-        V0=0.5 * Vt[..., 0, 0],
-        Vx=Vt[..., 1:, 0],
-        Vxx=Vt[..., 1:, 1:],
-        total_reward=J,
-        iterations=iterations,
-        status=[_CODES[c] for c in code.tolist()],
-        mu=mu,
-        expected_improvement=dV_full,
+        X=s.X,
+        U=s.U,
+        k=s.k,
+        K=s.K,
+        V0=0.5 * s.Vt[..., 0, 0],
+        Vx=s.Vt[..., 1:, 0],
+        Vxx=s.Vt[..., 1:, 1:],
+        total_reward=s.J,
+        iterations=s.iterations,
+        status=[_CODES[c] for c in s.code.tolist()],
+        mu=s.mu,
+        expected_improvement=s.dV_full,
         initial_reward=J0,
         history=history,
     )
