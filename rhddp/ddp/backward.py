@@ -1,4 +1,4 @@
-"""Regularized backward sweep (DESIGN §4, paper eqs. 5-6), batched over problems.
+"""Regularized backward sweep (docs/design.md §4, paper eqs. 5-6), batched over problems.
 
 With ``Qt`` the homogeneous Q-model of a step (see :mod:`rhddp.ddp.qmodel`) split into the
 "state" rows ``s = [1, x]`` and the action rows ``u``:

@@ -4,9 +4,8 @@ The same equations as :func:`rhddp.ddp.backward.backward_sweep` with
 :meth:`rhddp.ddp.qmodel.CollocationModel.q_tilde` (see those docstrings), fused: per problem
 and step, the cloud values ``q_i = dr_i + 1/2 dY_i^T V' dY_i`` (one BLAS product), the fit
 (the sparse gather of the minimal cloud or the dense operator), the regularized Cholesky of
-``mu I - Q_uu``, the gains and the value update. The torch sweep issues ~25 small tensor
-operations per step, whose overhead dominated a receding-horizon re-solve (40 steps, 2-3
-sweeps); here a step is a few microseconds plus the product. Used for CPU float tensors; the
+``mu I - Q_uu``, the gains and the value update, without the per-operation overhead of many
+small tensor operations per step (docs/performance.md). Used for CPU float tensors; the
 torch sweep remains the reference (the tests compare the two) and serves every other case.
 """
 

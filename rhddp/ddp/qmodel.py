@@ -1,4 +1,4 @@
-"""Quadratic models of Q around a nominal trajectory (DESIGN §4, paper eqs. 3-4).
+"""Quadratic models of Q around a nominal trajectory (docs/design.md §4, paper eqs. 3-4).
 
 Both models return, at time step ``k`` and given the value model at ``k+1``, the
 *homogeneous* quadratic
@@ -122,7 +122,7 @@ def final_value(problem: Problem, X_N: Tensor) -> Tensor:
 def _finite_steps(a: Tensor) -> Tensor:
     """(B, N) bool: every entry of ``a (B, N, ...)`` at that problem and step is finite.
 
-    Tested on the sum (NaN and ±inf propagate; ``inf - inf`` is NaN), 10× cheaper than an
+    Tested on the sum (NaN and ±inf propagate; ``inf - inf`` is NaN), cheaper than an
     element-wise test of the large cloud tensors. A sum can also overflow from finite entries
     of ~1e308, which is a blow-up just the same.
     """
@@ -355,8 +355,8 @@ class CollocationCloud:
     def cached(cls, n: int, m: int, *, scale, pattern, dtype, device=None) -> CollocationCloud:
         """The same cloud as the constructor's, reused across solves for named patterns.
 
-        Receding-horizon DDP calls ``solve`` every control step with the same cloud; building
-        the fit operator's gather tables each time cost more than a warm solve itself.
+        Receding-horizon DDP calls ``solve`` every control step with the same cloud, so its
+        fit operator and gather tables are built once (docs/performance.md).
         """
         if isinstance(pattern, Tensor):
             return cls(n, m, scale=scale, pattern=pattern, dtype=dtype, device=device)
