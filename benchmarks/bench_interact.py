@@ -53,25 +53,26 @@ def synthetic_library(d: int, points: int, seed: int = 0):
                              metadata=meta)
 
 
-def drag_to(session, goal: np.ndarray, moves: int = 5) -> None:
-    start = session.target.numpy()
-    session.press(*start)
+def drag_to(bindings, goal: np.ndarray, moves: int = 5) -> None:
+    """Press on the target, drag it to ``goal (2,)`` in ``moves`` motion events, release."""
+    start = bindings.session.target.numpy()
+    bindings.press(*start)
     for k in range(1, moves + 1):
-        session.drag(*(start + k / moves * (goal - start)))
-    session.release()
+        bindings.drag(*(start + k / moves * (goal - start)))
+    bindings.release()
 
 
 def run_config(d: int, mode: str, frames: int, points: int, drag_every: int, flush: bool):
     import matplotlib.pyplot as plt
 
-    from experiments.interact import compose_spec, make_session
-    from experiments.interact_view import InteractView
+    from experiments.interact import compose_spec, make_camera, make_session
+    from experiments.interact.view import InteractView
     from rhddp.swimmer import Swimmer
 
     spec = compose_spec([f"swimmer.n_links={d}", f"controller={mode}"])
     sw = Swimmer(d)
     session = make_session(spec, sw, synthetic_library(d, points))
-    view = InteractView(session)
+    view = InteractView(session, camera=make_camera(spec, session))
     view.frame(paced=False)  # the first full draw, and (MPC) the cold start
     cold = session.frame().control_time if mode == "mpc" else math.nan
     rng = np.random.default_rng(d)
@@ -79,7 +80,7 @@ def run_config(d: int, mode: str, frames: int, points: int, drag_every: int, flu
     for k in range(frames):
         if k % drag_every == drag_every // 2:  # a new target 2-6 m from the nose, anywhere
             r, phi = rng.uniform(2.0, 6.0), rng.uniform(-math.pi, math.pi)
-            drag_to(session, session.nose_np() + r * np.array([math.cos(phi), math.sin(phi)]))
+            drag_to(view.bindings, session.nose_np() + r * np.array([math.cos(phi), math.sin(phi)]))
         t0 = time.perf_counter()
         f = session.tick()
         view.draw(f)

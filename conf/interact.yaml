@@ -2,7 +2,7 @@
 #   python -m experiments.interact                                   # 3 links, library built on start
 #   python -m experiments.interact swimmer.n_links=5 library.file=path/to/library.npz
 #   python -m experiments.interact controller=mpc limits.enabled=true record=session.rrd
-# Schema: experiments/interact.py (InteractConfig). docs/interact.md describes every key.
+# Schema: experiments/interact/config.py (InteractConfig). docs/interact.md describes every key.
 defaults:
   - interact_schema
   - _self_
@@ -58,6 +58,7 @@ view:
 
 hydra:
   job:
+    name: interact     # not __main__ (the entry point is experiments/interact/__main__.py)
     chdir: false
     env_set:
       OMP_WAIT_POLICY: ${oc.env:OMP_WAIT_POLICY,PASSIVE}

@@ -1,16 +1,15 @@
-"""The real-time interaction's logic, free of any GUI toolkit (issue 7, DESIGN §6).
+"""The real-time interaction's session, free of any GUI toolkit (issue 7, docs/design.md §6).
 
-One swimmer, one target the user moves with the mouse, a set of named controllers to switch
-between (the library's nearest-neighbour controller, online receding-horizon DDP), optional
-angular-velocity limits, and a divergence indicator. A GUI (``experiments/interact_view.py``)
-turns its toolkit's events into calls of :class:`InteractionSession` and draws the
-:class:`Frame` that :meth:`InteractionSession.tick` returns; tests call the same methods with
-synthetic events.
+One swimmer, one target the user moves, a set of named controllers to switch between (the
+library's nearest-neighbour controller, online receding-horizon DDP), optional
+angular-velocity limits, and a divergence indicator. An app (``experiments/interact/``)
+gives the mouse and the keys their meaning, calls the plain methods of
+:class:`InteractionSession` and draws the :class:`Frame` that :meth:`InteractionSession.tick`
+returns; tests call the same methods directly.
 
-- ``press(x, y)`` puts the target at the world point ``(x, y)`` (m) and starts a drag;
-  ``drag(x, y)`` moves it while the button is held; ``release()`` ends the drag.
-- ``key(k)`` runs the action bound to key ``k`` in :data:`KEYS` (pause, reset, faster,
-  slower, limits, mode, clear, quit).
+- ``set_target(x, y)`` puts the target at the world point ``(x, y)`` (m);
+- ``toggle_pause()``, ``reset()``, ``set_speed(v)``, ``toggle_limits()``,
+  ``set_mode(name)`` / ``next_mode()``, ``clear_trail()`` change the session's state;
 - ``tick(elapsed)`` advances the simulation by the control steps due (``speed`` steps per
   call, or ``speed · elapsed / dt`` when the caller passes the wall-clock time since the
   last tick) and returns what to draw.
@@ -37,24 +36,9 @@ import numpy as np
 import torch
 
 from rhddp.controller import Controller, Limits, apply_limits
-from rhddp.coordinates import to_internal
-from rhddp.simulate import Divergence, DivergenceBounds
-
-#: Speed-up factors (simulated seconds per wall-clock second) the ``faster``/``slower`` keys
-#: step through.
-SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
-
-#: Key (as matplotlib names it) -> action.
-KEYS: dict[str, str] = {
-    " ": "pause", "p": "pause",
-    "r": "reset",
-    "+": "faster", "=": "faster", "up": "faster",
-    "-": "slower", "down": "slower",
-    "l": "limits",
-    "m": "mode",
-    "c": "clear",
-    "q": "quit", "escape": "quit",
-}
+from rhddp.swimmer.coordinates import to_internal
+from rhddp.swimmer.divergence import Divergence, check_divergence
+from rhddp.swimmer.params import DivergenceBounds
 
 
 def check_step(
@@ -62,58 +46,10 @@ def check_step(
 ) -> Divergence:
     """Why a step with torques ``u (m,)`` to ``x_next (n,)`` diverged, or ``NONE``.
 
-    The checks of :func:`rhddp.simulate.simulate`, in its order, for one swimmer.
+    The checks of :func:`rhddp.simulate.simulate`, in its order, for one swimmer
+    (:func:`rhddp.swimmer.divergence.check_divergence`).
     """
-    if not bool(torch.isfinite(u).all()):
-        return Divergence.NON_FINITE
-    if float(u.abs().max()) > bounds.max_torque:
-        return Divergence.TORQUE
-    if not bool(torch.isfinite(x_next).all()):
-        return Divergence.NON_FINITE
-    if float(x_next[swimmer.ANGVEL].abs().max()) > bounds.max_angular_velocity:
-        return Divergence.ANGULAR_VELOCITY
-    if float(swimmer.kinetic_energy(x_next)) > bounds.max_energy:
-        return Divergence.ENERGY
-    return Divergence.NONE
-
-
-@dataclass
-class Camera:
-    """The visible world box: centre ``(2,)`` and half extents (m).
-
-    :meth:`follow` pans when the given points leave the box shrunk by ``margin`` (a fraction
-    of each half extent), by the shift that brings them back rounded up to a multiple of
-    ``pan_step`` (a fraction of each half extent): the view moves in a few jumps only when
-    the swimmer nears an edge (each pan redraws the whole background), and the world under
-    a dragging mouse stays put otherwise.
-    """
-
-    centre: np.ndarray
-    half_width: float = 8.0
-    half_height: float = 6.0
-    margin: float = 0.25
-    pan_step: float = 0.25
-
-    def follow(self, points: np.ndarray) -> None:
-        """Pan so that all ``points (K, 2)`` lie in the inner box (when they fit in it)."""
-        if not np.isfinite(points).all():
-            return
-        extent = np.array([self.half_width, self.half_height])
-        half = extent * (1.0 - self.margin)
-        lo, hi = points.min(0), points.max(0)
-        below = np.minimum(lo - (self.centre - half), 0.0)  # <= 0: past the low edge
-        above = np.maximum(hi - (self.centre + half), 0.0)  # >= 0: past the high edge
-        step = extent * self.pan_step
-        shift = np.sign(below + above) * np.ceil(np.abs(below + above) / step) * step
-        fits = hi - lo <= 2 * half
-        self.centre = np.where(fits, self.centre + shift, 0.5 * (lo + hi))
-
-    @property
-    def limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """``((x_min, x_max), (y_min, y_max))``."""
-        cx, cy = (float(c) for c in self.centre)
-        return ((cx - self.half_width, cx + self.half_width),
-                (cy - self.half_height, cy + self.half_height))
+    return Divergence(int(check_divergence(swimmer, u, x_next, bounds)))
 
 
 @dataclass(frozen=True)
@@ -130,7 +66,7 @@ class Frame:
     library point of the last control (−1: none, e.g. MPC); sweeps: the DDP iterations of
     the last control (controllers with ``last_sweeps``, i.e. MPC; else None); realtime:
     achieved simulated seconds per wall-clock second (smoothed; NaN until ``tick`` gets
-    ``elapsed``); view: the camera's ``((x_min, x_max), (y_min, y_max))``.
+    ``elapsed``).
     """
 
     t: float
@@ -152,7 +88,6 @@ class Frame:
     index: int
     sweeps: int | None
     realtime: float
-    view: tuple[tuple[float, float], tuple[float, float]]
 
     @property
     def torque_norm(self) -> float:
@@ -194,7 +129,6 @@ class Frame:
             "torque_norm": self.torque_norm, "mode": self.mode, "index": self.index,
             "sweeps": self.sweeps, "limits_on": self.limits_on,
             "paused": self.paused, "speed": self.speed, "divergence": self.divergence.name,
-            "view": [list(v) for v in self.view],
         }
 
 
@@ -203,19 +137,18 @@ class InteractionSession:
 
     Args:
         swimmer: the plant (:class:`rhddp.swimmer.Swimmer`).
-        controllers: name -> controller on internal states ``(1, nz)``; the ``mode`` key
+        controllers: name -> controller on internal states ``(1, nz)``; :meth:`next_mode`
             cycles through them in this order. Limits are applied here, so build them
             without limits. A controller with a ``reset()`` method (the MPC warm start) is
             reset when it becomes active and on ``reset``.
         mode: the first active controller (default: the first one).
-        angular_velocity_limit: the limit (rad/s) the ``limits`` key switches on and off.
+        angular_velocity_limit: the limit (rad/s) :meth:`toggle_limits` switches on and off.
         limits_on: whether the limit is on at the start.
         bounds: divergence bounds (:class:`rhddp.simulate.DivergenceBounds`).
         x0: ``(n,)`` start state (default: straight, at rest, at the origin).
         target: ``(2,)`` first target (default: 5 m ahead of the nose).
         trail_length: nose positions kept for the trail.
-        speed: the speed-up factor at the start (one of :data:`SPEEDS`).
-        camera: the view (default: centred between the nose and the target).
+        speed: the speed-up factor at the start (simulated seconds per wall-clock second).
     """
 
     def __init__(
@@ -231,7 +164,6 @@ class InteractionSession:
         target=None,
         trail_length: int = 200,
         speed: float = 1.0,
-        camera: Camera | None = None,
     ) -> None:
         if not controllers:
             raise ValueError("at least one controller is needed")
@@ -241,8 +173,7 @@ class InteractionSession:
         mode = self.modes[0] if mode is None else mode
         if mode not in self.controllers:
             raise ValueError(f"mode must be one of {self.modes}, got {mode!r}")
-        if speed not in SPEEDS:
-            raise ValueError(f"speed must be one of {SPEEDS}, got {speed!r}")
+        self.set_speed(speed)
         self.limits_value = float(angular_velocity_limit)
         Limits(angular_velocity=self.limits_value)  # validates the value
         self.limits_on = bool(limits_on)
@@ -259,15 +190,8 @@ class InteractionSession:
         if self.target0.shape != (2,):
             raise ValueError(f"target must have shape (2,), got {tuple(self.target0.shape)}")
         self.trail_length = int(trail_length)
-        if camera is None:
-            mid = 0.5 * (nose0 + self.target0).numpy()
-            camera = Camera(centre=mid)
-        self.camera = camera
-        self.speed = float(speed)
         self.mode = mode
         self.paused = False
-        self.dragging = False
-        self.quit_requested = False
         self._realtime = math.nan
         self.reset()
 
@@ -305,45 +229,39 @@ class InteractionSession:
         if callable(reset):
             reset()
 
-    # ------------------------------------------------------------------ events
-    def press(self, x: float | None, y: float | None) -> None:
-        """Button down at the world point ``(x, y)``: the target jumps there; a drag starts."""
-        self.dragging = True
-        self._set_target(x, y)
+    # ------------------------------------------------------------------ user actions
+    def set_target(self, x: float, y: float) -> bool:
+        """Put the target at the world point ``(x, y)`` (m); a non-finite point is ignored.
 
-    def drag(self, x: float | None, y: float | None) -> bool:
-        """Pointer moved to ``(x, y)``: moves the target while dragging. Returns whether it did."""
-        return self.dragging and self._set_target(x, y)
-
-    def release(self) -> None:
-        self.dragging = False
-
-    def _set_target(self, x: float | None, y: float | None) -> bool:
-        if x is None or y is None or not (math.isfinite(x) and math.isfinite(y)):
-            return False  # outside the axes: keep the last target
+        Returns whether the target moved.
+        """
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
         self.target = torch.tensor([float(x), float(y)], dtype=self.swimmer.dtype)
         return True
 
-    def key(self, k: str | None) -> str | None:
-        """Run the action bound to key ``k`` (see :data:`KEYS`); return its name, or None."""
-        action = KEYS.get(k or "")
-        if action == "pause":
-            self.paused = not self.paused
-        elif action == "reset":
-            self.reset()
-        elif action in ("faster", "slower"):
-            i = SPEEDS.index(self.speed) + (1 if action == "faster" else -1)
-            self.speed = SPEEDS[min(max(i, 0), len(SPEEDS) - 1)]
-        elif action == "limits":
-            self.limits_on = not self.limits_on
-        elif action == "mode":
-            self.set_mode(self.modes[(self.modes.index(self.mode) + 1) % len(self.modes)])
-        elif action == "clear":
-            self.trail.clear()
-            self.trail.append(self.nose_np())
-        elif action == "quit":
-            self.quit_requested = True
-        return action
+    def toggle_pause(self) -> None:
+        """Pause or resume: paused, ``tick`` takes no steps (the target can still move)."""
+        self.paused = not self.paused
+
+    def set_speed(self, speed: float) -> None:
+        """The speed-up factor: simulated seconds per wall-clock second (> 0)."""
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"speed must be positive and finite, got {speed!r}")
+        self.speed = float(speed)
+
+    def toggle_limits(self) -> None:
+        """Switch the angular-velocity limit on or off."""
+        self.limits_on = not self.limits_on
+
+    def clear_trail(self) -> None:
+        """Forget the nose trail but for the nose's current position."""
+        self.trail.clear()
+        self.trail.append(self.nose_np())
+
+    def next_mode(self) -> None:
+        """Switch to the controller after the active one (in the order given, cyclically)."""
+        self.set_mode(self.modes[(self.modes.index(self.mode) + 1) % len(self.modes)])
 
     def set_mode(self, mode: str) -> None:
         if mode not in self.controllers:
@@ -419,9 +337,8 @@ class InteractionSession:
         return self._control_time if math.isfinite(self._control_time) else 0.0
 
     def frame(self, steps: int = 0) -> Frame:
-        """The current frame, without stepping (the camera follows the swimmer)."""
+        """The current frame, without stepping."""
         joints = self.swimmer.joints(self.x).numpy().copy()
-        self.camera.follow(joints)
         nose = joints[0]
         return Frame(
             t=self.t, step=self.step_count, joints=joints, nose=nose,
@@ -431,5 +348,4 @@ class InteractionSession:
             paused=self.paused, speed=self.speed, divergence=self.divergence, steps=steps,
             control_time=self._control_time, index=self.index, sweeps=self.sweeps,
             realtime=self._realtime,
-            view=self.camera.limits,
         )

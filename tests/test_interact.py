@@ -1,6 +1,7 @@
-"""The real-time interaction (issue 7): the toolkit-free session driven by synthetic events,
-the same through matplotlib's own event objects on an Agg figure, the Hydra entry point
-headless, and a real Tk window under Xvfb driven by xdotool.
+"""The real-time interaction (issue 7): the toolkit-free session (``rhddp.interact``) driven
+by the app's mouse and key bindings with synthetic events, the same through matplotlib's own
+event objects on an Agg figure, the Hydra entry point (``experiments.interact``) headless, and
+a real Tk window under Xvfb driven by xdotool.
 
 Ground truth for "the swimmer follows the target": the session's closed loop reproduces
 :func:`rhddp.simulate.simulate` step for step with the same controller and target.
@@ -26,15 +27,17 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.backend_bases import KeyEvent, MouseButton, MouseEvent  # noqa: E402
 
+from experiments.interact.bindings import KEYS, SPEEDS, Bindings  # noqa: E402
+from experiments.interact.camera import Camera  # noqa: E402
 from rhddp.controller import Control, LibraryController, Limits  # noqa: E402
-from rhddp.interact import KEYS, SPEEDS, Camera, InteractionSession, check_step  # noqa: E402
+from rhddp.interact import InteractionSession, check_step  # noqa: E402
 from rhddp.receding import MPCController, RecedingSettings, build_library  # noqa: E402
 from rhddp.simulate import Divergence, DivergenceBounds, FixedTargets, simulate  # noqa: E402
 from rhddp.swimmer import Swimmer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGET_RGB = np.array([214, 39, 40])  # experiments.interact_view.TARGET
-SWIMMER_RGB = np.array([31, 119, 180])  # experiments.interact_view.SWIMMER
+TARGET_RGB = np.array([214, 39, 40])  # experiments.interact.view.TARGET
+SWIMMER_RGB = np.array([31, 119, 180])  # experiments.interact.view.SWIMMER
 
 
 class Constant:
@@ -84,14 +87,15 @@ def ahead(session, dx: float, dy: float) -> tuple[float, float]:
 # ---------------------------------------------------------------------- session: events
 def test_press_drag_release_move_the_target_where_the_events_say(swimmer):
     s = session_with(swimmer, {"zero": Constant(2)})
-    s.press(1.0, 2.0)
-    assert s.dragging and s.target.tolist() == [1.0, 2.0]
-    assert s.drag(3.0, -4.5) and s.target.tolist() == [3.0, -4.5]
-    assert not s.drag(None, None) and s.target.tolist() == [3.0, -4.5]  # left the axes
-    s.release()
-    assert not s.drag(7.0, 7.0) and s.target.tolist() == [3.0, -4.5]  # no button: no move
-    s.press(-2.0, 0.5)  # a click anywhere puts the target there
-    s.release()
+    b = Bindings(s)
+    b.press(1.0, 2.0)
+    assert b.dragging and s.target.tolist() == [1.0, 2.0]
+    assert b.drag(3.0, -4.5) and s.target.tolist() == [3.0, -4.5]
+    assert not b.drag(None, None) and s.target.tolist() == [3.0, -4.5]  # left the axes
+    b.release()
+    assert not b.drag(7.0, 7.0) and s.target.tolist() == [3.0, -4.5]  # no button: no move
+    b.press(-2.0, 0.5)  # a click anywhere puts the target there
+    b.release()
     f = s.tick()
     assert f.target.tolist() == [-2.0, 0.5]
     assert f.distance == pytest.approx(float(np.linalg.norm(f.target - f.nose)))
@@ -100,35 +104,36 @@ def test_press_drag_release_move_the_target_where_the_events_say(swimmer):
 def test_keys(swimmer):
     lib_ctl, other = Constant(2), Constant(2, 0.1)
     s = session_with(swimmer, {"a": lib_ctl, "b": other})
-    assert s.key(" ") == "pause" and s.paused
+    b = Bindings(s)
+    assert b.key(" ") == "pause" and s.paused
     assert s.tick().steps == 0 and s.t == 0.0
-    s.key("p")
+    b.key("p")
     assert not s.paused and s.tick().steps == 1
     for _ in range(10):
-        s.key("+")
+        b.key("+")
     assert s.speed == SPEEDS[-1]
     for _ in range(10):
-        s.key("-")
+        b.key("-")
     assert s.speed == SPEEDS[0]
-    s.key("=")
+    b.key("=")
     assert s.speed == SPEEDS[1]
-    assert s.limits is None and s.key("l") == "limits"
+    assert s.limits is None and b.key("l") == "limits"
     assert s.limits == Limits(angular_velocity=2.0) and s.tick().limits_on
     resets = other.resets
-    assert s.key("m") == "mode" and s.mode == "b" and other.resets == resets + 1
-    s.key("m")
+    assert b.key("m") == "mode" and s.mode == "b" and other.resets == resets + 1
+    b.key("m")
     assert s.mode == "a"
-    s.press(3.0, 3.0)
+    b.press(3.0, 3.0)
     for _ in range(4):
         s.tick()
     assert s.step_count > 0 and len(s.trail) > 1
-    s.key("c")
+    b.key("c")
     assert len(s.trail) == 1
-    s.key("r")
+    b.key("r")
     assert s.step_count == 0 and s.t == 0.0 and torch.equal(s.x, s.x0)
     assert torch.equal(s.target, s.target0)
-    assert s.key("x") is None and s.key(None) is None
-    assert s.key("q") == "quit" and s.quit_requested
+    assert b.key("x") is None and b.key(None) is None
+    assert b.key("q") == "quit" and b.quit_requested
     assert set(KEYS.values()) == {"pause", "reset", "faster", "slower", "limits", "mode",
                                   "clear", "quit"}
 
@@ -163,11 +168,12 @@ def test_swimmer_follows_the_target_exactly_as_in_simulate(swimmer, library):
     simulate()'s, step for step, and the distance to the target shrinks."""
     ctl = LibraryController(library)
     s = session_with(swimmer, {"library": ctl})
+    b = Bindings(s)
     path = [ahead(s, -1.0 * k, 0.4 * k) for k in range(1, 6)]  # ends 5 m ahead, 2 m left
-    s.press(*path[0])
+    b.press(*path[0])
     for p in path[1:]:
-        s.drag(*p)
-    s.release()
+        b.drag(*p)
+    b.release()
     assert s.target.tolist() == list(path[-1])
     T = 60
     frames = [s.tick() for _ in range(T)]
@@ -187,20 +193,21 @@ def test_swimmer_follows_the_target_exactly_as_in_simulate(swimmer, library):
 def test_divergence_indicator_flips_and_freezes_the_swimmer(swimmer, value, why):
     bad, good = Constant(2, value), Constant(2)
     s = session_with(swimmer, {"good": good, "bad": bad})
+    b = Bindings(s)
     f = s.tick()
     assert f.divergence == Divergence.NONE and not f.diverged and "status ok" in f.readout()
     x = s.x.clone()
-    s.key("m")
+    b.key("m")
     f = s.tick()
     assert f.divergence == why and f.diverged
     assert "DIVERGED" in f.readout() and why.message in f.readout()
     assert torch.equal(s.x, x) and f.step == 1  # frozen at the last finite state
     calls = bad.calls
     assert s.tick().steps == 0 and bad.calls == calls  # no more control once diverged
-    s.key("r")  # clears the indicator; the same controller diverges again
+    b.key("r")  # clears the indicator; the same controller diverges again
     assert s.divergence == Divergence.NONE and s.tick().divergence == why
-    s.key("r")
-    s.key("m")
+    b.key("r")
+    b.key("m")
     assert s.mode == "good" and s.tick().divergence == Divergence.NONE
 
 
@@ -236,8 +243,9 @@ def test_switch_to_mpc_and_back(swimmer, library):
     mpc = MPCController(swimmer, RecedingSettings(horizon=10, first_iterations=5,
                                                   warm_iterations=1))
     s = session_with(swimmer, {"library": LibraryController(library), "mpc": mpc})
+    b = Bindings(s)
     s.tick()
-    s.key("m")
+    b.key("m")
     assert s.mode == "mpc" and mpc.U is None
     f = s.tick()
     assert f.mode == "mpc" and f.steps == 1 and mpc.U is not None
@@ -245,8 +253,8 @@ def test_switch_to_mpc_and_back(swimmer, library):
     assert f.index == -1 and 1 <= f.sweeps <= 5  # the cold solve: first_iterations
     f = s.tick()
     assert f.sweeps == 1 and "1 DDP sweep\n" in f.readout()  # a warm one
-    s.key("m")
-    s.key("m")
+    b.key("m")
+    b.key("m")
     assert mpc.U is None  # a fresh cold start each time it becomes active
 
 
@@ -255,7 +263,7 @@ def test_switch_to_mpc_and_back(swimmer, library):
 def view(swimmer, library):
     import matplotlib.pyplot as plt
 
-    from experiments.interact_view import InteractView
+    from experiments.interact.view import InteractView
 
     s = session_with(swimmer, {"library": LibraryController(library), "zero": Constant(2)})
     v = InteractView(s)
@@ -293,15 +301,15 @@ def test_matplotlib_events_drive_the_session(view):
     mouse(view, "motion_notify_event", *start)  # no button: the target stays
     assert torch.equal(s.target, s.target0)
     mouse(view, "button_press_event", *start, button=MouseButton.RIGHT)
-    assert torch.equal(s.target, s.target0) and not s.dragging
+    assert torch.equal(s.target, s.target0) and not view.bindings.dragging
     mouse(view, "button_press_event", *start)
-    assert s.dragging
+    assert view.bindings.dragging
     np.testing.assert_allclose(s.target.numpy(), start, atol=1e-9)
     for p in path:
         mouse(view, "motion_notify_event", *p)
         np.testing.assert_allclose(s.target.numpy(), p, atol=1e-9)
     mouse(view, "button_release_event", *path[-1])
-    assert not s.dragging
+    assert not view.bindings.dragging
     d0 = s.distance()
     frames = [view.frame(paced=False) for _ in range(50)]
     d = [f.distance for f in frames]
@@ -333,7 +341,7 @@ def test_divergence_shows_on_the_canvas(view):
     key(view, "m")
     f = view.frame(paced=False)
     assert f.diverged and "DIVERGED" in view.text.get_text()
-    from experiments.interact_view import DIVERGED
+    from experiments.interact.view import DIVERGED
 
     assert view.body.get_color() == DIVERGED
 

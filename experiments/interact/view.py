@@ -3,7 +3,8 @@
 :class:`InteractView` draws an :class:`rhddp.interact.InteractionSession` in one axes (the
 swimmer's links, its nose, the nose trail, the ring-shaped target and a text readout) and
 wires matplotlib's own events to it with ``mpl_connect``: the left button's press / motion /
-release move the target, keys go to :meth:`InteractionSession.key`. A canvas timer fires
+release and the keys go to the session's :class:`~experiments.interact.bindings.Bindings`.
+The :class:`~experiments.interact.camera.Camera` follows the swimmer. A canvas timer fires
 every control period; each frame ticks the session with the wall-clock time since the last
 frame (so the simulation keeps real time even when frames come late), updates the artists
 and draws the canvas. The next interval is shortened by the time the frame took, so frames
@@ -32,6 +33,8 @@ import numpy as np
 from matplotlib.backend_bases import MouseButton
 from matplotlib.patches import Circle
 
+from experiments.interact.bindings import Bindings
+from experiments.interact.camera import Camera
 from rhddp.interact import Frame, InteractionSession
 
 SWIMMER = "#1f77b4"
@@ -47,17 +50,23 @@ class InteractView:
 
     Args:
         session: the interaction logic.
+        camera: the visible world box (default: 16 m x 12 m centred between the nose and
+            the target).
         figsize, dpi: the figure's size (inches) and resolution.
         target_radius: radius of the ring marking the target (m).
         on_frame: called with each drawn :class:`Frame` and the view (recording, status).
         max_frames: close the figure after this many frames (None: run until closed).
         text_every: re-render the readout every this many frames (see the module docstring).
+
+    The view's :attr:`bindings` (:class:`~experiments.interact.bindings.Bindings`) receive
+    its mouse and key events; :attr:`camera` follows the swimmer in :meth:`draw`.
     """
 
     def __init__(
         self,
         session: InteractionSession,
         *,
+        camera: Camera | None = None,
         figsize: tuple[float, float] = (8.0, 6.0),
         dpi: float = 100.0,
         target_radius: float = 0.3,
@@ -68,6 +77,9 @@ class InteractView:
         import matplotlib.pyplot as plt
 
         self.session = session
+        self.bindings = Bindings(session)
+        start = session.frame()
+        self.camera = Camera.between(start.nose, start.target) if camera is None else camera
         self.on_frame = on_frame
         self.max_frames = max_frames
         self.period = session.swimmer.dt
@@ -126,23 +138,23 @@ class InteractView:
         self._last_tick: float | None = None
         self.timer = canvas.new_timer(interval=max(1, round(1e3 * self.period)))
         self.timer.add_callback(self._on_timer)
-        self.draw(session.frame())
+        self.draw(start)
 
     # ------------------------------------------------------------------ events
     def _on_press(self, event) -> None:
         if event.inaxes is self.ax and event.button == MouseButton.LEFT:
-            self.session.press(event.xdata, event.ydata)
+            self.bindings.press(event.xdata, event.ydata)
 
     def _on_motion(self, event) -> None:
         if event.inaxes is self.ax:
-            self.session.drag(event.xdata, event.ydata)
+            self.bindings.drag(event.xdata, event.ydata)
 
     def _on_release(self, event) -> None:
         if event.button == MouseButton.LEFT:
-            self.session.release()
+            self.bindings.release()
 
     def _on_key(self, event) -> None:
-        if self.session.key(event.key) == "quit":
+        if self.bindings.key(event.key) == "quit":
             self.close()
 
     def _on_close(self, event) -> None:
@@ -189,8 +201,9 @@ class InteractView:
         self.timer.interval = max(1, round(1e3 * (self.period - spent)))
 
     def draw(self, f: Frame) -> None:
-        """Update the artists from ``f`` (does not render)."""
+        """Update the artists from ``f`` and let the camera follow it (does not render)."""
         self.last = f
+        self.camera.follow(f.joints)
         self.trail_line.set_data(f.trail[:, 0], f.trail[:, 1])
         self.body.set_data(f.joints[:, 0], f.joints[:, 1])
         self.body.set_color(DIVERGED if f.diverged else SWIMMER)
@@ -203,8 +216,8 @@ class InteractView:
             self.text.set_color(DIVERGED if f.diverged else "black")
             self._text_key, self._text_age = key, 0
             self._text_patch = None
-        if f.view != self._view:
-            (x0, x1), (y0, y1) = self._view = f.view
+        if self.camera.limits != self._view:
+            (x0, x1), (y0, y1) = self._view = self.camera.limits
             self.ax.set_xlim(x0, x1)
             self.ax.set_ylim(y0, y1)
             self._background = None  # the background moved with the view
@@ -283,7 +296,7 @@ class InteractView:
         (origin bottom left); ``canvas_px``: the canvas's ``[width, height]`` in physical
         pixels (logical ones times the screen's device pixel ratio); ``screen_origin``: the
         canvas's top left corner on the screen (Tk only, else None); ``xlim``, ``ylim``: the
-        data limits.
+        data limits; ``view``: the camera's ``[[x_min, x_max], [y_min, y_max]]``.
         """
         canvas = self.fig.canvas
         w, h = canvas.get_width_height(physical=True)
@@ -297,7 +310,12 @@ class InteractView:
             "axes_px": [float(box.x0), float(box.y0), float(box.x1), float(box.y1)],
             "canvas_px": [int(w), int(h)], "screen_origin": origin,
             "xlim": list(self.ax.get_xlim()), "ylim": list(self.ax.get_ylim()),
+            "view": self.world_box(),
         }
+
+    def world_box(self) -> list[list[float]]:
+        """The camera's ``[[x_min, x_max], [y_min, y_max]]`` (m)."""
+        return [list(v) for v in self.camera.limits]
 
     def to_pixels(self, x: float, y: float) -> tuple[float, float]:
         """The canvas pixel (origin bottom left) of the world point ``(x, y)``."""

@@ -1,0 +1,101 @@
+"""What an :class:`~experiments.interact.config.InteractConfig` builds: the swimmer, the
+library (loaded, cached or built), the session with its controllers, and the camera."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from dataclasses import asdict
+from pathlib import Path
+
+from experiments.interact.camera import Camera
+from experiments.interact.config import InteractConfig
+
+log = logging.getLogger(__name__)
+
+
+def make_swimmer(spec: InteractConfig):
+    from rhddp.swimmer import Swimmer
+
+    s = spec.swimmer
+    return Swimmer(s.n_links, link_length=s.link_length, link_mass=s.link_mass, kn=s.kn,
+                   kt=s.kt, dt=s.dt)
+
+
+def cache_path(spec: InteractConfig) -> Path:
+    """Where a built library is cached: named by a hash of what it depends on."""
+    lib = asdict(spec.library)
+    for key in ("file", "cache"):
+        lib.pop(key)
+    key = json.dumps({"swimmer": asdict(spec.swimmer), "reward": asdict(spec.reward),
+                      "library": lib}, sort_keys=True, default=str)
+    digest = hashlib.sha1(key.encode()).hexdigest()[:10]
+    return Path(spec.out_dir) / "interact" / "cache" / (
+        f"library_d{spec.swimmer.n_links}_{digest}.npz")
+
+
+def load_library(spec: InteractConfig, swimmer):
+    """The library: ``library.file``, else the cached build, else a build (then cached)."""
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.receding import RecedingSettings, build_library
+
+    expect = swimmer_metadata(swimmer, cx=spec.reward.cx, cu=spec.reward.cu)
+    if spec.library.file:
+        lib = TrajectoryLibrary.load(spec.library.file, expect=expect)
+        log.info("library %s: %d points, %d trajectories", spec.library.file, len(lib),
+                 lib.n_trajectories)
+        return lib
+    cache = cache_path(spec)
+    if spec.library.cache and cache.is_file():
+        lib = TrajectoryLibrary.load(cache, expect=expect)
+        log.info("library from the cache %s: %d points", cache, len(lib))
+        return lib
+    L = spec.library
+    log.info("building a library: %d trajectories x %d steps, horizon %d (pass library.file= "
+             "to skip this)", L.size, L.steps, L.horizon)
+    st = RecedingSettings(horizon=L.horizon, steps=L.steps, warm_iterations=L.warm_iterations,
+                          cx=spec.reward.cx, cu=spec.reward.cu)
+    lib, _ = build_library(swimmer, L.size, st, seed=L.seed, distance=tuple(L.distance),
+                           progress=None)
+    if L.cache:
+        lib.save(cache)
+        log.info("library cached in %s", cache)
+    return lib
+
+
+def make_session(spec: InteractConfig, swimmer, library):
+    """The :class:`rhddp.interact.InteractionSession` of the config."""
+    import torch
+
+    from rhddp.controller import LibraryController
+    from rhddp.ddp import DDPSettings
+    from rhddp.interact import InteractionSession
+    from rhddp.receding import MPCController, RecedingSettings
+    from rhddp.simulate import DivergenceBounds
+
+    m = spec.mpc
+    mpc = MPCController(swimmer, RecedingSettings(
+        horizon=m.horizon, first_iterations=m.first_iterations,
+        warm_iterations=m.warm_iterations, ddp=DDPSettings(q_model=m.q_model.value),
+        cx=spec.reward.cx, cu=spec.reward.cu))
+    controllers = {"library": LibraryController(library), "mpc": mpc}
+    x0 = swimmer.straight_state()
+    target = swimmer.nose(x0) + torch.tensor([-spec.start_distance, 0.0], dtype=swimmer.dtype)
+    b = spec.bounds
+    return InteractionSession(
+        swimmer, controllers, mode=spec.controller.value,
+        angular_velocity_limit=spec.limits.angular_velocity, limits_on=spec.limits.enabled,
+        bounds=DivergenceBounds(max_torque=b.max_torque,
+                                max_angular_velocity=b.max_angular_velocity,
+                                max_energy=b.max_energy),
+        x0=x0, target=target, trail_length=spec.view.trail, speed=spec.speed)
+
+
+def make_camera(spec: InteractConfig, session) -> Camera:
+    """The view's camera: ``view.half_width`` wide (the height follows the figure's shape),
+    centred between the session's start nose and first target."""
+    v = spec.view
+    nose = session.swimmer.nose(session.x0).numpy()
+    return Camera.between(nose, session.target0.numpy(), half_width=v.half_width,
+                          half_height=v.half_width * v.height / v.width)
