@@ -66,7 +66,7 @@ SCRIPTS = {
 #: The limit settings each divergence library is evaluated under: none; the paper's remedy
 #: (angular-velocity limits, conf/evaluate/limited.yaml's 2.0 rad/s); a torque limit (the
 #: bound under which the paper's non-divergence argument holds; 10 N m, as in
-#: benchmarks/divergence.py, about twice the torques of the library trajectories).
+#: benchmarks/bench_divergence.py, about twice the torques of the library trajectories).
 LIMITS = (("evaluate.limits.angular_velocity=null",),
           ("evaluate.limits.angular_velocity=2.0",),
           ("evaluate.limits.torque=10.0",))

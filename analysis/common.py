@@ -117,12 +117,10 @@ def run_config(run_dir: Path) -> dict[str, Any]:
 
 def swimmer_for(run_dir: Path, n_links: int):
     """The run's swimmer (link lengths and masses from its config), for its geometry."""
-    from rhddp.swimmer import Swimmer
+    from experiments.config import SwimmerConfig, from_mapping, make_swimmer
 
     sw = run_config(run_dir).get("swimmer", {})
-    return Swimmer(n_links, link_length=sw.get("link_length", 1.0),
-                   link_mass=sw.get("link_mass", 1.0), kn=sw.get("kn", 7.5),
-                   kt=sw.get("kt", 0.3), dt=sw.get("dt", 0.05))
+    return make_swimmer(from_mapping(SwimmerConfig, {**sw, "n_links": n_links}))
 
 
 # ---------------------------------------------------------------------- writing

@@ -20,8 +20,8 @@ Writes, into ``--out``:
 The task is the swimmer benchmark's (``benchmarks/bench_ddp.py``): a straight swimmer at rest,
 a target 5 m from its nose at angle ``2 + 2 pi b / B`` for problem ``b`` (not straight ahead,
 where zero controls are a symmetric saddle), ``N`` steps, zero initial controls, absolute
-coordinates, each Q-model with the pipeline's solver settings (``conf/solver/<q>.yaml``,
-read at run time and kept in ``params.json``).
+coordinates, each Q-model with the pipeline's solver settings (``conf/solver/<q>.yaml`` over
+the schema's defaults, read at run time and kept in ``params.json``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
@@ -43,7 +43,7 @@ Q_MODELS = ("derivatives", "collocation")
 CONF = Path(__file__).resolve().parents[1] / "conf"
 #: Bumped when what the tables measure changes, so that older tables are not reused
 #: (2: warm receding steps timed one by one; 3: re-measured after the vectorized blocked
-#: kernels and the compiled line-search and cloud hooks, which made the solver ~1.6× faster).
+#: kernels and the compiled line-search and cloud hooks; docs/performance.md).
 METHOD = 3
 
 
@@ -76,23 +76,19 @@ def _problem(d: int, B: int, N: int):
     return SwimmerTask(sw, target), x0, torch.zeros(B, N, d - 1, dtype=torch.float64)
 
 
-def solver_conf(q_model: str) -> dict:
-    """The pipeline's solver group ``conf/solver/<q_model>.yaml`` as DDPSettings fields."""
-    import dataclasses
-
+def solver_settings(q_model: str):
+    """The DDP settings of the pipeline's solver group ``conf/solver/<q_model>.yaml``: the
+    file's values over the schema's defaults (:class:`experiments.config.SolverConfig`)."""
     from omegaconf import OmegaConf
 
-    from rhddp.ddp import DDPSettings
+    from experiments.config import SolverConfig, from_mapping, to_library
 
-    conf = OmegaConf.to_container(OmegaConf.load(CONF / "solver" / f"{q_model}.yaml"))
-    names = {f.name for f in dataclasses.fields(DDPSettings)}
-    return {k: v for k, v in conf.items() if k in names}
+    group = OmegaConf.to_container(OmegaConf.load(CONF / "solver" / f"{q_model}.yaml"))
+    return to_library(from_mapping(SolverConfig, group))
 
 
 def _settings(q_model: str, iterations: int):
-    from rhddp.ddp import DDPSettings
-
-    return DDPSettings(**{**solver_conf(q_model), "max_iterations": iterations})
+    return replace(solver_settings(q_model), max_iterations=iterations)
 
 
 def convergence(p: SolverRuns) -> pd.DataFrame:
@@ -144,12 +140,11 @@ def speed(p: SolverRuns) -> pd.DataFrame:
 
 def receding_speed(p: SolverRuns) -> pd.DataFrame:
     """Each warm receding-horizon step timed on its own (``MPCController``, the plant stepped
-    between calls), after a cold solve that is timed separately: the mean of the warm steps.
-    (Subtracting a separately timed cold solve from a whole run's time, as this did before,
-    was noise-dominated once warm steps became a few milliseconds.)"""
-    from rhddp.coordinates import to_internal
+    between calls), after a cold solve that is timed separately: the mean of the warm steps
+    (a whole run's time minus a cold solve's would be dominated by noise)."""
     from rhddp.receding import MPCController, RecedingSettings, base_task
     from rhddp.swimmer import Swimmer
+    from rhddp.swimmer.coordinates import internal_dim, to_internal
 
     rows = []
     for d in p.receding_links:
@@ -169,7 +164,7 @@ def receding_speed(p: SolverRuns) -> pd.DataFrame:
                 if not warm_up:
                     times.append(time.perf_counter() - tic)
                     sweeps.append(float(mpc.last_sweeps[0]))
-        rows.append({"n_links": d, "internal_dim": 2 * d + 3, "horizon": p.horizon,
+        rows.append({"n_links": d, "internal_dim": internal_dim(d), "horizon": p.horizon,
                      "steps": p.receding_steps, "s_per_step_mean": float(np.mean(times)),
                      "mean_sweeps": float(np.mean(sweeps)), "cold_s": cold})
     return pd.DataFrame(rows)
@@ -181,8 +176,8 @@ def run(out: Path, p: SolverRuns) -> Path:
 
     out = Path(out)
     # the solver groups are part of what was measured: a change there re-measures
-    params = json.loads(json.dumps({**asdict(p), "solver": {q: solver_conf(q) for q in Q_MODELS},
-                                    "method": METHOD}))
+    params = json.loads(json.dumps({**asdict(p), "method": METHOD,
+                                    "solver": {q: asdict(solver_settings(q)) for q in Q_MODELS}}))
     done = out / "done.json"
     if done.is_file() and json.loads(done.read_text()).get("params") == params:
         return out

@@ -40,14 +40,16 @@ def synthetic_library(d: int, points: int, seed: int = 0):
     """``points`` trajectory-like internal states with travelling-wave controls, zero gains."""
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
     from rhddp.swimmer import Swimmer
+    from rhddp.swimmer.coordinates import internal_dim
+    from rhddp.swimmer.params import CU, CX
 
     g = torch.Generator().manual_seed(seed)
-    nz, m = 2 * d + 3, d - 1
+    nz, m = internal_dim(d), d - 1
     walks = torch.randn(21, math.ceil(points / 21), nz, generator=g, dtype=torch.float64)
     z = torch.cumsum(0.1 * walks, 1).reshape(-1, nz)[:points]
     phase = torch.rand(points, 1, generator=g, dtype=torch.float64) * 2 * math.pi
     u = torch.sin(phase - 2 * math.pi * torch.arange(m, dtype=torch.float64) / d)
-    meta = swimmer_metadata(Swimmer(d), cx=2.0, cu=0.04)
+    meta = swimmer_metadata(Swimmer(d), cx=CX, cu=CU)
     return TrajectoryLibrary(z=z, u=u, K=torch.zeros(points, m, nz, dtype=torch.float64),
                              trajectory=torch.arange(points) // math.ceil(points / 21),
                              metadata=meta)

@@ -32,6 +32,7 @@ from rhddp.library import TrajectoryLibrary
 from rhddp.problem import SwimmerTask
 from rhddp.receding import MPCController, RecedingSettings, base_task, default_ddp
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import internal_dim
 
 #: The receding default of iterations per warm re-solve, enough to converge to the tolerance.
 _CONVERGED = RecedingSettings().warm_iterations
@@ -95,7 +96,7 @@ def trajectory_library(points: int, queries: int, d: int
     """A trajectory-like library (100 seeded random walks of ``points // 100`` internal states)
     and ``queries`` query states near its points."""
     g = torch.Generator().manual_seed(0)
-    nz, m = 2 * d + 3, d - 1
+    nz, m = internal_dim(d), d - 1
     walks = torch.randn(100, points // 100, nz, generator=g, dtype=torch.float64) * 0.1
     z = torch.cumsum(walks, 1).reshape(-1, nz)
     lib = TrajectoryLibrary(z=z, u=torch.randn(len(z), m, generator=g, dtype=torch.float64),

@@ -41,7 +41,7 @@ DTYPES = {"float64": torch.float64, "float32": torch.float32}
 class DenseBaseline:
     """The straightforward swimmer: dense mass matrix + right-hand side, generic solve.
 
-    Written from DESIGN §2 with ``x_i = c + Σ_j B_ij l_j t̂_j`` (``c`` the CoM):
+    Written from docs/design.md §2 with ``x_i = c + Σ_j B_ij l_j t̂_j`` (``c`` the CoM):
     ``L = ½ M |ċ|² + ½ Σ_jk G_jk l_j l_k cos(θ_j − θ_k) θ̇_j θ̇_k + ½ Σ I_j θ̇_j²`` with
     ``G = Bᵀ diag(m) B``, so the angular mass matrix is ``H_jk = G_jk l_j l_k cos(θ_j − θ_k)
     + δ_jk I_j`` and the velocity terms are ``Σ_k G_jk l_j l_k sin(θ_j − θ_k) θ̇_k²``. The drag

@@ -1,6 +1,8 @@
 # The pipeline's primary config: `python -m experiments.run` (the main job),
 # `python -m experiments.build_library`, `python -m experiments.evaluate`.
-# Schema: experiments/config.py (RunConfig). docs/pipeline.md describes every group.
+# Schema: experiments/config.py (RunConfig). docs/pipeline.md describes every group and says
+# where each default lives (the library's settings dataclasses for the swimmer, the solver,
+# the receding horizon, the reward, the limits and the divergence bounds).
 defaults:
   - run_schema
   - _self_
@@ -17,9 +19,7 @@ name: main
 seed: 0
 out_dir: outputs
 
-reward:
-  cx: 2.0
-  cu: 0.04
+# reward.cx, reward.cu: the weights of eq. (8), defaults rhddp.swimmer.params.RewardWeights
 
 runtime:
   threads: 1

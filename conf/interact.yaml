@@ -18,9 +18,8 @@ save_figure: null        # save the canvas on exit (e.g. last.png)
 threads: 1
 out_dir: outputs
 
-reward:
-  cx: 2.0
-  cu: 0.04
+# reward (cx, cu) and bounds: the library's defaults (rhddp/swimmer/params.py RewardWeights,
+# DivergenceBounds); override e.g. reward.cu=0.1 or bounds.max_torque=50
 
 library:
   file: null             # a library .npz; null: build one on start (kept in the cache)
@@ -41,11 +40,6 @@ mpc:
 limits:
   enabled: false
   angular_velocity: 2.0  # rad/s, on the joints' relative angular velocities
-
-bounds:                  # the divergence indicator trips beyond these
-  max_torque: 100.0
-  max_angular_velocity: 30.0
-  max_energy: 1000.0
 
 view:
   backend: TkAgg         # Agg: headless (needs max_frames)

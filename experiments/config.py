@@ -9,22 +9,41 @@ Hydra itself rejects an unknown group or option. Ranges (``3 <= n_links <= 10``,
 (``OmegaConf.to_object``). The entry points validate every job before any work starts
 (:mod:`experiments.callbacks`).
 
-This module imports neither torch nor the library, so that a bad override fails in about a
-second.
+The groups that configure a library object do not restate its defaults: their schemas are
+generated from the library's dataclasses (:func:`schema_of`), and :func:`to_library` turns a
+validated group back into one. So each default lives in one place:
+
+- ``swimmer``: :class:`rhddp.swimmer.params.SwimmerParams`;
+- ``solver``: :func:`rhddp.receding.default_ddp`, the rest :class:`rhddp.ddp.DDPSettings`;
+- ``receding``: :class:`rhddp.receding.RecedingSettings`;
+- ``reward``: :class:`rhddp.swimmer.params.RewardWeights`;
+- ``evaluate.limits``: :class:`rhddp.controller.Limits`;
+- ``evaluate.bounds``: :class:`rhddp.swimmer.params.DivergenceBounds`.
+
+The other groups (``library``, ``targets``, ``evaluate``, ``runtime``) are the pipeline's own
+and have their defaults here. This module imports neither torch nor the rest of the library
+(only its torch-free settings modules), so that a bad override fails in about a second.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import hashlib
 import json
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from hydra.errors import CompactHydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
+
+from rhddp.ddp.settings import DDPSettings, QModel
+from rhddp.settings import Limits, RecedingSettings, default_ddp
+from rhddp.swimmer.params import DivergenceBounds, RewardWeights, SwimmerParams
 
 #: Link counts the pipeline accepts (the paper's range).
 MIN_LINKS, MAX_LINKS = 3, 10
@@ -39,6 +58,7 @@ class ConfigError(CompactHydraException, ValueError):
 
 
 def _check(ok: bool, key: str, message: str, value: Any) -> None:
+    """Raise :class:`ConfigError` naming ``key`` and the bad ``value`` unless ``ok``."""
     if not ok:
         raise ConfigError(f"invalid config: {key} {message}, got {value!r}")
 
@@ -56,113 +76,187 @@ def _range(obj: Any, prefix: str, name: str) -> None:
            "must be [low, high] with 0 < low <= high", v)
 
 
-class QModel(enum.Enum):
-    """How DDP models the Q-function (paper §2.2): derivatives (eq. 4) or collocation."""
-
-    derivatives = "derivatives"
-    collocation = "collocation"
-
-
 class TargetKind(enum.Enum):
     fixed = "fixed"
     jumps = "jumps"
     moving = "moving"
 
 
-# ---------------------------------------------------------------------- groups
-@dataclass
-class SwimmerConfig:
-    """``swimmer/``: the plant (DESIGN §2). Lengths and masses: a number or one per link."""
-
-    n_links: int = 3
-    link_length: Any = 1.0
-    link_mass: Any = 1.0
-    kn: float = 7.5
-    kt: float = 0.3
-    dt: float = 0.05
-
-    def __post_init__(self) -> None:
-        _check(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
-               f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
-        _positive(self, "swimmer", "kn", "kt", "dt")
-        _check(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
-        for name in ("link_length", "link_mass"):
-            v = getattr(self, name)
-            values = list(v) if isinstance(v, list | tuple) else [v]
-            ok = (len(values) in (1, self.n_links) and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                and x > 0 for x in values))
-            _check(ok, f"swimmer.{name}",
-                   f"must be a positive number or {self.n_links} positive numbers", v)
+# ---------------------------------------------------------------------- library schemas
+#: The library's field annotations (strings, PEP 563) that OmegaConf can type as they are.
+#: Any other annotation (a union OmegaConf cannot type, such as ``float | list[float]``)
+#: needs its config type given to :func:`schema_of`.
+_OMEGACONF_TYPES: dict[str, Any] = {"int": int, "float": float, "bool": bool, "str": str,
+                                    "float | None": float | None, "int | None": int | None}
 
 
-@dataclass
-class SolverConfig:
-    """``solver/``: DDP settings (:class:`rhddp.ddp.DDPSettings`).
+def schema_of(library: type, name: str, *, doc: str, check: Callable[[Any], None],
+              defaults: Any = None, exclude: tuple[str, ...] = (),
+              types: Mapping[str, Any] | None = None,
+              convert: Mapping[str, Callable[[Any], Any]] | None = None) -> type:
+    """A structured-config dataclass with the fields and defaults of the library dataclass
+    ``library``, so that a default is written only there.
+
+    doc: the group's docstring; check: its range checks (``__post_init__``, raising
+    :class:`ConfigError` with the config key); defaults: an instance whose values are the
+    defaults (default ``library()``); exclude: fields the config sets elsewhere;
+    types: the config type of each field whose annotation OmegaConf cannot type;
+    convert: how such a field's config value turns back into the library's type (for
+    :func:`to_library`, e.g. ``tuple`` for a ``tuple[int, ...]`` configured as a list).
+    """
+    defaults = library() if defaults is None else defaults
+    types = dict(types or {})
+    specs = []
+    for f in dataclasses.fields(library):
+        if f.name in exclude:
+            continue
+        if f.name in types:
+            kind = types.pop(f.name)
+        elif f.type in _OMEGACONF_TYPES:
+            kind = _OMEGACONF_TYPES[f.type]
+        else:
+            raise TypeError(f"{library.__name__}.{f.name}: OmegaConf cannot type {f.type!r}; "
+                            f"give {name} its config type (types=...)")
+        value = getattr(defaults, f.name)
+        default = (field(default_factory=partial(list, value)) if isinstance(value, list | tuple)
+                   else field(default=value))
+        specs.append((f.name, kind, default))
+    if types:
+        raise TypeError(f"{name}: {library.__name__} has no fields {sorted(types)}")
+    namespace = {"__doc__": doc, "__module__": __name__, "__post_init__": check,
+                 "library_class": library, "library_convert": dict(convert or {})}
+    return dataclasses.make_dataclass(name, specs, namespace=namespace)
+
+
+def to_library(node: Any, **extra: Any) -> Any:
+    """The library dataclass that the validated group ``node`` (an instance of a
+    :func:`schema_of` schema) configures, with the fields the config sets elsewhere in
+    ``extra``."""
+    cls = type(node)
+    values = {f.name: getattr(node, f.name) for f in dataclasses.fields(node)}
+    for name, convert in cls.library_convert.items():
+        values[name] = convert(values[name])
+    return cls.library_class(**values, **extra)
+
+
+def from_mapping(schema: type, values: Mapping[str, Any]) -> Any:
+    """An instance of ``schema`` from a plain mapping (e.g. a group of a run's saved
+    ``config.yaml``): missing keys take the schema's defaults, and the checks run."""
+    try:
+        obj = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), dict(values)))
+    except ConfigError:
+        raise
+    except Exception as exc:  # an OmegaConf error (unknown key, wrong type, ...)
+        raise ConfigError(f"invalid config: {exc}") from exc
+    return obj
+
+
+def _check_swimmer(self: Any) -> None:
+    _check(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
+           f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
+    _positive(self, "swimmer", "kn", "kt", "dt")
+    _check(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
+    for name in ("link_length", "link_mass"):
+        v = getattr(self, name)
+        values = list(v) if isinstance(v, list | tuple) else [v]
+        ok = (len(values) in (1, self.n_links) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            and x > 0 for x in values))
+        _check(ok, f"swimmer.{name}",
+               f"must be a positive number or {self.n_links} positive numbers", v)
+
+
+SwimmerConfig = schema_of(
+    SwimmerParams, "SwimmerConfig", check=_check_swimmer,
+    # a number or one per link: OmegaConf types neither union, the check above does
+    types={"link_length": Any, "link_mass": Any},
+    doc="``swimmer/``: the plant, :class:`rhddp.swimmer.params.SwimmerParams` "
+        "(docs/design.md §2). Lengths and masses: a number or one per link.")
+
+
+def _check_solver(self: Any) -> None:
+    _check(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
+           self.max_iterations)
+    _check(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
+           self.line_search_steps)
+    _positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
+              "tol_control")
+    _check(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
+           "must be >= 0", (self.mu_init, self.mu_min))
+    _check(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
+    _check(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
+    _check(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
+    _check(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
+           "must be 'minimal' or 'symmetric'", self.collocation_pattern)
+
+
+SolverConfig = schema_of(
+    DDPSettings, "SolverConfig", defaults=default_ddp(), check=_check_solver,
+    # the library also takes per-dimension scales and an explicit pattern tensor
+    types={"q_model": QModel, "collocation_scale": float, "collocation_pattern": str},
+    doc="""``solver/``: DDP settings, :class:`rhddp.ddp.DDPSettings` with the
+    receding-horizon defaults of :func:`rhddp.receding.default_ddp`.
 
     max_iterations: iterations of a solve from scratch (the first receding-horizon step);
-    warm re-solves get ``receding.warm_iterations``. The defaults are those of
-    :func:`rhddp.receding.default_ddp`.
-    """
-
-    q_model: QModel = QModel.collocation
-    max_iterations: int = 100
-    second_order: bool = False
-    collocation_scale: float = 1e-3
-    collocation_pattern: str = "minimal"
-    mu_init: float = 0.0
-    mu_min: float = 1e-6
-    mu_max: float = 1e10
-    mu_growth: float = 2.0
-    mu_shrink: float = 0.5
-    line_search_steps: int = 11
-    alpha_min: float = 1e-3
-    accept_ratio: float = 0.1
-    tol_expected: float = 1e-8
-    tol_control: float = 1e-4
-
-    def __post_init__(self) -> None:
-        _check(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
-               self.max_iterations)
-        _check(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
-               self.line_search_steps)
-        _positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
-                  "tol_control")
-        _check(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
-               "must be >= 0", (self.mu_init, self.mu_min))
-        _check(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
-        _check(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
-        _check(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
-        _check(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
-               "must be 'minimal' or 'symmetric'", self.collocation_pattern)
+    warm re-solves get ``receding.warm_iterations``.
+    """)
 
 
-@dataclass
-class RecedingConfig:
-    """``receding/``: receding-horizon DDP (:class:`rhddp.receding.RecedingSettings`).
+def _check_receding(self: Any) -> None:
+    for name in ("horizon", "steps", "warm_iterations"):
+        v = getattr(self, name)
+        _check(v >= 1, f"receding.{name}", "must be >= 1", v)
+    _check(self.init_noise >= 0, "receding.init_noise", "must be >= 0", self.init_noise)
+    bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
+    _check(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
+           list(self.plan_steps))
+
+
+RecedingConfig = schema_of(
+    RecedingSettings, "RecedingConfig", check=_check_receding,
+    # the cold solve's iterations are solver.max_iterations, the weights reward.cx/cu
+    exclude=("first_iterations", "ddp", "cx", "cu"),
+    types={"plan_steps": list[int]}, convert={"plan_steps": tuple},
+    doc="""``receding/``: receding-horizon DDP (:class:`rhddp.receding.RecedingSettings`).
 
     horizon: ``N``; steps: receding steps ``T`` per library trajectory; warm_iterations: DDP
     iterations of each warm re-solve; init_noise/seed: the cold start's control noise;
     plan_steps: receding steps whose whole finite-horizon plan is recorded (Fig. 1a).
-    """
-
-    horizon: int = 30
-    steps: int = 150
-    warm_iterations: int = 10
-    init_noise: float = 1e-2
-    seed: int = 0
-    plan_steps: list[int] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        for name in ("horizon", "steps", "warm_iterations"):
-            v = getattr(self, name)
-            _check(v >= 1, f"receding.{name}", "must be >= 1", v)
-        _check(self.init_noise >= 0, "receding.init_noise", "must be >= 0", self.init_noise)
-        bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
-        _check(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
-               list(self.plan_steps))
+    """)
 
 
+def _check_limits(self: Any) -> None:
+    for name in ("torque", "angular_velocity"):
+        v = getattr(self, name)
+        _check(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
+               "must be positive or null", v)
+
+
+LimitsConfig = schema_of(
+    Limits, "LimitsConfig", check=_check_limits,
+    doc="Hard limits on the controller's output (:class:`rhddp.controller.Limits`); null: off.")
+
+
+def _check_bounds(self: Any) -> None:
+    _positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
+
+
+BoundsConfig = schema_of(
+    DivergenceBounds, "BoundsConfig", check=_check_bounds,
+    doc="Divergence bounds (:class:`rhddp.swimmer.params.DivergenceBounds`).")
+
+
+def _check_reward(self: Any) -> None:
+    _positive(self, "reward", "cx", "cu")
+
+
+RewardConfig = schema_of(
+    RewardWeights, "RewardConfig", check=_check_reward,
+    doc="Reward weights of eq. (8), ``r = −cx |p|²/sqrt(|p|²+1) − cu |u|²`` "
+        "(:class:`rhddp.swimmer.params.RewardWeights`).")
+
+
+# ---------------------------------------------------------------------- the pipeline's groups
 @dataclass
 class LibraryConfig:
     """``library/``: how many receding-horizon trajectories, and how the extra ones are drawn.
@@ -222,32 +316,6 @@ class TargetsConfig:
 
 
 @dataclass
-class LimitsConfig:
-    """Hard limits on the controller's output (:class:`rhddp.controller.Limits`); null: off."""
-
-    torque: float | None = None
-    angular_velocity: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("torque", "angular_velocity"):
-            v = getattr(self, name)
-            _check(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
-                   "must be positive or null", v)
-
-
-@dataclass
-class BoundsConfig:
-    """Divergence bounds (:class:`rhddp.simulate.DivergenceBounds`)."""
-
-    max_torque: float = 100.0
-    max_angular_velocity: float = 30.0
-    max_energy: float = 1e3
-
-    def __post_init__(self) -> None:
-        _positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
-
-
-@dataclass
 class EvaluateConfig:
     """``evaluate/``: closed-loop episodes of the library's nearest-neighbour controller.
 
@@ -275,17 +343,6 @@ class EvaluateConfig:
                self.record_episodes)
         _check(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
         _positive(self, "evaluate", "reach_radius")
-
-
-@dataclass
-class RewardConfig:
-    """Reward weights of eq. (8): ``r = −cx |p|²/sqrt(|p|²+1) − cu |u|²``."""
-
-    cx: float = 2.0
-    cu: float = 0.04
-
-    def __post_init__(self) -> None:
-        _positive(self, "reward", "cx", "cu")
 
 
 @dataclass
@@ -341,6 +398,25 @@ def register() -> None:
 register()
 
 
+# ---------------------------------------------------------------------- to the library
+def receding_settings(spec: RunConfig) -> RecedingSettings:
+    """The receding-horizon settings of a validated config: ``receding``, with the DDP
+    settings of ``solver`` (whose ``max_iterations`` is the cold solve's budget) and the
+    weights of ``reward``."""
+    return to_library(spec.receding, first_iterations=spec.solver.max_iterations,
+                      ddp=to_library(spec.solver),
+                      **dataclasses.asdict(to_library(spec.reward)))
+
+
+def make_swimmer(swimmer: SwimmerConfig, **kwargs: Any):
+    """The :class:`rhddp.swimmer.Swimmer` of a validated ``swimmer`` group (imports torch).
+
+    kwargs: the constructor's other arguments (``dtype``, ``backend``)."""
+    from rhddp.swimmer import Swimmer
+
+    return Swimmer(**dataclasses.asdict(to_library(swimmer)), **kwargs)
+
+
 # ---------------------------------------------------------------------- validation
 def task_part(cfg: DictConfig) -> DictConfig:
     """``cfg`` without Hydra's own ``hydra`` node (a copy)."""
@@ -351,20 +427,28 @@ def task_part(cfg: DictConfig) -> DictConfig:
     return c
 
 
-def validate(cfg: DictConfig, job: str | None = None) -> RunConfig:
-    """The config as a :class:`RunConfig`, with every range check run; else ConfigError.
-
-    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements.
-    """
+def to_schema(cfg: DictConfig, schema: type, schema_name: str, config_file: str) -> Any:
+    """``cfg`` (without its ``hydra`` node) as an instance of ``schema`` with every range check
+    run (``__post_init__``); an OmegaConf error or a config of another type is a ConfigError.
+    schema_name / config_file: how the schema is registered and the yaml that lists it."""
     try:
         obj = OmegaConf.to_object(task_part(cfg))
     except ConfigError:
         raise
     except Exception as exc:  # an OmegaConf error (missing value, bad interpolation, ...)
         raise ConfigError(f"invalid config: {exc}") from exc
-    if not isinstance(obj, RunConfig):
-        raise ConfigError(f"the config is not a RunConfig (got {type(obj).__name__}); "
-                          "does conf/config.yaml list run_schema first in its defaults?")
+    if not isinstance(obj, schema):
+        raise ConfigError(f"the config is not a {schema.__name__} (got {type(obj).__name__}); "
+                          f"does {config_file} list {schema_name} first in its defaults?")
+    return obj
+
+
+def validate(cfg: DictConfig, job: str | None = None) -> RunConfig:
+    """The config as a :class:`RunConfig`, with every range check run; else ConfigError.
+
+    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements.
+    """
+    obj = to_schema(cfg, RunConfig, "run_schema", "conf/config.yaml")
     if job == "evaluate" and not obj.evaluate.library_file:
         raise ConfigError("invalid config: experiments.evaluate needs a library: pass "
                           "evaluate.library_file=path/to/library.npz")

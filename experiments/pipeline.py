@@ -21,17 +21,16 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from experiments.config import RunConfig, TargetKind
+from experiments.config import RunConfig, TargetKind, receding_settings, to_library
 from experiments.rundir import RunContext, atomic_path
 from experiments.sinks import parquet_sink as pqs
-from rhddp.controller import LibraryController, Limits
+from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
-from rhddp.ddp import DDPSettings, DDPStatus
+from rhddp.ddp import DDPStatus
 from rhddp.library import TrajectoryLibrary
-from rhddp.receding import RecedingResult, RecedingSettings, build_library
+from rhddp.receding import RecedingResult, build_library
 from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
-    DivergenceBounds,
     FixedTargets,
     JumpingTargets,
     MovingTargets,
@@ -57,28 +56,6 @@ def set_threads(n: int) -> None:
         numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
     except ImportError:  # pragma: no cover - numba is a dependency
         pass
-
-
-def make_swimmer(spec: RunConfig) -> Swimmer:
-    s = spec.swimmer
-    return Swimmer(s.n_links, link_length=s.link_length, link_mass=s.link_mass, kn=s.kn,
-                   kt=s.kt, dt=s.dt)
-
-
-def receding_settings(spec: RunConfig) -> RecedingSettings:
-    s, r = spec.solver, spec.receding
-    ddp = DDPSettings(
-        q_model=s.q_model.value, max_iterations=s.max_iterations, second_order=s.second_order,
-        collocation_scale=s.collocation_scale, collocation_pattern=s.collocation_pattern,
-        mu_init=s.mu_init, mu_min=s.mu_min, mu_max=s.mu_max, mu_growth=s.mu_growth,
-        mu_shrink=s.mu_shrink, line_search_steps=s.line_search_steps, alpha_min=s.alpha_min,
-        accept_ratio=s.accept_ratio, tol_expected=s.tol_expected, tol_control=s.tol_control,
-    )
-    return RecedingSettings(
-        horizon=r.horizon, steps=r.steps, first_iterations=s.max_iterations,
-        warm_iterations=r.warm_iterations, init_noise=r.init_noise, seed=r.seed,
-        plan_steps=tuple(r.plan_steps), ddp=ddp, cx=spec.reward.cx, cu=spec.reward.cu,
-    )
 
 
 def config_columns(spec: RunConfig, ctx: RunContext, *, horizon: int, library_size: int,
@@ -222,13 +199,10 @@ def evaluate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evalu
     start_seed, jump_seed = (int(s.generate_state(1)[0])
                              for s in np.random.SeedSequence(ev.seed).spawn(2))
     x0, first = episode_starts(spec, swimmer, start_seed)
-    limits = Limits(torque=ev.limits.torque, angular_velocity=ev.limits.angular_velocity)
-    bounds = DivergenceBounds(max_torque=ev.bounds.max_torque,
-                              max_angular_velocity=ev.bounds.max_angular_velocity,
-                              max_energy=ev.bounds.max_energy)
-    sim = simulate(swimmer, LibraryController(lib, limits), x0,
-                   target_schedule(spec, swimmer, first, jump_seed), ev.steps, bounds=bounds,
-                   cx=spec.reward.cx, cu=spec.reward.cu, progress=spec.runtime.progress)
+    sim = simulate(swimmer, LibraryController(lib, to_library(ev.limits)), x0,
+                   target_schedule(spec, swimmer, first, jump_seed), ev.steps,
+                   bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
+                   progress=spec.runtime.progress)
     start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
     return Evaluation(sim=sim, value=library_value(lib, sim.internal, sim.index),
                       start_distance=start)

@@ -34,12 +34,12 @@ _EXPORTS = {
     "QModel": "rhddp.ddp",
     # receding horizon, library, control, closed loop
     "receding_horizon": "rhddp.receding",
-    "RecedingSettings": "rhddp.receding",
+    "RecedingSettings": "rhddp.settings",
     "build_library": "rhddp.receding",
     "MPCController": "rhddp.receding",
     "TrajectoryLibrary": "rhddp.library",
     "LibraryController": "rhddp.controller",
-    "Limits": "rhddp.controller",
+    "Limits": "rhddp.settings",
     "simulate": "rhddp.simulate",  # the module, callable as its simulate()
 }
 __all__ = sorted(_EXPORTS)

@@ -1,4 +1,5 @@
-"""Controllers on internal states: the library's nearest-neighbour controller, limits (DESIGN §5).
+"""Controllers on internal states: the library's nearest-neighbour controller, limits
+(docs/design.md §5).
 
 A controller maps a batch of internal states ``z: (B, nz)`` to a :class:`Control` with the
 torques ``u: (B, m)`` and, for library controllers, the index of the nearest stored point.
@@ -22,26 +23,9 @@ from typing import Protocol
 
 import torch
 
-from rhddp.coordinates import internal_slices
 from rhddp.library import TrajectoryLibrary
-
-
-@dataclass(kw_only=True)
-class Limits:
-    """Hard limits applied to a controller's output. ``None`` disables a limit."""
-
-    torque: float | None = None
-    angular_velocity: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("torque", "angular_velocity"):
-            v = getattr(self, name)
-            if v is not None and not (float(v) > 0.0):
-                raise ValueError(f"limit {name} must be positive or None, got {v!r}")
-
-    @property
-    def active(self) -> bool:
-        return self.torque is not None or self.angular_velocity is not None
+from rhddp.settings import Limits
+from rhddp.swimmer.coordinates import internal_slices
 
 
 @dataclass

@@ -1,6 +1,6 @@
-"""Trajectory library: pooled local models, nearest-neighbour lookup, save/load (DESIGN §5).
+"""Trajectory library: pooled local models, nearest-neighbour lookup, save/load (docs/design.md §5).
 
-A library holds ``P`` local models in internal coordinates (DESIGN §3), each
+A library holds ``P`` local models in internal coordinates (docs/design.md §3), each
 ``(z_j, u_j, K_j)`` with its value model ``(V0_j, Vz_j, Vzz_j)`` and the id of the
 trajectory it came from. The controller at internal state ``z`` picks the nearest stored
 ``z_j`` in the (optionally per-dimension scaled) Euclidean metric and applies
@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from rhddp.swimmer.coordinates import internal_dim
 
 FORMAT_VERSION = 1
 _ARRAYS = ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale")
@@ -79,8 +81,9 @@ class TrajectoryLibrary:
         if "n_links" not in self.metadata:
             raise ValueError("library metadata must contain 'n_links'")
         d = int(self.metadata["n_links"])
-        if nz != 2 * d + 3:
-            raise ValueError(f"z has {nz} columns, but a {d}-link internal state has {2 * d + 3}")
+        if nz != internal_dim(d):
+            raise ValueError(f"z has {nz} columns, but a {d}-link internal state has "
+                             f"{internal_dim(d)}")
         m = d - 1
         if self.V0 is None:
             self.V0 = z.new_zeros(P)
@@ -191,9 +194,9 @@ class TrajectoryLibrary:
             from scipy.spatial import cKDTree
 
             # sliding-midpoint splits (balanced_tree=False): trajectory points are clustered
-            # along curves, where median splits make poorer cells; queries measured 1.1-1.5x
-            # faster on trajectory-like libraries (benchmarks/bench_components.py); the search
-            # stays exact (a tie between equidistant points may resolve to another index)
+            # along curves, where median splits make poorer cells (faster queries on
+            # trajectory-like libraries: docs/performance.md, benchmarks/bench_components.py);
+            # the search stays exact (a tie between equidistant points may resolve to another index)
             self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy(),
                                  balanced_tree=False)
         return self._tree

@@ -1,4 +1,4 @@
-"""Receding-horizon DDP (paper §2.3, DESIGN §5), in internal coordinates.
+"""Receding-horizon DDP (paper §2.3, docs/design.md §5), in internal coordinates.
 
 From ``x[1]`` solve the ``N``-step problem; keep the local model at its first step
 ``(z, u, k, K, V0, V_z, V_zz)``; apply ``u[1]`` to the plant; warm-start the next problem with
@@ -15,62 +15,18 @@ internal state dimensions, ``m = d − 1`` torques.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 
-from rhddp.controller import Control, Limits, apply_limits
-from rhddp.coordinates import to_internal
-from rhddp.ddp import DDPSettings, DDPStatus, ModelCache, solve
+from rhddp.controller import Control, apply_limits
+from rhddp.ddp import DDPStatus, ModelCache, solve
 from rhddp.library import TrajectoryLibrary, swimmer_metadata
-from rhddp.problem import SwimmerTask
+from rhddp.settings import Limits, RecedingSettings, default_ddp  # noqa: F401 (re-exported)
+from rhddp.swimmer.coordinates import internal_dim, to_internal
+from rhddp.swimmer.task import SwimmerTask
 
 _STATUS = list(DDPStatus)
-
-
-def default_ddp() -> DDPSettings:
-    """Collocation (the paper's Q-model: second order, converges in ~10 iterations where
-    Gauss–Newton needs ~70 and stalls in internal coordinates), with stopping tolerances for
-    warm-started re-solves: a relative expected improvement of 1e-8 is far below what one
-    more sweep changes in the closed loop, and makes the re-solves stop after 1–2 sweeps."""
-    return DDPSettings(q_model="collocation", max_iterations=100, tol_expected=1e-8,
-                       tol_control=1e-4)
-
-
-@dataclass(kw_only=True)
-class RecedingSettings:
-    """Settings of :func:`receding_horizon`.
-
-    horizon: ``N`` steps of each finite-horizon problem.
-    steps: ``T`` receding steps (plant steps of ``dt``).
-    first_iterations: DDP iterations allowed for the first (cold) solve.
-    warm_iterations: DDP iterations allowed for each warm-started re-solve.
-    init_noise: std of seeded Gaussian noise on the cold start's zero controls: a straight
-        swimmer aimed at its target is a symmetric saddle of the reward, where every
-        derivative with respect to the torques vanishes.
-    seed: seed of that noise.
-    plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
-    ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
-    cx, cu: reward weights (eq. 8).
-    """
-
-    horizon: int = 40
-    steps: int = 100
-    first_iterations: int = 100
-    warm_iterations: int = 10
-    init_noise: float = 1e-2
-    seed: int = 0
-    plan_steps: tuple[int, ...] = ()
-    ddp: DDPSettings = field(default_factory=default_ddp)
-    cx: float = 2.0
-    cu: float = 0.04
-
-    def __post_init__(self) -> None:
-        for name in ("horizon", "first_iterations", "warm_iterations"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        if int(self.steps) < 0:
-            raise ValueError(f"steps must be >= 0, got {self.steps!r}")
 
 
 @dataclass
@@ -125,7 +81,7 @@ def _cold_start(swimmer, B: int, st: RecedingSettings) -> torch.Tensor:
     return (st.init_noise * U).to(swimmer.dtype)
 
 
-def rollout(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
+def plan_in_world(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
     """Absolute states ``(B, N+1, n)`` from ``x (B, n)`` under the controls ``U (B, N, m)``.
 
     By rigid-motion equivariance this is the internal plan placed at the plant's pose.
@@ -169,7 +125,7 @@ def receding_horizon(
     B, n = x0.shape
     targets = torch.as_tensor(targets, dtype=swimmer.dtype).expand(B, 2).clone()
     N, T, m = st.horizon, st.steps, swimmer.action_dim
-    nz = 2 * swimmer.n_links + 3
+    nz = internal_dim(swimmer.n_links)
     task = _task(swimmer, st)
     U = _cold_start(swimmer, B, st) if U0 is None else U0.to(swimmer.dtype).clone()
     if U.shape != (B, N, m):
@@ -199,7 +155,7 @@ def receding_horizon(
         status[:, t] = torch.tensor([_STATUS.index(s) for s in res.status])
         if t in st.plan_steps:
             plans[t] = res.X.clone()
-            plans_abs[t] = rollout(swimmer, x, res.U)
+            plans_abs[t] = plan_in_world(swimmer, x, res.U)
         x = swimmer.step(x, u, check=False)
         X[:, t + 1] = x
         Z[:, t + 1] = to_internal(swimmer, x, targets, check=False)

@@ -7,11 +7,13 @@ diverges is frozen at its last finite state and its reason is recorded; the othe
 
 Shapes: ``B`` swimmers, ``T`` steps; records are ``(B, T+1, n)`` states,
 ``(B, T, nz)`` internal states, ``(B, T, m)`` actions, ``(B, T)`` rewards / indices.
+
+The divergence check is :func:`rhddp.swimmer.divergence.check_divergence`; ``Divergence`` and
+``DivergenceBounds`` are re-exported here from their homes in :mod:`rhddp.swimmer`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -20,40 +22,10 @@ import torch
 
 from rhddp._lazy import callable_module
 from rhddp.controller import Controller
-from rhddp.coordinates import to_internal
-from rhddp.reward import swimmer_reward
-
-
-class Divergence(enum.IntEnum):
-    """Why a swimmer was stopped (0: it was not)."""
-
-    NONE = 0
-    NON_FINITE = 1
-    TORQUE = 2
-    ANGULAR_VELOCITY = 3
-    ENERGY = 4
-
-    @property
-    def message(self) -> str:
-        return _MESSAGES[self]
-
-
-_MESSAGES = {
-    Divergence.NONE: "",
-    Divergence.NON_FINITE: "non-finite state or torque",
-    Divergence.TORQUE: "torque beyond the divergence bound",
-    Divergence.ANGULAR_VELOCITY: "angular velocity beyond the divergence bound",
-    Divergence.ENERGY: "kinetic energy beyond the divergence bound",
-}
-
-
-@dataclass(kw_only=True)
-class DivergenceBounds:
-    """A swimmer has diverged when any bound is exceeded (or a value is non-finite)."""
-
-    max_torque: float = 100.0
-    max_angular_velocity: float = 30.0
-    max_energy: float = 1e3
+from rhddp.swimmer.coordinates import internal_dim, to_internal
+from rhddp.swimmer.divergence import Divergence, check_divergence
+from rhddp.swimmer.params import CU, CX, DivergenceBounds, SwimmerParams
+from rhddp.swimmer.reward import swimmer_reward
 
 
 # ---------------------------------------------------------------------- targets
@@ -127,7 +99,7 @@ class MovingTargets:
     centre: torch.Tensor
     radius: float = 3.0
     speed: float = 0.1
-    dt: float = 0.05
+    dt: float = SwimmerParams().dt  # the swimmer's default control period
 
     def __call__(self, t, x, nose):
         w = self.speed / self.radius * t * self.dt
@@ -207,8 +179,8 @@ def simulate(
     steps: int,
     *,
     bounds: DivergenceBounds | None = None,
-    cx: float = 2.0,
-    cu: float = 0.04,
+    cx: float = CX,
+    cu: float = CU,
     progress: bool | None = False,
 ) -> SimulationResult:
     """Run ``B`` swimmers in closed loop for ``steps`` control steps.
@@ -231,7 +203,7 @@ def simulate(
     bounds = DivergenceBounds() if bounds is None else bounds
     B, n = x0.shape
     d, m = swimmer.n_links, swimmer.action_dim
-    nz = 2 * d + 3
+    nz = internal_dim(d)
     dt = swimmer.dtype
     states = x0.new_zeros(B, steps + 1, n)
     noses = x0.new_zeros(B, steps + 1, 2)
@@ -248,9 +220,10 @@ def simulate(
     noses[:, 0] = swimmer.nose(x)
     alive = torch.ones(B, dtype=torch.bool)
 
-    def kill(mask: torch.Tensor, why: Divergence, t: int) -> None:
-        new = mask & alive
-        reason[new] = int(why)
+    def kill(why: torch.Tensor, t: int) -> None:
+        """Stop the live swimmers with a divergence code ``why (B,)`` at step ``t``."""
+        new = (why != Divergence.NONE) & alive
+        reason[new] = why[new]
         div_step[new] = t
         alive.logical_and_(~new)
 
@@ -264,9 +237,7 @@ def simulate(
         z = to_internal(swimmer, x, target, check=False)
         out = controller(z)
         u = out.u.to(dt)
-        finite_u = torch.isfinite(u).all(-1)
-        kill(~finite_u, Divergence.NON_FINITE, t)
-        kill(u.abs().amax(-1) > bounds.max_torque, Divergence.TORQUE, t)
+        kill(check_divergence(swimmer, u, bounds=bounds), t)  # torques: may it step at all?
         act = alive.clone()
         alive_rec[:, t] = act
         internal[act, t] = z[act]
@@ -276,13 +247,8 @@ def simulate(
         x_next = x.clone()
         if bool(act.any()):
             x_next[act] = swimmer.step(x[act], u[act], check=False)
-        finite_x = torch.isfinite(x_next).all(-1)
-        kill(act & ~finite_x, Divergence.NON_FINITE, t)
-        safe = torch.where(finite_x[:, None], x_next, x)
-        w = safe[:, swimmer.ANGVEL]
-        kill(act & (w.abs().amax(-1) > bounds.max_angular_velocity), Divergence.ANGULAR_VELOCITY, t)
-        kill(act & (swimmer.kinetic_energy(safe) > bounds.max_energy), Divergence.ENERGY, t)
-        x = torch.where(alive[:, None], safe, x)
+        kill(torch.where(act, check_divergence(swimmer, u, x_next, bounds), 0), t)
+        x = torch.where(alive[:, None], x_next, x)
         states[:, t + 1] = x
         noses[:, t + 1] = swimmer.nose(x)
 

@@ -1,7 +1,8 @@
 """A slow, plainly written reference for the swimmer's ``q̈`` (STYLE §12).
 
 Independent of ``rhddp.swimmer``'s Newton–Euler/block-Thomas formulation: it writes the
-Lagrangian ``L(q, q̇)`` and the dissipation function ``D(q, q̇)`` of DESIGN §2 literally, for one
+Lagrangian ``L(q, q̇)`` and the dissipation function ``D(q, q̇)`` of docs/design.md §2
+literally, for one
 unbatched state, and solves the Euler–Lagrange equations
 ``M(q) q̈ = ∂L/∂q − (∂²L/∂q̇∂q) q̇ + ∂D/∂q̇ + u`` with autograd second derivatives and a dense solve.
 """

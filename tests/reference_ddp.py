@@ -1,7 +1,7 @@
 """A slow, unbatched, obviously correct DDP: the oracle for :mod:`rhddp.ddp`.
 
 One problem at a time, plain loops over time steps, step sizes and cloud points, the
-Q-terms of DESIGN §4 written out one by one, derivatives from
+Q-terms of docs/design.md §4 written out one by one, derivatives from
 ``torch.autograd.functional``, and the collocation fit by a dense ``lstsq`` on a design
 matrix built monomial by monomial. It follows the same rules (numbered in
 ``rhddp.ddp.solve``) so that, on small problems, the two must agree to rounding error.

@@ -1,12 +1,13 @@
 """An independent symbolic derivation of the swimmer's ``q̈`` (STYLE §11-12), with sympy.
 
-Written from DESIGN §2 alone, sharing no code with ``rhddp.swimmer`` (Newton–Euler with joint
+Written from docs/design.md §2 alone, sharing no code with ``rhddp.swimmer`` (Newton–Euler
+with joint
 forces, block Thomas) nor with ``tests/lagrangian_reference.py`` (autograd Lagrangian):
 
 - generalized coordinates ``q = [x_cm, y_cm, θ_1..θ_d]``, velocities ``q̇`` (plain symbols);
 - centres relative to the CoM ``x̄_i(θ)`` from the joint rule
   ``x_{i+1} − x_i = ½ l_{i+1} t̂_{i+1} + ½ l_i t̂_i`` minus their mass-weighted mean;
-- ``L = ½ M |ẋ_cm|² + ½ Σ m_i |d/dt x̄_i|² + ½ Σ I_i θ̇_i²`` (DESIGN's form, König split);
+- ``L = ½ M |ẋ_cm|² + ½ Σ m_i |d/dt x̄_i|² + ½ Σ I_i θ̇_i²`` (docs/design.md §2's form, König split);
 - ``D = −½ kn Σ [l_i (ẋ_i·n̂_i)² + l_i³ θ̇_i²/12] − ½ kt Σ l_i (ẋ_i·t̂_i)²`` with
   ``ẋ_i = ẋ_cm + d/dt x̄_i``;
 - Euler–Lagrange ``d/dt ∂L/∂q̇ − ∂L/∂q = ∂D/∂q̇ + Q``, ``Q = [0, 0, τ_i − τ_{i−1}]``, i.e.

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from analysis import metrics as M
-from rhddp.reward import target_reward
+from rhddp.swimmer.reward import target_reward
 
 DT = 0.05
 

@@ -18,9 +18,9 @@ import torch
 from rhddp.ddp import DDPSettings, solve
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel
-from rhddp.problem import SwimmerTask
 from rhddp.receding import base_task
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.task import SwimmerTask
 
 
 @contextlib.contextmanager

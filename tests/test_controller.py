@@ -6,7 +6,7 @@ import torch
 from test_library import make_library
 
 from rhddp.controller import LibraryController, Limits, apply_limits
-from rhddp.coordinates import internal_slices
+from rhddp.swimmer.coordinates import internal_slices
 
 
 def test_library_controller_is_nearest_linear_policy():

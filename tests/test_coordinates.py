@@ -1,4 +1,4 @@
-"""Internal coordinates, the reward and the geometry (DESIGN §2–3, issue 2).
+"""Internal coordinates, the reward and the geometry (docs/design.md §2–3, issue 2).
 
 Ground truths: the round trips are exact (to rounding); ``to_internal`` is invariant under any
 rigid motion of swimmer + target; the reward is the same number in both coordinate systems;
@@ -23,7 +23,7 @@ from rhddp import (
     swimmer_reward,
     to_internal,
 )
-from rhddp.reward import CU, CX, reward_from_offset, target_reward
+from rhddp.swimmer.reward import CU, CX, reward_from_offset, target_reward
 
 DTYPE = pytest.mark.parametrize("dtype", DTYPES, ids=["f64", "f32"])
 

@@ -6,13 +6,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rhddp.coordinates import to_internal
 from rhddp.ddp.backward import backward_sweep
 from rhddp.ddp.forward import rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel, final_value
-from rhddp.problem import SwimmerTask
 from rhddp.receding import sample_tasks
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import to_internal
+from rhddp.swimmer.task import SwimmerTask
 
 
 def _model(d: int, B: int, pattern: str, dtype=torch.float64):

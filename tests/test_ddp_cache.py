@@ -9,13 +9,13 @@ import dataclasses
 import pytest
 import torch
 
-from rhddp.coordinates import to_internal
 from rhddp.ddp import DDPSettings, ModelCache, solve
 from rhddp.ddp.forward import rollout
 from rhddp.ddp.qmodel import CollocationCloud, build_model
-from rhddp.problem import SwimmerTask
 from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import to_internal
+from rhddp.swimmer.task import SwimmerTask
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ import torch
 
 from rhddp.ddp import DDPSettings, DDPStatus, solve
 from rhddp.ddp.backward import backward_sweep
+from rhddp.ddp.problem import LinearQuadraticProblem
 from rhddp.ddp.qmodel import (
     CollocationCloud,
     CollocationModel,
@@ -17,7 +18,6 @@ from rhddp.ddp.qmodel import (
     final_value,
     n_unknowns,
 )
-from rhddp.problem import LinearQuadraticProblem
 
 DT = torch.float64
 TOL = 1e-9

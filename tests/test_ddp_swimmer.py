@@ -19,8 +19,8 @@ from rhddp.ddp.qmodel import (
     _jacobian,
     final_value,
 )
-from rhddp.problem import SwimmerTask
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.task import SwimmerTask
 
 DT = torch.float64
 N = 40

@@ -14,8 +14,9 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import rhddp.envs
 from rhddp.envs import ENV_ID, SwimmerEnv, SwimmerVectorEnv
-from rhddp.reward import swimmer_reward
-from rhddp.simulate import Divergence, DivergenceBounds
+from rhddp.swimmer.divergence import Divergence
+from rhddp.swimmer.params import DivergenceBounds
+from rhddp.swimmer.reward import swimmer_reward
 
 INFO_KEYS = ("distance", "speed", "is_success", "divergence", "divergence_code")
 

@@ -11,13 +11,15 @@ import torch
 
 from rhddp.library import TrajectoryLibrary, swimmer_metadata
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import internal_dim
+from rhddp.swimmer.params import CU, CX
 
 
 def make_library(n_links=3, points=50, seed=0, scale=None) -> TrajectoryLibrary:
     g = torch.Generator().manual_seed(seed)
-    nz, m = 2 * n_links + 3, n_links - 1
+    nz, m = internal_dim(n_links), n_links - 1
     r = lambda *s: torch.randn(*s, generator=g, dtype=torch.float64)  # noqa: E731
-    meta = swimmer_metadata(Swimmer(n_links), cx=2.0, cu=0.04)
+    meta = swimmer_metadata(Swimmer(n_links), cx=CX, cu=CU)
     return TrajectoryLibrary(
         z=r(points, nz), u=r(points, m), K=r(points, m, nz), V0=r(points), Vz=r(points, nz),
         Vzz=r(points, nz, nz), trajectory=torch.arange(points) // 10, scale=scale,
@@ -80,7 +82,7 @@ def test_nearest_scaled_metric_and_batch_shape():
 def test_save_load_round_trip_exact(tmp_path):
     lib = make_library(scale=torch.full((9,), 0.5, dtype=torch.float64))
     path = lib.save(tmp_path / "lib.npz")
-    back = TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(3), cx=2.0, cu=0.04))
+    back = TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(3), cx=CX, cu=CU))
     for name in ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale"):
         assert torch.equal(getattr(back, name), getattr(lib, name)), name
     assert back.metadata["n_links"] == 3 and back.metadata["format_version"] == 1
@@ -90,9 +92,9 @@ def test_save_load_round_trip_exact(tmp_path):
 def test_load_for_other_swimmer_fails(tmp_path):
     path = make_library(n_links=5).save(tmp_path / "five.npz")
     with pytest.raises(ValueError, match="n_links=5.*n_links=6"):
-        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(6), cx=2.0, cu=0.04))
+        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(6), cx=CX, cu=CU))
     with pytest.raises(ValueError, match="cu"):
-        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(5), cx=2.0, cu=0.1))
+        TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(5), cx=CX, cu=0.1))
 
 
 def test_truncated_and_foreign_files_fail_clearly(tmp_path):

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from rhddp.ddp.qmodel import value_grad_hessian
-from rhddp.problem import SwimmerTask
-from rhddp.reward import target_reward, target_reward_derivatives
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.reward import target_reward, target_reward_derivatives
+from rhddp.swimmer.task import SwimmerTask
 
 
 def test_target_reward_derivatives_match_autograd_in_both_regimes():

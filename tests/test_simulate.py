@@ -17,6 +17,7 @@ from rhddp.simulate import (
     simulate,
 )
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.divergence import check_divergence
 
 
 class Scripted:
@@ -55,6 +56,26 @@ def test_divergence_is_detected_per_swimmer_and_others_go_on():
     assert m["diverged"].tolist() == [False, True, True, True]
     assert math.isnan(m["diverged_time"][0]) and m["diverged_time"][1] == pytest.approx(0.15)
     assert res.reasons()[1] == "non-finite state or torque"
+
+
+def test_the_divergence_check_takes_the_first_failing_rule():
+    """check_divergence (shared by simulate, the envs and the interaction app): rules 1-5 in
+    order of precedence, row by row; without a next state only the torque rules."""
+    sw = Swimmer(3)
+    b = DivergenceBounds(max_torque=10.0, max_angular_velocity=5.0, max_energy=50.0)
+    x = sw.straight_state(batch_shape=(7,))
+    u = torch.zeros(7, 2, dtype=torch.float64)
+    u[1, 0], u[2, 1] = math.inf, -11.0          # non-finite torque; torque bound
+    u[3, 0], x[3, 0] = math.nan, math.nan       # both non-finite: one code
+    x[4, 1] = math.nan                          # non-finite state
+    x[5, sw.ANGVEL] = torch.tensor([0.0, -6.0, 0.0], dtype=torch.float64)
+    x[6, sw.VEL] = 20.0                         # energy only
+    x[2, sw.ANGVEL] = 9.0                       # torque rule comes first
+    N, F, T, W, E = (int(v) for v in Divergence)
+    assert check_divergence(sw, u, x, b).tolist() == [N, F, T, F, F, W, E]
+    assert check_divergence(sw, u, None, b).tolist() == [N, F, T, F, N, N, N]
+    assert int(check_divergence(sw, u[5], x[5], b)) == W  # unbatched
+    assert check_divergence(sw, u[:1], x[:1]).tolist() == [N]  # default bounds
 
 
 def test_jumping_targets_are_seeded_and_relative_to_the_swimmer():

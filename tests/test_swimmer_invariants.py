@@ -1,10 +1,11 @@
 """Physical invariants of the swimmer for every d in 3..10, both backends, both dtypes.
 
-Ground truths (STYLE §11, §13; DESIGN §2): rest stays at rest; kinetic energy never rises
+Ground truths (STYLE §11, §13; docs/design.md §2): rest stays at rest; kinetic energy never rises
 without torque (``dE/dt = 2D ≤ 0``); the power balance ``dE/dt = Σ_j τ_j (θ̇_j − θ̇_{j+1}) + 2D``
 (the joint-power sign implied by the generalized torques ``τ_i − τ_{i−1}``, see the README);
 equivariance under rigid motions; linear and angular momentum balance with the drag forces
-recomputed from DESIGN's formula; determinism and finiteness; batch shapes and broadcasting;
+recomputed from the formula of docs/design.md §2; determinism and finiteness; batch shapes and
+broadcasting;
 the numba kernels against the eager torch code, and ``step_jacobians`` against
 ``torch.func.jacfwd`` and central differences.
 """
@@ -61,7 +62,7 @@ def centre_velocities(sw: Swimmer, x: torch.Tensor) -> torch.Tensor:
 
 
 def drag_forces(sw: Swimmer, x: torch.Tensor):
-    """DESIGN §2: ``F_i = −kn l_i (ẋ_i·n̂_i) n̂_i − kt l_i (ẋ_i·t̂_i) t̂_i``,
+    """docs/design.md §2: ``F_i = −kn l_i (ẋ_i·n̂_i) n̂_i − kt l_i (ẋ_i·t̂_i) t̂_i``,
     ``T_i = −kn l_i³ θ̇_i / 12``."""
     v = centre_velocities(sw, x)
     th, w = x[..., sw.ANG], x[..., sw.ANGVEL]
@@ -130,10 +131,10 @@ def test_energy_rate_without_torque_is_drag_power(d, backend, dtype):
     P = sw.drag_power(x)
     assert torch.all(P <= 0)
     assert_close(dE_dt(sw, x, u), P, dtype, "dE/dt vs drag power")
-    # drag power = Σ F_i·ẋ_i + T_i θ̇_i, with the forces of DESIGN §2
+    # drag power = Σ F_i·ẋ_i + T_i θ̇_i, with the forces of docs/design.md §2
     F, T, v = drag_forces(sw, x)
     P_ref = (F * v).sum((-1, -2)) + (T * x[..., sw.ANGVEL]).sum(-1)
-    assert_close(P, P_ref, dtype, "drag_power vs DESIGN's forces")
+    assert_close(P, P_ref, dtype, "drag_power vs docs/design.md §2's forces")
 
 
 @LINKS_ALL
@@ -182,7 +183,8 @@ def test_qdd_equivariant_under_rigid_motion(d, backend, dtype):
 @BACKEND
 @DTYPE
 def test_linear_momentum_balance(d, backend, dtype):
-    """Σ_i F_i (drag, recomputed from DESIGN) = M c̈; joint forces and torques are internal."""
+    """Σ_i F_i (drag, recomputed from docs/design.md §2) = M c̈; joint forces and torques are
+    internal."""
     rng = np.random.default_rng(seed_of("momentum", d, backend))
     sw = random_swimmer(rng, d, backend, dtype)
     x = random_state(rng, sw, (32,))

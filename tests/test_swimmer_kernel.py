@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from rhddp.swimmer import Swimmer
-from rhddp.swimmer_kernel import _BLOCK, _BLOCKED_MIN_BATCH, _step_serial
+from rhddp.swimmer.coordinates import internal_dim
+from rhddp.swimmer.kernel import _BLOCK, _BLOCKED_MIN_BATCH, _step_serial
 
 
 def _swimmers(n_links: int, g: torch.Generator) -> tuple[Swimmer, Swimmer]:
@@ -68,7 +69,7 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
     the per-sample kernel and the torch composition from_internal -> step -> to_internal."""
     g = torch.Generator().manual_seed(n_links * 100 + batch)
     sw, ref = _swimmers(n_links, g)
-    nz = 2 * n_links + 3
+    nz = internal_dim(n_links)
     z = torch.randn(batch, nz, generator=g, dtype=torch.float64)
     z[:, :2] *= 5.0  # targets metres away
     z[:, 2 : n_links + 1] *= 2.0  # relative angles in every quadrant
@@ -83,7 +84,7 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
 def test_blocked_complex_step_jacobians(n_links, batch, internal):
     """The blocked complex-step Jacobians (B (n+m) perturbed copies, 64 per block, blocks not
     aligned with samples) equal the per-sample complex-step kernel and torch's jacfwd."""
-    from rhddp.swimmer_kernel import _chunks, _jac_batch
+    from rhddp.swimmer.kernel import _chunks, _jac_batch
 
     g = torch.Generator().manual_seed(n_links + 10 * batch)
     sw = Swimmer(n_links, link_length=0.5 + torch.rand(n_links, generator=g,

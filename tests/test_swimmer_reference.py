@@ -2,7 +2,7 @@
 
 Ground truths:
 
-- ``tests/sympy_swimmer.py``: symbolic Lagrangian + dissipation function of DESIGN §2,
+- ``tests/sympy_swimmer.py``: symbolic Lagrangian + dissipation function of docs/design.md §2,
   Euler–Lagrange mass matrix and right-hand side lambdified and solved in float64;
 - ``tests/lagrangian_reference.py``: the same Lagrangian with autograd second derivatives.
 

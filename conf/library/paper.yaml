@@ -1,4 +1,3 @@
 # The paper's divergence remedy: the base trajectory and 20 additional ones.
 size: 21
 seed: ${seed}
-distance: [2.0, 8.0]

@@ -1,4 +1,3 @@
 # A single-trajectory library: the base run only (straight swimmer, target 5 m ahead).
 size: 1
 seed: ${seed}
-distance: [2.0, 8.0]

@@ -1,4 +1,3 @@
 # The main job's library: the base trajectory and 5 seeded extra ones.
 size: 6
 seed: ${seed}
-distance: [2.0, 8.0]

@@ -1,7 +1,4 @@
 # Receding-horizon DDP (paper §2.3): horizon N, T receding steps per library trajectory.
-horizon: 40
+# The other values are the schema's defaults: rhddp.receding.RecedingSettings
+# (rhddp/settings.py).
 steps: 150
-warm_iterations: 10
-init_noise: 1.0e-2
-seed: 0
-plan_steps: []

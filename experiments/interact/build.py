@@ -9,6 +9,7 @@ import logging
 from dataclasses import asdict
 from pathlib import Path
 
+from experiments import config
 from experiments.interact.camera import Camera
 from experiments.interact.config import InteractConfig
 
@@ -16,11 +17,8 @@ log = logging.getLogger(__name__)
 
 
 def make_swimmer(spec: InteractConfig):
-    from rhddp.swimmer import Swimmer
-
-    s = spec.swimmer
-    return Swimmer(s.n_links, link_length=s.link_length, link_mass=s.link_mass, kn=s.kn,
-                   kt=s.kt, dt=s.dt)
+    """The config's swimmer (:func:`experiments.config.make_swimmer`)."""
+    return config.make_swimmer(spec.swimmer)
 
 
 def cache_path(spec: InteractConfig) -> Path:
@@ -72,7 +70,6 @@ def make_session(spec: InteractConfig, swimmer, library):
     from rhddp.ddp import DDPSettings
     from rhddp.interact import InteractionSession
     from rhddp.receding import MPCController, RecedingSettings
-    from rhddp.simulate import DivergenceBounds
 
     m = spec.mpc
     mpc = MPCController(swimmer, RecedingSettings(
@@ -82,13 +79,10 @@ def make_session(spec: InteractConfig, swimmer, library):
     controllers = {"library": LibraryController(library), "mpc": mpc}
     x0 = swimmer.straight_state()
     target = swimmer.nose(x0) + torch.tensor([-spec.start_distance, 0.0], dtype=swimmer.dtype)
-    b = spec.bounds
     return InteractionSession(
         swimmer, controllers, mode=spec.controller.value,
         angular_velocity_limit=spec.limits.angular_velocity, limits_on=spec.limits.enabled,
-        bounds=DivergenceBounds(max_torque=b.max_torque,
-                                max_angular_velocity=b.max_angular_velocity,
-                                max_energy=b.max_energy),
+        bounds=config.to_library(spec.bounds),
         x0=x0, target=target, trail_length=spec.view.trail, speed=spec.speed)
 
 

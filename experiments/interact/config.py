@@ -5,7 +5,8 @@ Hydra's ConfigStore on import) first in its defaults, so that OmegaConf rejects 
 key or a value of the wrong type at composition; the ranges are checked by each dataclass's
 ``__post_init__``, which runs in :func:`validate`. See docs/interact.md for every key.
 
-This module imports neither torch nor the library, so that a bad override fails at once.
+This module imports neither torch nor the solver (only the library's torch-free defaults), so
+that a bad override fails at once.
 """
 
 from __future__ import annotations
@@ -17,23 +18,21 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from experiments.config import ConfigError, QModel, RewardConfig, SwimmerConfig, task_part
+from experiments.config import (
+    QModel,
+    RewardConfig,
+    SwimmerConfig,
+    _check,
+    _positive,
+    schema_of,
+    to_schema,
+)
 from experiments.interact.bindings import SPEEDS
+from rhddp.swimmer.params import DivergenceBounds
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-
-
-def _check(ok: bool, key: str, message: str, value: Any) -> None:
-    if not ok:
-        raise ConfigError(f"invalid config: {key} {message}, got {value!r}")
-
-
-def _positive(obj: Any, prefix: str, *names: str) -> None:
-    for name in names:
-        v = getattr(obj, name)
-        _check(math.isfinite(v) and v > 0, f"{prefix}.{name}", "must be positive", v)
 
 
 def _at_least_one(obj: Any, prefix: str, *names: str) -> None:
@@ -100,16 +99,14 @@ class InteractLimitsConfig:
         _positive(self, "limits", "angular_velocity")
 
 
-@dataclass
-class InteractBoundsConfig:
-    """``bounds``: the divergence indicator's bounds (:class:`rhddp.simulate.DivergenceBounds`)."""
+def _check_bounds(self: Any) -> None:
+    _positive(self, "bounds", "max_torque", "max_angular_velocity", "max_energy")
 
-    max_torque: float = 100.0
-    max_angular_velocity: float = 30.0
-    max_energy: float = 1e3
 
-    def __post_init__(self) -> None:
-        _positive(self, "bounds", "max_torque", "max_angular_velocity", "max_energy")
+InteractBoundsConfig = schema_of(
+    DivergenceBounds, "InteractBoundsConfig", check=_check_bounds,
+    doc="``bounds``: the divergence indicator's bounds "
+        "(:class:`rhddp.swimmer.params.DivergenceBounds`).")
 
 
 @dataclass
@@ -192,13 +189,4 @@ def compose_spec(overrides: list[str] | tuple[str, ...] = ()) -> InteractConfig:
 
 def validate(cfg: DictConfig) -> InteractConfig:
     """The config as an :class:`InteractConfig` with every range check run; else ConfigError."""
-    try:
-        obj = OmegaConf.to_object(task_part(cfg))
-    except ConfigError:
-        raise
-    except Exception as exc:  # an OmegaConf error (missing value, bad interpolation, ...)
-        raise ConfigError(f"invalid config: {exc}") from exc
-    if not isinstance(obj, InteractConfig):
-        raise ConfigError(f"the config is not an InteractConfig (got {type(obj).__name__}); "
-                          "does conf/interact.yaml list interact_schema first in its defaults?")
-    return obj
+    return to_schema(cfg, InteractConfig, "interact_schema", "conf/interact.yaml")

@@ -7,22 +7,23 @@ call the same two functions, so they have the same semantics by construction:
   ``numpy.random.Generator`` (the seeded rule, one generator per sub-environment);
 - :meth:`EnvTask.transition` steps ``B`` swimmers in one batched call.
 
-Shapes: ``x (B, n)`` absolute states (float64, DESIGN §2), ``target (B, 2)`` world targets,
-``z (B, nz)`` internal states (DESIGN §3, ``nz = 2d + 3``), ``u (B, m)`` torques, ``t (B,)``
+Shapes: ``x (B, n)`` absolute states (float64, docs/design.md §2), ``target (B, 2)`` world targets,
+``z (B, nz)`` internal states (docs/design.md §3, ``nz = 2d + 3``), ``u (B, m)`` torques, ``t (B,)``
 steps taken in the episode. Rewards are maximized.
 
 The step (numbered as implemented):
 
 1. Actions are cast to float64. A row with a non-finite entry terminates with
-   ``NON_FINITE``; it is not simulated and its torque cost is that of the torque limit on
-   every joint. Other actions are clipped to ``[-max_torque, max_torque]``.
+   ``NON_FINITE``; it keeps its state and its torque cost is that of the torque limit on
+   every joint. Other actions are clipped to ``[-max_torque, max_torque]``. (Steps 1, 2 and 4
+   are the checks of :func:`rhddp.swimmer.divergence.check_divergence`.)
 2. A clipped torque beyond ``bounds.max_torque`` terminates with ``TORQUE`` (only possible
-   when the action limit exceeds that bound); that swimmer is not simulated either.
+   when the action limit exceeds that bound); that swimmer keeps its state too.
 3. Reward: eq. (8) at the state *before* the step, ``r(x_t, u_t)``, as in the paper's
    objective and :func:`rhddp.simulate.simulate`.
 4. One RK4 step of all swimmers at once (:meth:`rhddp.swimmer.Swimmer.step`). A non-finite
    result terminates with ``NON_FINITE`` (the swimmer keeps its last finite state); then an
-   angular velocity or kinetic energy beyond :class:`~rhddp.simulate.DivergenceBounds`
+   angular velocity or kinetic energy beyond :class:`~rhddp.swimmer.params.DivergenceBounds`
    terminates with ``ANGULAR_VELOCITY`` / ``ENERGY`` (in that order of precedence).
 5. A terminated swimmer is charged, on top of its last reward, the position term of eq. (8)
    at its final state for every step left in the episode: as if it stayed frozen there.
@@ -40,16 +41,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from rhddp.coordinates import internal_slices, to_internal
-from rhddp.reward import CU, CX, action_cost, target_reward
-from rhddp.simulate import Divergence, DivergenceBounds
-from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import internal_dim, internal_slices, to_internal
+from rhddp.swimmer.divergence import Divergence, check_divergence
+from rhddp.swimmer.model import Swimmer
+from rhddp.swimmer.params import CU, CX, DivergenceBounds
+from rhddp.swimmer.reward import action_cost, target_reward
 
 # Messages by Divergence code, for vectorised lookup.
 REASONS = np.array([Divergence(c).message for c in range(len(Divergence))], dtype=object)
-# plain ints: numpy converts IntEnum members several times slower
-_NON_FINITE, _TORQUE = int(Divergence.NON_FINITE), int(Divergence.TORQUE)
-_ANGULAR_VELOCITY, _ENERGY = int(Divergence.ANGULAR_VELOCITY), int(Divergence.ENERGY)
 
 
 @dataclass(kw_only=True)
@@ -125,7 +124,7 @@ class EnvTask:
         self.max_steps = max(1, round(config.time_limit / swimmer.dt))
         sl = internal_slices(swimmer.n_links)
         self.Z_TARGET, self.Z_VEL, self.Z_ANGVEL = sl["TARGET"], sl["VEL"], sl["ANGVEL"]
-        self.obs_dim = 2 * swimmer.n_links + 3
+        self.obs_dim = internal_dim(swimmer.n_links)
 
     # ------------------------------------------------------------------ starts
     def sample_start(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -143,7 +142,7 @@ class EnvTask:
         x[sw.ANG] = heading + torch.cat((torch.zeros(1, dtype=torch.float64),
                                          torch.cumsum(torch.from_numpy(rel), 0)))
         x[sw.POS] = -sw.nose(x)
-        # the nose points along −t̂_1 (DESIGN §3)
+        # the nose points along −t̂_1 (docs/design.md §3)
         nose_dir = float(x[2]) + math.pi + phi
         target = np.array([r * math.cos(nose_dir), r * math.sin(nose_dir)])
         return x.numpy(), target
@@ -187,40 +186,25 @@ class EnvTask:
         sw, cfg, bounds = self.swimmer, self.config, self.config.bounds
         # bookkeeping in numpy: masked assignment on tiny torch tensors costs more than a step
         u = np.asarray(actions, dtype=np.float64).reshape(-1, sw.action_dim)
-        # 1. non-finite actions; clip the others
-        finite_u = np.isfinite(u).all(-1)
+        # 1. clip the finite actions; a row with a non-finite one is charged the limit
         lim = float(cfg.max_torque)
+        finite = np.isfinite(u)
+        u = np.where(finite, np.minimum(np.maximum(u, -lim), lim), u)
+        u_checked = torch.from_numpy(u)
+        finite_u = finite.all(-1)
         if not finite_u.all():
             u = np.where(finite_u[:, None], u, lim)
-        u = np.minimum(np.maximum(u, -lim), lim)
-        reason = np.where(finite_u, 0, _NON_FINITE)
-        # 2. torque bound
-        over = (np.abs(u).max(-1, initial=0.0) > bounds.max_torque) & (reason == 0)
-        reason[over] = _TORQUE
         # 3. eq. (8) at the state before the step; |p| does not depend on the frame
         ut = torch.from_numpy(u)
         reward = (target_reward(z[:, self.Z_TARGET], cfg.cx) - action_cost(ut, cfg.cu)).numpy()
-        # 4. one batched RK4 step; frozen rows keep their state
-        moving = reason == 0
-        if moving.all():
-            x_next = sw.step(x, ut, check=False)
-        else:
-            x_next = x.clone()
-            if moving.any():
-                rows = torch.from_numpy(moving)
-                x_next[rows] = sw.step(x[rows], ut[rows], check=False)
-        xn = x_next.numpy()
-        finite_x = np.isfinite(xn).all(-1)
-        if not finite_x.all():
-            reason[moving & ~finite_x] = _NON_FINITE
-            x_next = torch.where(torch.from_numpy(finite_x)[:, None], x_next, x)
-            xn = x_next.numpy()
-        fresh = reason == 0
-        w_max = np.abs(xn[:, sw.ANGVEL]).max(-1)
-        reason[fresh & (w_max > bounds.max_angular_velocity)] = _ANGULAR_VELOCITY
-        fresh &= reason == 0
-        energy = sw.kinetic_energy(x_next).numpy()
-        reason[fresh & (energy > bounds.max_energy)] = _ENERGY
+        # 4. one batched RK4 step of all rows (fewer operations than stepping only the rows
+        # that may move); 1, 2, 4: the divergence checks, in their order of precedence
+        x_next = sw.step(x, ut, check=False)
+        reason = check_divergence(sw, u_checked, x_next, bounds).numpy()
+        # rows stopped by their torques (1, 2) or a non-finite step keep their state
+        frozen = (reason == int(Divergence.NON_FINITE)) | (reason == int(Divergence.TORQUE))
+        if frozen.any():
+            x_next = torch.where(torch.from_numpy(frozen)[:, None], x, x_next)
         z_next = self.observe(x_next, target)
         t_next = t + 1
         terminated = reason != 0

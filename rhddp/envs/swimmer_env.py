@@ -1,6 +1,6 @@
 """``rhddp/Swimmer-v0``: the d-link swimmer reaching a target, as a Gymnasium environment.
 
-- Observation: the internal coordinates (DESIGN §3), ``Box(-inf, inf, (2d+3,))``::
+- Observation: the internal coordinates (docs/design.md §3), ``Box(-inf, inf, (2d+3,))``::
 
       [p_t, p_n, θ̂_1 … θ̂_{d−1}, v_t, v_n, θ̇_1 … θ̇_d]
 
@@ -27,20 +27,21 @@ import torch
 
 from rhddp.envs.core import REASONS, EnvTask, TaskConfig
 from rhddp.envs.render import HumanViewer, draw, episode_camera
-from rhddp.simulate import DivergenceBounds
-from rhddp.swimmer import Swimmer
+from rhddp.swimmer.model import Swimmer
+from rhddp.swimmer.params import DivergenceBounds, SwimmerParams
 
 RENDER_MODES = ("human", "rgb_array")
+_SWIMMER = SwimmerParams()
 
 
 def make_task(
     n_links: int,
     *,
-    link_length: Any = 1.0,
-    link_mass: Any = 1.0,
-    kn: float = 7.5,
-    kt: float = 0.3,
-    dt: float = 0.05,
+    link_length: Any = _SWIMMER.link_length,
+    link_mass: Any = _SWIMMER.link_mass,
+    kn: float = _SWIMMER.kn,
+    kt: float = _SWIMMER.kt,
+    dt: float = _SWIMMER.dt,
     bounds: DivergenceBounds | dict | None = None,
     **config: Any,
 ) -> EnvTask:
@@ -123,7 +124,7 @@ class SwimmerEnv(gym.Env):
     # ------------------------------------------------------------------ state access
     @property
     def state(self) -> np.ndarray:
-        """The absolute state ``(4+2d,)`` float64 (DESIGN §2)."""
+        """The absolute state ``(4+2d,)`` float64 (docs/design.md §2)."""
         return self._x[0].numpy().copy()
 
     @property

@@ -1,4 +1,4 @@
-"""The planar d-link swimmer in a viscous fluid (DESIGN §2, paper §3.1).
+"""The planar d-link swimmer in a viscous fluid (docs/design.md §2, paper §3.1).
 
 Notation, fixed for the whole package:
 
@@ -10,15 +10,8 @@ Notation, fixed for the whole package:
 - Link ``i+1`` hangs off the ``+`` end of link ``i``: the joint between them is at
   ``x_i + ½ l_i t̂_i = x_{i+1} − ½ l_{i+1} t̂_{i+1}``. The nose is the free (``−``) end of link 1.
 
-How ``q̈`` is computed. The Euler–Lagrange equations of DESIGN §2 (Lagrangian ``L`` with the
-dissipation function ``D``, generalized torques ``τ_i − τ_{i−1}``) are those of a chain of rigid
-links joined by pins, each link pushed by its drag force at its centre, its drag torque
-``−kn l³ θ̇ / 12`` and the joint torques. Instead of forming the dense ``d × d`` angular mass
-matrix, we solve the equivalent Newton–Euler system whose unknowns are the ``d − 1`` planar
-joint forces ``f_j``: eliminating the link accelerations leaves a *symmetric block-tridiagonal*
-system with 2 × 2 blocks (one per joint), solved by block Thomas elimination in ``O(d)``.
-The centre of mass separates: ``M c̈ = Σ_i F_i``. The tests compare this with an independent
-symbolic Lagrangian derivation.
+The continuous dynamics are in :mod:`rhddp.swimmer.dynamics`, the geometry and energies in
+:mod:`rhddp.swimmer.geometry`, the compiled kernels in :mod:`rhddp.swimmer.kernel`.
 """
 
 from __future__ import annotations
@@ -26,21 +19,24 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import torch
-import torch.nn.functional as tnf
 
 from rhddp.integrators import rk4_step
+from rhddp.swimmer.coordinates import from_internal, internal_dim, to_internal
+from rhddp.swimmer.dynamics import links_first_dynamics
+from rhddp.swimmer.geometry import SwimmerGeometry
+from rhddp.swimmer.params import SwimmerParams
 
 try:  # the compiled forward kernels are optional: everything falls back to eager torch
-    from rhddp.swimmer_kernel import _BLOCKED_MIN_BATCH
-    from rhddp.swimmer_kernel import Kernel as _Kernel
+    from rhddp.swimmer.kernel import Kernel as _Kernel
 except ImportError:  # pragma: no cover - numba missing
-    _Kernel, _BLOCKED_MIN_BATCH = None, 0
+    _Kernel = None
 
 BACKENDS = ("auto", "torch", "numba")
 
 _DTYPES = (torch.float32, torch.float64)
+
+_DEFAULTS = SwimmerParams()
 
 
 def _per_link(value: Any, name: str, n_links: int) -> torch.Tensor:
@@ -70,7 +66,7 @@ def _positive(value: Any, name: str) -> float:
     return value
 
 
-class Swimmer:
+class Swimmer(SwimmerGeometry):
     """A planar d-link swimmer: parameters, continuous dynamics, RK4 step and geometry.
 
     Args:
@@ -85,17 +81,19 @@ class Swimmer:
             and anything that needs autograd or torch.func (``requires_grad``, ``vmap``,
             ``jacfwd``) with the eager torch code; ``"torch"`` always uses torch; ``"numba"``
             requires the kernel. Both compute the same equations (tested to rounding error).
+
+    The parameters' defaults are those of :class:`rhddp.swimmer.params.SwimmerParams`.
     """
 
     def __init__(
         self,
         n_links: int,
         *,
-        link_length: Any = 1.0,
-        link_mass: Any = 1.0,
-        kn: float = 7.5,
-        kt: float = 0.3,
-        dt: float = 0.05,
+        link_length: Any = _DEFAULTS.link_length,
+        link_mass: Any = _DEFAULTS.link_mass,
+        kn: float = _DEFAULTS.kn,
+        kt: float = _DEFAULTS.kt,
+        dt: float = _DEFAULTS.dt,
         dtype: torch.dtype = torch.float64,
         backend: str = "auto",
     ) -> None:
@@ -120,7 +118,7 @@ class Swimmer:
         self.action_dim = d - 1
         self.dtype = dtype
 
-        # Named slices of the absolute state (DESIGN §2).
+        # Named slices of the absolute state (docs/design.md §2).
         self.POS = slice(0, 2)
         self.ANG = slice(2, 2 + d)
         self.VEL = slice(2 + d, 4 + d)
@@ -228,7 +226,7 @@ class Swimmer:
 
     # ------------------------------------------------------------------ dynamics
     def dynamics(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """Continuous-time dynamics ``xdot = f(x, u)`` (DESIGN §2).
+        """Continuous-time dynamics ``xdot = f(x, u)`` (docs/design.md §2).
 
         Args:
             x: ``(..., 4+2d)`` absolute state.
@@ -263,7 +261,8 @@ class Swimmer:
         return self._jacobians(x, u, internal=False)
 
     def step_internal(self, z: torch.Tensor, u: torch.Tensor, *, check: bool = True):
-        """One step in internal coordinates (DESIGN §3): ``z (..., 2d+3)`` -> ``(..., 2d+3)``.
+        """One step in internal coordinates (docs/design.md §3): ``z (..., 2d+3)`` ->
+        ``(..., 2d+3)``.
 
         Well defined because the dynamics are equivariant under rigid motions: ``z`` is placed
         at any pose (here the nose at the origin, ``θ_1 = 0``), stepped, and mapped back.
@@ -276,43 +275,21 @@ class Swimmer:
             return torch.from_numpy(self._kernel.step(Z, U, internal=True)).reshape(z.shape)
         return self._step_internal_torch(z, u)
 
+    # The solver's compiled hooks live in rhddp.swimmer.hooks (solver work, not physics); these
+    # two names stay on Swimmer so that existing callers keep working.
     def policy_rollout(self, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,
                        K: torch.Tensor, *, internal: bool = False):
-        """Closed-loop rollouts of the policies ``u_t = U_ff[b, a, t] + K[b, t] (x_t − X[b, t])``
-        from ``x0 (B, n)`` (absolute or, ``internal``, internal states), in compiled code.
+        """:func:`rhddp.swimmer.hooks.policy_rollout` for this swimmer."""
+        from rhddp.swimmer import hooks
 
-        X: (B, N+1, n) nominal; U_ff: (B, A, N, m); K: (B, N, m, n) ->
-        ``(X^ (B, A, N+1, n), U^ (B, A, N, m))``, or None where the compiled kernel does not
-        apply (torch backend, gradients or dual tangents, non-CPU tensors, tensors not of the
-        swimmer's dtype, fewer than 10 rollouts).
-        """
-        B, A, N, m = U_ff.shape
-        if not self._compiled_batch(B * A, x0, X, U_ff, K):
-            return None
-        c = lambda t: t.contiguous().numpy()  # noqa: E731
-        owner = np.repeat(np.arange(B, dtype=np.int64), A)
-        x0s = np.repeat(c(x0), A, axis=0)
-        Xh, Uh = self._kernel.policy_rollout(x0s, c(X), c(U_ff).reshape(B * A, N, m), c(K),
-                                             owner, internal=internal)
-        n = X.shape[-1]
-        return (torch.from_numpy(Xh).reshape(B, A, N + 1, n),
-                torch.from_numpy(Uh).reshape(B, A, N, m))
+        return hooks.policy_rollout(self, x0, X, U_ff, K, internal=internal)
 
     def cloud_residuals(self, X: torch.Tensor, U: torch.Tensor, offsets: torch.Tensor, *,
                         internal: bool = False):
-        """The collocation cloud's next-state residuals in compiled code.
+        """:func:`rhddp.swimmer.hooks.cloud_residuals` for this swimmer."""
+        from rhddp.swimmer import hooks
 
-        X: (B, N+1, n) nominal (absolute or, ``internal``, internal states), U: (B, N, m),
-        offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``,
-        or None where the compiled kernel does not apply (as for :meth:`policy_rollout`).
-        """
-        B, N1, n = X.shape
-        p = offsets.shape[0]
-        if not self._compiled_batch(B * (N1 - 1) * p, X, U, offsets):
-            return None
-        c = lambda t: t.contiguous().numpy()  # noqa: E731
-        dY = self._kernel.cloud_residuals(c(X), c(U), c(offsets), internal=internal)
-        return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
+        return hooks.cloud_residuals(self, X, U, offsets, internal=internal)
 
     def step_internal_jacobians(self, z: torch.Tensor, u: torch.Tensor):
         """:meth:`step_internal` and its Jacobians ``F_z (..., nz, nz)``, ``F_u (..., nz, m)``."""
@@ -320,13 +297,12 @@ class Swimmer:
         return self._jacobians(z, u, internal=True)
 
     def _step_internal_torch(self, z: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        from rhddp.coordinates import from_internal, to_internal
 
         x, target = from_internal(self, z, check=False)
         return to_internal(self, self._step(x, u), target, check=False)
 
     def _check_internal_pair(self, z, u):
-        return self._check_pair(z, u, "z", 2 * self.n_links + 3, "internal state")
+        return self._check_pair(z, u, "z", internal_dim(self.n_links), "internal state")
 
     def _jacobians(self, x: torch.Tensor, u: torch.Tensor, internal: bool):
         n, m, batch = x.shape[-1], self.action_dim, x.shape[:-1]
@@ -365,12 +341,6 @@ class Swimmer:
         unpack = torch.autograd.forward_ad.unpack_dual
         return all(unpack(t).tangent is None for t in tensors)
 
-    def _compiled_batch(self, count: int, *tensors: torch.Tensor) -> bool:
-        """The compiled batch kernels (rollouts, clouds) apply: ``count`` samples, at least a
-        blocked batch, and tensors the kernel takes as they are (the swimmer's dtype)."""
-        return (count >= _BLOCKED_MIN_BATCH and self._use_kernel(*tensors)
-                and all(t.dtype == self.dtype for t in tensors))
-
     def _kernel_call(self, fn, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         batch = x.shape[:-1]
         X = x.reshape(-1, self.state_dim).contiguous().numpy()
@@ -397,178 +367,5 @@ class Swimmer:
         return out.T.reshape(*batch, self.state_dim)
 
     def _f_links_first(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """``f`` in the links-first layout: ``x: (n, B)``, ``u: (m, B)`` -> ``(n, B)``.
-
-        Per-link constants are columns ``(d, 1)``; the chain recursion walks rows.
-        """
-        d = self.n_links
-        th, v, w = x[2 : 2 + d], x[2 + d : 4 + d], x[4 + d :]
-        c, s = torch.cos(th), torch.sin(th)
-        length, inv_m, beta, h, half_l = self._col
-        # centre velocities ẋ_i = v_cm + Σ_j B_ij l_j θ̇_j e_j, e_j = (−sin θ_j, cos θ_j)
-        lw = length * w
-        vx = v[:1] - self._B @ (lw * s)
-        vy = v[1:] + self._B @ (lw * c)
-        # drag at the centre: −kn l (ẋ·n̂) n̂ − kt l (ẋ·t̂) t̂
-        an = self._kn_l_col * (vx * s - vy * c)
-        at = self._kt_l_col * (vx * c + vy * s)
-        Fx = -an * s - at * c
-        Fy = an * c - at * s
-        # torque on link i: drag −kn l³ θ̇/12 plus τ_i − τ_{i−1} (τ_0 = τ_d = 0)
-        tau = tnf.pad(u, (0, 0, 1, 1))
-        T = tau[1:] - tau[:-1] - self._rot_drag_col * w
-
-        # Link-wise pieces of the joint equations: C_i = β_i e_i e_iᵀ − I/m_i couples the two
-        # joints of link i; the diagonal block of joint j is D_j = I/m_j + I/m_{j+1} + β e eᵀ
-        # of both links. Joint j: C_j f_{j−1} + D_j f_j + C_{j+1} f_{j+1} = b_j, with
-        # b_j = F_j/m_j − F_{j+1}/m_{j+1} + r_j + r_{j+1},  r_i = κ_i g_i T_i − ½ l_i θ̇_i² t̂_i.
-        Pxx, Pxy, Pyy = beta * s * s, -beta * s * c, beta * c * c
-        hT, lw2 = h * T, half_l * w * w
-        rx, ry = -hT * s - lw2 * c, hT * c - lw2 * s
-        ax, ay = Fx * inv_m, Fy * inv_m
-        bx = ax[:-1] - ax[1:] + rx[:-1] + rx[1:]
-        by = ay[:-1] - ay[1:] + ry[:-1] + ry[1:]
-        im2 = inv_m[:-1] + inv_m[1:]
-        Dxx = im2 + Pxx[:-1] + Pxx[1:]
-        Dxy = Pxy[:-1] + Pxy[1:]
-        Dyy = im2 + Pyy[:-1] + Pyy[1:]
-        fx, fy = _block_thomas(
-            Dxx.unbind(0), Dxy.unbind(0), Dyy.unbind(0),
-            (Pxx - inv_m).unbind(0), Pxy.unbind(0), (Pyy - inv_m).unbind(0),
-            bx.unbind(0), by.unbind(0),
-        )
-        # α_i = κ_i (T_i − g_i·(f_{i−1} + f_i)), f_0 = f_d = 0
-        zero = torch.zeros_like(fx[0])
-        fx, fy = torch.stack((zero, *fx, zero)), torch.stack((zero, *fy, zero))
-        sx, sy = fx[:-1] + fx[1:], fy[:-1] + fy[1:]
-        alpha = (T - half_l * (c * sy - s * sx)) / self._inertia_col
-        acc = torch.stack((Fx.sum(0), Fy.sum(0))) / self.total_mass
-        return torch.cat((v, w, acc, alpha), dim=0)
-
-    # ------------------------------------------------------------------ geometry
-    def link_centres(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """Link centres ``x_i``: ``(..., d, 2)``."""
-        if check:
-            self._check_geometry(x)
-        th = x[..., self.ANG]
-        lc, ls = self.link_length * torch.cos(th), self.link_length * torch.sin(th)
-        cm = x[..., self.POS]
-        return torch.stack((lc @ self._Bt, ls @ self._Bt), dim=-1) + cm[..., None, :]
-
-    def joints(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """The ``d+1`` chain points, nose first, then each link's ``+`` end: ``(..., d+1, 2)``."""
-        if check:
-            self._check_geometry(x)
-        centres = self.link_centres(x, check=False)
-        th = x[..., self.ANG]
-        half = self._half_l[..., :, None] * torch.stack((torch.cos(th), torch.sin(th)), dim=-1)
-        return torch.cat((centres[..., :1, :] - half[..., :1, :], centres + half), dim=-2)
-
-    def nose(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """The nose, the free end of link 1, ``x_1 − ½ l_1 t̂_1``: ``(..., 2)``."""
-        if check:
-            self._check_geometry(x)
-        # x_1 − ½ l_1 t̂_1 = x_cm + Σ_j (B_1j l_j − ½ l_1 δ_1j) t̂_j: one row of B, not all centres
-        th = x[..., self.ANG]
-        a = self._nose_row
-        return x[..., self.POS] + torch.stack((torch.cos(th) @ a, torch.sin(th) @ a), dim=-1)
-
-    def link_velocities(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """Velocities of the link centres ``ẋ_i``: ``(..., d, 2)``."""
-        if check:
-            self._check_geometry(x)
-        th, w = x[..., self.ANG], x[..., self.ANGVEL]
-        lw = self.link_length * w
-        vrel = torch.stack((-(lw * torch.sin(th)) @ self._Bt, (lw * torch.cos(th)) @ self._Bt), -1)
-        return vrel + x[..., None, self.VEL]
-
-    def kinetic_energy(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """``½ M |v_cm|² + ½ Σ m_i |d/dt x̄_i|² + ½ Σ I_i θ̇_i²``: ``(...,)``."""
-        if check:
-            self._check_geometry(x)
-        vrel = self.link_velocities(x, check=False) - x[..., None, self.VEL]
-        w = x[..., self.ANGVEL]
-        return 0.5 * (
-            self.total_mass * (x[..., self.VEL] ** 2).sum(-1)
-            + (self.link_mass * (vrel**2).sum(-1)).sum(-1)
-            + (self.inertia * w**2).sum(-1)
-        )
-
-    def drag_power(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """Power of the drag forces and torques, ``2 D ≤ 0`` (DESIGN §2): ``(...,)``."""
-        if check:
-            self._check_geometry(x)
-        v = self.link_velocities(x, check=False)
-        th, w = x[..., self.ANG], x[..., self.ANGVEL]
-        c, s = torch.cos(th), torch.sin(th)
-        vn = v[..., 0] * s - v[..., 1] * c
-        vt = v[..., 0] * c + v[..., 1] * s
-        per_link = self._kn_l * vn**2 + self._kt_l * vt**2 + self._rot_drag * w**2
-        return -per_link.sum(-1)
-
-    def joint_power(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """Power of the joint torques, ``Σ_i (τ_i − τ_{i−1}) θ̇_i = Σ_j τ_j (θ̇_j − θ̇_{j+1})``."""
-        if check:
-            self._check_geometry(x)
-            self._check_geometry(u, "u", self.action_dim, "joint torques")
-        w = x[..., self.ANGVEL]
-        return (u * (w[..., :-1] - w[..., 1:])).sum(-1)
-
-    # ------------------------------------------------------------------ states
-    def straight_state(
-        self,
-        position: Any = (0.0, 0.0),
-        heading: Any = 0.0,
-        batch_shape: tuple[int, ...] = (),
-    ) -> torch.Tensor:
-        """A straight swimmer at rest, all ``θ_i = heading``, CoM at ``position``: ``(*batch, n)``.
-
-        The nose (free end of link 1) then points along ``−t̂ = −(cos heading, sin heading)``.
-        """
-        x = torch.zeros(*batch_shape, self.state_dim, dtype=self.dtype)
-        x[..., self.POS] = torch.as_tensor(position, dtype=self.dtype)
-        x[..., self.ANG] = torch.as_tensor(heading, dtype=self.dtype)[..., None]
-        return x
-
-
-def _block_thomas(Dxx, Dxy, Dyy, Cxx, Cxy, Cyy, bx, by):
-    """Solve a symmetric block-tridiagonal system with 2 × 2 blocks.
-
-    Rows ``j = 0..J−1``: ``C_j f_{j−1} + D_j f_j + C_{j+1} f_{j+1} = b_j``, where the sequences
-    are tuples of batched tensors: ``D*``, ``b*`` of length ``J`` and ``C*`` of length
-    ``J + 1`` (``C_0`` and ``C_J`` are unused). ``D`` and ``C`` are symmetric, given by their
-    ``xx, xy, yy`` entries. Block Gaussian elimination without pivoting is stable here: the
-    system matrix is symmetric positive definite (it is a Schur complement of the positive
-    mass matrix). Returns the tuples ``fx, fy`` of length ``J``.
-    """
-    J = len(Dxx)
-    inv = []  # inverses of the eliminated diagonal blocks D'_j
-    px, py = [], []  # eliminated right-hand sides b'_j
-    dxx, dxy, dyy, rx, ry = Dxx[0], Dxy[0], Dyy[0], bx[0], by[0]
-    for j in range(J):
-        if j > 0:
-            ixx, ixy, iyy = inv[-1]
-            cxx, cxy, cyy = Cxx[j], Cxy[j], Cyy[j]
-            # W = C_j D'_{j−1}^{-1};  D'_j = D_j − W C_j;  b'_j = b_j − W b'_{j−1}
-            w11, w12 = cxx * ixx + cxy * ixy, cxx * ixy + cxy * iyy
-            w21, w22 = cxy * ixx + cyy * ixy, cxy * ixy + cyy * iyy
-            dxx = Dxx[j] - (w11 * cxx + w12 * cxy)
-            dxy = Dxy[j] - (w11 * cxy + w12 * cyy)
-            dyy = Dyy[j] - (w21 * cxy + w22 * cyy)
-            rx = bx[j] - (w11 * px[-1] + w12 * py[-1])
-            ry = by[j] - (w21 * px[-1] + w22 * py[-1])
-        det = dxx * dyy - dxy * dxy
-        inv.append((dyy / det, -dxy / det, dxx / det))
-        px.append(rx)
-        py.append(ry)
-    fx, fy = [None] * J, [None] * J
-    for j in range(J - 1, -1, -1):
-        rx, ry = px[j], py[j]
-        if j < J - 1:
-            cxx, cxy, cyy = Cxx[j + 1], Cxy[j + 1], Cyy[j + 1]
-            rx = rx - (cxx * fx[j + 1] + cxy * fy[j + 1])
-            ry = ry - (cxy * fx[j + 1] + cyy * fy[j + 1])
-        ixx, ixy, iyy = inv[j]
-        fx[j] = ixx * rx + ixy * ry
-        fy[j] = ixy * rx + iyy * ry
-    return fx, fy
+        """``f`` in the links-first layout: ``x: (n, B)``, ``u: (m, B)`` -> ``(n, B)``."""
+        return links_first_dynamics(self, x, u)

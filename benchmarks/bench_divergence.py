@@ -1,4 +1,4 @@
-"""The paper's divergence result, measured (DESIGN §5, issue 4).
+"""The paper's divergence result, measured (docs/design.md §5, issue 4).
 
 For each link count: build a library of ``1 + extra`` receding-horizon trajectories (the base
 task: straight swimmer, target 5 m ahead; the extras from seeded random starts/targets), then
@@ -7,13 +7,13 @@ within 2–5 m of the nose) at two moments, with the single-trajectory library a
 one, each without limits, with the angular-velocity limit, with a torque limit and with both.
 Prints the fraction of diverging episodes with a 95% Wilson interval and their reasons.
 
-    python benchmarks/divergence.py --links 3 5 --episodes 200 --extra 20
+    python benchmarks/bench_divergence.py --links 3 5 --episodes 200 --extra 20
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -26,15 +26,8 @@ from rhddp.receding import RecedingSettings, build_library
 from rhddp.simulate import DivergenceBounds, JumpingTargets, simulate
 from rhddp.swimmer import Swimmer
 
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for `analysis`
+from analysis.metrics import wilson_interval  # noqa: E402
 
 
 def main() -> None:
@@ -86,7 +79,7 @@ def main() -> None:
                                args.episode_steps, bounds=bounds, progress=None)
                 m = res.metrics()
                 k = int(m["diverged"].sum())
-                lo, hi = wilson(k, args.episodes)
+                lo, hi = wilson_interval(k, args.episodes)
                 ok = ~m["diverged"]
                 reached = int((m["final_distance"][ok] < 0.3).sum())
                 parts = [] if limits is None else [

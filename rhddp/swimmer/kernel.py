@@ -1,4 +1,4 @@
-"""Compiled (numba) kernels for the swimmer: the same equations as ``Swimmer._f_links_first``.
+"""Compiled (numba) kernels for the swimmer: the equations of :mod:`rhddp.swimmer.dynamics`.
 
 Why a second implementation: an eager PyTorch step of the 10-link swimmer is ~1900 small tensor
 operations, so it costs milliseconds even for one swimmer, and the DDP line search and the
@@ -480,8 +480,8 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
     Written for LLVM's loop vectorizer, which gives up on a loop that needs too many run-time
     alias checks (it cannot tell the rows of S, P and x apart): 2-D rows rather than a 3-D
     (r, i, b) scratch, the parameters read into scalars before each sample loop, few store
-    streams per loop, and no conditional loads inside one (10-link steps at batch 4096 went
-    from 1.06e6 to 1.56e6 per second with this layout: ``benchmarks/bench_swimmer.py``).
+    streams per loop, and no conditional loads inside one (what this layout gained:
+    docs/performance.md, ``benchmarks/bench_swimmer.py``).
     """
     d = P.shape[1]
     J = d - 1

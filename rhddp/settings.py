@@ -1,0 +1,84 @@
+"""Settings of the receding-horizon loop and of the controllers' limits (docs/design.md §5).
+
+Plain dataclasses, no torch: the Hydra pipeline's schemas (``experiments/config.py``) are built
+from them, so that a bad override fails before any heavy import. :mod:`rhddp.receding` and
+:mod:`rhddp.controller` re-export them; the DDP solver's own settings are
+:class:`rhddp.ddp.DDPSettings`, the swimmer's and the reward's :mod:`rhddp.swimmer.params`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from rhddp.ddp.settings import DDPSettings, QModel
+from rhddp.swimmer.params import RewardWeights
+
+_REWARD = RewardWeights()
+
+
+def default_ddp() -> DDPSettings:
+    """The DDP settings of the receding-horizon loop (the other fields: :class:`DDPSettings`).
+
+    Collocation (the paper's Q-model: second order, converges in ~10 iterations where
+    Gauss–Newton needs ~70 and stalls in internal coordinates), with stopping tolerances for
+    warm-started re-solves: a relative expected improvement of 1e-8 is far below what one
+    more sweep changes in the closed loop, and makes the re-solves stop after 1–2 sweeps.
+    ``max_iterations`` is the cold solve's budget (:attr:`RecedingSettings.first_iterations`).
+    """
+    return DDPSettings(q_model=QModel.collocation, max_iterations=100, tol_expected=1e-8,
+                       tol_control=1e-4)
+
+
+@dataclass(kw_only=True)
+class RecedingSettings:
+    """Settings of :func:`rhddp.receding.receding_horizon`.
+
+    horizon: ``N`` steps of each finite-horizon problem.
+    steps: ``T`` receding steps (plant steps of ``dt``).
+    first_iterations: DDP iterations allowed for the first (cold) solve.
+    warm_iterations: DDP iterations allowed for each warm-started re-solve.
+    init_noise: std of seeded Gaussian noise on the cold start's zero controls: a straight
+        swimmer aimed at its target is a symmetric saddle of the reward, where every
+        derivative with respect to the torques vanishes.
+    seed: seed of that noise.
+    plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
+    ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
+    cx, cu: reward weights (eq. 8; defaults: :class:`rhddp.swimmer.params.RewardWeights`).
+    """
+
+    horizon: int = 40
+    steps: int = 100
+    first_iterations: int = default_ddp().max_iterations
+    warm_iterations: int = 10
+    init_noise: float = 1e-2
+    seed: int = 0
+    plan_steps: tuple[int, ...] = ()
+    ddp: DDPSettings = field(default_factory=default_ddp)
+    cx: float = _REWARD.cx
+    cu: float = _REWARD.cu
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "first_iterations", "warm_iterations"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if int(self.steps) < 0:
+            raise ValueError(f"steps must be >= 0, got {self.steps!r}")
+
+
+@dataclass(kw_only=True)
+class Limits:
+    """Hard limits applied to a controller's output (:func:`rhddp.controller.apply_limits`).
+    ``None`` disables a limit."""
+
+    torque: float | None = None
+    angular_velocity: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("torque", "angular_velocity"):
+            v = getattr(self, name)
+            if v is not None and not (float(v) > 0.0):
+                raise ValueError(f"limit {name} must be positive or None, got {v!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.torque is not None or self.angular_velocity is not None

@@ -1,0 +1,44 @@
+"""The d-link swimmer (docs/design.md §2, §3): physics, internal coordinates, reward, task.
+
+- physics: ``params`` (the defaults, torch-free), ``model`` (:class:`Swimmer`: parameters,
+  validation, stepping, backend dispatch), ``dynamics`` (the torch equations of motion),
+  ``geometry`` (kinematics and energies), ``kernel`` (the same equations compiled by numba);
+- task: ``coordinates`` (internal coordinates), ``reward`` (eq. 8), ``task``
+  (:class:`SwimmerTask`, a DDP problem), ``hooks`` (its compiled solver hooks);
+- closed loop: ``divergence`` (the one divergence check).
+
+Names are imported lazily (PEP 562): ``import rhddp.swimmer.params`` does not import torch.
+"""
+
+from rhddp._lazy import lazy_exports
+
+_EXPORTS = {
+    # defaults (torch-free)
+    "SwimmerParams": ".params",
+    "RewardWeights": ".params",
+    "DivergenceBounds": ".params",
+    "CX": ".params",
+    "CU": ".params",
+    # the physical model
+    "Swimmer": ".model",
+    "BACKENDS": ".model",
+    # internal coordinates
+    "internal_dim": ".coordinates",
+    "internal_slices": ".coordinates",
+    "to_internal": ".coordinates",
+    "from_internal": ".coordinates",
+    # reward
+    "target_reward": ".reward",
+    "target_reward_derivatives": ".reward",
+    "action_cost": ".reward",
+    "reward_from_offset": ".reward",
+    "swimmer_reward": ".reward",
+    "internal_reward": ".reward",
+    # the task
+    "SwimmerTask": ".task",
+    # when a simulated swimmer has diverged
+    "Divergence": ".divergence",
+    "check_divergence": ".divergence",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,0 +1,70 @@
+"""The swimmer task's compiled solver hooks (docs/design.md §4): solver work done by the numba
+kernels of :mod:`rhddp.swimmer.kernel` for :class:`rhddp.swimmer.task.SwimmerTask`.
+
+:func:`policy_rollout` runs the line search's closed-loop rollouts and :func:`cloud_residuals`
+the collocation cloud's next-state residuals (it knows the cloud's layout). Each returns None
+where the compiled kernel does not apply, and the solver's own torch code runs instead: the
+torch backend, gradients or dual tangents, non-CPU tensors, tensors not of the swimmer's
+dtype, or fewer samples than one blocked batch of the kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from rhddp.swimmer.model import Swimmer
+
+try:
+    from rhddp.swimmer.kernel import _BLOCKED_MIN_BATCH
+except ImportError:  # pragma: no cover - numba missing (the swimmer then has no kernel)
+    _BLOCKED_MIN_BATCH = 0
+
+
+def _compiled_batch(swimmer: Swimmer, count: int, *tensors: torch.Tensor) -> bool:
+    """The compiled batch kernels (rollouts, clouds) apply: ``count`` samples, at least a
+    blocked batch, and tensors the kernel takes as they are (the swimmer's dtype)."""
+    return (count >= _BLOCKED_MIN_BATCH and swimmer._use_kernel(*tensors)
+            and all(t.dtype == swimmer.dtype for t in tensors))
+
+
+def _numpy(t: torch.Tensor) -> np.ndarray:
+    return t.contiguous().numpy()
+
+
+def policy_rollout(swimmer: Swimmer, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,
+                   K: torch.Tensor, *, internal: bool = False):
+    """Closed-loop rollouts of the policies ``u_t = U_ff[b, a, t] + K[b, t] (x_t − X[b, t])``
+    from ``x0 (B, n)`` (absolute or, ``internal``, internal states), in compiled code.
+
+    X: (B, N+1, n) nominal; U_ff: (B, A, N, m); K: (B, N, m, n) ->
+    ``(X^ (B, A, N+1, n), U^ (B, A, N, m))``, or None where the compiled kernel does not
+    apply (module docstring; here fewer than 10 rollouts).
+    """
+    B, A, N, m = U_ff.shape
+    if not _compiled_batch(swimmer, B * A, x0, X, U_ff, K):
+        return None
+    owner = np.repeat(np.arange(B, dtype=np.int64), A)
+    x0s = np.repeat(_numpy(x0), A, axis=0)
+    Xh, Uh = swimmer._kernel.policy_rollout(x0s, _numpy(X), _numpy(U_ff).reshape(B * A, N, m),
+                                            _numpy(K), owner, internal=internal)
+    n = X.shape[-1]
+    return (torch.from_numpy(Xh).reshape(B, A, N + 1, n),
+            torch.from_numpy(Uh).reshape(B, A, N, m))
+
+
+def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets: torch.Tensor,
+                    *, internal: bool = False):
+    """The collocation cloud's next-state residuals in compiled code.
+
+    X: (B, N+1, n) nominal (absolute or, ``internal``, internal states), U: (B, N, m),
+    offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``,
+    or None where the compiled kernel does not apply (module docstring).
+    """
+    B, N1, n = X.shape
+    p = offsets.shape[0]
+    if not _compiled_batch(swimmer, B * (N1 - 1) * p, X, U, offsets):
+        return None
+    dY = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), _numpy(offsets),
+                                         internal=internal)
+    return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
