@@ -23,7 +23,11 @@ from rhddp import (
     swimmer_reward,
     to_internal,
 )
-from rhddp.swimmer.reward import CU, CX, reward_from_offset, target_reward
+from rhddp.swimmer.reward import reward_from_offset, target_reward
+
+# The paper's reward weights (eq. 8 with the public ports' cx, cu), written here, not imported:
+# a changed default in the code must fail these tests.
+CX, CU = 2.0, 0.04
 
 DTYPE = pytest.mark.parametrize("dtype", DTYPES, ids=["f64", "f32"])
 
