@@ -25,6 +25,7 @@ runtime:
   threads: 1
   progress: null
   record: true
+  wait_for_lock: false  # true: wait for another invocation of the same run instead of refusing
 
 hydra:
   job:
@@ -35,7 +36,7 @@ hydra:
       override_dirname:
         # what names a run directory; these keys name the experiment or change no result
         exclude_keys: [name, out_dir, experiment, sweep, runtime.threads, runtime.progress,
-                       runtime.record]
+                       runtime.record, runtime.wait_for_lock]
   # Deterministic run directories (run key = overrides + config hash): a restarted sweep
   # finds its finished runs, and a single run with the same config as a sweep job reuses it.
   run:

@@ -58,3 +58,6 @@ hydra:
       OMP_WAIT_POLICY: ${oc.env:OMP_WAIT_POLICY,PASSIVE}
   run:
     dir: ${out_dir}/interact/${now:%Y-%m-%d_%H-%M-%S}
+  callbacks:
+    interact:  # validates the config and library.file before the run directory exists
+      _target_: experiments.interact.app.InteractCallback

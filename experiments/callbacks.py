@@ -1,16 +1,21 @@
-"""Hydra callback of the pipeline: validate every job before any work, summarize a sweep.
+"""Hydra callback of the pipeline: validate every job before any work, lock, summarize a sweep.
 
 Registered in ``conf/config.yaml`` under ``hydra.callbacks``. It runs in the launching
 process:
 
 - ``on_run_start``: validates the run's config (:func:`experiments.config.validate`) before
-  Hydra creates the run directory, so a bad value leaves nothing behind.
+  Hydra creates the run directory, so a bad value leaves nothing behind; then takes the run
+  directory's lock (:func:`experiments.rundir.acquire`) before Hydra writes into it, so a
+  second invocation of the same run stops here with one line naming the holder.
 - ``on_multirun_start``: expands the sweep the way Hydra's basic sweeper does (the sweep
   preset's ``hydra.sweeper.params`` plus the command line), composes and validates every
-  job, and only then lets the sweep start; it also keeps an earlier ``multirun.yaml`` of the
-  same sweep directory (``.sweeps/multirun-<time>.yaml``) before Hydra rewrites it.
-- ``on_multirun_end``: logs how many runs finished, were skipped as already finished, or
-  failed (each failed run has an ``error.txt``).
+  job, and only then creates the sweep directory, takes its lock (``.multirun.lock``: no two
+  sweeps write one directory at a time) and keeps an earlier ``multirun.yaml``
+  (``.sweeps/multirun-<time>.yaml``) before Hydra rewrites it. A job that fails to compose or
+  validate ends the command with one line and exit status 1, with nothing written.
+- ``on_multirun_end``: logs how many of the sweep's own jobs (its job list, not whatever
+  else sits in the sweep directory) finished (and how many of those had finished before),
+  failed (each has an ``error.txt``), are held by another process, or did not finish.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from experiments.config import ConfigError, task_part, validate
+from experiments import rundir
+from experiments.config import ConfigError, run_key, task_part, validate
 from experiments.rundir import DONE, ERROR
 
 log = logging.getLogger(__name__)
@@ -73,19 +79,62 @@ def job_config(master: DictConfig, job: list[str]) -> DictConfig | None:
 
 _MISSING = object()
 
+#: hydra.sweep.subdir of conf/config.yaml: a job's run directory is its run key
+SUBDIR = "${rhddp_run_key:${hydra.job.override_dirname}}"
+
+
+def job_dir_name(master: DictConfig, job: list[str], cfg: DictConfig) -> str | None:
+    """The run directory name Hydra gives the job with config ``cfg`` (None: another subdir
+    than :data:`SUBDIR`)."""
+    from hydra._internal.config_loader_impl import get_overrides_dirname
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    if OmegaConf.to_container(master.hydra.sweep, resolve=False).get("subdir") != SUBDIR:
+        return None
+    od = master.hydra.job.config.override_dirname
+    name = get_overrides_dirname(OverridesParser.create().parse_overrides(list(job)),
+                                 exclude_keys=list(od.exclude_keys), item_sep=od.item_sep,
+                                 kv_sep=od.kv_sep)
+    return run_key(name, cfg)
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception and its causes as one line (Hydra's composition errors span several)."""
+    parts, e = [], exc
+    while e is not None:
+        first = str(e).strip().splitlines()
+        if first and first[0] not in parts:
+            parts.append(first[0])
+        e = e.__cause__
+    return ": ".join(parts) or type(exc).__name__
+
 
 class PipelineCallback(Callback):
     # Hydra turns an exception raised by a callback into a warning and goes on; SystemExit
     # is not an Exception, so it ends the command (exit status 1, the message on stderr).
+    def __init__(self) -> None:
+        self._lock: rundir.DirLock | None = None
+        self._jobs: list[Path] | None = None  # the sweep's run directories
+        self._started = 0.0
+
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         try:
-            validate(config, job=config.hydra.job.name)
-        except ConfigError as exc:
+            validate(config, job=config.hydra.job.name, files=True)  # the library file too
+            self._lock = rundir.acquire(Path(str(config.hydra.run.dir)),
+                                        wait=rundir.wait_for_lock(config))
+        except (ConfigError, rundir.LockBusyError) as exc:
             raise SystemExit(f"error: {exc}") from None
+
+    def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         from hydra.core.global_hydra import GlobalHydra
 
+        self._started = time.time()
+        sweep_dir = Path(str(config.hydra.sweep.dir))
         jobs = sweep_jobs(config)
         if jobs is None:
             log.warning("sweeper %s: jobs are validated when they start",
@@ -93,6 +142,7 @@ class PipelineCallback(Callback):
         else:
             loader = GlobalHydra.instance().hydra.config_loader
             tic = time.perf_counter()
+            names: list[str | None] = []
             for job in jobs:
                 try:
                     cfg = None
@@ -101,12 +151,19 @@ class PipelineCallback(Callback):
                     if cfg is None:
                         cfg = loader.load_sweep_config(config, list(job))
                     validate(cfg, job=config.hydra.job.name)
-                except ConfigError as exc:
-                    raise SystemExit(f"error: sweep job [{' '.join(job)}]: {exc}; no job was "
-                                     "started") from None
+                    names.append(job_dir_name(config, list(job), cfg))
+                except Exception as exc:  # a composition error too, not only ConfigError
+                    raise SystemExit(f"error: sweep job [{' '.join(job)}]: {one_line(exc)}; "
+                                     "no job was started, nothing was written") from None
+            if None not in names:
+                self._jobs = [sweep_dir / n for n in dict.fromkeys(names)]
             log.info("validated the configs of %d jobs in %.1f s", len(jobs),
                      time.perf_counter() - tic)
-        sweep_dir = Path(str(config.hydra.sweep.dir))
+        try:
+            self._lock = rundir.acquire(sweep_dir, name=rundir.SWEEP_LOCK, what="sweep directory",
+                                        wait=rundir.wait_for_lock(config))
+        except rundir.LockBusyError as exc:
+            raise SystemExit(f"error: {exc}") from None
         old = sweep_dir / "multirun.yaml"
         if old.is_file():
             keep = sweep_dir / ".sweeps" / f"multirun-{time.strftime('%Y%m%d-%H%M%S')}.yaml"
@@ -115,12 +172,27 @@ class PipelineCallback(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep_dir = Path(str(config.hydra.sweep.dir))
-        runs = [p for p in sorted(sweep_dir.iterdir()) if p.is_dir() and not
-                p.name.startswith(".")] if sweep_dir.is_dir() else []
+        runs, of = self._jobs, "jobs"
+        if runs is None:  # another sweeper or subdir: count what the directory holds
+            runs = [p for p in sorted(sweep_dir.iterdir()) if p.is_dir() and not
+                    p.name.startswith(".")] if sweep_dir.is_dir() else []
+            of = "run directories (its jobs are unknown)"
         done = [p for p in runs if (p / DONE).is_file()]
-        failed = [p for p in runs if (p / ERROR).is_file() and not (p / DONE).is_file()]
-        log.info("sweep %s: %d runs finished, %d failed", sweep_dir, len(done), len(failed))
+        before = [p for p in done if (p / DONE).stat().st_mtime < self._started]
+        failed = [p for p in runs if (p / ERROR).is_file() and p not in done]
+        rest = [p for p in runs if p not in done and p not in failed]
+        held = {p: h for p in rest if (h := rundir.busy(p)) is not None}
+        log.info("sweep %s: %d %s: %d runs finished, %d failed%s%s%s", sweep_dir, len(runs), of,
+                 len(done), len(failed),
+                 f" ({len(before)} had finished before and were skipped)" if before else "",
+                 f", {len(held)} in use by another process" if held else "",
+                 f", {len(rest) - len(held)} unfinished" if len(rest) > len(held) else "")
         for p in failed:
             log.warning("failed run: %s (see %s)", p.name, p / ERROR)
+        for p, h in held.items():
+            log.warning("run %s is in use by %s", p.name, rundir.describe_holder(h))
         log.info("read the sweep with experiments.sinks.parquet_sink.read_sweep(%r)",
                  str(sweep_dir))
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None

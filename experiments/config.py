@@ -27,11 +27,14 @@ and have their defaults here. This module imports neither torch nor the rest of 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import difflib
 import enum
 import hashlib
 import json
 import math
+import types
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import partial
@@ -47,6 +50,10 @@ from rhddp.swimmer.params import DivergenceBounds, RewardWeights, SwimmerParams
 
 #: Link counts the pipeline accepts (the paper's range).
 MIN_LINKS, MAX_LINKS = 3, 10
+
+#: The library controller's metrics, default first: :data:`rhddp.library.METRICS` (restated
+#: so that this module stays torch-free; tests/test_periodic.py checks that they agree).
+LIBRARY_METRICS = ("wrapped", "raw")
 
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
@@ -72,8 +79,19 @@ def _positive(obj: Any, prefix: str, *names: str) -> None:
 
 def _range(obj: Any, prefix: str, name: str) -> None:
     v = list(getattr(obj, name))
-    _check(len(v) == 2 and 0 < v[0] <= v[1], f"{prefix}.{name}",
-           "must be [low, high] with 0 < low <= high", v)
+    _check(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",
+           "must be [low, high] with 0 < low <= high, finite", v)
+
+
+#: Seeds go to ``torch.Generator.manual_seed`` and ``numpy.random.SeedSequence``; the latter
+#: rejects negative seeds, and the ``seed`` column of the tables is an int64.
+SEED_MAX = 2**63 - 1
+
+
+def _seed(obj: Any, key: str, name: str = "seed") -> None:
+    v = getattr(obj, name)
+    _check(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX, key,
+           "must be an integer in [0, 2**63 - 1]", v)
 
 
 class TargetKind(enum.Enum):
@@ -155,6 +173,7 @@ def _check_swimmer(self: Any) -> None:
     _check(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
            f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
     _positive(self, "swimmer", "kn", "kt", "dt")
+    _check(self.substeps >= 1, "swimmer.substeps", "must be >= 1", self.substeps)
     _check(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
     for name in ("link_length", "link_mass"):
         v = getattr(self, name)
@@ -206,7 +225,9 @@ def _check_receding(self: Any) -> None:
     for name in ("horizon", "steps", "warm_iterations"):
         v = getattr(self, name)
         _check(v >= 1, f"receding.{name}", "must be >= 1", v)
-    _check(self.init_noise >= 0, "receding.init_noise", "must be >= 0", self.init_noise)
+    _check(math.isfinite(self.init_noise) and self.init_noise >= 0, "receding.init_noise",
+           "must be >= 0 and finite", self.init_noise)
+    _seed(self, "receding.seed")
     bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
     _check(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
            list(self.plan_steps))
@@ -273,6 +294,7 @@ class LibraryConfig:
 
     def __post_init__(self) -> None:
         _check(self.size >= 1, "library.size", "must be >= 1", self.size)
+        _seed(self, "library.seed")
         _range(self, "library", "distance")
 
 
@@ -313,6 +335,9 @@ class TargetsConfig:
                "must not be empty for targets.kind=jumps", list(self.jump_steps))
         _check(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
                list(self.jump_steps))
+        # JumpingTargets draws one offset per listed step: a repeated step would waste one
+        _check(len(set(self.jump_steps)) == len(self.jump_steps), "targets.jump_steps",
+               "must not repeat a step", list(self.jump_steps))
 
 
 @dataclass
@@ -323,6 +348,10 @@ class EvaluateConfig:
     evaluates the library it has just built and ignores this); record_episodes: how many of
     the episodes go into the Rerun recording (the tables hold all); trail_steps: length of
     the nose trail drawn there; reach_radius: "reached the target" radius (m) of the metrics.
+    metric: the controller's nearest-neighbour metric, ``wrapped`` (relative angles modulo 2π
+    in the search, the policy and the value model) or ``raw`` (the paper's plain differences),
+    see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of nearest points
+    among which the controller takes the one of highest predicted value.
     """
 
     episodes: int = 16
@@ -334,15 +363,20 @@ class EvaluateConfig:
     record_episodes: int = 8
     trail_steps: int = 100
     library_file: str | None = None
+    metric: str = LIBRARY_METRICS[0]
+    k: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "steps"):
+        for name in ("episodes", "steps", "k"):
             v = getattr(self, name)
             _check(v >= 1, f"evaluate.{name}", "must be >= 1", v)
+        _check(self.metric in LIBRARY_METRICS, "evaluate.metric",
+               f"must be one of {list(LIBRARY_METRICS)}", self.metric)
         _check(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
                self.record_episodes)
         _check(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
         _positive(self, "evaluate", "reach_radius")
+        _seed(self, "evaluate.seed")
 
 
 @dataclass
@@ -351,12 +385,14 @@ class RuntimeConfig:
 
     threads: torch and numba threads per run (1 on shared machines and in parallel sweeps);
     progress: tqdm bars (null: only on a terminal; TQDM_DISABLE=1 silences them);
-    record: write the Rerun recording.
+    record: write the Rerun recording; wait_for_lock: wait for another process that holds the
+    run (or sweep) directory's lock instead of refusing (experiments.rundir.acquire).
     """
 
     threads: int = 1
     progress: bool | None = None
     record: bool = True
+    wait_for_lock: bool = False
 
     def __post_init__(self) -> None:
         _check(self.threads >= 1, "runtime.threads", "must be >= 1", self.threads)
@@ -385,6 +421,8 @@ class RunConfig:
     def __post_init__(self) -> None:
         _check(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
                "name", "must be a non-empty name without '/'", self.name)
+        _seed(self, "seed")
+        _check(bool(self.out_dir), "out_dir", "must be a directory", self.out_dir)
         late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
         _check(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
                list(self.targets.jump_steps))
@@ -440,19 +478,65 @@ def to_schema(cfg: DictConfig, schema: type, schema_name: str, config_file: str)
     if not isinstance(obj, schema):
         raise ConfigError(f"the config is not a {schema.__name__} (got {type(obj).__name__}); "
                           f"does {config_file} list {schema_name} first in its defaults?")
+    _reject_unknown_keys(task_part(cfg), schema)
     return obj
 
 
-def validate(cfg: DictConfig, job: str | None = None) -> RunConfig:
+def _reject_unknown_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
+    """ConfigError for a key the schema lacks. OmegaConf rejects ``key=value`` for such a
+    key, but ``+key=value`` (Hydra's own hint) adds it, and ``to_object`` drops it silently:
+    the run would go on without the setting the user meant."""
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    for key in cfg:
+        if key not in fields:
+            near = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f" (did you mean {prefix}{near[0]}?)" if near else ""
+            raise ConfigError(f"invalid config: unknown key {prefix}{key}{hint}; "
+                              f"{schema.__name__} has: {', '.join(fields)}")
+        sub = OmegaConf.get_type(cfg, key)
+        if dataclasses.is_dataclass(sub) and isinstance(cfg[key], DictConfig):
+            _reject_unknown_keys(cfg[key], sub, f"{prefix}{key}.")
+
+
+def validate(cfg: DictConfig, job: str | None = None, *, files: bool = False) -> RunConfig:
     """The config as a :class:`RunConfig`, with every range check run; else ConfigError.
 
-    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements.
+    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements;
+    files: also read the files the job will read (``evaluate.library_file``,
+    :func:`experiments.checks.check_library_file`; imports torch). A single run's callback
+    does, before Hydra creates its directory; a sweep does not, so that one bad file fails
+    its own job only.
     """
+    if isinstance(cfg, DictConfig) and "seed" in cfg:
+        # checked first: library.seed and evaluate.seed are ${seed}, and would be named instead
+        seed = None
+        with contextlib.suppress(Exception):  # an odd value: the schema's checks report it
+            seed = types.SimpleNamespace(seed=cfg.seed)
+        if seed is not None:
+            _seed(seed, "seed")
     obj = to_schema(cfg, RunConfig, "run_schema", "conf/config.yaml")
+    _library_objects(obj)
     if job == "evaluate" and not obj.evaluate.library_file:
         raise ConfigError("invalid config: experiments.evaluate needs a library: pass "
                           "evaluate.library_file=path/to/library.npz")
+    if files and job == "evaluate":
+        from experiments.checks import check_library_file
+
+        check_library_file(obj.evaluate.library_file, obj.swimmer, obj.reward,
+                           key="evaluate.library_file")
     return obj
+
+
+def _library_objects(spec: RunConfig) -> None:
+    """Build the library's settings objects of ``spec``: whatever their own checks reject
+    is a ConfigError now, not an error after the library build."""
+    try:
+        receding_settings(spec)
+        to_library(spec.swimmer)
+        to_library(spec.evaluate.limits)
+        to_library(spec.evaluate.bounds)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid config: {exc}") from exc
 
 
 def config_hash(cfg: DictConfig, length: int = 8) -> str:

@@ -57,4 +57,8 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    from experiments.checks import check_command_line
+    from experiments.config import RunConfig
+
+    check_command_line(RunConfig, "config")  # a typo: name what exists
     main()

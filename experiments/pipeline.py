@@ -28,7 +28,7 @@ from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPStatus
 from rhddp.library import TrajectoryLibrary
-from rhddp.receding import RecedingResult, build_library
+from rhddp.receding import STATIONARY_TORQUE, RecedingResult, build_library
 from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
     FixedTargets,
@@ -88,19 +88,52 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
         distance=tuple(spec.library.distance), progress=spec.runtime.progress,
     )
     lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed)
-    sweeps = res.sweeps[:, 1:].float() if res.sweeps.shape[1] > 1 else res.sweeps.float()
-    log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); warm "
-             "re-solves took %.2f DDP sweeps on average (%.0f%% in 1-2)", spec.library.size,
-             spec.receding.steps, len(lib), spec.receding.horizon, sweeps.mean().item(),
-             100 * (sweeps <= 2).float().mean().item())
+    log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",
+             spec.library.size, spec.receding.steps, len(lib), spec.receding.horizon,
+             describe_sweeps(sweep_stats(res.sweeps)))
+    still = res.stationary().nonzero().flatten().tolist()
+    if still:  # rhddp.receding.stationary: torques <= 1e-3 N m and no progress to the target
+        log.warning("library trajectories %s never moved (torques <= %.0e N m, no progress "
+                    "toward the target): at horizon %d standing still is the finite-horizon "
+                    "optimum (3 links swim from N ~ 32; receding.horizon=40 swims at 3-10 "
+                    "links)", still, STATIONARY_TORQUE, spec.receding.horizon)
     return lib, res
+
+
+def sweep_stats(sweeps: torch.Tensor) -> dict[str, Any]:
+    """DDP sweeps of a library build, ``sweeps: (B, T)`` (:class:`RecedingResult`).
+
+    ``mean_sweeps`` and the fractions with 0, 1–2 and more sweeps count the warm re-solves
+    (receding steps 1 … T−1) only; the cold solve of step 0 has its own budget
+    (``receding.first_iterations``), its mean is ``cold_sweeps``. ``mean_sweeps`` is None
+    without warm re-solves (``receding.steps=1``).
+    """
+    warm, cold = sweeps[:, 1:].double(), sweeps[:, 0].double()
+    n = warm.numel()
+    frac = (lambda mask: float(mask.double().mean())) if n else (lambda mask: 0.0)
+    return {"warm_solves": n, "mean_sweeps": float(warm.mean()) if n else None,
+            "cold_sweeps": float(cold.mean()), "zero": frac(warm == 0),
+            "one_two": frac((warm >= 1) & (warm <= 2)), "more": frac(warm > 2)}
+
+
+def describe_sweeps(st: dict[str, Any]) -> str:
+    """The build log's account of :func:`sweep_stats` (the numbers ``done.json`` keeps)."""
+    cold = f"the cold solves at step 0 took {st['cold_sweeps']:.1f} on average"
+    if not st["warm_solves"]:
+        return f"no warm re-solves (1 receding step); {cold}"
+    return (f"its {st['warm_solves']} warm re-solves took {st['mean_sweeps']:.2f} DDP sweeps on "
+            f"average ({100 * st['zero']:.0f}% 0: already converged, {100 * st['one_two']:.0f}% "
+            f"1-2, {100 * st['more']:.0f}% more); {cold}")
 
 
 def build_summary(lib: TrajectoryLibrary, res: RecedingResult, swimmer: Swimmer) -> dict:
     dist = torch.linalg.vector_norm(swimmer.nose(res.X[:, -1]) - res.targets, dim=-1)
     return {"library_points": len(lib), "library_trajectories": lib.n_trajectories,
-            "mean_sweeps": float(res.sweeps.float().mean()),
-            "receding_final_distance": [round(float(v), 4) for v in dist]}
+            # the same numbers as the build's log line: warm re-solves, cold solves apart
+            **{k: v for k, v in sweep_stats(res.sweeps).items() if k.endswith("_sweeps")},
+            "receding_final_distance": [round(float(v), 4) for v in dist],
+            # the library trajectories whose swimmer never moved (logged by build)
+            "stationary_trajectories": res.stationary().nonzero().flatten().tolist()}
 
 
 def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,
@@ -183,13 +216,15 @@ class Evaluation:
     start_distance: np.ndarray
 
 
-def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor) -> np.ndarray:
-    """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``."""
+def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
+                  metric: str = "wrapped") -> np.ndarray:
+    """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``
+    (:meth:`TrajectoryLibrary.predict_value`, ``dz`` measured in the controller's metric)."""
     ok = index >= 0
     j = index.clamp(min=0)
-    dz = torch.nan_to_num(z.to(lib.z.dtype) - lib.z[j])
-    v = lib.V0[j] + (lib.Vz[j] * dz).sum(-1) + 0.5 * (dz[..., None, :] @ lib.Vzz[j]
-                                                       @ dz[..., :, None])[..., 0, 0]
+    z = z.to(lib.z.dtype)
+    z = torch.where(torch.isfinite(z), z, lib.z[j])  # a non-finite entry counts as dz = 0
+    v = lib.predict_value(z, j, metric)
     return _np(torch.where(ok, v, torch.full_like(v, math.nan)))
 
 
@@ -199,12 +234,13 @@ def evaluate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evalu
     start_seed, jump_seed = (int(s.generate_state(1)[0])
                              for s in np.random.SeedSequence(ev.seed).spawn(2))
     x0, first = episode_starts(spec, swimmer, start_seed)
-    sim = simulate(swimmer, LibraryController(lib, to_library(ev.limits)), x0,
+    controller = LibraryController(lib, to_library(ev.limits), metric=ev.metric, k=ev.k)
+    sim = simulate(swimmer, controller, x0,
                    target_schedule(spec, swimmer, first, jump_seed), ev.steps,
                    bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
                    progress=spec.runtime.progress)
     start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
-    return Evaluation(sim=sim, value=library_value(lib, sim.internal, sim.index),
+    return Evaluation(sim=sim, value=library_value(lib, sim.internal, sim.index, ev.metric),
                       start_distance=start)
 
 

@@ -6,6 +6,10 @@ torques ``u: (B, m)`` and, for library controllers, the index of the nearest sto
 The online receding-horizon controller (MPC) lives in :mod:`rhddp.receding`
 (:class:`rhddp.receding.MPCController`) and has the same interface.
 
+The library controller measures ``z − z_j`` with the relative angles wrapped to ``(−π, π]``
+by default (``metric="wrapped"``; ``"raw"``: the paper's plain differences), in the
+nearest-neighbour search and in the policy alike (docs/design.md §5).
+
 Limits (paper §3.4's footnote: bounded torques make viscous dissipation a Lyapunov function;
 limiting angular velocities guarantees non-divergence):
 
@@ -23,7 +27,7 @@ from typing import Protocol
 
 import torch
 
-from rhddp.library import TrajectoryLibrary
+from rhddp.library import TrajectoryLibrary, check_metric
 from rhddp.settings import Limits
 from rhddp.swimmer.coordinates import internal_slices
 
@@ -61,19 +65,28 @@ class LibraryController:
         library: the trajectory library.
         limits: optional torque / angular-velocity limits.
         method: nearest-neighbour search, see :meth:`TrajectoryLibrary.nearest`.
+        metric: ``"wrapped"`` (default: relative angles modulo 2π in the search and in
+            ``z − z_j``) or ``"raw"`` (the paper's plain differences), see
+            :mod:`rhddp.library`; the library's ``scale`` weights either.
+        k: 1, the nearest point; ``k > 1``: the point of highest predicted value among the
+            ``k`` nearest (:meth:`TrajectoryLibrary.nearest`).
     """
 
     def __init__(
-        self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto"
+        self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto",
+        *, metric: str = "wrapped", k: int = 1,
     ) -> None:
+        check_metric(metric, k)
         self.library = library
         self.limits = limits
         self.method = method
+        self.metric = metric
+        self.k = int(k)
 
     def __call__(self, z: torch.Tensor) -> Control:
         lib = self.library
         z = z.to(lib.z.dtype)
-        j = lib.nearest(z, method=self.method)
-        dz = z - lib.z[j]
+        j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k)
+        dz = lib.difference(z, j, self.metric)
         u = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
         return Control(u=apply_limits(u, z, self.limits, lib.n_links), index=j)

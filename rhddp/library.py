@@ -3,20 +3,43 @@
 A library holds ``P`` local models in internal coordinates (docs/design.md §3), each
 ``(z_j, u_j, K_j)`` with its value model ``(V0_j, Vz_j, Vzz_j)`` and the id of the
 trajectory it came from. The controller at internal state ``z`` picks the nearest stored
-``z_j`` in the (optionally per-dimension scaled) Euclidean metric and applies
-``u = u_j + K_j (z − z_j)`` (:mod:`rhddp.controller`).
+``z_j`` and applies ``u = u_j + K_j (z − z_j)`` (:mod:`rhddp.controller`).
+
+Periodic coordinates (docs/design.md §5, "Relative angles are periodic"): the relative joint
+angles ``θ̂`` (``REL_ANG``) are stored unwrapped, but the dynamics are 2π-periodic in each of
+them. The library's ``period (nz,)`` says which coordinates are angles (2π on ``REL_ANG``, 0
+elsewhere, :func:`angle_period`). Under the ``"wrapped"`` metric every difference
+``z − z_j`` (distance, policy, value prediction) takes those coordinates modulo their
+period, into ``(−period/2, period/2]``: :func:`wrapped_difference`, the one place it is done.
+
+Metrics (:data:`METRICS`), chosen per query (:meth:`TrajectoryLibrary.nearest`) and per
+controller:
+
+- ``"wrapped"`` (default): ``|scale ⊙ wrap(z − z_j)|``. The default follows the evidence of
+  issue 14 (coiled bodies read as 2π errors under the raw metric); the divergence study
+  (issue 14, item 2) is to confirm or change it.
+- ``"raw"``: the paper's plain Euclidean ``|scale ⊙ (z − z_j)|`` on unwrapped angles (the
+  behaviour of format-1 rhddp).
+- ``scale (nz,)``, stored in the library: per-dimension weights of either metric.
+- ``k > 1``: among the ``k`` nearest points by the metric, the one whose local value model
+  predicts the highest value at ``z``.
 
 Shapes: ``z: (P, nz)``, ``u: (P, m)``, ``K: (P, m, nz)``, ``V0: (P,)``, ``Vz: (P, nz)``,
-``Vzz: (P, nz, nz)``, ``trajectory: (P,)`` int.
+``Vzz: (P, nz, nz)``, ``trajectory: (P,)`` int, ``scale, period: (nz,)``.
 
-File format: one ``.npz`` archive (no pickles) with the arrays above, the metric scale, and
-a JSON ``metadata`` entry: ``format_version``, ``coordinates`` ("internal"), the swimmer's
-parameters, the reward weights, and anything the builder adds. :meth:`load` validates it.
+File format 2: one ``.npz`` archive (no pickles) with the arrays above (``scale`` and
+``period`` included) and a JSON ``metadata`` entry: ``format_version``, ``coordinates``
+("internal"), the swimmer's parameters, the reward weights, and anything the builder adds.
+:meth:`TrajectoryLibrary.load` validates it. Format-1 files (no ``period``) still load; they
+get the period derived from their ``n_links``, so they behave exactly as a format-2 library
+built from the same points: wrapped under the default metric, their old behaviour under
+``metric="raw"``. Saving writes format 2.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import zipfile
@@ -27,11 +50,52 @@ from typing import Any
 import numpy as np
 import torch
 
-from rhddp.swimmer.coordinates import internal_dim
+from rhddp.swimmer.coordinates import internal_dim, internal_slices
 
-FORMAT_VERSION = 1
-_ARRAYS = ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale")
+FORMAT_VERSION = 2
+#: Older formats :meth:`TrajectoryLibrary.load` reads (module docstring).
+READABLE_FORMATS = (1, 2)
+_ARRAYS = ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale", "period")
+_ARRAYS_V1 = _ARRAYS[:-1]
 _BRUTE_FORCE_MAX = 2_000
+
+#: Metrics of :meth:`TrajectoryLibrary.nearest` (module docstring); the first is the default.
+METRICS = ("wrapped", "raw")
+
+
+def check_metric(metric: str, k: int = 1) -> None:
+    """Raise ValueError, naming the value, unless ``metric`` is one of :data:`METRICS` and
+    ``k`` an int >= 1."""
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {METRICS}, got {metric!r}")
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+        raise ValueError(f"k (candidates of the value-based choice) must be an int >= 1, "
+                         f"got {k!r}")
+
+
+def angle_period(n_links: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """``(2d+3,)`` period of each internal coordinate: 2π on ``REL_ANG``, 0 (none) elsewhere."""
+    period = torch.zeros(internal_dim(n_links), dtype=dtype)
+    period[internal_slices(n_links)["REL_ANG"]] = 2 * math.pi
+    return period
+
+
+def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | float):
+    """``a − b`` with each periodic coordinate (``period > 0``) wrapped to
+    ``(−period/2, period/2]``; ``period`` broadcasts against ``a − b`` (0: not periodic).
+
+    The one implementation of "the wrapped difference ``z − z_j``": distances, the policy's
+    ``dz`` and value predictions all call it (docs/design.md §5).
+    """
+    d = a - b
+    period = torch.as_tensor(period, dtype=d.dtype, device=d.device)
+    periodic = period > 0
+    p = torch.where(periodic, period, torch.ones_like(period))
+    half = p / 2
+    # remainder lies in [0, p); rounding can return p itself, which the last line folds back
+    w = half - torch.remainder(half - d, p)
+    w = torch.where(w <= -half, w + p, w)
+    return torch.where(periodic, w, d)
 
 
 def swimmer_metadata(swimmer, *, cx: float, cu: float) -> dict[str, Any]:
@@ -43,6 +107,7 @@ def swimmer_metadata(swimmer, *, cx: float, cu: float) -> dict[str, Any]:
         "kn": swimmer.kn,
         "kt": swimmer.kt,
         "dt": swimmer.dt,
+        "substeps": swimmer.substeps,
         "cx": float(cx),
         "cu": float(cu),
     }
@@ -59,7 +124,10 @@ class TrajectoryLibrary:
         V0, Vz, Vzz: value model at each point (``(P,)``, ``(P, nz)``, ``(P, nz, nz)``);
             zeros if not given.
         trajectory: ``(P,)`` id of the trajectory each point came from.
-        scale: ``(nz,)`` metric weights: distances are ``|scale * (z − z_j)|``.
+        scale: ``(nz,)`` metric weights: distances are ``|scale ⊙ (z − z_j)|`` (wrapped or
+            raw, module docstring); ones if not given.
+        period: ``(nz,)`` period of each coordinate, 0 where it is not periodic; if not
+            given, :func:`angle_period` of ``n_links`` (2π on the relative angles).
         metadata: see :func:`swimmer_metadata`; must contain ``n_links``.
     """
 
@@ -71,6 +139,7 @@ class TrajectoryLibrary:
     Vzz: torch.Tensor | None = None
     trajectory: torch.Tensor | None = None
     scale: torch.Tensor | None = None
+    period: torch.Tensor | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -95,21 +164,27 @@ class TrajectoryLibrary:
             self.trajectory = torch.zeros(P, dtype=torch.long)
         if self.scale is None:
             self.scale = z.new_ones(nz)
+        if self.period is None:
+            self.period = angle_period(d, z.dtype)
         expected = {
             "u": (P, m), "K": (P, m, nz), "V0": (P,), "Vz": (P, nz), "Vzz": (P, nz, nz),
-            "trajectory": (P,), "scale": (nz,),
+            "trajectory": (P,), "scale": (nz,), "period": (nz,),
         }
         for name, shape in expected.items():
             got = tuple(getattr(self, name).shape)
             if got != shape:
                 raise ValueError(f"library field {name} must have shape {shape}, got {got}")
-        for name in ("z", "u", "K", "scale"):
+        for name in ("z", "u", "K", "scale", "period"):
             if not bool(torch.isfinite(getattr(self, name)).all()):
                 raise ValueError(f"library field {name} contains NaN or inf")
         if bool((self.scale <= 0).any()):
             raise ValueError(f"library scale must be positive, got {self.scale.tolist()}")
+        if bool((self.period < 0).any()):
+            raise ValueError(f"library period must be >= 0 (0: not periodic), got "
+                             f"{self.period.tolist()}")
+        self.period = self.period.to(z.dtype)
         self.trajectory = self.trajectory.long()
-        self._tree = None
+        self._trees: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ basics
     def __len__(self) -> int:
@@ -128,13 +203,16 @@ class TrajectoryLibrary:
         self.check_compatible(other.metadata)
         if not torch.equal(self.scale, other.scale.to(self.scale.dtype)):
             raise ValueError("cannot merge libraries with different metric scales")
+        if not torch.equal(self.period, other.period.to(self.period.dtype)):
+            raise ValueError(f"cannot merge libraries with different periods "
+                             f"({self.period.tolist()} and {other.period.tolist()})")
         shift = int(self.trajectory.max()) + 1 if len(self) else 0
         cat = lambda a, b: torch.cat((a, b.to(a.dtype)))  # noqa: E731
         return TrajectoryLibrary(
             z=cat(self.z, other.z), u=cat(self.u, other.u), K=cat(self.K, other.K),
             V0=cat(self.V0, other.V0), Vz=cat(self.Vz, other.Vz), Vzz=cat(self.Vzz, other.Vzz),
             trajectory=torch.cat((self.trajectory, other.trajectory + shift)),
-            scale=self.scale.clone(), metadata=dict(self.metadata),
+            scale=self.scale.clone(), period=self.period.clone(), metadata=dict(self.metadata),
         )
 
     def subset(self, trajectories) -> TrajectoryLibrary:
@@ -143,12 +221,13 @@ class TrajectoryLibrary:
         return TrajectoryLibrary(
             z=self.z[keep], u=self.u[keep], K=self.K[keep], V0=self.V0[keep], Vz=self.Vz[keep],
             Vzz=self.Vzz[keep], trajectory=self.trajectory[keep], scale=self.scale.clone(),
-            metadata=dict(self.metadata),
+            period=self.period.clone(), metadata=dict(self.metadata),
         )
 
     def check_compatible(self, metadata: dict[str, Any]) -> None:
         """Raise ValueError if ``metadata`` describes a different swimmer or reward."""
-        for key in ("n_links", "link_length", "link_mass", "kn", "kt", "dt", "cx", "cu"):
+        for key in ("n_links", "link_length", "link_mass", "kn", "kt", "dt", "substeps", "cx",
+                    "cu"):
             if key in metadata and key in self.metadata:
                 a, b = metadata[key], self.metadata[key]
                 if not np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float)):
@@ -157,14 +236,36 @@ class TrajectoryLibrary:
                     )
 
     # ------------------------------------------------------------------ queries
-    def nearest(self, zq: torch.Tensor, method: str = "auto") -> torch.Tensor:
+    def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = "wrapped"):
+        """``z − z_j`` as the policy and the value model see it: ``z (..., nz)`` and
+        indices ``j (...)`` -> ``(..., nz)``, wrapped (:func:`wrapped_difference`) unless
+        ``metric="raw"``."""
+        check_metric(metric)
+        zj = self.z[j]
+        if metric == "raw":
+            return z - zj
+        return wrapped_difference(z, zj, self.period)
+
+    def predict_value(self, z: torch.Tensor, j: torch.Tensor, metric: str = "wrapped"):
+        """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` with ``dz`` = :meth:`difference`:
+        ``z (..., nz)``, ``j (...)`` -> ``(...,)``."""
+        dz = self.difference(z, j, metric)
+        quad = (dz[..., None, :] @ self.Vzz[j] @ dz[..., :, None])[..., 0, 0]
+        return self.V0[j] + (self.Vz[j] * dz).sum(-1) + 0.5 * quad
+
+    def nearest(self, zq: torch.Tensor, method: str = "auto", *, metric: str = "wrapped",
+                k: int = 1) -> torch.Tensor:
         """Indices of the nearest stored points: ``zq (..., nz)`` -> ``(...,)`` long.
 
-        method: ``"brute"`` (one batched distance computation), ``"kdtree"`` (scipy's
-        cKDTree with sliding-midpoint splits, built once per library), or ``"auto"`` (brute
-        for small libraries).
-        Both are exact; ties resolve to the lower index in ``brute``.
+        method: ``"brute"`` (batched distances), ``"kdtree"`` (scipy's cKDTree with
+        sliding-midpoint splits, built once per library and metric; periodic coordinates
+        through its ``boxsize``), or ``"auto"`` (brute for small libraries).
+        metric: ``"wrapped"`` or ``"raw"`` (module docstring), weighted by ``scale``.
+        k: 1, the nearest point; ``k > 1``: among the ``k`` nearest (fewer if the library
+        is smaller), the point whose value model (:meth:`predict_value`) is highest at ``zq``.
+        Both methods are exact; ties resolve to the lower index in ``brute``.
         """
+        check_metric(metric, k)
         if zq.shape[-1] != self.z.shape[1]:
             raise ValueError(
                 f"query must have shape (..., {self.z.shape[1]}), got {tuple(zq.shape)}"
@@ -173,33 +274,78 @@ class TrajectoryLibrary:
             raise ValueError("the library is empty")
         batch = zq.shape[:-1]
         q = zq.reshape(-1, zq.shape[-1]).to(self.z.dtype)
+        k = min(int(k), len(self))
         if method == "auto":
             method = "brute" if len(self) <= _BRUTE_FORCE_MAX else "kdtree"
         if method == "brute":
-            s = self.scale
-            idx = torch.cdist(q * s, self.z * s).argmin(-1)
+            idx = self._nearest_brute(q, metric, k)
         elif method == "kdtree":
-            tree = self._kdtree()
-            qs = (q * self.scale).detach().cpu().numpy()
-            # a second worker thread costs more than it saves below a few thousand queries
-            workers = torch.get_num_threads() if len(qs) >= 4096 else 1
-            _, idx = tree.query(qs, k=1, workers=workers)
-            idx = torch.from_numpy(np.asarray(idx, dtype=np.int64))
+            idx = self._nearest_kdtree(q, metric, k)
         else:
             raise ValueError(f"method must be 'auto', 'brute' or 'kdtree', got {method!r}")
+        if k > 1:  # (Q, k) candidates, nearest first: keep the highest predicted value
+            best = self.predict_value(q[:, None, :], idx, metric).argmax(-1)
+            idx = idx.gather(1, best[:, None])[:, 0]
         return idx.reshape(batch)
 
-    def _kdtree(self):
-        if self._tree is None:
+    def _periodic_columns(self, metric: str) -> list[int]:
+        return [] if metric == "raw" else torch.nonzero(self.period > 0).flatten().tolist()
+
+    def _nearest_brute(self, q: torch.Tensor, metric: str, k: int) -> torch.Tensor:
+        s = self.scale
+        cols = self._periodic_columns(metric)
+        if not cols:
+            dist = torch.cdist(q * s, self.z * s)
+        else:
+            # the plain part in one cdist, then each periodic column as a (Q, P) wrapped
+            # difference: memory stays that of the distance matrix
+            flat = torch.ones_like(s)
+            flat[cols] = 0.0
+            dist = torch.cdist(q * (s * flat), self.z * (s * flat)).square()
+            for c in cols:
+                w = wrapped_difference(q[:, c, None], self.z[None, :, c], self.period[c])
+                dist += (s[c] * w).square()
+        if k == 1:
+            return dist.argmin(-1)
+        return torch.topk(dist, k, dim=-1, largest=False, sorted=True).indices
+
+    def _nearest_kdtree(self, q: torch.Tensor, metric: str, k: int) -> torch.Tensor:
+        tree = self._kdtree(metric)
+        qs = self._tree_points(q, metric)
+        # a second worker thread costs more than it saves below a few thousand queries
+        workers = torch.get_num_threads() if len(qs) >= 4096 else 1
+        _, idx = tree.query(qs, k=k, workers=workers)
+        return torch.from_numpy(np.asarray(idx, dtype=np.int64))
+
+    def _box(self, metric: str) -> np.ndarray | None:
+        """cKDTree's ``boxsize``: the scaled period of each periodic column, 0 elsewhere
+        (``None``: no periodic column)."""
+        if not self._periodic_columns(metric):
+            return None
+        return (self.scale * self.period).detach().cpu().numpy()
+
+    def _tree_points(self, z: torch.Tensor, metric: str) -> np.ndarray:
+        """Scaled points, periodic columns moved into ``[0, boxsize)`` as cKDTree requires."""
+        pts = (z * self.scale).detach().cpu().numpy()
+        box = self._box(metric)
+        if box is not None:
+            cols = box > 0
+            wrapped = np.mod(pts[:, cols], box[cols])
+            # np.mod of a tiny negative number can round to the box size itself
+            pts[:, cols] = np.where(wrapped >= box[cols], 0.0, wrapped)
+        return pts
+
+    def _kdtree(self, metric: str = "raw"):
+        if metric not in self._trees:
             from scipy.spatial import cKDTree
 
             # sliding-midpoint splits (balanced_tree=False): trajectory points are clustered
             # along curves, where median splits make poorer cells (faster queries on
             # trajectory-like libraries: docs/performance.md, benchmarks/bench_components.py);
             # the search stays exact (a tie between equidistant points may resolve to another index)
-            self._tree = cKDTree((self.z * self.scale).detach().cpu().numpy(),
-                                 balanced_tree=False)
-        return self._tree
+            self._trees[metric] = cKDTree(self._tree_points(self.z, metric),
+                                          balanced_tree=False, boxsize=self._box(metric))
+        return self._trees[metric]
 
     # ------------------------------------------------------------------ I/O
     def save(self, path: str | os.PathLike) -> Path:
@@ -230,7 +376,8 @@ class TrajectoryLibrary:
         expect: dict[str, Any] | None = None,
         dtype: torch.dtype = torch.float64,
     ) -> TrajectoryLibrary:
-        """Read and validate a library file.
+        """Read and validate a library file (format 2, or format 1 with the period derived
+        from its ``n_links``: module docstring).
 
         Args:
             expect: metadata the caller needs (e.g. :func:`swimmer_metadata` of the swimmer
@@ -241,11 +388,10 @@ class TrajectoryLibrary:
             raise FileNotFoundError(f"no library file at {path}")
         try:
             with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in (*_ARRAYS, "metadata") if k not in data.files]
-                if missing:
-                    raise ValueError(f"library file {path} lacks {missing}")
-                arrays = {k: data[k] for k in _ARRAYS}
+                if "metadata" not in data.files:
+                    raise ValueError(f"library file {path} lacks ['metadata']")
                 meta = json.loads(str(data["metadata"]))
+                arrays = {k: data[k] for k in _ARRAYS if k in data.files}
         except (zipfile.BadZipFile, EOFError, OSError, json.JSONDecodeError) as exc:
             raise ValueError(f"library file {path} is corrupt or truncated: {exc}") from exc
         except ValueError as exc:
@@ -253,11 +399,17 @@ class TrajectoryLibrary:
                 raise
             raise ValueError(f"library file {path} is corrupt or truncated: {exc}") from exc
         version = meta.get("format_version")
-        if version != FORMAT_VERSION:
+        if version not in READABLE_FORMATS:
             raise ValueError(
                 f"library file {path} has format_version {version!r}; this rhddp reads "
-                f"{FORMAT_VERSION}"
+                f"{', '.join(map(str, READABLE_FORMATS))}"
             )
+        names = _ARRAYS_V1 if version == 1 else _ARRAYS
+        missing = [k for k in names if k not in arrays]
+        if missing:
+            raise ValueError(f"library file {path} lacks {missing}")
+        # a format-1 file has no period: the constructor derives it from n_links
+        arrays = {k: arrays[k] for k in names}
         if meta.get("coordinates") != "internal":
             raise ValueError(f"library file {path} uses coordinates {meta.get('coordinates')!r}")
         tensors = {

@@ -58,6 +58,10 @@ class RecedingResult:
     def statuses(self) -> list[list[DDPStatus]]:
         return [[_STATUS[i] for i in row] for row in self.status.tolist()]
 
+    def stationary(self) -> torch.Tensor:
+        """``(B,)`` bool: the runs whose swimmer never moved (:func:`stationary`)."""
+        return stationary(self.U, _target_distance(self.Z))
+
     def to_library(self, metadata: dict, *, trajectory_offset: int = 0) -> TrajectoryLibrary:
         """Pool the kept models of all runs (one trajectory id per run)."""
         B, T = self.U.shape[:2]
@@ -75,10 +79,64 @@ def _task(swimmer, st: RecedingSettings) -> SwimmerTask:
     return SwimmerTask(swimmer, cx=st.cx, cu=st.cu, coordinates="internal")
 
 
-def _cold_start(swimmer, B: int, st: RecedingSettings) -> torch.Tensor:
-    g = torch.Generator().manual_seed(int(st.seed))
+def _cold_start(swimmer, B: int, st: RecedingSettings, noise: float | None = None,
+                seed: int | None = None) -> torch.Tensor:
+    g = torch.Generator().manual_seed(int(st.seed if seed is None else seed))
     U = torch.randn(B, st.horizon, swimmer.action_dim, generator=g, dtype=torch.float64)
-    return (st.init_noise * U).to(swimmer.dtype)
+    return ((st.init_noise if noise is None else noise) * U).to(swimmer.dtype)
+
+
+#: A trajectory or plan is *stationary* when its largest torque is at most
+#: ``STATIONARY_TORQUE`` (N m) **and** its nose came at most ``STATIONARY_PROGRESS`` (m)
+#: closer to the target. Swimming torques are O(1) N m and a swimming N = 40 plan gains
+#: 0.06-1.3 m (3-10 links); a plan stuck at the straight start has torques of 1e-10-1e-4 and
+#: gains nothing, so both thresholds sit orders of magnitude from either case.
+STATIONARY_TORQUE = 1e-3
+STATIONARY_PROGRESS = 1e-3
+#: Std (N m, the swimming torques' scale) of the seeded controls a stationary cold solve is
+#: solved again from.
+RESTART_NOISE = 1.0
+
+
+def stationary(U: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
+    """Which trajectories never moved: ``(B,)`` bool from torques ``U (B, T, m)`` and
+    nose-to-target distances ``distance (B, T+1)`` (:data:`STATIONARY_TORQUE`,
+    :data:`STATIONARY_PROGRESS`)."""
+    tiny = U.abs().flatten(1).amax(1) <= STATIONARY_TORQUE
+    no_progress = distance[:, 0] - distance[:, -1] <= STATIONARY_PROGRESS
+    return tiny & no_progress
+
+
+def _target_distance(Z: torch.Tensor) -> torch.Tensor:
+    """Nose-to-target distances ``(..., T)`` of internal states ``Z (..., T, nz)``."""
+    return torch.linalg.vector_norm(Z[..., :2], dim=-1)
+
+
+def _cold_solve(task, z0: torch.Tensor, U0: torch.Tensor, settings, st: RecedingSettings,
+                cache: ModelCache):
+    """The first solve, and again from :data:`RESTART_NOISE` controls (seeded by
+    ``st.seed + 1``) for the problems whose plan is :func:`stationary`; a re-solve is kept
+    where it earns more reward. A straight swimmer at rest aimed at its target is a symmetric
+    point of the reward, where every derivative with respect to the torques vanishes: from
+    exactly zero controls (``init_noise = 0``) DDP stops there at once. (Below a horizon of
+    about 1.6 s, N ~ 32 at dt = 0.05 for 3 links, standing still is the finite-horizon optimum
+    itself: DDP returns to it from any start, a swimming gait included, and the run reports
+    that its swimmer never moved.)"""
+    res = solve(task, z0, U0, settings, cache=cache)
+    still = stationary(res.U, _target_distance(res.X)).nonzero().flatten()
+    if not len(still):
+        return res
+    U1 = _cold_start(task.swimmer, len(z0), st, noise=RESTART_NOISE, seed=int(st.seed) + 1)
+    alt = solve(task, z0[still], U1[still], settings)
+    J = res.total_reward[still]
+    better = alt.total_reward > J + 1e-9 * (1 + J.abs())  # not a rounding-level tie
+    rows, keep = still[better], better.nonzero().flatten()
+    for name in ("X", "U", "k", "K", "V0", "Vx", "Vxx", "total_reward"):
+        getattr(res, name)[rows] = getattr(alt, name)[keep]
+    res.iterations[rows] = res.iterations[rows] + alt.iterations[keep]
+    for r, j in zip(rows.tolist(), keep.tolist(), strict=True):
+        res.status[r] = alt.status[j]
+    return res
 
 
 def plan_in_world(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
@@ -147,7 +205,8 @@ def receding_horizon(
     cache = ModelCache()  # the plant is the model: each re-solve reuses N-1 steps of the model
     for t in tqdm(range(T), disable=None if progress is None else not progress,
                   desc="receding horizon", leave=False):
-        res = solve(task, Z[:, t], U, cold if t == 0 else warm, cache=cache)
+        res = (_cold_solve(task, Z[:, t], U, cold, st, cache) if t == 0 else
+               solve(task, Z[:, t], U, warm, cache=cache))
         u = res.U[:, 0]
         Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
         V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]

@@ -84,7 +84,7 @@ def test_a_script_runs_on_its_own(tiny):
          *manifest["fig1a"]], cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert (figs / "fig1a.png").is_file()
-    assert json.loads((figs / "numbers.json").read_text())["fig1a"]["horizon"] == 10
+    assert json.loads((figs / "numbers.json").read_text())["fig1a"]["horizon"] == 40
 
 
 @pytest.mark.parametrize("name", FIGURES)

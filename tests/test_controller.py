@@ -13,7 +13,8 @@ def test_library_controller_is_nearest_linear_policy():
     lib = make_library(points=40)
     g = torch.Generator().manual_seed(3)
     z = torch.randn(25, 9, generator=g, dtype=torch.float64)
-    out = LibraryController(lib)(z)
+    # the paper's plain differences (the wrapped default: tests/test_periodic.py)
+    out = LibraryController(lib, metric="raw")(z)
     for b in range(25):
         j = int(torch.argmin(((lib.z - z[b]) ** 2).sum(-1)))
         assert out.index[b].item() == j

@@ -42,6 +42,17 @@ def test_check_env(n_links):
     assert env.observation_space.dtype == np.float32
 
 
+@pytest.mark.parametrize("angles", ["raw", "sincos"])
+def test_check_env_angle_options(angles):
+    """The observation options (wrapped, the default, is checked above); tests/test_periodic.py
+    checks their values."""
+    env = gym.make(ENV_ID, n_links=4, angles=angles)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(normalized|infinity).*")
+        check_env(env.unwrapped)
+    assert env.observation_space.shape == ((11,) if angles == "raw" else (14,))
+
+
 def test_registered_entry_points():
     spec = gym.spec(ENV_ID)
     assert spec.entry_point == "rhddp.envs.swimmer_env:SwimmerEnv"

@@ -1,15 +1,19 @@
-"""TrajectoryLibrary: nearest neighbour against a plain loop, save/load round trip, bad files."""
+"""TrajectoryLibrary: nearest neighbour against a plain loop, save/load round trip, bad files.
+
+Periodic angles (the wrapped metric, format-1 files, value-based choice): tests/test_periodic.py.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 
 import numpy as np
 import pytest
 import torch
 
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import FORMAT_VERSION, TrajectoryLibrary, swimmer_metadata
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import internal_dim
 from rhddp.swimmer.params import CU, CX
@@ -27,24 +31,39 @@ def make_library(n_links=3, points=50, seed=0, scale=None) -> TrajectoryLibrary:
     )
 
 
-def nearest_loop(lib: TrajectoryLibrary, q: torch.Tensor) -> list[int]:
+def periodic_distance2(a, b, scale, period) -> float:
+    """Squared distance of two points, one coordinate at a time in plain Python: each
+    periodic coordinate (period > 0) takes the shorter way round its circle."""
+    total = 0.0
+    for x, y, s, p in zip(a.tolist(), b.tolist(), scale.tolist(), period.tolist(), strict=True):
+        d = abs(x - y)
+        if p > 0:
+            d = math.fmod(d, p)
+            d = min(d, p - d)
+        total += (s * d) ** 2
+    return total
+
+
+def nearest_loop(lib: TrajectoryLibrary, q: torch.Tensor, metric: str = "raw") -> list[int]:
+    period = lib.period if metric == "wrapped" else torch.zeros_like(lib.period)
     out = []
     for row in q:
         best, best_d = -1, float("inf")
         for j in range(len(lib)):
-            dist = float((((row - lib.z[j]) * lib.scale) ** 2).sum())
+            dist = periodic_distance2(row, lib.z[j], lib.scale, period)
             if dist < best_d:
                 best, best_d = j, dist
         out.append(best)
     return out
 
 
+@pytest.mark.parametrize("metric", ["raw", "wrapped"])
 @pytest.mark.parametrize("method", ["brute", "kdtree", "auto"])
-def test_nearest_matches_plain_loop(method):
+def test_nearest_matches_plain_loop(method, metric):
     lib = make_library(points=80)
     q = torch.randn(30, lib.z.shape[1], generator=torch.Generator().manual_seed(1),
                     dtype=torch.float64)
-    assert lib.nearest(q, method).tolist() == nearest_loop(lib, q)
+    assert lib.nearest(q, method, metric=metric).tolist() == nearest_loop(lib, q, metric)
 
 
 def test_kdtree_equals_brute_force_on_a_trajectory_like_library():
@@ -68,13 +87,14 @@ def test_kdtree_equals_brute_force_on_a_trajectory_like_library():
     assert (tree == brute).float().mean() > 0.99
 
 
-def test_nearest_scaled_metric_and_batch_shape():
+@pytest.mark.parametrize("metric", ["raw", "wrapped"])
+def test_nearest_scaled_metric_and_batch_shape(metric):
     scale = torch.linspace(0.1, 3.0, 9, dtype=torch.float64)
     lib = make_library(scale=scale)
     q = torch.randn(4, 5, 9, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
-    idx = lib.nearest(q)
+    idx = lib.nearest(q, metric=metric)
     assert idx.shape == (4, 5)
-    assert idx.flatten().tolist() == nearest_loop(lib, q.reshape(-1, 9))
+    assert idx.flatten().tolist() == nearest_loop(lib, q.reshape(-1, 9), metric)
     # a stored point is its own nearest neighbour
     assert lib.nearest(lib.z[7]).item() == 7
 
@@ -83,9 +103,10 @@ def test_save_load_round_trip_exact(tmp_path):
     lib = make_library(scale=torch.full((9,), 0.5, dtype=torch.float64))
     path = lib.save(tmp_path / "lib.npz")
     back = TrajectoryLibrary.load(path, expect=swimmer_metadata(Swimmer(3), cx=CX, cu=CU))
-    for name in ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale"):
+    for name in ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale", "period"):
         assert torch.equal(getattr(back, name), getattr(lib, name)), name
-    assert back.metadata["n_links"] == 3 and back.metadata["format_version"] == 1
+    assert back.metadata["n_links"] == 3
+    assert back.metadata["format_version"] == FORMAT_VERSION == 2
     assert not list(tmp_path.glob(".*tmp")), "temporary file left behind"
 
 

@@ -65,6 +65,37 @@ def test_bad_sweep_job_fails_before_any_job(tmp_path):
     assert not list(tmp_path.rglob("done.json")) and not list(tmp_path.rglob("config.yaml"))
 
 
+def test_failed_sweep_keeps_an_earlier_sweep_and_leaves_nothing(tmp_path):
+    sweep = tmp_path / "earlier/run/tiny"
+    sweep.mkdir(parents=True)
+    (sweep / "multirun.yaml").write_text("# the earlier sweep's\n")
+    for out in (tmp_path / "earlier", tmp_path / "fresh"):
+        res = cli("run", "-m", "experiment=tiny", "swimmer.n_links=3,abc", f"out_dir={out}")
+        assert res.returncode == 1
+        lines = res.stderr.strip().splitlines()  # one line, no callback warning
+        assert len(lines) == 1 and lines[0].startswith("error: sweep job [experiment=tiny "
+                                                       "swimmer.n_links=abc"), res.stderr
+        assert "could not be converted to Integer" in lines[0]
+    assert (sweep / "multirun.yaml").read_text() == "# the earlier sweep's\n"
+    assert [p.name for p in sweep.iterdir()] == ["multirun.yaml"]
+    assert not (tmp_path / "fresh").exists(), "a sweep that never started left files"
+
+
+def test_sweep_summary_counts_its_own_jobs(tmp_path, library_file):
+    sweep = tmp_path / "evaluate/tiny"
+    for other, marker in (("an_unrelated_run", "done.json"), ("a_failed_one", "error.txt")):
+        (sweep / other).mkdir(parents=True)
+        (sweep / other / marker).write_text("{}")
+    args = ("evaluate", "-m", "experiment=tiny", f"evaluate.library_file={library_file}",
+            "seed=0,1", f"out_dir={tmp_path}")
+    res = cli(*args)
+    assert res.returncode == 0, res.stderr
+    assert "2 jobs: 2 runs finished, 0 failed\n" in res.stdout + res.stderr
+    res = cli(*args)  # again: the same jobs, finished before
+    assert "2 jobs: 2 runs finished, 0 failed (2 had finished before and were skipped)" in (
+        res.stdout + res.stderr)
+
+
 def test_failing_run_does_not_take_the_sweep_down(tmp_path, library_file):
     res = cli("evaluate", "-m", "experiment=tiny",
               f"evaluate.library_file={library_file},{tmp_path / 'missing.npz'}",

@@ -88,7 +88,8 @@ def test_experiment_preset(name):
 
 def test_tiny_experiment_is_tiny():
     spec = validate(compose("config", overrides=["experiment=tiny"]))
-    assert (spec.receding.horizon, spec.receding.steps, spec.library.size) == (10, 10, 2)
+    # N = 40: at N = 10 standing still is the finite-horizon optimum (tests/test_receding.py)
+    assert (spec.receding.horizon, spec.receding.steps, spec.library.size) == (40, 10, 2)
     assert (spec.evaluate.episodes, spec.evaluate.steps) == (2, 20)
 
 

@@ -55,11 +55,11 @@ def test_tables(tiny_run):
     st = pd.read_parquet(out / "tables/steps.parquet")
     rh = pd.read_parquet(out / "tables/receding.parquet")
     pl = pd.read_parquet(out / "tables/plans.parquet")
-    assert len(ep) == 2 and len(st) == 2 * 20 and len(rh) == 2 * 10 and len(pl) == 2 * 11
+    assert len(ep) == 2 and len(st) == 2 * 20 and len(rh) == 2 * 10 and len(pl) == 2 * 41
     for df in (ep, st, rh, pl):
         assert list(df.columns[:11]) == pqs.CONFIG_SCHEMA.names
         row = df.iloc[0]
-        assert (row.n_links, row.horizon, row.library_size, row.seed) == (3, 10, 2, 0)
+        assert (row.n_links, row.horizon, row.library_size, row.seed) == (3, 40, 2, 0)
         assert row.run_id == summary["run_id"] and row.experiment == "tiny"
         assert np.isnan(row.torque_limit) and row.targets == "jumps"
     assert st.torque.map(len).eq(2).all() and st.state.map(len).eq(10).all()
@@ -71,7 +71,7 @@ def test_tables(tiny_run):
         assert ep.total_reward[e] == pytest.approx(g.reward.sum())
     assert set(rh.status) <= {"CONVERGED", "MAX_ITERATIONS", "REGULARIZATION_LIMIT",
                               "NON_FINITE"}
-    assert set(pl.plan_step) == {2} and sorted(set(pl.k)) == list(range(11))
+    assert set(pl.plan_step) == {2} and sorted(set(pl.k)) == list(range(41))
 
 
 def test_recording(tiny_run):
@@ -113,6 +113,26 @@ def test_recording(tiny_run):
                ("torque", "angular_velocity", "reward", "value", "nn_index"))
 
 
+def test_sweep_counts_leave_the_cold_solve_out(tiny_run):
+    from experiments.pipeline import describe_sweeps, sweep_stats
+
+    out, summary = tiny_run
+    rh = pd.read_parquet(out / "tables/receding.parquet")
+    warm, cold = rh.sweeps[rh.step >= 1], rh.sweeps[rh.step == 0]
+    done = json.loads((out / "done.json").read_text())  # the build log's numbers
+    assert done["mean_sweeps"] == pytest.approx(warm.mean(), abs=1e-12)
+    assert done["cold_sweeps"] == pytest.approx(cold.mean(), abs=1e-12)
+    st = sweep_stats(torch.tensor([[7, 0, 0, 0], [5, 0, 1, 3]]))
+    assert st["warm_solves"] == 6 and st["mean_sweeps"] == pytest.approx(4 / 6)
+    assert st["cold_sweeps"] == 6.0
+    assert (st["zero"], st["one_two"], st["more"]) == pytest.approx((4 / 6, 1 / 6, 1 / 6))
+    line = describe_sweeps(sweep_stats(torch.tensor([[3, 0, 0], [4, 0, 0]])))
+    assert "0.00 DDP sweeps on average (100% 0: already converged, 0% 1-2, 0% more)" in line
+    assert "cold solves at step 0 took 3.5" in line
+    st = sweep_stats(torch.tensor([[3], [4]]))  # receding.steps=1: no warm re-solves
+    assert st["mean_sweeps"] is None and "no warm re-solves" in describe_sweeps(st)
+
+
 def test_finished_run_is_skipped(tiny_run):
     out, _ = tiny_run
     before = (out / "done.json").stat().st_mtime_ns
@@ -130,7 +150,7 @@ def test_evaluate_entry_point(tiny_run, tmp_path):
     summary = evaluate.run(cfg, output_dir=tmp_path / "ev")
     assert summary["status"] == "done" and summary["episodes"] == 3
     ep = pd.read_parquet(tmp_path / "ev/tables/episodes.parquet")
-    assert len(ep) == 3 and (ep.library_size == 2).all() and (ep.horizon == 10).all()
+    assert len(ep) == 3 and (ep.library_size == 2).all() and (ep.horizon == 40).all()
     assert (ep.torque_limit == 1.0).all() and (ep.targets == "fixed").all()
     st = pd.read_parquet(tmp_path / "ev/tables/steps.parquet")
     assert np.abs(np.stack(st.torque)).max() <= 1.0 + 1e-12

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -134,3 +135,63 @@ def test_library_controller_swims_brakes_and_stops(n_links, offset, steps):
     # the warm-started re-solves take few sweeps on most steps
     sweeps = rh.sweeps[:, 1:].flatten().double()
     assert sweeps.median().item() <= 3
+
+
+# ---------------------------------------------------------------------- stationary cold start
+def test_stationary_detector():
+    from rhddp.receding import STATIONARY_PROGRESS, STATIONARY_TORQUE, stationary
+
+    T, m = 5, 2
+    still = torch.full((1, T, m), 0.1 * STATIONARY_TORQUE, dtype=torch.float64)
+    swim = torch.ones(1, T, m, dtype=torch.float64)
+    stay = torch.full((1, T + 1), 5.0, dtype=torch.float64)
+    gain = torch.linspace(5.0, 5.0 - 10 * STATIONARY_PROGRESS, T + 1, dtype=torch.float64)[None]
+    U = torch.cat((still, swim, still, swim))
+    d = torch.cat((stay, stay, gain, gain))
+    # stationary only when the torques are tiny *and* the nose got no closer
+    assert stationary(U, d).tolist() == [True, False, False, False]
+    # the threshold itself is stationary, twice it is not
+    edge = torch.full((1, T, m), STATIONARY_TORQUE, dtype=torch.float64)
+    assert stationary(torch.cat((edge, 2 * edge)), torch.cat((stay, stay))).tolist() == [True,
+                                                                                         False]
+
+
+def _base_run(n_links: int, **kw) -> tuple:
+    sw = Swimmer(n_links)
+    x0, tg = base_task(sw)
+    st = RecedingSettings(**{"horizon": 40, "steps": 3, "first_iterations": 40, **kw})
+    return receding_horizon(sw, x0, tg, st), st
+
+
+def test_zero_cold_start_is_restarted_from_a_seeded_perturbation():
+    # from exactly zero controls every torque derivative vanishes: DDP stops at the straight
+    # start; the restart leaves it and finds a plan as good as the default (noisy) cold
+    # start's (the same value; the swimmer's symmetry leaves more than one such plan)
+    res, _ = _base_run(3, init_noise=0.0, first_iterations=100)
+    ref, _ = _base_run(3, first_iterations=100)
+    assert not res.stationary().any()
+    assert res.U.abs().max() > 1.0
+    torch.testing.assert_close(res.V0[:, 0], ref.V0[:, 0], rtol=1e-6, atol=1e-6)
+
+
+def test_short_horizon_reports_a_swimmer_that_never_moved():
+    # N = 10: standing still is the finite-horizon optimum, from any start
+    res, _ = _base_run(3, horizon=10)
+    assert res.stationary().tolist() == [True]
+    assert res.U.abs().max() < 1e-3
+
+
+def test_tiny_preset_base_trajectory_moves():
+    """``experiment=tiny``'s base trajectory (a reduced run: its horizon, 3 receding steps)."""
+    from hydra import compose, initialize_config_dir
+
+    from experiments.config import make_swimmer, receding_settings, validate
+
+    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    with initialize_config_dir(version_base="1.3", config_dir=conf):
+        spec = validate(compose("config", overrides=["experiment=tiny", "receding.steps=3"]))
+    sw = make_swimmer(spec.swimmer)
+    x0, tg = base_task(sw)
+    res = receding_horizon(sw, x0, tg, receding_settings(spec))
+    assert not res.stationary().any()
+    assert res.U.abs().max() > 0.5  # swimming torques; a stuck start has ~1e-7

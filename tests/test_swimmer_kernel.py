@@ -26,7 +26,7 @@ def _per_sample(sw: Swimmer, x: torch.Tensor, u: torch.Tensor, internal: bool) -
     kern = sw._kernel
     out = np.empty_like(x.numpy())
     _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
-                 kern.total_mass, kern.dt, out, internal)
+                 kern.total_mass, kern.sub_dt, kern.substeps, out, internal)
     return torch.from_numpy(out)
 
 
@@ -102,7 +102,8 @@ def test_blocked_complex_step_jacobians(n_links, batch, internal):
     F_ref = np.empty((batch, n, n + n_links - 1))
     X_ref = np.empty((batch, n))
     _jac_batch(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
-               kern.total_mass, kern.dt, 1e-30, F_ref, X_ref, internal, _chunks(batch, 1))
+               kern.total_mass, kern.sub_dt, kern.substeps, 1e-30, F_ref, X_ref, internal,
+               _chunks(batch, 1))
     assert torch.equal(torch.cat((F_x, F_u), -1), torch.from_numpy(F_ref))
     assert torch.equal(xn, torch.from_numpy(X_ref))
     ref = Swimmer(n_links, link_length=sw.link_length, backend="torch")

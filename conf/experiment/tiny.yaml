@@ -10,7 +10,7 @@ name: tiny
 swimmer:
   n_links: 3
 receding:
-  horizon: 10
+  horizon: 40       # shorter horizons (N <= ~30) make standing still the optimum: no swimming
   steps: 10
   warm_iterations: 5
   plan_steps: [2]

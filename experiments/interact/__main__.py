@@ -14,4 +14,8 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    from experiments.checks import check_command_line
+    from experiments.interact.config import InteractConfig
+
+    check_command_line(InteractConfig, "interact")  # a typo: name what exists
     main()

@@ -14,8 +14,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from experiments.checks import check_library_file
 from experiments.config import ConfigError
 from experiments.interact.build import load_library, make_camera, make_session, make_swimmer
 from experiments.interact.config import validate
@@ -41,6 +43,20 @@ def _write_status(path: Path, data: dict) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(data))
     os.replace(tmp, path)
+
+
+class InteractCallback(Callback):
+    """Registered in ``conf/interact.yaml``: validates the config and checks ``library.file``
+    before Hydra creates ``interact/<time>/`` (a bad value or file leaves nothing behind)."""
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        try:
+            spec = validate(config)
+            if spec.library.file:
+                check_library_file(spec.library.file, spec.swimmer, spec.reward,
+                                   key="library.file")
+        except ConfigError as exc:
+            raise SystemExit(f"error: {exc}") from None
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

@@ -10,6 +10,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from experiments import config
+from experiments.checks import check_library_file
 from experiments.interact.camera import Camera
 from experiments.interact.config import InteractConfig
 
@@ -40,6 +41,7 @@ def load_library(spec: InteractConfig, swimmer):
 
     expect = swimmer_metadata(swimmer, cx=spec.reward.cx, cu=spec.reward.cu)
     if spec.library.file:
+        check_library_file(spec.library.file, spec.swimmer, spec.reward, key="library.file")
         lib = TrajectoryLibrary.load(spec.library.file, expect=expect)
         log.info("library %s: %d points, %d trajectories", spec.library.file, len(lib),
                  lib.n_trajectories)

@@ -26,6 +26,8 @@ from experiments.config import (
     SwimmerConfig,
     _check,
     _positive,
+    _range,
+    _seed,
     schema_of,
     to_schema,
 )
@@ -69,6 +71,8 @@ class InteractLibraryConfig:
 
     def __post_init__(self) -> None:
         _at_least_one(self, "library", "size", "steps", "horizon", "warm_iterations")
+        _seed(self, "library.seed")
+        _range(self, "library", "distance")
 
 
 @dataclass

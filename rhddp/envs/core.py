@@ -9,7 +9,19 @@ call the same two functions, so they have the same semantics by construction:
 
 Shapes: ``x (B, n)`` absolute states (float64, docs/design.md §2), ``target (B, 2)`` world targets,
 ``z (B, nz)`` internal states (docs/design.md §3, ``nz = 2d + 3``), ``u (B, m)`` torques, ``t (B,)``
-steps taken in the episode. Rewards are maximized.
+steps taken in the episode, ``obs (B, obs_dim)`` observations. Rewards are maximized.
+
+Observation (:meth:`EnvTask.observation`, ``TaskConfig.angles``): the internal state with its
+relative angles ``θ̂`` (``REL_ANG``) as
+
+- ``"wrapped"`` (default): wrapped to ``(−π, π]`` (the dynamics are 2π-periodic in each
+  ``θ̂_j``: a coiled body is the same shape as its wrapped twin, docs/design.md §5);
+  ``obs_dim = 2d + 3``;
+- ``"raw"``: unwrapped, the plain differences ``θ_{j+1} − θ_j``; ``obs_dim = 2d + 3``;
+- ``"sincos"``: ``cos θ̂_1 … cos θ̂_{d−1}, sin θ̂_1 … sin θ̂_{d−1}`` in their place;
+  ``obs_dim = 3d + 2``.
+
+The environments keep the raw internal state; the option changes only what they return.
 
 The step (numbered as implemented):
 
@@ -41,11 +53,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from rhddp.library import wrapped_difference
 from rhddp.swimmer.coordinates import internal_dim, internal_slices, to_internal
 from rhddp.swimmer.divergence import Divergence, check_divergence
 from rhddp.swimmer.model import Swimmer
 from rhddp.swimmer.params import CU, CX, DivergenceBounds
 from rhddp.swimmer.reward import action_cost, target_reward
+
+#: Observations of the relative angles (``TaskConfig.angles``, module docstring); default first.
+ANGLES = ("wrapped", "raw", "sincos")
 
 # Messages by Divergence code, for vectorised lookup.
 REASONS = np.array([Divergence(c).message for c in range(len(Divergence))], dtype=object)
@@ -66,6 +82,8 @@ class TaskConfig:
     success_radius, success_speed: ``is_success`` when the nose is within
         ``success_radius`` m of the target and the centre of mass slower than
         ``success_speed`` m/s.
+    angles: how the observation gives the relative angles: ``"wrapped"`` to ``(−π, π]``
+        (default), ``"raw"`` (unwrapped) or ``"sincos"`` (module docstring).
     """
 
     max_torque: float = 10.0
@@ -78,8 +96,11 @@ class TaskConfig:
     bounds: DivergenceBounds = field(default_factory=DivergenceBounds)
     success_radius: float = 0.3
     success_speed: float = 0.1
+    angles: str = ANGLES[0]
 
     def __post_init__(self) -> None:
+        if self.angles not in ANGLES:
+            raise ValueError(f"angles must be one of {ANGLES}, got {self.angles!r}")
         for name in ("max_torque", "time_limit", "success_radius", "success_speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -124,7 +145,9 @@ class EnvTask:
         self.max_steps = max(1, round(config.time_limit / swimmer.dt))
         sl = internal_slices(swimmer.n_links)
         self.Z_TARGET, self.Z_VEL, self.Z_ANGVEL = sl["TARGET"], sl["VEL"], sl["ANGVEL"]
-        self.obs_dim = internal_dim(swimmer.n_links)
+        self.Z_REL_ANG = sl["REL_ANG"]
+        extra = swimmer.n_links - 1 if config.angles == "sincos" else 0
+        self.obs_dim = internal_dim(swimmer.n_links) + extra
 
     # ------------------------------------------------------------------ starts
     def sample_start(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -157,9 +180,28 @@ class EnvTask:
                              f"{(*x.shape[:-1], 2)}, got {tuple(target.shape)}")
         return x, target
 
-    def observe(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """Internal coordinates ``(B, nz)`` float64 of ``x (B, n)`` with targets ``(B, 2)``."""
+    def internal(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """Internal coordinates ``(B, nz)`` float64 of ``x (B, n)`` with targets ``(B, 2)``
+        (relative angles unwrapped: the task's own state)."""
         return to_internal(self.swimmer, x, target, check=False)
+
+    def observation(self, z: torch.Tensor) -> torch.Tensor:
+        """The observation ``(B, obs_dim)`` float64 of internal states ``z (B, nz)``, with
+        the relative angles as ``config.angles`` says (module docstring)."""
+        angles = self.config.angles
+        if angles == "raw":
+            return z
+        sl = self.Z_REL_ANG
+        rel = z[:, sl]
+        if angles == "wrapped":
+            mid = wrapped_difference(rel, torch.zeros_like(rel), 2 * math.pi)
+        else:
+            mid = torch.cat((torch.cos(rel), torch.sin(rel)), -1)
+        return torch.cat((z[:, :sl.start], mid, z[:, sl.stop:]), -1)
+
+    def observe(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The observation ``(B, obs_dim)`` of ``x (B, n)`` with targets ``(B, 2)``."""
+        return self.observation(self.internal(x, target))
 
     def measures(self, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nose-to-target distance, CoM speed and success, each ``(B,)``, from ``z (B, nz)``."""
@@ -205,7 +247,7 @@ class EnvTask:
         frozen = (reason == int(Divergence.NON_FINITE)) | (reason == int(Divergence.TORQUE))
         if frozen.any():
             x_next = torch.where(torch.from_numpy(frozen)[:, None], x, x_next)
-        z_next = self.observe(x_next, target)
+        z_next = self.internal(x_next, target)
         t_next = t + 1
         terminated = reason != 0
         # 5. charge the steps left to a terminated swimmer, frozen where it stopped

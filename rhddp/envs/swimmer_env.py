@@ -1,11 +1,14 @@
 """``rhddp/Swimmer-v0``: the d-link swimmer reaching a target, as a Gymnasium environment.
 
-- Observation: the internal coordinates (docs/design.md §3), ``Box(-inf, inf, (2d+3,))``::
+- Observation: the internal coordinates (docs/design.md §3), ``Box((2d+3,))``::
 
       [p_t, p_n, θ̂_1 … θ̂_{d−1}, v_t, v_n, θ̇_1 … θ̇_d]
 
   the nose-to-target offset and the CoM velocity in the nose-link frame, the relative
-  angles and the angular velocities. Invariant to rigid motions of swimmer + target.
+  angles and the angular velocities. Invariant to rigid motions of swimmer + target. The
+  relative angles are wrapped to ``(−π, π]`` (bounds ``±π``) by default; ``angles="raw"``
+  keeps them unwrapped, ``angles="sincos"`` gives ``cos θ̂, sin θ̂`` instead (bounds ``±1``,
+  ``Box((3d+2,))``); :mod:`rhddp.envs.core`. The other entries are unbounded.
 - Action: the ``d − 1`` joint torques, ``Box(-max_torque, max_torque, (d−1,))``; actions
   outside are clipped.
 - Reward: eq. (8), ``−cx |p|²/sqrt(|p|²+1) − cu |u|²`` at the state before the step.
@@ -59,7 +62,14 @@ def spaces(task: EnvTask, dtype: Any) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     if dtype not in (np.float32, np.float64):
         raise TypeError(f"dtype must be float32 or float64, got {dtype}")
     lim = float(task.config.max_torque)
-    obs = gym.spaces.Box(-np.inf, np.inf, (task.obs_dim,), dtype=dtype)
+    high = np.full(task.obs_dim, np.inf, dtype=dtype)  # float32(π) > π: wrapped values fit
+    sl = task.Z_REL_ANG
+    n_ang = sl.stop - sl.start
+    if task.config.angles == "wrapped":
+        high[sl] = np.pi
+    elif task.config.angles == "sincos":
+        high[sl.start:sl.start + 2 * n_ang] = 1.0
+    obs = gym.spaces.Box(-high, high, (task.obs_dim,), dtype=dtype)
     act = gym.spaces.Box(-lim, lim, (task.swimmer.action_dim,), dtype=dtype)
     return obs, act
 
@@ -81,6 +91,8 @@ class SwimmerEnv(gym.Env):
         target_distance, target_angle, shape_noise: the start rule (:class:`TaskConfig`).
         cx, cu: eq. (8) weights. bounds: :class:`~rhddp.simulate.DivergenceBounds` or a dict.
         success_radius, success_speed: what ``info["is_success"]`` means.
+        angles: the observation's relative angles, ``"wrapped"`` (default), ``"raw"`` or
+            ``"sincos"`` (:class:`~rhddp.envs.core.TaskConfig`).
         dtype: observation and action dtype, ``np.float32`` (default) or ``np.float64``.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (a matplotlib window).
         render_size: ``(width, height)`` of a frame in pixels.
@@ -144,7 +156,8 @@ class SwimmerEnv(gym.Env):
                 "divergence_code": int(info["divergence_code"][0])}
 
     def _obs(self) -> np.ndarray:
-        return self._z[0].numpy().astype(self.observation_space.dtype)
+        obs = self.task.observation(self._z)
+        return obs[0].numpy().astype(self.observation_space.dtype)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -159,7 +172,7 @@ class SwimmerEnv(gym.Env):
             x0, tg = self.task.sample_start(self.np_random)
             x, target = torch.from_numpy(x0[None]), torch.from_numpy(tg[None])
         self._x, self._target = x, target
-        self._z = self.task.observe(x, target)
+        self._z = self.task.internal(x, target)
         self._t = np.zeros(1, dtype=np.int64)
         self._camera = None
         if self.render_mode == "human":

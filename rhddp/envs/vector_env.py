@@ -17,8 +17,9 @@ Autoreset (``metadata["autoreset_mode"]``, Gymnasium 1.x):
 - ``DISABLED``: reset ended sub-environments yourself with
   ``reset(options={"reset_mask": mask})``; stepping one that has ended is an error.
 
-Shapes: observations ``(N, 2d+3)``, actions ``(N, d−1)``, rewards ``(N,)`` float64; each info
-entry is an ``(N,)`` array with its ``_key`` mask.
+Shapes: observations ``(N, 2d+3)`` (``(N, 3d+2)`` with ``angles="sincos"``), actions
+``(N, d−1)``, rewards ``(N,)`` float64; each info entry is an ``(N,)`` array with its ``_key``
+mask.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rhddp.envs.swimmer_env import make_task, render_frame, spaces, step_info
+from rhddp.swimmer.coordinates import internal_dim
 
 
 class SwimmerVectorEnv(VectorEnv):
@@ -82,7 +84,7 @@ class SwimmerVectorEnv(VectorEnv):
         self.autoreset_mode = AutoresetMode(autoreset_mode)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.swimmer.dt),
                          "autoreset_mode": self.autoreset_mode}
-        n, nz = self.swimmer.state_dim, self.task.obs_dim
+        n, nz = self.swimmer.state_dim, internal_dim(self.swimmer.n_links)
         f64 = torch.float64
         self._x = torch.zeros(N, n, dtype=f64)
         self._z = torch.zeros(N, nz, dtype=f64)
@@ -118,7 +120,7 @@ class SwimmerVectorEnv(VectorEnv):
                 self._x[i] = torch.from_numpy(x0)
                 self._target[i] = torch.from_numpy(tg0)
         idx = torch.from_numpy(rows)
-        self._z[idx] = self.task.observe(self._x[idx], self._target[idx])
+        self._z[idx] = self.task.internal(self._x[idx], self._target[idx])
         self._t[rows] = 0
         self._ended[rows] = False
         for i in rows:
@@ -137,7 +139,7 @@ class SwimmerVectorEnv(VectorEnv):
         return out
 
     def _obs(self) -> np.ndarray:
-        return self._z.numpy().astype(self._dtype)
+        return self.task.observation(self._z).numpy().astype(self._dtype)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | list[int | None] | None = None,

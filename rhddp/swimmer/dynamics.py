@@ -9,6 +9,10 @@ joint forces ``f_j``: eliminating the link accelerations leaves a *symmetric blo
 system with 2 × 2 blocks (one per joint), solved by block Thomas elimination in ``O(d)``.
 The centre of mass separates: ``M c̈ = Σ_i F_i``. The tests compare this with an independent
 symbolic Lagrangian derivation.
+
+``equations="rlpy"`` (a non-default variant, docs/design.md §2) adds the RLPy/GRL ports'
+extra generalized force on each ``θ_i`` (:func:`rlpy_extra_force`) to the link torque ``T_i``:
+a pure couple on link i does virtual work on ``θ_i`` alone.
 """
 
 from __future__ import annotations
@@ -43,6 +47,9 @@ def links_first_dynamics(sw: Swimmer, x: torch.Tensor, u: torch.Tensor) -> torch
     # torque on link i: drag −kn l³ θ̇/12 plus τ_i − τ_{i−1} (τ_0 = τ_d = 0)
     tau = tnf.pad(u, (0, 0, 1, 1))
     T = tau[1:] - tau[:-1] - sw._rot_drag_col * w
+    if sw.equations == "rlpy":
+        # A pure couple on link i is a generalized force on θ_i alone: the variant's extra term
+        T = T + rlpy_extra_force(sw, c, s, w)
 
     # Link-wise pieces of the joint equations: C_i = β_i e_i e_iᵀ − I/m_i couples the two
     # joints of link i; the diagonal block of joint j is D_j = I/m_j + I/m_{j+1} + β e eᵀ
@@ -70,6 +77,18 @@ def links_first_dynamics(sw: Swimmer, x: torch.Tensor, u: torch.Tensor) -> torch
     alpha = (T - half_l * (c * sy - s * sx)) / sw._inertia_col
     acc = torch.stack((Fx.sum(0), Fy.sum(0))) / sw.total_mass
     return torch.cat((v, w, acc, alpha), dim=0)
+
+
+def rlpy_extra_force(sw: Swimmer, c: torch.Tensor, s: torch.Tensor,
+                     w: torch.Tensor) -> torch.Tensor:
+    """The RLPy/GRL variant's extra generalized force on each angle (``equations="rlpy"``,
+    docs/design.md §2), links first: ``c, s = cos θ, sin θ`` and ``w = θ̇``, ``(d, B)`` ->
+    ``Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k``, ``(d, B)``, with ``G = Pᵀ diag(m) P``.
+
+    ``sin(θ_i − θ_k) = s_i c_k − c_i s_k``, so the sum is two matrix products.
+    """
+    G = sw._G
+    return w * (s * (G @ (c * w)) - c * (G @ (s * w)))
 
 
 def _block_thomas(Dxx, Dxy, Dyy, Cxx, Cxy, Cyy, bx, by):

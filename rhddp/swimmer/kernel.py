@@ -16,6 +16,12 @@ run the B (n+m) perturbed copies through the blocked kernels.
 Parameter layout ``P`` (float64, shape ``(9, d)``): rows ``length, inv_m, beta, h, half_l,
 kn_l, kt_l, rot_drag, inertia`` (the same constants as in ``Swimmer``), plus ``mu = m / M``
 passed separately, and the total mass ``M``.
+
+Time step: the compiled functions take ``dt``, the length of one RK4 *substep*, and
+``substeps``, how many of them make one step (docs/design.md §2); :class:`Kernel` passes
+``dt / substeps`` of the swimmer's control period. With ``substeps = 1`` (the paper's setting)
+a step is one RK4 step of the full ``dt``, computed exactly as before substeps existed.
+Complex-step Jacobians stay exact through the composed substeps: every substep is analytic.
 """
 
 from __future__ import annotations
@@ -189,8 +195,26 @@ def _f_one(x, u, P, mu, total_mass, out, S):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_one(x, u, P, mu, total_mass, dt, out, K, S):
-    """One RK4 step for one swimmer; K: scratch (5, n)."""
+def _rk4_one(x, u, P, mu, total_mass, dt, substeps, out, K, S):
+    """One step for one swimmer: ``substeps`` RK4 steps of length ``dt`` each, ``u`` held;
+    K: scratch (6, n) (rows 0-4 the RK4 stages, 5 the state between substeps)."""
+    if substeps == 1:  # the paper's setting, without the copies
+        _rk4_substep(x, u, P, mu, total_mass, dt, out, K, S)
+        return
+    n = x.shape[0]
+    xs = K[5]
+    for i in range(n):
+        xs[i] = x[i]
+    for k in range(substeps):
+        _rk4_substep(xs, u, P, mu, total_mass, dt, out, K, S)
+        if k + 1 < substeps:
+            for i in range(n):
+                xs[i] = out[i]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_substep(x, u, P, mu, total_mass, dt, out, K, S):
+    """One classical RK4 step of length ``dt`` for one swimmer; K: scratch (>= 5, n)."""
     n = x.shape[0]
     k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
     _f_one(x, u, P, mu, total_mass, k1, S)
@@ -229,7 +253,7 @@ def _nose_offset(th, P, mu, R):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _internal_step_one(z, u, P, mu, total_mass, dt, out, K, S, W):
+def _internal_step_one(z, u, P, mu, total_mass, dt, substeps, out, K, S, W):
     """Internal-coordinate step: place ``z`` at the nose-origin pose, RK4, map back.
 
     W: scratch (4, n) (rows 0-1 absolute states, 2-3 position scratch).
@@ -249,7 +273,7 @@ def _internal_step_one(z, u, P, mu, total_mass, dt, out, K, S, W):
         xa[4 + d + i] = z[d + 3 + i]
     tx = z[0]
     ty = -z[1]
-    _rk4_one(xa, u, P, mu, total_mass, dt, xb, K, S)
+    _rk4_one(xa, u, P, mu, total_mass, dt, substeps, xb, K, S)
     # to_internal
     s0, c0 = sincos(xb[2])
     ox, oy = _nose_offset(xb[2 : 2 + d], P, mu, R)
@@ -268,21 +292,21 @@ def _internal_step_one(z, u, P, mu, total_mass, dt, out, K, S, W):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _any_step_one(x, u, P, mu, total_mass, dt, out, K, S, W, internal):
+def _any_step_one(x, u, P, mu, total_mass, dt, substeps, out, K, S, W, internal):
     if internal:
-        _internal_step_one(x, u, P, mu, total_mass, dt, out, K, S, W)
+        _internal_step_one(x, u, P, mu, total_mass, dt, substeps, out, K, S, W)
     else:
-        _rk4_one(x, u, P, mu, total_mass, dt, out, K, S)
+        _rk4_one(x, u, P, mu, total_mass, dt, substeps, out, K, S)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step_serial(X, U, P, mu, total_mass, dt, out, internal):
+def _step_serial(X, U, P, mu, total_mass, dt, substeps, out, internal):
     n = 4 + 2 * P.shape[1]
-    K = np.empty((5, n), dtype=X.dtype)
+    K = np.empty((6, n), dtype=X.dtype)
     S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
     W = np.empty((4, n), dtype=X.dtype)
     for b in range(X.shape[0]):
-        _any_step_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S, W, internal)
+        _any_step_one(X[b], U[b], P, mu, total_mass, dt, substeps, out[b], K, S, W, internal)
 
 
 def _chunks(batch: int, n_chunks: int) -> np.ndarray:
@@ -290,15 +314,15 @@ def _chunks(batch: int, n_chunks: int) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _step_batch(X, U, P, mu, total_mass, dt, out, internal, bounds):
+def _step_batch(X, U, P, mu, total_mass, dt, substeps, out, internal, bounds):
     n = 4 + 2 * P.shape[1]
     d = P.shape[1]
     for ci in numba.prange(bounds.shape[0] - 1):
-        K = np.empty((5, n), dtype=X.dtype)
+        K = np.empty((6, n), dtype=X.dtype)
         S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
         W = np.empty((4, n), dtype=X.dtype)
         for b in range(bounds[ci], bounds[ci + 1]):
-            _any_step_one(X[b], U[b], P, mu, total_mass, dt, out[b], K, S, W, internal)
+            _any_step_one(X[b], U[b], P, mu, total_mass, dt, substeps, out[b], K, S, W, internal)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
@@ -311,14 +335,14 @@ def _f_batch(X, U, P, mu, total_mass, out, bounds):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, bounds):
+def _jac_batch(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, bounds):
     """Complex-step Jacobian ``[F_x F_u]`` (B, n, n+m) and the step itself (B, n)."""
     n = X.shape[1]
     m = U.shape[1]
     d = P.shape[1]
     na = 4 + 2 * d
     for ci in numba.prange(bounds.shape[0] - 1):
-        K = np.empty((5, na), dtype=np.complex128)
+        K = np.empty((6, na), dtype=np.complex128)
         S = np.empty((_N_SCRATCH, d), dtype=np.complex128)
         W = np.empty((4, na), dtype=np.complex128)
         xc = np.empty(n, dtype=np.complex128)
@@ -334,7 +358,7 @@ def _jac_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, bounds):
                     xc[k] = X[b, k] + 1j * h
                 else:
                     uc[k - n] = U[b, k - n] + 1j * h
-                _any_step_one(xc, uc, P, mu, total_mass, dt, yc, K, S, W, internal)
+                _any_step_one(xc, uc, P, mu, total_mass, dt, substeps, yc, K, S, W, internal)
                 for i in range(n):
                     Fxu[b, i, k] = yc[i].imag / h
                 if k < n:
@@ -366,11 +390,14 @@ def _over_samples(range_fn, batch_fn, args: tuple, total: int) -> None:
 class Kernel:
     """Binds the compiled kernels to one swimmer's parameters (float64 and float32)."""
 
-    def __init__(self, params: np.ndarray, mu: np.ndarray, total_mass: float, dt: float):
+    def __init__(self, params: np.ndarray, mu: np.ndarray, total_mass: float, dt: float,
+                 substeps: int = 1):
         self.params = {np.float64: params.astype(np.float64), np.float32: params.astype(np.float32)}
         self.mu = {np.float64: mu.astype(np.float64), np.float32: mu.astype(np.float32)}
         self.total_mass = float(total_mass)
         self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.sub_dt = self.dt / self.substeps  # the compiled functions' ``dt``: one substep
 
     def _bounds(self, batch: int) -> np.ndarray:
         threads = _threads() if batch >= _PARALLEL_MIN_BATCH else 1
@@ -384,8 +411,8 @@ class Kernel:
         t = X.dtype.type
         out = np.empty_like(X)
         if X.shape[0] >= _BLOCKED_MIN_BATCH:
-            args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out,
-                    internal)
+            args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
+                    self.substeps, out, internal)
             n_blocks = -(-X.shape[0] // _BLOCK)
             threads = _threads()
             if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
@@ -393,7 +420,8 @@ class Kernel:
             else:
                 _blocked_batch(*args, max(1, min(threads, n_blocks)))
             return out
-        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.dt), out, internal)
+        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
+                self.substeps, out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
             _step_serial(*args)
         else:
@@ -410,7 +438,7 @@ class Kernel:
         Xout = np.empty((S, N + 1, x0.shape[1]), dtype=x0.dtype)
         Uout = np.empty((S, N, m), dtype=x0.dtype)
         args = (x0, Xn, Uff, K, owner, self.params[t], self.mu[t], t(self.total_mass),
-                t(self.dt), internal, Xout, Uout)
+                t(self.sub_dt), self.substeps, internal, Xout, Uout)
         _over_samples(_policy_rollout_range, _policy_rollout_batch, args, S)
         return Xout, Uout
 
@@ -422,8 +450,8 @@ class Kernel:
         B, N1, n = X.shape
         S = B * (N1 - 1) * offs.shape[0]
         dY = np.empty((S, 1 + n), dtype=X.dtype)
-        args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.dt),
-                internal, dY)
+        args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
+                self.substeps, internal, dY)
         _over_samples(_cloud_range, _cloud_batch, args, S)
         return dY
 
@@ -444,8 +472,8 @@ class Kernel:
         D = n + U.shape[1]
         Fxu = np.empty((B, n, D))
         Xn = np.empty((B, n))
-        args = (X, U, self.params[np.float64], self.mu[np.float64], self.total_mass, self.dt,
-                1e-30, Fxu, Xn, internal)
+        args = (X, U, self.params[np.float64], self.mu[np.float64], self.total_mass, self.sub_dt,
+                self.substeps, 1e-30, Fxu, Xn, internal)
         if B * D >= _BLOCK:  # blocked: the B (n+m) perturbed copies, 64 at a time
             n_blocks = -(-(B * D) // _BLOCK)
             threads = _threads() if B * D >= 4 * _PARALLEL_MIN_BATCH else 1
@@ -631,8 +659,28 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_block(x, u, P, mu, total_mass, dt, out, K, S, L):
-    """One RK4 step for the first ``L`` columns of ``x (n, _BLOCK)``; K: (5, n, _BLOCK)."""
+def _rk4_block(x, u, P, mu, total_mass, dt, substeps, out, K, S, L):
+    """One step for the first ``L`` columns of ``x (n, _BLOCK)``: ``substeps`` RK4 steps of
+    length ``dt``; K: (6, n, _BLOCK) (rows 0-4 the stages, 5 the state between substeps)."""
+    if substeps == 1:  # the paper's setting, without the copies
+        _rk4_block_substep(x, u, P, mu, total_mass, dt, out, K, S, L)
+        return
+    n = x.shape[0]
+    xs = K[5]
+    for i in range(n):
+        for b in range(L):
+            xs[i, b] = x[i, b]
+    for k in range(substeps):
+        _rk4_block_substep(xs, u, P, mu, total_mass, dt, out, K, S, L)
+        if k + 1 < substeps:
+            for i in range(n):
+                for b in range(L):
+                    xs[i, b] = out[i, b]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_block_substep(x, u, P, mu, total_mass, dt, out, K, S, L):
+    """One RK4 step of length ``dt`` for the first ``L`` columns of ``x (n, _BLOCK)``."""
     n = x.shape[0]
     k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
     _f_block(x, u, P, mu, total_mass, k1, S, L)
@@ -688,7 +736,7 @@ def _nose_offset_block(th, P, mu, R, ox, oy, c0, L):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, oy, L):
+def _internal_block(zb, ub, P, mu, total_mass, dt, substeps, zo, xa, xo, K, S, R, c0, ox, oy, L):
     """:func:`_internal_step_one` for the first ``L`` columns of ``zb (nz, _BLOCK)`` into
     ``zo``: place each state at the nose-origin pose, blocked RK4, map back. xa, xo: scratch
     (n, _BLOCK) absolute states; R (4, _BLOCK), c0 (2, _BLOCK), ox, oy (_BLOCK,)."""
@@ -708,7 +756,7 @@ def _internal_block(zb, ub, P, mu, total_mass, dt, zo, xa, xo, K, S, R, c0, ox, 
     for i in range(d):
         for b in range(L):
             xa[4 + d + i, b] = zb[d + 3 + i, b]
-    _rk4_block(xa, ub, P, mu, total_mass, dt, xo, K, S, L)
+    _rk4_block(xa, ub, P, mu, total_mass, dt, substeps, xo, K, S, L)
     # to_internal, relative to the target (z_0, −z_1) of the nose-origin frame
     _nose_offset_block(xo[2 : 2 + d], P, mu, R, ox, oy, c0, L)
     for b in range(L):
@@ -736,7 +784,7 @@ def _block_work(like, d):
     na = 4 + 2 * d
     t = like.dtype
     return (np.empty((na, _BLOCK), dtype=t), np.empty((na, _BLOCK), dtype=t),
-            np.empty((5, na, _BLOCK), dtype=t), np.empty((_N_SCRATCH * d, _BLOCK), dtype=t),
+            np.empty((6, na, _BLOCK), dtype=t), np.empty((_N_SCRATCH * d, _BLOCK), dtype=t),
             np.empty((4, _BLOCK), dtype=t), np.empty((2, _BLOCK), dtype=t),
             np.empty(_BLOCK, dtype=t), np.empty(_BLOCK, dtype=t))
 
@@ -759,14 +807,14 @@ def _chunk_span(ci, n_chunks, total):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, L):
+def _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, L):
     """One step of the first ``L`` columns of ``xb`` into ``ob``: RK4 (:func:`_rk4_block`)
     or, ``internal``, the internal-coordinate step (:func:`_internal_block`)."""
     xa, xo, K, S, R, c0, ox, oy = work
     if internal:
-        _internal_block(xb, ub, P, mu, total_mass, dt, ob, xa, xo, K, S, R, c0, ox, oy, L)
+        _internal_block(xb, ub, P, mu, total_mass, dt, substeps, ob, xa, xo, K, S, R, c0, ox, oy, L)
     else:
-        _rk4_block(xb, ub, P, mu, total_mass, dt, ob, K, S, L)
+        _rk4_block(xb, ub, P, mu, total_mass, dt, substeps, ob, K, S, L)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -779,7 +827,7 @@ def _padded(L):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
+def _blocked_range(X, U, P, mu, total_mass, dt, substeps, out, internal, blk0, blk1):
     """Steps (:func:`_step_block`) of the sample blocks ``blk0 <= k < blk1`` of ``X (B, n)``,
     ``U (B, m)``."""
     B, n = X.shape
@@ -793,23 +841,23 @@ def _blocked_range(X, U, P, mu, total_mass, dt, out, internal, blk0, blk1):
                 xb[i, b] = X[b0 + b, i]
             for i in range(m):
                 ub[i, b] = U[b0 + b, i]
-        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+        _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, _padded(L))
         for b in range(L):
             for i in range(n):
                 out[b0 + b, i] = ob[i, b]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _blocked_batch(X, U, P, mu, total_mass, dt, out, internal, n_chunks):
+def _blocked_batch(X, U, P, mu, total_mass, dt, substeps, out, internal, n_chunks):
     """:func:`_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
     n_blocks = (X.shape[0] + _BLOCK - 1) // _BLOCK
     for ci in numba.prange(n_chunks):
-        _blocked_range(X, U, P, mu, total_mass, dt, out, internal, ci * n_blocks // n_chunks,
-                       (ci + 1) * n_blocks // n_chunks)
+        _blocked_range(X, U, P, mu, total_mass, dt, substeps, out, internal,
+                       ci * n_blocks // n_chunks, (ci + 1) * n_blocks // n_chunks)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_, c1_):
+def _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, c0_, c1_):
     """Complex-step Jacobians in SIMD blocks: the columns ``c0_ <= c < c1_`` of the B (n+m)
     perturbed copies (sample ``c // (n+m)``, direction ``c % (n+m)``), 64 per block, through
     the blocked kernels in complex128. Writes ``Fxu (B, n, n+m)`` and ``Xnext (B, n)``."""
@@ -830,7 +878,7 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
                 xb[k, j] = X[b, k] + 1j * h
             else:
                 ub[k - n, j] = U[b, k - n] + 1j * h
-        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+        _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, _padded(L))
         for j in range(L):
             b = (g0 + j) // D
             k = (g0 + j) % D
@@ -842,13 +890,13 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, c0_
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_chunks):
+def _jac_blocked_batch(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, n_chunks):
     """:func:`_jac_blocked_range` over all columns, ``n_chunks`` chunks of whole blocks in
     parallel."""
     cols = X.shape[0] * (X.shape[1] + U.shape[1])
     for ci in numba.prange(n_chunks):
         a, b = _chunk_span(ci, n_chunks, cols)
-        _jac_blocked_range(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, a, b)
+        _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, a, b)
 
 
 # ---------------------------------------------------------------------------------------
@@ -856,8 +904,8 @@ def _jac_blocked_batch(X, U, P, mu, total_mass, dt, h, Fxu, Xnext, internal, n_c
 # its own policy u_t = u_ff[s, t] + K[b, t] (x_t - X[b, t]) (b = owner[s], the problem whose
 # nominal X and gains K it uses), one blocked step per time step.
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout, Uout,
-                          s0, s1):
+def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps, internal,
+                          Xout, Uout, s0, s1):
     """Rollouts of the samples ``s0 <= s < s1``: ``x0 (S, n)``, nominal ``Xn (B, N+1, n)``,
     ``Uff (S, N, m)``, gains ``K (B, N, m, n)``, ``owner (S,)`` -> ``Xout (S, N+1, n)``,
     ``Uout (S, N, m)``."""
@@ -883,7 +931,7 @@ def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal
                         acc += K[b, t, i, c] * dx[c]
                     ub[i, j] = Uff[s, t, i] + acc
                     Uout[s, t, i] = ub[i, j]
-            _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+            _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, _padded(L))
             for j in range(L):
                 for i in range(n):
                     xb[i, j] = ob[i, j]
@@ -891,21 +939,21 @@ def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout, Uout,
-                          n_chunks):
+def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps, internal,
+                          Xout, Uout, n_chunks):
     """:func:`_policy_rollout_range` over all samples, ``n_chunks`` chunks of whole blocks in
     parallel."""
     for ci in numba.prange(n_chunks):
         a, b = _chunk_span(ci, n_chunks, x0.shape[0])
-        _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, internal, Xout,
-                              Uout, a, b)
+        _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps, internal,
+                              Xout, Uout, a, b)
 
 
 # ---------------------------------------------------------------------------------------
 # Collocation clouds: the samples (x_k + dx_i, u_k + du_i) of every time step, stepped in
 # blocks, written straight into the homogeneous residuals [1, F - x_{k+1}] the Q-model fits.
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
+def _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, s0, s1):
     """Cloud samples ``s0 <= s < s1`` of ``X (B, N+1, n)``, ``U (B, N, m)``, offsets
     ``offs (p, n+m)``: sample ``s`` is point ``s % p`` of step ``s // p`` (problem-major).
     Writes ``dY (B N p, 1+n)``."""
@@ -925,7 +973,7 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
                 xb[c, j] = X[b, k, c] + offs[i, c]
             for c in range(m):
                 ub[c, j] = U[b, k, c] + offs[i, n + c]
-        _step_block(xb, ub, P, mu, total_mass, dt, ob, work, internal, _padded(L))
+        _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, _padded(L))
         for j in range(L):
             s = g0 + j
             bk = s // p
@@ -937,9 +985,9 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, s0, s1):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _cloud_batch(X, U, offs, P, mu, total_mass, dt, internal, dY, n_chunks):
+def _cloud_batch(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, n_chunks):
     """:func:`_cloud_range` over all samples, ``n_chunks`` chunks of whole blocks in
     parallel."""
     for ci in numba.prange(n_chunks):
         a, b = _chunk_span(ci, n_chunks, dY.shape[0])
-        _cloud_range(X, U, offs, P, mu, total_mass, dt, internal, dY, a, b)
+        _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, a, b)

@@ -21,7 +21,7 @@ from typing import Any
 
 import torch
 
-from rhddp.integrators import rk4_step
+from rhddp.integrators import rk4_substeps
 from rhddp.swimmer.coordinates import from_internal, internal_dim, to_internal
 from rhddp.swimmer.dynamics import links_first_dynamics
 from rhddp.swimmer.geometry import SwimmerGeometry
@@ -33,6 +33,11 @@ except ImportError:  # pragma: no cover - numba missing
     _Kernel = None
 
 BACKENDS = ("auto", "torch", "numba")
+
+#: ``"exact"``: the Euler–Lagrange equations of docs/design.md §2 (the default, the paper's);
+#: ``"rlpy"``: the RLPy/GRL ports' equations, with an extra generalized force (the class
+#: docstring), torch backend only.
+EQUATIONS = ("exact", "rlpy")
 
 _DTYPES = (torch.float32, torch.float64)
 
@@ -76,6 +81,21 @@ class Swimmer(SwimmerGeometry):
         kn: normal drag coefficient, ``kn > kt > 0``.
         kt: tangential drag coefficient.
         dt: control period, the length of one ``step`` (s).
+        substeps: RK4 steps per ``step``: one ``step`` integrates ``substeps`` classical RK4
+            steps of ``dt / substeps`` each, ``u`` held (default 1, the paper's setting). More
+            substeps keep fast swimmers stable (RK4 at ``dt = 0.05`` blows up some passive
+            10-link swimmers spinning at ~8 rad/s; docs/design.md §2). Every path honours it:
+            torch, the kernels, the Jacobians and the compiled solver hooks.
+        equations: ``"exact"`` (default): the Euler–Lagrange equations of docs/design.md §2,
+            which conserve energy without drag. ``"rlpy"``: a studied non-default variant, the
+            equations of the public RLPy (2013) and GRL (2016) ports of the authors' code: the
+            generalized force on each absolute angle ``θ_i`` gains
+            ``+ Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k``, with ``G = Pᵀ diag(m) P`` where
+            ``x̄_i = Σ_k P_ik t̂_k`` are the link centres about the centre of mass
+            (``P_ik = B_ik l_k``). Nothing else changes (the centre of mass, drag, torques).
+            These equations do not conserve energy (drag-free, a 3-link swimmer loses about a
+            third of its kinetic energy in 2 s). They run on the torch backend only: with
+            ``"rlpy"``, ``backend="auto"`` uses torch and ``backend="numba"`` is refused.
         dtype: ``torch.float64`` or ``torch.float32``; inputs must match it.
         backend: ``"auto"`` (default) steps plain CPU tensors with the compiled numba kernel
             and anything that needs autograd or torch.func (``requires_grad``, ``vmap``,
@@ -94,6 +114,8 @@ class Swimmer(SwimmerGeometry):
         kn: float = _DEFAULTS.kn,
         kt: float = _DEFAULTS.kt,
         dt: float = _DEFAULTS.dt,
+        substeps: int = _DEFAULTS.substeps,
+        equations: str = "exact",
         dtype: torch.dtype = torch.float64,
         backend: str = "auto",
     ) -> None:
@@ -108,10 +130,21 @@ class Swimmer(SwimmerGeometry):
         if not self.kn > self.kt:
             raise ValueError(f"drag must satisfy kn > kt > 0, got kn={kn!r}, kt={kt!r}")
         self.dt = _positive(dt, "dt")
+        if isinstance(substeps, bool) or not isinstance(substeps, int):
+            raise TypeError(f"substeps must be an int, got {substeps!r}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be at least 1, got {substeps}")
+        self.substeps = substeps
+        if equations not in EQUATIONS:
+            raise ValueError(f"equations must be one of {EQUATIONS}, got {equations!r}")
+        self.equations = equations
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if backend == "numba" and _Kernel is None:
             raise ValueError("backend='numba' needs the numba package, which is not installed")
+        if backend == "numba" and equations != "exact":
+            raise ValueError(f"equations={equations!r} runs on the torch backend only; "
+                             "use backend='auto' or 'torch'")
         self.backend = backend
         self.n_links = d = n_links
         self.state_dim = 4 + 2 * d
@@ -159,16 +192,20 @@ class Swimmer(SwimmerGeometry):
         self._col = tuple(t[:, None].contiguous() for t in cols)
         self._kn_l_col, self._kt_l_col = self._kn_l[:, None], self._kt_l[:, None]
         self._rot_drag_col, self._inertia_col = self._rot_drag[:, None], self.inertia[:, None]
+        # the RLPy/GRL variant's extra force (class docstring): G = Pᵀ diag(m) P, P_ik = B_ik l_k
+        P64 = B * l64[None, :]
+        self._G = c(P64.T @ (m64[:, None] * P64))
         self._kernel = None
-        if _Kernel is not None and backend != "torch":
+        if _Kernel is not None and backend != "torch" and equations == "exact":
             rows = (l64, 1.0 / m64, l64**2 / (4.0 * inertia64), l64 / (2.0 * inertia64), 0.5 * l64,
                     self.kn * l64, self.kt * l64, self.kn * l64**3 / 12.0, inertia64)
-            self._kernel = _Kernel(torch.stack(rows).numpy(), mu.numpy(), self.total_mass, self.dt)
+            self._kernel = _Kernel(torch.stack(rows).numpy(), mu.numpy(), self.total_mass, self.dt,
+                                   self.substeps)
 
     def __repr__(self) -> str:
         return (
             f"Swimmer(n_links={self.n_links}, kn={self.kn}, kt={self.kt}, dt={self.dt}, "
-            f"dtype={self.dtype})"
+            f"substeps={self.substeps}, equations={self.equations!r}, dtype={self.dtype})"
         )
 
     # ------------------------------------------------------------------ validation
@@ -242,7 +279,8 @@ class Swimmer(SwimmerGeometry):
         return self._f(x, u)
 
     def step(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:
-        """One classical RK4 step of length ``dt`` with ``u`` held constant: ``(..., 4+2d)``."""
+        """One step of length ``dt`` with ``u`` held constant: ``substeps`` classical RK4 steps
+        of ``dt / substeps`` each (one RK4 step by default): ``(..., 4+2d)``."""
         x, u = self._pair(x, u, check)
         if self._use_kernel(x, u):
             return self._kernel_call(self._kernel.step, x, u)
@@ -317,7 +355,7 @@ class Swimmer(SwimmerGeometry):
             sw = self if self.dtype == torch.float64 else Swimmer(
                 self.n_links, link_length=self.link_length.double(),
                 link_mass=self.link_mass.double(), kn=self.kn, kt=self.kt, dt=self.dt,
-                backend="torch")
+                substeps=self.substeps, equations=self.equations, backend="torch")
             fn = sw._step_internal_torch if internal else sw._step
             xu = torch.cat((X, U), -1)
             one = lambda v: fn(v[None, :n], v[None, n:])[0]  # noqa: E731
@@ -355,7 +393,7 @@ class Swimmer(SwimmerGeometry):
         return self._f_links_first(xt, ut).T.reshape(*batch, self.state_dim)
 
     def _step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """RK4 on ``(..., n)``, ``(..., m)`` with equal batch shapes (no checks).
+        """``substeps`` RK4 steps on ``(..., n)``, ``(..., m)`` with equal batch shapes (no checks).
 
         The four stages run in the links-first layout ``(n, B)``, where every per-link row
         is contiguous: transposed once in, once out.
@@ -363,7 +401,7 @@ class Swimmer(SwimmerGeometry):
         batch = x.shape[:-1]
         xt = x.reshape(-1, self.state_dim).T.contiguous()
         ut = u.reshape(-1, self.action_dim).T.contiguous()
-        out = rk4_step(self._f_links_first, xt, ut, self.dt)
+        out = rk4_substeps(self._f_links_first, xt, ut, self.dt, self.substeps)
         return out.T.reshape(*batch, self.state_dim)
 
     def _f_links_first(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:

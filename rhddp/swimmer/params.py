@@ -16,7 +16,8 @@ class SwimmerParams:
 
     n_links: number of links ``d >= 2``; link_length ``l_i`` and link_mass ``m_i``: a scalar or
     one value per link; kn, kt: normal and tangential drag coefficients, ``kn > kt > 0``;
-    dt: control period (s).
+    dt: control period (s); substeps: RK4 steps of ``dt / substeps`` per control period
+    (``>= 1``; 1 is the paper's setting, more keep fast swimmers stable, docs/design.md §2).
     """
 
     n_links: int = 3
@@ -25,6 +26,7 @@ class SwimmerParams:
     kn: float = 7.5
     kt: float = 0.3
     dt: float = 0.05
+    substeps: int = 1
 
 
 @dataclass(kw_only=True)

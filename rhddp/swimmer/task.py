@@ -22,7 +22,12 @@ from rhddp.swimmer import hooks
 from rhddp.swimmer.coordinates import internal_dim, to_internal
 from rhddp.swimmer.model import Swimmer
 from rhddp.swimmer.params import CU, CX
-from rhddp.swimmer.reward import action_cost, reward_from_offset, target_reward_derivatives
+from rhddp.swimmer.reward import (
+    REWARD_FORMS,
+    action_cost,
+    reward_from_offset,
+    target_reward_derivatives,
+)
 
 
 def _align(t: Tensor, x: Tensor) -> Tensor:
@@ -43,8 +48,10 @@ class SwimmerTask:
     target offset in the nose frame) and ``u`` only. Use :meth:`initial_state` to turn an
     absolute state (and target) into the task's state.
 
-    Reward ``-cx |p|^2 / sqrt(|p|^2 + 1) - cu |u|^2`` per step; final reward
-    ``final_weight`` times its state part. ``step_jacobians`` uses the swimmer's compiled
+    Reward ``-cx |p|^2 / sqrt(|p|^2 + 1) - cu |u|^2`` per step (``reward="paper"``, eq. 8;
+    ``reward="rlpy"``: the RLPy/GRL ports' ``-cx |p|^2 / (|p| + 1) - cu |u|^2``, a studied
+    non-default variant, docs/design.md §3); final reward ``final_weight`` times its state
+    part. ``step_jacobians`` uses the swimmer's compiled
     complex-step Jacobians (chained with the coordinate maps' for internal coordinates).
     """
 
@@ -57,7 +64,11 @@ class SwimmerTask:
         cu: float = CU,
         coordinates: Literal["absolute", "internal"] = "absolute",
         final_weight: float = 1.0,
+        reward: Literal["paper", "rlpy"] = "paper",
     ) -> None:
+        if reward not in REWARD_FORMS:
+            raise ValueError(f"reward must be one of {REWARD_FORMS}, got {reward!r}")
+        self.reward_form = reward
         if coordinates not in ("absolute", "internal"):
             raise ValueError(f"coordinates must be 'absolute' or 'internal', got {coordinates!r}")
         if coordinates == "absolute" and target is None:
@@ -110,7 +121,7 @@ class SwimmerTask:
         Uc = U.unsqueeze(2) + offsets[:, n:]
         if self.coordinates == "internal":  # the reward needs only p = z[:2]
             p = X[:, :-1, None, :2] + offsets[:, :2]
-            return dY, reward_from_offset(p, Uc, cx=self.cx, cu=self.cu)
+            return dY, reward_from_offset(p, Uc, cx=self.cx, cu=self.cu, form=self.reward_form)
         return dY, self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
 
     def policy_rollout(self, X: Tensor, U_ff: Tensor, K: Tensor):
@@ -120,18 +131,20 @@ class SwimmerTask:
                                     internal=self.coordinates == "internal")
 
     def reward(self, x: Tensor, u: Tensor) -> Tensor:
-        return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu)
+        return reward_from_offset(self.offset(x), u, cx=self.cx, cu=self.cu,
+                                  form=self.reward_form)
 
     def final_reward(self, x: Tensor) -> Tensor:
         p = self.offset(x)
-        return self.final_weight * reward_from_offset(p, p[..., :0], cx=self.cx, cu=0.0)
+        return self.final_weight * reward_from_offset(p, p[..., :0], cx=self.cx, cu=0.0,
+                                                      form=self.reward_form)
 
     def _state_reward_derivatives(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The target term of the reward and its gradient (..., n) and Hessian (..., n, n) in
         the task's state, analytically (the chain rule through the nose in absolute
         coordinates, where ``nose = pos + Σ_j a_j (cos θ_j, sin θ_j)``)."""
         p = self.offset(x)
-        T, gp, Hp = target_reward_derivatives(p, self.cx)
+        T, gp, Hp = target_reward_derivatives(p, self.cx, form=self.reward_form)
         n = x.shape[-1]
         grad = x.new_zeros(*x.shape)
         hess = x.new_zeros(*x.shape, n)

@@ -1,0 +1,141 @@
+"""Checks that run before Hydra creates anything: the command line's groups and keys, and the
+library file an entry point will read.
+
+- :func:`check_command_line`: an override whose first key is neither a config group nor a
+  key of the schema (``solvr=derivatives``) gets Hydra's hint "To append to your config use
+  +solvr=..." - and ``+solvr=...`` would then be dropped without a word. This check names
+  the groups and keys that exist instead; the entry points call it before ``hydra.main``.
+- :func:`check_library_file`: a missing, non-zip, truncated, corrupt or mismatched library
+  ``.npz`` is one line naming the file and what is wrong. ``experiments.evaluate`` runs it in
+  its Hydra callback (:func:`experiments.config.validate` with ``files=True``) and
+  ``experiments.interact`` in its own, both before the run directory exists.
+
+Each failure is a :class:`experiments.config.ConfigError` (``check_command_line`` exits with
+it: status 1, one line on stderr).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from experiments.config import ConfigError
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+# ---------------------------------------------------------------------- command line
+def config_groups(config_name: str) -> list[str]:
+    """The config groups the defaults list of ``conf/<config_name>.yaml`` selects, in order."""
+    groups = []
+    for entry in OmegaConf.load(CONF_DIR / f"{config_name}.yaml").get("defaults", []):
+        if isinstance(entry, dict | type(OmegaConf.create({}))):
+            for key in entry:
+                group = str(key).removeprefix("override ").strip().lstrip("/")
+                if group and not group.startswith("hydra"):
+                    groups.append(group)
+    return groups
+
+
+def unknown_override(override: str, schema: type, groups: list[str]) -> str | None:
+    """Why ``override`` names nothing that exists (None if it does, or if Hydra should judge
+    it: a ``hydra`` key, a package ``@``, a syntax error)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    try:
+        (ov,) = OverridesParser.create().parse_overrides([override])
+    except HydraException:
+        return None
+    key = ov.key_or_group
+    if ov.package is not None or key.split("/")[0].split(".")[0] == "hydra":
+        return None
+    path = key.replace("/", ".").split(".")
+    fields = [f.name for f in dataclasses.fields(schema)]
+    head = path[0]
+    if head not in fields and head not in groups:
+        near = difflib.get_close_matches(head, [*groups, *fields], n=1)
+        hint = f" (did you mean '{near[0]}'?)" if near else ""
+        others = [f for f in fields if f not in groups]
+        return (f"Could not override '{key}': unknown config group or key '{head}'{hint}; "
+                f"groups: {', '.join(groups)}; other top-level keys: {', '.join(others)}")
+    node, where = _dataclass_of(_field(schema, head)), head
+    for name in path[1:]:  # a dotted key: every part must be a field
+        if node is None:
+            return None  # below a leaf, or a group that is no field: Hydra judges it
+        names = [f.name for f in dataclasses.fields(node)]
+        if name not in names:
+            near = difflib.get_close_matches(name, names, n=1)
+            hint = f" (did you mean '{where}.{near[0]}'?)" if near else ""
+            return (f"Could not override '{key}': '{where}' has no key '{name}'{hint}; its "
+                    f"keys: {', '.join(names)}")
+        node, where = _dataclass_of(_field(node, name)), f"{where}.{name}"
+    return None
+
+
+def _field(schema: type, name: str) -> dataclasses.Field | None:
+    return {f.name: f for f in dataclasses.fields(schema)}.get(name)
+
+
+def _dataclass_of(f: dataclasses.Field | None) -> type | None:
+    if f is None:
+        return None
+    if f.default_factory is not dataclasses.MISSING:  # the nested groups are default factories
+        t = type(f.default_factory())
+        return t if dataclasses.is_dataclass(t) else None
+    return None
+
+
+def check_command_line(schema: type, config_name: str, argv: list[str] | None = None) -> None:
+    """Exit with one line (status 1) if an override of ``argv`` (default ``sys.argv[1:]``)
+    names no config group and no key of ``schema``; else return and let Hydra go on."""
+    from hydra._internal.utils import get_args_parser
+
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        overrides = get_args_parser().parse_known_args(argv)[0].overrides
+    except SystemExit:  # --help, a bad flag: Hydra reports it
+        return
+    groups = config_groups(config_name)
+    for override in overrides:
+        message = unknown_override(override, schema, groups)
+        if message:
+            raise SystemExit(f"error: {message}")
+
+
+# ---------------------------------------------------------------------- library files
+def check_library_file(path: str | Path, swimmer: Any, reward: Any, *, key: str) -> None:
+    """ConfigError (one line naming the file) unless ``path`` is a library built for the
+    validated ``swimmer`` and ``reward`` groups. Reads the whole file (imports torch).
+
+    key: the config key that named the file (``evaluate.library_file``, ``library.file``).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"invalid {key}: no library file at {p}")
+    if not p.is_file():
+        raise ConfigError(f"invalid {key}: {p} is not a file")
+    if not zipfile.is_zipfile(p):
+        # before numpy, which takes any other file for a pickle and advises allow_pickle
+        what = "an empty file" if p.stat().st_size == 0 else "not an .npz (zip) archive"
+        # a zip file cut short loses its directory (at the end): a truncated library too
+        raise ConfigError(f"invalid {key}: {p} is not a library file: {what}, or one cut "
+                          "short")
+    from experiments.config import make_swimmer
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+
+    expect = swimmer_metadata(make_swimmer(swimmer), cx=reward.cx, cu=reward.cu)
+    try:
+        TrajectoryLibrary.load(p, expect=expect)
+    except Exception as exc:  # anything the loader rejects, in its words
+        lines = str(exc).strip().splitlines() or [type(exc).__name__]
+        message = lines[0]
+        if str(p) not in message:
+            message = f"library file {p}: {message}"
+        raise ConfigError(f"invalid {key}: {message}") from exc
