@@ -15,6 +15,7 @@ internal state dimensions, ``m = d − 1`` torques.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import torch
@@ -252,10 +253,14 @@ def sample_tasks(
     return x, targets
 
 
-def base_task(swimmer, distance: float = 5.0) -> tuple[torch.Tensor, torch.Tensor]:
-    """The library's first trajectory: a straight swimmer at rest, target ``distance`` ahead."""
+def base_task(swimmer, distance: float = 5.0, angle: float = 0.0
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The library's first trajectory: a straight swimmer at rest, target ``distance`` from the
+    nose at ``angle`` (rad) from straight ahead (0: ahead, π/2: aside, π: behind)."""
     x = swimmer.straight_state(batch_shape=(1,))
-    ahead = torch.tensor([[-distance, 0.0]], dtype=swimmer.dtype)  # the nose points along −x
+    # the nose points along −x for a straight swimmer with heading 0
+    ahead = torch.tensor([[-distance * math.cos(angle), -distance * math.sin(angle)]],
+                         dtype=swimmer.dtype)
     return x, swimmer.nose(x) + ahead
 
 
@@ -267,15 +272,16 @@ def build_library(
     seed: int = 0,
     distance: tuple[float, float] = (2.0, 8.0),
     base_distance: float = 5.0,
+    base_angle: float = 0.0,
     progress: bool | None = False,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """A library of ``size`` receding-horizon trajectories: the base one (target
-    ``base_distance`` ahead) and ``size − 1`` from :func:`sample_tasks` (seeded), all run in
-    one batch."""
+    ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
+    and ``size − 1`` from :func:`sample_tasks` (seeded), all run in one batch."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
         raise ValueError(f"library size must be >= 1, got {size}")
-    x0, tg = base_task(swimmer, base_distance)
+    x0, tg = base_task(swimmer, base_distance, base_angle)
     if size > 1:
         xs, ts = sample_tasks(swimmer, size - 1, seed=seed, distance=distance)
         x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))

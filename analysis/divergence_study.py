@@ -1,0 +1,240 @@
+"""The divergence study (paper §4): closed-loop divergence under surprise target jumps against
+library size, with library seeds, the single trajectory's target direction, limits, the
+library metric and the integrator as factors.
+
+    python -m analysis.divergence_study --out outputs/analysis/divergence-study [--quick]
+
+For each link count and library seed one batch of receding-horizon trajectories is built
+(:func:`rhddp.receding.receding_horizon`): the three *base* trajectories (a straight swimmer at
+rest, its target 5 m from the nose straight ahead, aside or behind) and ``max(sizes) − 1``
+extra ones from seeded random starts and targets (:func:`rhddp.receding.sample_tasks`). The
+library of size ``k`` with base ``b`` is base ``b`` plus the first ``k − 1`` extras, so the
+libraries of one seed are nested (a larger library only adds trajectories). Each library
+controls the pipeline's divergence episodes (``experiment=divergence_paper``: start at rest,
+first target 3-6 m away, two surprise jumps within 1 rad of straight behind, 400 steps, 256
+episodes; :func:`experiments.pipeline.evaluate`) under each limit setting (none; joint angular
+velocity 2 rad/s, the paper's; torque 10 N m).
+
+Every episode is classified twice:
+
+- ``diverged`` (the pipeline's definition): a torque, joint angular velocity or kinetic
+  energy crossed :class:`~rhddp.swimmer.params.DivergenceBounds` (100 N m, 30 rad/s, 1e3 J)
+  or a value became non-finite;
+- ``blow_up``: the same episode, simulated on with bounds 1000 times larger, became
+  non-finite or crossed those: a numerical blow-up, not a brief crossing of a bound.
+
+Without limits, the episodes are also run with the plant integrated in 5 RK4 substeps
+(``swimmer.substeps=5``; the library is the same): a blow-up that disappears there is the
+integrator's, one that stays is the controller's. With ``metric`` variants the base-ahead
+libraries are also evaluated with the paper's raw Euclidean metric on unwrapped angles.
+
+Writes ``<out>/d<links>_s<seed>.parquet`` (one row per episode and configuration) and
+``params.json``; a file whose parameters match is reused, so an interrupted study resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+log = logging.getLogger("analysis.divergence_study")
+
+#: Bumped when what the study measures changes (older files are then not reused).
+METHOD = 1
+BASES = {"ahead": 0.0, "aside": math.pi / 2, "behind": math.pi}
+#: (label, torque limit, joint angular-velocity limit)
+LIMITS = (("none", None, None), ("angular velocity 2 rad/s", None, 2.0),
+          ("torque 10 N m", 10.0, None))
+BLOW_UP_FACTOR = 1000.0
+
+
+@dataclass(frozen=True)
+class Study:
+    """What to run. ``episodes``/``episode_steps``/``jump_steps``: the evaluation episodes
+    (defaults: ``experiment=divergence_paper``'s); ``receding_steps``: steps per library
+    trajectory (long enough to brake and stop); ``raw_metric``: also evaluate the base-ahead
+    libraries with the raw metric; ``substeps``: the plant's substeps for the integrator check
+    (1: skip it)."""
+
+    links: tuple[int, ...] = (3, 5, 10)
+    seeds: tuple[int, ...] = (0, 1, 2)
+    bases: tuple[str, ...] = tuple(BASES)
+    sizes: tuple[int, ...] = (1, 6, 11, 21, 41)
+    horizon: int = 40
+    receding_steps: int = 150
+    episodes: int = 256
+    episode_steps: int = 400
+    jump_steps: tuple[int, ...] = (150, 250)
+    raw_metric: bool = True
+    substeps: int = 5
+    method: int = METHOD
+
+
+QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
+              episode_steps=300, jump_steps=(100, 200))
+
+
+def _spec(study: Study, d: int):
+    """The pipeline's divergence-study config for ``d`` links with the study's episodes."""
+    from analysis.jobs import compose_config
+    from experiments.config import validate
+
+    cfg = compose_config("evaluate", [
+        "experiment=divergence_paper", f"swimmer.n_links={d}",
+        f"receding.horizon={study.horizon}", f"receding.steps={study.receding_steps}",
+        f"evaluate.episodes={study.episodes}", f"evaluate.steps={study.episode_steps}",
+        f"targets.jump_steps=[{','.join(map(str, study.jump_steps))}]",
+        "evaluate.library_file=unused.npz"])
+    return validate(cfg)
+
+
+def build(study: Study, d: int, seed: int):
+    """The receding-horizon trajectories of one link count and seed: the bases first (in
+    ``study.bases`` order), then the extras. Returns the :class:`RecedingResult`."""
+    import torch
+
+    from experiments.config import make_swimmer, receding_settings
+    from rhddp.receding import base_task, receding_horizon, sample_tasks
+
+    spec = _spec(study, d)
+    sw = make_swimmer(spec.swimmer)
+    st = dataclasses.replace(receding_settings(spec), seed=seed)
+    bases = [base_task(sw, 5.0, BASES[b]) for b in study.bases]
+    xs, ts = sample_tasks(sw, max(study.sizes) - 1, seed=seed,
+                          distance=tuple(spec.library.distance))
+    x0 = torch.cat([x for x, _ in bases] + [xs])
+    tg = torch.cat([t for _, t in bases] + [ts])
+    return sw, spec, st, receding_horizon(sw, x0, tg, st)
+
+
+def _episodes(spec, sw, lib, limits, metric: str, bounds_factor: float = 1.0):
+    """One evaluation's per-episode metrics (numpy), through the pipeline's evaluate."""
+    from experiments.pipeline import evaluate
+
+    ev = dataclasses.replace(spec.evaluate, metric=metric)
+    ev.limits = dataclasses.replace(ev.limits, torque=limits[1], angular_velocity=limits[2])
+    b = ev.bounds
+    ev.bounds = dataclasses.replace(b, max_torque=b.max_torque * bounds_factor,
+                                    max_angular_velocity=b.max_angular_velocity * bounds_factor,
+                                    max_energy=b.max_energy * bounds_factor)
+    out = evaluate(dataclasses.replace(spec, evaluate=ev), sw, lib)
+    m = out.sim.metrics(spec.evaluate.reach_radius)
+    return {"diverged": m["diverged"].numpy(), "reason": out.sim.reason.numpy(),
+            "diverged_step": out.sim.diverged_step.numpy(),
+            "reached": np.isfinite(m["time_to_target"].numpy()),
+            "final_distance": m["final_distance"].numpy()}
+
+
+def _blow_ups(spec, sw, lib, limits, metric: str, std: dict) -> dict:
+    """The episodes simulated with bounds ``BLOW_UP_FACTOR`` times larger; only run when some
+    episode crossed the ordinary bounds (a blow-up crosses them first, or is non-finite, which
+    they report too)."""
+    if not std["diverged"].any():
+        return {"diverged": np.zeros_like(std["diverged"]),
+                "reason": np.zeros_like(std["reason"])}
+    return _episodes(spec, sw, lib, limits, metric, BLOW_UP_FACTOR)
+
+
+def run_one(study: Study, d: int, seed: int) -> pd.DataFrame:
+    """Every configuration of one link count and seed (module docstring)."""
+    from experiments.config import make_swimmer
+    from rhddp.library import swimmer_metadata
+
+    tic = time.perf_counter()
+    sw, spec, st, res = build(study, d, seed)
+    t_build = time.perf_counter() - tic
+    lib_all = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
+    nb = len(study.bases)
+    fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps))
+            if study.substeps > 1 else None)
+    rows = []
+    for bi, base in enumerate(study.bases):
+        for size in study.sizes:
+            lib = lib_all.subset([bi, *range(nb, nb + size - 1)])
+            metrics = ["wrapped"] + (["raw"] if study.raw_metric and base == "ahead" else [])
+            for metric in metrics:
+                for label, torque, angvel in LIMITS:
+                    if metric == "raw" and label != "none":
+                        continue
+                    lim = (label, torque, angvel)
+                    std = _episodes(spec, sw, lib, lim, metric)
+                    big = _blow_ups(spec, sw, lib, lim, metric, std)
+                    row = {"n_links": d, "seed": seed, "base": base, "library_size": size,
+                           "metric": metric, "limits": label,
+                           "episode": np.arange(study.episodes),
+                           **std, "blow_up": big["diverged"], "blow_up_reason": big["reason"]}
+                    if fine is not None and label == "none":
+                        sub = (_episodes(spec, fine, lib, lim, metric) if std["diverged"].any()
+                               else std)  # nothing to attribute: not run
+                        row.update(diverged_substeps=sub["diverged"],
+                                   blow_up_substeps=_blow_ups(spec, fine, lib, lim, metric,
+                                                              sub)["diverged"])
+                    rows.append(pd.DataFrame(row))
+    df = pd.concat(rows, ignore_index=True)
+    log.info("%d links, seed %d: build %.0f s, evaluation %.0f s", d, seed, t_build,
+             time.perf_counter() - tic - t_build)
+    df["build_s"] = t_build
+    return df
+
+
+def run(out: Path, study: Study = Study()) -> Path:
+    """Run (or reuse) the study into ``out``; returns ``out``."""
+    import torch
+
+    torch.set_num_threads(1)
+    out.mkdir(parents=True, exist_ok=True)
+    params = asdict(study)
+    pfile = out / "params.json"
+    if pfile.is_file() and json.loads(pfile.read_text()) != json.loads(json.dumps(params)):
+        for old in out.glob("d*_s*.parquet"):  # another study: its files are not ours
+            old.unlink()
+    pfile.write_text(json.dumps(params, indent=2) + "\n")
+    for d in study.links:  # fewest links first: early results while the rest runs
+        for seed in study.seeds:
+            path = out / f"d{d}_s{seed}.parquet"
+            if path.is_file():
+                continue
+            df = run_one(study, d, seed)
+            tmp = path.with_suffix(".tmp")
+            df.to_parquet(tmp, index=False)
+            os.replace(tmp, path)  # whole files only: an interrupted run resumes here
+    return out
+
+
+def read(out: Path) -> pd.DataFrame:
+    return pd.concat([pd.read_parquet(p) for p in sorted(out.glob("d*_s*.parquet"))],
+                     ignore_index=True)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m analysis.divergence_study",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("outputs/analysis/divergence-study"))
+    ap.add_argument("--quick", action="store_true", help="a small study (minutes)")
+    ap.add_argument("--links", type=int, nargs="+")
+    ap.add_argument("--seeds", type=int, nargs="+")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
+                        datefmt="%H:%M:%S")
+    study = QUICK if a.quick else Study()
+    if a.links:
+        study = dataclasses.replace(study, links=tuple(a.links))
+    if a.seeds:
+        study = dataclasses.replace(study, seeds=tuple(a.seeds))
+    run(a.out, study)
+
+
+if __name__ == "__main__":
+    main()
