@@ -22,10 +22,10 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
 - ``fig1``: experiment=fig1 (3 links, N = 40, plans kept at three moments) -> Fig. 1a;
 - ``fig1b``: experiment=fig1b (3 links, far targets: the limit cycle) -> Fig. 1b;
 - ``fig2``: experiment=fig2 (5 links swimming to targets 5 m away) -> Fig. 2a;
-- ``divergence``: experiment=divergence_paper: for each link count and library size one
-  ``build_library`` run, then one ``evaluate`` run of its library per limit setting
-  (:data:`LIMITS`: none, angular velocity 2.0 rad/s, torque 10 N m) -> divergence vs.
-  library size;
+- ``divergence``: :mod:`analysis.divergence_study` (the episodes of
+  experiment=divergence_paper; nested libraries per link count and library seed, three base
+  trajectories, limits none / angular velocity 2 rad/s / torque 10 N m, blow-ups,
+  integrator check, raw-metric variant) -> divergence vs. library size;
 - ``links``: experiment=links for each link count -> time to target, final error;
 - ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
 """
@@ -47,6 +47,7 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
+from analysis.divergence_study import QUICK, Study  # noqa: E402
 from analysis.solver_runs import SolverRuns  # noqa: E402
 
 log = logging.getLogger("analysis.all")
@@ -58,29 +59,11 @@ SCRIPTS = {
     "fig2a": ("fig2",),
     "fig2b": (),
     "divergence": ("divergence",),
-    "sweeps": ("fig1", "fig1b", "fig2", "divergence_build", "links"),
+    "sweeps": ("fig1", "fig1b", "fig2", "links"),
     "convergence": ("solver",),
     "links": ("links",),
     "speed": ("solver",),
 }
-#: The limit settings each divergence library is evaluated under: none; the paper's remedy
-#: (angular-velocity limits, conf/evaluate/limited.yaml's 2.0 rad/s); a torque limit (the
-#: bound under which the paper's non-divergence argument holds; 10 N m, as in
-#: benchmarks/bench_divergence.py, about twice the torques of the library trajectories).
-LIMITS = (("evaluate.limits.angular_velocity=null",),
-          ("evaluate.limits.angular_velocity=2.0",),
-          ("evaluate.limits.torque=10.0",))
-
-
-@dataclass(frozen=True)
-class Divergence:
-    """The libraries of one link count: ``sizes`` and overrides for its build + evaluation."""
-
-    n_links: int
-    sizes: tuple[int, ...]
-    overrides: tuple[str, ...] = ()
-
-
 @dataclass(frozen=True)
 class Profile:
     """The experiments of one profile, as overrides of the presets."""
@@ -89,11 +72,7 @@ class Profile:
     fig1: tuple[str, ...] = ("experiment=fig1",)
     fig1b: tuple[str, ...] = ("experiment=fig1b",)
     fig2: tuple[str, ...] = ("experiment=fig2",)
-    divergence: tuple[str, ...] = ("experiment=divergence_paper",)
-    divergence_eval: tuple[str, ...] = ()  # evaluation only: a library does not depend on them
-    divergence_runs: tuple[Divergence, ...] = (
-        Divergence(3, (1, 2, 6, 11, 21, 41)), Divergence(5, (1, 2, 6, 11, 21, 41)),
-        Divergence(10, (1, 2, 6, 11, 21, 41)))
+    divergence: Study = field(default_factory=Study)
     links: tuple[str, ...] = ("experiment=links",)
     link_counts: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     solver: SolverRuns = field(default_factory=SolverRuns)
@@ -103,11 +82,10 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
-    # ~30-40 min on 2 cores from scratch: shorter library trajectories for the divergence
-    # study (80 steps, 4 s, instead of 150), 240 receding steps for time to target.
+    # ~1.5 h on 2 cores from scratch, most of it the divergence study (about 50 min: 3, 5,
+    # 10 links x 3 library seeds); 240 receding steps for time to target.
     "default": Profile(
         suffix="",
-        divergence=("experiment=divergence_paper", "receding.steps=80"),
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
         solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
     ),
@@ -119,10 +97,7 @@ PROFILES: dict[str, Profile] = {
         fig1b=("experiment=fig1b", "library.size=3", "receding.steps=160"),
         fig2=("experiment=fig2", "library.size=2", "receding.steps=120", "evaluate.episodes=4",
               "evaluate.steps=200"),
-        divergence=("experiment=divergence_paper", "receding.steps=40"),
-        divergence_eval=("evaluate.episodes=64", "evaluate.steps=300",
-                         "targets.jump_steps=[100,200]"),
-        divergence_runs=(Divergence(3, (1, 2, 6)), Divergence(5, (1, 6))),
+        divergence=QUICK,
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
         link_counts=(3, 4, 5),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=2, convergence_iterations=60,
@@ -135,9 +110,9 @@ PROFILES: dict[str, Profile] = {
         fig1=("experiment=tiny", "receding.plan_steps=[2,4,6]", "library.size=1"),
         fig1b=("experiment=tiny", "receding.steps=16"),
         fig2=("experiment=tiny", "swimmer.n_links=5", "targets=fixed", "library.size=1"),
-        divergence=("experiment=tiny",),
-        divergence_eval=("evaluate.episodes=8",),
-        divergence_runs=(Divergence(3, (1, 2)),),
+        divergence=Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 2),
+                         receding_steps=12, episodes=8, episode_steps=40, jump_steps=(15, 30),
+                         substeps=2),
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,
@@ -153,24 +128,18 @@ def _name(overrides: tuple[str, ...], base: str, p: Profile, out: Path) -> list[
 
 def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
     """Run (or reuse) every experiment of profile ``p``; the run directories per experiment."""
+    from analysis import divergence_study
     from analysis.jobs import run_job
     from analysis.solver_runs import run as solver_run
 
     dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
-                                                   "divergence_build", "links", "solver")}
+                                                   "links", "solver")}
     for key in ("fig1", "fig1b", "fig2"):
         dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
-    for div in p.divergence_runs:
-        base = (*p.divergence, f"swimmer.n_links={div.n_links}", *div.overrides)
-        for size in div.sizes:
-            build = run_job("build_library",
-                            _name((*base, f"library.size={size}"), "divergence_paper", p, out))
-            dirs["divergence_build"].append(str(build))
-            for lim in LIMITS:
-                lib = _rel(build / "library.npz")
-                ev = (*base, *p.divergence_eval, f"evaluate.library_file='{lib}'", *lim)
-                dirs["divergence"].append(str(run_job("evaluate",
-                                                      _name(ev, "divergence_paper", p, out))))
+    study_dir = out / "analysis" / f"divergence-study{p.suffix}"
+    tic = time.perf_counter()
+    dirs["divergence"].append(str(divergence_study.run(study_dir, p.divergence)))
+    log.info("divergence study: %s (%.0f s)", study_dir, time.perf_counter() - tic)
     for d in p.link_counts:
         dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
                                                       "links", p, out))))
@@ -179,14 +148,6 @@ def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
     dirs["solver"].append(str(solver_run(solver_dir, p.solver)))
     log.info("solver tables: %s (%.0f s)", solver_dir, time.perf_counter() - tic)
     return dirs
-
-
-def _rel(path: Path) -> str:
-    """A path relative to the repository when inside it (shorter, stable run keys)."""
-    try:
-        return str(path.resolve().relative_to(REPO))
-    except ValueError:
-        return str(path)
 
 
 def write_manifest(path: Path, dirs: dict[str, list[str]]) -> dict[str, list[str]]:

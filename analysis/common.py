@@ -19,6 +19,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -32,12 +33,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from experiments.readers import finished_runs, read_runs  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 FIGURES = REPO / "docs" / "figures"
 OUTPUTS = REPO / "outputs"
 MANIFEST = OUTPUTS / "analysis" / "manifest.json"
 NUMBERS = "numbers.json"
 DONE = "done.json"  # the pipeline's completion marker (experiments.rundir.DONE)
+NOTEBOOK_ARGS = "ANALYSIS_ARGS"  # a notebook's command-line arguments
 
 
 # ---------------------------------------------------------------------- arguments
@@ -55,7 +59,10 @@ def parse_args(key: str, description: str, argv: list[str] | None = None, *,
     p.add_argument("--manifest", type=Path, default=MANIFEST,
                    help="run directories per script, written by analysis.all")
     if argv is None:
-        argv = [] if _in_notebook() else sys.argv[1:]
+        # a notebook has no command line: its arguments come from $ANALYSIS_ARGS, e.g.
+        # "--manifest outputs/analysis/manifest-quick.json" (README, "Notebooks")
+        argv = shlex.split(os.environ.get(NOTEBOOK_ARGS, "")) if _in_notebook() \
+            else sys.argv[1:]
     args = p.parse_args(argv)
     if not needs_data:
         args.data = []
@@ -81,25 +88,17 @@ def manifest_entry(path: Path, key: str) -> list[Path]:
 
 
 def run_dirs(paths: Iterable[str | os.PathLike]) -> list[Path]:
-    """Finished run directories: each path itself if it is one, else its finished subdirs."""
-    out: list[Path] = []
-    for p in map(Path, paths):
-        if (p / DONE).is_file():
-            out.append(p)
-        elif p.is_dir():
-            out.extend(sorted(q.parent for q in p.glob(f"*/{DONE}")))
-    return out
+    """Finished run directories: each path itself if it is one, else its finished subdirs
+    (the installed reader, :func:`experiments.readers.finished_runs`)."""
+    return finished_runs(paths)
 
 
 # ---------------------------------------------------------------------- reading
 def read(dirs: Iterable[Path], table: str, columns: list[str] | None = None) -> pd.DataFrame:
     """Table ``table`` of the given runs, concatenated (runs without it are skipped);
-    ``columns``: only these (the ``steps`` tables are large)."""
-    files = [d / "tables" / f"{table}.parquet" for d in dirs]
-    frames = [pd.read_parquet(f, columns=columns) for f in files if f.is_file()]
-    if not frames:
-        raise FileNotFoundError(f"none of {len(files)} runs has tables/{table}.parquet")
-    return pd.concat(frames, ignore_index=True)
+    ``columns``: only these (the ``steps`` tables are large). The installed reader,
+    :func:`experiments.readers.read_runs`, so a notebook opened anywhere reads the same."""
+    return read_runs(dirs, table, columns)
 
 
 def stack(series: pd.Series) -> np.ndarray:

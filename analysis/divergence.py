@@ -1,5 +1,5 @@
 # %% [markdown]
-# # Divergence vs. library size, with and without angular-velocity limits
+# # Divergence vs. library size: seeds, the single trajectory, limits, metric, integrator
 #
 # Paper, §4: *"When the state doesn't gravitate to one of the basins of attraction around the
 # trajectories, numerical divergence can occur. This effect can be initiated by the user by
@@ -8,118 +8,149 @@
 # the torque to large but finite values, non-divergence can be guaranteed"* (footnote: *"We
 # actually constrain angular velocities"*).
 #
-# Data: the `episodes` tables of the `experiments.evaluate` runs of the divergence study
-# (`experiment=divergence_paper`): for each link count and library size one library
-# (`experiments.build_library`), evaluated in closed loop on the same episodes (start at rest,
-# a first target 3-6 m away, then two surprise jumps to 2-5 m from the nose within 1 rad of
-# straight behind), without limits, with the paper's angular-velocity limits
-# (`evaluate.limits.angular_velocity=2.0`) and with a torque limit
-# (`evaluate.limits.torque=10.0`, the bound the paper's non-divergence argument needs).
-# An episode has diverged when a torque, an angular velocity or the kinetic energy crossed the
-# pipeline's divergence bounds, or a value became non-finite (`rhddp.simulate`).
+# Data: the divergence study (`python -m analysis.divergence_study`, run by `analysis.all`):
+# for each link count and library seed, nested libraries (a base trajectory - target 5 m
+# straight ahead, aside or behind - plus the first `k - 1` of 40 seeded extra trajectories,
+# 150 receding steps each), evaluated on the pipeline's divergence episodes (start at rest,
+# first target 3-6 m away, two surprise jumps within 1 rad of straight behind; 256 episodes of
+# 400 steps) without limits, with the paper's angular-velocity limit (2 rad/s at the joints)
+# and with a torque limit (10 N m); the nearest neighbour in the wrapped metric (relative
+# joint angles modulo 2π, docs/design.md §5) and, for the base-ahead libraries, in the paper's
+# raw Euclidean metric.
 #
-# Intervals: 95 % Clopper-Pearson (exact; drawn) and Wilson (in the table) from the episode
-# counts. Verdict rules, stated once: the paper's "almost completely avoided" is read as a
-# diverged fraction <= 5 % with 21 trajectories (the base one + 20) and no more than with one;
-# "non-divergence guaranteed" as no diverged episode under a limit (judged per kind of limit).
+# Two notions of divergence: **diverged** (the pipeline's): a bound of
+# `DivergenceBounds` (100 N m, 30 rad/s, 1e3 J) crossed or a value non-finite; **blow-up**: the
+# same episode simulated on with 1000× larger bounds became non-finite or crossed those.
+# Integrator or controller: the diverged episodes without limits re-run with the plant in 5
+# RK4 substeps.
 #
-#     python -m analysis.divergence [--data SWEEP_OR_RUN_DIRS] [--figures docs/figures]
+# Intervals: 95 % Clopper-Pearson from the episodes pooled over seeds and bases; the spread
+# over library seeds is shown too. Verdict rules, stated once: the paper's "almost completely
+# avoided" is read as a diverged fraction <= 5 % with 21 trajectories and no more than with
+# one; "non-divergence guaranteed" as no diverged episode under a limit.
+#
+#     python -m analysis.divergence [--data STUDY_DIR] [--figures docs/figures]
 
 # %%
 import matplotlib.pyplot as plt
 import numpy as np
 
 from analysis import common
+from analysis import divergence_study as study
 from analysis import metrics as M
+from rhddp.swimmer.divergence import Divergence
 
 args = common.parse_args("divergence", "divergence vs. library size")
-ep = common.read(args.data, "episodes")
-def limits_label(w, tau):
-    parts = ([] if np.isnan(w) else [f"joint ang. vel. <= {w:g} rad/s"]) + (
-        [] if np.isnan(tau) else [f"torque <= {tau:g} N m"])
-    return ", ".join(parts) or "none"
+df = study.read_dirs(args.data)
+params = study.params_of(args.data)
+df["reached"] = df.reached.astype(bool)
+wrapped = df[df.metric == "wrapped"]
+links = sorted(df.n_links.unique())
+sizes = sorted(df.library_size.unique())
+n_seeds = df.seed.nunique()
 
 
-ep["limits"] = [limits_label(w, t) for w, t in zip(ep.angular_velocity_limit, ep.torque_limit,
-                                                    strict=True)]
-ep["reached"] = np.isfinite(ep.time_to_target)
-table = M.divergence_fractions(ep, ["n_links", "limits", "library_size"])
-reached = ep.groupby(["n_links", "limits", "library_size"]).agg(
-    reached=("reached", "mean"), median_final_distance=("final_distance", "median"),
-    episode_steps=("steps", "max")).reset_index()
-table = table.merge(reached, on=["n_links", "limits", "library_size"])
-reasons = (ep[ep.diverged].groupby(["n_links", "limits", "reason"]).size()
-           .rename("episodes").reset_index())
+def fractions(frame, by, column="diverged"):
+    """Pooled fraction of ``column`` with 95 % CP and Wilson intervals per ``by`` group, the
+    reached fraction, and the per-seed fractions' range."""
+    t = M.divergence_fractions(frame.assign(diverged=frame[column]), by)
+    extra = frame.groupby(by).agg(reached=("reached", "mean")).reset_index()
+    per_seed = (frame.groupby([*by, "seed"])[column].mean().groupby(level=list(range(len(by))))
+                .agg(seed_lo="min", seed_hi="max").reset_index())
+    return t.merge(extra, on=by).merge(per_seed, on=by)
+
+
+by = ["n_links", "limits", "library_size"]
+table = fractions(wrapped, by)
+blow = fractions(wrapped, by, "blow_up")
+per_base = fractions(wrapped[wrapped.limits == "none"], ["n_links", "base", "library_size"])
+raw = df[(df.metric == "raw") & (df.limits == "none")]
+ahead = wrapped[(wrapped.limits == "none") & (wrapped.base == "ahead")]
+metric_cmp = fractions(raw, ["n_links", "library_size"]).merge(
+    fractions(ahead, ["n_links", "library_size"]), on=["n_links", "library_size"],
+    suffixes=("_raw", "_wrapped"))
 table  # noqa: B018 (the notebook cell's output)
 
 # %%
-links = sorted(table.n_links.unique())
-fig, axes = plt.subplots(2, len(links), figsize=(4.2 * len(links), 6.5), squeeze=False,
+fig, axes = plt.subplots(3, len(links), figsize=(4.2 * len(links), 9.0), squeeze=False,
                          sharex="col")
-styles = {"none": dict(color="tab:red", marker="o", label="no limits")}
-more = iter([dict(color="tab:blue", marker="s"), dict(color="tab:green", marker="^"),
-             dict(color="tab:purple", marker="v")])
-for lim in sorted(set(table.limits) - {"none"}):
-    styles[lim] = {**next(more), "label": f"limits: {lim}"}
-shift = {lim: 1.04 ** (i - (len(styles) - 1) / 2) for i, lim in enumerate(styles)}
+lim_style = {"none": dict(color="tab:red", marker="o"),
+             "angular velocity 2 rad/s": dict(color="tab:blue", marker="s"),
+             "torque 10 N m": dict(color="tab:green", marker="^")}
+base_style = {"ahead": dict(color="tab:red", marker="o"), "aside": dict(color="tab:orange",
+              marker="D"), "behind": dict(color="tab:purple", marker="v")}
+
+
+def band(ax, g, x, style, label, ls="-"):
+    yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
+    ax.errorbar(x, g.fraction, yerr=yerr, capsize=3, ls=ls, lw=1, ms=5, label=label, **style)
+
+
 for j, d in enumerate(links):
-    ax, axr = axes[0, j], axes[1, j]
-    sub = table[table.n_links == d]
-    for lim in [k for k in styles if k in set(sub.limits)]:
-        g, st = sub[sub.limits == lim], styles[lim]
-        g = g.sort_values("library_size")
-        x = g.library_size.to_numpy() * shift[lim]
-        yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
-        ax.errorbar(x, g.fraction, yerr=yerr, capsize=3, ls="-", lw=1, ms=5, **st)
-        axr.plot(x, g.reached, ls="-", lw=1, ms=5, **{k: v for k, v in st.items()})
-    ax.set_xscale("log")
-    ax.set_ylim(-0.03, 1.03)
-    ax.set_title(f"{d} links", fontsize=10)
-    axr.set_ylim(-0.03, 1.03)
-    axr.set_xlabel("library size (trajectories)")
-    sizes = sorted(table[table.n_links == d].library_size.unique())
-    axr.set_xticks(sizes, [str(s) for s in sizes])
-    axr.minorticks_off()
-    ax.grid(alpha=0.3)
-    axr.grid(alpha=0.3)
-axes[0, 0].set_ylabel("diverged fraction (95% CP interval)")
-axes[1, 0].set_ylabel("reached the last target (0.3 m)")
-axes[0, 0].legend(fontsize=8)
-n_ep = int(table.n.max())
-fig.suptitle(f"Divergence under surprise target jumps vs. library size ({n_ep} episodes "
-             "per point)", fontsize=11)
+    ax_b, ax_l, ax_r = axes[:, j]
+    for base, st in base_style.items():
+        g = per_base[(per_base.n_links == d) & (per_base.base == base)].sort_values(
+            "library_size")
+        if len(g):
+            band(ax_b, g, g.library_size, st, f"base {base}")
+    g = metric_cmp[metric_cmp.n_links == d].sort_values("library_size")
+    if len(g):
+        raw_g = g.rename(columns=lambda c: c.removesuffix("_raw"))
+        band(ax_b, raw_g, raw_g.library_size * 1.05, dict(color="0.4", marker="x"),
+             "base ahead, raw metric (unwrapped angles)", ls="--")
+    for lim, st in lim_style.items():
+        g = table[(table.n_links == d) & (table.limits == lim)].sort_values("library_size")
+        gb = blow[(blow.n_links == d) & (blow.limits == lim)].sort_values("library_size")
+        if len(g):
+            band(ax_l, g, g.library_size, st, f"diverged, limits: {lim}")
+            ax_l.plot(gb.library_size, gb.fraction, ls=":", lw=1.5, color=st["color"],
+                      label=f"blow-ups, limits: {lim}")
+            ax_r.plot(g.library_size, g.reached, ls="-", lw=1, ms=5, label=f"limits: {lim}",
+                      **st)
+    for ax in (ax_b, ax_l, ax_r):
+        ax.set_xscale("log")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+    ax_b.set_title(f"{d} links", fontsize=10)
+    ax_r.set_xlabel("library size (trajectories)")
+    ax_r.set_xticks(sizes, [str(s) for s in sizes])
+    ax_r.minorticks_off()
+axes[0, 0].set_ylabel("diverged, no limits\n(by the single trajectory)")
+axes[1, 0].set_ylabel("diverged (solid) / blown up (dotted)\nall bases, by limits")
+axes[2, 0].set_ylabel("reached the last target (0.3 m)")
+for i in range(3):
+    axes[i, -1].legend(fontsize=7, loc="upper right")
+n_ep = int(df.episode.max()) + 1
+fig.suptitle(f"Divergence under surprise target jumps vs. library size: {n_ep} episodes x "
+             f"{n_seeds} library seeds per base and size (95% CP intervals, wrapped metric "
+             "unless marked)", fontsize=10)
 fig.tight_layout()
 common.save(fig, args.figures, "divergence")
 
 # %% [markdown]
-# ## What precedes a divergence: switching between library trajectories
-# From the `steps` tables (only the columns needed): the rate at which the nearest library
-# point jumps to another trajectory (`nn_trajectory` changes), in the last second before a
-# divergence, against the rate over the whole of the episodes that did not diverge, for the
-# runs without limits and with more than one trajectory.
+# ## Integrator or controller, and what the diverged episodes crossed
 
 # %%
-cols = ["run_id", "episode", "step", "alive", "nn_trajectory", "library_size",
-        "angular_velocity_limit", "torque_limit"]
-st = common.read(args.data, "steps", columns=cols)
-st = st[(st.library_size > 1) & st.angular_velocity_limit.isna() & st.torque_limit.isna()
-        & st.alive]
-st = st.sort_values(["run_id", "episode", "step"])
-st["switch"] = (st.groupby(["run_id", "episode"]).nn_trajectory.diff().fillna(0) != 0)
-div = ep[ep.diverged & ep.angular_velocity_limit.isna() & ep.torque_limit.isna()
-         & (ep.library_size > 1)][["run_id", "episode", "diverged_step"]]
-st = st.merge(div, on=["run_id", "episode"], how="left")
-dt = 0.05
-last = st[st.diverged_step.notna() & (st.step >= st.diverged_step - 20)]
-calm = st[st.diverged_step.isna()]
-switching = {
-    "before_divergence_per_s": float(last.switch.mean() / dt) if len(last) else None,
-    "non_diverged_per_s": float(calm.switch.mean() / dt) if len(calm) else None,
-    "diverged_episodes": int(len(div)),
-    "with_a_switch_in_last_s": float(last.groupby(["run_id", "episode"]).switch.any().mean())
-    if len(last) else None,
-}
-switching  # noqa: B018 (the notebook cell's output)
+def attribution(frame):
+    """Diverged episodes without limits: how many blew up, and how many of either were gone
+    with the plant in substeps (the integrator's) rather than still there (the controller's)."""
+    div = frame[(frame.limits == "none") & frame.diverged.astype(bool)]
+    has = "diverged_substeps" in div and div.diverged_substeps.notna().all()
+    return {
+        "diverged": int(len(div)), "blow_ups": int(div.blow_up.astype(bool).sum()),
+        "gone_with_substeps": int((~div.diverged_substeps.astype(bool)).sum()) if has else None,
+        "blow_ups_gone_with_substeps": int((div.blow_up.astype(bool)
+                                            & ~div.blow_up_substeps.astype(bool)).sum())
+        if has else None,
+    }
+
+
+integrator = {"wrapped": attribution(wrapped), "raw": attribution(df[df.metric == "raw"])}
+reasons = (wrapped[wrapped.diverged.astype(bool)]
+           .assign(reason=lambda f: [Divergence(int(r)).message for r in f.reason])
+           .groupby(["n_links", "limits", "reason"]).size().rename("episodes").reset_index())
+integrator  # noqa: B018
+
 
 # %% [markdown]
 # ## The numbers, and the paper's two claims
@@ -129,68 +160,91 @@ def pct(x):
     return common.fmt(None if x is None else 100 * x, ".1f")
 
 
-rows = ["| links | limits | library | diverged | fraction | 95% CP | 95% Wilson | reached |",
-        "|---:|---|---:|---:|---:|---|---|---:|"]
-for _, r in table.sort_values(["n_links", "limits", "library_size"]).iterrows():
+rows = ["| links | limits | library | diverged | fraction | 95% CP | seeds (min-max) | "
+        "blow-ups | reached |", "|---:|---|---:|---:|---:|---|---|---:|---:|"]
+merged = table.merge(blow[by + ["k"]].rename(columns={"k": "blown"}), on=by)
+for _, r in merged.sort_values(by).iterrows():
     rows.append(f"| {r.n_links} | {r.limits} | {r.library_size} | {r.k}/{r.n} | "
                 f"{pct(r.fraction)}% | [{pct(r.cp_lo)}, {pct(r.cp_hi)}]% | "
-                f"[{pct(r.wilson_lo)}, {pct(r.wilson_hi)}]% | {pct(r.reached)}% |")
+                f"{pct(r.seed_lo)}-{pct(r.seed_hi)}% | {r.blown} | {pct(r.reached)}% |")
+base_rows = ["| links | single trajectory | library | diverged | 95% CP | reached |",
+             "|---:|---|---:|---:|---|---:|"]
+for _, r in per_base.sort_values(["n_links", "base", "library_size"]).iterrows():
+    base_rows.append(f"| {r.n_links} | {r.base} | {r.library_size} | {pct(r.fraction)}% | "
+                     f"[{pct(r.cp_lo)}, {pct(r.cp_hi)}]% | {pct(r.reached)}% |")
+metric_rows = ["| links | library | diverged, raw metric | diverged, wrapped | "
+               "reached, raw | reached, wrapped |", "|---:|---:|---:|---:|---:|---:|"]
+for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
+    metric_rows.append(f"| {r.n_links} | {r.library_size} | {pct(r.fraction_raw)}% | "
+                       f"{pct(r.fraction_wrapped)}% | {pct(r.reached_raw)}% | "
+                       f"{pct(r.reached_wrapped)}% |")
 
+#: the issue's targets for 21 trajectories (diverged at most, reached at least)
+TARGETS = {3: (0.02, 0.90), 5: (0.02, 0.90), 10: (0.03, 0.75)}
 per_links = {}
 for d in links:
     t = table[(table.n_links == d) & (table.limits == "none")].set_index("library_size")
-    lim = table[(table.n_links == d) & (table.limits != "none")]
-    av, tq = lim[lim.limits.str.startswith("joint")], lim[lim.limits.str.startswith("torque")]
+    pb = per_base[per_base.n_links == d]
     single = float(t.fraction.get(1, np.nan))
     with21 = float(t.fraction.get(21, np.nan))
+    reached21 = float(t.reached.get(21, np.nan))
     if np.isfinite(with21):
-        verdict = ("agrees" if with21 <= 0.05 and with21 <= single else "differs")
+        verdict = "agrees" if with21 <= 0.05 and with21 <= single else "differs"
+        cap, floor = TARGETS.get(int(d), (None, None))
+        target = (None if cap is None else
+                  "met" if with21 <= cap and reached21 >= floor else "not met")
     else:
-        verdict = "not measured (no 21-trajectory library in this profile)"
-    # trend from 1 trajectory to the largest library: CP intervals disjoint or not
+        verdict, target = "not measured (no 21-trajectory library in this profile)", None
     one, big = t.loc[t.index.min()], t.loc[t.index.max()]
     trend = ("more divergence with more trajectories" if big.cp_lo > one.cp_hi else
              "less divergence with more trajectories" if big.cp_hi < one.cp_lo else
              "no significant change")
+    lim = table[(table.n_links == d) & (table.limits != "none")]
     per_links[int(d)] = {
         "trend": trend, "single": single, "with_21": with21 if np.isfinite(with21) else None,
+        "reached_21": reached21 if np.isfinite(reached21) else None,
         "largest_size": int(t.index.max()), "at_largest": float(t.fraction.iloc[-1]),
-        "min_fraction": float(t.fraction.min()),
-        "size_of_min": int(t.fraction.idxmin()),
-        "angvel_diverged": int(av.k.sum()), "angvel_episodes": int(av.n.sum()),
-        "angvel_max_fraction": float(av.fraction.max()) if len(av) else None,
-        "torque_diverged": int(tq.k.sum()), "torque_episodes": int(tq.n.sum()),
-        "verdict_20_more": verdict,
+        "single_by_base": {b: float(g.fraction.iloc[0]) for b, g in
+                           pb[pb.library_size == pb.library_size.min()].groupby("base")},
+        "limited_diverged": int(lim.k.sum()), "limited_episodes": int(lim.n.sum()),
+        "verdict_20_more": verdict, "issue_target_21": target,
     }
-lim_all = table[table.limits != "none"]
 by_limit = {}
-for lim, g in lim_all.groupby("limits"):
+for lim, g in table[table.limits != "none"].groupby("limits"):
     by_limit[lim] = {"diverged": int(g.k.sum()), "episodes": int(g.n.sum()),
-                     "max_fraction": float(g.fraction.max()),
                      "verdict": "agrees" if int(g.k.sum()) == 0 else "differs"}
-angvel = {k: v for k, v in by_limit.items() if k.startswith("joint")}
-torque = {k: v for k, v in by_limit.items() if k.startswith("torque")}
-pick = lambda d, key: next(iter(d.values()))[key] if d else None  # noqa: E731
+raw_vs = {int(d): {"raw": float(g.fraction_raw.max()), "wrapped": float(g.fraction_wrapped.max())}
+          for d, g in metric_cmp.groupby("n_links")}
+weights = study.read_weights(args.data)
+weight_rows, weight_summary = ["| links | library | target weight | diverged, raw metric | "
+                               "diverged, wrapped |", "|---:|---:|---:|---:|---:|"], {}
+if weights is not None:
+    wt = weights.groupby(["n_links", "library_size", "target_weight", "metric"]).diverged.mean()
+    wt = wt.unstack("metric").reset_index()
+    for _, r in wt.sort_values(["n_links", "target_weight"]).iterrows():
+        weight_rows.append(f"| {r.n_links} | {r.library_size} | {r.target_weight:g} | "
+                           f"{pct(r.raw)}% | {pct(r.wrapped)}% |")
+    for d, g in wt.groupby("n_links"):
+        g = g.set_index("target_weight")
+        weight_summary[int(d)] = {"raw_at_lowest_weight": float(g.raw.iloc[0]),
+                                  "raw_at_weight_1": float(g.raw.get(1.0, np.nan)),
+                                  "wrapped_max": float(g.wrapped.max())}
 reason_lines = [f"{r.n_links} links, limits {r.limits}: {r.episodes} x {r.reason}"
                 for _, r in reasons.iterrows()]
 summary = {
-    "episodes_per_point": n_ep, "links": [int(d) for d in links],
-    "sizes": {int(d): [int(s) for s in sorted(table[table.n_links == d].library_size.unique())]
-              for d in links},
-    "per_links": per_links, "table_md": "\n".join(rows),
-    "by_limit": by_limit, "switching": switching,
-    "sizes_text": "; ".join(f"{int(d)} links: " + ", ".join(
-        str(int(x)) for x in sorted(table[table.n_links == d].library_size.unique()))
-        for d in links),
-    "angvel": {"diverged": pick(angvel, "diverged"), "episodes": pick(angvel, "episodes"),
-               "verdict": pick(angvel, "verdict")},
-    "torque": {"diverged": pick(torque, "diverged"), "episodes": pick(torque, "episodes"),
-               "verdict": pick(torque, "verdict")},
-    "reasons": reason_lines,
+    "episodes_per_point": n_ep, "seeds": int(n_seeds), "links": [int(d) for d in links],
+    "sizes_text": ", ".join(str(int(s)) for s in sizes),
+    "per_links": per_links, "table_md": "\n".join(rows), "base_md": "\n".join(base_rows),
+    "metric_md": "\n".join(metric_rows), "raw_vs_wrapped_max": raw_vs,
+    "weights_md": "\n".join(weight_rows), "weights": weight_summary,
+    "angvel": by_limit.get("angular velocity 2 rad/s", {}),
+    "torque": by_limit.get("torque 10 N m", {}),
+    "integrator": integrator,
     "reasons_md": "\n".join(f"- {r}" for r in reason_lines) or "- none",
-    "episode_steps": int(table.episode_steps.max()),
+    "episode_steps": params["episode_steps"], "receding_steps": params["receding_steps"],
+    "jump_steps": params["jump_steps"],
 }
-summary["per_links"]
+summary["per_links"]  # noqa: B018
 
 # %%
 common.update_numbers(args.figures, "divergence", summary)

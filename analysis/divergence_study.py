@@ -28,8 +28,14 @@ Without limits, the episodes are also run with the plant integrated in 5 RK4 sub
 integrator's, one that stays is the controller's. With ``metric`` variants the base-ahead
 libraries are also evaluated with the paper's raw Euclidean metric on unwrapped angles.
 
-Writes ``<out>/d<links>_s<seed>.parquet`` (one row per episode and configuration) and
-``params.json``; a file whose parameters match is reused, so an interrupted study resumes.
+A last check tests the earlier explanation of divergence ("the target offset dominates the
+nearest neighbour") against the periodic-angle one: the base-ahead 21-trajectory library of
+the first seed (3 and 5 links) with the target offset weighted 0.1-3 in either metric
+(:func:`weight_check`, ``weights.parquet``).
+
+Writes ``<out>/d<links>_s<seed>.parquet`` (one row per episode and configuration),
+``weights.parquet``, ``params.json`` and, last, ``done.json``; a file whose parameters match is
+reused, so an interrupted study resumes.
 """
 
 from __future__ import annotations
@@ -186,7 +192,40 @@ def run_one(study: Study, d: int, seed: int) -> pd.DataFrame:
     log.info("%d links, seed %d: build %.0f s, evaluation %.0f s", d, seed, t_build,
              time.perf_counter() - tic - t_build)
     df["build_s"] = t_build
+    df["wall_s"] = time.perf_counter() - tic
     return df
+
+
+#: Weights on the target offset (the first two internal coordinates) in the metric, for the
+#: test of the "target offset dominates the nearest neighbour" explanation.
+TARGET_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
+
+
+def weight_check(study: Study, d: int, seed: int, size: int) -> pd.DataFrame:
+    """The base-ahead library of ``size`` trajectories under both metrics with the target
+    offset weighted by each of :data:`TARGET_WEIGHTS` (no limits): if the target offset
+    dominated the nearest neighbour, a smaller weight would reduce divergence."""
+    import torch
+
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+
+    sw, spec, st, res = build(study, d, seed)
+    nb = len(study.bases)
+    lib = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu)).subset(
+        [study.bases.index("ahead"), *range(nb, nb + size - 1)])
+    rows = []
+    for w in TARGET_WEIGHTS:
+        scale = torch.ones_like(lib.scale)
+        scale[:2] = w
+        weighted = TrajectoryLibrary(z=lib.z, u=lib.u, K=lib.K, V0=lib.V0, Vz=lib.Vz,
+                                     Vzz=lib.Vzz, trajectory=lib.trajectory, scale=scale,
+                                     period=lib.period, metadata=dict(lib.metadata))
+        for metric in ("raw", "wrapped"):
+            ep = _episodes(spec, sw, weighted, LIMITS[0], metric)
+            rows.append(pd.DataFrame({"n_links": d, "seed": seed, "library_size": size,
+                                      "target_weight": w, "metric": metric,
+                                      "episode": np.arange(study.episodes), **ep}))
+    return pd.concat(rows, ignore_index=True)
 
 
 def run(out: Path, study: Study = Study()) -> Path:
@@ -195,12 +234,16 @@ def run(out: Path, study: Study = Study()) -> Path:
 
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
-    params = asdict(study)
+    params = json.loads(json.dumps(asdict(study)))  # as JSON reads it back (lists)
     pfile = out / "params.json"
-    if pfile.is_file() and json.loads(pfile.read_text()) != json.loads(json.dumps(params)):
+    if pfile.is_file() and json.loads(pfile.read_text()) != params:
         for old in out.glob("d*_s*.parquet"):  # another study: its files are not ours
             old.unlink()
     pfile.write_text(json.dumps(params, indent=2) + "\n")
+    done = out / "done.json"
+    if done.is_file() and json.loads(done.read_text()).get("params") == params:
+        return out
+    done.unlink(missing_ok=True)
     for d in study.links:  # fewest links first: early results while the rest runs
         for seed in study.seeds:
             path = out / f"d{d}_s{seed}.parquet"
@@ -210,12 +253,45 @@ def run(out: Path, study: Study = Study()) -> Path:
             tmp = path.with_suffix(".tmp")
             df.to_parquet(tmp, index=False)
             os.replace(tmp, path)  # whole files only: an interrupted run resumes here
+    weights = out / "weights.parquet"
+    if not weights.is_file():
+        size = 21 if 21 in study.sizes else max(study.sizes)
+        frames = [weight_check(study, d, study.seeds[0], size) for d in study.links if d <= 5]
+        if frames:
+            tmp = weights.with_suffix(".tmp")
+            pd.concat(frames, ignore_index=True).to_parquet(tmp, index=False)
+            os.replace(tmp, weights)
+    df = read(out)
+    col = "wall_s" if "wall_s" in df else "build_s"  # files of an earlier version: builds only
+    wall = float(df.groupby(["n_links", "seed"])[col].first().sum())
+    # the pipeline's completion marker: analysis.common.run_dirs then reads this directory
+    done.write_text(json.dumps({"params": params, "wall_time_s": round(wall, 1),
+                                "rows": len(df)}, indent=2) + "\n")
     return out
 
 
 def read(out: Path) -> pd.DataFrame:
-    return pd.concat([pd.read_parquet(p) for p in sorted(out.glob("d*_s*.parquet"))],
-                     ignore_index=True)
+    """Every episode row of the study in ``out``."""
+    return read_dirs([out])
+
+
+def read_dirs(dirs) -> pd.DataFrame:
+    """Every episode row of the studies in ``dirs``."""
+    files = [p for d in dirs for p in sorted(Path(d).glob("d*_s*.parquet"))]
+    if not files:
+        raise SystemExit(f"no divergence-study files in {[str(d) for d in dirs]}")
+    return pd.concat([pd.read_parquet(p) for p in files], ignore_index=True)
+
+
+def read_weights(dirs) -> pd.DataFrame | None:
+    """The target-weight check's rows (None if no study in ``dirs`` has one)."""
+    files = [Path(d) / "weights.parquet" for d in dirs if (Path(d) / "weights.parquet").is_file()]
+    return pd.concat([pd.read_parquet(p) for p in files], ignore_index=True) if files else None
+
+
+def params_of(dirs) -> dict:
+    """The :class:`Study` parameters of the first of ``dirs``."""
+    return json.loads((Path(list(dirs)[0]) / "params.json").read_text())
 
 
 def main(argv: list[str] | None = None) -> None:

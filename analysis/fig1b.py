@@ -111,7 +111,8 @@ fig = plt.figure(figsize=(11, 4.8))
 ax = fig.add_subplot(1, 2, 1, projection="3d")
 colors = plt.cm.tab10(np.arange(len(proj)) % 10)
 for c, (j, y) in zip(colors, proj.items(), strict=True):
-    ax.plot(*y.T, lw=0.9, color=c, label=f"trajectory {j}" + ("" if j in far else " (stops)"))
+    steady = "" if j in far else " (within 2 m of its target: not steady)"
+    ax.plot(*y.T, lw=0.9, color=c, label=f"trajectory {j}{steady}")
     ax.scatter(*y[0], color=c, marker="o", s=18)
 for k, setter in enumerate((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)):
     setter(f"PC {k + 1} ({100 * pca.explained[k]:.1f}%)", fontsize=8)

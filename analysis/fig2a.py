@@ -8,11 +8,13 @@
 # Data: the `steps` and `episodes` tables of the `fig2` run (`experiment=fig2`: 5 links, a
 # library of receding-horizon trajectories, closed-loop episodes from a straight swimmer at
 # rest with a target 5 m away in a random direction). Drawn: the swimmer at the start, then
-# frames of the episode whose target lies most nearly ahead (among those that reached it),
+# frames of the episode whose target lies most nearly ahead (among those that end stopped at
+# the target; else among those that reached it; else among all),
 # and its distance and speed over time with the phases marked: braking begins (the last
 # moment at 95% of the peak speed before the target is reached),
 # reached (nose within the reach radius), stopped (reached and CoM speed < 0.05 m/s).
-# The swimmer's geometry comes from the run's `config.yaml`.
+# The title says what the drawn episode did (reached, stopped, its final distance and speed),
+# computed from its rows. The swimmer's geometry comes from the run's `config.yaml`.
 #
 #     python -m analysis.fig2a [--data RUN_DIR] [--figures docs/figures]
 
@@ -33,6 +35,7 @@ d = int(episodes.n_links.iloc[0])
 swimmer = common.swimmer_for(run, d)
 reach = float(common.run_config(run).get("evaluate", {}).get("reach_radius", 0.3))
 dt = swimmer.dt
+STOP_SPEED = 0.05  # m/s: "stopped" is within the reach radius and slower than this
 
 # %%
 def target_angle(g):
@@ -43,15 +46,18 @@ def target_angle(g):
 
 per_ep = {int(e): g.sort_values("step") for e, g in steps.groupby("episode")}
 angles = {e: target_angle(g) for e, g in per_ep.items()}
-reached = episodes[np.isfinite(episodes.time_to_target) & ~episodes.diverged].episode.tolist()
-pool = reached or list(per_ep)
+# prefer an episode that ends stopped at the target, then one that reached it, then any
+ok = ~episodes.diverged
+reached = episodes[np.isfinite(episodes.time_to_target) & ok]
+stopped = reached[(reached.final_distance <= reach) & (reached.final_speed < STOP_SPEED)]
+pool = stopped.episode.tolist() or reached.episode.tolist() or list(per_ep)
 shown = min(pool, key=lambda e: abs(angles[e]))
 g = per_ep[shown]
 alive = g.alive.to_numpy()
 X = torch.tensor(common.stack(g.state))
 joints = swimmer.joints(X, check=False).numpy()  # (T, d+1, 2), nose first
 dist, speed = g.distance.to_numpy(), g.speed.to_numpy()
-phases = M.swim_phases(dist, speed, radius=reach)
+phases = M.swim_phases(dist, speed, radius=reach, stop_speed=STOP_SPEED)
 target = g[["target_x", "target_y"]].to_numpy()[0]
 phases  # noqa: B018 (the notebook cell's output)
 
@@ -66,6 +72,20 @@ extra = [int(i) for i in np.linspace(0, end, 8).round()[1:] if min(
     abs(int(i) - k) for k in named) > 0.08 * end]
 frames = sorted(set(named) | set(extra[: max(0, 7 - len(named))] + [end]))
 frames = [i for i in frames if alive[i]]
+
+# the title states what the drawn episode did (a figure's title says what it draws)
+last = np.flatnonzero(alive)[-1] if alive.any() else 0
+ending = f"ends {dist[last]:.2f} m from the target at {speed[last]:.2f} m/s"
+if phases.reached >= 0 and phases.stopped >= 0:
+    outcome = (f"reaches it at {phases.reached * dt:.1f} s, brakes and stops at "
+               f"{phases.stopped * dt:.1f} s, {ending}")
+elif phases.reached >= 0:
+    outcome = f"reaches it at {phases.reached * dt:.1f} s but does not stop; {ending}"
+else:
+    outcome = f"does not reach it; {ending}"
+if not alive.all():
+    outcome += f" (diverged at {last * dt:.1f} s)"
+outcome  # noqa: B018 (the notebook cell's output)
 
 fig = plt.figure(figsize=(10, 9))
 gs = fig.add_gridspec(2, 1, height_ratios=[2.2, 1])
@@ -102,6 +122,7 @@ ax.set_ylim(lo[1] - (len(frames) - 1) * H, hi[1])
 ax.set_aspect("equal")
 ax.set_yticks([])
 ax.set_xlabel("x (m)")
+ax.set_ylabel("frames, top to bottom (each row: y in m, shifted down)")
 
 ax2 = fig.add_subplot(gs[1])
 t = g.time.to_numpy()
@@ -113,10 +134,11 @@ for p, name, ls in ((phases.braking, "braking begins", "--"),
     if p >= 0:
         ax2.axvline(p * dt, color="gray", ls=ls, label=f"{name}, {p * dt:.1f} s")
 ax2.set_xlabel("time (s)")
+ax2.set_ylabel("distance (m), speed (m/s)")
 ax2.grid(alpha=0.3)
 ax2.legend(fontsize=8, ncol=3)
-fig.suptitle(f"Fig. 2a: a {d}-link swimmer (nose: red dot) swims to a ring target, brakes, "
-             f"stops (episode {shown}; red line: nose trail)", fontsize=10)
+fig.suptitle(f"Fig. 2a: a {d}-link swimmer (nose: red dot) and a ring target: {outcome} "
+             f"(episode {shown}; red line: nose trail)", fontsize=10)
 fig.tight_layout()
 common.save(fig, args.figures, "fig2a")
 

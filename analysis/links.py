@@ -37,7 +37,8 @@ for d, g in rh[rh.trajectory == 0].groupby("n_links"):
     rows[int(d)] = {
         "state_dim": 4 + 2 * int(d), "receding_steps": len(g),
         "rh_time_to_target_s": M.first_within(dist, RADIUS, dt),
-        "rh_final_distance_m": float(dist[-1]), "rh_peak_speed_m_s": float(v.max()),
+        "rh_start_distance_m": float(dist[0]), "rh_final_distance_m": float(dist[-1]),
+        "rh_peak_speed_m_s": float(v.max()),
         "lib_time_to_target_s": float(e.time_to_target.median()) if len(e) else None,
         "lib_final_distance_m": float(e.final_distance.median()) if len(e) else None,
         "lib_diverged": int(e.diverged.sum()) if len(e) else None,
@@ -49,22 +50,40 @@ rows  # noqa: B018 (the notebook cell's output)
 d = np.array(sorted(rows))
 get = lambda k: np.array([np.nan if rows[i][k] is None else rows[i][k] for i in d])  # noqa: E731
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
-axes[0].plot(d, get("rh_time_to_target_s"), "o-", label="receding-horizon DDP")
-axes[0].plot(d, get("lib_time_to_target_s"), "s--", label="single-trajectory library")
+
+
+def plot(ax, key, style, label=None, floor=None):
+    """One series, left out (no legend entry) when every value is n/a."""
+    y = get(key)
+    if not np.isfinite(y).any():
+        return
+    (ax.semilogy if floor else ax.plot)(d, y if floor is None else np.maximum(y, floor), style,
+                                        label=label)
+
+
+plot(axes[0], "rh_time_to_target_s", "o-", "receding-horizon DDP")
+plot(axes[0], "lib_time_to_target_s", "s--", "single-trajectory library")
 axes[0].set_ylabel(f"time to within {RADIUS} m (s)")
-axes[1].semilogy(d, np.maximum(get("rh_final_distance_m"), 1e-4), "o-", label="receding-horizon")
-axes[1].semilogy(d, np.maximum(get("lib_final_distance_m"), 1e-4), "s--", label="library")
+plot(axes[1], "rh_final_distance_m", "o-", "receding-horizon", floor=1e-4)
+plot(axes[1], "lib_final_distance_m", "s--", "library", floor=1e-4)
+axes[1].set_yscale("log")
 axes[1].axhline(RADIUS, color="gray", ls=":", lw=0.8)
 axes[1].set_ylabel("final nose-target distance (m, floor 1e-4)")
-axes[2].plot(d, get("rh_peak_speed_m_s"), "o-")
+plot(axes[2], "rh_peak_speed_m_s", "o-")
 axes[2].set_ylabel("peak CoM speed (m/s)")
 for ax in axes:
     ax.set_xlabel("links")
     ax.set_xticks(d)
     ax.grid(alpha=0.3, which="both")
-axes[0].legend(fontsize=8)
-axes[1].legend(fontsize=8)
-fig.suptitle("Swimming to a target 5 m ahead from rest, by link count (N = 40)", fontsize=11)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    if not ax.lines:
+        ax.text(0.5, 0.5, "n/a for every link count", ha="center", transform=ax.transAxes)
+# the task as the data has it (start distance, horizon), not as the preset is meant to be
+start = float(np.median([r["rh_start_distance_m"] for r in rows.values()]))
+horizons = ", ".join(str(int(h)) for h in sorted(rh.horizon.unique()))
+fig.suptitle(f"Swimming to a target {start:.1f} m ahead from rest, by link count "
+             f"(N = {horizons})", fontsize=11)
 fig.tight_layout()
 common.save(fig, args.figures, "links")
 

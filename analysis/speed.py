@@ -31,6 +31,12 @@ s = s[s.batch == s.batch.min()]
 rs = common.read(args.data, "receding_speed").sort_values("n_links")
 DT = 0.05
 
+
+def horizons(frame):
+    """The horizons the rows were timed at, as the title states them."""
+    return ", ".join(str(int(h)) for h in sorted(frame.horizon.unique())) or "n/a"
+
+
 # %%
 fits = {}
 for q, g in s.groupby("q_model"):
@@ -69,14 +75,14 @@ for q, g in s.groupby("q_model"):
            colors.get(q, "k"), f"{q}: ~ n^{common.fmt(fits[q]['exponent'])}")
 ax.set_xlabel("state dimension n = 4 + 2d")
 ax.set_ylabel("seconds per DDP iteration")
-ax.set_title("one DDP iteration from scratch (N = 40, 1 thread)", fontsize=10)
+ax.set_title(f"one DDP iteration from scratch (N = {horizons(s)}, 1 thread)", fontsize=10)
 if len(rs):
     fitted(ax2, rs.internal_dim, rs.s_per_step_mean, p_rh, c_rh, "tab:green",
            f"collocation: ~ nz^{common.fmt(p_rh)}")
 ax2.axhline(DT, color="gray", ls=":", lw=1, label=f"real time: dt = {DT} s")
 ax2.set_xlabel("internal state dimension nz = 2d + 3")
 ax2.set_ylabel("seconds per receding-horizon step")
-ax2.set_title("one warm-started receding-horizon step (N = 40)", fontsize=10)
+ax2.set_title(f"one warm-started receding-horizon step (N = {horizons(rs)})", fontsize=10)
 for a, dims in ((ax, s.state_dim), (ax2, rs.internal_dim)):
     ticks = sorted(dims.unique())
     a.set_xticks(ticks, [str(x) for x in ticks])

@@ -67,8 +67,12 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     assert set(manifest) == set(FIGURES)
     dirs = {d for v in manifest.values() for d in v}
     assert dirs and all((Path(d) / "done.json").is_file() for d in dirs)
-    # 2 divergence libraries x 3 limit settings (none, angular velocity, torque)
-    assert len(manifest["divergence"]) == 2 * len(analysis_all.LIMITS) == 6
+    # the divergence study: one directory, finished (its done.json), with one file per link
+    # count and library seed of the tiny profile's study
+    study = analysis_all.PROFILES["tiny"].divergence
+    (study_dir,) = manifest["divergence"]
+    assert len(list(Path(study_dir).glob("d*_s*.parquet"))) == len(study.links) * len(
+        study.seeds)
     stamp = {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs}
     analysis_all.main([*argv, "--only", "fig2b"])
     assert {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs} == stamp
