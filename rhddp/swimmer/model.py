@@ -93,8 +93,9 @@ class Swimmer(SwimmerGeometry):
             ``+ Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k``, with ``G = Pᵀ diag(m) P`` where
             ``x̄_i = Σ_k P_ik t̂_k`` are the link centres about the centre of mass
             (``P_ik = B_ik l_k``). Nothing else changes (the centre of mass, drag, torques).
-            These equations do not conserve energy (drag-free, a 3-link swimmer loses about a
-            third of its kinetic energy in 2 s). They run on the torch backend only: with
+            These equations do not conserve energy (drag-free, zero torque, 3 links, 2 s: the
+            kinetic energy changed by factors 0.54 to 2.42 over 32 random starts,
+            docs/design.md §2). They run on the torch backend only: with
             ``"rlpy"``, ``backend="auto"`` uses torch and ``backend="numba"`` is refused.
         dtype: ``torch.float64`` or ``torch.float32``; inputs must match it.
         backend: ``"auto"`` (default) steps plain CPU tensors with the compiled numba kernel
