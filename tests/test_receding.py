@@ -120,6 +120,22 @@ def swim_and_stop(n_links: int, target_offset, steps: int, horizon: int = 40):
     return rh, sim.metrics()
 
 
+def test_library_controller_swims_brakes_and_stops_reduced():
+    """The slow test below in a reduced form that runs in the default suite (~2 s): 3 links,
+    a target 2 m ahead, 160 steps. The swimmer must get going (its centre-of-mass speed
+    exceeds 0.1 m/s at some point), then brake and stop on the target."""
+    rh, m = swim_and_stop(3, (-2.0, 0.0), 160)
+    assert not bool(m["diverged"].item())
+    assert m["final_distance"].item() < 0.3
+    assert m["final_speed"].item() < 0.05
+    sw = Swimmer(3)
+    speed = torch.linalg.vector_norm(rh.X[0, :, sw.VEL], dim=-1)
+    assert speed.max().item() > 0.1  # it swam, rather than drifting onto the target
+    assert speed[-20:].max().item() < 0.5 * speed.max().item()  # and braked
+    sweeps = rh.sweeps[:, 1:].flatten().double()
+    assert sweeps.median().item() <= 3
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("n_links", "offset", "steps"),
