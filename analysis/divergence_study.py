@@ -85,8 +85,16 @@ class Study:
     jump_steps: tuple[int, ...] = (150, 250)
     raw_metric: bool = True
     substeps: int = 5
+    equations: str = "exact"
+    reward_form: str = "paper"
+    weight_check: bool = True
     method: int = METHOD
 
+
+#: The RLPy/GRL ports' equations and reward (issue 14, item 4): does the paper's divergence
+#: follow from them? Torch backend only (slow), so smaller.
+RLPY = Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 21),
+             equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
 
 QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
               episode_steps=300, jump_steps=(100, 200))
@@ -115,8 +123,8 @@ def build(study: Study, d: int, seed: int):
     from rhddp.receding import base_task, receding_horizon, sample_tasks
 
     spec = _spec(study, d)
-    sw = make_swimmer(spec.swimmer)
-    st = dataclasses.replace(receding_settings(spec), seed=seed)
+    sw = make_swimmer(spec.swimmer, equations=study.equations)
+    st = dataclasses.replace(receding_settings(spec), seed=seed, reward_form=study.reward_form)
     bases = [base_task(sw, 5.0, BASES[b]) for b in study.bases]
     xs, ts = sample_tasks(sw, max(study.sizes) - 1, seed=seed,
                           distance=tuple(spec.library.distance))
@@ -163,8 +171,8 @@ def run_one(study: Study, d: int, seed: int) -> pd.DataFrame:
     t_build = time.perf_counter() - tic
     lib_all = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
     nb = len(study.bases)
-    fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps))
-            if study.substeps > 1 else None)
+    fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps),
+                         equations=study.equations) if study.substeps > 1 else None)
     rows = []
     for bi, base in enumerate(study.bases):
         for size in study.sizes:
@@ -228,20 +236,32 @@ def weight_check(study: Study, d: int, seed: int, size: int) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
+def _json(value):
+    return json.loads(json.dumps(value))  # as JSON reads it back (tuples become lists)
+
+
+def _same(old: dict, new: dict) -> bool:
+    """The parameters of an earlier run equal ``new``; a field added to :class:`Study` since
+    counts as equal when ``new`` has its default (what the earlier run did)."""
+    defaults = _json(asdict(Study()))
+    old = {**{k: v for k, v in defaults.items() if k not in old}, **old}
+    return old == new
+
+
 def run(out: Path, study: Study = Study()) -> Path:
     """Run (or reuse) the study into ``out``; returns ``out``."""
     import torch
 
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
-    params = json.loads(json.dumps(asdict(study)))  # as JSON reads it back (lists)
+    params = _json(asdict(study))
     pfile = out / "params.json"
-    if pfile.is_file() and json.loads(pfile.read_text()) != params:
+    if pfile.is_file() and not _same(json.loads(pfile.read_text()), params):
         for old in out.glob("d*_s*.parquet"):  # another study: its files are not ours
             old.unlink()
     pfile.write_text(json.dumps(params, indent=2) + "\n")
     done = out / "done.json"
-    if done.is_file() and json.loads(done.read_text()).get("params") == params:
+    if done.is_file() and _same(json.loads(done.read_text()).get("params", {}), params):
         return out
     done.unlink(missing_ok=True)
     for d in study.links:  # fewest links first: early results while the rest runs
@@ -254,7 +274,7 @@ def run(out: Path, study: Study = Study()) -> Path:
             df.to_parquet(tmp, index=False)
             os.replace(tmp, path)  # whole files only: an interrupted run resumes here
     weights = out / "weights.parquet"
-    if not weights.is_file():
+    if study.weight_check and not weights.is_file():
         size = 21 if 21 in study.sizes else max(study.sizes)
         frames = [weight_check(study, d, study.seeds[0], size) for d in study.links if d <= 5]
         if frames:
@@ -299,12 +319,14 @@ def main(argv: list[str] | None = None) -> None:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("outputs/analysis/divergence-study"))
     ap.add_argument("--quick", action="store_true", help="a small study (minutes)")
+    ap.add_argument("--rlpy", action="store_true",
+                    help="the RLPy/GRL equations and reward (torch backend; slow)")
     ap.add_argument("--links", type=int, nargs="+")
     ap.add_argument("--seeds", type=int, nargs="+")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
-    study = QUICK if a.quick else Study()
+    study = QUICK if a.quick else RLPY if a.rlpy else Study()
     if a.links:
         study = dataclasses.replace(study, links=tuple(a.links))
     if a.seeds:

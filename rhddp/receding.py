@@ -77,7 +77,8 @@ class RecedingResult:
 
 
 def _task(swimmer, st: RecedingSettings) -> SwimmerTask:
-    return SwimmerTask(swimmer, cx=st.cx, cu=st.cu, coordinates="internal")
+    return SwimmerTask(swimmer, cx=st.cx, cu=st.cu, coordinates="internal",
+                       reward=st.reward_form)
 
 
 def _cold_start(swimmer, B: int, st: RecedingSettings, noise: float | None = None,

@@ -44,6 +44,9 @@ class RecedingSettings:
     plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
     ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
     cx, cu: reward weights (eq. 8; defaults: :class:`rhddp.swimmer.params.RewardWeights`).
+    reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
+        studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
+        config key.
     """
 
     horizon: int = 40
@@ -56,6 +59,7 @@ class RecedingSettings:
     ddp: DDPSettings = field(default_factory=default_ddp)
     cx: float = _REWARD.cx
     cu: float = _REWARD.cu
+    reward_form: str = "paper"
 
     def __post_init__(self) -> None:
         for name in ("horizon", "first_iterations", "warm_iterations"):
