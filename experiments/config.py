@@ -11,8 +11,7 @@ Hydra itself rejects an unknown group or option. Ranges (``3 <= n_links <= 10``,
 
 The groups that configure a library object do not restate its defaults: their schemas are
 generated from the library's dataclasses (:func:`schema_of`, :mod:`experiments.schema`), and
-:func:`to_library` turns a
-validated group back into one. So each default lives in one place:
+:func:`to_library` turns a validated group back into one. So each default lives in one place:
 
 - ``swimmer``: :class:`rhddp.swimmer.params.SwimmerParams`;
 - ``solver``: :func:`rhddp.receding.default_ddp`, the rest :class:`rhddp.ddp.DDPSettings`;
