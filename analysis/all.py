@@ -234,6 +234,8 @@ def main(argv: list[str] | None = None) -> None:
     if str(a.results) != "-":
         results.render(a.figures / common.NUMBERS, a.results, figures=a.figures)
         log.info("results page: %s", a.results)
+        if default:
+            results.render_readme(a.figures / common.NUMBERS, REPO / "README.md")
     log.info("profile %s: experiments %.0f s, all %.0f s; figures in %s", a.profile, t_exp,
              time.perf_counter() - tic, a.figures)
 

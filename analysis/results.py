@@ -7,7 +7,8 @@ the value at that path in ``numbers.json`` (written by the figure scripts), form
 Python's format spec (``{{fig1b.period_s:.2f}}``); a missing or null value renders as
 ``n/a``. ``{{figures}}`` is the figures directory relative to the page. Nothing on the page
 is typed in by hand that no command reproduces: the prose quotes the paper and states rules,
-the numbers come from the data.
+the numbers come from the data. The README's results paragraph is rendered the same way
+(``analysis/readme_template.md``, between marker lines), so the two cannot disagree.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ from typing import Any
 from analysis.common import FIGURES, NUMBERS, REPO
 
 TEMPLATE = Path(__file__).with_name("results_template.md")
+#: The README's measured-results paragraph: rendered from the same numbers as the results
+#: page, between these two marker lines of README.md.
+README_TEMPLATE = Path(__file__).with_name("readme_template.md")
+README_BEGIN = "<!-- results: rendered by analysis.results from docs/figures/numbers.json -->"
+README_END = "<!-- /results -->"
 FIELD = re.compile(r"\{\{\s*([A-Za-z0-9_.\-]+)\s*(?::([^}]*))?\}\}")
 MISSING = "n/a"
 
@@ -77,12 +83,36 @@ def render(numbers_path: Path, out: Path, *, figures: Path | None = None,
     return out
 
 
+def render_readme(numbers_path: Path, readme: Path, *,
+                  template: Path = README_TEMPLATE) -> str:
+    """README.md's text with the block between :data:`README_BEGIN` and :data:`README_END`
+    rendered from ``numbers_path`` (``readme_template.md``); written back when it changed."""
+    numbers = json.loads(Path(numbers_path).read_text())
+    text = Path(readme).read_text()
+    if README_BEGIN not in text or README_END not in text:
+        raise ValueError(f"{readme} lacks the results markers {README_BEGIN!r} ... "
+                         f"{README_END!r}")
+    head, rest = text.split(README_BEGIN, 1)
+    _, tail = rest.split(README_END, 1)
+    block = fill(Path(template).read_text(), numbers, "docs/figures").strip()
+    new = f"{head}{README_BEGIN}\n{block}\n{README_END}{tail}"
+    if new != text:
+        tmp = Path(readme).with_name(f".{Path(readme).name}.tmp")
+        tmp.write_text(new)
+        os.replace(tmp, readme)
+    return new
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--numbers", type=Path, default=FIGURES / NUMBERS)
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "results.md")
+    ap.add_argument("--readme", type=Path, default=REPO / "README.md",
+                    help="also render this README's results block ('-': none)")
     a = ap.parse_args(argv)
     print(render(a.numbers, a.out))
+    if str(a.readme) != "-":
+        render_readme(a.numbers, a.readme)
 
 
 if __name__ == "__main__":
