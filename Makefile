@@ -46,3 +46,12 @@ clean:
 .PHONY: figures
 figures: $(STAMP)
 	TQDM_DISABLE=1 $(BIN)/python -m analysis.all
+
+# The analysis scripts (jupytext percent files) as .ipynb notebooks in notebooks/ (gitignored:
+# the .py files are the source; README "Notebooks"). Needs the `notebooks` extra.
+.PHONY: notebooks
+notebooks: $(STAMP)
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,notebooks]'
+	mkdir -p notebooks
+	for f in $$(grep -l '^# %%' analysis/*.py); do \
+		$(BIN)/jupytext --quiet --to ipynb --output notebooks/$$(basename $$f .py).ipynb $$f; done

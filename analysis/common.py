@@ -7,7 +7,9 @@ resolved ``config.yaml``. Which runs: ``--data`` (run directories, or sweep dire
 finished runs are all read); without it, the run directories that ``python -m analysis.all``
 last used for that script in the default profile (``outputs/analysis/manifest.json``; other
 profiles: ``manifest-<profile>.json``, pass ``--manifest``), so that a script, or the notebook
-jupytext opens from it, can be re-run on its own.
+jupytext opens from it, can be re-run on its own. A notebook has no command line: it takes
+its arguments from ``$ANALYSIS_ARGS`` (e.g. ``--manifest outputs/analysis/manifest-quick.json``).
+Tables are read through the installed reader :mod:`experiments.readers`.
 
 Numbers go into ``<figures>/numbers.json``, one section per script, which
 :mod:`analysis.results` quotes in ``docs/results.md``.
@@ -74,7 +76,10 @@ def parse_args(key: str, description: str, argv: list[str] | None = None, *,
 
 
 def _in_notebook() -> bool:
-    return "ipykernel" in sys.modules
+    """Running in a Jupyter kernel (not merely with ipykernel imported, as in a test)."""
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython is not None else None
+    return type(shell).__name__ == "ZMQInteractiveShell"
 
 
 def manifest_entry(path: Path, key: str) -> list[Path]:

@@ -122,7 +122,8 @@ ax.set_ylim(lo[1] - (len(frames) - 1) * H, hi[1])
 ax.set_aspect("equal")
 ax.set_yticks([])
 ax.set_xlabel("x (m)")
-ax.set_ylabel("frames, top to bottom (each row: y in m, shifted down)")
+ax.set_ylabel("frames, top to bottom (each row: y in m, shifted down)", fontsize=8)
+ax.yaxis.set_label_position("right")  # the left margin holds the frames' times
 
 ax2 = fig.add_subplot(gs[1])
 t = g.time.to_numpy()
@@ -137,8 +138,8 @@ ax2.set_xlabel("time (s)")
 ax2.set_ylabel("distance (m), speed (m/s)")
 ax2.grid(alpha=0.3)
 ax2.legend(fontsize=8, ncol=3)
-fig.suptitle(f"Fig. 2a: a {d}-link swimmer (nose: red dot) and a ring target: {outcome} "
-             f"(episode {shown}; red line: nose trail)", fontsize=10)
+fig.suptitle(f"Fig. 2a: a {d}-link swimmer (nose: red dot) and a ring target (episode {shown}; "
+             f"red line: nose trail)\n{outcome}", fontsize=10)
 fig.tight_layout()
 common.save(fig, args.figures, "fig2a")
 
