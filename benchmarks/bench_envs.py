@@ -5,6 +5,12 @@
     ``SyncVectorEnv`` of the single env (``vectorization_mode="sync"``), at 1, 64 and 1024
     sub-environments, 10 links, in the same run: median over repeats of the steps/s of a
     block of steps with pre-drawn random actions.
+(c) Single-env speed: steps per second of one ``rhddp/Swimmer-v0`` at 3 and 10 links,
+    through ``gym.make`` (its wrappers) and ``env.unwrapped``, next to Gymnasium's MuJoCo
+    ``Swimmer-v5`` (3 links) measured in the same run, and the ratios against it. MuJoCo is
+    optional (``pip install -e '.[bench]'``); without it that column is skipped with a message.
+    Also the vector env at 1024 ten-link swimmers against the raw batched kernel
+    (``Swimmer._kernel.step`` on the same batch), in the same run.
 (b) Reference scores with the default task (targets 1-4 m away in any direction, 10 s
     episodes): mean ± std of the episode return, success rate (nose within 0.3 m and CoM
     slower than 0.1 m/s at the end) and divergence rate, for 3, 5 and 10 links, for a random
@@ -14,6 +20,8 @@
     with ``seed=SEED + i``: every policy meets the same starts and targets.
 
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_envs.py [--quick] [--out FILE]
+    OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_envs.py --skip-throughput --skip-scores \
+        --out docs/results/env_speed.md        # (c) only
 
 ``--out FILE`` writes the tables as markdown (or as JSON if FILE ends in ``.json``).
 """
@@ -76,6 +84,85 @@ def throughput(counts: tuple[int, ...], n_links: int, budget: float, repeats: in
         print(f"  {n:5d} envs: vector {row['vector_entry_point']:10.0f} steps/s, "
               f"sync {row['sync']:8.0f} steps/s, ratio {row['ratio']:.1f}", flush=True)
     return rows
+
+
+# ---------------------------------------------------------------------- (c) single env
+def _rate(step, actions: np.ndarray, repeats: int) -> float:
+    """Median over ``repeats`` of the steps/s of ``step`` over ``actions`` (no resets: the
+    episodes are made long enough)."""
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for a in actions:
+            step(a)
+        rates.append(len(actions) / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def _single(env, steps: int, repeats: int) -> dict:
+    rng = np.random.default_rng(0)
+    box = env.action_space
+    actions = rng.uniform(box.low, box.high, (steps, *box.shape)).astype(box.dtype)
+    env.reset(seed=0)
+    env.step(actions[0])  # warm-up (numba dispatch, first-step checks)
+    # interleaved, so that a change in the machine's load hits both alike
+    wrapped, unwrapped = [], []
+    for _ in range(repeats):
+        wrapped.append(_rate(env.step, actions, 1))
+        unwrapped.append(_rate(env.unwrapped.step, actions, 1))
+    return {"wrapped": statistics.median(wrapped), "unwrapped": statistics.median(unwrapped)}
+
+
+def single_env(steps: int, repeats: int) -> tuple[list[dict], str]:
+    """Rows ``{"env", "links", "wrapped", "unwrapped"}`` (steps/s) and a note (MuJoCo absent)."""
+    rows, note = [], ""
+    try:
+        mujoco = gym.make("Swimmer-v5", max_episode_steps=10 * steps)
+    except Exception as exc:  # gymnasium[mujoco] not installed
+        mujoco = None
+        note = (f"Gymnasium's MuJoCo Swimmer-v5 is not available ({type(exc).__name__}: "
+                f"{exc}); install the benchmark extra, pip install -e '.[bench]', for it")
+        print("  " + note, flush=True)
+    if mujoco is not None:
+        rows.append({"env": "MuJoCo Swimmer-v5", "links": 3, **_single(mujoco, steps, repeats)})
+        mujoco.close()
+    for d in (3, 10):
+        env = gym.make(ENV_ID, n_links=d, time_limit=1e9)  # one episode throughout
+        rows.append({"env": ENV_ID, "links": d, **_single(env, steps, repeats)})
+        env.close()
+    base = rows[0] if mujoco is not None else None
+    for r in rows:
+        for k in ("wrapped", "unwrapped"):
+            r[f"{k}_ratio"] = r[k] / base[k] if base else float("nan")
+        print(f"  {r['env']:18s} {r['links']:2d} links: gym.make {r['wrapped']:8.0f} steps/s "
+              f"({r['wrapped_ratio']:.2f}× MuJoCo), unwrapped {r['unwrapped']:8.0f} "
+              f"({r['unwrapped_ratio']:.2f}×)", flush=True)
+    return rows, note
+
+
+def vector_vs_kernel(num_envs: int, n_links: int, steps: int, repeats: int) -> dict:
+    """Steps/s of ``SwimmerVectorEnv`` and of the raw batched kernel on the same batch."""
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        n_links=n_links, time_limit=1e9)
+    rng = np.random.default_rng(0)
+    box = envs.action_space
+    actions = rng.uniform(box.low, box.high, (steps, *box.shape)).astype(box.dtype)
+    envs.reset(seed=0)
+    envs.step(actions[0])
+    kernel = envs.unwrapped.swimmer._kernel
+    X = envs.unwrapped._x.copy()
+    U = actions[0].astype(np.float64)
+    vec, raw = [], []
+    for _ in range(repeats):
+        vec.append(num_envs * _rate(envs.step, actions, 1))
+        raw.append(num_envs * _rate(lambda a: kernel.step(X, U), actions, 1))
+    envs.close()
+    row = {"num_envs": num_envs, "links": n_links, "vector": statistics.median(vec),
+           "kernel": statistics.median(raw)}
+    row["ratio"] = row["vector"] / row["kernel"]
+    print(f"  {num_envs} × {n_links} links: vector env {row['vector']:,.0f} steps/s, raw kernel "
+          f"{row['kernel']:,.0f} steps/s ({100 * row['ratio']:.0f} %)", flush=True)
+    return row
 
 
 # ---------------------------------------------------------------------- (b) scores
@@ -185,17 +272,41 @@ def fmt_row(r: dict) -> str:
             f"{100 * r['divergence_rate']:.0f} % | {r['note']} |")
 
 
-def markdown(tp: list[dict], sc: list[dict], header: str) -> str:
-    lines = [header, "", "### Throughput (10 links, steps/s, median of repeats)", "",
-             "| sub-envs | SwimmerVectorEnv | SyncVectorEnv(SwimmerEnv) | ratio |",
-             "|---:|---:|---:|---:|"]
-    for r in tp:
-        lines.append(f"| {r['num_envs']} | {r['vector_entry_point']:,.0f} | {r['sync']:,.0f} | "
-                     f"{r['ratio']:.0f}× |")
-    lines += ["", "### Reference scores (default task, 10 s episodes)", "",
-              "| links | policy | episodes | return (mean ± std) | success | diverged | notes |",
-              "|---:|---|---:|---:|---:|---:|---|"]
-    lines += [fmt_row(r) for r in sc]
+def markdown_single(single: list[dict], note: str, vk: dict | None) -> list[str]:
+    lines = ["", "### Single env (steps/s, median of repeats; ratio: against MuJoCo Swimmer-v5 "
+             "in the same run)", "",
+             "| env | links | gym.make | ratio | env.unwrapped | ratio |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for r in single:
+        lines.append(f"| {r['env']} | {r['links']} | {r['wrapped']:,.0f} | "
+                     f"{r['wrapped_ratio']:.2f}× | {r['unwrapped']:,.0f} | "
+                     f"{r['unwrapped_ratio']:.2f}× |")
+    if note:
+        lines += ["", note + "."]
+    if vk:
+        lines += ["", f"Vector env, {vk['num_envs']} × {vk['links']} links: "
+                  f"{vk['vector']:,.0f} steps/s; the raw batched kernel on the same batch "
+                  f"{vk['kernel']:,.0f} steps/s: {100 * vk['ratio']:.0f} %."]
+    return lines
+
+
+def markdown(tp: list[dict], sc: list[dict], header: str, single: list[dict] = (),
+             note: str = "", vk: dict | None = None) -> str:
+    lines = [header]
+    if single or vk:
+        lines += markdown_single(list(single), note, vk)
+    if tp:
+        lines += ["", "### Throughput (10 links, steps/s, median of repeats)", "",
+                  "| sub-envs | SwimmerVectorEnv | SyncVectorEnv(SwimmerEnv) | ratio |",
+                  "|---:|---:|---:|---:|"]
+        for r in tp:
+            lines.append(f"| {r['num_envs']} | {r['vector_entry_point']:,.0f} | "
+                         f"{r['sync']:,.0f} | {r['ratio']:.0f}× |")
+    if sc:
+        lines += ["", "### Reference scores (default task, 10 s episodes)", "",
+                  "| links | policy | episodes | return (mean ± std) | success | diverged "
+                  "| notes |", "|---:|---|---:|---:|---:|---:|---|"]
+        lines += [fmt_row(r) for r in sc]
     return "\n".join(lines) + "\n"
 
 
@@ -216,6 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first", type=int, default=50, help="DDP iterations of the cold solve")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-scores", action="store_true")
+    ap.add_argument("--skip-single", action="store_true",
+                    help="skip (c), the single-env speed and the vector env against the kernel")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
     q = args.quick
@@ -232,7 +345,11 @@ def main(argv: list[str] | None = None) -> int:
     header = (f"## rhddp/Swimmer-v0 benchmark\n\n`OMP_WAIT_POLICY=PASSIVE {cmd.strip()}` "
               f"(torch threads: {args.threads}; library and MPC: {args.q_model} Q-model, "
               f"N = {args.horizon}, {args.first} cold / {args.warm} warm DDP iterations)")
-    tp, sc = [], []
+    tp, sc, single, note, vk = [], [], [], "", None
+    if not args.skip_single:
+        print("single env", flush=True)
+        single, note = single_env(500 if q else 4000, 3 if q else 7)
+        vk = vector_vs_kernel(64 if q else 1024, 10, 5 if q else 30, 3 if q else 7)
     if not args.skip_throughput:
         print("throughput (10 links)", flush=True)
         tp = throughput(tuple(args.counts), 10, 0.3 if q else 1.5, 3 if q else 5)
@@ -240,13 +357,14 @@ def main(argv: list[str] | None = None) -> int:
         print("reference scores\n  | links | policy | episodes | return | success | diverged "
               "| notes |", flush=True)
         sc = [s.row() for s in scores(tuple(args.links), args)]
-    text = markdown(tp, sc, header)
+    text = markdown(tp, sc, header, single, note, vk)
     print()
     print(text)
     if args.out:
         with open(args.out, "w") as f:
             if args.out.endswith(".json"):
-                json.dump({"command": cmd, "throughput": tp, "scores": sc}, f, indent=2)
+                json.dump({"command": cmd, "throughput": tp, "scores": sc, "single_env": single,
+                           "single_env_note": note, "vector_vs_kernel": vk}, f, indent=2)
             else:
                 f.write(text)
     return 0

@@ -28,7 +28,8 @@ The step (numbered as implemented):
 1. Actions are cast to float64. A row with a non-finite entry terminates with
    ``NON_FINITE``; it keeps its state and its torque cost is that of the torque limit on
    every joint. Other actions are clipped to ``[-max_torque, max_torque]``. (Steps 1, 2 and 4
-   are the checks of :func:`rhddp.swimmer.divergence.check_divergence`.)
+   are the checks of :func:`rhddp.swimmer.divergence.check_divergence`, in the same order:
+   its compiled ``torque_code`` and ``state_codes``, called by :mod:`rhddp.envs.fast`.)
 2. A clipped torque beyond ``bounds.max_torque`` terminates with ``TORQUE`` (only possible
    when the action limit exceeds that bound); that swimmer keeps its state too.
 3. Reward: eq. (8) at the state *before* the step, ``r(x_t, u_t)``, as in the paper's
@@ -53,15 +54,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from rhddp.library import wrapped_difference
-from rhddp.swimmer.coordinates import internal_dim, internal_slices, to_internal
-from rhddp.swimmer.divergence import Divergence, check_divergence
+from rhddp.envs import fast
+from rhddp.swimmer.coordinates import internal_dim, internal_slices
+from rhddp.swimmer.divergence import Divergence
 from rhddp.swimmer.model import Swimmer
 from rhddp.swimmer.params import CU, CX, DivergenceBounds
-from rhddp.swimmer.reward import action_cost, target_reward
 
 #: Observations of the relative angles (``TaskConfig.angles``, module docstring); default first.
 ANGLES = ("wrapped", "raw", "sincos")
+
+NON_FINITE, TORQUE = int(Divergence.NON_FINITE), int(Divergence.TORQUE)
 
 # Messages by Divergence code, for vectorised lookup.
 REASONS = np.array([Divergence(c).message for c in range(len(Divergence))], dtype=object)
@@ -118,15 +120,18 @@ class TaskConfig:
 
 @dataclass
 class Transition:
-    """The result of :meth:`EnvTask.transition` for ``B`` swimmers.
+    """The result of :meth:`EnvTask.transition` for ``B`` swimmers, all numpy.
 
     x: (B, n) next states (a terminated swimmer keeps its last finite state); z: (B, nz)
-    their internal states; reward: (B,) float64; reason: (B,) :class:`Divergence` codes
+    their internal states; obs: (B, obs_dim) float64 observations; measures: (B, 3)
+    (:meth:`EnvTask.describe`); reward: (B,) float64; reason: (B,) :class:`Divergence` codes
     (0: none); terminated, truncated: (B,) bool; t: (B,) steps taken.
     """
 
-    x: torch.Tensor
-    z: torch.Tensor
+    x: np.ndarray
+    z: np.ndarray
+    obs: np.ndarray
+    measures: np.ndarray
     reward: np.ndarray
     reason: np.ndarray
     terminated: np.ndarray
@@ -135,7 +140,11 @@ class Transition:
 
 
 class EnvTask:
-    """The swimmer, the task's rules and the batched step (module docstring)."""
+    """The swimmer, the task's rules and the batched step (module docstring).
+
+    States are float64 numpy arrays; the step runs the swimmer's compiled kernel and the
+    compiled loops of :mod:`rhddp.envs.fast` (no torch tensors but for the trigonometry).
+    """
 
     def __init__(self, swimmer: Swimmer, config: TaskConfig) -> None:
         if swimmer.dtype != torch.float64:
@@ -147,7 +156,19 @@ class EnvTask:
         self.Z_TARGET, self.Z_VEL, self.Z_ANGVEL = sl["TARGET"], sl["VEL"], sl["ANGVEL"]
         self.Z_REL_ANG = sl["REL_ANG"]
         extra = swimmer.n_links - 1 if config.angles == "sincos" else 0
-        self.obs_dim = internal_dim(swimmer.n_links) + extra
+        self.nz = internal_dim(swimmer.n_links)
+        self.obs_dim = self.nz + extra
+        # the constants of the compiled loops, converted once
+        self._geometry = (
+            torch.stack((swimmer.link_length, swimmer.link_mass, swimmer.inertia)).numpy(),
+            swimmer._Bt.contiguous().numpy(), swimmer.total_mass, fast.ANGLE_CODES[config.angles])
+        self._workspaces: dict[int, fast.Workspace] = {}
+        kernel = swimmer._kernel  # the compiled RK4 step that Swimmer.step dispatches to
+        self._rk4 = kernel.step if kernel is not None else self._torch_step
+
+    def _torch_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """A swimmer without the kernel (``backend="torch"``) steps with torch."""
+        return self.swimmer.step(torch.from_numpy(x), torch.from_numpy(u), check=False).numpy()
 
     # ------------------------------------------------------------------ starts
     def sample_start(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -170,92 +191,105 @@ class EnvTask:
         target = np.array([r * math.cos(nose_dir), r * math.sin(nose_dir)])
         return x.numpy(), target
 
-    def check_start(self, x, target) -> tuple[torch.Tensor, torch.Tensor]:
-        """Validate user-given starts ``x (B, n)``, ``target (B, 2)`` -> float64 tensors."""
-        x = torch.as_tensor(np.asarray(x, dtype=np.float64))
-        target = torch.as_tensor(np.asarray(target, dtype=np.float64))
-        self.swimmer.check_state(x, "options['state']")
-        if target.shape != (*x.shape[:-1], 2) or not bool(torch.isfinite(target).all()):
+    def check_start(self, x, target) -> tuple[np.ndarray, np.ndarray]:
+        """Validate user-given starts ``x (B, n)``, ``target (B, 2)`` -> float64 arrays."""
+        x = np.array(x, dtype=np.float64)
+        target = np.array(target, dtype=np.float64)
+        self.swimmer.check_state(torch.from_numpy(x), "options['state']")
+        if target.shape != (*x.shape[:-1], 2) or not np.isfinite(target).all():
             raise ValueError(f"options['target'] must be finite with shape "
                              f"{(*x.shape[:-1], 2)}, got {tuple(target.shape)}")
         return x, target
 
-    def internal(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """Internal coordinates ``(B, nz)`` float64 of ``x (B, n)`` with targets ``(B, 2)``
-        (relative angles unwrapped: the task's own state)."""
-        return to_internal(self.swimmer, x, target, check=False)
+    # ------------------------------------------------------------------ what is observed
+    def workspace(self, B: int) -> fast.Workspace:
+        """The buffers of :mod:`rhddp.envs.fast` for ``B`` swimmers, kept for the few batch
+        sizes last used (the single env: always 1; a vector env: ``N`` and its live subsets)."""
+        ws = self._workspaces.pop(B, None)
+        if ws is None:
+            ws = fast.Workspace(B, self.swimmer.n_links, self.swimmer._nose_row)
+            if len(self._workspaces) >= 4:
+                del self._workspaces[next(iter(self._workspaces))]
+        self._workspaces[B] = ws  # most recent last
+        return ws
 
-    def observation(self, z: torch.Tensor) -> torch.Tensor:
-        """The observation ``(B, obs_dim)`` float64 of internal states ``z (B, nz)``, with
-        the relative angles as ``config.angles`` says (module docstring)."""
-        angles = self.config.angles
-        if angles == "raw":
-            return z
-        sl = self.Z_REL_ANG
-        rel = z[:, sl]
-        if angles == "wrapped":
-            mid = wrapped_difference(rel, torch.zeros_like(rel), 2 * math.pi)
-        else:
-            mid = torch.cat((torch.cos(rel), torch.sin(rel)), -1)
-        return torch.cat((z[:, :sl.start], mid, z[:, sl.stop:]), -1)
+    def describe(self, x: np.ndarray, target: np.ndarray, ws: fast.Workspace | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``z (B, nz)`` internal states of ``x (B, n)`` with targets ``(B, 2)`` (relative
+        angles unwrapped: the task's own state), the observation ``(B, obs_dim)`` float64
+        with the relative angles as ``config.angles`` says (module docstring), and
+        ``measures (B, 3)``: nose-to-target distance, CoM speed, kinetic energy.
 
-    def observe(self, x: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """The observation ``(B, obs_dim)`` of ``x (B, n)`` with targets ``(B, 2)``."""
-        return self.observation(self.internal(x, target))
+        ``ws``: the :meth:`workspace` to use (default: that of ``B``)."""
+        B = x.shape[0]
+        ws = self.workspace(B) if ws is None else ws
+        fast.angles(x, ws.ang)
+        ws.trig()
+        z = np.empty((B, self.nz))
+        obs = np.empty((B, self.obs_dim))
+        measures = np.empty((B, 3))
+        fast.describe(x, target, ws.c, ws.s, ws.nose, *self._geometry, z, obs, measures)
+        return z, obs, measures
 
-    def measures(self, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nose-to-target distance, CoM speed and success, each ``(B,)``, from ``z (B, nz)``."""
-        dist = torch.linalg.vector_norm(z[:, self.Z_TARGET], dim=-1).numpy()
-        speed = torch.linalg.vector_norm(z[:, self.Z_VEL], dim=-1).numpy()
+    def success(self, measures: np.ndarray) -> np.ndarray:
+        """``is_success`` ``(B,)`` of :meth:`describe`'s ``measures``."""
         cfg = self.config
-        return dist, speed, (dist <= cfg.success_radius) & (speed <= cfg.success_speed)
+        return (measures[:, 0] <= cfg.success_radius) & (measures[:, 1] <= cfg.success_speed)
 
     # ------------------------------------------------------------------ step
     def transition(
         self,
-        x: torch.Tensor,
-        z: torch.Tensor,
-        target: torch.Tensor,
+        x: np.ndarray,
+        z: np.ndarray,
+        target: np.ndarray,
         t: np.ndarray,
         actions: np.ndarray,
     ) -> Transition:
         """Step ``B`` swimmers (module docstring, steps 1-6).
 
         Args:
-            x: (B, n) states; z: (B, nz) their internal states; target: (B, 2);
-            t: (B,) steps taken so far; actions: (B, m) torques, any real dtype.
+            x: (B, n) states; z: (B, nz) their internal states; target: (B, 2), all
+            float64 and C-contiguous; t: (B,) steps taken so far; actions: (B, m) torques,
+            any real dtype.
         """
         sw, cfg, bounds = self.swimmer, self.config, self.config.bounds
-        # bookkeeping in numpy: masked assignment on tiny torch tensors costs more than a step
         u = np.asarray(actions, dtype=np.float64).reshape(-1, sw.action_dim)
-        # 1. clip the finite actions; a row with a non-finite one is charged the limit
-        lim = float(cfg.max_torque)
-        finite = np.isfinite(u)
-        u = np.where(finite, np.minimum(np.maximum(u, -lim), lim), u)
-        u_checked = torch.from_numpy(u)
-        finite_u = finite.all(-1)
-        if not finite_u.all():
-            u = np.where(finite_u[:, None], u, lim)
-        # 3. eq. (8) at the state before the step; |p| does not depend on the frame
-        ut = torch.from_numpy(u)
-        reward = (target_reward(z[:, self.Z_TARGET], cfg.cx) - action_cost(ut, cfg.cu)).numpy()
+        B = u.shape[0]
+        ws = self.workspace(B)
+        reason, reward = np.empty(B, dtype=np.int64), np.empty(B)
+        # 1-2: clip (non-finite rows charged the limit), the torque checks; 3. eq. (8) at the
+        # state before the step, its torch parts in place
+        fast.prepare(u, z, float(cfg.max_torque), bounds.max_torque, ws.U, reason, ws.q)
+        ws.reward_terms()
         # 4. one batched RK4 step of all rows (fewer operations than stepping only the rows
-        # that may move); 1, 2, 4: the divergence checks, in their order of precedence
-        x_next = sw.step(x, ut, check=False)
-        reason = check_divergence(sw, u_checked, x_next, bounds).numpy()
-        # rows stopped by their torques (1, 2) or a non-finite step keep their state
-        frozen = (reason == int(Divergence.NON_FINITE)) | (reason == int(Divergence.TORQUE))
-        if frozen.any():
-            x_next = torch.where(torch.from_numpy(frozen)[:, None], x, x_next)
-        z_next = self.internal(x_next, target)
-        t_next = t + 1
+        # that may move), the same kernel call as Swimmer.step; then the state's checks
+        x_next = self._rk4(x, ws.U)
+        z_next, obs, measures = self.describe(x_next, target, ws)
+        fast.finish(x_next, measures[:, 2], sw.ANGVEL.start, bounds.max_angular_velocity,
+                    bounds.max_energy, reason, ws.q, cfg.cx, cfg.cu, reward)
+        # rows stopped by their torques or a non-finite step keep their state (rare: the
+        # episode ends, so describing those rows twice costs nothing that matters)
         terminated = reason != 0
+        if terminated.any():
+            frozen = (reason == NON_FINITE) | (reason == TORQUE)
+            if frozen.any():
+                x_next[frozen] = x[frozen]
+                z_next, obs, measures = self.describe(x_next, target, ws)
+        t_next = t + 1
         # 5. charge the steps left to a terminated swimmer, frozen where it stopped
         if terminated.any():
             left = np.maximum(self.max_steps - t_next, 0).astype(np.float64)
-            frozen = target_reward(z_next[:, self.Z_TARGET], cfg.cx).numpy() * left
-            reward = np.where(terminated, reward + frozen, reward)
+            p = z_next[:, self.Z_TARGET]
+            charge = target_reward(p, cfg.cx) * left
+            reward = np.where(terminated, reward + charge, reward)
         # 6. time limit
         truncated = t_next >= self.max_steps
-        return Transition(x=x_next, z=z_next, reward=reward, reason=reason.astype(np.int64),
-                          terminated=terminated, truncated=truncated, t=t_next)
+        return Transition(x=x_next, z=z_next, obs=obs, measures=measures, reward=reward,
+                          reason=reason, terminated=terminated, truncated=truncated, t=t_next)
+
+
+def target_reward(p: np.ndarray, cx: float) -> np.ndarray:
+    """:func:`rhddp.swimmer.reward.target_reward` of ``p (B, 2)`` in numpy, the same
+    operations, with torch's square root (its last bit differs from numpy's)."""
+    p2 = p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1]
+    return -cx * p2 / torch.sqrt(torch.from_numpy(p2 + 1.0)).numpy()

@@ -74,11 +74,12 @@ def spaces(task: EnvTask, dtype: Any) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     return obs, act
 
 
-def step_info(task: EnvTask, z: torch.Tensor, reason: np.ndarray) -> dict[str, np.ndarray]:
-    """The info entries ``(B,)`` after a step or reset (keys documented on SwimmerEnv)."""
-    dist, speed, success = task.measures(z)
-    return {"distance": dist, "speed": speed, "is_success": success,
-            "divergence": REASONS[reason], "divergence_code": reason.astype(np.int64)}
+def step_info(task: EnvTask, measures: np.ndarray, reason: np.ndarray) -> dict[str, np.ndarray]:
+    """The info entries ``(B,)`` after a step or reset (keys documented on SwimmerEnv), from
+    :meth:`EnvTask.describe`'s ``measures (B, 3)``."""
+    return {"distance": measures[:, 0].copy(), "speed": measures[:, 1].copy(),
+            "is_success": task.success(measures), "divergence": REASONS[reason],
+            "divergence_code": reason.astype(np.int64)}
 
 
 class SwimmerEnv(gym.Env):
@@ -127,37 +128,36 @@ class SwimmerEnv(gym.Env):
         self.render_size = (int(render_size[0]), int(render_size[1]))
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.swimmer.dt)}
         self._viewer: HumanViewer | None = None
-        self._x: torch.Tensor | None = None  # (1, n)
-        self._z: torch.Tensor | None = None  # (1, nz)
-        self._target: torch.Tensor | None = None  # (1, 2)
+        self._x: np.ndarray | None = None  # (1, n)
+        self._z: np.ndarray | None = None  # (1, nz)
+        self._target: np.ndarray | None = None  # (1, 2)
         self._t = np.zeros(1, dtype=np.int64)
         self._camera = None
+        self._dtype = self.observation_space.dtype
+        self._action_size = self.swimmer.action_dim
 
     # ------------------------------------------------------------------ state access
     @property
     def state(self) -> np.ndarray:
         """The absolute state ``(4+2d,)`` float64 (docs/design.md §2)."""
-        return self._x[0].numpy().copy()
+        return self._x[0].copy()
 
     @property
     def target(self) -> np.ndarray:
         """The world target ``(2,)`` float64."""
-        return self._target[0].numpy().copy()
+        return self._target[0].copy()
 
     @property
     def elapsed_steps(self) -> int:
         return int(self._t[0])
 
-    def _info(self, reason: np.ndarray) -> dict[str, Any]:
-        info = step_info(self.task, self._z, reason)
-        return {"distance": float(info["distance"][0]), "speed": float(info["speed"][0]),
-                "is_success": bool(info["is_success"][0]),
-                "divergence": str(info["divergence"][0]),
-                "divergence_code": int(info["divergence_code"][0])}
-
-    def _obs(self) -> np.ndarray:
-        obs = self.task.observation(self._z)
-        return obs[0].numpy().astype(self.observation_space.dtype)
+    def _info(self, measures: np.ndarray, reason: int) -> dict[str, Any]:
+        m = measures[0]
+        dist, speed = float(m[0]), float(m[1])
+        cfg = self.task.config
+        return {"distance": dist, "speed": speed,
+                "is_success": dist <= cfg.success_radius and speed <= cfg.success_speed,
+                "divergence": REASONS[reason], "divergence_code": reason}
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -170,25 +170,28 @@ class SwimmerEnv(gym.Env):
                                               np.asarray(options["target"])[None])
         else:
             x0, tg = self.task.sample_start(self.np_random)
-            x, target = torch.from_numpy(x0[None]), torch.from_numpy(tg[None])
+            x, target = x0[None], tg[None]
         self._x, self._target = x, target
-        self._z = self.task.internal(x, target)
+        self._z, obs, measures = self.task.describe(x, target)
         self._t = np.zeros(1, dtype=np.int64)
         self._camera = None
         if self.render_mode == "human":
             self.render()
-        return self._obs(), self._info(np.zeros(1, dtype=np.int64))
+        return obs[0].astype(self._dtype), self._info(measures, 0)
 
     def step(self, action):
         if self._x is None:
             raise RuntimeError("call reset() before step()")
-        tr = self.task.transition(self._x, self._z, self._target, self._t,
-                                  np.asarray(action)[None])
+        action = np.asarray(action)
+        if action.size != self._action_size:
+            raise ValueError(f"action must have shape ({self._action_size},), "
+                             f"got {action.shape}")
+        tr = self.task.transition(self._x, self._z, self._target, self._t, action)
         self._x, self._z, self._t = tr.x, tr.z, tr.t
         if self.render_mode == "human":
             self.render()
-        return (self._obs(), float(tr.reward[0]), bool(tr.terminated[0]),
-                bool(tr.truncated[0]), self._info(tr.reason))
+        return (tr.obs[0].astype(self._dtype), float(tr.reward[0]), bool(tr.terminated[0]),
+                bool(tr.truncated[0]), self._info(tr.measures, int(tr.reason[0])))
 
     def render(self):
         if self.render_mode is None:
@@ -214,8 +217,8 @@ def render_frame(env, i: int) -> np.ndarray:
     """A frame of sub-environment ``i`` of ``env`` (a SwimmerEnv or SwimmerVectorEnv), with
     the camera fixed at the first frame of its episode."""
     sw = env.swimmer
-    joints = sw.joints(env._x[i]).numpy()
-    target = env._target[i].numpy()
+    joints = sw.joints(torch.from_numpy(env._x[i])).numpy()
+    target = env._target[i]
     if env._camera is None:
         env._camera = {}
     if i not in env._camera:

@@ -27,7 +27,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -85,10 +84,11 @@ class SwimmerVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.swimmer.dt),
                          "autoreset_mode": self.autoreset_mode}
         n, nz = self.swimmer.state_dim, internal_dim(self.swimmer.n_links)
-        f64 = torch.float64
-        self._x = torch.zeros(N, n, dtype=f64)
-        self._z = torch.zeros(N, nz, dtype=f64)
-        self._target = torch.zeros(N, 2, dtype=f64)
+        self._x = np.zeros((N, n))
+        self._z = np.zeros((N, nz))
+        self._obs = np.zeros((N, self.task.obs_dim))
+        self._measures = np.zeros((N, 3))
+        self._target = np.zeros((N, 2))
         self._t = np.zeros(N, dtype=np.int64)
         self._ended = np.zeros(N, dtype=np.bool_)
         self._rngs: list[np.random.Generator | None] = [None] * N
@@ -111,16 +111,13 @@ class SwimmerVectorEnv(VectorEnv):
             if x.shape[0] != self.num_envs:
                 raise ValueError(f"options['state'] must have shape "
                                  f"({self.num_envs}, {self.swimmer.state_dim})")
-            idx = torch.from_numpy(rows)
-            self._x[idx], self._target[idx] = x[idx], tg[idx]
+            self._x[rows], self._target[rows] = x[rows], tg[rows]
         else:
             for i in rows:
                 self._seed(i, seeds[i])
-                x0, tg0 = self.task.sample_start(self._rngs[i])
-                self._x[i] = torch.from_numpy(x0)
-                self._target[i] = torch.from_numpy(tg0)
-        idx = torch.from_numpy(rows)
-        self._z[idx] = self.task.internal(self._x[idx], self._target[idx])
+                self._x[i], self._target[i] = self.task.sample_start(self._rngs[i])
+        self._z[rows], self._obs[rows], self._measures[rows] = self.task.describe(
+            self._x[rows], self._target[rows])
         self._t[rows] = 0
         self._ended[rows] = False
         for i in rows:
@@ -131,15 +128,15 @@ class SwimmerVectorEnv(VectorEnv):
             self._rngs[i], _ = seeding.np_random(seed)
 
     def _infos(self, reason: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
-        info = step_info(self.task, self._z, reason)
+        info = step_info(self.task, self._measures, reason)
         mask = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
         out: dict[str, Any] = {}
         for key, value in info.items():
             out[key], out[f"_{key}"] = value, mask.copy()
         return out
 
-    def _obs(self) -> np.ndarray:
-        return self.task.observation(self._z).numpy().astype(self._dtype)
+    def _observation(self) -> np.ndarray:
+        return self._obs.astype(self._dtype)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -166,7 +163,7 @@ class SwimmerVectorEnv(VectorEnv):
             raise RuntimeError("the first reset() must reset every sub-environment")
         self._reset_rows(np.flatnonzero(mask), seeds, options)
         self._started = True
-        return self._obs(), self._infos(np.zeros(N, dtype=np.int64), mask)
+        return self._observation(), self._infos(np.zeros(N, dtype=np.int64), mask)
 
     def step(self, actions):
         if not self._started:
@@ -187,17 +184,18 @@ class SwimmerVectorEnv(VectorEnv):
                 "autoreset_mode=DISABLED reset them with reset(options={'reset_mask': ...})")
         if restart.any():
             live = np.flatnonzero(~restart)
-            idx = torch.from_numpy(live)
             if live.size:
-                tr = self.task.transition(self._x[idx], self._z[idx], self._target[idx],
+                tr = self.task.transition(self._x[live], self._z[live], self._target[live],
                                           self._t[live], actions[live])
-                self._x[idx], self._z[idx], self._t[live] = tr.x, tr.z, tr.t
+                self._x[live], self._z[live], self._t[live] = tr.x, tr.z, tr.t
+                self._obs[live], self._measures[live] = tr.obs, tr.measures
                 reward[live], reason[live] = tr.reward, tr.reason
                 terminated[live], truncated[live] = tr.terminated, tr.truncated
             self._reset_rows(np.flatnonzero(restart), [None] * N, {})
         else:
             tr = self.task.transition(self._x, self._z, self._target, self._t, actions)
             self._x, self._z, self._t = tr.x, tr.z, tr.t
+            self._obs, self._measures = tr.obs, tr.measures
             reward, reason = tr.reward, tr.reason
             terminated, truncated = tr.terminated, tr.truncated
         ended = terminated | truncated
@@ -205,7 +203,7 @@ class SwimmerVectorEnv(VectorEnv):
         if mode == AutoresetMode.SAME_STEP and ended.any():
             rows = np.flatnonzero(ended)
             final_obs = np.full(N, None, dtype=object)
-            last = self._obs()
+            last = self._observation()
             for i in rows:
                 final_obs[i] = last[i]
             final = {"final_obs": final_obs, "_final_obs": ended.copy(),
@@ -217,7 +215,7 @@ class SwimmerVectorEnv(VectorEnv):
             self._ended = ended
         infos = self._infos(reason)
         infos.update(final)
-        return self._obs(), reward, terminated, truncated, infos
+        return self._observation(), reward, terminated, truncated, infos
 
     def render(self):
         if self.render_mode is None:
