@@ -240,12 +240,19 @@ def _json(value):
     return json.loads(json.dumps(value))  # as JSON reads it back (tuples become lists)
 
 
-def _same(old: dict, new: dict) -> bool:
-    """The parameters of an earlier run equal ``new``; a field added to :class:`Study` since
-    counts as equal when ``new`` has its default (what the earlier run did)."""
+#: Fields a file's name holds (``d<links>_s<seed>``): studies differing only in these share
+#: files, so a study can be run in parts (``--links 10 --seeds 2`` in another process).
+PER_FILE = ("links", "seeds")
+
+
+def _same(old: dict, new: dict, ignore: tuple[str, ...] = ()) -> bool:
+    """The parameters of an earlier run equal ``new`` (but for ``ignore``); a field added to
+    :class:`Study` since counts as equal when ``new`` has its default (what the earlier run
+    did)."""
     defaults = _json(asdict(Study()))
     old = {**{k: v for k, v in defaults.items() if k not in old}, **old}
-    return old == new
+    return ({k: v for k, v in old.items() if k not in ignore}
+            == {k: v for k, v in new.items() if k not in ignore})
 
 
 def run(out: Path, study: Study = Study()) -> Path:
@@ -256,10 +263,15 @@ def run(out: Path, study: Study = Study()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     params = _json(asdict(study))
     pfile = out / "params.json"
-    if pfile.is_file() and not _same(json.loads(pfile.read_text()), params):
+    stored = json.loads(pfile.read_text()) if pfile.is_file() else None
+    if stored is not None and not _same(stored, params, PER_FILE):
         for old in out.glob("d*_s*.parquet"):  # another study: its files are not ours
             old.unlink()
-    pfile.write_text(json.dumps(params, indent=2) + "\n")
+        stored = None
+    union = dict(params)
+    if stored is not None:  # the same study in parts: the files of every part
+        union.update({k: sorted(set(stored.get(k, [])) | set(params[k])) for k in PER_FILE})
+    pfile.write_text(json.dumps(union, indent=2) + "\n")
     done = out / "done.json"
     if done.is_file() and _same(json.loads(done.read_text()).get("params", {}), params):
         return out
