@@ -117,6 +117,11 @@ class PipelineCallback(Callback):
         self._jobs: list[Path] | None = None  # the sweep's run directories
         self._started = 0.0
 
+    def __getstate__(self) -> dict[str, Any]:
+        # A process-pool launcher (joblib) pickles the callbacks along with each job; the
+        # sweep's lock stays with the launching process, which alone releases it.
+        return {**self.__dict__, "_lock": None}
+
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         try:
             validate(config, job=config.hydra.job.name, files=True)  # the library file too

@@ -5,6 +5,9 @@ library file an entry point will read.
   key of the schema (``solvr=derivatives``) gets Hydra's hint "To append to your config use
   +solvr=..." - and ``+solvr=...`` would then be dropped without a word. This check names
   the groups and keys that exist instead; the entry points call it before ``hydra.main``.
+  Then (outside sweeps) :func:`composition_error` composes the config once, so that Hydra's
+  own composition errors (an unknown option ``solver=derivativs``, a value of the wrong type
+  or outside an enum) are one line too.
 - :func:`check_library_file`: a missing, non-zip, truncated, corrupt or mismatched library
   ``.npz`` is one line naming the file and what is wrong. ``experiments.evaluate`` runs it in
   its Hydra callback (:func:`experiments.config.validate` with ``files=True``) and
@@ -107,6 +110,39 @@ def check_command_line(schema: type, config_name: str, argv: list[str] | None = 
         message = unknown_override(override, schema, groups)
         if message:
             raise SystemExit(f"error: {message}")
+    if not ({"-m", "--multirun"} & set(argv)):  # a sweep's jobs: its callback checks each
+        message = composition_error(config_name, overrides)
+        if message:
+            raise SystemExit(f"error: {message}")
+
+
+def composition_error(config_name: str, overrides: list[str]) -> str | None:
+    """Hydra's own composition error for ``overrides`` (an unknown option of a group, a
+    value of the wrong type or not in an enum), as one line; None when they compose (or
+    include a sweep, which only the sweep's launch can expand)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except HydraException:
+        return None  # a syntax error: Hydra reports it in its own words
+    if any(o.is_sweep_override() for o in parsed):
+        return None
+    if GlobalHydra.instance().is_initialized():  # e.g. called inside a Hydra app
+        return None
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            compose(config_name, overrides=list(overrides), return_hydra_config=True)
+    except Exception as exc:  # the message Hydra would print over several lines
+        text = str(exc).split("Config search path")[0]
+        cause = exc.__cause__
+        if cause is not None:  # OmegaConf's reason: the value and the expected type
+            text += ": " + str(cause).split("full_key:")[0]
+        return " ".join(text.split()) or type(exc).__name__
+    return None
 
 
 # ---------------------------------------------------------------------- library files
