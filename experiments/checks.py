@@ -116,6 +116,17 @@ def check_command_line(schema: type, config_name: str, argv: list[str] | None = 
             raise SystemExit(f"error: {message}")
 
 
+def start(main: Any, config_name: str = "config") -> None:
+    """An entry point's ``__main__``: :func:`check_command_line` against the schema of
+    ``conf/<config_name>.yaml``, then the Hydra ``main``."""
+    if config_name == "interact":
+        from experiments.interact.config import InteractConfig as Schema
+    else:
+        from experiments.config import RunConfig as Schema
+    check_command_line(Schema, config_name)  # a typo: name what exists
+    main()
+
+
 def composition_error(config_name: str, overrides: list[str]) -> str | None:
     """Hydra's own composition error for ``overrides`` (an unknown option of a group, a
     value of the wrong type or not in an enum), as one line; None when they compose (or

@@ -83,8 +83,6 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    from experiments.checks import check_command_line
-    from experiments.config import RunConfig
+    from experiments.checks import start
 
-    check_command_line(RunConfig, "config")  # a typo: name what exists
-    main()
+    start(main)

@@ -24,13 +24,7 @@ from rhddp.swimmer.divergence import Divergence, check_divergence
 from rhddp.swimmer.params import DivergenceBounds
 from rhddp.swimmer.reward import action_cost, target_reward
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 # ---------------------------------------------------------------------- the torch oracle

@@ -21,12 +21,7 @@ from rhddp.swimmer.reward import swimmer_reward
 INFO_KEYS = ("distance", "speed", "is_success", "divergence", "divergence_code")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")  # tests/conftest.py
 
 
 @pytest.mark.parametrize("n_links", [3, 5, 10])

@@ -14,8 +14,6 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    from experiments.checks import check_command_line
-    from experiments.interact.config import InteractConfig
+    from experiments.checks import start
 
-    check_command_line(InteractConfig, "interact")  # a typo: name what exists
-    main()
+    start(main, "interact")
