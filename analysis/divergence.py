@@ -47,7 +47,8 @@ df["reached"] = df.reached.astype(bool)
 wrapped = df[df.metric == "wrapped"]
 links = sorted(df.n_links.unique())
 sizes = sorted(df.library_size.unique())
-n_seeds = df.seed.nunique()
+seeds_of = {int(d): sorted(int(x) for x in g.seed.unique()) for d, g in df.groupby("n_links")}
+n_seeds = min(len(v) for v in seeds_of.values())
 
 
 def fractions(frame, by, column="diverged"):
@@ -111,7 +112,10 @@ for j, d in enumerate(links):
         ax.set_xscale("log")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
-    ax_b.set_title(f"{d} links", fontsize=10)
+    # divergence with the wrapped metric is a few per cent at most: its own scale
+    top = table[table.n_links == d].cp_hi.max()
+    ax_l.set_ylim(-0.002, max(0.05, 1.15 * float(top)))
+    ax_b.set_title(f"{d} links ({len(seeds_of[int(d)])} library seeds)", fontsize=10)
     ax_r.set_xlabel("library size (trajectories)")
     ax_r.set_xticks(sizes, [str(s) for s in sizes])
     ax_r.minorticks_off()
@@ -121,9 +125,9 @@ axes[2, 0].set_ylabel("reached the last target (0.3 m)")
 for i in range(3):
     axes[i, -1].legend(fontsize=7, loc="upper right")
 n_ep = int(df.episode.max()) + 1
-fig.suptitle(f"Divergence under surprise target jumps vs. library size: {n_ep} episodes x "
-             f"{n_seeds} library seeds per base and size (95% CP intervals, wrapped metric "
-             "unless marked)", fontsize=10)
+fig.suptitle(f"Divergence under surprise target jumps vs. library size: {n_ep} episodes per "
+             "library seed, base and size (95% CP intervals, wrapped metric unless marked)",
+             fontsize=10)
 fig.tight_layout()
 common.save(fig, args.figures, "divergence")
 
@@ -233,6 +237,8 @@ reason_lines = [f"{r.n_links} links, limits {r.limits}: {r.episodes} x {r.reason
                 for _, r in reasons.iterrows()]
 summary = {
     "episodes_per_point": n_ep, "seeds": int(n_seeds), "links": [int(d) for d in links],
+    "seeds_per_links": {d: len(v) for d, v in seeds_of.items()},
+    "seeds_text": "; ".join(f"{d} links: {len(v)}" for d, v in seeds_of.items()),
     "sizes_text": ", ".join(str(int(s)) for s in sizes),
     "per_links": per_links, "table_md": "\n".join(rows), "base_md": "\n".join(base_rows),
     "metric_md": "\n".join(metric_rows), "raw_vs_wrapped_max": raw_vs,
