@@ -126,8 +126,10 @@ def _name(overrides: tuple[str, ...], base: str, p: Profile, out: Path) -> list[
     return [*overrides, *p.common, f"name={base}{p.suffix}", f"out_dir={out}"]
 
 
-def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
-    """Run (or reuse) every experiment of profile ``p``; the run directories per experiment."""
+def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
+                    ) -> dict[str, list[str]]:
+    """Run (or reuse) every experiment of profile ``p``; the run directories per experiment.
+    ``study_so_far``: the divergence study is not run, its files finished so far are read."""
     from analysis import divergence_study
     from analysis.jobs import run_job
     from analysis.solver_runs import run as solver_run
@@ -138,7 +140,8 @@ def run_experiments(p: Profile, out: Path) -> dict[str, list[str]]:
         dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
     study_dir = out / "analysis" / f"divergence-study{p.suffix}"
     tic = time.perf_counter()
-    dirs["divergence"].append(str(divergence_study.run(study_dir, p.divergence)))
+    dirs["divergence"].append(str(divergence_study.run(study_dir, p.divergence,
+                                                       compute=not study_so_far)))
     log.info("divergence study: %s (%.0f s)", study_dir, time.perf_counter() - tic)
     for d in p.link_counts:
         dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
@@ -202,6 +205,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--only", nargs="+", choices=sorted(SCRIPTS), help="only these scripts")
     ap.add_argument("--no-run", action="store_true",
                     help="do not run experiments: redraw from the manifest's runs")
+    ap.add_argument("--study-so-far", action="store_true",
+                    help="run the other experiments but draw the divergence study from its "
+                         "files finished so far (a later call completes it)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
@@ -220,7 +226,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.no_run:
         manifest = json.loads(manifest_path.read_text())
     else:
-        dirs = run_experiments(p, out)
+        dirs = run_experiments(p, out, study_so_far=a.study_so_far)
         manifest = write_manifest(manifest_path, dirs)
     t_exp = time.perf_counter() - tic
     a.figures.mkdir(parents=True, exist_ok=True)

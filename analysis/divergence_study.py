@@ -255,8 +255,10 @@ def _same(old: dict, new: dict, ignore: tuple[str, ...] = ()) -> bool:
             == {k: v for k, v in new.items() if k not in ignore})
 
 
-def run(out: Path, study: Study = Study()) -> Path:
-    """Run (or reuse) the study into ``out``; returns ``out``."""
+def run(out: Path, study: Study = Study(), *, compute: bool = True) -> Path:
+    """Run (or reuse) the study into ``out``; returns ``out``. ``compute=False``: nothing is
+    computed, the files finished so far are marked for reading (``done.json`` with
+    ``"partial": true``; the next call with ``compute=True`` completes the study)."""
     import torch
 
     torch.set_num_threads(1)
@@ -273,20 +275,26 @@ def run(out: Path, study: Study = Study()) -> Path:
         union.update({k: sorted(set(stored.get(k, [])) | set(params[k])) for k in PER_FILE})
     pfile.write_text(json.dumps(union, indent=2) + "\n")
     done = out / "done.json"
-    if done.is_file() and _same(json.loads(done.read_text()).get("params", {}), params):
-        return out
+    if done.is_file():
+        marker = json.loads(done.read_text())
+        if _same(marker.get("params", {}), params) and not marker.get("partial"):
+            return out
     done.unlink(missing_ok=True)
+    missing = []
     for d in study.links:  # fewest links first: early results while the rest runs
         for seed in study.seeds:
             path = out / f"d{d}_s{seed}.parquet"
             if path.is_file():
+                continue
+            if not compute:
+                missing.append(path.name)
                 continue
             df = run_one(study, d, seed)
             tmp = path.with_suffix(".tmp")
             df.to_parquet(tmp, index=False)
             os.replace(tmp, path)  # whole files only: an interrupted run resumes here
     weights = out / "weights.parquet"
-    if study.weight_check and not weights.is_file():
+    if study.weight_check and not weights.is_file() and compute:
         size = 21 if 21 in study.sizes else max(study.sizes)
         frames = [weight_check(study, d, study.seeds[0], size) for d in study.links if d <= 5]
         if frames:
@@ -298,7 +306,10 @@ def run(out: Path, study: Study = Study()) -> Path:
     wall = float(df.groupby(["n_links", "seed"])[col].first().sum())
     # the pipeline's completion marker: analysis.common.run_dirs then reads this directory
     done.write_text(json.dumps({"params": params, "wall_time_s": round(wall, 1),
-                                "rows": len(df)}, indent=2) + "\n")
+                                "rows": len(df), "partial": bool(missing),
+                                "missing": missing}, indent=2) + "\n")
+    if missing:
+        log.warning("divergence study %s drawn without %s (not computed yet)", out, missing)
     return out
 
 
