@@ -230,8 +230,9 @@ if weights is not None:
                            f"{pct(r.raw)}% | {pct(r.wrapped)}% |")
     for d, g in wt.groupby("n_links"):
         g = g.set_index("target_weight")
-        weight_summary[int(d)] = {"raw_at_lowest_weight": float(g.raw.iloc[0]),
+        weight_summary[int(d)] = {"raw_min": float(g.raw.min()), "raw_max": float(g.raw.max()),
                                   "raw_at_weight_1": float(g.raw.get(1.0, np.nan)),
+                                  "wrapped_at_weight_1": float(g.wrapped.get(1.0, np.nan)),
                                   "wrapped_max": float(g.wrapped.max())}
 reason_lines = [f"{r.n_links} links, limits {r.limits}: {r.episodes} x {r.reason}"
                 for _, r in reasons.iterrows()]
