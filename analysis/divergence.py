@@ -179,7 +179,7 @@ for _, r in per_base.sort_values(["n_links", "base", "library_size"]).iterrows()
 metric_rows = ["| links | library | diverged, raw metric | diverged, wrapped | "
                "reached, raw | reached, wrapped |", "|---:|---:|---:|---:|---:|---:|"]
 for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
-    metric_rows.append(f"| {r.n_links} | {r.library_size} | {pct(r.fraction_raw)}% | "
+    metric_rows.append(f"| {int(r.n_links)} | {int(r.library_size)} | {pct(r.fraction_raw)}% | "
                        f"{pct(r.fraction_wrapped)}% | {pct(r.reached_raw)}% | "
                        f"{pct(r.reached_wrapped)}% |")
 
@@ -226,7 +226,7 @@ if weights is not None:
     wt = weights.groupby(["n_links", "library_size", "target_weight", "metric"]).diverged.mean()
     wt = wt.unstack("metric").reset_index()
     for _, r in wt.sort_values(["n_links", "target_weight"]).iterrows():
-        weight_rows.append(f"| {r.n_links} | {r.library_size} | {r.target_weight:g} | "
+        weight_rows.append(f"| {int(r.n_links)} | {int(r.library_size)} | {r.target_weight:g} | "
                            f"{pct(r.raw)}% | {pct(r.wrapped)}% |")
     for d, g in wt.groupby("n_links"):
         g = g.set_index("target_weight")
