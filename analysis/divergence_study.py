@@ -34,7 +34,8 @@ the first seed (3 and 5 links) with the target offset weighted 0.1-3 in either m
 (:func:`weight_check`, ``weights.parquet``).
 
 Writes ``<out>/d<links>_s<seed>.parquet`` (one row per episode and configuration),
-``weights.parquet``, ``params.json`` and, last, ``done.json``; a file whose parameters match is
+``weights.parquet``, the pooled libraries ``lib_d<links>_s<seed>.npz`` (built once),
+``params.json`` and, last, ``done.json``; a file whose parameters match is
 reused, so an interrupted study resumes.
 """
 
@@ -114,23 +115,49 @@ def _spec(study: Study, d: int):
     return validate(cfg)
 
 
-def build(study: Study, d: int, seed: int):
-    """The receding-horizon trajectories of one link count and seed: the bases first (in
-    ``study.bases`` order), then the extras. Returns the :class:`RecedingResult`."""
-    import torch
-
+def _setup(study: Study, d: int, seed: int):
+    """The swimmer, the pipeline's config and the receding settings of one link count, seed."""
     from experiments.config import make_swimmer, receding_settings
-    from rhddp.receding import base_task, receding_horizon, sample_tasks
 
     spec = _spec(study, d)
     sw = make_swimmer(spec.swimmer, equations=study.equations)
     st = dataclasses.replace(receding_settings(spec), seed=seed, reward_form=study.reward_form)
+    return sw, spec, st
+
+
+def build(study: Study, d: int, seed: int):
+    """The receding-horizon trajectories of one link count and seed: the bases first (in
+    ``study.bases`` order), then the extras. Returns ``(swimmer, spec, settings,
+    RecedingResult)``."""
+    import torch
+
+    from rhddp.receding import base_task, receding_horizon, sample_tasks
+
+    sw, spec, st = _setup(study, d, seed)
     bases = [base_task(sw, 5.0, BASES[b]) for b in study.bases]
     xs, ts = sample_tasks(sw, max(study.sizes) - 1, seed=seed,
                           distance=tuple(spec.library.distance))
     x0 = torch.cat([x for x, _ in bases] + [xs])
     tg = torch.cat([t for _, t in bases] + [ts])
     return sw, spec, st, receding_horizon(sw, x0, tg, st)
+
+
+def pooled(study: Study, d: int, seed: int, cache: Path | None = None):
+    """The swimmer, config, receding settings and the library of every trajectory of one link
+    count and seed (:func:`build`); with ``cache``, the library is kept in
+    ``cache/lib_d<links>_s<seed>.npz`` and built only once (the weight check reuses it).
+    Also returns the build's seconds (0 when read from the cache)."""
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+
+    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}.npz"
+    if path is not None and path.is_file():
+        return (*_setup(study, d, seed), TrajectoryLibrary.load(path), 0.0)
+    tic = time.perf_counter()
+    sw, spec, st, res = build(study, d, seed)
+    lib = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
+    if path is not None:
+        lib.save(path)
+    return sw, spec, st, lib, time.perf_counter() - tic
 
 
 def _episodes(spec, sw, lib, limits, metric: str, bounds_factor: float = 1.0):
@@ -161,15 +188,12 @@ def _blow_ups(spec, sw, lib, limits, metric: str, std: dict) -> dict:
     return _episodes(spec, sw, lib, limits, metric, BLOW_UP_FACTOR)
 
 
-def run_one(study: Study, d: int, seed: int) -> pd.DataFrame:
+def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.DataFrame:
     """Every configuration of one link count and seed (module docstring)."""
     from experiments.config import make_swimmer
-    from rhddp.library import swimmer_metadata
 
     tic = time.perf_counter()
-    sw, spec, st, res = build(study, d, seed)
-    t_build = time.perf_counter() - tic
-    lib_all = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
+    sw, spec, st, lib_all, t_build = pooled(study, d, seed, cache)
     nb = len(study.bases)
     fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps),
                          equations=study.equations) if study.substeps > 1 else None)
@@ -209,18 +233,18 @@ def run_one(study: Study, d: int, seed: int) -> pd.DataFrame:
 TARGET_WEIGHTS = (0.1, 0.3, 1.0, 3.0)
 
 
-def weight_check(study: Study, d: int, seed: int, size: int) -> pd.DataFrame:
+def weight_check(study: Study, d: int, seed: int, size: int,
+                 cache: Path | None = None) -> pd.DataFrame:
     """The base-ahead library of ``size`` trajectories under both metrics with the target
     offset weighted by each of :data:`TARGET_WEIGHTS` (no limits): if the target offset
     dominated the nearest neighbour, a smaller weight would reduce divergence."""
     import torch
 
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
 
-    sw, spec, st, res = build(study, d, seed)
+    sw, spec, st, lib_all, _ = pooled(study, d, seed, cache)
     nb = len(study.bases)
-    lib = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu)).subset(
-        [study.bases.index("ahead"), *range(nb, nb + size - 1)])
+    lib = lib_all.subset([study.bases.index("ahead"), *range(nb, nb + size - 1)])
     rows = []
     for w in TARGET_WEIGHTS:
         scale = torch.ones_like(lib.scale)
@@ -289,14 +313,15 @@ def run(out: Path, study: Study = Study(), *, compute: bool = True) -> Path:
             if not compute:
                 missing.append(path.name)
                 continue
-            df = run_one(study, d, seed)
+            df = run_one(study, d, seed, out)
             tmp = path.with_suffix(".tmp")
             df.to_parquet(tmp, index=False)
             os.replace(tmp, path)  # whole files only: an interrupted run resumes here
     weights = out / "weights.parquet"
     if study.weight_check and not weights.is_file() and compute:
         size = 21 if 21 in study.sizes else max(study.sizes)
-        frames = [weight_check(study, d, study.seeds[0], size) for d in study.links if d <= 5]
+        frames = [weight_check(study, d, study.seeds[0], size, out)
+                  for d in study.links if d <= 5]
         if frames:
             tmp = weights.with_suffix(".tmp")
             pd.concat(frames, ignore_index=True).to_parquet(tmp, index=False)
