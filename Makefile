@@ -56,3 +56,12 @@ notebooks: $(STAMP)
 	mkdir -p notebooks
 	for f in $$(grep -l '^# %%' analysis/*.py); do \
 		$(BIN)/jupytext --quiet --to ipynb --output notebooks/$$(basename $$f .py).ipynb $$f; done
+
+# Mutation testing of the decision modules (docs/testing.md; not part of `make test` or CI):
+# mutmut on copies of the tree in outputs/mutation/<module>/ (rhddp/ itself is never
+# mutated); results are kept, so a rerun tests only new or changed mutants.
+.PHONY: mutation
+mutation: $(STAMP)
+	$(BIN)/python -c "import mutmut" 2>/dev/null || \
+		$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,mutation]'
+	TQDM_DISABLE=1 $(BIN)/python tests/mutation/run.py
