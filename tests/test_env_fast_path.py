@@ -129,13 +129,14 @@ def test_single_env_equals_the_torch_step_bit_for_bit(n_links, angles):
     assert sum(seen[c] > 0 for c in range(1, len(Divergence))) >= 2, seen
 
 
+@pytest.mark.parametrize("angles", ANGLES)
 @pytest.mark.parametrize("n_links", [3, 10])
-def test_vector_env_rows_equal_the_one_swimmer_torch_step(n_links):
+def test_vector_env_rows_equal_the_one_swimmer_torch_step(n_links, angles):
     """Each row of a batched step is what the single env (the torch step at B = 1) gives:
     bit for bit. The batched torch step itself differs from its B = 1 rows by rounding
     (vectorized reductions), so against it the check is a tight tolerance."""
     N = 24
-    vec = SwimmerVectorEnv(N, n_links, angles="sincos", **KW)
+    vec = SwimmerVectorEnv(N, n_links, angles=angles, **KW)
     task = vec.task
     rng = np.random.default_rng(0)
     vec.reset(seed=5)
@@ -219,3 +220,57 @@ def test_compiled_divergence_rules_equal_the_numpy_check(u_batch, x_batch):
     np.testing.assert_array_equal(got, ref_check_divergence(sw, u, x, bounds))
     if u_batch == (40,):
         assert set(got.tolist()) == set(range(len(Divergence)))
+
+
+def test_the_wrap_equals_torchs_remainder_bit_for_bit():
+    """The compiled wrap of the observation's relative angles (fast._wrap_columns: libm's
+    fmod replaced by one fused multiply-add, libm kept for huge and non-finite angles) against
+    wrapped_difference, on angles near every multiple of π up to ±2000π (where the quotient's
+    rounding is tight), random ones, huge ones and non-finite ones; -0.0 and +0.0 told apart."""
+    from rhddp.envs import fast
+
+    rng = np.random.default_rng(0)
+    k = np.arange(-2000, 2001) * math.pi
+    v = np.concatenate([k, np.nextafter(k, np.inf), np.nextafter(k, -np.inf),
+                        rng.normal(0, 4, 20000), rng.uniform(-1e6, 1e6, 20000),
+                        [0.0, -0.0, 1e15, -1e15, 3e17, -1e300, np.inf, -np.inf, np.nan]])
+    obs = np.stack([v, v[::-1]], -1)
+    ref = wrapped_difference(torch.from_numpy(obs), torch.zeros_like(torch.from_numpy(obs)),
+                             2 * math.pi).numpy()
+    fast._wrap_columns(obs, 0, 2, np.empty(obs.size))
+    np.testing.assert_array_equal(obs, ref)
+    finite = np.isfinite(ref)
+    np.testing.assert_array_equal(np.signbit(obs[finite]), np.signbit(ref[finite]))
+
+
+@pytest.mark.parametrize("n_links", [3, 10])
+def test_torchs_products_where_the_compiled_order_is_not_used(n_links, monkeypatch):
+    """Where fast.one_row_dot_matches / one_row_sum_matches say no (another BLAS or CPU), the
+    workspace keeps torch's nose product and torque sum: the single env then still equals the
+    torch step bit for bit, and the vector env's rows are within rounding of it."""
+    from rhddp.envs import fast
+
+    monkeypatch.setattr(fast, "one_row_dot_matches", lambda a: False)
+    monkeypatch.setattr(fast, "one_row_sum_matches", lambda m: False)
+    env = SwimmerEnv(n_links, **KW)
+    vec = SwimmerVectorEnv(8, n_links, **KW)
+    ws = vec.task.workspace(8)
+    assert not ws._own_dot and not ws.own_sum
+    rng = np.random.default_rng(2)
+    env.reset(seed=4)
+    vec.reset(seed=4)
+    for _ in range(20):
+        a = random_action(rng, n_links - 1, 0.5)
+        ref = ref_transition(env.task, env.state[None], env.target[None],
+                             np.array([env.elapsed_steps]), a[None])
+        obs, reward, term, trunc, _ = env.step(a)
+        np.testing.assert_array_equal(obs, ref["obs"][0])
+        assert reward == ref["reward"][0]
+        live = ~vec._ended
+        x, target, t = vec._x[live], vec._target[live], vec._t[live]
+        av = np.stack([random_action(rng, n_links - 1, 0.5) for _ in range(8)])
+        obs_v, *_ = vec.step(av)
+        batched = ref_transition(vec.task, x, target, t, av[live])
+        np.testing.assert_allclose(obs_v[live], batched["obs"], rtol=1e-12, atol=1e-12)
+        if term or trunc:
+            env.reset(seed=int(rng.integers(1 << 30)))

@@ -207,7 +207,8 @@ class EnvTask:
         sizes last used (the single env: always 1; a vector env: ``N`` and its live subsets)."""
         ws = self._workspaces.pop(B, None)
         if ws is None:
-            ws = fast.Workspace(B, self.swimmer.n_links, self.swimmer._nose_row)
+            ws = fast.Workspace(B, self.swimmer.n_links, self.swimmer._nose_row,
+                                relative=self.config.angles == "sincos")
             if len(self._workspaces) >= 4:
                 del self._workspaces[next(iter(self._workspaces))]
         self._workspaces[B] = ws  # most recent last
@@ -259,25 +260,25 @@ class EnvTask:
         reason, reward = np.empty(B, dtype=np.int64), np.empty(B)
         # 1-2: clip (non-finite rows charged the limit), the torque checks; 3. eq. (8) at the
         # state before the step, its torch parts in place
-        fast.prepare(u, z, float(cfg.max_torque), bounds.max_torque, ws.U, reason, ws.q)
+        fast.prepare(u, z, float(cfg.max_torque), bounds.max_torque, ws.U, reason, ws.q,
+                     ws.own_sum)
         ws.reward_terms()
         # 4. one batched RK4 step of all rows (fewer operations than stepping only the rows
         # that may move), the same kernel call as Swimmer.step; then the state's checks
         x_next = self._rk4(x, ws.U)
         z_next, obs, measures = self.describe(x_next, target, ws)
-        fast.finish(x_next, measures[:, 2], sw.ANGVEL.start, bounds.max_angular_velocity,
-                    bounds.max_energy, reason, ws.q, cfg.cx, cfg.cu, reward)
-        # rows stopped by their torques or a non-finite step keep their state (rare: the
-        # episode ends, so describing those rows twice costs nothing that matters)
-        terminated = reason != 0
-        if terminated.any():
+        terminated = np.empty(B, dtype=np.bool_)
+        ended = fast.finish(x_next, measures[:, 2], sw.ANGVEL.start, bounds.max_angular_velocity,
+                            bounds.max_energy, reason, ws.q, cfg.cx, cfg.cu, reward, terminated)
+        t_next = t + 1
+        if ended:
+            # rows stopped by their torques or a non-finite step keep their state (rare: the
+            # episode ends, so describing those rows twice costs nothing that matters)
             frozen = (reason == NON_FINITE) | (reason == TORQUE)
             if frozen.any():
                 x_next[frozen] = x[frozen]
                 z_next, obs, measures = self.describe(x_next, target, ws)
-        t_next = t + 1
-        # 5. charge the steps left to a terminated swimmer, frozen where it stopped
-        if terminated.any():
+            # 5. charge the steps left to a terminated swimmer, frozen where it stopped
             left = np.maximum(self.max_steps - t_next, 0).astype(np.float64)
             p = z_next[:, self.Z_TARGET]
             charge = target_reward(p, cfg.cx) * left

@@ -173,16 +173,17 @@ class SwimmerVectorEnv(VectorEnv):
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, "
                              f"got {actions.shape}")
-        reward = np.zeros(N, dtype=np.float64)
-        terminated = np.zeros(N, dtype=np.bool_)
-        truncated = np.zeros(N, dtype=np.bool_)
-        reason = np.zeros(N, dtype=np.int64)
-        restart = self._ended if mode == AutoresetMode.NEXT_STEP else np.zeros(N, np.bool_)
-        if mode == AutoresetMode.DISABLED and self._ended.any():
+        any_ended = self._ended.any()
+        if mode == AutoresetMode.DISABLED and any_ended:
             raise RuntimeError(
                 f"sub-environments {np.flatnonzero(self._ended).tolist()} have ended; with "
                 "autoreset_mode=DISABLED reset them with reset(options={'reset_mask': ...})")
-        if restart.any():
+        if mode == AutoresetMode.NEXT_STEP and any_ended:
+            restart = self._ended
+            reward = np.zeros(N, dtype=np.float64)
+            terminated = np.zeros(N, dtype=np.bool_)
+            truncated = np.zeros(N, dtype=np.bool_)
+            reason = np.zeros(N, dtype=np.int64)
             live = np.flatnonzero(~restart)
             if live.size:
                 tr = self.task.transition(self._x[live], self._z[live], self._target[live],
