@@ -23,12 +23,14 @@
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_envs.py --skip-throughput --skip-scores \
         --out docs/results/env_speed.md        # (c) only
 
-``--out FILE`` writes the tables as markdown (or as JSON if FILE ends in ``.json``).
+``--out FILE`` writes the tables as markdown (and the same as JSON beside it, ``FILE`` with
+``.json``), or only as JSON if FILE ends in ``.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -41,7 +43,6 @@ import torch
 
 import rhddp.envs  # noqa: F401  (registers rhddp/Swimmer-v0)
 from rhddp.controller import LibraryController, Limits
-from rhddp.ddp import DDPSettings
 from rhddp.envs import ENV_ID
 from rhddp.receding import MPCController, RecedingSettings, build_library
 from rhddp.swimmer import Swimmer
@@ -226,10 +227,17 @@ def torch_policy(controller):
     return act
 
 
-def rh_settings(steps: int, q_model: str, horizon: int, warm: int, first: int) -> RecedingSettings:
-    return RecedingSettings(horizon=horizon, steps=steps, first_iterations=first,
-                            warm_iterations=warm,
-                            ddp=DDPSettings(q_model=q_model, max_iterations=first))
+def rh_settings(steps: int, q_model: str | None, horizon: int, warm: int | None,
+                first: int | None) -> RecedingSettings:
+    """The library's and the MPC's receding settings: :class:`RecedingSettings`' defaults (the
+    collocation Q-model run to its tolerances, ``rhddp.settings.default_ddp``) unless a
+    Q-model or iteration budget is given."""
+    base = RecedingSettings(horizon=horizon, steps=steps)
+    first = base.first_iterations if first is None else first
+    ddp = base.ddp if q_model is None else dataclasses.replace(base.ddp, q_model=q_model)
+    return dataclasses.replace(base, first_iterations=first,
+                               warm_iterations=base.warm_iterations if warm is None else warm,
+                               ddp=dataclasses.replace(ddp, max_iterations=first))
 
 
 def scores(links: tuple[int, ...], args) -> list[Score]:
@@ -321,10 +329,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--build-steps", type=int, default=None)
     ap.add_argument("--mpc-links", type=int, nargs="*", default=None)
     ap.add_argument("--mpc-episodes", type=int, default=None)
-    ap.add_argument("--q-model", default="derivatives", choices=["derivatives", "collocation"])
+    ap.add_argument("--q-model", default=None, choices=["derivatives", "collocation"],
+                    help="default: the library's (collocation, run to its tolerances)")
     ap.add_argument("--horizon", type=int, default=40)
-    ap.add_argument("--warm", type=int, default=3, help="DDP iterations per warm re-solve")
-    ap.add_argument("--first", type=int, default=50, help="DDP iterations of the cold solve")
+    ap.add_argument("--warm", type=int, default=None,
+                    help="DDP iterations per warm re-solve (default: the library's, 10)")
+    ap.add_argument("--first", type=int, default=None,
+                    help="DDP iterations of the cold solve (default: the library's, 100)")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-scores", action="store_true")
     ap.add_argument("--skip-single", action="store_true",
@@ -333,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     q = args.quick
     args.episodes = args.episodes or (8 if q else 64)
-    args.library_size = args.library_size or (2 if q else 4)
+    args.library_size = args.library_size or (2 if q else 21)
     args.build_steps = args.build_steps or (60 if q else 200)
     args.mpc_episodes = args.mpc_episodes or (2 if q else 8)
     if args.mpc_links is None:
@@ -341,10 +352,12 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     args.env_steps = gym.make(ENV_ID, n_links=3).unwrapped.task.max_steps
 
+    rs = rh_settings(args.build_steps, args.q_model, args.horizon, args.warm, args.first)
     cmd = "python benchmarks/bench_envs.py " + " ".join(sys.argv[1:] if argv is None else argv)
     header = (f"## rhddp/Swimmer-v0 benchmark\n\n`OMP_WAIT_POLICY=PASSIVE {cmd.strip()}` "
-              f"(torch threads: {args.threads}; library and MPC: {args.q_model} Q-model, "
-              f"N = {args.horizon}, {args.first} cold / {args.warm} warm DDP iterations)")
+              f"(torch threads: {args.threads}; library and MPC: {rs.ddp.q_model} Q-model, "
+              f"N = {rs.horizon}, {rs.first_iterations} cold / {rs.warm_iterations} warm DDP "
+              f"iterations, tolerances {rs.ddp.tol_expected:g} / {rs.ddp.tol_control:g})")
     tp, sc, single, note, vk = [], [], [], "", None
     if not args.skip_single:
         print("single env", flush=True)
@@ -361,12 +374,16 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(text)
     if args.out:
+        record = {"command": cmd, "throughput": tp, "scores": sc, "single_env": single,
+                  "single_env_note": note, "vector_vs_kernel": vk}
         with open(args.out, "w") as f:
             if args.out.endswith(".json"):
-                json.dump({"command": cmd, "throughput": tp, "scores": sc, "single_env": single,
-                           "single_env_note": note, "vector_vs_kernel": vk}, f, indent=2)
+                json.dump(record, f, indent=2)
             else:
                 f.write(text)
+        if args.out.endswith(".md"):  # the same tables for programs (bench_rl.py reads them)
+            with open(args.out.removesuffix(".md") + ".json", "w") as f:
+                json.dump(record, f, indent=2)
     return 0
 
 
