@@ -59,13 +59,15 @@ class Module:
     #: remove the numba decorators of the copy's module (mutmut does not mutate decorated
     #: functions); numba compiles the same Python, so the plain functions decide the same
     strip_njit: bool = False
+    #: the tests written for this module's survivors (tests/test_mutation_kills_*.py)
+    kills: str = ""
     env: dict[str, str] = field(default_factory=dict)
 
 
 MODULES = {
-    "solver": Module("rhddp/ddp/solver.py", DDP),
-    "forward": Module("rhddp/ddp/forward.py", DDP),
-    "backward": Module("rhddp/ddp/backward.py", (*DDP, "test_ddp_backward_kernel")),
+    "solver": Module("rhddp/ddp/solver.py", DDP, kills="ddp"),
+    "forward": Module("rhddp/ddp/forward.py", DDP, kills="ddp"),
+    "backward": Module("rhddp/ddp/backward.py", (*DDP, "test_ddp_backward_kernel"), kills="ddp"),
     "divergence": Module(
         "rhddp/swimmer/divergence.py",
         ("test_divergence_rules", "test_simulate", "test_limits_rules"),
@@ -73,20 +75,24 @@ MODULES = {
         # plain, trampolined) check functions from numba code, which cannot call Python
         deselect=("tests/test_divergence_rules.py::test_each_bound_fires_just_past_its_threshold",
                   "tests/test_divergence_rules.py::test_velocity_and_energy_are_judged_after_the_step"),
-        strip_njit=True,
+        strip_njit=True, kills="simulate",
     ),
     "simulate": Module("rhddp/simulate.py",
-                       ("test_simulate", "test_divergence_rules", "test_limits_rules")),
-    "library": Module("rhddp/library.py", ("test_library", "test_periodic", "test_controller")),
+                       ("test_simulate", "test_divergence_rules", "test_limits_rules"),
+                       kills="simulate"),
+    "library": Module("rhddp/library.py", ("test_library", "test_periodic", "test_controller"),
+                      kills="library"),
     "controller": Module(
         "rhddp/controller.py",
         ("test_controller", "test_limits_rules", "test_periodic", "test_simulate"),
+        kills="library",
     ),
     "reward": Module("rhddp/swimmer/reward.py",
                      ("test_reward_derivatives", "test_paper_constants", "test_rlpy_variant",
-                      "test_coordinates", "test_simulate")),
+                      "test_coordinates", "test_simulate"), kills="reward"),
     "coordinates": Module("rhddp/swimmer/coordinates.py",
-                          ("test_coordinates", "test_simulate", "test_periodic", "test_library")),
+                          ("test_coordinates", "test_simulate", "test_periodic", "test_library"),
+                          kills="coordinates"),
 }
 
 KILLED = {"killed", "timeout"}
@@ -127,12 +133,11 @@ def _strip_njit(path: Path) -> None:
         path.write_text(new)
 
 
-def _tests(name: str, mod: Module) -> list[str]:
-    files = [f"tests/{t}.py" for t in mod.tests]
-    extra = ROOT / "tests" / f"test_mutation_kills_{name}.py"
-    if extra.exists():
-        files.append(f"tests/{extra.name}")
-    return files
+def _tests(mod: Module) -> list[str]:
+    """The module's test selection: its files and its kill tests. The selection is part of
+    mutmut's cached state: changing it re-runs every mutant, editing a selected file only
+    the mutants its tests reach."""
+    return [f"tests/{t}.py" for t in (*mod.tests, f"test_mutation_kills_{mod.kills}")]
 
 
 def prepare(name: str, mod: Module, work: Path) -> None:
@@ -150,7 +155,7 @@ def prepare(name: str, mod: Module, work: Path) -> None:
         # exception messages are not decisions: lines raising, and message continuation lines
         "do_not_mutate_patterns = ^\\s*raise \\w+\n    ^\\s*f?\"[^\"]*\"\\)?$",
         "pytest_add_cli_args = -p no:cacheprovider -m \"not slow\" " + " ".join(deselect),
-        "pytest_add_cli_args_test_selection = " + "\n    ".join(_tests(name, mod)),
+        "pytest_add_cli_args_test_selection = " + "\n    ".join(_tests(mod)),
     ]
     cfg = work / "setup.cfg"
     text = "\n".join(lines) + "\n"
