@@ -40,6 +40,7 @@ import argparse
 import importlib.util
 import json
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -223,6 +224,22 @@ def reference_rows(path: Path, links: list[int]) -> list[dict]:
     return out
 
 
+def source(path: Path) -> str:
+    """``path`` and, where git has it unchanged, its last commit (the reference rows may be
+    re-measured later)."""
+    try:
+        git = ["git", "-C", str(REPO)]
+        changed = subprocess.run(git + ["status", "--porcelain", "--", str(path)],
+                                 capture_output=True, text=True, check=True).stdout.strip()
+        commit = subprocess.run(git + ["log", "-1", "--format=%h %cs", "--", str(path)],
+                                capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return str(path)
+    if commit and not changed:
+        return f"{path} at {commit}"
+    return f"{path} (uncommitted, {time.strftime('%Y-%m-%d')})"
+
+
 # ---------------------------------------------------------------------- output
 def pooled_row(algo: str, n_links: int, runs: list[dict], seeds: list[int]) -> dict:
     R = np.concatenate([r["returns"] for r in runs])
@@ -262,18 +279,20 @@ def figure(runs: dict, links: list[int], baselines: list[dict], path: Path) -> N
                 continue
             steps = np.array([p["steps"] for p in rs[0]["curve"]])
             Y = np.array([[p["return_mean"] for p in r["curve"]] for r in rs])
-            ax.plot(steps, Y.mean(0), color=f"C{k}", label=f"SB3 {algo.upper()} ({len(rs)} seeds)")
+            ax.plot(steps, Y.mean(0), color=f"C{k}", label=f"SB3 {algo.upper()}, mean of "
+                    f"{len(rs)} seed" + "s" * (len(rs) > 1))
             ax.fill_between(steps, Y.min(0), Y.max(0), color=f"C{k}", alpha=0.2)
         for b in baselines:
             if b["n_links"] == d and b["policy"] in styles:
                 c, ls = styles[b["policy"]]
                 ax.axhline(b["return_mean"], color=c, ls=ls, lw=1, label=b["policy"])
-        ax.set_title(f"{d} links")
+        ax.set_title(f"{d} links (band: min-max over seeds)")
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel(f"mean return, {baselines[0]['episodes'] if baselines else ''} "
                           "evaluation episodes")
-    axes[0][-1].legend(fontsize=7, loc="lower right")
+    for ax in axes[0]:
+        ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -329,12 +348,13 @@ def main(argv: list[str] | None = None) -> int:
 
     rows, baselines = [], []
     refs = reference_rows(args.reference, args.links) if args.reference else []
+    src = source(args.reference) if args.reference else ""
     for d in args.links:
         m, E = d - 1, episodes
         base = [bench_envs.evaluate(bench_envs.zero_policy(m), d, E, "zero").row(),
                 bench_envs.evaluate(bench_envs.random_policy(max_torque(d), m), d, E,
                                     "random").row()]
-        ref = [dict(r, note=f"from {args.reference}" + (f"; {r['note']}" if r["note"] else ""))
+        ref = [dict(r, note=f"from {src}" + (f"; {r['note']}" if r["note"] else ""))
                for r in refs if r["n_links"] == d]
         rl = [pooled_row(a, d, runs[(a, d)], seeds) for a in args.algos if (a, d) in runs]
         rows += base + ref + rl

@@ -81,3 +81,22 @@ def test_save_load_round_trip_gives_identical_actions(trained):
     a, _ = model.predict(obs, deterministic=True)
     b, _ = loaded.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a, b)
+
+
+def test_reference_rows_read_back_what_bench_envs_writes(tmp_path):
+    rows = [{"policy": p, "n_links": d, "episodes": 64, "return_mean": -225.9 - d,
+             "return_std": 159.4, "success_rate": 0.98, "divergence_rate": 0.0, "seconds": 1.0,
+             "note": "21 trajectories"} for d in (3, 5, 10)
+            for p in ("zero", "RH-DDP library", "online RH-DDP")]
+    md = tmp_path / "scores.md"
+    md.write_text(bench_rl.table(rows, "## scores"))
+    js = tmp_path / "scores.json"
+    js.write_text(bench_rl.json.dumps({"scores": rows}))
+    for path in (md, js):
+        got = bench_rl.reference_rows(path, [3, 5])
+        assert [(r["n_links"], r["policy"]) for r in got] == [
+            (3, "RH-DDP library"), (3, "online RH-DDP"), (5, "RH-DDP library"),
+            (5, "online RH-DDP")]
+        assert got[2]["return_mean"] == pytest.approx(-230.9)
+        assert got[2]["success_rate"] == pytest.approx(0.98)
+        assert got[2]["note"] == "21 trajectories"
