@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from test_ddp_rules import ALPHAS, F64, _decide, _iterate, _status, _steps, _Sweep
+from test_ddp_rules import ALPHAS, F64, _decide, _iterate, _lq, _status, _steps, _Sweep
 
 from rhddp.ddp import DDPSettings, DDPStatus
+from rhddp.ddp.backward import backward_sweep
+from rhddp.ddp.forward import line_search, rollout
+from rhddp.ddp.qmodel import DerivativeModel, final_value
 from rhddp.ddp.solver import (
     Steps,
     accept_or_reject,
@@ -116,3 +119,153 @@ def test_each_problem_takes_its_own_best_step():
     assert accepted.tolist() == [True, True] and alpha.tolist() == [0.5, 0.25]
     assert s.U[:, 0, 0].tolist() == [2.0, 3.0] and s.J.tolist() == [0.9, 0.8]
     assert actual.tolist() == [0.9, 0.8]
+
+
+# ---------------------------------------------------------------- forward.py (line search)
+class _Idle:
+    """x' = x (the action does nothing); reward -(x_0)^2 ignores x_1 and u: a non-finite
+    action or second state component leaves the reward finite."""
+
+    state_dim, action_dim = 2, 1
+
+    def __init__(self, blow_up: bool = False):
+        self.blow_up = blow_up
+
+    def step(self, x, u):
+        if not self.blow_up:
+            return x.clone()
+        return torch.stack((x[..., 0], x[..., 1] * 1e300 + 1e300), -1)  # x_1 overflows
+
+    def reward(self, x, u):
+        return -x[..., 0] ** 2
+
+    def final_reward(self, x):
+        return -x[..., 0] ** 2
+
+
+def test_a_rollout_is_finite_only_if_states_actions_and_reward_all_are():
+    """The trajectory *and* its reward must be finite (forward.py): a NaN action that the
+    dynamics and reward ignore, or a state component the reward ignores overflowing, both
+    leave J finite and still mark the rollout non-finite."""
+
+    x0 = torch.tensor([[0.5, 1.0]], dtype=F64)
+    U = torch.zeros(1, 3, 1, dtype=F64)
+    _, J, finite = rollout(_Idle(), x0, U)
+    assert bool(finite) and bool(torch.isfinite(J))
+    U[0, 1, 0] = float("nan")
+    X, J, finite = rollout(_Idle(), x0, U)
+    assert bool(torch.isfinite(X).all()) and bool(torch.isfinite(J)) and not bool(finite)
+    X, J, finite = rollout(_Idle(blow_up=True), x0, torch.zeros(1, 3, 1, dtype=F64))
+    assert not bool(torch.isfinite(X).all()) and bool(torch.isfinite(J)) and not bool(finite)
+
+
+class _HookedLQ:
+    """A linear problem with a :class:`~rhddp.ddp.problem.PolicyRollout` hook that records its
+    arguments and returns marked rollouts (every entry 7), or declines (None)."""
+
+    state_dim, action_dim = 1, 1
+
+    def __init__(self, accept: bool):
+        self.accept, self.calls = accept, []
+
+    def step(self, x, u):
+        return x + u
+
+    def reward(self, x, u):
+        return -(x**2).sum(-1) - (u**2).sum(-1)
+
+    def final_reward(self, x):
+        return -(x**2).sum(-1)
+
+    def policy_rollout(self, X, U_ff, K):
+        self.calls.append((X, U_ff, K))
+        if not self.accept:
+            return None
+        B, A, N, m = U_ff.shape
+        return (torch.full((B, A, N + 1, X.shape[-1]), 7.0, dtype=X.dtype),
+                torch.full((B, A, N, m), 7.0, dtype=X.dtype))
+
+
+@pytest.mark.parametrize("accept", [True, False])
+def test_the_line_search_uses_the_problems_rollout_hook(accept):
+    """A problem's own rollouts are used when it offers them (docs: PolicyRollout); it gets
+    the nominal, the feed-forward controls ``U + alpha k`` and the gains; when it declines
+    the torch rollout ``u = U + alpha k + K (x^ - x)`` runs."""
+    p = _HookedLQ(accept)
+    X = torch.tensor([[[1.0], [2.0], [3.0]]], dtype=F64)
+    U = torch.tensor([[[1.0], [1.0]]], dtype=F64)
+    k = torch.tensor([[[-0.5], [0.25]]], dtype=F64)
+    K = torch.tensor([[[[-1.0]], [[-0.5]]]], dtype=F64)
+    alphas = torch.tensor([1.0, 0.5], dtype=F64)
+    Xh, Uh, J, finite = line_search(p, X, U, k, K, alphas)
+    (gx, gU, gK), = p.calls
+    assert torch.equal(gx, X) and torch.equal(gK, K)
+    assert torch.equal(gU, torch.tensor([[[[0.5], [1.25]], [[0.75], [1.125]]]], dtype=F64))
+    if accept:
+        assert bool((Xh == 7.0).all()) and bool((Uh == 7.0).all())
+        assert J.tolist() == [[-3 * 49.0 - 2 * 49.0] * 2]
+    else:  # x^0 = 1, u^0 = U_ff^0 (x^0 = x_0), x^1 = 1 + u^0; u^1 = U_ff^1 - 0.5 (x^1 - 2)
+        u1 = [1.25 - 0.5 * (1.5 - 2.0), 1.125 - 0.5 * (1.75 - 2.0)]
+        assert Uh[0, :, 0, 0].tolist() == [0.5, 0.75] and Uh[0, :, 1, 0].tolist() == u1
+        assert Xh[0, :, 2, 0].tolist() == [1.5 + u1[0], 1.75 + u1[1]]
+    assert bool(finite.all())
+
+
+# ---------------------------------------------------------------- backward.py
+class _Fused:
+    """A model with the :class:`~rhddp.ddp.backward.FusedSweep` capability whose compiled
+    sweep is a marked result (info says which factorizations failed) and whose per-step
+    terms must not be asked for."""
+
+    def __init__(self, info):
+        self.info = torch.tensor(info)
+        self.r = torch.zeros(len(info), 1, dtype=F64)
+
+    def fused_sweep(self, Vt_N, mu):
+        B = Vt_N.shape[0]
+        W = torch.full((B, 1, 1, 2), 0.5, dtype=F64)
+        return W, torch.zeros(B, 2, 2, 2, dtype=F64), torch.full((B, 1, 1), 2.0, dtype=F64), \
+            self.info
+
+    def q_tilde(self, k, Vt):
+        raise AssertionError("the torch sweep ran although the model has a fused sweep")
+
+
+def test_a_model_with_a_fused_sweep_gets_it_by_default():
+
+    mu = torch.tensor([0.0, 4.0], dtype=F64)
+    sweep = backward_sweep(_Fused([0, 3]), torch.zeros(2, 2, 2, dtype=F64), mu, 1)
+    assert sweep.ok.tolist() == [True, False]  # info 0: every factorization succeeded
+    assert sweep.k.tolist() == [[[0.5]], [[0.5]]]
+    assert sweep.dV1.tolist() == [4.0, 4.0]  # |y|^2
+    assert sweep.dV2.tolist() == [-4.0, 4.0 * 0.25 - 4.0]  # mu |k|^2 - |y|^2
+
+
+def test_the_torch_sweep_ignores_the_default_dtype_and_device():
+    """The regularization ``mu I`` is built in the model's dtype on its device: a float32
+    problem swept while torch's default dtype is float64 and its default device ``meta``
+    gives the float32 result of the usual defaults."""
+
+    p64 = _lq()
+    f32 = {k: v.float() for k, v in vars(p64).items() if isinstance(v, torch.Tensor)}
+    p = type(p64).__new__(type(p64))
+    vars(p).update(vars(p64), **f32)
+    g = torch.Generator().manual_seed(3)
+    x0 = torch.randn(2, 3, generator=g)
+    U = torch.randn(2, 4, 2, generator=g)
+    X, _, _ = rollout(p, x0, U)
+    model = DerivativeModel(p, X, U)
+    Vt_N = final_value(p, X[:, -1])
+    mu = torch.tensor([0.5, 2.0])
+    expected = backward_sweep(model, Vt_N, mu, 3)
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        with torch.device("meta"):
+            got = backward_sweep(model, Vt_N, mu, 3)
+    finally:
+        torch.set_default_dtype(default)
+    for name in ("k", "K", "Vt", "dV1", "dV2", "ok"):
+        a, b = getattr(got, name), getattr(expected, name)
+        assert a.dtype == b.dtype and a.device == b.device, name
+        assert torch.equal(a, b), name
