@@ -91,7 +91,8 @@ MODULES = {
                      ("test_reward_derivatives", "test_paper_constants", "test_rlpy_variant",
                       "test_coordinates", "test_simulate"), kills="reward"),
     "coordinates": Module("rhddp/swimmer/coordinates.py",
-                          ("test_coordinates", "test_simulate", "test_periodic", "test_library"),
+                          ("test_coordinates", "test_swimmer_errors", "test_simulate",
+                           "test_periodic", "test_library"),
                           kills="coordinates"),
 }
 
