@@ -1,4 +1,5 @@
-"""Timing of one receding-horizon step and of the nearest-neighbour controller (issue 4).
+"""Timing of one receding-horizon step and of the nearest-neighbour controller (issue 4), and
+the online controller against its 50 ms deadline (issue 16).
 
 1. One RH-DDP step = warm start + DDP sweeps from the plant's current state, for one swimmer
    (B = 1), N = 40: mean, median and 95th percentile over a run swimming to a target 5 m
@@ -8,9 +9,23 @@
    swimmer task's compiled hooks (``policy_rollout``, ``cloud_samples``).
 2. The library controller for 1024 swimmers against a 10,000-point library (built by
    pooling receding-horizon points), brute force vs KD-tree, per control step.
+3. ``--deadline``: the online controller (``MPCController``, one swimmer, 10 links,
+   collocation, the receding defaults) over an episode of ``--deadline-steps`` warm steps
+   (default 220) from the straight start 5 m from its target, whose target jumps 3 m to the
+   side of the nose at step ``--deadline-jump`` (default 110) without warning. Per step: the
+   wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
+   step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
+   over 50 ms. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
+   capped ones (``--deadline-caps``, ``warm_iterations`` k), whose applied torques are
+   compared with a converged re-solve from the same state and warm start (untimed). The
+   baseline row is today's implementation in the same run: the package at git revision
+   ``--baseline-rev`` (default :data:`BASELINE_REV`), checked out in a git worktree and run
+   by this script in a subprocess, the episodes of both interleaved ``--repeats`` times.
 
     python benchmarks/bench_receding.py [--links 3 5 10] [--steps 100] [--threads 1]
         [--warm-iterations 10 2] [--q-models collocation] [--no-baseline]
+    python benchmarks/bench_receding.py --deadline --skip-issue4 [--deadline-caps 1 2]
+        [--repeats 2] [--baseline-rev REV] [--out FILE]
 """
 
 from __future__ import annotations
@@ -18,8 +33,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import json
+import math
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 from unittest import mock
 
 import torch
@@ -36,6 +58,12 @@ from rhddp.swimmer.coordinates import internal_dim
 
 #: The receding default of iterations per warm re-solve, enough to converge to the tolerance.
 _CONVERGED = RecedingSettings().warm_iterations
+
+#: Today's implementation for the deadline benchmark's baseline: the solver as issue 16 found
+#: it (the commit before its part-3 work).
+BASELINE_REV = "e4b8568"
+#: The online controller's deadline: the control period dt = 0.05 s.
+DEADLINE_MS = 50.0
 
 
 class _NoReuse(ModelCache):
@@ -123,30 +151,142 @@ def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) 
     return median_time(lambda: ctl(q), repeats)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
-    ap.add_argument("--steps", type=int, default=100)
-    ap.add_argument("--q-models", nargs="+", default=["collocation", "derivatives"])
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
-                    help="also time the baseline (no cross-step model reuse, torch backward "
-                         "sweep) in the same run")
-    ap.add_argument("--warm-iterations", type=int, nargs="+", default=[_CONVERGED],
-                    help="most DDP iterations per warm re-solve (one row each; the default "
-                         "10 lets re-solves converge to the tolerance, 2 bounds a step's "
-                         "time); the baseline uses the first")
-    args = ap.parse_args()
-    torch.set_num_threads(args.threads)
-    try:
-        import numba
+# ---------------------------------------------------------------------- 3. the deadline
+def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool) -> dict:
+    """The online episode of module docstring item 3: ``steps`` warm calls of a fresh
+    ``MPCController(warm_iterations=warm)`` after its cold one (untimed), the target moved
+    3 m to the side of the nose before call ``jump``. Returns per-step wall and CPU times
+    (ms), sweeps, and with ``compare`` the largest ``|u − u*|`` per step against a converged
+    re-solve from the same state and warm start, and ``max |u*|``."""
+    sw = Swimmer(d)
+    mpc = MPCController(sw, RecedingSettings(warm_iterations=warm))
+    x, tg = base_task(sw)
+    mpc(to_internal(sw, x, tg))  # cold start, not timed
+    converged = dataclasses.replace(mpc.settings.ddp, max_iterations=_CONVERGED)
+    out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": []}
+    for t in range(steps):
+        if t == jump:  # the surprise: 3 m to the side of the nose, in the world frame
+            tg = sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+        z = to_internal(sw, x, tg)
+        U_warm = mpc.U.clone()
+        w0, c0 = time.perf_counter(), time.thread_time()
+        u = mpc(z).u
+        out["cpu"].append(1e3 * (time.thread_time() - c0))
+        out["wall"].append(1e3 * (time.perf_counter() - w0))
+        out["sweeps"].append(int(mpc.last_sweeps[0]))
+        if compare:
+            ref = solve(mpc.task, z, U_warm, converged)
+            u_ref = apply_limits(ref.U[:, 0], z, mpc.limits, sw.n_links)
+            out["gaps"].append(float((u - u_ref).abs().max()))
+            out["u_ref_max"].append(float(u_ref.abs().max()))
+        x = sw.step(x, u)
+    out["final_distance"] = float(torch.linalg.vector_norm(to_internal(sw, x, tg)[0, :2]))
+    return out
 
-        numba.set_num_threads(args.threads)
-    except ImportError:
-        pass
-    lines = [f"threads: {args.threads}", "",
-             "| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
+
+def baseline_tree(rev: str) -> Path:
+    """A git worktree of revision ``rev`` (kept under the temp dir and reused, so that its numba
+    cache survives between runs)."""
+    repo = Path(__file__).resolve().parent.parent
+    full = subprocess.run(["git", "-C", str(repo), "rev-parse", "--verify", f"{rev}^{{commit}}"],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    path = Path(tempfile.gettempdir()) / f"rhddp-baseline-{full[:12]}"
+    if not (path / "rhddp" / "__init__.py").exists():
+        subprocess.run(["git", "-C", str(repo), "worktree", "add", "--detach", str(path), full],
+                       check=True, capture_output=True, text=True)
+    return path
+
+
+def baseline_episode(tree: Path, args: argparse.Namespace, warm: int) -> dict:
+    """:func:`deadline_episode` run by this script in a subprocess that imports ``rhddp`` from
+    ``tree`` (the baseline revision); same thread settings."""
+    spec = {"d": args.deadline_links, "steps": args.deadline_steps, "jump": args.deadline_jump,
+            "warm": warm, "compare": False}
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    cmd = [sys.executable, __file__, "--threads", str(args.threads), "--episode-json",
+           json.dumps(spec)]
+    res = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env,
+                         cwd=str(tree))
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if not out.pop("rhddp_file").startswith(str(tree)):
+        raise RuntimeError("the baseline subprocess did not import rhddp from its worktree")
+    return out
+
+
+def percentile(values: list[float], q: float) -> float:
+    """Nearest-rank percentile: the smallest value with at least ``q`` % of the values at or
+    below it (p99 of 220 steps: the third largest)."""
+    v = sorted(values)
+    return v[max(0, math.ceil(q / 100 * len(v)) - 1)]
+
+
+def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, dict]:
+    """One markdown row from the repeats of one variant (steps pooled over repeats)."""
+    wall = [t for r in runs for t in r["wall"]]
+    cpu = [t for r in runs for t in r["cpu"]]
+    sweeps = [s for r in runs for s in r["sweeps"]]
+    st = {"p50": statistics.median(wall), "p95": percentile(wall, 95),
+          "p99": percentile(wall, 99), "max": max(wall), "mean": statistics.mean(wall),
+          "cpu_p50": statistics.median(cpu), "cpu_p99": percentile(cpu, 99), "cpu_max": max(cpu),
+          "misses": sum(t > DEADLINE_MS for t in wall),
+          "cpu_misses": sum(t > DEADLINE_MS for t in cpu),
+          "steps": len(wall), "sweeps_max": max(sweeps),
+          "sweeps_gt2": sum(s > 2 for s in sweeps) / len(sweeps)}
+    ratio = (f"{st['p50'] / base['p50']:.2f} / {st['p99'] / base['p99']:.2f}"
+             if base is not None else "-")
+    gaps = [g for r in runs for g in r["gaps"]]
+    if gaps:
+        scale = max(u for r in runs for u in r["u_ref_max"])
+        st.update(gap_max=max(gaps), gap_median=statistics.median(gaps), u_ref_max=scale)
+        du = f"{st['gap_median']:.1e} / {st['gap_max']:.2f} ({st['gap_max'] / scale:.1%})"
+    else:
+        du = "-"
+    row = (f"| {name} | {st['p50']:.1f} | {st['p95']:.1f} | {st['p99']:.1f} | {st['max']:.1f} | "
+           f"{st['mean']:.1f} | {st['misses']} / {st['steps']} | {st['cpu_p50']:.1f} / "
+           f"{st['cpu_p99']:.1f} / {st['cpu_max']:.1f} | {st['cpu_misses']} | "
+           f"{st['sweeps_gt2']:.0%}, {st['sweeps_max']} | {ratio} | {du} |")
+    return row, st
+
+
+def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
+    """Item 3 of the module docstring: the rows and their statistics."""
+    variants = [("baseline", _CONVERGED)] if args.baseline else []
+    variants += [("rhddp", _CONVERGED)] + [(f"rhddp, ≤ {k} sweeps", k) for k in args.deadline_caps]
+    tree = baseline_tree(args.baseline_rev) if args.baseline else None
+    runs: dict[str, list[dict]] = {name: [] for name, _ in variants}
+    for rep in range(args.repeats):
+        for name, warm in variants:  # interleaved, so that a change of load hits all alike
+            t0 = time.perf_counter()
+            if name == "baseline":
+                out = baseline_episode(tree, args, warm)
+            else:
+                out = deadline_episode(args.deadline_links, args.deadline_steps,
+                                       args.deadline_jump, warm, compare=warm < _CONVERGED)
+            runs[name].append(out)
+            print(f"  repeat {rep + 1}/{args.repeats} {name}: median "
+                  f"{statistics.median(out['wall']):.1f} ms, max {max(out['wall']):.1f} ms "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    base = deadline_row("", runs["baseline"], None)[1] if args.baseline else None
+    lines = [f"Deadline episode: {args.deadline_links} links, collocation, one swimmer, "
+             f"{args.deadline_steps} warm steps, target jump at step {args.deadline_jump}, "
+             f"{args.repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
+             f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
+             "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
+             "| CPU over 50 ms | sweeps > 2, most | p50 / p99 vs baseline | torque vs converged: "
+             "median / max (share of the largest converged torque) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    stats = {}
+    for name, _ in variants:
+        row, st = deadline_row(name, runs[name], base)
+        lines.append(row)
+        stats[name] = st
+        print(row, flush=True)
+    return lines, {"stats": stats, "runs": runs}
+
+
+def issue4(args: argparse.Namespace) -> list[str]:
+    """Items 1 and 2 of the module docstring: the table lines."""
+    lines = ["| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
              "sweeps median | sweeps ≤ 2 | median / baseline | torque vs converged: median / max |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     first = args.warm_iterations[0]
@@ -179,11 +319,63 @@ def main() -> None:
         t = nn_times(10_000, 1024, 10, method)
         lines.append(f"| nearest neighbour ({method}), 10 links | 1024 | 10,000 | {1e3 * t:.2f} |")
         print(lines[-1], flush=True)
+    return lines
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--q-models", nargs="+", default=["collocation", "derivatives"])
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", default=None, help="write the tables here (markdown; with "
+                    "--deadline also FILE.json with every step's times)")
+    ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time the baseline in the same run (items 1 and 3 of the module "
+                         "docstring)")
+    ap.add_argument("--warm-iterations", type=int, nargs="+", default=[_CONVERGED],
+                    help="most DDP iterations per warm re-solve (one row each; the default "
+                         "10 lets re-solves converge to the tolerance, 2 bounds a step's "
+                         "time); the baseline uses the first")
+    ap.add_argument("--skip-issue4", action="store_true", help="skip items 1 and 2")
+    ap.add_argument("--deadline", action="store_true", help="run item 3 (the deadline episode)")
+    ap.add_argument("--deadline-links", type=int, default=10)
+    ap.add_argument("--deadline-steps", type=int, default=220)
+    ap.add_argument("--deadline-jump", type=int, default=110)
+    ap.add_argument("--deadline-caps", type=int, nargs="*", default=[1, 2],
+                    help="warm_iterations of the capped rows")
+    ap.add_argument("--repeats", type=int, default=2, help="episodes per deadline row")
+    ap.add_argument("--baseline-rev", default=BASELINE_REV,
+                    help="git revision of the deadline baseline (today's implementation)")
+    ap.add_argument("--episode-json", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    try:
+        import numba
+
+        numba.set_num_threads(args.threads)
+    except ImportError:
+        pass
+    if args.episode_json is not None:  # one baseline episode, in its worktree's subprocess
+        import rhddp
+
+        out = deadline_episode(**json.loads(args.episode_json))
+        print(json.dumps({**out, "rhddp_file": rhddp.__file__}))
+        return
+    lines, record = [f"threads: {args.threads}", ""], None
+    if not args.skip_issue4:
+        lines += issue4(args)
+    if args.deadline:
+        rows, record = deadline(args)
+        lines += ([""] if len(lines) > 2 else []) + rows
     text = "\n".join(lines)
     print("\n" + text)
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text + "\n")
+        if record is not None:
+            with open(Path(args.out).with_suffix(".json"), "w") as fh:
+                json.dump({"command": " ".join(sys.argv), **record}, fh)
 
 
 if __name__ == "__main__":
