@@ -26,6 +26,9 @@ the online controller against its 50 ms deadline (issue 16).
         [--warm-iterations 10 2] [--q-models collocation] [--no-baseline]
     python benchmarks/bench_receding.py --deadline --skip-issue4 [--deadline-caps 1 2]
         [--repeats 2] [--baseline-rev REV] [--out FILE]
+    python benchmarks/bench_receding.py --breakdown --skip-issue4
+
+4. ``--breakdown``: where a warm 10-link re-solve's CPU time goes, part by part.
 """
 
 from __future__ import annotations
@@ -284,6 +287,95 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     return lines, {"stats": stats, "runs": runs}
 
 
+# ---------------------------------------------------------------------- 4. where the time goes
+#: What ``--breakdown`` times: (owner, attribute, label); the compiled kernels first.
+_TIMED = (
+    ("rhddp.swimmer.kernel:Kernel", "cloud_residuals", "kernel: collocation clouds"),
+    ("rhddp.ddp.backward_kernel", "collocation_sweep", "kernel: backward sweeps"),
+    ("rhddp.swimmer.kernel:Kernel", "policy_rollout", "kernel: line-search rollouts"),
+    ("rhddp.swimmer.kernel:Kernel", "step", "kernel: single steps (initial rollout)"),
+    ("rhddp.swimmer.task:SwimmerTask", "cloud_samples", "task: cloud rewards (torch)"),
+    ("rhddp.ddp.solver", "initial_iterate", "solver: initial rollout"),
+    ("rhddp.ddp.solver", "build_or_reuse_model", "solver: rule 1 (model)"),
+    ("rhddp.ddp.qmodel:CollocationModel", "__init__", "solver: rule 1 (model)"),
+    ("rhddp.ddp.cache:ModelCache", "shifted_model", "solver: rule 1 (model)"),
+    ("rhddp.ddp.solver", "regularized_sweep", "solver: rule 2 (sweep)"),
+    ("rhddp.ddp.qmodel:CollocationModel", "fused_sweep", "solver: rule 2 (sweep)"),
+    ("rhddp.ddp.qmodel", "final_value", "solver: rule 2 (sweep)"),
+    ("rhddp.ddp.backward", "_finish", "solver: rule 2 (sweep)"),
+    ("rhddp.ddp.solver", "converged", "solver: rule 3 (convergence)"),
+    ("rhddp.ddp.solver", "try_steps", "solver: rule 5 (line search)"),
+    ("rhddp.ddp.solver", "accept_or_reject", "solver: rule 5 (line search)"),
+    ("rhddp.ddp.solver", "solve", "solver: the loop itself"),
+)
+
+
+def breakdown(d: int, warmup: int, steps: int) -> list[str]:
+    """Self CPU time per warm step (thread time, ms) of the parts of a converged re-solve
+    (:data:`_TIMED`, each part without the timed parts it calls), over ``steps`` warm steps
+    after ``warmup`` of the base task's episode. The parts are wrapped for the measurement
+    (a few µs per call of wrapping)."""
+    import importlib
+
+    self_time: dict[str, float] = {}
+    stack: list[float] = []
+
+    def timed(f, label):
+        def g(*a, **k):
+            t0 = time.thread_time()
+            stack.append(0.0)
+            try:
+                return f(*a, **k)
+            finally:
+                dt, inner = time.thread_time() - t0, stack.pop()
+                self_time[label] = self_time.get(label, 0.0) + dt - inner
+                if stack:
+                    stack[-1] += dt
+        return g
+
+    with contextlib.ExitStack() as es:
+        for where, name, label in _TIMED:
+            mod, _, cls = where.partition(":")
+            owner = importlib.import_module(mod)
+            owner = getattr(owner, cls) if cls else owner
+            es.enter_context(mock.patch.object(owner, name, timed(getattr(owner, name), label)))
+        # the solver's and the receding module's own references to the wrapped functions
+        import rhddp.ddp.backward as backward
+        import rhddp.ddp.solver as solver
+        import rhddp.receding as receding
+        es.enter_context(mock.patch.object(solver, "final_value",
+                                           importlib.import_module("rhddp.ddp.qmodel").final_value))
+        es.enter_context(mock.patch.object(receding, "solve", solver.solve))
+        es.enter_context(mock.patch.dict(backward.backward_sweep.__globals__,
+                                         {"_finish": backward._finish}))
+        sw = Swimmer(d)
+        mpc = MPCController(sw, RecedingSettings())
+        x, tg = base_task(sw)
+        mpc(to_internal(sw, x, tg))
+        for _ in range(warmup):
+            x = sw.step(x, mpc(to_internal(sw, x, tg)).u)
+        self_time.clear()
+        total, sweeps = 0.0, []
+        for _ in range(steps):
+            z = to_internal(sw, x, tg)
+            t0 = time.thread_time()
+            u = mpc(z).u
+            total += time.thread_time() - t0
+            sweeps.append(int(mpc.last_sweeps[0]))
+            x = sw.step(x, u)
+    lines = [f"Where a warm {d}-link re-solve's time goes: CPU (thread) time per step over steps "
+             f"{warmup + 1}–{warmup + steps} of the base task (sweeps: median "
+             f"{statistics.median(sweeps):.0f}, most {max(sweeps)}); {1e3 * total / steps:.1f} ms "
+             "per step in all.", "", "| part | ms per step | share |", "|---|---:|---:|"]
+    for label, t in sorted(self_time.items(), key=lambda kv: -kv[1]):
+        lines.append(f"| {label} | {1e3 * t / steps:.2f} | {t / total:.0%} |")
+    rest = total - sum(self_time.values())
+    lines.append(f"| the controller and the rest | {1e3 * rest / steps:.2f} | {rest / total:.0%} |")
+    for line in lines:
+        print(line, flush=True)
+    return lines
+
+
 def issue4(args: argparse.Namespace) -> list[str]:
     """Items 1 and 2 of the module docstring: the table lines."""
     lines = ["| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
@@ -347,6 +439,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="episodes per deadline row")
     ap.add_argument("--baseline-rev", default=BASELINE_REV,
                     help="git revision of the deadline baseline (today's implementation)")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="item 4: where a warm 10-link re-solve's CPU time goes")
     ap.add_argument("--episode-json", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -368,6 +462,8 @@ def main() -> None:
     if args.deadline:
         rows, record = deadline(args)
         lines += ([""] if len(lines) > 2 else []) + rows
+    if args.breakdown:
+        lines += ([""] if len(lines) > 2 else []) + breakdown(args.deadline_links, 15, 40)
     text = "\n".join(lines)
     print("\n" + text)
     if args.out:
