@@ -249,7 +249,8 @@ def pooled_row(algo: str, n_links: int, runs: list[dict], seeds: list[int]) -> d
     spread = f" (std {np.std(seed_means, ddof=1):.0f})" if len(runs) > 1 else ""
     note = (f"{runs[0]['budget']:,} steps/seed; seed means "
             + ", ".join(f"{m:.0f}" for m in seed_means) + spread
-            + f"; {np.median(train):.0f} s training/seed" + (f"; PARTIAL: {done}" if done else ""))
+            + f"; training {np.median(train):.0f} s/seed (median)"
+            + (f"; PARTIAL: {done}" if done else ""))
     return {"policy": f"SB3 {algo.upper()}", "n_links": n_links, "episodes": len(R),
             "return_mean": float(R.mean()), "return_std": float(R.std(ddof=1)),
             "success_rate": float(np.mean(np.concatenate([r["success"] for r in runs]))),
