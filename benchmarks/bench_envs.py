@@ -142,7 +142,9 @@ def single_env(steps: int, repeats: int) -> tuple[list[dict], str]:
 
 
 def vector_vs_kernel(num_envs: int, n_links: int, steps: int, repeats: int) -> dict:
-    """Steps/s of ``SwimmerVectorEnv`` and of the raw batched kernel on the same batch."""
+    """Steps/s of ``SwimmerVectorEnv`` and of the raw batched kernel on the same batch: the
+    medians of ``repeats`` blocks of ``steps`` steps each, the two alternating block by block
+    (so that a change of the machine's load hits both alike)."""
     envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
                         n_links=n_links, time_limit=1e9)
     rng = np.random.default_rng(0)
@@ -362,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_single:
         print("single env", flush=True)
         single, note = single_env(500 if q else 4000, 3 if q else 7)
-        vk = vector_vs_kernel(64 if q else 1024, 10, 5 if q else 30, 3 if q else 7)
+        vk = vector_vs_kernel(64 if q else 1024, 10, 5 if q else 60, 3 if q else 15)
     if not args.skip_throughput:
         print("throughput (10 links)", flush=True)
         tp = throughput(tuple(args.counts), 10, 0.3 if q else 1.5, 3 if q else 5)
