@@ -45,6 +45,9 @@ SLOW = (
     "tests/test_ddp_cache.py::test_partial_rebuilds_equal_full_rebuilds",
     "tests/test_ddp_standalone.py::test_solving_a_linear_quadratic_problem_leaves_the_swimmer_unimported",
     "tests/test_coordinates.py::test_step_internal_jacobians_match_jacfwd",
+    # fails on the unmutated tree (2026-12-20: |Vx error| 1.3e-7 > 1e-7, reported), and
+    # mutmut needs a passing selection
+    "tests/test_ddp_lqr.py::test_one_iteration_is_riccati[collocation small cloud]",
 )
 DDP = ("test_ddp_rules", "test_ddp_lqr", "test_ddp_batch", "test_ddp_reference", "test_ddp_swimmer",
        "test_ddp_cache", "test_ddp_standalone")
@@ -155,7 +158,9 @@ def prepare(name: str, mod: Module, work: Path) -> None:
         "also_copy = conftest.py\n    conf",
         # exception messages are not decisions: lines raising, and message continuation lines
         "do_not_mutate_patterns = ^\\s*raise \\w+\n    ^\\s*f?\"[^\"]*\"\\)?$",
-        "pytest_add_cli_args = -p no:cacheprovider -m \"not slow\" " + " ".join(deselect),
+        # one argument per line (mutmut splits a setup.cfg value into lines only)
+        "pytest_add_cli_args = " + "\n    ".join(["-p", "no:cacheprovider", "-m", "not slow",
+                                                  *deselect]),
         "pytest_add_cli_args_test_selection = " + "\n    ".join(_tests(mod)),
     ]
     cfg = work / "setup.cfg"
@@ -164,7 +169,8 @@ def prepare(name: str, mod: Module, work: Path) -> None:
         cfg.write_text(text)
 
 
-def run_mutmut(name: str, mod: Module, work: Path, jobs: int) -> float:
+def run_mutmut(name: str, mod: Module, work: Path, jobs: int) -> float | None:
+    """``mutmut run`` in the module's copy; its time in seconds, None if it failed."""
     env = dict(os.environ, OMP_NUM_THREADS="1", OMP_WAIT_POLICY="PASSIVE", TQDM_DISABLE="1",
                MPLBACKEND="Agg", **mod.env)
     mutmut = Path(sys.executable).with_name("mutmut")
@@ -175,8 +181,9 @@ def run_mutmut(name: str, mod: Module, work: Path, jobs: int) -> float:
     elapsed = time.monotonic() - t0
     if rc != 0:
         tail = (work / "mutmut.log").read_text()[-3000:]
-        raise SystemExit(f"mutmut failed on {name} (exit {rc}); end of {work / 'mutmut.log'}:\n"
-                         f"{tail}")
+        print(f"[mutation] mutmut failed on {name} (exit {rc}); end of {work / 'mutmut.log'}:\n"
+              f"{tail}", flush=True)
+        return None
     return elapsed
 
 
@@ -264,7 +271,7 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         ap.error(f"unknown modules {unknown}; choose from {list(MODULES)}")
     equivalent = tomllib.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {}
-    results = {}
+    results, failed = {}, []
     for name in names:
         mod, work = MODULES[name], args.workdir / name
         if args.fresh and work.exists():
@@ -273,10 +280,18 @@ def main(argv: list[str] | None = None) -> None:
             prepare(name, mod, work)
             print(f"[mutation] {name}: mutmut run ({work / 'mutmut.log'}) ...", flush=True)
             elapsed = run_mutmut(name, mod, work, args.jobs)
+            if elapsed is None:
+                failed.append(name)
+                continue
             print(f"[mutation] {name}: done in {elapsed:.0f} s", flush=True)
+        if not (work / "mutants" / f"{mod.path}.meta").exists():
+            print(f"[mutation] {name}: no results yet", flush=True)
+            continue
         results[name] = collect(name, mod, work, equivalent)
     print(report(results, args.workdir))
     print(f"survivors and their diffs: {args.workdir / 'summary.md'}")
+    if failed:
+        raise SystemExit(f"mutmut failed on {failed}")
 
 
 if __name__ == "__main__":
