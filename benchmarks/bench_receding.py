@@ -240,8 +240,11 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     gaps = [g for r in runs for g in r["gaps"]]
     if gaps:
         scale = max(u for r in runs for u in r["u_ref_max"])
-        st.update(gap_max=max(gaps), gap_median=statistics.median(gaps), u_ref_max=scale)
-        du = f"{st['gap_median']:.1e} / {st['gap_max']:.2f} ({st['gap_max'] / scale:.1%})"
+        worst = {r["gaps"].index(max(r["gaps"])) for r in runs}  # the step of each run's largest
+        st.update(gap_max=max(gaps), gap_median=statistics.median(gaps),
+                  gap_p95=percentile(gaps, 95), u_ref_max=scale, gap_worst_steps=sorted(worst))
+        du = (f"{st['gap_median']:.1e} / {st['gap_p95']:.1e} / {st['gap_max']:.2f} "
+              f"({st['gap_max'] / scale:.0%}; step {', '.join(map(str, sorted(worst)))})")
     else:
         du = "-"
     row = (f"| {name} | {st['p50']:.1f} | {st['p95']:.1f} | {st['p99']:.1f} | {st['max']:.1f} | "
@@ -276,7 +279,7 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
              "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
              "| CPU over 50 ms | sweeps > 2, most | p50 / p99 vs baseline | torque vs converged: "
-             "median / max (share of the largest converged torque) |",
+             "median / p95 / max (share of the largest converged torque; step of the max) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
     for name, _ in variants:
