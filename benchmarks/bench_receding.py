@@ -17,7 +17,9 @@ the online controller against its 50 ms deadline (issue 16).
    step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
    over 50 ms. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
    capped ones (``--deadline-caps``, ``warm_iterations`` k), whose applied torques are
-   compared with a converged re-solve from the same state and warm start (untimed). The
+   compared with a converged re-solve from the same state and warm start (in one more run of
+   the same, deterministic episode, not timed: the reference solves would evict the timed
+   steps' data from the caches). The
    baseline row is today's implementation in the same run: the package at git revision
    ``--baseline-rev`` (default :data:`BASELINE_REV`), checked out in a git worktree and run
    by this script in a subprocess, the episodes of both interleaved ``--repeats`` times.
@@ -267,11 +269,20 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
                 out = baseline_episode(tree, args, warm)
             else:
                 out = deadline_episode(args.deadline_links, args.deadline_steps,
-                                       args.deadline_jump, warm, compare=warm < _CONVERGED)
+                                       args.deadline_jump, warm, compare=False)
             runs[name].append(out)
             print(f"  repeat {rep + 1}/{args.repeats} {name}: median "
                   f"{statistics.median(out['wall']):.1f} ms, max {max(out['wall']):.1f} ms "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    # the capped rows' torques against converged re-solves: the same (deterministic) episode
+    # once more, not timed, so that the reference solves do not disturb the timed steps' caches
+    for name, warm in variants:
+        if warm < _CONVERGED:
+            ref = deadline_episode(args.deadline_links, args.deadline_steps, args.deadline_jump,
+                                   warm, compare=True)
+            if ref["sweeps"] != runs[name][0]["sweeps"]:
+                raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
+            runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
     base = deadline_row("", runs["baseline"], None)[1] if args.baseline else None
     lines = [f"Deadline episode: {args.deadline_links} links, collocation, one swimmer, "
              f"{args.deadline_steps} warm steps, target jump at step {args.deadline_jump}, "
