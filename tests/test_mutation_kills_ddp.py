@@ -14,7 +14,7 @@ import pytest
 import torch
 from test_ddp_rules import ALPHAS, F64, _decide, _iterate, _lq, _status, _steps, _Sweep
 
-from rhddp.ddp import DDPSettings, DDPStatus
+from rhddp.ddp import DDPSettings, DDPStatus, solve
 from rhddp.ddp.backward import backward_sweep
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import DerivativeModel, final_value
@@ -269,3 +269,139 @@ def test_the_torch_sweep_ignores_the_default_dtype_and_device():
         a, b = getattr(got, name), getattr(expected, name)
         assert a.dtype == b.dtype and a.device == b.device, name
         assert torch.equal(a, b), name
+
+
+# ---------------------------------------------------------------- solver.py, rules 1-2
+class _Curved:
+    """x' = x + u/10, reward -x^2 + c_b u^2 / 2 per problem b, final -x^2: ``Q_uu`` is
+    ``c_b`` minus a little, so a problem with ``c_b`` = 1 needs ``mu`` > ~1 for its sweep.
+    Restrictable (``take``), so partial rebuilds are possible."""
+
+    state_dim, action_dim = 1, 1
+
+    def __init__(self, c):
+        self.c = torch.as_tensor(c, dtype=F64)
+
+    def step(self, x, u):
+        return x + 0.1 * u
+
+    def reward(self, x, u):
+        c = self.c.view(-1, *([1] * (u.dim() - 2)))
+        return -(x**2).sum(-1) + 0.5 * c * (u**2).sum(-1)
+
+    def final_reward(self, x):
+        return -(x**2).sum(-1)
+
+    def take(self, idx):
+        return _Curved(self.c[idx])
+
+
+def _start(c, st):
+    from rhddp.ddp.qmodel import model_context
+    from rhddp.ddp.solver import build_or_reuse_model, initial_iterate
+
+    p = _Curved(c)
+    B = len(c)
+    x0 = torch.linspace(0.5, 1.0, B, dtype=F64)[:, None]
+    s = initial_iterate(p, x0, torch.zeros(B, 3, 1, dtype=F64), st)
+    ctx = model_context(1, 1, st, F64, torch.device("cpu"))
+    build_or_reuse_model(s, p, st, ctx, None)
+    return p, s, ctx
+
+
+def test_a_failed_factorization_is_retried_with_a_larger_mu_for_that_problem_only():
+    """Rule 2: problem 1's ``mu I - Q_uu`` is not positive definite at ``mu = 0``; its sweep
+    is repeated with growing ``mu`` until it succeeds (``mu`` > ~1), while problem 0, whose
+    sweep succeeded, keeps ``mu = 0``."""
+    from rhddp.ddp.solver import regularized_sweep
+
+    st = DDPSettings(mu_min=2.0**-20, mu_growth=2.0)
+    p, s, _ = _start([0.0, 1.0], st)
+    sweep = regularized_sweep(s, p, st)
+    assert sweep.ok.tolist() == [True, True] and s.code.tolist() == [0, 0]
+    assert float(s.mu[0]) == 0.0 and float(s.mu[1]) > 0.9
+    assert bool(torch.isfinite(s.k).all()) and bool((s.k != 0).all())
+
+
+def test_a_problem_that_cannot_be_regularized_stops_and_the_others_get_their_sweep():
+    from rhddp.ddp.solver import regularized_sweep
+
+    st = DDPSettings(mu_min=2.0**-20, mu_max=0.5, mu_growth=2.0)
+    p, s, _ = _start([0.0, 1.0], st)
+    sweep = regularized_sweep(s, p, st)
+    assert sweep is not None and bool(sweep.ok[0])
+    assert _status(_one(s, 1)) is DDPStatus.REGULARIZATION_LIMIT and s.code[0].item() == 0
+    assert bool(torch.isfinite(s.k[0]).all()) and float(s.k[0].abs().max()) > 0
+    res = solve(_Curved([1.0]), torch.ones(1, 1, dtype=F64), torch.zeros(1, 3, 1, dtype=F64),
+                st)
+    assert res.status == [DDPStatus.REGULARIZATION_LIMIT]
+
+
+def _one(s, i):
+    t = _iterate()
+    t.code = s.code[i : i + 1]
+    return t
+
+
+def test_only_the_problems_whose_nominal_moved_are_rebuilt(monkeypatch):
+    """Rule 1: with one of two nominals moved, the model is rebuilt for that problem alone
+    (a batch of one, through ``take``), and its rows equal a model built in full at the new
+    nominal; without ``take`` the whole batch is rebuilt."""
+    import rhddp.ddp.solver as solver
+    from rhddp.ddp.qmodel import build_model
+
+    sizes = []
+
+    def counting(problem, X, U, *args):
+        sizes.append(X.shape[0])
+        return build_model(problem, X, U, *args)
+
+    st = DDPSettings()
+    p, s, ctx = _start([0.0, 0.0], st)
+    monkeypatch.setattr(solver, "build_model", counting)
+    s.X = s.X.clone()
+    s.X[0] += 0.25
+    s.stale[:] = torch.tensor([True, False])
+    solver.build_or_reuse_model(s, p, st, ctx, None)
+    assert sizes == [1]
+    full = build_model(p, s.X, s.U, st, ctx)
+    for k in range(3):
+        Vt = torch.eye(2, dtype=F64).expand(2, 2, 2)
+        torch.testing.assert_close(s.model.q_tilde(k, Vt), full.q_tilde(k, Vt), rtol=0, atol=0)
+
+    class NoTake:  # the same problem without ``take``
+        state_dim, action_dim = 1, 1
+        step, reward, final_reward = p.step, p.reward, p.final_reward
+
+    sizes.clear()
+    s.stale[:] = torch.tensor([True, False])
+    solver.build_or_reuse_model(s, NoTake(), st, ctx, None)
+    assert sizes == [2]
+
+
+def test_a_rejected_problem_whose_model_is_stale_stays_stale():
+    """``stale`` means the nominal moved since the model was built: accepting marks a
+    problem stale, rejecting leaves the flag as it was."""
+    s = _iterate(B=2)
+    s.stale[:] = torch.tensor([True, False])
+    Jh = torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]], dtype=F64)
+    A, N = 3, 2
+    mark = torch.zeros(2, A, N + 1, 1, dtype=F64)
+    steps = Steps(Xh=mark, Uh=mark[:, :, :N].clone(), Jh=Jh,
+                  finite=torch.ones(2, A, dtype=torch.bool), expected=Jh.abs())
+    accepted, *_ = accept_or_reject(s, steps, torch.ones(2, dtype=torch.bool),
+                                    torch.ones(2, dtype=F64), ALPHAS, DDPSettings())
+    assert accepted.tolist() == [False, True] and s.stale.tolist() == [True, True]
+
+
+def test_accept_or_reject_ignores_the_default_device():
+    """The row indices are made on the problems' device: deciding CPU problems while torch's
+    default device is ``meta`` gives the decision of the usual defaults."""
+    steps = _steps([0.5, 0.9, 0.1], [0.5, 0.9, 0.1])
+    s = _iterate()
+    search, dV = torch.ones(1, dtype=torch.bool), torch.ones(1, dtype=F64)
+    with torch.device("meta"):
+        accepted, alpha, actual, _ = accept_or_reject(s, steps, search, dV, ALPHAS,
+                                                      DDPSettings())
+    assert bool(accepted) and float(alpha) == 0.5 and float(actual) == 0.9
+    assert s.J.device.type == "cpu" and float(s.U[0, 0, 0]) == 2.0
