@@ -405,3 +405,82 @@ def test_accept_or_reject_ignores_the_default_device():
                                                       DDPSettings())
     assert bool(accepted) and float(alpha) == 0.5 and float(actual) == 0.9
     assert s.J.device.type == "cpu" and float(s.U[0, 0, 0]) == 2.0
+
+
+# ---------------------------------------------------------------- solver.py, solve()
+def _lq_start(B=2, N=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (_lq(), torch.randn(B, 3, generator=g, dtype=F64),
+            torch.randn(B, N, 2, generator=g, dtype=F64))
+
+
+def _sweep_at(p, x0, U, mu):
+    """An independent sweep at the nominal rolled out from (x0, U)."""
+    X, _, _ = rollout(p, x0, U)
+    return backward_sweep(DerivativeModel(p, X, U), final_value(p, X[:, -1]), mu, x0.shape[-1])
+
+
+def test_zero_iterations_report_the_full_steps_expected_improvement():
+    """``max_iterations = 0``: the result's expected improvement is ``dV(1)`` of the sweep at
+    the initial guess; the empty history has the dtypes of a full one (flags bool)."""
+    p, x0, U0 = _lq_start()
+    res = solve(p, x0, U0, DDPSettings(max_iterations=0, mu_init=0.5))
+    sweep = _sweep_at(p, x0, U0, torch.full((2,), 0.5, dtype=F64))
+    torch.testing.assert_close(res.expected_improvement,
+                               sweep.expected(torch.ones(1, dtype=F64))[:, 0],
+                               rtol=1e-12, atol=0)
+    h = res.history
+    assert h.accepted.shape == (0, 2) and h.accepted.dtype == torch.bool
+    assert h.running.dtype == torch.bool
+    assert h.reward.dtype == h.expected.dtype == h.mu.dtype == F64
+
+
+class _Brittle:
+    """x' = x + u while u = 0, NaN once u moves (autodiff sees the slope 1 at u = 0): every
+    step of the line search is non-finite, so each iteration rejects."""
+
+    state_dim, action_dim = 1, 1
+
+    def step(self, x, u):
+        return x + u * torch.where(u == 0, 1.0, torch.nan)
+
+    def reward(self, x, u):
+        return -(x**2).sum(-1) - (u**2).sum(-1)
+
+    def final_reward(self, x):
+        return -(x**2).sum(-1)
+
+
+def test_a_rejected_iteration_records_the_full_steps_expected_improvement():
+    """DDPHistory: ``expected`` is the model's improvement for alpha = 1 when no step was
+    accepted, i.e. ``dV(1) = dV1 + dV2/2`` of that iteration's sweep."""
+    p = _Brittle()
+    x0, U0 = torch.ones(1, 1, dtype=F64), torch.zeros(1, 4, 1, dtype=F64)
+    res = solve(p, x0, U0, DDPSettings(max_iterations=1))
+    assert res.history.accepted.tolist() == [[False]]
+    sweep = _sweep_at(p, x0, U0, torch.zeros(1, dtype=F64))
+    assert float(sweep.dV2) != 0.0
+    torch.testing.assert_close(res.history.expected[0],
+                               sweep.expected(torch.ones(1, dtype=F64))[:, 0],
+                               rtol=1e-12, atol=0)
+
+
+def test_a_solve_ignores_the_default_device():
+    """Every tensor of a solve is made on the problems' device: a CPU solve while torch's
+    default device is ``meta`` (a search, then softening-only iterations at the optimum from
+    a damped start) gives the result of the usual defaults, flags bool."""
+    p, x0, U0 = _lq_start()
+    st = DDPSettings(max_iterations=4)
+    at_optimum = solve(p, x0, U0, DDPSettings()).U
+    damped = DDPSettings(max_iterations=3, mu_init=1.0)
+    expected = [solve(p, x0, U0, st), solve(p, x0, at_optimum, damped)]
+    with torch.device("meta"):
+        got = [solve(p, x0, U0, st), solve(p, x0, at_optimum, damped)]
+    assert not bool(expected[1].history.accepted.any())  # softening only: nothing searched
+    for a, b in zip(got, expected, strict=True):
+        for name in ("U", "total_reward", "mu"):
+            assert torch.equal(getattr(a, name), getattr(b, name)), name
+        for name in ("accepted", "expected", "mu", "alpha"):
+            x, y = getattr(a.history, name), getattr(b.history, name)
+            assert x.device == y.device and x.dtype == y.dtype and torch.equal(x, y), name
+        assert a.history.accepted.dtype == torch.bool
