@@ -53,7 +53,8 @@ def prepare(u, z, lim, max_torque, U, reason, q, own_sum):
     finite torques ``u`` into ``U`` (a row with a non-finite torque gets ``lim`` on every
     joint), the torque codes (:func:`rhddp.swimmer.divergence.torque_code`) into ``reason``,
     and ``q (3, B)``: ``|p|²``, ``|p|² + 1`` of eq. (8) at ``z`` and, with ``own_sum``,
-    ``(U U).sum(-1)`` (:func:`_sum_row`; else row 2 is left to :meth:`Workspace.reward_terms`)."""
+    ``(U U).sum(-1)`` (:func:`_sum_squares`; else row 2 is left to
+    :meth:`Workspace.reward_terms`)."""
     B, m = u.shape
     for b in range(B):
         for j in range(m):
@@ -156,7 +157,7 @@ def one_row_dot_matches(a: torch.Tensor, probes: int = 64) -> bool:
     ``probes`` rows of cosines of random angles (seeded). The order of torch's product is its
     BLAS's (MKL's kernel depends on the CPU and on ``a``'s address), so this is checked, once
     per ``a``: where it fails, :class:`Workspace` keeps torch's batched product, whose rows
-    can then differ from the one-swimmer results in the last bit (for ``d >= 9`` on MKL)."""
+    can then differ from the one-swimmer results in the last bit (for ``d >= 5`` here)."""
     key = (a.data_ptr(), a.numpy().tobytes())
     if key not in _DOT_CHECKED:
         d = a.shape[0]
