@@ -42,7 +42,7 @@ clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Every figure of docs/results.md from the pipeline's data (finished runs are reused):
-# ~1.5 h on 2 cores the first time (most of it the divergence study, resumable); finished
+# ~2.5 h on 2 cores the first time (most of it the divergence studies, resumable); finished
 # runs are reused; `$(BIN)/python -m analysis.all --quick`: a few minutes.
 .PHONY: figures
 figures: $(STAMP)

@@ -26,6 +26,10 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
   experiment=divergence_paper; nested libraries per link count and library seed, three base
   trajectories, limits none / angular velocity 2 rad/s / torque 10 N m, blow-ups,
   integrator check, raw-metric variant) -> divergence vs. library size;
+- ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and reward, with
+  the exact equations and eq. (8), and with each of the two changes alone
+  (:data:`analysis.divergence_study.RLPY`, :func:`variant_studies`) ->
+  :mod:`analysis.divergence_rlpy`;
 - ``links``: experiment=links for each link count -> time to target, final error;
 - ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
 """
@@ -39,7 +43,7 @@ import os
 import runpy
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -47,7 +51,7 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
-from analysis.divergence_study import QUICK, Study  # noqa: E402
+from analysis.divergence_study import QUICK, RLPY, Study  # noqa: E402
 from analysis.solver_runs import SolverRuns  # noqa: E402
 
 log = logging.getLogger("analysis.all")
@@ -59,6 +63,7 @@ SCRIPTS = {
     "fig2a": ("fig2",),
     "fig2b": (),
     "divergence": ("divergence",),
+    "divergence_rlpy": ("variant",),
     "sweeps": ("fig1", "fig1b", "fig2", "links"),
     "convergence": ("solver",),
     "links": ("links",),
@@ -73,6 +78,8 @@ class Profile:
     fig1b: tuple[str, ...] = ("experiment=fig1b",)
     fig2: tuple[str, ...] = ("experiment=fig2",)
     divergence: Study = field(default_factory=Study)
+    #: the RLPy/GRL variant's study; its twin with the exact equations is derived from it
+    variant: Study = RLPY
     links: tuple[str, ...] = ("experiment=links",)
     link_counts: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     solver: SolverRuns = field(default_factory=SolverRuns)
@@ -82,8 +89,9 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
-    # ~1.5 h on 2 cores from scratch, most of it the divergence study (about 50 min: 3, 5,
-    # 10 links x 3 library seeds); 240 receding steps for time to target.
+    # ~2.5 h on 2 cores from scratch, most of it the divergence study (about 50 min: 3, 5,
+    # 10 links x 3 library seeds) and the RLPy variant's four studies (about 1 h, measured on
+    # 2026-12-20 with other jobs running); 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
@@ -98,6 +106,8 @@ PROFILES: dict[str, Profile] = {
         fig2=("experiment=fig2", "library.size=2", "receding.steps=120", "evaluate.episodes=4",
               "evaluate.steps=200"),
         divergence=QUICK,
+        variant=replace(RLPY, links=(3,), sizes=(1, 6), receding_steps=80, episodes=64,
+                        episode_steps=300, jump_steps=(100, 200)),
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
         link_counts=(3, 4, 5),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=2, convergence_iterations=60,
@@ -113,6 +123,8 @@ PROFILES: dict[str, Profile] = {
         divergence=Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 2),
                          receding_steps=12, episodes=8, episode_steps=40, jump_steps=(15, 30),
                          substeps=2),
+        variant=replace(RLPY, links=(3,), sizes=(1, 2), receding_steps=12, episodes=8,
+                        episode_steps=40, jump_steps=(15, 30), substeps=2),
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,
@@ -126,6 +138,16 @@ def _name(overrides: tuple[str, ...], base: str, p: Profile, out: Path) -> list[
     return [*overrides, *p.common, f"name={base}{p.suffix}", f"out_dir={out}"]
 
 
+def variant_studies(variant: Study, suffix: str = "") -> list[tuple[str, Study]]:
+    """The RLPy/GRL variant's study and its three comparisons, each with its directory name:
+    both the variant's equations and reward, the exact equations and eq. (8), and each of the
+    variant's two changes alone (:mod:`analysis.divergence_rlpy`)."""
+    return [(f"divergence-study-rlpy{tag}{suffix}", replace(variant, equations=eq,
+                                                             reward_form=rw))
+            for tag, eq, rw in (("", "rlpy", "rlpy"), ("-exact", "exact", "paper"),
+                                ("-reward", "exact", "rlpy"), ("-equations", "rlpy", "paper"))]
+
+
 def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
                     ) -> dict[str, list[str]]:
     """Run (or reuse) every experiment of profile ``p``; the run directories per experiment.
@@ -135,7 +157,7 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     from analysis.solver_runs import run as solver_run
 
     dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
-                                                   "links", "solver")}
+                                                   "variant", "links", "solver")}
     for key in ("fig1", "fig1b", "fig2"):
         dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
     study_dir = out / "analysis" / f"divergence-study{p.suffix}"
@@ -143,6 +165,11 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     dirs["divergence"].append(str(divergence_study.run(study_dir, p.divergence,
                                                        compute=not study_so_far)))
     log.info("divergence study: %s (%.0f s)", study_dir, time.perf_counter() - tic)
+    for name, st in variant_studies(p.variant, p.suffix):
+        tic = time.perf_counter()
+        dirs["variant"].append(str(divergence_study.run(out / "analysis" / name, st,
+                                                        compute=not study_so_far)))
+        log.info("variant study: %s (%.0f s)", name, time.perf_counter() - tic)
     for d in p.link_counts:
         dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
                                                       "links", p, out))))

@@ -93,9 +93,12 @@ class Study:
 
 
 #: The RLPy/GRL ports' equations and reward (issue 14, item 4): does the paper's divergence
-#: follow from them? Torch backend only (slow), so smaller.
-RLPY = Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 21),
+#: follow from them? Torch backend only (slow), so smaller: ~7 min at 3 links, ~25 at 5 here.
+RLPY = Study(links=(3, 5), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 21),
              equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
+#: The same study with the exact equations and eq. (8): the variant's comparison, measured on
+#: the same tasks and episodes (:mod:`analysis.divergence_rlpy`).
+RLPY_TWIN = dataclasses.replace(RLPY, equations="exact", reward_form="paper")
 
 QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
               episode_steps=300, jump_steps=(100, 200))
@@ -369,16 +372,28 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="a small study (minutes)")
     ap.add_argument("--rlpy", action="store_true",
                     help="the RLPy/GRL equations and reward (torch backend; slow)")
+    ap.add_argument("--rlpy-twin", action="store_true",
+                    help="the --rlpy study with the exact equations and eq. (8)")
+    ap.add_argument("--equations", choices=["exact", "rlpy"],
+                    help="override the study's equations (e.g. --rlpy --equations exact: "
+                         "the variant's reward alone)")
+    ap.add_argument("--reward-form", choices=["paper", "rlpy"],
+                    help="override the study's reward")
     ap.add_argument("--links", type=int, nargs="+")
     ap.add_argument("--seeds", type=int, nargs="+")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
-    study = QUICK if a.quick else RLPY if a.rlpy else Study()
+    study = (QUICK if a.quick else RLPY if a.rlpy else RLPY_TWIN if a.rlpy_twin
+             else Study())
     if a.links:
         study = dataclasses.replace(study, links=tuple(a.links))
     if a.seeds:
         study = dataclasses.replace(study, seeds=tuple(a.seeds))
+    if a.equations:
+        study = dataclasses.replace(study, equations=a.equations)
+    if a.reward_form:
+        study = dataclasses.replace(study, reward_form=a.reward_form)
     run(a.out, study)
 
 

@@ -21,8 +21,8 @@ from analysis import all as analysis_all
 from analysis import results
 
 REPO = Path(__file__).resolve().parents[1]
-FIGURES = ["fig1a", "fig1b", "fig2a", "fig2b", "divergence", "sweeps", "convergence", "links",
-           "speed"]
+FIGURES = ["fig1a", "fig1b", "fig2a", "fig2b", "divergence", "divergence_rlpy", "sweeps",
+           "convergence", "links", "speed"]
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,9 @@ def test_every_script_makes_its_figure_and_numbers(tiny):
     assert numbers["run"]["profile"] == "tiny"
     # a few numbers from the tiny data, through the tested metrics
     assert numbers["divergence"]["per_links"]["3"]["single"] is not None
+    # the variant study and its exact twin, side by side on the same episodes
+    assert set(numbers["divergence_rlpy"]["verdicts"]) == {"exact", "rlpy", "rlpy_reward",
+                                                          "rlpy_equations"}
     assert 0.0 <= numbers["fig1b"]["explained_3"] <= 1.0
     assert numbers["sweeps"]["overall"]["n"] > 0
     assert set(numbers["convergence"]["per_links"]["3"]) == {"derivatives", "collocation"}
@@ -73,6 +76,10 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     (study_dir,) = manifest["divergence"]
     assert len(list(Path(study_dir).glob("d*_s*.parquet"))) == len(study.links) * len(
         study.seeds)
+    pairs = {(p["equations"], p["reward_form"]) for p in
+             (json.loads((Path(d) / "params.json").read_text())
+              for d in manifest["divergence_rlpy"])}
+    assert pairs == {("rlpy", "rlpy"), ("exact", "paper"), ("exact", "rlpy"), ("rlpy", "paper")}
     stamp = {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs}
     analysis_all.main([*argv, "--only", "fig2b"])
     assert {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs} == stamp
