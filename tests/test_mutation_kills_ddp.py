@@ -484,3 +484,14 @@ def test_a_solve_ignores_the_default_device():
             x, y = getattr(a.history, name), getattr(b.history, name)
             assert x.device == y.device and x.dtype == y.dtype and torch.equal(x, y), name
         assert a.history.accepted.dtype == torch.bool
+
+
+def test_a_solve_whose_problems_all_stopped_returns_their_result():
+    """Problems that all stop in the line search (every step rejected until ``mu > mu_max``)
+    or before the first iteration (non-finite start) still get a result with their status."""
+    x0, U0 = torch.ones(2, 1, dtype=F64), torch.zeros(2, 4, 1, dtype=F64)
+    res = solve(_Brittle(), x0, U0, DDPSettings(mu_max=1e-3, max_iterations=50))
+    assert res.status == [DDPStatus.REGULARIZATION_LIMIT] * 2
+    assert 1 <= int(res.iterations[0]) < 50 and float(res.mu[0]) > 1e-3
+    res = solve(_Brittle(), torch.full((2, 1), torch.nan, dtype=F64), U0, DDPSettings())
+    assert res.status == [DDPStatus.NON_FINITE] * 2 and res.iterations.tolist() == [0, 0]
