@@ -321,6 +321,11 @@ def test_a_failed_factorization_is_retried_with_a_larger_mu_for_that_problem_onl
     assert sweep.ok.tolist() == [True, True] and s.code.tolist() == [0, 0]
     assert float(s.mu[0]) == 0.0 and float(s.mu[1]) > 0.9
     assert bool(torch.isfinite(s.k).all()) and bool((s.k != 0).all())
+    # the retried problem's whole sweep is the one at its final mu
+    once = backward_sweep(s.model, final_value(p, s.X[:, -1]), s.mu, 1)
+    for name in ("k", "K", "Vt", "dV1", "dV2", "ok"):
+        torch.testing.assert_close(getattr(sweep, name), getattr(once, name), rtol=1e-14,
+                                   atol=0, msg=name)
 
 
 def test_a_problem_that_cannot_be_regularized_stops_and_the_others_get_their_sweep():
