@@ -74,3 +74,21 @@ def test_rows_are_judged_independently():
     b = DivergenceBounds(max_torque=10.0, max_angular_velocity=5.0, max_energy=50.0)
     T, E, W, N = Divergence.TORQUE, Divergence.ENERGY, Divergence.ANGULAR_VELOCITY, Divergence.NONE
     assert check_divergence(sw, u, x, b).tolist() == [T, E, W, N]
+
+
+def test_codes_have_the_broadcast_batch_shape_of_torques_and_states():
+    """Codes ``(...,)``: one step unbatched is a 0-d tensor, a (2, 3) batch gives (2, 3) codes
+    in place, and three torque rows against one next state broadcast to three codes."""
+    sw = Swimmer(3)
+    b = DivergenceBounds(max_torque=10.0, max_angular_velocity=5.0, max_energy=BIG)
+    x = _state(sw)[0]
+    u = torch.zeros(2, dtype=sw.dtype)
+    assert check_divergence(sw, u, x, b).shape == ()
+    U = torch.zeros(2, 3, 2, dtype=sw.dtype)
+    U[1, 2, 0] = 11.0
+    X = x.expand(2, 3, -1).clone()
+    X[0, 1, sw.ANGVEL] = 6.0
+    T, W, N = Divergence.TORQUE, Divergence.ANGULAR_VELOCITY, Divergence.NONE
+    assert check_divergence(sw, U, X, b).tolist() == [[N, W, N], [N, N, T]]
+    three = torch.tensor([[0.0, 0.0], [0.0, -11.0], [11.0, 0.0]], dtype=sw.dtype)
+    assert check_divergence(sw, three, x, b).tolist() == [N, T, T]
