@@ -137,6 +137,20 @@ def _strip_njit(path: Path) -> None:
         path.write_text(new)
 
 
+def _unescaped_ids(pyproject: Path) -> None:
+    """Let pytest show non-ASCII parameter ids as they are (``[one +2π]``) in the copy.
+
+    mutmut records the tests' node ids once and hands them back to pytest in the same
+    process; an escaped id (``[one +2\\u03c0]``) is then "not found" and every mutant its
+    test reaches would count as suspicious."""
+    text = pyproject.read_text()
+    line = "disable_test_id_escaping_and_forfeit_all_rights_to_community_support = true\n"
+    if line not in text:
+        head = "[tool.pytest.ini_options]\n"
+        assert head in text, pyproject
+        pyproject.write_text(text.replace(head, head + line))
+
+
 def _tests(mod: Module) -> list[str]:
     """The module's test selection: its files and its kill tests. The selection is part of
     mutmut's cached state: changing it re-runs every mutant, editing a selected file only
@@ -150,6 +164,7 @@ def prepare(name: str, mod: Module, work: Path) -> None:
         _sync(ROOT / item, work / item)
     if mod.strip_njit:
         _strip_njit(work / mod.path)
+    _unescaped_ids(work / "pyproject.toml")
     deselect = [a for t in (*SLOW, *mod.deselect) for a in ("--deselect", t)]
     lines = [
         "[mutmut]",
