@@ -155,7 +155,9 @@ class SimulationResult:
         dist = torch.linalg.vector_norm(self.targets - self.noses[:, 1:], dim=-1)  # (B, T)
         last = max(s for s in self.change_steps if s < max(T, 1)) if self.change_steps else 0
         within = (dist[:, last:] <= reach_radius) & self.alive[:, last:]
-        first = torch.where(within.any(1), within.float().argmax(1).double() + 1, math.nan)
+        # steps before the first one within reach (argmax would fail on an episode of 0 steps)
+        first = torch.where(within.any(1), (within.cumsum(1) == 0).sum(1).double() + 1,
+                            math.nan)
         n = self.states.shape[-1]
         d = (n - 4) // 2
         v = self.states[:, -1, 2 + d : 4 + d]
