@@ -9,6 +9,7 @@ every link's angular velocity counts, and rows are judged independently.
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 import torch
@@ -279,3 +280,20 @@ def test_metrics_of_an_episode_without_steps():
     m = _result(T=0).metrics()
     assert m["final_distance"].shape == (2,) and bool(m["final_distance"].isnan().all())
     assert bool(m["time_to_target"].isnan().all()) and m["total_reward"].tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("progress, shown", [(True, True), (False, False), (None, False)])
+def test_the_progress_bar_shows_when_asked_and_never_stays(capsys, progress, shown):
+    """``progress=True``: a "simulate" bar on stderr, cleared at the end (``leave=False``: the
+    output ends in a carriage return, not a finished bar's newline); False: none; None: only
+    on a terminal (pytest's captured stderr is none). The default is False."""
+    sw = Swimmer(3)
+    x0 = sw.straight_state(batch_shape=(1,))
+    target = FixedTargets(torch.zeros(2, dtype=sw.dtype))
+    simulate(sw, _Push(torch.zeros(1, 2, dtype=sw.dtype)), x0, target, 2, progress=progress)
+    err = capsys.readouterr().err
+    assert bool(re.search(r"(?<![A-Za-z])simulate: ", err)) is shown, err
+    if shown:
+        assert err.endswith("\r") and not err.endswith("\n"), repr(err[-40:])
+    simulate(sw, _Push(torch.zeros(1, 2, dtype=sw.dtype)), x0, target, 2)
+    assert capsys.readouterr().err == ""
