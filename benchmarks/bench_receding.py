@@ -21,8 +21,9 @@ the online controller against its 50 ms deadline (issue 16).
    the same, deterministic episode, not timed: the reference solves would evict the timed
    steps' data from the caches). The
    baseline row is today's implementation in the same run: the package at git revision
-   ``--baseline-rev`` (default :data:`BASELINE_REV`), checked out in a git worktree and run
-   by this script in a subprocess, the episodes of both interleaved ``--repeats`` times.
+   ``--baseline-rev`` (default :data:`BASELINE_REV`), checked out in a git worktree. Every
+   episode runs in a fresh subprocess of this script (importing ``rhddp`` from the worktree or
+   from this checkout), the rows' episodes interleaved ``--repeats`` times.
 
     python benchmarks/bench_receding.py [--links 3 5 10] [--steps 100] [--threads 1]
         [--warm-iterations 10 2] [--q-models collocation] [--no-baseline]
@@ -202,19 +203,21 @@ def baseline_tree(rev: str) -> Path:
     return path
 
 
-def baseline_episode(tree: Path, args: argparse.Namespace, warm: int) -> dict:
-    """:func:`deadline_episode` run by this script in a subprocess that imports ``rhddp`` from
-    ``tree`` (the baseline revision); same thread settings."""
+def episode_subprocess(tree: Path, args: argparse.Namespace, warm: int,
+                       compare: bool = False) -> dict:
+    """:func:`deadline_episode` in a fresh subprocess of this script that imports ``rhddp``
+    from ``tree`` (the baseline's worktree or this checkout), with the same thread settings:
+    every row's episodes start from the same state of a new process (heap, caches)."""
     spec = {"d": args.deadline_links, "steps": args.deadline_steps, "jump": args.deadline_jump,
-            "warm": warm, "compare": False}
+            "warm": warm, "compare": compare}
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, __file__, "--threads", str(args.threads), "--episode-json",
            json.dumps(spec)]
     res = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env,
                          cwd=str(tree))
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    if not out.pop("rhddp_file").startswith(str(tree)):
-        raise RuntimeError("the baseline subprocess did not import rhddp from its worktree")
+    if not out.pop("rhddp_file").startswith(str(tree.resolve())):
+        raise RuntimeError(f"the episode's subprocess did not import rhddp from {tree}")
     return out
 
 
@@ -242,7 +245,7 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     gaps = [g for r in runs for g in r["gaps"]]
     if gaps:
         scale = max(u for r in runs for u in r["u_ref_max"])
-        worst = {r["gaps"].index(max(r["gaps"])) for r in runs}  # the step of each run's largest
+        worst = {r["gaps"].index(max(r["gaps"])) for r in runs if r["gaps"]}  # step of the max
         st.update(gap_max=max(gaps), gap_median=statistics.median(gaps),
                   gap_p95=percentile(gaps, 95), u_ref_max=scale, gap_worst_steps=sorted(worst))
         du = (f"{st['gap_median']:.1e} / {st['gap_p95']:.1e} / {st['gap_max']:.2f} "
@@ -260,16 +263,14 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     """Item 3 of the module docstring: the rows and their statistics."""
     variants = [("baseline", _CONVERGED)] if args.baseline else []
     variants += [("rhddp", _CONVERGED)] + [(f"rhddp, ≤ {k} sweeps", k) for k in args.deadline_caps]
-    tree = baseline_tree(args.baseline_rev) if args.baseline else None
+    here = Path(__file__).resolve().parent.parent
+    trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
+             for name, _ in variants}
     runs: dict[str, list[dict]] = {name: [] for name, _ in variants}
     for rep in range(args.repeats):
         for name, warm in variants:  # interleaved, so that a change of load hits all alike
             t0 = time.perf_counter()
-            if name == "baseline":
-                out = baseline_episode(tree, args, warm)
-            else:
-                out = deadline_episode(args.deadline_links, args.deadline_steps,
-                                       args.deadline_jump, warm, compare=False)
+            out = episode_subprocess(trees[name], args, warm)
             runs[name].append(out)
             print(f"  repeat {rep + 1}/{args.repeats} {name}: median "
                   f"{statistics.median(out['wall']):.1f} ms, max {max(out['wall']):.1f} ms "
@@ -278,8 +279,7 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     # once more, not timed, so that the reference solves do not disturb the timed steps' caches
     for name, warm in variants:
         if warm < _CONVERGED:
-            ref = deadline_episode(args.deadline_links, args.deadline_steps, args.deadline_jump,
-                                   warm, compare=True)
+            ref = episode_subprocess(trees[name], args, warm, compare=True)
             if ref["sweeps"] != runs[name][0]["sweeps"]:
                 raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
             runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
