@@ -250,6 +250,7 @@ def test_the_metrics_of_a_hand_made_episode():
     d, T = 3, 4
     states = torch.zeros(2, T + 1, 4 + 2 * d, dtype=torch.float64)
     states[0, -1, 2 + d : 4 + d] = torch.tensor([3.0, 4.0])
+    states[0, -1, 4 + d :] = 12.0  # angular velocities: not part of the CoM speed
     states[1, -2, 2 + d : 4 + d] = 7.0  # not the last state
     noses = torch.zeros(2, T + 1, 2, dtype=torch.float64)
     targets = torch.zeros(2, T, 2, dtype=torch.float64)
@@ -297,3 +298,78 @@ def test_the_progress_bar_shows_when_asked_and_never_stays(capsys, progress, sho
         assert err.endswith("\r") and not err.endswith("\n"), repr(err[-40:])
     simulate(sw, _Push(torch.zeros(1, 2, dtype=sw.dtype)), x0, target, 2)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("T, change_steps, reached", [
+    (4, [], True), (4, [0, 4], True), (1, [0, 1], True), (4, [0, 2], False)])
+def test_time_to_target_counts_from_the_last_change_before_the_end(T, change_steps, reached):
+    """The clock starts at the latest change step before the episode's end (0 without any): a
+    change at or after the last step does not restart it. The target is within reach after
+    step 0 only: reached one step after a start at 0, never after a start at 2."""
+    targets = torch.full((2, T, 2), 5.0, dtype=torch.float64)
+    targets[:, 0] = 0.0
+    m = _result(T=T, targets=targets, change_steps=change_steps).metrics()
+    if reached:
+        assert m["time_to_target"].tolist() == [0.25, 0.25]
+    else:
+        assert bool(m["time_to_target"].isnan().all())
+
+
+def test_the_recorded_rewards_internal_states_and_indices():
+    """Rewards are eq. (8) of each step's state, torque and target with the given weights,
+    the internal states are those of ``to_internal``, a controller without library indices
+    leaves them -1, and a schedule without ``change_steps`` changes at step 0 only."""
+    from rhddp.swimmer.coordinates import to_internal
+    from rhddp.swimmer.reward import swimmer_reward
+
+    sw = Swimmer(3)
+    x0 = sw.straight_state(batch_shape=(2,))
+
+    class NoIndex:
+        def __call__(self, z):
+            return Control(u=torch.full((z.shape[0], 2), 0.75, dtype=z.dtype),
+                           index=torch.empty(0, dtype=torch.long))
+
+    class Plain:  # no change_steps
+        def __call__(self, t, x, nose):
+            return torch.tensor([[2.0, 1.0]], dtype=x.dtype).expand(x.shape[0], 2)
+
+    res = simulate(sw, NoIndex(), x0, Plain(), 3, cx=0.7, cu=0.3)
+    assert res.change_steps == [0] and bool((res.index == -1).all())
+    for t in range(3):
+        x, u, tg = res.states[:, t], res.actions[:, t], res.targets[:, t]
+        torch.testing.assert_close(res.rewards[:, t], swimmer_reward(sw, x, u, tg, 0.7, 0.3),
+                                   rtol=1e-14, atol=0)
+        torch.testing.assert_close(res.internal[:, t], to_internal(sw, x, tg), rtol=1e-14,
+                                   atol=1e-15)
+
+
+def test_the_torque_check_uses_the_given_bounds():
+    """A torque of 150 N m is within a bound of 1000 (the default bound is 100)."""
+    sw = Swimmer(3)
+    x0 = sw.straight_state(batch_shape=(1,))
+    b = DivergenceBounds(max_torque=1e3, max_angular_velocity=BIG, max_energy=BIG)
+    res = simulate(sw, _Push(torch.tensor([[150.0, 0.0]], dtype=sw.dtype)), x0,
+                   FixedTargets(torch.zeros(2, dtype=sw.dtype)), 1, bounds=b)
+    assert res.reason.tolist() == [Divergence.NONE]
+
+
+def test_targets_are_cast_to_the_swimmers_dtype_before_use():
+    """A float64 schedule driving a float32 swimmer acts as its float32 values: 0.1 is not
+    a float32, so using it uncast would give other internal states and rewards."""
+    sw = Swimmer(3, dtype=torch.float32)
+    x0 = sw.straight_state(batch_shape=(1,))
+
+    class F64Targets:
+        def __init__(self, dtype):
+            self.dtype = dtype
+
+        def __call__(self, t, x, nose):
+            return torch.tensor([[0.1, 3.3]], dtype=torch.float64).to(self.dtype)
+
+    u = torch.tensor([[0.25, -0.5]])
+    got = simulate(sw, _Push(u, torch.float32), x0, F64Targets(torch.float64), 2)
+    ref = simulate(sw, _Push(u, torch.float32), x0, F64Targets(torch.float32), 2)
+    for name in ("internal", "rewards", "targets", "states"):
+        a, b = getattr(got, name), getattr(ref, name)
+        assert a.dtype == torch.float32 and torch.equal(a, b), name
