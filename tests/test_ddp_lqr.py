@@ -100,7 +100,12 @@ def test_one_iteration_is_riccati(name: str) -> None:
     x0 = torch.randn(B, n, generator=g, dtype=DT)
     U0 = torch.randn(B, N, m, generator=g, dtype=DT)
     res = solve(p, x0, U0, SETTINGS[name])
-    tol = TOL if "small" not in name else 1e-7  # a 1e-2 cloud loses digits to cancellation
+    # A cloud of radius h fits the quadratic from values that differ by ~h²: its rounding
+    # error grows as 1/h² (measured on Vx, entries up to 29: 1.9e-11 at h = 1, 1.3e-7 at
+    # h = 1e-2). The small cloud's bound follows that model: TOL / h² / 20 = 5e-7, 4x the
+    # worst measured error. (A flat 1e-7 held on one CPU and failed by 1.3x on another.)
+    h = SETTINGS[name].collocation_scale
+    tol = TOL if "small" not in name else TOL / h**2 / 20
     K_opt, k_opt, P, s = riccati(p, N)
     for b in range(B):
         x_opt, u_opt = optimal_trajectory(p, x0[b], K_opt, k_opt)
