@@ -4,7 +4,11 @@ let live (docs/testing.md, "Mutation testing")."""
 from __future__ import annotations
 
 import math
+import os
+import stat
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -96,3 +100,185 @@ def test_equal_predicted_values_leave_the_nearest_of_the_k(method):
     g = torch.Generator().manual_seed(4)
     q = lib.z[:20] + 0.3 * torch.randn(20, lib.z.shape[1], generator=g, dtype=F64)
     assert torch.equal(lib.nearest(q, method, k=5), lib.nearest(q, method, k=1))
+
+
+# ---------------------------------------------------------------- library.py: metadata, files
+METADATA_KEYS = {"n_links", "link_length", "link_mass", "kn", "kt", "dt", "substeps", "cx", "cu"}
+
+
+def _lib(points=12, **kw):
+    from test_library import make_library
+
+    return make_library(points=points, **kw)
+
+
+def test_metadata_names_every_parameter_and_each_mismatch_is_refused():
+    """swimmer_metadata: the swimmer's geometry, drag, dt, substeps and the reward weights under
+    these names (docs/design.md §5); check_compatible refuses a change of any one of them,
+    naming it, and ignores keys either side lacks."""
+    from rhddp.library import swimmer_metadata
+    from rhddp.swimmer import Swimmer
+
+    sw = Swimmer(3)
+    meta = swimmer_metadata(sw, cx=1.5, cu=0.25)
+    assert set(meta) == METADATA_KEYS
+    lib = _lib()
+    lib.metadata = dict(meta)
+    lib.check_compatible(dict(meta))
+    changed = {"link_length": [2.0, 1.0, 1.0], "link_mass": [1.0, 1.0, 3.0], "kn": 9.0,
+               "kt": 0.05, "dt": 0.02, "substeps": 7, "cx": 1.0, "cu": 0.5, "n_links": 4}
+    for key, value in changed.items():
+        with pytest.raises(ValueError, match=rf"\b{key}="):
+            lib.check_compatible(dict(meta, **{key: value}))
+    lib.check_compatible({"kn": meta["kn"]})  # keys it lacks are not compared
+    lib.metadata = {"n_links": 3}
+    lib.check_compatible(dict(meta))
+
+
+def test_check_metric_refuses_bools_and_non_integers():
+    from rhddp.library import check_metric
+
+    for bad in (True, False, 2.0, 0):
+        with pytest.raises(ValueError, match="k"):
+            check_metric("raw", bad)
+    check_metric("raw", np.int64(2))
+
+
+def test_the_constructor_requires_positive_scales_and_keeps_z_dtype():
+    from test_library import make_library
+
+    for scale in (0.0, -1.0):
+        s = torch.ones(9, dtype=F64)
+        s[4] = scale
+        with pytest.raises(ValueError, match="scale"):
+            make_library(scale=s)
+    lib = _lib()
+    lib2 = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=lib.period.float(),
+                     metadata=lib.metadata)
+    assert lib2.period.dtype == F64 and lib2.trajectory.dtype == torch.long
+
+
+def test_merge_keeps_every_field_and_numbers_trajectories_on():
+    a, b = _lib(points=12, seed=1), _lib(points=8, seed=2)
+    m = a.merge(b)
+    for name in ("z", "u", "K", "V0", "Vz", "Vzz"):
+        torch.testing.assert_close(getattr(m, name),
+                                   torch.cat((getattr(a, name), getattr(b, name))), msg=name)
+    assert m.trajectory.tolist() == a.trajectory.tolist() + (b.trajectory + 2).tolist()
+    assert torch.equal(m.scale, a.scale) and torch.equal(m.period, a.period)
+    empty = a.subset([])
+    assert len(empty) == 0 and empty.merge(b).trajectory.tolist() == b.trajectory.tolist()
+
+
+def test_subset_keeps_every_field_of_the_chosen_trajectories():
+    lib = _lib(points=30, scale=torch.linspace(0.5, 2.0, 9, dtype=F64))
+    s = lib.subset([2, 0])
+    keep = (lib.trajectory == 0) | (lib.trajectory == 2)
+    for name in ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory"):
+        assert torch.equal(getattr(s, name), getattr(lib, name)[keep]), name
+    assert torch.equal(s.scale, lib.scale) and torch.equal(s.period, lib.period)
+
+
+def test_difference_defaults_to_the_wrapped_metric():
+    lib = _lib()
+    z = lib.z[:4] + 2 * math.pi
+    j = torch.arange(4)
+    assert torch.equal(lib.difference(z, j), lib.difference(z, j, "wrapped"))
+    assert not torch.equal(lib.difference(z, j), lib.difference(z, j, "raw"))
+
+
+def test_queries_of_a_one_point_library_and_of_another_dtype():
+    lib = _lib(points=12)
+    one = lib.subset([0])
+    one = type(lib)(z=one.z[:1], u=one.u[:1], K=one.K[:1], metadata=one.metadata)
+    assert one.nearest(lib.z[:3]).tolist() == [0, 0, 0]
+    q = lib.z[:5] + 0.01
+    for method in ("brute", "kdtree"):
+        assert torch.equal(lib.nearest(q.float(), method), lib.nearest(q, method))
+
+
+def test_wrapped_difference_and_nearest_ignore_the_default_device():
+    from rhddp.library import wrapped_difference
+
+    lib = _lib()
+    a, b = lib.z[:3] + 7.0, lib.z[3:6]
+    expected = wrapped_difference(a, b, 2 * math.pi), lib.nearest(a, "brute")
+    with torch.device("meta"):
+        got = wrapped_difference(a, b, 2 * math.pi), lib.nearest(a, "brute")
+    assert all(torch.equal(x, y) for x, y in zip(got, expected, strict=True))
+
+
+@pytest.mark.parametrize("method", ["brute", "kdtree"])
+def test_a_period_below_one_or_none_at_all_in_the_search(method):
+    """Periods of 0.5 (below one) and libraries without any periodic coordinate, searched
+    with the wrapped metric: the plain loop's answers."""
+    from test_library import nearest_loop
+
+    lib = _lib(points=40)
+    g = torch.Generator().manual_seed(5)
+    q = lib.z[:10] + 0.3 * torch.randn(10, 9, generator=g, dtype=F64)
+    for period in (torch.tensor([0.0, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0], dtype=F64),
+                   torch.zeros(9, dtype=F64)):
+        p = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=period, metadata=lib.metadata)
+        assert p.nearest(q, method, metric="wrapped").tolist() == nearest_loop(p, q, "wrapped")
+
+
+def test_the_kdtree_folds_a_point_rounded_onto_its_box_back_to_zero():
+    """A stored relative angle a hair below 0 wraps to the box size itself in floating point;
+    it is the point at 0, nearest to a query at 0 (the brute force's answer)."""
+    lib = _lib(points=3)
+    z = torch.zeros(3, 9, dtype=F64)
+    z[0, 2] = -1e-17  # REL_ANG column
+    z[1, 3], z[2, 4] = 0.5, -0.5
+    p = type(lib)(z=z, u=lib.u, K=lib.K, metadata=lib.metadata)
+    q = torch.zeros(1, 9, dtype=F64)
+    assert p.nearest(q, "kdtree").tolist() == p.nearest(q, "brute").tolist() == [0]
+
+
+def test_save_writes_a_hidden_temp_file_beside_the_target_with_the_usual_mode(tmp_path,
+                                                                              monkeypatch):
+    """Atomic save: the temp file is ``.<name>.*.tmp`` in the target's folder (a rename
+    within one folder), parent folders are made, and the file gets ``0o666 & ~umask``."""
+    import rhddp.library as library
+
+    seen = []
+    real = library.tempfile.mkstemp
+
+    def spy(**kw):
+        fd, tmp = real(**kw)
+        seen.append(Path(tmp))
+        return fd, tmp
+
+    monkeypatch.setattr(library.tempfile, "mkstemp", spy)
+    path = tmp_path / "a" / "b" / "lib.npz"
+    _lib().save(path)
+    (tmp,) = seen
+    assert tmp.parent == path.parent and tmp.name.startswith(".lib.npz.")
+    assert tmp.name.endswith(".tmp") and not tmp.exists()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def test_a_failed_save_leaves_no_temp_file_and_raises_the_failure(tmp_path, monkeypatch):
+    import rhddp.library as library
+
+    def fail(*a, **kw):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(library.np, "savez", fail)
+    with pytest.raises(OSError, match="disk full"):
+        _lib().save(tmp_path / "lib.npz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_load_names_a_missing_metadata_entry_and_honours_dtype(tmp_path):
+    path = tmp_path / "nometa.npz"
+    np.savez(path, z=np.zeros((1, 9)))
+    with pytest.raises(ValueError, match=r"lacks \['metadata'\]"):
+        type(_lib()).load(path)
+    lib = _lib()
+    lib.trajectory[:] = 2**24 + 1  # not a float32
+    lib.save(tmp_path / "lib.npz")
+    back = type(lib).load(tmp_path / "lib.npz", dtype=torch.float32)
+    assert back.z.dtype == torch.float32 and back.trajectory.tolist() == [2**24 + 1] * 12
