@@ -282,3 +282,22 @@ def test_load_names_a_missing_metadata_entry_and_honours_dtype(tmp_path):
     lib.save(tmp_path / "lib.npz")
     back = type(lib).load(tmp_path / "lib.npz", dtype=torch.float32)
     assert back.z.dtype == torch.float32 and back.trajectory.tolist() == [2**24 + 1] * 12
+
+
+# ---------------------------------------------------------------- controller.py
+def test_the_library_controller_applies_its_limits():
+    """``LibraryController(limits=...)``: its torques are those of the unlimited controller
+    passed through apply_limits at the same states."""
+    from rhddp.controller import LibraryController
+
+    lib = _lib(points=20)
+    g = torch.Generator().manual_seed(9)
+    z = lib.z[:8] + torch.randn(8, 9, generator=g, dtype=F64)
+    z[:, internal_slices(3)["ANGVEL"]] *= 4.0
+    limits = Limits(torque=0.5, angular_velocity=1.0)
+    free = LibraryController(lib)(z)
+    out = LibraryController(lib, limits)(z)
+    assert torch.equal(out.index, free.index)
+    assert torch.equal(out.u, apply_limits(free.u, z, limits, 3))
+    assert not torch.equal(out.u, free.u)
+
