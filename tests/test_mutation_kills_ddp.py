@@ -500,3 +500,49 @@ def test_a_solve_whose_problems_all_stopped_returns_their_result():
     assert 1 <= int(res.iterations[0]) < 50 and float(res.mu[0]) > 1e-3
     res = solve(_Brittle(), torch.full((2, 1), torch.nan, dtype=F64), U0, DDPSettings())
     assert res.status == [DDPStatus.NON_FINITE] * 2 and res.iterations.tolist() == [0, 0]
+
+
+def test_a_start_that_never_iterates_reports_a_full_sized_result():
+    """Every problem non-finite at the start: no iteration runs, and the result still has the
+    documented shapes and dtypes (k (B, N, m), K (B, N, m, n), value models (B, N+1, ...),
+    iterations int64, mu float64), on the problems' device whatever the default device."""
+    B, N = 2, 4
+    x0, U0 = torch.full((B, 1), torch.nan, dtype=F64), torch.zeros(B, N, 1, dtype=F64)
+    expected = solve(_Brittle(), x0, U0, DDPSettings())
+    with torch.device("meta"):
+        got = solve(_Brittle(), x0, U0, DDPSettings())
+    for res in (expected, got):
+        assert res.k.shape == (B, N, 1) and res.K.shape == (B, N, 1, 1)
+        assert res.V0.shape == (B, N + 1) and res.Vxx.shape == (B, N + 1, 1, 1)
+        assert res.iterations.dtype == torch.long and res.mu.dtype == F64
+        assert res.iterations.device.type == res.mu.device.type == "cpu"
+        assert res.iterations.tolist() == [0, 0]
+
+
+def test_the_regularization_schedule_is_exact_in_float64():
+    """Every step rejected: mu follows ``delta = max(g, delta g)``, ``mu = max(mu_min, mu
+    delta)`` computed here in Python floats (float64), also for a growth factor that is not a
+    float32 number."""
+    st = DDPSettings(mu_min=1e-6, mu_growth=1.6, max_iterations=6)
+    res = solve(_Brittle(), torch.ones(1, 1, dtype=F64), torch.zeros(1, 3, 1, dtype=F64), st)
+    mu, delta, expected = 0.0, 1.0, []
+    for _ in range(6):
+        expected.append(mu)
+        delta = max(1.6, delta * 1.6)
+        mu = max(1e-6, mu * delta)
+    assert res.history.mu[:, 0].tolist() == expected
+
+
+def test_a_problem_whose_rewards_lose_the_batch_is_refused():
+    """A reward of the wrong batch size (here summed over the batch) is a clear error naming
+    the sizes, though the states keep their batch."""
+
+    class Summed(_Brittle):
+        def reward(self, x, u):
+            return super().reward(x, u).sum(0)
+
+        def final_reward(self, x):
+            return super().final_reward(x).sum(0)
+
+    with pytest.raises(ValueError, match="batch of 2"):
+        solve(Summed(), torch.ones(2, 1, dtype=F64), torch.zeros(2, 3, 1, dtype=F64))
