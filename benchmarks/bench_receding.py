@@ -160,14 +160,15 @@ def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) 
 # ---------------------------------------------------------------------- 3. the deadline
 def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool) -> dict:
     """The online episode of module docstring item 3: ``steps`` warm calls of a fresh
-    ``MPCController(warm_iterations=warm)`` after its cold one (untimed), the target moved
+    ``MPCController(warm_iterations=warm)`` after its cold one and the plant's step with that
+    control (untimed), the target moved
     3 m to the side of the nose before call ``jump``. Returns per-step wall and CPU times
     (ms), sweeps, and with ``compare`` the largest ``|u − u*|`` per step against a converged
     re-solve from the same state and warm start, and ``max |u*|``."""
     sw = Swimmer(d)
     mpc = MPCController(sw, RecedingSettings(warm_iterations=warm))
     x, tg = base_task(sw)
-    mpc(to_internal(sw, x, tg))  # cold start, not timed
+    x = sw.step(x, mpc(to_internal(sw, x, tg)).u)  # the cold start and its step, not timed
     converged = dataclasses.replace(mpc.settings.ddp, max_iterations=_CONVERGED)
     out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": []}
     for t in range(steps):
