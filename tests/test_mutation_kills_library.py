@@ -159,7 +159,16 @@ def test_the_constructor_requires_positive_scales_and_keeps_z_dtype():
 
 
 def test_merge_keeps_every_field_and_numbers_trajectories_on():
-    a, b = _lib(points=12, seed=1), _lib(points=8, seed=2)
+    scale = torch.linspace(0.5, 2.0, 9, dtype=F64)
+    period = torch.tensor([0, 0, 1.5, 2.5, 0, 0, 0, 0, 0], dtype=F64)
+
+    def lib(points, seed):
+        base = _lib(points=points, seed=seed)
+        return type(base)(z=base.z, u=base.u, K=base.K, V0=base.V0, Vz=base.Vz, Vzz=base.Vzz,
+                          trajectory=base.trajectory, scale=scale, period=period,
+                          metadata=base.metadata)
+
+    a, b = lib(12, 1), lib(8, 2)
     m = a.merge(b)
     for name in ("z", "u", "K", "V0", "Vz", "Vzz"):
         torch.testing.assert_close(getattr(m, name),
@@ -216,11 +225,15 @@ def test_a_period_below_one_or_none_at_all_in_the_search(method):
 
     lib = _lib(points=40)
     g = torch.Generator().manual_seed(5)
-    q = lib.z[:10] + 0.3 * torch.randn(10, 9, generator=g, dtype=F64)
-    for period in (torch.tensor([0.0, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0], dtype=F64),
-                   torch.zeros(9, dtype=F64)):
-        p = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=period, metadata=lib.metadata)
-        assert p.nearest(q, method, metric="wrapped").tolist() == nearest_loop(p, q, "wrapped")
+    q = lib.z[:10] + 0.05 * torch.randn(10, 9, generator=g, dtype=F64)
+    q[:, 2] += 1.5  # three periods of 0.5: the same angle, far in plain distance
+    period = torch.tensor([0.0, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0], dtype=F64)
+    p = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=period, metadata=lib.metadata)
+    got = p.nearest(q, method, metric="wrapped").tolist()
+    assert got == nearest_loop(p, q, "wrapped") == list(range(10))
+    flat = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=torch.zeros(9, dtype=F64),
+                     metadata=lib.metadata)
+    assert flat.nearest(q, method, metric="wrapped").tolist() == nearest_loop(flat, q, "raw")
 
 
 def test_the_kdtree_folds_a_point_rounded_onto_its_box_back_to_zero():
@@ -275,8 +288,9 @@ def test_a_failed_save_leaves_no_temp_file_and_raises_the_failure(tmp_path, monk
 def test_load_names_a_missing_metadata_entry_and_honours_dtype(tmp_path):
     path = tmp_path / "nometa.npz"
     np.savez(path, z=np.zeros((1, 9)))
-    with pytest.raises(ValueError, match=r"lacks \['metadata'\]"):
+    with pytest.raises(ValueError, match=r"lacks \['metadata'\]") as err:
         type(_lib()).load(path)
+    assert "corrupt" not in str(err.value)  # a missing entry is not called a damaged file
     lib = _lib()
     lib.trajectory[:] = 2**24 + 1  # not a float32
     lib.save(tmp_path / "lib.npz")
