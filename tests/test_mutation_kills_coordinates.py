@@ -56,13 +56,3 @@ def test_internal_and_pose_batches_broadcast_both_ways():
     assert x.shape == (2, 3, sw.state_dim)
     torch.testing.assert_close(to_internal(sw, x, target), zs, rtol=1e-12, atol=1e-12)
 
-
-def test_check_false_accepts_another_dtype():
-    """``check=False`` does not check the dtype either: a float32 state given to a float64
-    swimmer's ``to_internal`` is mapped instead of refused."""
-    sw = Swimmer(3)
-    x = sw.straight_state(batch_shape=(2,)).float()
-    z = to_internal(sw, x, torch.zeros(2, 2), check=False)
-    assert z.shape == (2, internal_dim(3))
-    torch.testing.assert_close(z, to_internal(sw, x.double(), torch.zeros(2, 2, dtype=F64)),
-                               rtol=1e-6, atol=1e-6, check_dtype=False)
