@@ -226,11 +226,12 @@ def test_a_period_below_one_or_none_at_all_in_the_search(method):
     lib = _lib(points=40)
     g = torch.Generator().manual_seed(5)
     q = lib.z[:10] + 0.05 * torch.randn(10, 9, generator=g, dtype=F64)
-    q[:, 2] += 1.5  # three periods of 0.5: the same angle, far in plain distance
+    q[:, 2] += 5.0  # ten periods of 0.5: the same angle, far in plain distance
     period = torch.tensor([0.0, 0.0, 0.5, 0.5, 0, 0, 0, 0, 0], dtype=F64)
     p = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=period, metadata=lib.metadata)
     got = p.nearest(q, method, metric="wrapped").tolist()
     assert got == nearest_loop(p, q, "wrapped") == list(range(10))
+    assert nearest_loop(p, q, "raw") != got  # unwrapped, the shift would decide
     flat = type(lib)(z=lib.z, u=lib.u, K=lib.K, period=torch.zeros(9, dtype=F64),
                      metadata=lib.metadata)
     assert flat.nearest(q, method, metric="wrapped").tolist() == nearest_loop(flat, q, "raw")
