@@ -45,8 +45,9 @@ SLOW = (
     "tests/test_ddp_cache.py::test_partial_rebuilds_equal_full_rebuilds",
     "tests/test_ddp_standalone.py::test_solving_a_linear_quadratic_problem_leaves_the_swimmer_unimported",
     "tests/test_coordinates.py::test_step_internal_jacobians_match_jacfwd",
-    # fails on the unmutated tree (2026-12-20: |Vx error| 1.3e-7 > 1e-7, reported), and
-    # mutmut needs a passing selection
+    # failed on the unmutated tree (2026-12-20: |Vx error| 1.3e-7 > a flat 1e-7; fixed in
+    # f81da69 by the 1/h² tolerance) while mutmut needs a passing selection; the reported
+    # scores were computed without it
     "tests/test_ddp_lqr.py::test_one_iteration_is_riccati[collocation small cloud]",
 )
 DDP = ("test_ddp_rules", "test_ddp_lqr", "test_ddp_batch", "test_ddp_reference", "test_ddp_swimmer",
