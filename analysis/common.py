@@ -171,3 +171,17 @@ def no_data(figures: Path, name: str, message: str) -> list[Path]:
 
 def fmt(x: float | None, spec: str = ".2f", none: str = "n/a") -> str:
     return none if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def pct(x: float | None) -> str:
+    """A fraction as a percentage with one decimal (``n/a`` for none)."""
+    return fmt(None if x is None else 100 * x, ".1f")
+
+
+def band(ax, g, x, style: dict, label: str, ls: str = "-") -> None:
+    """Fractions ``g.fraction`` at ``x`` with their 95 % CP interval (``g.cp_lo``,
+    ``g.cp_hi``) as error bars (the divergence figures)."""
+    import numpy as np
+
+    yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
+    ax.errorbar(x, g.fraction, yerr=yerr, capsize=3, ls=ls, lw=1, ms=5, label=label, **style)

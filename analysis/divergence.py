@@ -82,9 +82,7 @@ base_style = {"ahead": dict(color="tab:red", marker="o"), "aside": dict(color="t
               marker="D"), "behind": dict(color="tab:purple", marker="v")}
 
 
-def band(ax, g, x, style, label, ls="-"):
-    yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
-    ax.errorbar(x, g.fraction, yerr=yerr, capsize=3, ls=ls, lw=1, ms=5, label=label, **style)
+band = common.band
 
 
 for j, d in enumerate(links):
@@ -160,8 +158,7 @@ integrator  # noqa: B018
 # ## The numbers, and the paper's two claims
 
 # %%
-def pct(x):
-    return common.fmt(None if x is None else 100 * x, ".1f")
+pct = common.pct
 
 
 rows = ["| links | limits | library | diverged | fraction | 95% CP | seeds (min-max) | "

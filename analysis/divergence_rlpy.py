@@ -21,7 +21,6 @@
 
 # %%
 import matplotlib.pyplot as plt
-import numpy as np
 import pandas as pd
 
 from analysis import common
@@ -74,9 +73,8 @@ for v in variants:
                       & (table.n_links == d)].sort_values("library_size")
             if not len(g):
                 continue
-            yerr = np.stack([g.fraction - g.cp_lo, g.cp_hi - g.fraction])
-            ax.errorbar(g.library_size, g.fraction, yerr=yerr, capsize=3, lw=1,
-                        ls=dashes.get(d, "-"), label=f"{v}, {d} links", **style.get(v, {}))
+            common.band(ax, g, g.library_size, style.get(v, {}), f"{v}, {d} links",
+                        ls=dashes.get(d, "-"))
         ax.set_title(f"limits: {lim}", fontsize=10)
 for ax in axes[0]:
     ax.set_xscale("log")
@@ -95,8 +93,7 @@ common.save(fig, args.figures, "divergence_rlpy")
 
 
 # %%
-def pct(x):
-    return common.fmt(None if x is None else 100 * x, ".1f")
+pct = common.pct
 
 
 rows = ["| links | equations and reward | limits | library | diverged | 95% CP | blow-ups | "

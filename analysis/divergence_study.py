@@ -96,9 +96,6 @@ class Study:
 #: follow from them? Torch backend only (slow), so smaller: ~7 min at 3 links, ~25 at 5 here.
 RLPY = Study(links=(3, 5), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 21),
              equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
-#: The same study with the exact equations and eq. (8): the variant's comparison, measured on
-#: the same tasks and episodes (:mod:`analysis.divergence_rlpy`).
-RLPY_TWIN = dataclasses.replace(RLPY, equations="exact", reward_form="paper")
 
 QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
               episode_steps=300, jump_steps=(100, 200))
@@ -372,8 +369,6 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="a small study (minutes)")
     ap.add_argument("--rlpy", action="store_true",
                     help="the RLPy/GRL equations and reward (torch backend; slow)")
-    ap.add_argument("--rlpy-twin", action="store_true",
-                    help="the --rlpy study with the exact equations and eq. (8)")
     ap.add_argument("--equations", choices=["exact", "rlpy"],
                     help="override the study's equations (e.g. --rlpy --equations exact: "
                          "the variant's reward alone)")
@@ -384,8 +379,7 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
-    study = (QUICK if a.quick else RLPY if a.rlpy else RLPY_TWIN if a.rlpy_twin
-             else Study())
+    study = QUICK if a.quick else RLPY if a.rlpy else Study()
     if a.links:
         study = dataclasses.replace(study, links=tuple(a.links))
     if a.seeds:
