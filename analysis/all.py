@@ -123,8 +123,10 @@ PROFILES: dict[str, Profile] = {
         divergence=Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 2),
                          receding_steps=12, episodes=8, episode_steps=40, jump_steps=(15, 30),
                          substeps=2),
-        variant=replace(RLPY, links=(3,), sizes=(1, 2), receding_steps=12, episodes=8,
-                        episode_steps=40, jump_steps=(15, 30), substeps=2),
+        # the variant's torch-only equations: a short horizon, so that its two builds take
+        # about a second each (the test checks the four runs' plumbing, not their numbers)
+        variant=replace(RLPY, links=(3,), sizes=(1, 2), horizon=10, receding_steps=6,
+                        episodes=8, episode_steps=40, jump_steps=(15, 30), substeps=2),
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
         solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,

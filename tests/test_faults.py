@@ -1,8 +1,10 @@
 """The fault campaign's fast subset (benchmarks/faults.py; the full campaign's report is in
 docs/pipeline.md, "Fault campaign"): a run SIGKILLed right after a parquet table's temporary
-file is written, one SIGKILLed while its recording is being written, both resumed; a typo,
-a bad seed, a sweep that does not compose and two bad library files rejected before any
-directory exists. Nothing finished is lost, no published file is corrupt."""
+file is written, one SIGKILLed while its recording is being written, both resumed; nothing
+finished is lost, no published file is corrupt. The campaign's bad-input part (a typo, a bad
+seed, a sweep that does not compose and two bad library files rejected before any directory
+exists) is marked slow: each case is a fresh process, and the default suite checks the same
+rejections in tests/test_validation.py and tests/test_pipeline_cli.py."""
 
 from __future__ import annotations
 
@@ -25,7 +27,13 @@ SMALL = ("receding.steps=5", "evaluate.steps=20", "evaluate.episodes=1")
 def report(tmp_path_factory):
     return faults.run_campaign(tmp_path_factory.mktemp("faults"), kills_n=2,
                                kinds=["table", "recording"], extra=SMALL, concurrent=False,
-                               bad_subset=True)
+                               bad=False)
+
+
+@pytest.fixture(scope="module")
+def bad_report(tmp_path_factory):
+    return faults.run_campaign(tmp_path_factory.mktemp("faults-bad"), kills_n=0,
+                               concurrent=False, bad_subset=True)
 
 
 def test_killed_runs_resume_and_nothing_is_lost(report):
@@ -42,11 +50,14 @@ def test_no_published_file_is_corrupt(report):
     assert report.tmp_left >= 1
 
 
-def test_bad_inputs_are_rejected_before_any_directory(report):
+@pytest.mark.slow
+def test_bad_inputs_are_rejected_before_any_directory(bad_report):
+    report = bad_report
     assert report.bad_tried == 5
     assert report.bad_failures == []
     assert report.bad_rejected == report.bad_before_dir == report.bad_one_line == 5
     assert report.multi_line == []
+    assert report.corrupt == [] and report.lost == []
 
 
 def test_the_report_table_names_every_count(report):

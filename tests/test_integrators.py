@@ -42,7 +42,9 @@ def _slope(dts, errors) -> float:
 @pytest.mark.parametrize("d", [3, 5, 10])
 def test_global_order_rk4_and_euler(d):
     sw, x, u = _setup(d, 10 + d)
-    ref = _integrate(rk4_step, sw.dynamics, x, u, T_FINAL / 2560, 2560)
+    # reference: RK4 at 8x the finest step, so its error is 8**-4 (2.4e-4) of the finest
+    # step's, far below what moves the fitted slope
+    ref = _integrate(rk4_step, sw.dynamics, x, u, T_FINAL / 1280, 1280)
     dts = T_FINAL / STEPS
     err_rk4 = [float((_integrate(rk4_step, sw.dynamics, x, u, h, n) - ref).abs().max())
                for h, n in zip(dts, STEPS, strict=True)]

@@ -147,10 +147,18 @@ def _bad_file(kind: str, tmp: Path) -> tuple[Path, str]:
 
 
 KINDS = ["links", "truncated", "corrupt", "not-zip", "other-npz", "missing"]
+#: Both entry points read the file through the same validation (experiments/checks.py); each
+#: case is a fresh process (~2.5 s of imports), so the default suite runs every kind through
+#: `evaluate` and two through `interact` (a wrong swimmer and a damaged archive); the rest
+#: are marked slow.
+INTERACT_DEFAULT = ("links", "truncated")
+CASES = [pytest.param(kind, entry, id=f"{kind}-{entry}",
+                      marks=() if entry == "evaluate" or kind in INTERACT_DEFAULT
+                      else pytest.mark.slow)
+         for kind in KINDS for entry in ("evaluate", "interact")]
 
 
-@pytest.mark.parametrize("entry", ["evaluate", "interact"])
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind, entry", CASES)
 def test_bad_library_file_fails_before_any_directory(tmp_path, entry, kind):
     files, out = tmp_path / "files", tmp_path / "out"
     files.mkdir()
