@@ -85,7 +85,8 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
     """The library of ``library.size`` receding-horizon trajectories (one batch)."""
     lib, res = build_library(
         swimmer, spec.library.size, receding_settings(spec), seed=spec.library.seed,
-        distance=tuple(spec.library.distance), progress=spec.runtime.progress,
+        distance=tuple(spec.library.distance), branches=spec.library.branches,
+        progress=spec.runtime.progress,
     )
     lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed)
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",

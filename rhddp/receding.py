@@ -18,6 +18,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from rhddp.controller import Control, apply_limits
@@ -254,6 +255,53 @@ def sample_tasks(
     return x, targets
 
 
+def branch_tasks(
+    swimmer, result: RecedingResult, count: int, *, seed: int,
+    distance: tuple[float, float] = (2.0, 8.0), min_step: int = 20,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Seeded starts *on* earlier trajectories, with new targets: ``(count, n)``, ``(count, 2)``.
+
+    Each start is the plant state ``result.X[b, t]`` of a uniformly drawn run ``b`` and step
+    ``t`` in ``[min_step, T)`` (``T`` the runs' receding steps): a swimmer already swimming,
+    often fast, which a start at rest (:func:`sample_tasks`) never is. Its new target lies at a
+    uniform distance in ``distance`` from the nose in a uniformly random direction, the way a
+    user drags the target away from a swimming swimmer (docs/design.md §5, "Branch
+    trajectories").
+    """
+    X = result.X
+    B, T1 = X.shape[:2]
+    T = T1 - 1
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ValueError(f"count must be an int >= 0, got {count!r}")
+    if isinstance(min_step, bool) or not isinstance(min_step, int) or not 0 <= min_step < T:
+        raise ValueError(f"min_step must be an int in [0, {T}) (the runs' receding steps), "
+                         f"got {min_step!r}")
+    g = torch.Generator().manual_seed(int(seed))
+    run = torch.randint(B, (count,), generator=g)
+    step = torch.randint(min_step, T, (count,), generator=g)
+    x = X[run, step]
+    r = distance[0] + (distance[1] - distance[0]) * torch.rand(count, generator=g,
+                                                               dtype=torch.float64)
+    phi = (torch.rand(count, generator=g, dtype=torch.float64) * 2 - 1) * torch.pi
+    targets = swimmer.nose(x) + (r[:, None] * torch.stack((phi.cos(), phi.sin()), -1)).to(x.dtype)
+    return x.clone(), targets
+
+
+def concat_results(a: RecedingResult, b: RecedingResult) -> RecedingResult:
+    """Two batches of the same receding steps and horizon as one (runs of ``a`` first)."""
+    if a.U.shape[1] != b.U.shape[1]:
+        raise ValueError(f"cannot concatenate results of {a.U.shape[1]} and {b.U.shape[1]} "
+                         f"receding steps")
+    fields = {}
+    for f in dataclasses.fields(RecedingResult):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, dict):
+            fields[f.name] = {k: torch.cat((va[k], vb[k])) for k in va if k in vb}
+        else:
+            fields[f.name] = torch.cat((va, vb))
+    return RecedingResult(**fields)
+
+
 def base_task(swimmer, distance: float = 5.0, angle: float = 0.0
               ) -> tuple[torch.Tensor, torch.Tensor]:
     """The library's first trajectory: a straight swimmer at rest, target ``distance`` from the
@@ -274,21 +322,38 @@ def build_library(
     distance: tuple[float, float] = (2.0, 8.0),
     base_distance: float = 5.0,
     base_angle: float = 0.0,
+    branches: int = 0,
+    branch_min_step: int = 20,
     progress: bool | None = False,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """A library of ``size`` receding-horizon trajectories: the base one (target
     ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
-    and ``size − 1`` from :func:`sample_tasks` (seeded), all run in one batch."""
+    and ``size − 1 − branches`` from :func:`sample_tasks` (seeded), all run in one batch; then,
+    with ``branches > 0``, ``branches`` more started on that batch's trajectories
+    (:func:`branch_tasks`, steps ``>= branch_min_step``, seeded from ``seed``), in a second
+    batch. The result holds the runs in that order."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
         raise ValueError(f"library size must be >= 1, got {size}")
+    if isinstance(branches, bool) or not isinstance(branches, int) or not 0 <= branches < size:
+        raise ValueError(f"branches must be an int in [0, size) = [0, {size}) (the base "
+                         f"trajectory is never a branch), got {branches!r}")
+    rest = size - 1 - branches
     x0, tg = base_task(swimmer, base_distance, base_angle)
-    if size > 1:
-        xs, ts = sample_tasks(swimmer, size - 1, seed=seed, distance=distance)
+    if rest > 0:
+        xs, ts = sample_tasks(swimmer, rest, seed=seed, distance=distance)
         x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))
+    if branches and not 0 <= branch_min_step < st.steps:  # fail before the first batch
+        raise ValueError(f"branch_min_step must be in [0, receding steps = {st.steps}), got "
+                         f"{branch_min_step!r}")
     res = receding_horizon(swimmer, x0, tg, st, progress=progress)
+    if branches:
+        branch_seed = int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
+        xb, tb = branch_tasks(swimmer, res, branches, seed=branch_seed, distance=distance,
+                              min_step=branch_min_step)
+        res = concat_results(res, receding_horizon(swimmer, xb, tb, st, progress=progress))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
-    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed)
+    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches)
     return res.to_library(meta), res
 
 
