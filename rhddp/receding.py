@@ -256,30 +256,32 @@ def sample_tasks(
 
 
 def branch_tasks(
-    swimmer, result: RecedingResult, count: int, *, seed: int,
+    swimmer, states: torch.Tensor, count: int, *, seed: int,
     distance: tuple[float, float] = (2.0, 8.0), min_step: int = 20,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Seeded starts *on* earlier trajectories, with new targets: ``(count, n)``, ``(count, 2)``.
 
-    Each start is the plant state ``result.X[b, t]`` of a uniformly drawn run ``b`` and step
-    ``t`` in ``[min_step, T)`` (``T`` the runs' receding steps): a swimmer already swimming,
-    often fast, which a start at rest (:func:`sample_tasks`) never is. Its new target lies at a
-    uniform distance in ``distance`` from the nose in a uniformly random direction, the way a
-    user drags the target away from a swimming swimmer (docs/design.md §5, "Branch
-    trajectories").
+    ``states (B, S, n)``: the plant states of ``B`` runs (``RecedingResult.X``, ``S = T + 1``).
+    Each start is ``states[b, t]`` of a uniformly drawn run ``b`` and step ``t`` in
+    ``[min_step, S − 1)`` (never a run's last state): a swimmer already swimming, often fast,
+    which a start at rest (:func:`sample_tasks`) never is. Its new target lies at a uniform
+    distance in ``distance`` from the nose in a uniformly random direction, the way a user drags
+    the target away from a swimming swimmer (docs/design.md §5, "Branch trajectories").
     """
-    X = result.X
-    B, T1 = X.shape[:2]
-    T = T1 - 1
+    if not isinstance(states, torch.Tensor) or states.ndim != 3:
+        raise ValueError(f"states must be a (B, S, n) tensor of runs' plant states, got "
+                         f"{getattr(states, 'shape', type(states).__name__)}")
+    B, S = states.shape[:2]
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise ValueError(f"count must be an int >= 0, got {count!r}")
-    if isinstance(min_step, bool) or not isinstance(min_step, int) or not 0 <= min_step < T:
-        raise ValueError(f"min_step must be an int in [0, {T}) (the runs' receding steps), "
-                         f"got {min_step!r}")
+    if (isinstance(min_step, bool) or not isinstance(min_step, int)
+            or not 0 <= min_step < S - 1):
+        raise ValueError(f"min_step must be an int in [0, {S - 1}) (the runs' steps with a "
+                         f"next state), got {min_step!r}")
     g = torch.Generator().manual_seed(int(seed))
     run = torch.randint(B, (count,), generator=g)
-    step = torch.randint(min_step, T, (count,), generator=g)
-    x = X[run, step]
+    step = torch.randint(min_step, S - 1, (count,), generator=g)
+    x = states[run, step]
     r = distance[0] + (distance[1] - distance[0]) * torch.rand(count, generator=g,
                                                                dtype=torch.float64)
     phi = (torch.rand(count, generator=g, dtype=torch.float64) * 2 - 1) * torch.pi
@@ -331,7 +333,8 @@ def build_library(
     and ``size − 1 − branches`` from :func:`sample_tasks` (seeded), all run in one batch; then,
     with ``branches > 0``, ``branches`` more started on that batch's trajectories
     (:func:`branch_tasks`, steps ``>= branch_min_step``, seeded from ``seed``), in a second
-    batch. The result holds the runs in that order."""
+    batch, started on the rest starts' trajectories (on the base's when there are none). The
+    result holds the runs in that order."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
         raise ValueError(f"library size must be >= 1, got {size}")
@@ -349,7 +352,10 @@ def build_library(
     res = receding_horizon(swimmer, x0, tg, st, progress=progress)
     if branches:
         branch_seed = int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
-        xb, tb = branch_tasks(swimmer, res, branches, seed=branch_seed, distance=distance,
+        # branch off the rest starts (the base too when there are none), so that libraries
+        # with different base trajectories share their branches' sources
+        src = res.X[1:] if rest > 0 else res.X
+        xb, tb = branch_tasks(swimmer, src, branches, seed=branch_seed, distance=distance,
                               min_step=branch_min_step)
         res = concat_results(res, receding_horizon(swimmer, xb, tb, st, progress=progress))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)

@@ -36,7 +36,7 @@ def source():
 
 def test_branch_starts_are_states_of_the_source_runs(source):
     sw, res = source
-    x, tg = branch_tasks(sw, res, 40, seed=1, distance=(2.0, 3.0), min_step=2)
+    x, tg = branch_tasks(sw, res.X, 40, seed=1, distance=(2.0, 3.0), min_step=2)
     assert x.shape == (40, sw.state_dim) and tg.shape == (40, 2)
     X = res.X[:, 2:ST.steps]  # the allowed steps: [min_step, T)
     flat = X.reshape(-1, sw.state_dim)
@@ -56,7 +56,7 @@ def test_branch_starts_are_states_of_the_source_runs(source):
 
 def test_branch_tasks_are_seeded(source):
     sw, res = source
-    a, b, c = (branch_tasks(sw, res, 5, seed=s, min_step=1) for s in (3, 3, 4))
+    a, b, c = (branch_tasks(sw, res.X, 5, seed=s, min_step=1) for s in (3, 3, 4))
     assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
     assert not torch.equal(a[1], c[1])
 
@@ -70,7 +70,13 @@ def test_branch_tasks_reject_bad_arguments(source, kw, message):
     sw, res = source
     args = {"count": 2, "seed": 0, **kw}
     with pytest.raises(ValueError, match=message):
-        branch_tasks(sw, res, args.pop("count"), **args)
+        branch_tasks(sw, res.X, args.pop("count"), **args)
+
+
+def test_branch_tasks_reject_states_that_are_not_runs(source):
+    sw, res = source
+    with pytest.raises(ValueError, match=r"states must be a \(B, S, n\) tensor"):
+        branch_tasks(sw, res.X[0], 2, seed=0, min_step=1)
 
 
 def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
@@ -82,8 +88,9 @@ def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
     # the first batch (base + size - 1 - branches rest starts) is the library without branches
     torch.testing.assert_close(res.X[:3], rp.X, rtol=0, atol=0)
     torch.testing.assert_close(lib.z[: len(plain)], plain.z, rtol=0, atol=0)
-    # each branch starts where one of the first batch's runs was, at a step >= 1
-    src = rp.X[:, 1:ST.steps].reshape(-1, sw.state_dim)
+    # each branch starts where one of the first batch's rest starts was (not the base), at a
+    # step >= 1
+    src = rp.X[1:, 1:ST.steps].reshape(-1, sw.state_dim)
     assert bool((res.X[3:, 0][:, None] == src[None]).all(-1).any(1).all())
     # and is a receding-horizon run of its own from there
     again = receding_horizon(sw, res.X[3:, 0], res.targets[3:], ST)

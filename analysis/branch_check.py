@@ -1,0 +1,104 @@
+"""Branch trajectories against rest starts on the divergence study's episodes (docs/results.md,
+"Where we differ"): does a library whose extras partly start on other trajectories, swimming,
+reach and diverge differently from one whose extras all start at rest?
+
+    python -m analysis.branch_check --links 10 [--seeds 0 1 2] [--out outputs/analysis/branch-check]
+
+For each library seed: the study's three base trajectories (target 5 m ahead, aside, behind)
+and 20 rest-start extras (:func:`analysis.divergence_study.pooled` with sizes 1 and 21, 150
+receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``), and 10 branch trajectories
+started on the first 10 extras (:func:`rhddp.receding.branch_tasks`, steps >= 20, seeded as
+:func:`rhddp.receding.build_library` seeds them; ``<out>/branch_d<links>_s<seed>.npz``). Per
+base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras, the study's
+21-trajectory library) and *branch* (base + the first 10 rest extras + the 10 branches),
+each on the study's 256 surprise-jump episodes, without limits and under the 2 rad/s
+angular-velocity limit. Writes ``<out>/d<links>_s<seed>.json`` per seed (a finished seed is
+reused) and prints the pooled table as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
+
+BASES = ("ahead", "aside", "behind")
+
+
+def _branch_library(sw, st, lib_all, seed: int, path: Path):
+    import numpy as np
+    import torch
+
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.receding import branch_tasks, receding_horizon
+    from rhddp.swimmer.coordinates import from_internal
+
+    if path.is_file():
+        return TrajectoryLibrary.load(path)
+    # the first 10 rest extras' plant states, placed at the origin (the kept models are in
+    # internal coordinates, so the pose does not matter): (10, steps, n)
+    z = torch.stack([lib_all.z[lib_all.trajectory == j] for j in range(3, 13)])
+    x, _ = from_internal(sw, z.to(sw.dtype))
+    branch_seed = int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
+    xb, tb = branch_tasks(sw, x, 10, seed=branch_seed, min_step=20)
+    lib = receding_horizon(sw, xb, tb, st).to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
+    lib.save(path)
+    return lib
+
+
+def run_seed(d: int, seed: int, out: Path) -> dict:
+    import torch
+
+    from analysis.divergence_study import LIMITS, Study, _episodes, pooled
+
+    path = out / f"d{d}_s{seed}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    torch.set_num_threads(1)
+    tic = time.perf_counter()
+    sw, spec, st, lib_all, _ = pooled(dataclasses.replace(Study(), sizes=(1, 21)), d, seed, out)
+    blib = _branch_library(sw, st, lib_all, seed, out / f"branch_d{d}_s{seed}.npz")
+    rows = []
+    for bi, base in enumerate(BASES):
+        libs = {"rest": lib_all.subset([bi, *range(3, 23)]),
+                "branch": lib_all.subset([bi, *range(3, 13)]).merge(blib)}
+        for kind, lib in libs.items():
+            for label, torque, angvel in LIMITS[:2]:
+                e = _episodes(spec, sw, lib, (label, torque, angvel), "wrapped")
+                rows.append({"base": base, "library": kind, "limits": label,
+                             "episodes": int(e["reached"].size),
+                             "diverged": int(e["diverged"].sum()),
+                             "reached": int(e["reached"].sum())})
+    res = {"links": d, "seed": seed, "rows": rows, "wall_s": round(time.perf_counter() - tic)}
+    path.write_text(json.dumps(res, indent=1))
+    return res
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m analysis.branch_check",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--links", type=int, default=10)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--out", type=Path, default=Path("outputs/analysis/branch-check"))
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    pooled_rows: dict[str, dict[str, int]] = {}
+    for seed in a.seeds:
+        for r in run_seed(a.links, seed, a.out)["rows"]:
+            key = f"{r['library']}, {r['limits']}"
+            acc = pooled_rows.setdefault(key, {"episodes": 0, "diverged": 0, "reached": 0})
+            for k in acc:
+                acc[k] += r[k]
+    print(json.dumps({"links": a.links, "seeds": a.seeds, "pooled": {
+        k: {**v, "diverged_pct": round(100 * v["diverged"] / v["episodes"], 1),
+            "reached_pct": round(100 * v["reached"] / v["episodes"], 1)}
+        for k, v in pooled_rows.items()}}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
