@@ -9,7 +9,10 @@ For each link count and library seed one batch of receding-horizon trajectories 
 rest, its target 5 m from the nose straight ahead, aside or behind) and ``max(sizes) − 1``
 extra ones from seeded random starts and targets (:func:`rhddp.receding.sample_tasks`). The
 library of size ``k`` with base ``b`` is base ``b`` plus the first ``k − 1`` extras, so the
-libraries of one seed are nested (a larger library only adds trajectories). Each library
+libraries of one seed are nested (a larger library only adds trajectories). With
+``--branches`` every second extra is a branch trajectory instead, started on a rest start's
+trajectory, swimming, with a new target (:func:`extras`, :func:`rhddp.receding.branch_starts`);
+the libraries stay nested. Each library
 controls the pipeline's divergence episodes (``experiment=divergence_paper``: start at rest,
 first target 3-6 m away, two surprise jumps within 1 rad of straight behind, 400 steps, 256
 episodes; :func:`experiments.pipeline.evaluate`) under each limit setting (none; joint angular
@@ -73,7 +76,7 @@ class Study:
     (defaults: ``experiment=divergence_paper``'s); ``receding_steps``: steps per library
     trajectory (long enough to brake and stop); ``raw_metric``: also evaluate the base-ahead
     libraries with the raw metric; ``substeps``: the plant's substeps for the integrator check
-    (1: skip it)."""
+    (1: skip it); ``branches``: every second extra is a branch trajectory (:func:`extras`)."""
 
     links: tuple[int, ...] = (3, 5, 10)
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -89,6 +92,7 @@ class Study:
     equations: str = "exact"
     reward_form: str = "paper"
     weight_check: bool = True
+    branches: bool = False
     method: int = METHOD
 
 
@@ -125,21 +129,52 @@ def _setup(study: Study, d: int, seed: int):
     return sw, spec, st
 
 
+def _counts(study: Study) -> tuple[int, int]:
+    """Rest-start and branch extras of the largest library."""
+    n = max(study.sizes) - 1
+    return (n - n // 2, n // 2) if study.branches else (n, 0)
+
+
+def extras(study: Study, size: int) -> list[int]:
+    """The trajectory ids of the extras of the library of ``size`` (after its base): the rest
+    starts in order, or with ``study.branches`` rest 0, branch 0, rest 1, branch 1, … —
+    ``floor((size − 1) / 2)`` branches, each on a rest start the library holds
+    (:func:`rhddp.receding.branch_starts`), so the libraries of a seed stay nested and each is
+    what ``build_library(size, branches=(size - 1) // 2)`` draws."""
+    nb = len(study.bases)
+    rest, _ = _counts(study)
+    if not study.branches:
+        return list(range(nb, nb + size - 1))
+    return [nb + i // 2 if i % 2 == 0 else nb + rest + i // 2 for i in range(size - 1)]
+
+
 def build(study: Study, d: int, seed: int):
     """The receding-horizon trajectories of one link count and seed: the bases first (in
-    ``study.bases`` order), then the extras. Returns ``(swimmer, spec, settings,
+    ``study.bases`` order), then the rest-start extras, then (``study.branches``) the branch
+    extras, started on the rest starts' trajectories. Returns ``(swimmer, spec, settings,
     RecedingResult)``."""
     import torch
 
-    from rhddp.receding import base_task, receding_horizon, sample_tasks
+    from rhddp.receding import (
+        base_task,
+        branch_starts,
+        concat_results,
+        receding_horizon,
+        sample_tasks,
+    )
 
     sw, spec, st = _setup(study, d, seed)
     bases = [base_task(sw, 5.0, BASES[b]) for b in study.bases]
-    xs, ts = sample_tasks(sw, max(study.sizes) - 1, seed=seed,
-                          distance=tuple(spec.library.distance))
+    rest, branches = _counts(study)
+    distance = tuple(spec.library.distance)
+    xs, ts = sample_tasks(sw, rest, seed=seed, distance=distance)
     x0 = torch.cat([x for x, _ in bases] + [xs])
     tg = torch.cat([t for _, t in bases] + [ts])
-    return sw, spec, st, receding_horizon(sw, x0, tg, st)
+    res = receding_horizon(sw, x0, tg, st)
+    if branches:
+        xb, tb = branch_starts(sw, res.X[len(bases):], branches, seed=seed, distance=distance)
+        res = concat_results(res, receding_horizon(sw, xb, tb, st))
+    return sw, spec, st, res
 
 
 def pooled(study: Study, d: int, seed: int, cache: Path | None = None):
@@ -149,7 +184,8 @@ def pooled(study: Study, d: int, seed: int, cache: Path | None = None):
     Also returns the build's seconds (0 when read from the cache)."""
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
 
-    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}.npz"
+    tag = "_branches" if study.branches else ""
+    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}{tag}.npz"
     if path is not None and path.is_file():
         return (*_setup(study, d, seed), TrajectoryLibrary.load(path), 0.0)
     tic = time.perf_counter()
@@ -194,13 +230,12 @@ def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.Da
 
     tic = time.perf_counter()
     sw, spec, st, lib_all, t_build = pooled(study, d, seed, cache)
-    nb = len(study.bases)
     fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps),
                          equations=study.equations) if study.substeps > 1 else None)
     rows = []
     for bi, base in enumerate(study.bases):
         for size in study.sizes:
-            lib = lib_all.subset([bi, *range(nb, nb + size - 1)])
+            lib = lib_all.subset([bi, *extras(study, size)])
             metrics = ["wrapped"] + (["raw"] if study.raw_metric and base == "ahead" else [])
             for metric in metrics:
                 for label, torque, angvel in LIMITS:
@@ -243,8 +278,7 @@ def weight_check(study: Study, d: int, seed: int, size: int,
     from rhddp.library import TrajectoryLibrary
 
     sw, spec, st, lib_all, _ = pooled(study, d, seed, cache)
-    nb = len(study.bases)
-    lib = lib_all.subset([study.bases.index("ahead"), *range(nb, nb + size - 1)])
+    lib = lib_all.subset([study.bases.index("ahead"), *extras(study, size)])
     rows = []
     for w in TARGET_WEIGHTS:
         scale = torch.ones_like(lib.scale)
@@ -374,6 +408,8 @@ def main(argv: list[str] | None = None) -> None:
                          "the variant's reward alone)")
     ap.add_argument("--reward-form", choices=["paper", "rlpy"],
                     help="override the study's reward")
+    ap.add_argument("--branches", action="store_true",
+                    help="every second extra trajectory a branch (rhddp.receding.branch_starts)")
     ap.add_argument("--links", type=int, nargs="+")
     ap.add_argument("--seeds", type=int, nargs="+")
     a = ap.parse_args(argv)
@@ -388,6 +424,8 @@ def main(argv: list[str] | None = None) -> None:
         study = dataclasses.replace(study, equations=a.equations)
     if a.reward_form:
         study = dataclasses.replace(study, reward_form=a.reward_form)
+    if a.branches:
+        study = dataclasses.replace(study, branches=True)
     run(a.out, study)
 
 

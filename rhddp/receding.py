@@ -289,6 +289,32 @@ def branch_tasks(
     return x.clone(), targets
 
 
+def branch_starts(
+    swimmer, states: torch.Tensor, count: int, *, seed: int,
+    distance: tuple[float, float] = (2.0, 8.0), min_step: int = 20,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The branches of a library: ``(count, n)`` starts and ``(count, 2)`` targets, branch ``j``
+    (from 0) drawn by :func:`branch_tasks` on the first ``j + 1`` runs of ``states (B, S, n)``
+    only, with its own seed from ``(seed, j)``.
+
+    So a library's extras in the order rest 0, branch 0, rest 1, branch 1, … are
+    prefix-closed: every prefix holds the runs its branches start on, and the branches drawn
+    for more runs begin with those drawn for fewer (the divergence study's nested libraries,
+    docs/design.md §5, "Branch trajectories").
+    """
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ValueError(f"count must be an int >= 0, got {count!r}")
+    n = swimmer.state_dim
+    xs, ts = [torch.empty(0, n, dtype=states.dtype)], [torch.empty(0, 2, dtype=states.dtype)]
+    for j in range(count):
+        sj = int(np.random.SeedSequence([int(seed), 1, j]).generate_state(1)[0])
+        x, t = branch_tasks(swimmer, states[: j + 1], 1, seed=sj, distance=distance,
+                            min_step=min_step)
+        xs.append(x)
+        ts.append(t)
+    return torch.cat(xs), torch.cat(ts)
+
+
 def concat_results(a: RecedingResult, b: RecedingResult) -> RecedingResult:
     """Two batches of the same receding steps and horizon as one (runs of ``a`` first)."""
     if a.U.shape[1] != b.U.shape[1]:
@@ -331,10 +357,10 @@ def build_library(
     """A library of ``size`` receding-horizon trajectories: the base one (target
     ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
     and ``size − 1 − branches`` from :func:`sample_tasks` (seeded), all run in one batch; then,
-    with ``branches > 0``, ``branches`` more started on that batch's trajectories
-    (:func:`branch_tasks`, steps ``>= branch_min_step``, seeded from ``seed``), in a second
-    batch, started on the rest starts' trajectories (on the base's when there are none). The
-    result holds the runs in that order."""
+    with ``branches > 0``, ``branches`` more in a second batch, started on the rest starts'
+    trajectories (on the base's when there are none) at steps ``>= branch_min_step``
+    (:func:`branch_starts`: branch ``j`` on one of the first ``j + 1``, seeded from ``seed``).
+    The result holds the runs in that order."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
         raise ValueError(f"library size must be >= 1, got {size}")
@@ -351,12 +377,11 @@ def build_library(
                          f"{branch_min_step!r}")
     res = receding_horizon(swimmer, x0, tg, st, progress=progress)
     if branches:
-        branch_seed = int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
-        # branch off the rest starts (the base too when there are none), so that libraries
-        # with different base trajectories share their branches' sources
+        # branch off the rest starts (the base when there are none), so that libraries with
+        # different base trajectories share their branches' sources
         src = res.X[1:] if rest > 0 else res.X
-        xb, tb = branch_tasks(swimmer, src, branches, seed=branch_seed, distance=distance,
-                              min_step=branch_min_step)
+        xb, tb = branch_starts(swimmer, src, branches, seed=seed, distance=distance,
+                               min_step=branch_min_step)
         res = concat_results(res, receding_horizon(swimmer, xb, tb, st, progress=progress))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches)

@@ -12,10 +12,12 @@ from __future__ import annotations
 import pytest
 import torch
 
+from analysis.divergence_study import Study, extras, run_one
 from experiments.config import ConfigError, LibraryConfig
 from rhddp.receding import (
     RecedingSettings,
     base_task,
+    branch_starts,
     branch_tasks,
     build_library,
     concat_results,
@@ -118,3 +120,38 @@ def test_concat_results_rejects_different_lengths(source):
 def test_config_rejects_branches_outside_the_library(bad):
     with pytest.raises(ConfigError, match=r"library.branches must be an int in \[0, library"):
         LibraryConfig(size=6, branches=bad)
+
+
+def test_branch_starts_are_prefix_closed(source):
+    """Branch j starts on one of the first j + 1 runs, and more branches begin with fewer."""
+    sw, res = source
+    x5, t5 = branch_starts(sw, res.X, 5, seed=2, min_step=1)
+    x3, t3 = branch_starts(sw, res.X, 3, seed=2, min_step=1)
+    assert torch.equal(x5[:3], x3) and torch.equal(t5[:3], t3)
+    for j in range(5):
+        allowed = res.X[: j + 1, 1:ST.steps].reshape(-1, sw.state_dim)
+        assert bool((x5[j] == allowed).all(-1).any()), j
+    # branch 0 can only start on run 0
+    assert bool((x5[0] == res.X[0, 1:ST.steps]).all(-1).any())
+
+
+def test_study_extras_alternate_rest_and_branch_and_nest():
+    plain = Study(bases=("ahead", "behind"), sizes=(1, 6, 11))
+    assert extras(plain, 6) == [2, 3, 4, 5, 6]
+    st = Study(bases=("ahead", "behind"), sizes=(1, 6, 11), branches=True)
+    # 10 extras for the largest library: rest ids 2-6, branch ids 7-11
+    assert extras(st, 1) == []
+    assert extras(st, 6) == [2, 7, 3, 8, 4]
+    assert extras(st, 11) == [2, 7, 3, 8, 4, 9, 5, 10, 6, 11]
+    for size in (6, 11):  # nested, with (size - 1) // 2 branches
+        assert extras(st, 11)[: size - 1] == extras(st, size)
+        assert sum(i >= 7 for i in extras(st, size)) == (size - 1) // 2
+
+
+def test_a_tiny_study_with_branches_runs(tmp_path):
+    st = Study(links=(3,), seeds=(0,), bases=("ahead",), sizes=(1, 3), receding_steps=24,
+               episodes=4, episode_steps=30, jump_steps=(10, 20), raw_metric=False,
+               substeps=1, weight_check=False, branches=True)
+    df = run_one(st, 3, 0, tmp_path)
+    assert set(df.library_size) == {1, 3} and (tmp_path / "lib_d3_s0_branches.npz").is_file()
+    assert len(df) == 2 * 3 * 4  # sizes x limits x episodes
