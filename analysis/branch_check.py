@@ -61,7 +61,8 @@ def run_seed(d: int, seed: int, out: Path) -> dict:
         return json.loads(path.read_text())
     torch.set_num_threads(1)
     tic = time.perf_counter()
-    sw, spec, st, lib_all, _ = pooled(dataclasses.replace(Study(), sizes=(1, 21)), d, seed, out)
+    sw, spec, st, lib_all, _ = pooled(dataclasses.replace(Study(), sizes=(1, 21), branches=False),
+                                   d, seed, out)
     blib = _branch_library(sw, st, lib_all, seed, out / f"branch_d{d}_s{seed}.npz")
     rows = []
     for bi, base in enumerate(BASES):
@@ -88,16 +89,22 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     pooled_rows: dict[str, dict[str, int]] = {}
+    per_seed: dict[str, dict[str, dict[str, int]]] = {}
     for seed in a.seeds:
         for r in run_seed(a.links, seed, a.out)["rows"]:
             key = f"{r['library']}, {r['limits']}"
-            acc = pooled_rows.setdefault(key, {"episodes": 0, "diverged": 0, "reached": 0})
-            for k in acc:
-                acc[k] += r[k]
-    print(json.dumps({"links": a.links, "seeds": a.seeds, "pooled": {
-        k: {**v, "diverged_pct": round(100 * v["diverged"] / v["episodes"], 1),
-            "reached_pct": round(100 * v["reached"] / v["episodes"], 1)}
-        for k, v in pooled_rows.items()}}, indent=1))
+            for acc in (pooled_rows.setdefault(key, {}),
+                        per_seed.setdefault(str(seed), {}).setdefault(key, {})):
+                for k in ("episodes", "diverged", "reached"):
+                    acc[k] = acc.get(k, 0) + r[k]
+
+    def pct(table):
+        return {k: {**v, "diverged_pct": round(100 * v["diverged"] / v["episodes"], 1),
+                    "reached_pct": round(100 * v["reached"] / v["episodes"], 1)}
+                for k, v in table.items()}
+
+    print(json.dumps({"links": a.links, "seeds": a.seeds, "pooled": pct(pooled_rows),
+                      "per_seed": {s: pct(t) for s, t in per_seed.items()}}, indent=1))
 
 
 if __name__ == "__main__":

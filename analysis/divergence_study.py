@@ -10,9 +10,9 @@ rest, its target 5 m from the nose straight ahead, aside or behind) and ``max(si
 extra ones from seeded random starts and targets (:func:`rhddp.receding.sample_tasks`). The
 library of size ``k`` with base ``b`` is base ``b`` plus the first ``k − 1`` extras, so the
 libraries of one seed are nested (a larger library only adds trajectories). With
-``--branches`` every second extra is a branch trajectory instead, started on a rest start's
-trajectory, swimming, with a new target (:func:`extras`, :func:`rhddp.receding.branch_starts`);
-the libraries stay nested. Each library
+``--branches`` every second extra is a branch trajectory instead (``library.branch_fraction
+=0.5``), started on a rest start's trajectory, swimming, with a new target (:func:`extras`,
+:func:`rhddp.receding.branch_starts`); the libraries stay nested. Each library
 controls the pipeline's divergence episodes (``experiment=divergence_paper``: start at rest,
 first target 3-6 m away, two surprise jumps within 1 rad of straight behind, 400 steps, 256
 episodes; :func:`experiments.pipeline.evaluate`) under each limit setting (none; joint angular
@@ -157,6 +157,7 @@ def build(study: Study, d: int, seed: int):
 
     from rhddp.receding import (
         base_task,
+        branch_min_step,
         branch_starts,
         concat_results,
         receding_horizon,
@@ -172,7 +173,8 @@ def build(study: Study, d: int, seed: int):
     tg = torch.cat([t for _, t in bases] + [ts])
     res = receding_horizon(sw, x0, tg, st)
     if branches:
-        xb, tb = branch_starts(sw, res.X[len(bases):], branches, seed=seed, distance=distance)
+        xb, tb = branch_starts(sw, res.X[len(bases):], branches, seed=seed, distance=distance,
+                               min_step=branch_min_step(study.receding_steps))
         res = concat_results(res, receding_horizon(sw, xb, tb, st))
     return sw, spec, st, res
 
@@ -408,8 +410,9 @@ def main(argv: list[str] | None = None) -> None:
                          "the variant's reward alone)")
     ap.add_argument("--reward-form", choices=["paper", "rlpy"],
                     help="override the study's reward")
-    ap.add_argument("--branches", action="store_true",
-                    help="every second extra trajectory a branch (rhddp.receding.branch_starts)")
+    ap.add_argument("--branches", action=argparse.BooleanOptionalAction, default=None,
+                    help="every second extra trajectory a branch (rhddp.receding."
+                         "branch_starts); default: all extras start at rest")
     ap.add_argument("--links", type=int, nargs="+")
     ap.add_argument("--seeds", type=int, nargs="+")
     a = ap.parse_args(argv)
@@ -424,8 +427,8 @@ def main(argv: list[str] | None = None) -> None:
         study = dataclasses.replace(study, equations=a.equations)
     if a.reward_form:
         study = dataclasses.replace(study, reward_form=a.reward_form)
-    if a.branches:
-        study = dataclasses.replace(study, branches=True)
+    if a.branches is not None:
+        study = dataclasses.replace(study, branches=a.branches)
     run(a.out, study)
 
 

@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import LIMITS, Study, pooled
+    from analysis.divergence_study import LIMITS, Study, extras, pooled
     from experiments.pipeline import evaluate
     from rhddp.swimmer.divergence import Divergence
 
@@ -43,12 +43,11 @@ def main(argv: list[str] | None = None) -> None:
     a.cache.mkdir(parents=True, exist_ok=True)
     sw, spec, _, lib_all, _ = pooled(study, a.links, a.seed, a.cache)
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
-    nb = len(study.bases)
     reasons, at_jump, total, episodes = collections.Counter(), 0, 0, 0
     jumps = np.asarray(study.jump_steps)
     for bi, _base in enumerate(study.bases):
         for size in study.sizes:
-            lib = lib_all.subset([bi, *range(nb, nb + size - 1)])
+            lib = lib_all.subset([bi, *extras(study, size)])
             ev = dataclasses.replace(spec.evaluate)
             ev.limits = dataclasses.replace(ev.limits, torque=torque, angular_velocity=angvel)
             sim = evaluate(dataclasses.replace(spec, evaluate=ev), sw, lib).sim

@@ -29,6 +29,7 @@ library:
   warm_iterations: 2
   seed: 0
   distance: [2.0, 8.0]
+  branch_fraction: 0.0   # of the size-1 others, this share start on the rest ones, swimming
   cache: true            # <out_dir>/interact/cache/library_d<links>_<hash>.npz
 
 mpc:

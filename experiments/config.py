@@ -44,6 +44,7 @@ from experiments.schema import (  # noqa: F401  (the schema machinery, re-export
     SEED_MAX,
     ConfigError,
     _check,
+    _fraction,
     _positive,
     _range,
     _reject_unknown_keys,
@@ -193,23 +194,23 @@ class LibraryConfig:
     size: trajectories (1: only the base one, a straight swimmer with its target 5 m ahead);
     the ``size − 1`` others start at rest with a random heading and jittered shape, target at
     a distance uniform in ``distance`` in a random direction (:func:`rhddp.receding.sample_tasks`),
-    drawn from ``seed``. ``branches`` of those ``size − 1`` instead start on the others'
-    trajectories, swimming, at a step ``>= 20``, with a new target drawn the same way
-    (:func:`rhddp.receding.branch_tasks`); 0 (the default): every extra starts at rest.
+    drawn from ``seed``. ``branch_fraction``: ``floor(branch_fraction · (size − 1))`` of those
+    instead start on the rest starts' trajectories, swimming, at a step ``>= 20``, with a new
+    target drawn the same way (:func:`rhddp.receding.branch_starts`); 0 (the default): every
+    extra at rest (0.5, every second extra, did not reach or diverge better over three
+    library seeds: docs/results.md, "Where we differ").
     """
 
     size: int = 6
     seed: int = 0
     distance: list[float] = field(default_factory=lambda: [2.0, 8.0])
-    branches: int = 0
+    branch_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.size >= 1, "library.size", "must be >= 1", self.size)
         _seed(self, "library.seed")
         _range(self, "library", "distance")
-        _check(isinstance(self.branches, int) and not isinstance(self.branches, bool)
-               and 0 <= self.branches < self.size, "library.branches",
-               f"must be an int in [0, library.size) = [0, {self.size})", self.branches)
+        _fraction(self, "library.branch_fraction", "branch_fraction")
 
 
 @dataclass

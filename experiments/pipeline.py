@@ -23,6 +23,7 @@ from omegaconf import OmegaConf
 
 from experiments.config import RunConfig, TargetKind, receding_settings, to_library
 from experiments.rundir import RunContext, atomic_path
+from experiments.schema import branch_count
 from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
@@ -85,7 +86,8 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
     """The library of ``library.size`` receding-horizon trajectories (one batch)."""
     lib, res = build_library(
         swimmer, spec.library.size, receding_settings(spec), seed=spec.library.seed,
-        distance=tuple(spec.library.distance), branches=spec.library.branches,
+        distance=tuple(spec.library.distance),
+        branches=branch_count(spec.library.size, spec.library.branch_fraction),
         progress=spec.runtime.progress,
     )
     lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed)

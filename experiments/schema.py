@@ -36,6 +36,19 @@ def _positive(obj: Any, prefix: str, *names: str) -> None:
                "must be positive and finite", v)
 
 
+def _fraction(obj: Any, key: str, name: str) -> None:
+    v = getattr(obj, name)
+    ok = (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+          and 0 <= v <= 1)
+    _check(ok, key, "must be a number in [0, 1]", v)
+
+
+def branch_count(size: int, fraction: float) -> int:
+    """Branch trajectories of a library of ``size``: ``floor(fraction · (size − 1))``
+    (docs/design.md §5, "Branch trajectories")."""
+    return int(math.floor(fraction * (size - 1) + 1e-9))
+
+
 def _range(obj: Any, prefix: str, name: str) -> None:
     v = list(getattr(obj, name))
     _check(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",

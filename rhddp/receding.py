@@ -289,6 +289,17 @@ def branch_tasks(
     return x.clone(), targets
 
 
+#: Branch trajectories start at a step >= this (past the start-up from rest) of their source
+#: runs, or at half the runs' steps when those are shorter (:func:`branch_min_step`).
+BRANCH_MIN_STEP = 20
+
+
+def branch_min_step(steps: int) -> int:
+    """The first step a branch may start at on runs of ``steps`` receding steps:
+    ``min(BRANCH_MIN_STEP, steps // 2)``."""
+    return min(BRANCH_MIN_STEP, steps // 2)
+
+
 def branch_starts(
     swimmer, states: torch.Tensor, count: int, *, seed: int,
     distance: tuple[float, float] = (2.0, 8.0), min_step: int = 20,
@@ -351,15 +362,16 @@ def build_library(
     base_distance: float = 5.0,
     base_angle: float = 0.0,
     branches: int = 0,
-    branch_min_step: int = 20,
+    min_step: int | None = None,
     progress: bool | None = False,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """A library of ``size`` receding-horizon trajectories: the base one (target
     ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
     and ``size − 1 − branches`` from :func:`sample_tasks` (seeded), all run in one batch; then,
     with ``branches > 0``, ``branches`` more in a second batch, started on the rest starts'
-    trajectories (on the base's when there are none) at steps ``>= branch_min_step``
-    (:func:`branch_starts`: branch ``j`` on one of the first ``j + 1``, seeded from ``seed``).
+    trajectories (on the base's when there are none) at steps ``>= min_step`` (default
+    :func:`branch_min_step`; :func:`branch_starts`: branch ``j`` on one of the first ``j + 1``,
+    seeded from ``seed``).
     The result holds the runs in that order."""
     st = RecedingSettings() if settings is None else settings
     if size < 1:
@@ -372,16 +384,17 @@ def build_library(
     if rest > 0:
         xs, ts = sample_tasks(swimmer, rest, seed=seed, distance=distance)
         x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))
-    if branches and not 0 <= branch_min_step < st.steps:  # fail before the first batch
-        raise ValueError(f"branch_min_step must be in [0, receding steps = {st.steps}), got "
-                         f"{branch_min_step!r}")
+    min_step = branch_min_step(st.steps) if min_step is None else min_step
+    if branches and not 0 <= min_step < st.steps:  # fail before the first batch
+        raise ValueError(f"min_step must be in [0, receding steps = {st.steps}), got "
+                         f"{min_step!r}")
     res = receding_horizon(swimmer, x0, tg, st, progress=progress)
     if branches:
         # branch off the rest starts (the base when there are none), so that libraries with
         # different base trajectories share their branches' sources
         src = res.X[1:] if rest > 0 else res.X
         xb, tb = branch_starts(swimmer, src, branches, seed=seed, distance=distance,
-                               min_step=branch_min_step)
+                               min_step=min_step)
         res = concat_results(res, receding_horizon(swimmer, xb, tb, st, progress=progress))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches)

@@ -14,9 +14,11 @@ import torch
 
 from analysis.divergence_study import Study, extras, run_one
 from experiments.config import ConfigError, LibraryConfig
+from experiments.schema import branch_count
 from rhddp.receding import (
     RecedingSettings,
     base_task,
+    branch_min_step,
     branch_starts,
     branch_tasks,
     build_library,
@@ -84,7 +86,7 @@ def test_branch_tasks_reject_states_that_are_not_runs(source):
 def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
     sw = Swimmer(3)
     plain, rp = build_library(sw, 3, ST, seed=5)
-    lib, res = build_library(sw, 5, ST, seed=5, branches=2, branch_min_step=1)
+    lib, res = build_library(sw, 5, ST, seed=5, branches=2, min_step=1)
     assert res.X.shape[0] == 5 and lib.n_trajectories == 5
     assert len(lib) == 5 * ST.steps and lib.metadata["branches"] == 2
     # the first batch (base + size - 1 - branches rest starts) is the library without branches
@@ -104,8 +106,8 @@ def test_build_library_rejects_bad_branches():
     for bad in (3, -1, True, 1.5):
         with pytest.raises(ValueError, match="branches must be an int in"):
             build_library(sw, 3, ST, branches=bad)
-    with pytest.raises(ValueError, match="branch_min_step must be in"):
-        build_library(sw, 3, ST, branches=1, branch_min_step=ST.steps)
+    with pytest.raises(ValueError, match="min_step must be in"):
+        build_library(sw, 3, ST, branches=1, min_step=ST.steps)
 
 
 def test_concat_results_rejects_different_lengths(source):
@@ -116,10 +118,25 @@ def test_concat_results_rejects_different_lengths(source):
         concat_results(res, other)
 
 
-@pytest.mark.parametrize("bad", [6, -1])
-def test_config_rejects_branches_outside_the_library(bad):
-    with pytest.raises(ConfigError, match=r"library.branches must be an int in \[0, library"):
-        LibraryConfig(size=6, branches=bad)
+@pytest.mark.parametrize("bad", [1.5, -0.1, float("nan"), True])
+def test_config_rejects_a_branch_fraction_outside_0_1(bad):
+    with pytest.raises(ConfigError, match=r"library.branch_fraction must be a number in \[0, 1\]"):
+        LibraryConfig(size=6, branch_fraction=bad)
+
+
+@pytest.mark.parametrize("size, fraction, count", [
+    (1, 0.5, 0), (2, 0.5, 0), (3, 0.5, 1), (6, 0.5, 2), (21, 0.5, 10), (41, 0.5, 20),
+    (21, 0.0, 0), (21, 1.0, 20), (11, 0.3, 3)])
+def test_branch_count(size, fraction, count):
+    assert branch_count(size, fraction) == count
+
+
+def test_default_min_step_fits_short_runs():
+    assert branch_min_step(150) == 20 and branch_min_step(24) == 12 and branch_min_step(1) == 0
+    sw = Swimmer(3)
+    lib, res = build_library(sw, 3, ST, seed=1, branches=1)  # 6 steps: from step 3
+    src = res.X[1:2, 3:ST.steps].reshape(-1, sw.state_dim)
+    assert bool((res.X[2, 0] == src).all(-1).any())
 
 
 def test_branch_starts_are_prefix_closed(source):
@@ -136,7 +153,7 @@ def test_branch_starts_are_prefix_closed(source):
 
 
 def test_study_extras_alternate_rest_and_branch_and_nest():
-    plain = Study(bases=("ahead", "behind"), sizes=(1, 6, 11))
+    plain = Study(bases=("ahead", "behind"), sizes=(1, 6, 11), branches=False)
     assert extras(plain, 6) == [2, 3, 4, 5, 6]
     st = Study(bases=("ahead", "behind"), sizes=(1, 6, 11), branches=True)
     # 10 extras for the largest library: rest ids 2-6, branch ids 7-11
@@ -155,3 +172,26 @@ def test_a_tiny_study_with_branches_runs(tmp_path):
     df = run_one(st, 3, 0, tmp_path)
     assert set(df.library_size) == {1, 3} and (tmp_path / "lib_d3_s0_branches.npz").is_file()
     assert len(df) == 2 * 3 * 4  # sizes x limits x episodes
+
+
+def test_the_pipeline_builds_its_default_share_of_branches():
+    from analysis.jobs import compose_config
+    from experiments.config import make_swimmer, validate
+    from experiments.pipeline import build
+
+    spec = validate(compose_config("run", ["experiment=tiny", "library.size=5",
+                                           "receding.steps=6", "library.branch_fraction=0.5"]))
+    lib, res = build(spec, make_swimmer(spec.swimmer))
+    assert lib.metadata["branches"] == 2 and res.X.shape[0] == 5
+    off = validate(compose_config("run", ["experiment=tiny", "library.size=5",
+                                          "receding.steps=6"]))
+    assert off.library.branch_fraction == 0.0  # the default: every extra at rest
+    assert build(off, make_swimmer(off.swimmer))[0].metadata["branches"] == 0
+
+
+def test_the_interaction_config_checks_its_branch_fraction():
+    from experiments.interact.config import InteractLibraryConfig
+
+    assert InteractLibraryConfig().branch_fraction == 0.0
+    with pytest.raises(ConfigError, match="library.branch_fraction must be a number in"):
+        InteractLibraryConfig(branch_fraction=2.0)

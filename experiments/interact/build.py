@@ -13,6 +13,7 @@ from experiments import config
 from experiments.checks import check_library_file
 from experiments.interact.camera import Camera
 from experiments.interact.config import InteractConfig
+from experiments.schema import branch_count
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ def load_library(spec: InteractConfig, swimmer):
     st = RecedingSettings(horizon=L.horizon, steps=L.steps, warm_iterations=L.warm_iterations,
                           cx=spec.reward.cx, cu=spec.reward.cu)
     lib, _ = build_library(swimmer, L.size, st, seed=L.seed, distance=tuple(L.distance),
-                           progress=None)
+                           branches=branch_count(L.size, L.branch_fraction), progress=None)
     if L.cache:
         lib.save(cache)
         log.info("library cached in %s", cache)

@@ -25,6 +25,7 @@ from experiments.config import (
     RewardConfig,
     SwimmerConfig,
     _check,
+    _fraction,
     _positive,
     _range,
     _seed,
@@ -54,7 +55,8 @@ class InteractLibraryConfig:
 
     file: a library ``.npz`` to load (it must match the swimmer); null: build one on start
     from ``size`` receding-horizon trajectories of ``steps`` steps (the base one, a straight
-    swimmer with its target 5 m ahead, and ``size − 1`` seeded others), horizon ``horizon``,
+    swimmer with its target 5 m ahead, and ``size − 1`` seeded others, ``branch_fraction`` of
+    them branch trajectories as in the pipeline's ``library``), horizon ``horizon``,
     ``warm_iterations`` DDP iterations per re-solve. cache: keep a built library in
     ``<out_dir>/interact/cache/`` (named by a hash of everything it depends on) and load it
     on the next start instead of building again.
@@ -67,12 +69,14 @@ class InteractLibraryConfig:
     warm_iterations: int = 2
     seed: int = 0
     distance: list[float] = field(default_factory=lambda: [2.0, 8.0])
+    branch_fraction: float = 0.0
     cache: bool = True
 
     def __post_init__(self) -> None:
         _at_least_one(self, "library", "size", "steps", "horizon", "warm_iterations")
         _seed(self, "library.seed")
         _range(self, "library", "distance")
+        _fraction(self, "library.branch_fraction", "branch_fraction")
 
 
 @dataclass
