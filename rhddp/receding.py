@@ -431,8 +431,12 @@ class MPCController:
         cold = self.U is None or self.U.shape[0] != B
         U = _cold_start(self.swimmer, B, st) if cold else self.U
         its = st.first_iterations if cold else st.warm_iterations
-        res = solve(self.task, z.to(self.swimmer.dtype), U,
-                    dataclasses.replace(st.ddp, max_iterations=its), cache=self.cache)
+        settings = dataclasses.replace(st.ddp, max_iterations=its)
+        z = z.to(self.swimmer.dtype)
+        # a cold plan that never moves is solved again from seeded noise, as the first step
+        # of receding_horizon is (_cold_solve)
+        res = (_cold_solve(self.task, z, U, settings, st, self.cache) if cold
+               else solve(self.task, z, U, settings, cache=self.cache))
         self.U = shift(res.U)
         self.last_sweeps = res.iterations
         u = apply_limits(res.U[:, 0], z, self.limits, self.swimmer.n_links)

@@ -18,9 +18,11 @@ from rhddp.receding import (
     base_task,
     receding_horizon,
     shift,
+    stationary,
 )
 from rhddp.simulate import FixedTargets, simulate
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import to_internal
 
 
 def rotate(sw: Swimmer, x: torch.Tensor, target: torch.Tensor, phi: float, shift_xy):
@@ -188,6 +190,21 @@ def test_zero_cold_start_is_restarted_from_a_seeded_perturbation():
     assert not res.stationary().any()
     assert res.U.abs().max() > 1.0
     torch.testing.assert_close(res.V0[:, 0], ref.V0[:, 0], rtol=1e-6, atol=1e-6)
+
+
+def test_mpc_cold_start_from_zero_controls_is_restarted():
+    # the online controller's first call from exactly zero controls: without the restart
+    # DDP stops at the straight start and the first torques are zero
+    sw = Swimmer(3)
+    x0, tg = base_task(sw)
+    z0 = to_internal(sw, x0, tg)
+    for noise in (0.0, None):
+        st = RecedingSettings(horizon=40, first_iterations=100,
+                              **({} if noise is None else {"init_noise": noise}))
+        mpc = MPCController(sw, st)
+        u = mpc(z0).u
+        assert float(u.abs().max()) > 1e-2, noise
+        assert not bool(stationary(mpc.U[:, :-1], torch.ones(1, 2)).any())
 
 
 def test_short_horizon_reports_a_swimmer_that_never_moved():
