@@ -140,7 +140,7 @@ def extras(study: Study, size: int) -> list[int]:
     starts in order, or with ``study.branches`` rest 0, branch 0, rest 1, branch 1, … —
     ``floor((size − 1) / 2)`` branches, each on a rest start the library holds
     (:func:`rhddp.receding.branch_starts`), so the libraries of a seed stay nested and each is
-    what ``build_library(size, branches=(size - 1) // 2)`` draws."""
+    drawn as ``build_library(size, branches=(size - 1) // 2)`` draws one."""
     nb = len(study.bases)
     rest, _ = _counts(study)
     if not study.branches:
