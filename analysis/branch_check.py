@@ -6,14 +6,17 @@ reach and diverge differently from one whose extras all start at rest?
 
 For each library seed: the study's three base trajectories (target 5 m ahead, aside, behind)
 and 20 rest-start extras (:func:`analysis.divergence_study.pooled` with sizes 1 and 21, 150
-receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``), and 10 branch trajectories
-started on the first 10 extras (:func:`rhddp.receding.branch_tasks`, steps >= 20, seeded as
-:func:`rhddp.receding.build_library` seeds them; ``<out>/branch_d<links>_s<seed>.npz``). Per
-base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras, the study's
-21-trajectory library) and *branch* (base + the first 10 rest extras + the 10 branches),
-each on the study's 256 surprise-jump episodes, without limits and under the 2 rad/s
-angular-velocity limit. Writes ``<out>/d<links>_s<seed>.json`` per seed (a finished seed is
-reused) and prints the pooled table as JSON.
+receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``; the 20 are drawn anew, not the
+study's first 20 of 40), and 10 branch trajectories, each started on one of the first 10
+extras drawn uniformly (one :func:`rhddp.receding.branch_tasks` call, steps >= 20, seed
+``SeedSequence([seed, 1])``; ``<out>/branch_d<links>_s<seed>.npz``). This is the rule before
+:func:`rhddp.receding.branch_starts`, which ``build_library`` uses now (branch ``j`` on the
+first ``j + 1`` rest starts); it was kept so that the numbers in docs/results.md reproduce.
+Per base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras) and *branch*
+(base + the first 10 rest extras + the 10 branches), each on the study's 256 surprise-jump
+episodes, without limits and under the 2 rad/s angular-velocity limit. Writes
+``<out>/d<links>_s<seed>.json`` per seed (a finished seed is reused) and prints the pooled and
+per-seed tables as JSON.
 """
 
 from __future__ import annotations
