@@ -51,7 +51,7 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
-from analysis.divergence_study import QUICK, RLPY, Study  # noqa: E402
+from analysis.divergence_study import MAIN, QUICK, RLPY, Study  # noqa: E402
 from analysis.solver_runs import SolverRuns  # noqa: E402
 
 log = logging.getLogger("analysis.all")
@@ -77,7 +77,7 @@ class Profile:
     fig1: tuple[str, ...] = ("experiment=fig1",)
     fig1b: tuple[str, ...] = ("experiment=fig1b",)
     fig2: tuple[str, ...] = ("experiment=fig2",)
-    divergence: Study = field(default_factory=Study)
+    divergence: Study = MAIN
     #: the RLPy/GRL variant's study; its twin with the exact equations is derived from it
     variant: Study = RLPY
     links: tuple[str, ...] = ("experiment=links",)

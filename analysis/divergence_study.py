@@ -76,7 +76,11 @@ class Study:
     (defaults: ``experiment=divergence_paper``'s); ``receding_steps``: steps per library
     trajectory (long enough to brake and stop); ``raw_metric``: also evaluate the base-ahead
     libraries with the raw metric; ``substeps``: the plant's substeps for the integrator check
-    (1: skip it); ``branches``: every second extra is a branch trajectory (:func:`extras`)."""
+    (1: skip it); ``branches``: every second extra is a branch trajectory (:func:`extras`);
+    ``refine``: each step up in size adds half its extras (rounded down) as *refined*
+    trajectories, one refinement round per step (:func:`schedule`, :func:`base_library`).
+    ``refine`` defaults to False, what runs before it existed did (so their files are
+    reused); the study of the results page is :data:`MAIN`, with refinement."""
 
     links: tuple[int, ...] = (3, 5, 10)
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -94,6 +98,12 @@ class Study:
     weight_check: bool = True
     branches: bool = False
     method: int = METHOD
+    refine: bool = False
+
+    def __post_init__(self) -> None:
+        if self.branches and self.refine:
+            raise ValueError("a study has branch or refined extras, not both "
+                             "(branches=True and refine=True)")
 
 
 #: The RLPy/GRL ports' equations and reward (issue 14, item 4): does the paper's divergence
@@ -102,7 +112,10 @@ RLPY = Study(links=(3, 5), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 2
              equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
 
 QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
-              episode_steps=300, jump_steps=(100, 200))
+              episode_steps=300, jump_steps=(100, 200), refine=True)
+
+#: The study of docs/results.md: every default, with refined extras.
+MAIN = Study(refine=True)
 
 
 def _spec(study: Study, d: int):
@@ -135,14 +148,34 @@ def _counts(study: Study) -> tuple[int, int]:
     return (n - n // 2, n // 2) if study.branches else (n, 0)
 
 
+def schedule(study: Study) -> list[tuple[int, int, int]]:
+    """``(size, rest starts, refined)`` of each library size, in increasing size. Without
+    ``study.refine`` every extra is a rest start; with it, each step up from the previous size
+    (1 before the first) by ``Δ`` adds ``Δ − ⌊Δ/2⌋`` rest starts, then ``⌊Δ/2⌋`` refined
+    trajectories found by one refinement round on the library with those rest starts
+    (sizes 1, 6, 11, 21, 41: 0/0, 3/2, 6/4, 11/9, 21/19)."""
+    out, rest, ref, prev = [], 0, 0, 1
+    for size in sorted(set(study.sizes)):
+        step = size - prev
+        add = step // 2 if study.refine else 0
+        rest, ref, prev = rest + step - add, ref + add, size
+        out.append((size, rest, ref))
+    return out
+
+
 def extras(study: Study, size: int) -> list[int]:
     """The trajectory ids of the extras of the library of ``size`` (after its base): the rest
     starts in order, or with ``study.branches`` rest 0, branch 0, rest 1, branch 1, … —
     ``floor((size − 1) / 2)`` branches, each on a rest start the library holds
     (:func:`rhddp.receding.branch_starts`), so the libraries of a seed stay nested and each is
-    drawn as ``build_library(size, branches=(size - 1) // 2)`` draws one."""
+    drawn as ``build_library(size, branches=(size - 1) // 2)`` draws one. With
+    ``study.refine``: the :func:`schedule`'s rest starts, then its refined trajectories, whose
+    ids follow the pooled library's (:func:`base_library`)."""
     nb = len(study.bases)
     rest, _ = _counts(study)
+    if study.refine:
+        n_rest, n_ref = next((r, f) for s, r, f in schedule(study) if s == size)
+        return [*range(nb, nb + n_rest), *range(nb + rest, nb + rest + n_ref)]
     if not study.branches:
         return list(range(nb, nb + size - 1))
     return [nb + i // 2 if i % 2 == 0 else nb + rest + i // 2 for i in range(size - 1)]
@@ -226,16 +259,80 @@ def _blow_ups(spec, sw, lib, limits, metric: str, std: dict) -> dict:
     return _episodes(spec, sw, lib, limits, metric, BLOW_UP_FACTOR)
 
 
+def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None = None,
+                 pool=None):
+    """The pooled library of one link count and seed (:func:`pooled`), with ``study.refine``
+    followed by the refined trajectories of base ``base`` (an index into ``study.bases``): the
+    library ``study.sizes`` says, grown one :func:`schedule` step at a time, each step's
+    refined trajectories started where the library of that step's rest starts fails on
+    training episodes (:func:`rhddp.refine.refine_library`, round ``r`` on
+    :func:`experiments.pipeline.refine_episodes` of ``seed``, the episodes of the pipeline's
+    ``library.refine_episodes``). With ``cache`` the refined runs are kept in
+    ``lib_d<links>_s<seed>_refined_<base>.npz``. ``pool``: :func:`pooled`'s result, if the
+    caller has it. Returns the library and the seconds spent refining it; :func:`extras`
+    gives the ids of each size's library."""
+    from experiments.pipeline import refine_episodes
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.refine import refine_library
+
+    sw, spec, st, lib_all, _ = pooled(study, d, seed, cache) if pool is None else pool
+    if not study.refine:
+        return lib_all, 0.0
+    name = study.bases[base]
+    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}_refined_{name}.npz"
+    if path is not None and path.is_file():
+        return lib_all.merge(TrajectoryLibrary.load(path)), 0.0
+    tic = time.perf_counter()
+    nb = len(study.bases)
+    episodes = refine_episodes(spec, sw, seed)
+    refined = None
+    for r, (_size, n_rest, n_ref) in enumerate(schedule(study)):
+        have = 0 if refined is None else refined.n_trajectories
+        if n_ref == have:
+            continue
+        lib = lib_all.subset([base, *range(nb, nb + n_rest)])
+        if refined is not None:
+            lib = lib.merge(refined)
+        grown, _, rounds = refine_library(sw, lib, [n_ref - have],
+                                          lambda _k, r=r: episodes(r), st)
+        new = grown.subset(grown.trajectory.unique()[lib.n_trajectories:].tolist())
+        refined = new if refined is None else refined.merge(new)
+        log.info("%d links, seed %d, base %s: refinement round %d: training episodes reached "
+                 "%.0f%%, diverged %.0f%%; %d trajectories added", d, seed, name, r,
+                 100 * rounds[0].reached, 100 * rounds[0].diverged, n_ref - have)
+    if refined is None:
+        return lib_all, 0.0
+    refined = _renumber(refined)
+    if path is not None:
+        refined.save(path)
+    return lib_all.merge(refined), time.perf_counter() - tic
+
+
+def _renumber(lib):
+    """The library with its trajectory ids made 0, 1, … in their order of appearance."""
+    import torch
+
+    from rhddp.library import TrajectoryLibrary
+
+    _, first = torch.unique_consecutive(lib.trajectory, return_inverse=True)
+    return TrajectoryLibrary(z=lib.z, u=lib.u, K=lib.K, V0=lib.V0, Vz=lib.Vz, Vzz=lib.Vzz,
+                             trajectory=first, scale=lib.scale, period=lib.period,
+                             metadata=dict(lib.metadata))
+
+
 def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.DataFrame:
     """Every configuration of one link count and seed (module docstring)."""
     from experiments.config import make_swimmer
 
     tic = time.perf_counter()
-    sw, spec, st, lib_all, t_build = pooled(study, d, seed, cache)
+    pool = pooled(study, d, seed, cache)
+    sw, spec, st, _, t_build = pool
     fine = (make_swimmer(dataclasses.replace(spec.swimmer, substeps=study.substeps),
                          equations=study.equations) if study.substeps > 1 else None)
     rows = []
     for bi, base in enumerate(study.bases):
+        lib_all, t_ref = base_library(study, d, seed, bi, cache, pool)
+        t_build += t_ref
         for size in study.sizes:
             lib = lib_all.subset([bi, *extras(study, size)])
             metrics = ["wrapped"] + (["raw"] if study.raw_metric and base == "ahead" else [])
@@ -279,8 +376,11 @@ def weight_check(study: Study, d: int, seed: int, size: int,
 
     from rhddp.library import TrajectoryLibrary
 
-    sw, spec, st, lib_all, _ = pooled(study, d, seed, cache)
-    lib = lib_all.subset([study.bases.index("ahead"), *extras(study, size)])
+    bi = study.bases.index("ahead")
+    pool = pooled(study, d, seed, cache)
+    sw, spec, st, _, _ = pool
+    lib_all, _ = base_library(study, d, seed, bi, cache, pool)
+    lib = lib_all.subset([bi, *extras(study, size)])
     rows = []
     for w in TARGET_WEIGHTS:
         scale = torch.ones_like(lib.scale)
@@ -413,12 +513,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--branches", action=argparse.BooleanOptionalAction, default=None,
                     help="every second extra trajectory a branch (rhddp.receding."
                          "branch_starts); default: all extras start at rest")
+    ap.add_argument("--refine", action=argparse.BooleanOptionalAction, default=None,
+                    help="half of each size step's extras refined (rhddp.refine); default: "
+                         "on for the main study, off for --rlpy")
     ap.add_argument("--links", type=int, nargs="+")
     ap.add_argument("--seeds", type=int, nargs="+")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
-    study = QUICK if a.quick else RLPY if a.rlpy else Study()
+    study = QUICK if a.quick else RLPY if a.rlpy else MAIN
     if a.links:
         study = dataclasses.replace(study, links=tuple(a.links))
     if a.seeds:
@@ -428,7 +531,10 @@ def main(argv: list[str] | None = None) -> None:
     if a.reward_form:
         study = dataclasses.replace(study, reward_form=a.reward_form)
     if a.branches is not None:
-        study = dataclasses.replace(study, branches=a.branches)
+        study = dataclasses.replace(study, branches=a.branches,
+                                    refine=study.refine and not a.branches)
+    if a.refine is not None:
+        study = dataclasses.replace(study, refine=a.refine)
     run(a.out, study)
 
 

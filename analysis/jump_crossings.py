@@ -7,8 +7,11 @@ episode's step and reason are set against the surprise jumps of the target.
 
 The pooled library is built once into ``--cache`` (``lib_d<links>_s<seed>.npz``, the study's
 own cache format: pass the study's directory to reuse its library). Prints one JSON object:
-diverged episodes per reason, and how many crossed their bound within ``window`` steps after
-a jump (the step on which the target moved included).
+diverged episodes per reason, how many crossed their bound within ``window`` steps after
+a jump (the step on which the target moved included), and, from the same episodes run again
+with the torque bound lifted to 1e12 N m (the other bounds kept), how many crossed 100 N m,
+for how many consecutive steps at most, how high, and how many of those then crossed another
+bound.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import LIMITS, Study, extras, pooled
+    from analysis.divergence_study import LIMITS, MAIN, base_library, extras, pooled
     from experiments.pipeline import evaluate
     from rhddp.swimmer.divergence import Divergence
 
@@ -39,18 +42,33 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--window", type=int, default=2)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    study = Study()
+    study = MAIN
     a.cache.mkdir(parents=True, exist_ok=True)
-    sw, spec, _, lib_all, _ = pooled(study, a.links, a.seed, a.cache)
+    pool = pooled(study, a.links, a.seed, a.cache)
+    sw, spec = pool[:2]
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
     reasons, at_jump, total, episodes = collections.Counter(), 0, 0, 0
+    spikes = {"episodes": 0, "longest_steps": 0, "max_torque": 0.0, "later_diverged": 0}
     jumps = np.asarray(study.jump_steps)
     for bi, _base in enumerate(study.bases):
+        lib_all, _ = base_library(study, a.links, a.seed, bi, a.cache, pool)
         for size in study.sizes:
             lib = lib_all.subset([bi, *extras(study, size)])
             ev = dataclasses.replace(spec.evaluate)
             ev.limits = dataclasses.replace(ev.limits, torque=torque, angular_velocity=angvel)
             sim = evaluate(dataclasses.replace(spec, evaluate=ev), sw, lib).sim
+            # the same episodes with the torque bound lifted: does a crossing recover?
+            ev.bounds = dataclasses.replace(ev.bounds, max_torque=1e12)  # lifted (finite)
+            free = evaluate(dataclasses.replace(spec, evaluate=ev), sw, lib).sim
+            over = (torch.nan_to_num(free.actions.abs().amax(-1), nan=0.0)
+                    > spec.evaluate.bounds.max_torque)
+            crossed = over.any(1)
+            spikes["episodes"] += int(crossed.sum())
+            spikes["later_diverged"] += int((crossed & free.diverged).sum())
+            if bool(crossed.any()):
+                spikes["max_torque"] = max(spikes["max_torque"], float(
+                    torch.nan_to_num(free.actions.abs(), nan=0.0)[crossed].max()))
+                spikes["longest_steps"] = max(spikes["longest_steps"], _longest_run(over))
             div = sim.diverged.numpy()
             steps, why = sim.diverged_step.numpy()[div], sim.reason.numpy()[div]
             episodes += div.size
@@ -61,7 +79,24 @@ def main(argv: list[str] | None = None) -> None:
     print(json.dumps({"links": a.links, "seed": a.seed, "limit": "angular velocity 2 rad/s",
                       "episodes": episodes, "diverged": total, "reasons": dict(reasons),
                       "within_window_after_a_jump": at_jump, "window": a.window,
-                      "jump_steps": list(study.jump_steps)}))
+                      "jump_steps": list(study.jump_steps),
+                      "torque_bound_lifted": {
+                          "crossed_episodes": spikes["episodes"],
+                          "longest_crossing_steps": spikes["longest_steps"],
+                          "max_torque": round(spikes["max_torque"], 1),
+                          "crossed_then_diverged": spikes["later_diverged"]}}))
+
+
+def _longest_run(mask) -> int:
+    """The longest run of consecutive True steps in any row of ``mask (B, T)``."""
+    import torch
+
+    run = torch.zeros(mask.shape[0], dtype=torch.long)
+    best = 0
+    for t in range(mask.shape[1]):
+        run = torch.where(mask[:, t], run + 1, torch.zeros_like(run))
+        best = max(best, int(run.max()))
+    return best
 
 
 if __name__ == "__main__":

@@ -49,7 +49,9 @@ from experiments.schema import (  # noqa: F401  (the schema machinery, re-export
     _range,
     _reject_unknown_keys,
     _seed,
+    branch_count,
     from_mapping,
+    refine_count,
     schema_of,
     task_part,
     to_library,
@@ -199,18 +201,43 @@ class LibraryConfig:
     target drawn the same way (:func:`rhddp.receding.branch_starts`); 0 (the default): every
     extra at rest (0.5, every second extra, did not reach or diverge better over three
     library seeds: docs/results.md, "Where we differ").
+
+    ``refine_fraction``: ``floor(refine_fraction · (size − 1))`` of the extras are *refined*
+    trajectories instead, added after the others in ``refine_rounds`` rounds: each round runs
+    the library built so far on ``refine_episodes`` training episodes, drawn as the
+    evaluation's are (``targets``, ``evaluate.steps``) from seeds of their own (``seed``,
+    round), and starts one trajectory at each of the worst episodes, at its state and target
+    of the last target change before it failed (:func:`rhddp.refine.refine_library`). 0 here;
+    ``experiment=divergence_paper`` sets 0.5 (docs/results.md, divergence vs. library size).
     """
 
     size: int = 6
     seed: int = 0
     distance: list[float] = field(default_factory=lambda: [2.0, 8.0])
     branch_fraction: float = 0.0
+    refine_fraction: float = 0.0
+    refine_rounds: int = 2
+    refine_episodes: int = 64
 
     def __post_init__(self) -> None:
         _check(self.size >= 1, "library.size", "must be >= 1", self.size)
         _seed(self, "library.seed")
         _range(self, "library", "distance")
         _fraction(self, "library.branch_fraction", "branch_fraction")
+        _fraction(self, "library.refine_fraction", "refine_fraction")
+        for name in ("refine_rounds", "refine_episodes"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+                   f"library.{name}", "must be an integer >= 1", v)
+        b = branch_count(self.size, self.branch_fraction)
+        r = refine_count(self.size, self.refine_fraction)
+        _check(b + r <= self.size - 1, "library.refine_fraction",
+               f"leaves no room: {b} branch + {r} refined trajectories > the size - 1 = "
+               f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
+               self.refine_fraction)
+        _check(r <= self.refine_episodes, "library.refine_episodes",
+               f"must be >= the {r} refined trajectories (one start per training episode)",
+               self.refine_episodes)
 
 
 @dataclass

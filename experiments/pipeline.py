@@ -11,6 +11,7 @@ Files of a run directory: ``library.npz``, ``recording.rrd``, ``tables/*.parquet
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -23,13 +24,14 @@ from omegaconf import OmegaConf
 
 from experiments.config import RunConfig, TargetKind, receding_settings, to_library
 from experiments.rundir import RunContext, atomic_path
-from experiments.schema import branch_count
+from experiments.schema import branch_count, refine_count, round_counts
 from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPStatus
 from rhddp.library import TrajectoryLibrary
-from rhddp.receding import STATIONARY_TORQUE, RecedingResult, build_library
+from rhddp.receding import STATIONARY_TORQUE, RecedingResult, build_library, concat_results
+from rhddp.refine import refine_library
 from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
     FixedTargets,
@@ -83,14 +85,29 @@ def _np(t: torch.Tensor) -> np.ndarray:
 
 # ---------------------------------------------------------------------- build
 def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, RecedingResult]:
-    """The library of ``library.size`` receding-horizon trajectories (one batch)."""
+    """The library of ``library.size`` receding-horizon trajectories: the base and rest starts
+    (and branches) in one batch, then ``library.refine_fraction``'s refined ones in
+    ``library.refine_rounds`` rounds (:func:`rhddp.refine.refine_library`)."""
+    L = spec.library
+    st = receding_settings(spec)
+    refined = refine_count(L.size, L.refine_fraction)
     lib, res = build_library(
-        swimmer, spec.library.size, receding_settings(spec), seed=spec.library.seed,
-        distance=tuple(spec.library.distance),
-        branches=branch_count(spec.library.size, spec.library.branch_fraction),
-        progress=spec.runtime.progress,
+        swimmer, L.size - refined, st, seed=L.seed, distance=tuple(L.distance),
+        branches=branch_count(L.size, L.branch_fraction), progress=spec.runtime.progress,
     )
-    lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed)
+    if refined:
+        counts = round_counts(refined, L.refine_rounds)
+        lib, runs, rounds = refine_library(swimmer, lib, counts,
+                                           refine_episodes(spec, swimmer, L.seed), st,
+                                           progress=spec.runtime.progress)
+        res = concat_results(res, runs)
+        for r, rd in enumerate(rounds):
+            log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
+                     "%.0f%%; %d trajectories added", r, L.refine_episodes, 100 * rd.reached,
+                     100 * rd.diverged, counts[r])
+    lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed,
+                        size=L.size, refined=refined,
+                        refine_rounds=len(round_counts(refined, L.refine_rounds)))
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",
              spec.library.size, spec.receding.steps, len(lib), spec.receding.horizon,
              describe_sweeps(sweep_stats(res.sweeps)))
@@ -196,6 +213,23 @@ def episode_starts(spec: RunConfig, swimmer: Swimmer, seed: int):
     # the nose points along −t̂_1 = (−1, 0) for a straight swimmer with heading 0
     ahead = torch.stack((-torch.cos(phi), -torch.sin(phi)), -1)
     return x0, swimmer.nose(x0) + (r[:, None] * ahead).to(swimmer.dtype)
+
+
+def refine_episodes(spec: RunConfig, swimmer: Swimmer, seed: int):
+    """The refinement rounds' training episodes (:data:`rhddp.refine.Episodes`): round ``r``
+    draws ``library.refine_episodes`` episodes as :func:`evaluate` draws its own (starts,
+    first targets and ``targets`` schedule, ``evaluate.steps`` steps), from
+    ``SeedSequence([seed, 2, r])`` instead of ``evaluate.seed``."""
+    sp = dataclasses.replace(spec, evaluate=dataclasses.replace(
+        spec.evaluate, episodes=spec.library.refine_episodes))
+
+    def episodes(r: int):
+        start_seed, jump_seed = (int(s.generate_state(1)[0]) for s in
+                                 np.random.SeedSequence([int(seed), 2, int(r)]).spawn(2))
+        x0, first = episode_starts(sp, swimmer, start_seed)
+        return x0, target_schedule(sp, swimmer, first, jump_seed), sp.evaluate.steps
+
+    return episodes
 
 
 def target_schedule(spec: RunConfig, swimmer: Swimmer, initial: torch.Tensor, seed: int):

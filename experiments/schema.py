@@ -49,6 +49,20 @@ def branch_count(size: int, fraction: float) -> int:
     return int(math.floor(fraction * (size - 1) + 1e-9))
 
 
+def refine_count(size: int, fraction: float) -> int:
+    """Refined trajectories of a library of ``size``: ``floor(fraction · (size − 1))``
+    (docs/design.md §5, "Refined trajectories")."""
+    return branch_count(size, fraction)
+
+
+def round_counts(total: int, rounds: int) -> list[int]:
+    """``total`` refined trajectories over at most ``rounds`` rounds, as evenly as possible,
+    the earlier rounds taking the remainder: ``round_counts(5, 2) == [3, 2]``; no empty
+    rounds (``round_counts(1, 3) == [1]``)."""
+    k = max(1, min(int(rounds), int(total))) if total > 0 else 0
+    return [total // k + (1 if i < total % k else 0) for i in range(k)]
+
+
 def _range(obj: Any, prefix: str, name: str) -> None:
     v = list(getattr(obj, name))
     _check(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",

@@ -15,6 +15,10 @@ defaults:
   - override /evaluate: divergence
 
 name: divergence_paper
+# Half the extras are refined: started where the library so far fails on training episodes
+# drawn like these (rhddp.refine; docs/results.md, divergence vs. library size).
+library:
+  refine_fraction: 0.5
 receding:
   horizon: 40
   steps: 150

@@ -1,0 +1,132 @@
+"""Library refinement: extra trajectories started where the library's own controller fails
+(docs/design.md §5, "Refined trajectories").
+
+A library built from starts at rest (:func:`rhddp.receding.build_library`) has never seen the
+states its closed loop actually visits after a surprise: a swimmer already swimming, turned
+the wrong way, whose target has just moved. Refinement runs the library controller on
+*training* episodes (drawn like the evaluation's, with seeds of their own), picks the worst of
+them (diverged first, then those that never reached their last target, then by final
+distance), and starts one new receding-horizon trajectory at each, at the state and target of
+the last target change before it failed. The new trajectories join the library and the next
+round looks for failures of the larger library: the DAgger pattern (Ross, Gordon & Bagnell
+2011) for trajectory libraries.
+
+Shapes: ``E`` training episodes of ``T`` steps; ``n`` absolute state dimension.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from rhddp.controller import LibraryController
+from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.receding import RecedingResult, concat_results, receding_horizon
+from rhddp.settings import RecedingSettings
+from rhddp.simulate import SimulationResult, TargetSchedule, simulate
+
+#: A training episode batch: ``(x0 (E, n), target schedule, steps)``; see :func:`refine_library`.
+Episodes = Callable[[int], tuple[torch.Tensor, TargetSchedule, int]]
+
+
+def failure_order(sim: SimulationResult, reach_radius: float = 0.3) -> np.ndarray:
+    """Episode indices from worst to best: diverged (earliest divergence first), then those
+    that never came within ``reach_radius`` of their last target (farthest at the end first),
+    then the rest (farthest first). Ties keep the episodes' order."""
+    m = sim.metrics(reach_radius)
+    div = sim.diverged.numpy()
+    missed = ~np.isfinite(m["time_to_target"].numpy()) & ~div
+    dist = np.nan_to_num(m["final_distance"].numpy(), nan=np.inf)
+    step = sim.diverged_step.numpy()
+    group = np.where(div, 0, np.where(missed, 1, 2))
+    # lexsort: last key is primary
+    key2 = np.where(div, step.astype(float), -dist)
+    return np.lexsort((np.arange(div.size), key2, group))
+
+
+def failure_starts(sim: SimulationResult, count: int, reach_radius: float = 0.3
+                   ) -> tuple[torch.Tensor, torch.Tensor, np.ndarray, np.ndarray]:
+    """Starts for ``count`` refined trajectories: the plant state and target at the last target
+    change before each of the ``count`` worst episodes (:func:`failure_order`) failed (before
+    its divergence step if it diverged; a swimmer is alive there, as the change precedes the
+    divergence or the divergence happened on it and the state is the one it started from).
+
+    Returns ``x0 (count, n)``, ``targets (count, 2)``, the episodes and the steps."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ValueError(f"count must be an int >= 0, got {count!r}")
+    E = sim.states.shape[0]
+    if count > E:
+        raise ValueError(f"cannot pick {count} refinement starts from {E} training episodes")
+    order = failure_order(sim, reach_radius)[:count]
+    changes = np.asarray(sorted(set(sim.change_steps) | {0}))
+    T = sim.actions.shape[1]
+    changes = changes[changes < max(T, 1)]
+    div_step = sim.diverged_step.numpy()
+    steps = np.empty(count, dtype=np.int64)
+    for i, e in enumerate(order):
+        end = div_step[e] if div_step[e] >= 0 else T
+        steps[i] = changes[changes <= end].max()
+    e_t = torch.as_tensor(order, dtype=torch.long)
+    s_t = torch.as_tensor(steps, dtype=torch.long)
+    return sim.states[e_t, s_t].clone(), sim.targets[e_t, s_t].clone(), order, steps
+
+
+@dataclass
+class RefineRound:
+    """One round's record: training episodes reached / diverged fractions before the round's
+    trajectories were added, and where those started (episode, step)."""
+
+    reached: float
+    diverged: float
+    episodes: list[int]
+    steps: list[int]
+
+
+def refine_library(
+    swimmer,
+    library: TrajectoryLibrary,
+    counts: list[int] | tuple[int, ...],
+    episodes: Episodes,
+    settings: RecedingSettings | None = None,
+    *,
+    controller: Callable[[TrajectoryLibrary], Callable] | None = None,
+    reach_radius: float = 0.3,
+    progress: bool | None = False,
+) -> tuple[TrajectoryLibrary, RecedingResult | None, list[RefineRound]]:
+    """Grow ``library`` by ``sum(counts)`` refined trajectories, ``counts[r]`` in round ``r``.
+
+    Round ``r`` runs the current library's controller (``controller(library)``, default
+    :class:`rhddp.controller.LibraryController` with no limits) on ``episodes(r)``, takes
+    :func:`failure_starts` of the result and runs :func:`rhddp.receding.receding_horizon` from
+    them (``settings``), then adds those runs to the library. Deterministic given
+    ``episodes``. Returns the grown library (its points in round order after the original
+    ones), the rounds' runs concatenated (None if no round added any) and a
+    :class:`RefineRound` per round."""
+    st = RecedingSettings() if settings is None else settings
+    counts = list(counts)
+    for c in counts:
+        if isinstance(c, bool) or not isinstance(c, int) or c < 0:
+            raise ValueError(f"refinement counts must be ints >= 0, got {counts!r}")
+    make = controller or (lambda lib: LibraryController(lib))
+    meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
+    library.check_compatible(meta)
+    runs: RecedingResult | None = None
+    log: list[RefineRound] = []
+    for r, count in enumerate(counts):
+        if count == 0:
+            log.append(RefineRound(float("nan"), float("nan"), [], []))
+            continue
+        x0, targets, steps = episodes(r)
+        sim = simulate(swimmer, make(library), x0, targets, steps, progress=progress)
+        m = sim.metrics(reach_radius)
+        reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
+        xs, ts, eps, at = failure_starts(sim, count, reach_radius)
+        res = receding_horizon(swimmer, xs, ts, st, progress=progress)
+        library = library.merge(res.to_library(meta)) if len(library) else res.to_library(meta)
+        runs = res if runs is None else concat_results(runs, res)
+        log.append(RefineRound(float(reached.mean()), float(sim.diverged.float().mean()),
+                               eps.tolist(), at.tolist()))
+    return library, runs, log
