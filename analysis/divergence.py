@@ -231,6 +231,21 @@ if weights is not None:
                                   "raw_at_weight_1": float(g.raw.get(1.0, np.nan)),
                                   "wrapped_at_weight_1": float(g.wrapped.get(1.0, np.nan)),
                                   "wrapped_max": float(g.wrapped.max())}
+def _refined_text(params: dict) -> str:
+    """How the study's extras were drawn, for the results page."""
+    if params.get("refine"):
+        st = study.Study(**{k: tuple(v) if isinstance(v, list) else v
+                            for k, v in params.items() if k in study.Study.__dataclass_fields__})
+        held = ", ".join(f"{size}: {ref}" for size, _, ref in study.schedule(st) if size > 1)
+        return ("each step up in size adding half its extras (rounded down) as *refined* "
+                "trajectories, started where the smaller library failed on training episodes "
+                "of their own (`rhddp.refine`, docs/design.md §5; refined trajectories per "
+                f"library size: {held}), the others at rest")
+    if params.get("branches"):
+        return "every second extra a branch trajectory, the others at rest"
+    return "every extra started at rest"
+
+
 reason_lines = [f"{r.n_links} links, limits {r.limits}: {r.episodes} x {r.reason}"
                 for _, r in reasons.iterrows()]
 summary = {
@@ -247,6 +262,7 @@ summary = {
     "reasons_md": "\n".join(f"- {r}" for r in reason_lines) or "- none",
     "episode_steps": params["episode_steps"], "receding_steps": params["receding_steps"],
     "jump_steps": params["jump_steps"],
+    "refined_text": _refined_text(params),
 }
 summary["per_links"]  # noqa: B018
 

@@ -260,7 +260,7 @@ def _blow_ups(spec, sw, lib, limits, metric: str, std: dict) -> dict:
 
 
 def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None = None,
-                 pool=None):
+                 pool=None, pick: str = "worst"):
     """The pooled library of one link count and seed (:func:`pooled`), with ``study.refine``
     followed by the refined trajectories of base ``base`` (an index into ``study.bases``): the
     library ``study.sizes`` says, grown one :func:`schedule` step at a time, each step's
@@ -269,8 +269,10 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     :func:`experiments.pipeline.refine_episodes` of ``seed``, the episodes of the pipeline's
     ``library.refine_episodes``). With ``cache`` the refined runs are kept in
     ``lib_d<links>_s<seed>_refined_<base>.npz``. ``pool``: :func:`pooled`'s result, if the
-    caller has it. Returns the library and the seconds spent refining it; :func:`extras`
-    gives the ids of each size's library."""
+    caller has it. ``pick="random"``: the control, refined starts at uniformly drawn training
+    episodes instead of the worst (``lib_d<links>_s<seed>_random_<base>.npz``). Returns the
+    library and the seconds spent refining it; :func:`extras` gives the ids of each size's
+    library."""
     from experiments.pipeline import refine_episodes
     from rhddp.library import TrajectoryLibrary
     from rhddp.refine import refine_library
@@ -279,7 +281,8 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     if not study.refine:
         return lib_all, 0.0
     name = study.bases[base]
-    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}_refined_{name}.npz"
+    kind = "refined" if pick == "worst" else pick
+    path = None if cache is None else Path(cache) / f"lib_d{d}_s{seed}_{kind}_{name}.npz"
     if path is not None and path.is_file():
         return lib_all.merge(TrajectoryLibrary.load(path)), 0.0
     tic = time.perf_counter()
@@ -294,7 +297,9 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
         if refined is not None:
             lib = lib.merge(refined)
         grown, _, rounds = refine_library(sw, lib, [n_ref - have],
-                                          lambda _k, r=r: episodes(r), st)
+                                          lambda _k, r=r: episodes(r), st, pick=pick,
+                                          seed=int(np.random.SeedSequence(
+                                              [seed, base, r]).generate_state(1)[0]))
         new = grown.subset(grown.trajectory.unique()[lib.n_trajectories:].tolist())
         refined = new if refined is None else refined.merge(new)
         log.info("%d links, seed %d, base %s: refinement round %d: training episodes reached "

@@ -47,20 +47,24 @@ def failure_order(sim: SimulationResult, reach_radius: float = 0.3) -> np.ndarra
     return np.lexsort((np.arange(div.size), key2, group))
 
 
-def failure_starts(sim: SimulationResult, count: int, reach_radius: float = 0.3
+def failure_starts(sim: SimulationResult, count: int, reach_radius: float = 0.3, *,
+                   order: np.ndarray | None = None
                    ) -> tuple[torch.Tensor, torch.Tensor, np.ndarray, np.ndarray]:
     """Starts for ``count`` refined trajectories: the plant state and target at the last target
-    change before each of the ``count`` worst episodes (:func:`failure_order`) failed (before
-    its divergence step if it diverged; a swimmer is alive there, as the change precedes the
-    divergence or the divergence happened on it and the state is the one it started from).
+    change at or before each of the ``count`` worst episodes (:func:`failure_order`) failed
+    (its divergence step if it diverged, else the end). The state there is one the swimmer
+    had while alive: a divergence is recorded on the step whose torques or next state crossed
+    a bound, so the state *at* that step is the last good one.
 
-    Returns ``x0 (count, n)``, ``targets (count, 2)``, the episodes and the steps."""
+    ``order``: the episodes to take, first first, instead of :func:`failure_order` (the
+    random control of docs/results.md). Returns ``x0 (count, n)``, ``targets (count, 2)``,
+    the episodes and the steps."""
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise ValueError(f"count must be an int >= 0, got {count!r}")
     E = sim.states.shape[0]
     if count > E:
         raise ValueError(f"cannot pick {count} refinement starts from {E} training episodes")
-    order = failure_order(sim, reach_radius)[:count]
+    order = (failure_order(sim, reach_radius) if order is None else np.asarray(order))[:count]
     changes = np.asarray(sorted(set(sim.change_steps) | {0}))
     T = sim.actions.shape[1]
     changes = changes[changes < max(T, 1)]
@@ -94,6 +98,8 @@ def refine_library(
     *,
     controller: Callable[[TrajectoryLibrary], Callable] | None = None,
     reach_radius: float = 0.3,
+    pick: str = "worst",
+    seed: int = 0,
     progress: bool | None = False,
 ) -> tuple[TrajectoryLibrary, RecedingResult | None, list[RefineRound]]:
     """Grow ``library`` by ``sum(counts)`` refined trajectories, ``counts[r]`` in round ``r``.
@@ -101,7 +107,9 @@ def refine_library(
     Round ``r`` runs the current library's controller (``controller(library)``, default
     :class:`rhddp.controller.LibraryController` with no limits) on ``episodes(r)``, takes
     :func:`failure_starts` of the result and runs :func:`rhddp.receding.receding_horizon` from
-    them (``settings``), then adds those runs to the library. Deterministic given
+    them (``settings``), then adds those runs to the library. ``pick="random"`` takes
+    uniformly drawn episodes instead of the worst (from ``SeedSequence([seed, r])``): the
+    control that tells whether looking at failures matters. Deterministic given
     ``episodes``. Returns the grown library (its points in round order after the original
     ones), the rounds' runs concatenated (None if no round added any) and a
     :class:`RefineRound` per round."""
@@ -110,6 +118,8 @@ def refine_library(
     for c in counts:
         if isinstance(c, bool) or not isinstance(c, int) or c < 0:
             raise ValueError(f"refinement counts must be ints >= 0, got {counts!r}")
+    if pick not in ("worst", "random"):
+        raise ValueError(f"pick must be 'worst' or 'random', got {pick!r}")
     make = controller or (lambda lib: LibraryController(lib))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     library.check_compatible(meta)
@@ -123,7 +133,9 @@ def refine_library(
         sim = simulate(swimmer, make(library), x0, targets, steps, progress=progress)
         m = sim.metrics(reach_radius)
         reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-        xs, ts, eps, at = failure_starts(sim, count, reach_radius)
+        order = (None if pick == "worst" else np.random.default_rng(
+            np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
+        xs, ts, eps, at = failure_starts(sim, count, reach_radius, order=order)
         res = receding_horizon(swimmer, xs, ts, st, progress=progress)
         library = library.merge(res.to_library(meta)) if len(library) else res.to_library(meta)
         runs = res if runs is None else concat_results(runs, res)

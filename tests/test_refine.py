@@ -236,3 +236,26 @@ def test_round_counts_split_evenly_without_empty_rounds():
     assert round_counts(5, 2) == [3, 2] and round_counts(10, 2) == [5, 5]
     assert round_counts(1, 3) == [1] and round_counts(0, 2) == []
     assert refine_count(21, 0.5) == 10 and refine_count(6, 0.5) == 2 and refine_count(1, 1) == 0
+
+
+def test_failure_starts_follow_a_given_order():
+    sim = _sim([1.0] * E, [None] * E, [-1, -1, -1, 2, -1])
+    _, _, eps, steps = failure_starts(sim, 2, order=np.array([3, 1, 0, 2, 4]))
+    assert eps.tolist() == [3, 1] and steps.tolist() == [0, 7]
+
+
+def test_refine_random_pick_is_the_seeded_permutation(swimmer3, tiny_library3, tiny_settings3):
+    sw = swimmer3
+    x0 = sw.straight_state(batch_shape=(6,))
+    first = sw.nose(x0) + torch.tensor([[-3.0, 0.0]], dtype=sw.dtype)
+
+    def episodes(r):
+        return x0, JumpingTargets(first, jump_steps=(6,), batch=6, seed=r,
+                                  radius=(2.0, 3.0), angle=1.0), 12
+
+    _, _, log = refine_library(sw, tiny_library3, [2], episodes, tiny_settings3,
+                               pick="random", seed=5)
+    perm = np.random.default_rng(np.random.SeedSequence([5, 0])).permutation(6)
+    assert log[0].episodes == perm[:2].tolist()
+    with pytest.raises(ValueError, match="pick must be 'worst' or 'random'"):
+        refine_library(sw, tiny_library3, [1], episodes, tiny_settings3, pick="best")
