@@ -2,8 +2,8 @@
 refined libraries (docs/results.md, "Where we differ"; docs/design.md §5, "Refined
 trajectories") against two alternatives on the same episodes.
 
-    python -m analysis.refine_check [--links 3 5 10] [--seeds 0 1 2] [--cache DIR]
-                                    [--out docs/results/refine_check.json]
+    python -m analysis.refine_check [--links 3 5 10] [--seeds 0 1 2] [--bases ahead ...]
+                                    [--cache DIR] [--out docs/results/refine_check.json]
 
 For each link count, library seed and base trajectory, three 21-trajectory libraries control
 the study's episodes (``experiment=divergence_paper``: 256 episodes, 400 steps, two surprise
@@ -64,6 +64,8 @@ def main(argv: list[str] | None = None) -> None:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--bases", nargs="+", default=["ahead", "aside", "behind"],
+                    help="which of the study's base trajectories")
     ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/divergence-study"))
     ap.add_argument("--out", type=Path, default=Path("docs/results/refine_check.json"))
     a = ap.parse_args(argv)
@@ -76,6 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     for d in a.links:
         for seed in a.seeds:
             for bi, name in enumerate(MAIN.bases):
+                if name not in a.bases:
+                    continue
                 path = keep / f"d{d}_s{seed}_{name}.json"
                 if not path.is_file():
                     tmp = path.with_suffix(".tmp")
