@@ -12,7 +12,11 @@ library of size ``k`` with base ``b`` is base ``b`` plus the first ``k − 1`` e
 libraries of one seed are nested (a larger library only adds trajectories). With
 ``--branches`` every second extra is a branch trajectory instead (``library.branch_fraction
 =0.5``), started on a rest start's trajectory, swimming, with a new target (:func:`extras`,
-:func:`rhddp.receding.branch_starts`); the libraries stay nested. Each library
+:func:`rhddp.receding.branch_starts`); the libraries stay nested. The study of the results
+page (:data:`MAIN`, the CLI's default; ``--no-refine`` for rest starts only) *refines*: each
+step up in size adds half its extras as trajectories started where the smaller library's
+controller failed on training episodes (:func:`schedule`, :func:`base_library`,
+:mod:`rhddp.refine`); the refined ones differ by base, the rest starts are shared. Each library
 controls the pipeline's divergence episodes (``experiment=divergence_paper``: start at rest,
 first target 3-6 m away, two surprise jumps within 1 rad of straight behind, 400 steps, 256
 episodes; :func:`experiments.pipeline.evaluate`) under each limit setting (none; joint angular
@@ -37,7 +41,8 @@ the first seed (3 and 5 links) with the target offset weighted 0.1-3 in either m
 (:func:`weight_check`, ``weights.parquet``).
 
 Writes ``<out>/d<links>_s<seed>.parquet`` (one row per episode and configuration),
-``weights.parquet``, the pooled libraries ``lib_d<links>_s<seed>.npz`` (built once),
+``weights.parquet``, the pooled libraries ``lib_d<links>_s<seed>.npz`` (built once) and the
+refined ones ``lib_d<links>_s<seed>_refined_<base>.npz``,
 ``params.json`` and, last, ``done.json``; a file whose parameters match is
 reused, so an interrupted study resumes.
 """

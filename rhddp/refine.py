@@ -120,6 +120,9 @@ def refine_library(
             raise ValueError(f"refinement counts must be ints >= 0, got {counts!r}")
     if pick not in ("worst", "random"):
         raise ValueError(f"pick must be 'worst' or 'random', got {pick!r}")
+    if not len(library):
+        raise ValueError("refine_library needs a library with at least one trajectory (its "
+                         "controller finds the failures)")
     make = controller or (lambda lib: LibraryController(lib))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     library.check_compatible(meta)
@@ -137,7 +140,7 @@ def refine_library(
             np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
         xs, ts, eps, at = failure_starts(sim, count, reach_radius, order=order)
         res = receding_horizon(swimmer, xs, ts, st, progress=progress)
-        library = library.merge(res.to_library(meta)) if len(library) else res.to_library(meta)
+        library = library.merge(res.to_library(meta))
         runs = res if runs is None else concat_results(runs, res)
         log.append(RefineRound(float(reached.mean()), float(sim.diverged.float().mean()),
                                eps.tolist(), at.tolist()))
