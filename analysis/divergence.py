@@ -8,16 +8,16 @@
 # the torque to large but finite values, non-divergence can be guaranteed"* (footnote: *"We
 # actually constrain angular velocities"*).
 #
-# Data: the divergence study (`python -m analysis.divergence_study`, run by `analysis.all`):
-# for each link count and library seed, nested libraries (a base trajectory - target 5 m
-# straight ahead, aside or behind - plus seeded rest starts and, half of each size step's
-# extras, refined trajectories started where the smaller library failed on training episodes,
-# `rhddp.refine`; 150 receding steps each), evaluated on the pipeline's divergence episodes (start at rest,
-# first target 3-6 m away, two surprise jumps within 1 rad of straight behind; 256 episodes of
-# 400 steps) without limits, with the paper's angular-velocity limit (2 rad/s at the joints)
-# and with a torque limit (10 N m); the nearest neighbour in the wrapped metric (relative
-# joint angles modulo 2π, docs/design.md §5) and, for the base-ahead libraries, in the paper's
-# raw Euclidean metric.
+# Data: the divergence study (`python -m analysis.divergence_study`, run by `analysis.all`): for
+# each link count and library seed, nested libraries (a base trajectory - target 5 m straight
+# ahead, aside or behind - plus seeded rest starts and, half of each size step's extras, refined
+# trajectories started where the smaller library failed on training episodes, `rhddp.refine`; 150
+# receding steps each), evaluated on the pipeline's divergence episodes (start at rest, first
+# target 3-6 m away, two surprise jumps within 1 rad of straight behind; 256 episodes of 400
+# steps) without limits, with the paper's angular-velocity limit (2 rad/s at the joints) and with
+# a torque limit (10 N m); the nearest neighbour in the wrapped metric (relative joint angles
+# modulo 2π, docs/design.md §5) and, for the base-ahead libraries, in the paper's raw Euclidean
+# metric.
 #
 # Two notions of divergence: **diverged** (the pipeline's): a bound of
 # `DivergenceBounds` (100 N m, 30 rad/s, 1e3 J) crossed or a value non-finite; **blow-up**: the
