@@ -36,6 +36,7 @@ _EXPORTS = {
     "receding_horizon": "rhddp.receding",
     "RecedingSettings": "rhddp.settings",
     "build_library": "rhddp.receding",
+    "refine_library": "rhddp.refine",
     "MPCController": "rhddp.receding",
     "TrajectoryLibrary": "rhddp.library",
     "LibraryController": "rhddp.controller",
