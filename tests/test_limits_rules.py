@@ -68,3 +68,30 @@ def test_no_limits_change_nothing():
     z = _z([9.0, -9.0, 0.0])
     assert torch.equal(apply_limits(u, z, Limits(), D), u)
     assert torch.equal(apply_limits(u, z, None, D), u)
+
+
+def test_the_dropped_predictive_rules_of_analysis_limit_rules():
+    """The two rejected angular-velocity rules (docs/results.md, "Where we differ") do what
+    analysis/limit_rules.py says: ``scaled`` only shrinks the torques and keeps every joint's
+    next relative velocity within the limit (to the linearisation's accuracy); ``lookahead``
+    zeroes exactly the torques that the step would take past the limit."""
+    from analysis.limit_rules import lookahead, scaled
+    from rhddp.swimmer import Swimmer
+    from rhddp.swimmer.coordinates import internal_dim, internal_slices
+
+    sw = Swimmer(3)
+    s = internal_slices(3)["ANGVEL"]
+    z = torch.zeros(2, internal_dim(3), dtype=torch.float64)
+    z[:, 0] = 3.0  # target 3 m ahead, at rest
+    u = torch.tensor([[0.01, -0.01], [50.0, -50.0]], dtype=torch.float64)
+    out = scaled(sw, z, u, 2.0)
+    assert torch.allclose(out[0], u[0])  # small torques: nothing to scale
+    a = out[1] / u[1]
+    assert 0 < float(a[0]) < 1 and torch.allclose(a[0], a[1])  # one factor for the vector
+    w = sw.step_internal(z, out)[:, s]
+    assert float((w[:, 1:] - w[:, :-1]).abs().max()) <= 2.0 * 1.05
+    la = lookahead(sw, z, u, 2.0)
+    assert torch.equal(la[0], u[0])
+    w = sw.step_internal(z, u)[1, s]
+    past = (w[1:] - w[:-1]).abs() > 2.0
+    assert bool(past.any()) and torch.equal(la[1] == 0, past)
