@@ -279,7 +279,8 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     library and the seconds spent refining it; :func:`extras` gives the ids of each size's
     library."""
     from experiments.pipeline import refine_episodes
-    from rhddp.library import TrajectoryLibrary
+    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.receding import concat_results
     from rhddp.refine import refine_library
 
     sw, spec, st, lib_all, _ = pooled(study, d, seed, cache) if pool is None else pool
@@ -293,41 +294,29 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     tic = time.perf_counter()
     nb = len(study.bases)
     episodes = refine_episodes(spec, sw, seed)
-    refined = None
+    meta = swimmer_metadata(sw, cx=st.cx, cu=st.cu)
+    runs = None  # the refined runs so far, in round order
     for r, (_size, n_rest, n_ref) in enumerate(schedule(study)):
-        have = 0 if refined is None else refined.n_trajectories
+        have = 0 if runs is None else runs.X.shape[0]
         if n_ref == have:
             continue
         lib = lib_all.subset([base, *range(nb, nb + n_rest)])
-        if refined is not None:
-            lib = lib.merge(refined)
-        grown, _, rounds = refine_library(sw, lib, [n_ref - have],
-                                          lambda _k, r=r: episodes(r), st, pick=pick,
-                                          seed=int(np.random.SeedSequence(
-                                              [seed, base, r]).generate_state(1)[0]))
-        new = grown.subset(grown.trajectory.unique()[lib.n_trajectories:].tolist())
-        refined = new if refined is None else refined.merge(new)
+        if runs is not None:
+            lib = lib.merge(runs.to_library(meta))
+        _, new, rounds = refine_library(sw, lib, [n_ref - have],
+                                        lambda _k, r=r: episodes(r), st, pick=pick,
+                                        seed=int(np.random.SeedSequence(
+                                            [seed, base, r]).generate_state(1)[0]))
+        runs = new if runs is None else concat_results(runs, new)
         log.info("%d links, seed %d, base %s: refinement round %d: training episodes reached "
                  "%.0f%%, diverged %.0f%%; %d trajectories added", d, seed, name, r,
                  100 * rounds[0].reached, 100 * rounds[0].diverged, n_ref - have)
-    if refined is None:
+    if runs is None:
         return lib_all, 0.0
-    refined = _renumber(refined)
+    refined = runs.to_library(meta)  # trajectory ids 0, 1, … in round order
     if path is not None:
         refined.save(path)
     return lib_all.merge(refined), time.perf_counter() - tic
-
-
-def _renumber(lib):
-    """The library with its trajectory ids made 0, 1, … in their order of appearance."""
-    import torch
-
-    from rhddp.library import TrajectoryLibrary
-
-    _, first = torch.unique_consecutive(lib.trajectory, return_inverse=True)
-    return TrajectoryLibrary(z=lib.z, u=lib.u, K=lib.K, V0=lib.V0, Vz=lib.Vz, Vzz=lib.Vzz,
-                             trajectory=first, scale=lib.scale, period=lib.period,
-                             metadata=dict(lib.metadata))
 
 
 def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.DataFrame:

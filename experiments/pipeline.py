@@ -95,8 +95,8 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
         swimmer, L.size - refined, st, seed=L.seed, distance=tuple(L.distance),
         branches=branch_count(L.size, L.branch_fraction), progress=spec.runtime.progress,
     )
+    counts = round_counts(refined, L.refine_rounds)
     if refined:
-        counts = round_counts(refined, L.refine_rounds)
         lib, runs, rounds = refine_library(swimmer, lib, counts,
                                            refine_episodes(spec, swimmer, L.seed), st,
                                            progress=spec.runtime.progress)
@@ -106,8 +106,7 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
                      "%.0f%%; %d trajectories added", r, L.refine_episodes, 100 * rd.reached,
                      100 * rd.diverged, counts[r])
     lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed,
-                        size=L.size, refined=refined,
-                        refine_rounds=len(round_counts(refined, L.refine_rounds)))
+                        size=L.size, refined=refined, refine_rounds=len(counts))
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",
              spec.library.size, spec.receding.steps, len(lib), spec.receding.horizon,
              describe_sweeps(sweep_stats(res.sweeps)))
