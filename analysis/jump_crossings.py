@@ -11,7 +11,11 @@ diverged episodes per reason, how many crossed their bound within ``window`` ste
 a jump (the step on which the target moved included), and, from the same episodes run again
 with the torque bound lifted to 1e12 N m (the other bounds kept), how many crossed 100 N m,
 for how many consecutive steps at most, how high, and how many of those then crossed another
-bound.
+bound. For each crossing, the first step over 100 N m is taken apart
+(:func:`crossing_parts`): which part of the policy's correction ``K_j (z − z_j)`` (target
+offset, relative joint angles, velocity, angular velocities) is the largest there, whether
+the nearest point belongs to another trajectory than on the step before, and how far the
+body's shape is from the point's (the largest wrapped relative-angle difference).
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
     reasons, at_jump, total, episodes = collections.Counter(), 0, 0, 0
     spikes = {"episodes": 0, "longest_steps": 0, "max_torque": 0.0, "later_diverged": 0}
+    parts, part_rows = collections.Counter(), []
     jumps = np.asarray(study.jump_steps)
     for bi, _base in enumerate(study.bases):
         lib_all, _ = base_library(study, a.links, a.seed, bi, a.cache, pool)
@@ -69,6 +74,10 @@ def main(argv: list[str] | None = None) -> None:
                 spikes["max_torque"] = max(spikes["max_torque"], float(
                     torch.nan_to_num(free.actions.abs(), nan=0.0)[crossed].max()))
                 spikes["longest_steps"] = max(spikes["longest_steps"], _longest_run(over))
+            rows = crossing_parts(free, lib, spec.evaluate.metric,
+                                  spec.evaluate.bounds.max_torque, jumps, a.window)
+            parts.update((r["largest"], r["switched"], r["after_jump"]) for r in rows)
+            part_rows += rows
             div = sim.diverged.numpy()
             steps, why = sim.diverged_step.numpy()[div], sim.reason.numpy()[div]
             episodes += div.size
@@ -84,7 +93,57 @@ def main(argv: list[str] | None = None) -> None:
                           "crossed_episodes": spikes["episodes"],
                           "longest_crossing_steps": spikes["longest_steps"],
                           "max_torque": round(spikes["max_torque"], 1),
-                          "crossed_then_diverged": spikes["later_diverged"]}}))
+                          "crossed_then_diverged": spikes["later_diverged"]},
+                      "first_crossing_step": _summary(part_rows, parts)}))
+
+
+def crossing_parts(sim, lib, metric: str, bound: float, jumps, window: int) -> list[dict]:
+    """Each episode of ``sim`` whose torque crosses ``bound``, taken apart at its first step
+    over it, at the joint whose torque is the largest: the largest part of that joint's
+    ``K_j (z − z_j)`` by block of the internal coordinates (``"TARGET"``, ``"REL_ANG"``,
+    ``"VEL"``, ``"ANGVEL"``), each block's contribution ``|K_j,block · dz_block|`` (N m),
+    ``switched`` (the nearest point's trajectory differs from the step before's), ``shape_rad`` (the
+    largest wrapped relative-angle difference ``|z − z_j|``), and ``after_jump`` (the step is
+    a jump's or within ``window`` steps after one)."""
+    import numpy as np
+    import torch
+
+    from rhddp.swimmer.coordinates import internal_slices
+
+    blocks = internal_slices(lib.n_links)
+    over = torch.nan_to_num(sim.actions.abs().amax(-1), nan=0.0) > bound
+    rows = []
+    for e in over.any(1).nonzero().flatten().tolist():
+        t = int(over[e].nonzero()[0])
+        j = sim.index[e, t:t + 1]
+        dz = lib.difference(sim.internal[e, t:t + 1].to(lib.z.dtype), j, metric)[0]
+        i = int(sim.actions[e, t].abs().argmax())  # the joint that crossed
+        K = lib.K[int(j), i]
+        size = {name: float((K[sl] @ dz[sl]).abs()) for name, sl in blocks.items()}
+        prev = int(sim.index[e, t - 1]) if t > 0 else -1
+        switched = prev >= 0 and int(lib.trajectory[prev]) != int(lib.trajectory[int(j)])
+        after = t - np.asarray(jumps)
+        rows.append({"episode": e, "step": t, "largest": max(size, key=size.get),
+                     **{f"{k}_Nm": v for k, v in size.items()}, "switched": switched,
+                     "shape_rad": float(dz[blocks["REL_ANG"]].abs().max()),
+                     "after_jump": bool(((after >= 0) & (after <= window)).any())})
+    return rows
+
+
+def _summary(rows: list[dict], parts) -> dict:
+    """:func:`crossing_parts`' rows pooled: counts by largest part, by switch and by jump,
+    and the median shape distance."""
+    import numpy as np
+
+    shape = [r["shape_rad"] for r in rows]
+    return {"crossings": len(rows),
+            "largest_part": dict(collections.Counter(r["largest"] for r in rows)),
+            "switched_trajectory": sum(r["switched"] for r in rows),
+            "after_a_jump": sum(r["after_jump"] for r in rows),
+            "by_largest_switched_after_jump": {f"{k[0]}, switched={k[1]}, after_jump={k[2]}": v
+                                               for k, v in sorted(parts.items())},
+            "shape_rad_median": round(float(np.median(shape)), 2) if shape else None,
+            "shape_rad_over_pi_half": sum(s > np.pi / 2 for s in shape)}
 
 
 def _longest_run(mask) -> int:

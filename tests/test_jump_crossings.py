@@ -1,0 +1,74 @@
+"""analysis.jump_crossings.crossing_parts: the first torque crossing of an episode taken apart
+(docs/results.md, "Where we differ"), against values worked out by hand."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import torch
+
+from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import internal_dim, internal_slices
+from rhddp.swimmer.params import CU, CX
+
+
+def _library():
+    """3 links (nz = 9, m = 2): two trajectories of two points; point 2 has one large gain on
+    the second relative angle for joint 1, and a smaller one on the target offset."""
+    nz, m = internal_dim(3), 2
+    K = torch.zeros(4, m, nz, dtype=torch.float64)
+    sl = internal_slices(3)
+    K[2, 1, sl["REL_ANG"].start + 1] = 40.0
+    K[2, 1, sl["TARGET"].start] = 5.0
+    K[2, 0, sl["ANGVEL"].start] = 1.0
+    return TrajectoryLibrary(
+        z=torch.zeros(4, nz, dtype=torch.float64), u=torch.zeros(4, m, dtype=torch.float64),
+        K=K, trajectory=torch.tensor([0, 0, 1, 1]),
+        metadata=swimmer_metadata(Swimmer(3), cx=CX, cu=CU))
+
+
+def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
+    from analysis.jump_crossings import _summary, crossing_parts
+
+    lib = _library()
+    sl = internal_slices(3)
+    B, T, nz = 3, 6, internal_dim(3)
+    internal = torch.zeros(B, T, nz, dtype=torch.float64)
+    index = torch.zeros(B, T, dtype=torch.long)
+    actions = torch.zeros(B, T, 2, dtype=torch.float64)
+    # episode 0: on trajectory 0 until step 3, then point 2 (trajectory 1) with the second
+    # relative angle 2π + 3 rad away (wrapped: 3 rad) and the target offset 2 m away
+    index[0, 3:] = 2
+    internal[0, 3, sl["REL_ANG"].start + 1] = 2 * math.pi + 3.0
+    internal[0, 3, sl["TARGET"].start] = 2.0
+    actions[0, 3] = torch.tensor([0.0, 130.0])
+    actions[0, 4] = torch.tensor([0.0, 150.0])  # a later, larger crossing: not the first
+    # episode 1: never over the bound
+    actions[1] = 99.0
+    # episode 2: on point 2 from the start, crossing at step 5 on joint 0 (angular velocity)
+    index[2] = 2
+    internal[2, 5, sl["ANGVEL"].start] = 120.0
+    actions[2, 5] = torch.tensor([-120.0, 0.0])
+    sim = SimpleNamespace(actions=actions, index=index, internal=internal)
+
+    rows = crossing_parts(sim, lib, "wrapped", 100.0, jumps=[2], window=1)
+    assert [r["episode"] for r in rows] == [0, 2]
+    first, second = rows
+    assert first["step"] == 3 and first["largest"] == "REL_ANG"
+    assert abs(first["REL_ANG_Nm"] - 40.0 * 3.0) < 1e-9  # the wrapped 3 rad, not 2π + 3
+    assert abs(first["TARGET_Nm"] - 10.0) < 1e-12 and first["ANGVEL_Nm"] == 0.0
+    assert first["switched"] is True and abs(first["shape_rad"] - 3.0) < 1e-9
+    assert first["after_jump"] is True  # step 3 is one step after the jump at 2
+    assert second["step"] == 5 and second["largest"] == "ANGVEL"
+    assert abs(second["ANGVEL_Nm"] - 120.0) < 1e-12
+    assert second["switched"] is False and second["after_jump"] is False
+    # the raw metric reads the full coil: 2π + 3 rad
+    raw = crossing_parts(sim, lib, "raw", 100.0, jumps=[2], window=1)[0]
+    assert abs(raw["REL_ANG_Nm"] - 40.0 * (2 * math.pi + 3.0)) < 1e-9
+
+    s = _summary(rows, {})
+    assert s["crossings"] == 2 and s["largest_part"] == {"REL_ANG": 1, "ANGVEL": 1}
+    assert s["switched_trajectory"] == 1 and s["after_a_jump"] == 1
+    assert s["shape_rad_over_pi_half"] == 1
