@@ -4,14 +4,15 @@ of the study is evaluated under the paper's limit (2 rad/s at the joints), and e
 episode's step and reason are set against the surprise jumps of the target.
 
     python -m analysis.jump_crossings [--links 10] [--seed 0] [--cache DIR] [--window 2]
+                                      [--angular-velocity 2]
 
 The pooled library is built once into ``--cache`` (``lib_d<links>_s<seed>.npz``, the study's
 own cache format: pass the study's directory to reuse its library). Prints one JSON object:
-diverged episodes per reason, how many crossed their bound within ``window`` steps after
-a jump (the step on which the target moved included), and, from the same episodes run again
-with the torque bound lifted to 1e12 N m (the other bounds kept), how many crossed 100 N m,
-for how many consecutive steps at most, how high, and how many of those then crossed another
-bound. For each crossing, the first step over 100 N m is taken apart
+diverged episodes per reason, how many reached the last target, how many crossed their bound
+within ``window`` steps after a jump (the step on which the target moved included), and, from
+the same episodes run again with the torque bound lifted to 1e12 N m (the other bounds kept),
+how many crossed 100 N m, for how many consecutive steps at most, how high, and how many of
+those then crossed another bound. For each crossing, the first step over 100 N m is taken apart
 (:func:`crossing_parts`): which part of the policy's correction ``K_j (z − z_j)`` (target
 offset, relative joint angles, velocity, angular velocities) is the largest there, whether
 the nearest point belongs to another trajectory than on the step before, and how far the
@@ -44,6 +45,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/jump-crossings"))
     ap.add_argument("--window", type=int, default=2)
+    ap.add_argument("--angular-velocity", type=float, default=None,
+                    help="the joint angular-velocity limit in rad/s (default: the study's, "
+                         "2 rad/s)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     study = MAIN
@@ -51,7 +55,12 @@ def main(argv: list[str] | None = None) -> None:
     pool = pooled(study, a.links, a.seed, a.cache)
     sw, spec = pool[:2]
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
-    reasons, at_jump, total, episodes = collections.Counter(), 0, 0, 0
+    if a.angular_velocity is not None:
+        if not a.angular_velocity > 0:
+            ap.error(f"--angular-velocity must be positive, got {a.angular_velocity}")
+        angvel = a.angular_velocity
+    lib_fast = over_limit_share(pool[3], angvel)  # the pooled rest starts, all bases
+    reasons, at_jump, total, episodes, reached = collections.Counter(), 0, 0, 0, 0
     spikes = {"episodes": 0, "longest_steps": 0, "max_torque": 0.0, "later_diverged": 0}
     parts, part_rows = collections.Counter(), []
     jumps = np.asarray(study.jump_steps)
@@ -78,6 +87,8 @@ def main(argv: list[str] | None = None) -> None:
                                   spec.evaluate.bounds.max_torque, jumps, a.window)
             parts.update((r["largest"], r["switched"], r["after_jump"]) for r in rows)
             part_rows += rows
+            reached += int(torch.isfinite(
+                sim.metrics(spec.evaluate.reach_radius)["time_to_target"]).sum())
             div = sim.diverged.numpy()
             steps, why = sim.diverged_step.numpy()[div], sim.reason.numpy()[div]
             episodes += div.size
@@ -85,16 +96,27 @@ def main(argv: list[str] | None = None) -> None:
             reasons.update(Divergence(int(r)).name for r in why)
             after = steps[:, None] - jumps[None, :]
             at_jump += int(((after >= 0) & (after <= a.window)).any(1).sum())
-    print(json.dumps({"links": a.links, "seed": a.seed, "limit": "angular velocity 2 rad/s",
-                      "episodes": episodes, "diverged": total, "reasons": dict(reasons),
+    print(json.dumps({"links": a.links, "seed": a.seed,
+                      "limit": f"angular velocity {angvel:g} rad/s", "episodes": episodes,
+                      "diverged": total, "reached": reached, "reasons": dict(reasons),
                       "within_window_after_a_jump": at_jump, "window": a.window,
                       "jump_steps": list(study.jump_steps),
+                      "library_points_over_limit": round(lib_fast, 3),
                       "torque_bound_lifted": {
                           "crossed_episodes": spikes["episodes"],
                           "longest_crossing_steps": spikes["longest_steps"],
                           "max_torque": round(spikes["max_torque"], 1),
                           "crossed_then_diverged": spikes["later_diverged"]},
                       "first_crossing_step": _summary(part_rows, parts)}))
+
+
+def over_limit_share(lib, limit: float) -> float:
+    """The share of ``lib``'s points at which some joint's relative angular velocity is above
+    ``limit``: how often the library's own trajectories move faster than the limit allows."""
+    from rhddp.swimmer.coordinates import internal_slices
+
+    w = lib.z[:, internal_slices(lib.n_links)["ANGVEL"]]
+    return float(((w[:, 1:] - w[:, :-1]).abs().amax(1) > limit).double().mean())
 
 
 def crossing_parts(sim, lib, metric: str, bound: float, jumps, window: int) -> list[dict]:

@@ -72,3 +72,15 @@ def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
     assert s["crossings"] == 2 and s["largest_part"] == {"REL_ANG": 1, "ANGVEL": 1}
     assert s["switched_trajectory"] == 1 and s["after_a_jump"] == 1
     assert s["shape_rad_over_pi_half"] == 1
+
+
+def test_over_limit_share_counts_points_with_a_fast_joint():
+    from analysis.jump_crossings import over_limit_share
+
+    lib = _library()
+    w = internal_slices(3)["ANGVEL"]
+    lib.z[0, w] = torch.tensor([0.0, 2.5, 2.5])    # joint 1 at 2.5 rad/s: over 2
+    lib.z[1, w] = torch.tensor([1.0, -0.5, 0.4])   # 1.5 and 0.9: under
+    lib.z[2, w] = torch.tensor([-1.0, 1.0, 1.0])   # exactly 2: not over
+    assert over_limit_share(lib, 2.0) == 0.25
+    assert over_limit_share(lib, 0.1) == 0.75
