@@ -165,6 +165,7 @@ def receding_horizon(
     settings: RecedingSettings | None = None,
     *,
     U0: torch.Tensor | None = None,
+    limits: Limits | None = None,
     progress: bool | None = False,
 ) -> RecedingResult:
     """Run ``B`` receding-horizon DDP trajectories together.
@@ -175,6 +176,10 @@ def receding_horizon(
         targets: ``(B, 2)`` or ``(2,)`` world targets, fixed during the run.
         settings: :class:`RecedingSettings`.
         U0: ``(B, N, m)`` controls for the cold start (default: seeded small noise).
+        limits: optional :class:`Limits` on the *executed* torque: each step applies
+            ``apply_limits(u[0])`` to the plant and records it as the step's control, so the
+            trajectory is one the limited swimmer swims; the plans (and the gains ``K``)
+            stay the unconstrained solver's. ``None``: the solver's ``u[0]``.
         progress: tqdm bar over receding steps (``None``: only on a terminal).
     """
     from tqdm.auto import tqdm
@@ -210,7 +215,7 @@ def receding_horizon(
                   desc="receding horizon", leave=False):
         res = (_cold_solve(task, Z[:, t], U, cold, st, cache) if t == 0 else
                solve(task, Z[:, t], U, warm, cache=cache))
-        u = res.U[:, 0]
+        u = apply_limits(res.U[:, 0], Z[:, t], limits, swimmer.n_links)
         Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
         V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]
         sweeps[:, t] = res.iterations

@@ -84,3 +84,49 @@ def test_over_limit_share_counts_points_with_a_fast_joint():
     lib.z[2, w] = torch.tensor([-1.0, 1.0, 1.0])   # exactly 2: not over
     assert over_limit_share(lib, 2.0) == 0.25
     assert over_limit_share(lib, 0.1) == 0.75
+
+
+def test_results_page_quotes_the_crossing_files():
+    """The numbers docs/results.md ("Where we differ") quotes from analysis.jump_crossings are
+    the ones in the JSON files it links (docs/results/angvel_crossings_*.json)."""
+    import json
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    text = " ".join((repo / "analysis" / "results_template.md").read_text().split())
+    load = lambda name: json.loads(  # noqa: E731
+        (repo / "docs" / "results" / f"angvel_crossings_{name}.json").read_text())
+    two = [load(f"d10_s{s}") for s in range(3)]
+    five = [load(f"d10_s{s}_w5") for s in range(3)]
+    d5, w10 = load("d5_s2"), load("d10_s2_w10")
+    slash = lambda xs: " / ".join(str(x) for x in xs)  # noqa: E731
+    share = lambda rs: slash(f"{100 * r['library_points_over_limit']:.1f}" for r in rs)  # noqa: E731
+    first = [r["first_crossing_step"] for r in two]
+    torque = [r["reasons"].get("TORQUE", 0) for r in two]
+    total = sum(torque)
+    assert [f["crossings"] for f in first] == torque
+    assert all(f["largest_part"] == {"REL_ANG": f["crossings"]} for f in first)
+    assert d5["first_crossing_step"]["largest_part"] == {"REL_ANG": d5["diverged"]}
+    assert all(f["shape_rad_over_pi_half"] == f["crossings"] for f in first)
+    after = [f["after_a_jump"] for f in first]
+    quoted = [
+        f"{slash(torque)} episodes crossed the torque bound",
+        f"at most {max(r['torque_bound_lifted']['max_torque'] for r in two)} N m",
+        f"In all {total}, and in all {d5['diverged']} at 5 links",
+        f"(median {slash(f['shape_rad_median'] for f in first)} rad at 10 links, "
+        f"{d5['first_crossing_step']['shape_rad_median']} at 5)",
+        f"{sum(after)} of the {total} ({slash(after)})",
+        f"{sum(f['switched_trajectory'] for f in first)} of the {total} and all "
+        f"{d5['first_crossing_step']['switched_trajectory']} at 5 links",
+        f"{slash(r['diverged'] for r in five)} episodes at 5 rad/s against "
+        f"{slash(r['diverged'] for r in two)} at 2 rad/s",
+        f"{slash(r['reached'] for r in five)} of 3840 against "
+        f"{slash(r['reached'] for r in two)}",
+        f"faster than 2 rad/s at {share(two)} %",
+        f"5 links seed 2: {100 * d5['library_points_over_limit']:.1f} %",
+        f"over 5 rad/s are {share(five[:2])} %",
+        f"{w10['diverged']} crossed and {w10['reached']} reached",
+    ]
+    for q in quoted:
+        assert q in text, f"docs/results.md should quote {q!r} (from the JSON files)"
+    assert all(r["torque_bound_lifted"]["crossed_then_diverged"] == 0 for r in two + [d5])

@@ -66,6 +66,27 @@ def test_kept_models_are_consistent_with_the_plant(short_runs):
     assert bool((res.sweeps[:, 1:] <= st.warm_iterations).all())
 
 
+def test_executed_limits_are_what_the_plant_gets(short_runs):
+    """``receding_horizon(..., limits=)``: every recorded control is within the limit, the
+    plant steps with it, and the kept first-step plan is the unconstrained solver's (where
+    the limit does not bind the step is the one the unlimited run takes)."""
+    from rhddp.settings import Limits
+
+    sw, st, x0, tg, free = short_runs
+    bound = 0.5 * float(free.U.abs().max())  # binds on some steps, not on all
+    res = receding_horizon(sw, x0, tg, st, limits=Limits(torque=bound))
+    assert float(res.U.abs().max()) <= bound
+    assert bool((free.U.abs() > bound).any())  # the limit did bind somewhere
+    for t in range(st.steps):
+        torch.testing.assert_close(res.X[:, t + 1], sw.step(res.X[:, t], res.U[:, t]),
+                                   rtol=0, atol=0)
+    # step 0 starts from the same state: the solver's u[0] is the same, clipped
+    torch.testing.assert_close(res.U[:, 0], free.U[:, 0].clamp(-bound, bound), rtol=0, atol=0)
+    torch.testing.assert_close(res.K[:, 0], free.K[:, 0], rtol=0, atol=0)
+    none = receding_horizon(sw, x0, tg, st, limits=None)
+    torch.testing.assert_close(none.U, free.U, rtol=0, atol=0)
+
+
 def test_batch_equals_one_at_a_time(short_runs):
     sw, st, x0, tg, res = short_runs
     one = receding_horizon(sw, x0[1:], tg[1:], st, U0=None)
