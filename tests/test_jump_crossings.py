@@ -130,3 +130,29 @@ def test_results_page_quotes_the_crossing_files():
     for q in quoted:
         assert q in text, f"docs/results.md should quote {q!r} (from the JSON files)"
     assert all(r["torque_bound_lifted"]["crossed_then_diverged"] == 0 for r in two + [d5])
+
+
+def test_results_page_quotes_the_limited_library_file():
+    """docs/results.md's numbers from ``python -m analysis.limited_library`` are the ones in
+    docs/results/limited_library.json."""
+    import json
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    text = " ".join((repo / "analysis" / "results_template.md").read_text().split())
+    rows = json.loads((repo / "docs" / "results" / "limited_library.json").read_text())["rows"]
+    assert [r["seed"] for r in rows] == [0, 1, 2]
+    slash = lambda xs: " / ".join(str(x) for x in xs)  # noqa: E731
+    get = lambda lib, lim, key: slash(r[lib][lim][key] for r in rows)  # noqa: E731
+    quoted = [
+        f"diverged in {get('limited', 'limit', 'diverged')} of 256 episodes (seeds 0 / 1 / 2) "
+        f"against {get('plain', 'limit', 'diverged')} for the study's",
+        f"reached the last target in {get('limited', 'limit', 'reached')} against "
+        f"{get('plain', 'limit', 'reached')}",
+        f"without limits they diverged in {get('limited', 'none', 'diverged')} against "
+        f"{get('plain', 'none', 'diverged')}",
+        "points over 2 rad/s: "
+        + slash(f"{100 * r['limited']['points_over_limit']:.1f}" for r in rows) + " %",
+    ]
+    for q in quoted:
+        assert q in text, f"docs/results.md should quote {q!r} (from limited_library.json)"
