@@ -136,7 +136,7 @@ def test_reward_shape_linear_far_quadratic_near():
                                dtype=torch.float64), rtol=1e-6, atol=0)
     zero = torch.zeros(1, 2, dtype=torch.float64, requires_grad=True)
     r = reward_from_offset(zero, torch.zeros(1, 3, dtype=torch.float64))
-    assert float(r) == 0.0
+    assert float(r.detach()) == 0.0
     (g,) = torch.autograd.grad(r.sum(), zero)
     assert bool((g == 0).all())
 
