@@ -12,11 +12,14 @@ diverged episodes per reason, how many reached the last target, how many crossed
 within ``window`` steps after a jump (the step on which the target moved included), and, from
 the same episodes run again with the torque bound lifted to 1e12 N m (the other bounds kept),
 how many crossed 100 N m, for how many consecutive steps at most, how high, and how many of
-those then crossed another bound. For each crossing, the first step over 100 N m is taken apart
-(:func:`crossing_parts`): which part of the policy's correction ``K_j (z − z_j)`` (target
-offset, relative joint angles, velocity, angular velocities) is the largest there, whether
-the nearest point belongs to another trajectory than on the step before, and how far the
-body's shape is from the point's (the largest wrapped relative-angle difference).
+those then crossed another bound; the study's blow-ups (bounds 1000 times larger crossed, or
+a value non-finite) and how many of them stay when the plant is integrated in ``--substeps``
+RK4 substeps (those that do not are the integrator's). For each crossing, the first step over
+100 N m is taken apart (:func:`crossing_parts`): which part of the policy's correction
+``K_j (z − z_j)`` (target offset, relative joint angles, velocity, angular velocities) is the
+largest there, whether the nearest point belongs to another trajectory than on the step
+before, and how far the body's shape is from the point's (the largest wrapped relative-angle
+difference).
 """
 
 from __future__ import annotations
@@ -35,7 +38,16 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import LIMITS, MAIN, base_library, extras, pooled
+    from analysis.divergence_study import (
+        BLOW_UP_FACTOR,
+        LIMITS,
+        MAIN,
+        _episodes,
+        base_library,
+        extras,
+        pooled,
+    )
+    from experiments.config import make_swimmer
     from experiments.pipeline import evaluate
     from rhddp.swimmer.divergence import Divergence
 
@@ -45,10 +57,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/jump-crossings"))
     ap.add_argument("--window", type=int, default=2)
+    ap.add_argument("--substeps", type=int, default=5,
+                    help="RK4 substeps of the plant for the blow-ups' integrator check")
     ap.add_argument("--angular-velocity", type=float, default=None,
                     help="the joint angular-velocity limit in rad/s (default: the study's, "
                          "2 rad/s)")
     a = ap.parse_args(argv)
+    if a.substeps < 1:
+        ap.error(f"--substeps must be >= 1, got {a.substeps}")
     torch.set_num_threads(1)
     study = MAIN
     a.cache.mkdir(parents=True, exist_ok=True)
@@ -63,6 +79,10 @@ def main(argv: list[str] | None = None) -> None:
     reasons, at_jump, total, episodes, reached = collections.Counter(), 0, 0, 0, 0
     spikes = {"episodes": 0, "longest_steps": 0, "max_torque": 0.0, "later_diverged": 0}
     parts, part_rows = collections.Counter(), []
+    blow = {"blow_ups": 0, "blow_ups_with_substeps": 0}
+    fine = make_swimmer(dataclasses.replace(spec.swimmer, substeps=a.substeps),
+                        equations=study.equations)
+    lim = ("angular velocity", torque, angvel)
     jumps = np.asarray(study.jump_steps)
     for bi, _base in enumerate(study.bases):
         lib_all, _ = base_library(study, a.links, a.seed, bi, a.cache, pool)
@@ -90,6 +110,13 @@ def main(argv: list[str] | None = None) -> None:
             reached += int(torch.isfinite(
                 sim.metrics(spec.evaluate.reach_radius)["time_to_target"]).sum())
             div = sim.diverged.numpy()
+            if div.any():  # blow-ups (the study's: bounds 1000x), and with substeps
+                big = _episodes(spec, sw, lib, lim, spec.evaluate.metric, BLOW_UP_FACTOR)
+                blow["blow_ups"] += int(big["diverged"].sum())
+                if big["diverged"].any():
+                    blow["blow_ups_with_substeps"] += int(_episodes(
+                        spec, fine, lib, lim, spec.evaluate.metric,
+                        BLOW_UP_FACTOR)["diverged"].sum())
             steps, why = sim.diverged_step.numpy()[div], sim.reason.numpy()[div]
             episodes += div.size
             total += int(div.sum())
@@ -102,6 +129,7 @@ def main(argv: list[str] | None = None) -> None:
                       "within_window_after_a_jump": at_jump, "window": a.window,
                       "jump_steps": list(study.jump_steps),
                       "library_points_over_limit": round(lib_fast, 3),
+                      **blow, "substeps": a.substeps,
                       "torque_bound_lifted": {
                           "crossed_episodes": spikes["episodes"],
                           "longest_crossing_steps": spikes["longest_steps"],
