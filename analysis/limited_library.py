@@ -3,7 +3,7 @@ A check of the divergence study's explanation (docs/results.md, "Where we differ
 limit the body leaves the library's shapes, whose trajectories move joints faster than the
 limit allows) against its obvious remedy.
 
-    python -m analysis.limited_library [--links 10] [--seeds 2] [--rest 20]
+    python -m analysis.limited_library [--links 10] [--seeds 0 1 2] [--rest 20]
                                        [--angular-velocity 2] [--cache DIR]
                                        [--out docs/results/limited_library.json]
 
@@ -37,7 +37,7 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
     """``(swimmer, spec, {"plain": library, "limited": library})`` of one seed."""
     import torch
 
-    from analysis.divergence_study import BASES, MAIN, _setup, pooled
+    from analysis.divergence_study import BASES, MAIN, pooled
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
     from rhddp.receding import base_task, receding_horizon, sample_tasks
     from rhddp.settings import Limits
@@ -53,7 +53,6 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
     if path.is_file():
         limited = TrajectoryLibrary.load(path)
     else:
-        sw, spec, st = _setup(study, links, seed)
         x0, tg = base_task(sw, 5.0, BASES["ahead"])
         xs, ts = sample_tasks(sw, extras, seed=seed,
                               distance=tuple(spec.library.distance))  # the study's draws
@@ -66,15 +65,14 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
 
 def one(links: int, seed: int, rest: int, limit: float, cache: Path) -> dict:
     """Both libraries' diverged / reached counts with no limits and under the limit."""
-    from analysis.divergence_study import _episodes
+    from analysis.divergence_study import LIMITS, _episodes
     from analysis.jump_crossings import over_limit_share
 
     sw, spec, libs = libraries(links, seed, rest, limit, cache)
     out = {"links": links, "seed": seed, "rest": rest, "limit_rad_s": limit}
     for name, lib in libs.items():
         row = {"points": len(lib), "points_over_limit": round(over_limit_share(lib, limit), 3)}
-        for label, lims in (("none", ("none", None, None)),
-                            ("limit", ("angular velocity", None, limit))):
+        for label, lims in (("none", LIMITS[0]), ("limit", ("angular velocity", None, limit))):
             ep = _episodes(spec, sw, lib, lims, "wrapped")
             row[label] = {"diverged": int(ep["diverged"].sum()),
                           "reached": int(ep["reached"].sum()), "episodes": len(ep["reached"])}
@@ -88,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m analysis.limited_library",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[2])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--rest", type=int, default=20, help="rest starts besides the base")
     ap.add_argument("--angular-velocity", type=float, default=2.0)
     ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/divergence-study"))
