@@ -130,8 +130,9 @@ def test_results_page_quotes_the_crossing_files():
     for q in quoted:
         assert q in text, f"docs/results.md should quote {q!r} (from the JSON files)"
     assert all(r["torque_bound_lifted"]["crossed_then_diverged"] == 0 for r in two + [d5])
-    blown = [r["blow_ups"] for r in two[:2]]
-    assert "1 each for 10-link seeds 0 and 1" in text and blown == [1, 1]
+    blown = [r["blow_ups"] for r in two]
+    assert "1 each for 10-link seeds 0 and 1" in text and blown == [1, 1, 0]
+    assert d5["blow_ups"] == 0
     kept = [r["blow_ups_with_substeps"] for r in two[:2]]
     assert f"`blow_ups_with_substeps`: {kept[0]} and {kept[1]})" in text
 
