@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     lib_fast = over_limit_share(pool[3], angvel)  # the pooled rest starts, all bases
     reasons, at_jump, total, episodes, reached = collections.Counter(), 0, 0, 0, 0
     spikes = {"episodes": 0, "longest_steps": 0, "max_torque": 0.0, "later_diverged": 0}
-    parts, part_rows = collections.Counter(), []
+    part_rows = []
     blow = {"blow_ups": 0, "blow_ups_with_substeps": 0}
     fine = make_swimmer(dataclasses.replace(spec.swimmer, substeps=a.substeps),
                         equations=study.equations)
@@ -103,10 +103,8 @@ def main(argv: list[str] | None = None) -> None:
                 spikes["max_torque"] = max(spikes["max_torque"], float(
                     torch.nan_to_num(free.actions.abs(), nan=0.0)[crossed].max()))
                 spikes["longest_steps"] = max(spikes["longest_steps"], _longest_run(over))
-            rows = crossing_parts(free, lib, spec.evaluate.metric,
-                                  spec.evaluate.bounds.max_torque, jumps, a.window)
-            parts.update((r["largest"], r["switched"], r["after_jump"]) for r in rows)
-            part_rows += rows
+            part_rows += crossing_parts(free, lib, spec.evaluate.metric,
+                                        spec.evaluate.bounds.max_torque, jumps, a.window)
             reached += int(torch.isfinite(
                 sim.metrics(spec.evaluate.reach_radius)["time_to_target"]).sum())
             div = sim.diverged.numpy()
@@ -135,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
                           "longest_crossing_steps": spikes["longest_steps"],
                           "max_torque": round(spikes["max_torque"], 1),
                           "crossed_then_diverged": spikes["later_diverged"]},
-                      "first_crossing_step": _summary(part_rows, parts)}))
+                      "first_crossing_step": _summary(part_rows)}))
 
 
 def over_limit_share(lib, limit: float) -> float:
@@ -180,12 +178,13 @@ def crossing_parts(sim, lib, metric: str, bound: float, jumps, window: int) -> l
     return rows
 
 
-def _summary(rows: list[dict], parts) -> dict:
+def _summary(rows: list[dict]) -> dict:
     """:func:`crossing_parts`' rows pooled: counts by largest part, by switch and by jump,
     and the median shape distance."""
     import numpy as np
 
     shape = [r["shape_rad"] for r in rows]
+    parts = collections.Counter((r["largest"], r["switched"], r["after_jump"]) for r in rows)
     return {"crossings": len(rows),
             "largest_part": dict(collections.Counter(r["largest"] for r in rows)),
             "switched_trajectory": sum(r["switched"] for r in rows),

@@ -68,10 +68,12 @@ def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
     raw = crossing_parts(sim, lib, "raw", 100.0, jumps=[2], window=1)[0]
     assert abs(raw["REL_ANG_Nm"] - 40.0 * (2 * math.pi + 3.0)) < 1e-9
 
-    s = _summary(rows, {})
+    s = _summary(rows)
     assert s["crossings"] == 2 and s["largest_part"] == {"REL_ANG": 1, "ANGVEL": 1}
     assert s["switched_trajectory"] == 1 and s["after_a_jump"] == 1
     assert s["shape_rad_over_pi_half"] == 1
+    assert s["by_largest_switched_after_jump"] == {
+        "ANGVEL, switched=False, after_jump=False": 1, "REL_ANG, switched=True, after_jump=True": 1}
 
 
 def test_over_limit_share_counts_points_with_a_fast_joint():
