@@ -15,9 +15,10 @@
 # receding steps each), evaluated on the pipeline's divergence episodes (start at rest, first
 # target 3-6 m away, two surprise jumps within 1 rad of straight behind; 256 episodes of 400
 # steps) without limits, with the paper's angular-velocity limit (2 rad/s at the joints) and with
-# a torque limit (10 N m); the nearest neighbour in the wrapped metric (relative joint angles
-# modulo 2π, docs/design.md §5) and, for the base-ahead libraries, in the paper's raw Euclidean
-# metric.
+# a torque limit (10 N m); the controller in the study's metric (its first `metrics` entry:
+# the pipeline's default, folded: relative joint angles modulo 2π with the policy's angle
+# differences folded back to 0 at half a turn, docs/design.md §5), in the wrapped metric it
+# replaced and, for the base-ahead libraries, in the paper's raw Euclidean metric.
 #
 # Two notions of divergence: **diverged** (the pipeline's): a bound of
 # `DivergenceBounds` (100 N m, 30 rad/s, 1e3 J) crossed or a value non-finite; **blow-up**: the
@@ -45,6 +46,8 @@ args = common.parse_args("divergence", "divergence vs. library size")
 df = study.read_dirs(args.data)
 params = study.params_of(args.data)
 df["reached"] = df.reached.astype(bool)
+main_metric = params.get("metrics", ["wrapped"])[0]  # what studies before the field ran
+main = df[df.metric == main_metric]
 wrapped = df[df.metric == "wrapped"]
 links = sorted(df.n_links.unique())
 sizes = sorted(df.library_size.unique())
@@ -63,9 +66,12 @@ def fractions(frame, by, column="diverged"):
 
 
 by = ["n_links", "limits", "library_size"]
-table = fractions(wrapped, by)
-blow = fractions(wrapped, by, "blow_up")
-per_base = fractions(wrapped[wrapped.limits == "none"], ["n_links", "base", "library_size"])
+table = fractions(main, by)
+blow = fractions(main, by, "blow_up")
+per_base = fractions(main[main.limits == "none"], ["n_links", "base", "library_size"])
+# the study's metric against the wrapped one, on the same libraries and episodes
+fold_cmp = (fractions(main, by).merge(fractions(wrapped, by), on=by, suffixes=("", "_wrapped"))
+            if main_metric != "wrapped" else None)
 raw = df[(df.metric == "raw") & (df.limits == "none")]
 ahead = wrapped[(wrapped.limits == "none") & (wrapped.base == "ahead")]
 metric_cmp = fractions(raw, ["n_links", "library_size"]).merge(
@@ -125,7 +131,8 @@ for i in range(3):
     axes[i, -1].legend(fontsize=7, loc="upper right")
 n_ep = int(df.episode.max()) + 1
 fig.suptitle(f"Divergence under surprise target jumps vs. library size: {n_ep} episodes per "
-             "library seed, base and size (95% CP intervals, wrapped metric unless marked)",
+             f"library seed, base and size (95% CP intervals, {main_metric} metric unless "
+             "marked)",
              fontsize=10)
 fig.tight_layout()
 common.save(fig, args.figures, "divergence")
@@ -148,8 +155,9 @@ def attribution(frame):
     }
 
 
-integrator = {"wrapped": attribution(wrapped), "raw": attribution(df[df.metric == "raw"])}
-reasons = (wrapped[wrapped.diverged.astype(bool)]
+integrator = {"main": attribution(main), "wrapped": attribution(wrapped),
+              "raw": attribution(df[df.metric == "raw"])}
+reasons = (main[main.diverged.astype(bool)]
            .assign(reason=lambda f: [Divergence(int(r)).message for r in f.reason])
            .groupby(["n_links", "limits", "reason"]).size().rename("episodes").reset_index())
 integrator  # noqa: B018
@@ -181,6 +189,27 @@ for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
                        f"{pct(r.fraction_wrapped)}% | {pct(r.reached_raw)}% | "
                        f"{pct(r.reached_wrapped)}% |")
 
+fold_rows = [f"| links | limits | library | diverged, {main_metric} | diverged, wrapped | "
+             f"reached, {main_metric} | reached, wrapped |", "|---:|---|---:|---:|---:|---:|---:|"]
+fold_summary = {}
+if fold_cmp is not None:
+    for _, r in fold_cmp.sort_values(by).iterrows():
+        fold_rows.append(f"| {r.n_links} | {r.limits} | {r.library_size} | {r.k}/{r.n} | "
+                         f"{r.k_wrapped}/{r.n_wrapped} | {pct(r.reached)}% | "
+                         f"{pct(r.reached_wrapped)}% |")
+    for (d, lim), g in fold_cmp.groupby(["n_links", "limits"]):
+        g21 = g[g.library_size == 21]
+        fold_summary.setdefault(int(d), {})[lim] = {
+            "diverged": int(g.k.sum()), "diverged_wrapped": int(g.k_wrapped.sum()),
+            "episodes": int(g.n.sum()),
+            "diverged_21": int(g21.k.sum()), "diverged_21_wrapped": int(g21.k_wrapped.sum()),
+            "reached_21": float(g21.reached.mean()),
+            "reached_21_wrapped": float(g21.reached_wrapped.mean())}
+    for lim, g in fold_cmp.groupby("limits"):
+        fold_summary.setdefault("all", {})[lim] = {
+            "diverged": int(g.k.sum()), "diverged_wrapped": int(g.k_wrapped.sum()),
+            "episodes": int(g.n.sum())}
+
 #: the issue's targets for 21 trajectories (diverged at most, reached at least)
 TARGETS = {3: (0.02, 0.90), 5: (0.02, 0.90), 10: (0.03, 0.75)}
 per_links = {}
@@ -202,6 +231,8 @@ for d in links:
              "less divergence with more trajectories" if big.cp_hi < one.cp_lo else
              "no significant change")
     lim = table[(table.n_links == d) & (table.limits != "none")]
+    av21 = table[(table.n_links == d) & (table.limits == "angular velocity 2 rad/s")
+                 & (table.library_size == 21)]
     per_links[int(d)] = {
         "trend": trend, "single": single, "with_21": with21 if np.isfinite(with21) else None,
         "reached_21": reached21 if np.isfinite(reached21) else None,
@@ -209,6 +240,8 @@ for d in links:
         "single_by_base": {b: float(g.fraction.iloc[0]) for b, g in
                            pb[pb.library_size == pb.library_size.min()].groupby("base")},
         "limited_diverged": int(lim.k.sum()), "limited_episodes": int(lim.n.sum()),
+        "angvel_diverged_21": int(av21.k.sum()) if len(av21) else None,
+        "angvel_episodes_21": int(av21.n.sum()) if len(av21) else None,
         "verdict_20_more": verdict, "issue_target_21": target,
     }
 by_limit = {}
@@ -256,6 +289,7 @@ summary = {
     "sizes_text": ", ".join(str(int(s)) for s in sizes),
     "per_links": per_links, "table_md": "\n".join(rows), "base_md": "\n".join(base_rows),
     "metric_md": "\n".join(metric_rows), "raw_vs_wrapped_max": raw_vs,
+    "main_metric": main_metric, "fold_md": "\n".join(fold_rows), "fold": fold_summary,
     "weights_md": "\n".join(weight_rows), "weights": weight_summary,
     "angvel": by_limit.get("angular velocity 2 rad/s", {}),
     "torque": by_limit.get("torque 10 N m", {}),

@@ -32,8 +32,10 @@ Every episode is classified twice:
 
 Without limits, the episodes are also run with the plant integrated in 5 RK4 substeps
 (``swimmer.substeps=5``; the library is the same): a blow-up that disappears there is the
-integrator's, one that stays is the controller's. With ``metric`` variants the base-ahead
-libraries are also evaluated with the paper's raw Euclidean metric on unwrapped angles.
+integrator's, one that stays is the controller's. Every library is evaluated with each of the
+study's ``metrics`` (:data:`MAIN`: the controller's default, folded, and the wrapped one it
+replaced; the first is the one the verdict reads); with ``raw_metric`` the base-ahead
+libraries also with the paper's raw Euclidean metric on unwrapped angles (no limits).
 
 A last check tests the earlier explanation of divergence ("the target offset dominates the
 nearest neighbour") against the periodic-angle one: the base-ahead 21-trajectory library of
@@ -85,7 +87,11 @@ class Study:
     ``refine``: each step up in size adds half its extras (rounded down) as *refined*
     trajectories, one refinement round per step (:func:`schedule`, :func:`base_library`).
     ``refine`` defaults to False, what runs before it existed did (so their files are
-    reused); the study of the results page is :data:`MAIN`, with refinement."""
+    reused); the study of the results page is :data:`MAIN`, with refinement. ``metrics``:
+    the controller metrics every library is evaluated with, under every limit setting (the
+    first is the study's own, the one its verdict reads; :mod:`rhddp.library`);
+    ``refine_metric``: the metric of the controller whose failures place the refined starts.
+    Both default to ``"wrapped"``, what runs before they existed did."""
 
     links: tuple[int, ...] = (3, 5, 10)
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -104,8 +110,16 @@ class Study:
     branches: bool = False
     method: int = METHOD
     refine: bool = False
+    metrics: tuple[str, ...] = ("wrapped",)
+    refine_metric: str = "wrapped"
 
     def __post_init__(self) -> None:
+        from rhddp.library import check_metric
+
+        if not self.metrics or len(set(self.metrics)) != len(self.metrics):
+            raise ValueError(f"metrics must be distinct and not empty, got {self.metrics!r}")
+        for m in (*self.metrics, self.refine_metric):
+            check_metric(m)
         if self.branches and self.refine:
             raise ValueError("a study has branch or refined extras, not both "
                              "(branches=True and refine=True)")
@@ -117,14 +131,25 @@ RLPY = Study(links=(3, 5), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 2
              equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
 
 QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, episodes=64,
-              episode_steps=300, jump_steps=(100, 200), refine=True)
+              episode_steps=300, jump_steps=(100, 200), refine=True,
+              metrics=("folded", "wrapped"))
 
-#: The study of docs/results.md: every default, with refined extras.
-MAIN = Study(refine=True)
+#: The study of docs/results.md: every default, with refined extras, evaluated with the
+#: controller's default metric (folded) and the wrapped one it replaced. The refined starts
+#: stay those the wrapped controller's failures placed (what they were built with).
+MAIN = Study(refine=True, metrics=("folded", "wrapped"))
+
+
+#: ``evaluate.metric`` of :func:`_spec`: the metric of the diagnostics built on it
+#: (:mod:`analysis.jump_crossings`, :mod:`analysis.limited_library`,
+#: :mod:`analysis.refine_check`, :mod:`analysis.branch_check`, :mod:`analysis.online_ceiling`),
+#: whose files in docs/results were measured with it; the study passes its own ``metrics``.
+DIAGNOSTIC_METRIC = "wrapped"
 
 
 def _spec(study: Study, d: int):
-    """The pipeline's divergence-study config for ``d`` links with the study's episodes."""
+    """The pipeline's divergence-study config for ``d`` links with the study's episodes
+    (``evaluate.metric``: :data:`DIAGNOSTIC_METRIC`)."""
     from analysis.jobs import compose_config
     from experiments.config import validate
 
@@ -133,7 +158,7 @@ def _spec(study: Study, d: int):
         f"receding.horizon={study.horizon}", f"receding.steps={study.receding_steps}",
         f"evaluate.episodes={study.episodes}", f"evaluate.steps={study.episode_steps}",
         f"targets.jump_steps=[{','.join(map(str, study.jump_steps))}]",
-        "evaluate.library_file=unused.npz"])
+        "evaluate.library_file=unused.npz", f"evaluate.metric={DIAGNOSTIC_METRIC}"])
     return validate(cfg)
 
 
@@ -279,6 +304,7 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     library and the seconds spent refining it; :func:`extras` gives the ids of each size's
     library."""
     from experiments.pipeline import refine_episodes
+    from rhddp.controller import LibraryController
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
     from rhddp.receding import concat_results
     from rhddp.refine import refine_library
@@ -305,6 +331,8 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
             lib = lib.merge(runs.to_library(meta))
         _, new, rounds = refine_library(sw, lib, [n_ref - have],
                                         lambda _k, r=r: episodes(r), st, pick=pick,
+                                        controller=lambda lb: LibraryController(
+                                            lb, metric=study.refine_metric),
                                         seed=int(np.random.SeedSequence(
                                             [seed, base, r]).generate_state(1)[0]))
         runs = new if runs is None else concat_results(runs, new)
@@ -334,10 +362,11 @@ def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.Da
         t_build += t_ref
         for size in study.sizes:
             lib = lib_all.subset([bi, *extras(study, size)])
-            metrics = ["wrapped"] + (["raw"] if study.raw_metric and base == "ahead" else [])
+            metrics = [*study.metrics] + (["raw"] if study.raw_metric and base == "ahead"
+                                          and "raw" not in study.metrics else [])
             for metric in metrics:
                 for label, torque, angvel in LIMITS:
-                    if metric == "raw" and label != "none":
+                    if metric == "raw" and label != "none" and "raw" not in study.metrics:
                         continue
                     lim = (label, torque, angvel)
                     std = _episodes(spec, sw, lib, lim, metric)

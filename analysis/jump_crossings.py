@@ -4,7 +4,7 @@ of the study is evaluated under the paper's limit (2 rad/s at the joints), and e
 episode's step and reason are set against the surprise jumps of the target.
 
     python -m analysis.jump_crossings [--links 10] [--seed 0] [--cache DIR] [--window 2]
-                                      [--angular-velocity 2]
+                                      [--angular-velocity 2] [--metric wrapped]
 
 The pooled library is built once into ``--cache`` (``lib_d<links>_s<seed>.npz``, the study's
 own cache format: pass the study's directory to reuse its library). Prints one JSON object:
@@ -62,6 +62,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--angular-velocity", type=float, default=None,
                     help="the joint angular-velocity limit in rad/s (default: the study's, "
                          "2 rad/s)")
+    ap.add_argument("--metric", choices=["folded", "wrapped", "raw"], default=None,
+                    help="the controller's metric (default: the study diagnostics' "
+                         "DIAGNOSTIC_METRIC, wrapped, that the JSON files in docs/results "
+                         "were measured with)")
     a = ap.parse_args(argv)
     if a.substeps < 1:
         ap.error(f"--substeps must be >= 1, got {a.substeps}")
@@ -70,6 +74,9 @@ def main(argv: list[str] | None = None) -> None:
     a.cache.mkdir(parents=True, exist_ok=True)
     pool = pooled(study, a.links, a.seed, a.cache)
     sw, spec = pool[:2]
+    if a.metric is not None:
+        spec = dataclasses.replace(spec, evaluate=dataclasses.replace(spec.evaluate,
+                                                                      metric=a.metric))
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
     if a.angular_velocity is not None:
         if not a.angular_velocity > 0:
@@ -121,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
             reasons.update(Divergence(int(r)).name for r in why)
             after = steps[:, None] - jumps[None, :]
             at_jump += int(((after >= 0) & (after <= a.window)).any(1).sum())
-    print(json.dumps({"links": a.links, "seed": a.seed,
+    print(json.dumps({"links": a.links, "seed": a.seed, "metric": spec.evaluate.metric,
                       "limit": f"angular velocity {angvel:g} rad/s", "episodes": episodes,
                       "diverged": total, "reached": reached, "reasons": dict(reasons),
                       "within_window_after_a_jump": at_jump, "window": a.window,

@@ -9,6 +9,9 @@ On the study's episodes and its rest-start libraries (base and the first ``size 
 starts of the pooled library, no refined ones), under the paper's limit (2 rad/s at the
 joints), three rules:
 
+(The controller's metric is the wrapped one, what the results page's numbers were measured
+with.)
+
 - ``pipeline``: :func:`rhddp.controller.apply_limits` (zero a joint torque that speeds up a
   joint already beyond the limit);
 - ``scaled``: all torques scaled by the largest factor in [0, 1] that keeps every joint's
@@ -102,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
 
     class Rule:
         def __init__(self, lib, fn):
-            self.ctl, self.fn = LibraryController(lib), fn
+            self.ctl, self.fn = LibraryController(lib, metric="wrapped"), fn
 
         def __call__(self, z):
             out = self.ctl(z)
@@ -113,7 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     for name, fn in rules.items():
         for size in a.sizes:
             lib = lib_all.subset([bi, *range(nb, nb + size - 1)])
-            ctl = (LibraryController(lib, Limits(angular_velocity=limit)) if fn is None
+            ctl = (LibraryController(lib, Limits(angular_velocity=limit), metric="wrapped")
+                   if fn is None
                    else Rule(lib, fn))
             sim = simulate(sw, ctl, x0, target_schedule(spec, sw, first, jump_seed), ev.steps,
                            bounds=to_library(ev.bounds))

@@ -66,7 +66,7 @@ MIN_LINKS, MAX_LINKS = 3, 10
 
 #: The library controller's metrics, default first: :data:`rhddp.library.METRICS` (restated
 #: so that this module stays torch-free; tests/test_periodic.py checks that they agree).
-LIBRARY_METRICS = ("wrapped", "raw")
+LIBRARY_METRICS = ("folded", "wrapped", "raw")
 
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
@@ -290,9 +290,10 @@ class EvaluateConfig:
     evaluates the library it has just built and ignores this); record_episodes: how many of
     the episodes go into the Rerun recording (the tables hold all); trail_steps: length of
     the nose trail drawn there; reach_radius: "reached the target" radius (m) of the metrics.
-    metric: the controller's nearest-neighbour metric, ``wrapped`` (relative angles modulo 2π
-    in the search, the policy and the value model) or ``raw`` (the paper's plain differences),
-    see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of nearest points
+    metric: the controller's nearest-neighbour metric, ``folded`` (default: relative angles
+    modulo 2π in the search, and their differences folded back to 0 at half a turn in the
+    policy and the value model), ``wrapped`` (modulo 2π everywhere) or ``raw`` (the paper's
+    plain differences), see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of nearest points
     among which the controller takes the one of highest predicted value.
     """
 

@@ -253,7 +253,7 @@ class Evaluation:
 
 
 def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
-                  metric: str = "wrapped") -> np.ndarray:
+                  metric: str = "folded") -> np.ndarray:
     """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``
     (:meth:`TrajectoryLibrary.predict_value`, ``dz`` measured in the controller's metric)."""
     ok = index >= 0

@@ -6,9 +6,11 @@ torques ``u: (B, m)`` and, for library controllers, the index of the nearest sto
 The online receding-horizon controller (MPC) lives in :mod:`rhddp.receding`
 (:class:`rhddp.receding.MPCController`) and has the same interface.
 
-The library controller measures ``z − z_j`` with the relative angles wrapped to ``(−π, π]``
-by default (``metric="wrapped"``; ``"raw"``: the paper's plain differences), in the
-nearest-neighbour search and in the policy alike (docs/design.md §5).
+The library controller searches with the relative angles wrapped to ``(−π, π]`` and, by
+default (``metric="folded"``), feeds the policy each wrapped angle difference folded back to 0
+at half a turn (continuous in the state; the same as the wrapped one within
+``FOLD_FROM · π``); ``"wrapped"``: the wrapped difference itself in the policy too; ``"raw"``:
+the paper's plain differences everywhere (:mod:`rhddp.library`, docs/design.md §5).
 
 Limits (paper §3.4's footnote: bounded torques make viscous dissipation a Lyapunov function;
 limiting angular velocities guarantees non-divergence):
@@ -27,7 +29,7 @@ from typing import Protocol
 
 import torch
 
-from rhddp.library import TrajectoryLibrary, check_metric
+from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary, check_metric
 from rhddp.settings import Limits
 from rhddp.swimmer.coordinates import internal_slices
 
@@ -65,16 +67,17 @@ class LibraryController:
         library: the trajectory library.
         limits: optional torque / angular-velocity limits.
         method: nearest-neighbour search, see :meth:`TrajectoryLibrary.nearest`.
-        metric: ``"wrapped"`` (default: relative angles modulo 2π in the search and in
+        metric: ``"folded"`` (default: the search of ``"wrapped"``, ``z − z_j`` folded at
+            half a turn), ``"wrapped"`` (relative angles modulo 2π in the search and in
             ``z − z_j``) or ``"raw"`` (the paper's plain differences), see
-            :mod:`rhddp.library`; the library's ``scale`` weights either.
+            :mod:`rhddp.library`; the library's ``scale`` weights each.
         k: 1, the nearest point; ``k > 1``: the point of highest predicted value among the
             ``k`` nearest (:meth:`TrajectoryLibrary.nearest`).
     """
 
     def __init__(
         self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto",
-        *, metric: str = "wrapped", k: int = 1,
+        *, metric: str = DEFAULT_METRIC, k: int = 1,
     ) -> None:
         check_metric(metric, k)
         self.library = library

@@ -15,12 +15,18 @@ period, into ``(−period/2, period/2]``: :func:`wrapped_difference`, the one pl
 Metrics (:data:`METRICS`), chosen per query (:meth:`TrajectoryLibrary.nearest`) and per
 controller:
 
-- ``"wrapped"`` (default): ``|scale ⊙ wrap(z − z_j)|``. The default follows the evidence of
-  issue 14 (coiled bodies read as 2π errors under the raw metric); the divergence study
-  (issue 14, item 2) is to confirm or change it.
+- ``"folded"`` (default): the search of ``"wrapped"``; the policy's and the value model's
+  ``dz`` are the wrapped difference *folded* (:func:`folded_difference`): unchanged up to
+  :data:`FOLD_FROM` of a half turn, then falling linearly to 0 at a half turn. The wrapped
+  policy ``u_j + K_j dz`` jumps by ``2π K_j`` where a relative angle is half a turn from the
+  point's (``dz`` flips from +π to −π), and is largest there; the folded one is continuous
+  and periodic in the state, and the same as the wrapped one within ``FOLD_FROM · π`` of the
+  point. The divergence study chose it (docs/design.md §5, docs/results.md).
+- ``"wrapped"``: ``|scale ⊙ wrap(z − z_j)|`` in the search, ``wrap(z − z_j)`` in the policy
+  and the value model (issue 14: coiled bodies read as 2π errors under the raw metric).
 - ``"raw"``: the paper's plain Euclidean ``|scale ⊙ (z − z_j)|`` on unwrapped angles (the
   behaviour of format-1 rhddp).
-- ``scale (nz,)``, stored in the library: per-dimension weights of either metric.
+- ``scale (nz,)``, stored in the library: per-dimension weights of every metric.
 - ``k > 1``: among the ``k`` nearest points by the metric, the one whose local value model
   predicts the highest value at ``z``.
 
@@ -32,8 +38,8 @@ File format 2: one ``.npz`` archive (no pickles) with the arrays above (``scale`
 ("internal"), the swimmer's parameters, the reward weights, and anything the builder adds.
 :meth:`TrajectoryLibrary.load` validates it. Format-1 files (no ``period``) still load; they
 get the period derived from their ``n_links``, so they behave exactly as a format-2 library
-built from the same points: wrapped under the default metric, their old behaviour under
-``metric="raw"``. Saving writes format 2.
+built from the same points: wrapped (and folded) under the default metric, their old
+behaviour under ``metric="raw"``. Saving writes format 2.
 """
 
 from __future__ import annotations
@@ -60,7 +66,12 @@ _ARRAYS_V1 = _ARRAYS[:-1]
 _BRUTE_FORCE_MAX = 2_000
 
 #: Metrics of :meth:`TrajectoryLibrary.nearest` (module docstring); the first is the default.
-METRICS = ("wrapped", "raw")
+METRICS = ("folded", "wrapped", "raw")
+#: The controller's metric unless told otherwise.
+DEFAULT_METRIC = METRICS[0]
+#: Where the ``"folded"`` metric's ``dz`` starts to fold back, as a share of a half period
+#: (chosen by the divergence study, docs/results.md; :mod:`analysis.fold_check`).
+FOLD_FROM = 0.6
 
 
 def check_metric(metric: str, k: int = 1) -> None:
@@ -96,6 +107,24 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
     w = half - torch.remainder(half - d, p)
     w = torch.where(w <= -half, w + p, w)
     return torch.where(periodic, w, d)
+
+
+def folded_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | float,
+                      fold_from: float = FOLD_FROM):
+    """:func:`wrapped_difference` with each periodic coordinate folded: ``w`` where
+    ``|w| <= c``, else ``sign(w) · c · (h − |w|) / (h − c)``, with ``h`` half the period and
+    ``c = fold_from · h`` (``0 < fold_from < 1``). Continuous and ``period``-periodic in
+    ``a``, 0 at a half period, at most ``c`` in size; identical to the wrapped difference
+    within ``c`` of ``b``."""
+    if not 0.0 < fold_from < 1.0:
+        raise ValueError(f"fold_from must lie in (0, 1), got {fold_from!r}")
+    w = wrapped_difference(a, b, period)
+    period = torch.as_tensor(period, dtype=w.dtype, device=w.device)
+    h = period / 2
+    c = fold_from * h
+    fold = (period > 0) & (w.abs() > c)
+    back = torch.sign(w) * c * (h - w.abs()) / torch.where(period > 0, h - c, torch.ones_like(h))
+    return torch.where(fold, back, w)
 
 
 def swimmer_metadata(swimmer, *, cx: float, cu: float) -> dict[str, Any]:
@@ -236,31 +265,35 @@ class TrajectoryLibrary:
                     )
 
     # ------------------------------------------------------------------ queries
-    def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = "wrapped"):
+    def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = DEFAULT_METRIC):
         """``z − z_j`` as the policy and the value model see it: ``z (..., nz)`` and
-        indices ``j (...)`` -> ``(..., nz)``, wrapped (:func:`wrapped_difference`) unless
-        ``metric="raw"``."""
+        indices ``j (...)`` -> ``(..., nz)``: wrapped (:func:`wrapped_difference`), plain
+        under ``metric="raw"``, folded (:func:`folded_difference`) under ``"folded"``."""
         check_metric(metric)
         zj = self.z[j]
         if metric == "raw":
             return z - zj
+        if metric == "folded":
+            return folded_difference(z, zj, self.period)
         return wrapped_difference(z, zj, self.period)
 
-    def predict_value(self, z: torch.Tensor, j: torch.Tensor, metric: str = "wrapped"):
+    def predict_value(self, z: torch.Tensor, j: torch.Tensor,
+                      metric: str = DEFAULT_METRIC):
         """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` with ``dz`` = :meth:`difference`:
         ``z (..., nz)``, ``j (...)`` -> ``(...,)``."""
         dz = self.difference(z, j, metric)
         quad = (dz[..., None, :] @ self.Vzz[j] @ dz[..., :, None])[..., 0, 0]
         return self.V0[j] + (self.Vz[j] * dz).sum(-1) + 0.5 * quad
 
-    def nearest(self, zq: torch.Tensor, method: str = "auto", *, metric: str = "wrapped",
+    def nearest(self, zq: torch.Tensor, method: str = "auto", *, metric: str = DEFAULT_METRIC,
                 k: int = 1) -> torch.Tensor:
         """Indices of the nearest stored points: ``zq (..., nz)`` -> ``(...,)`` long.
 
         method: ``"brute"`` (batched distances), ``"kdtree"`` (scipy's cKDTree with
         sliding-midpoint splits, built once per library and metric; periodic coordinates
         through its ``boxsize``), or ``"auto"`` (brute for small libraries).
-        metric: ``"wrapped"`` or ``"raw"`` (module docstring), weighted by ``scale``.
+        metric: ``"wrapped"``, ``"raw"`` or ``"folded"`` (module docstring; ``"folded"``
+            searches as ``"wrapped"`` does), weighted by ``scale``.
         k: 1, the nearest point; ``k > 1``: among the ``k`` nearest (fewer if the library
         is smaller), the point whose value model (:meth:`predict_value`) is highest at ``zq``.
         Both methods are exact; ties resolve to the lower index in ``brute``.
@@ -277,10 +310,11 @@ class TrajectoryLibrary:
         k = min(int(k), len(self))
         if method == "auto":
             method = "brute" if len(self) <= _BRUTE_FORCE_MAX else "kdtree"
+        search = "wrapped" if metric == "folded" else metric  # the same distances
         if method == "brute":
-            idx = self._nearest_brute(q, metric, k)
+            idx = self._nearest_brute(q, search, k)
         elif method == "kdtree":
-            idx = self._nearest_kdtree(q, metric, k)
+            idx = self._nearest_kdtree(q, search, k)
         else:
             raise ValueError(f"method must be 'auto', 'brute' or 'kdtree', got {method!r}")
         if k > 1:  # (Q, k) candidates, nearest first: keep the highest predicted value

@@ -20,9 +20,11 @@ from test_library import make_library, nearest_loop, periodic_distance2
 from experiments.config import LIBRARY_METRICS, ConfigError, EvaluateConfig
 from rhddp.controller import LibraryController
 from rhddp.library import (
+    FOLD_FROM,
     METRICS,
     TrajectoryLibrary,
     angle_period,
+    folded_difference,
     swimmer_metadata,
     wrapped_difference,
 )
@@ -273,6 +275,66 @@ def test_k_nearest_picks_the_highest_predicted_value(method):
     assert [lib.nearest(z, method, metric="raw", k=k).item() for k in (1, 2, 3)] == [0, 1, 1]
 
 
+# ---------------------------------------------------------------------- the folded metric
+def test_folded_difference_against_hand_worked_values():
+    pi, c = math.pi, FOLD_FROM * math.pi
+    d = torch.tensor([0.5, -c, 0.5 * (c + pi), -0.5 * (c + pi), pi, -pi + 1e-9,
+                      0.5 + 3 * TWO_PI, 7.0], dtype=F64)
+    period = torch.tensor([TWO_PI] * 7 + [0.0], dtype=F64)
+    f = folded_difference(d, torch.zeros_like(d), period)
+    # inside the fold: the wrapped value; halfway from c to π: c / 2; at a half turn: 0;
+    # 3 turns and 0.5 wraps to 0.5; a coordinate without a period is the plain difference
+    expect = [0.5, -c, 0.5 * c, -0.5 * c, 0.0, 0.0, 0.5, 7.0]
+    torch.testing.assert_close(f, torch.tensor(expect, dtype=F64), rtol=0, atol=1e-8)
+    # against the formula, on random pairs, and periodic in a
+    g = _gen(3)
+    a = 10 * torch.randn(400, generator=g, dtype=F64)
+    b = 10 * torch.randn(400, generator=g, dtype=F64)
+    w = torch.tensor([math.remainder(x, TWO_PI) for x in (a - b).tolist()], dtype=F64)
+    ref = torch.where(w.abs() <= c, w, torch.sign(w) * c * (pi - w.abs()) / (pi - c))
+    torch.testing.assert_close(folded_difference(a, b, TWO_PI), ref, rtol=0, atol=1e-12)
+    torch.testing.assert_close(folded_difference(a + 2 * TWO_PI, b, TWO_PI), ref, rtol=0,
+                               atol=1e-11)
+    assert float(folded_difference(a, b, TWO_PI).abs().max()) <= c + 1e-12
+    for bad in (0.0, 1.0, -0.5):
+        with pytest.raises(ValueError, match=f"got {bad!r}"):
+            folded_difference(a, b, TWO_PI, bad)
+
+
+def test_folded_controller_is_the_wrapped_one_near_a_point_and_continuous_at_half_a_turn():
+    d = 5
+    lib = coiled_library(d)
+    g = _gen(5)
+    j = torch.randint(0, len(lib), (30,), generator=g)
+    z = lib.z[j] + 0.02 * torch.randn(30, lib.z.shape[1], generator=g, dtype=F64)
+    wrapped = LibraryController(lib, metric="wrapped")
+    folded = LibraryController(lib)  # the default
+    near, near_f = wrapped(z), folded(z)
+    assert torch.equal(near_f.index, near.index)  # the same search
+    torch.testing.assert_close(near_f.u, near.u, rtol=0, atol=1e-12)  # within the fold
+    # a 2π twin gets the same control
+    twin = z.clone()
+    rel = internal_slices(d)["REL_ANG"].start
+    twin[:, rel + 2] -= TWO_PI
+    torch.testing.assert_close(folded(twin).u, near_f.u, rtol=1e-10, atol=1e-10)
+    # either side of half a turn from one stored point: the wrapped policy jumps by
+    # 2π K_j e_i (almost), the folded one does not move
+    one = lib.subset([int(lib.trajectory[0])])
+    zj = one.z[:1].clone()
+    for i in range(d - 1):
+        lo, hi = zj.clone(), zj.clone()
+        lo[0, rel + i] += math.pi - 1e-7
+        hi[0, rel + i] += math.pi + 1e-7
+        idx = torch.zeros(1, dtype=torch.long)  # the policy of point 0 on both sides
+        jump = (one.K[idx] @ (one.difference(hi, idx, "wrapped")
+                              - one.difference(lo, idx, "wrapped"))[..., None])[..., 0]
+        torch.testing.assert_close(jump[0], -TWO_PI * one.K[0, :, rel + i], rtol=1e-6,
+                                   atol=1e-6)
+        f_lo, f_hi = one.difference(lo, idx, "folded"), one.difference(hi, idx, "folded")
+        torch.testing.assert_close(f_hi, f_lo, rtol=0, atol=1e-6)
+        assert float(f_hi[0, rel + i].abs()) < 1e-6
+
+
 # ---------------------------------------------------------------------- validation, config
 def test_bad_metric_or_k_is_a_clear_error():
     lib = make_library(points=10)
@@ -290,9 +352,10 @@ def test_bad_metric_or_k_is_a_clear_error():
 
 
 def test_evaluate_config_metric_and_k():
-    assert LIBRARY_METRICS == METRICS and EvaluateConfig().metric == METRICS[0] == "wrapped"
+    assert LIBRARY_METRICS == METRICS and EvaluateConfig().metric == METRICS[0] == "folded"
     assert EvaluateConfig().k == 1
     assert EvaluateConfig(metric="raw", k=5).k == 5
+    assert EvaluateConfig(metric="folded").metric == "folded"
     with pytest.raises(ConfigError, match="evaluate.metric.*'euclid'"):
         EvaluateConfig(metric="euclid")
     with pytest.raises(ConfigError, match="evaluate.k.*got 0"):
