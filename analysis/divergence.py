@@ -192,6 +192,7 @@ for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
 fold_rows = [f"| links | limits | library | diverged, {main_metric} | diverged, wrapped | "
              f"reached, {main_metric} | reached, wrapped |", "|---:|---|---:|---:|---:|---:|---:|"]
 fold_summary = {}
+SHORT = {"none": "none", "angular velocity 2 rad/s": "angvel", "torque 10 N m": "torque"}
 if fold_cmp is not None:
     for _, r in fold_cmp.sort_values(by).iterrows():
         fold_rows.append(f"| {r.n_links} | {r.limits} | {r.library_size} | {r.k}/{r.n} | "
@@ -199,14 +200,14 @@ if fold_cmp is not None:
                          f"{pct(r.reached_wrapped)}% |")
     for (d, lim), g in fold_cmp.groupby(["n_links", "limits"]):
         g21 = g[g.library_size == 21]
-        fold_summary.setdefault(int(d), {})[lim] = {
+        fold_summary.setdefault(int(d), {})[SHORT.get(lim, lim)] = {
             "diverged": int(g.k.sum()), "diverged_wrapped": int(g.k_wrapped.sum()),
             "episodes": int(g.n.sum()),
             "diverged_21": int(g21.k.sum()), "diverged_21_wrapped": int(g21.k_wrapped.sum()),
             "reached_21": float(g21.reached.mean()),
             "reached_21_wrapped": float(g21.reached_wrapped.mean())}
     for lim, g in fold_cmp.groupby("limits"):
-        fold_summary.setdefault("all", {})[lim] = {
+        fold_summary.setdefault("all", {})[SHORT.get(lim, lim)] = {
             "diverged": int(g.k.sum()), "diverged_wrapped": int(g.k_wrapped.sum()),
             "episodes": int(g.n.sum())}
 
@@ -248,6 +249,9 @@ by_limit = {}
 for lim, g in table[table.limits != "none"].groupby("limits"):
     by_limit[lim] = {"diverged": int(g.k.sum()), "episodes": int(g.n.sum()),
                      "verdict": "agrees" if int(g.k.sum()) == 0 else "differs"}
+av21 = table[(table.limits == "angular velocity 2 rad/s") & (table.library_size == 21)]
+angvel_21 = ({"diverged": int(av21.k.sum()), "episodes": int(av21.n.sum()),
+              "target": "met" if int(av21.k.sum()) == 0 else "not met"} if len(av21) else {})
 raw_vs = {int(d): {"raw": float(g.fraction_raw.max()), "wrapped": float(g.fraction_wrapped.max())}
           for d, g in metric_cmp.groupby("n_links")}
 weights = study.read_weights(args.data)
@@ -291,7 +295,7 @@ summary = {
     "metric_md": "\n".join(metric_rows), "raw_vs_wrapped_max": raw_vs,
     "main_metric": main_metric, "fold_md": "\n".join(fold_rows), "fold": fold_summary,
     "weights_md": "\n".join(weight_rows), "weights": weight_summary,
-    "angvel": by_limit.get("angular velocity 2 rad/s", {}),
+    "angvel": by_limit.get("angular velocity 2 rad/s", {}), "angvel_21": angvel_21,
     "torque": by_limit.get("torque 10 N m", {}),
     "integrator": integrator,
     "reasons_md": "\n".join(f"- {r}" for r in reason_lines) or "- none",

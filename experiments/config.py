@@ -293,8 +293,8 @@ class EvaluateConfig:
     metric: the controller's nearest-neighbour metric, ``folded`` (default: relative angles
     modulo 2π in the search, and their differences folded back to 0 at half a turn in the
     policy and the value model), ``wrapped`` (modulo 2π everywhere) or ``raw`` (the paper's
-    plain differences), see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of nearest points
-    among which the controller takes the one of highest predicted value.
+    plain differences), see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of
+    nearest points among which the controller takes the one of highest predicted value.
     """
 
     episodes: int = 16

@@ -51,3 +51,34 @@ def test_variant_libraries_change_only_the_angle_part_of_dz():
     q = z + 0.01
     assert torch.equal(variant_library(lib, "clipped", 0.5).nearest(q, metric="wrapped"),
                        lib.nearest(q, metric="wrapped"))
+
+
+def test_the_results_page_quotes_the_fold_check_files():
+    """The table of docs/results.md's fold paragraph against the JSON files it links."""
+    import json
+    import re
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    runs = {}
+    for name in ("fold_check_d10_s0.json", "fold_check_d10_s0_base.json"):
+        runs.update(json.loads((repo / "docs" / "results" / name).read_text())["variants"])
+    rows = {"wrapped": "wrapped", "folded from 0.75π": "folded:0.75",
+            "folded from 0.6π (the default)": "folded:0.6", "folded from 0.5π": "folded:0.5",
+            "clipped at ±0.5π": "clipped:0.5"}
+    page = (repo / "docs" / "results.md").read_text()
+    seen = 0
+    for line in page.splitlines():
+        m = re.match(r"\s*\| (.+?) \| (\d+) \| (\d+) \| ([\d.]+) % \|$", line)
+        if not m:
+            continue
+        label = next((v for k, v in rows.items() if m.group(1).startswith(k)), None)
+        if label is None:
+            continue
+        r = runs[label]
+        assert int(m.group(2)) == r["none"]["diverged"], line
+        assert int(m.group(3)) == r["angular velocity 2 rad/s"]["diverged"], line
+        assert float(m.group(4)) == round(100 * r["none"]["by_size"]["21"]["reached_fraction"],
+                                          1), line
+        seen += 1
+    assert seen == len(rows)
