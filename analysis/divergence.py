@@ -70,7 +70,7 @@ table = fractions(main, by)
 blow = fractions(main, by, "blow_up")
 per_base = fractions(main[main.limits == "none"], ["n_links", "base", "library_size"])
 # the study's metric against the wrapped one, on the same libraries and episodes
-fold_cmp = (fractions(main, by).merge(fractions(wrapped, by), on=by, suffixes=("", "_wrapped"))
+fold_cmp = (table.merge(fractions(wrapped, by), on=by, suffixes=("", "_wrapped"))
             if main_metric != "wrapped" else None)
 raw = df[(df.metric == "raw") & (df.limits == "none")]
 ahead = wrapped[(wrapped.limits == "none") & (wrapped.base == "ahead")]
@@ -192,7 +192,7 @@ for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
 fold_rows = [f"| links | limits | library | diverged, {main_metric} | diverged, wrapped | "
              f"reached, {main_metric} | reached, wrapped |", "|---:|---|---:|---:|---:|---:|---:|"]
 fold_summary = {}
-SHORT = {"none": "none", "angular velocity 2 rad/s": "angvel", "torque 10 N m": "torque"}
+SHORT = dict(zip((lim[0] for lim in study.LIMITS), ("none", "angvel", "torque"), strict=True))
 if fold_cmp is not None:
     for _, r in fold_cmp.sort_values(by).iterrows():
         fold_rows.append(f"| {r.n_links} | {r.limits} | {r.library_size} | {r.k}/{r.n} | "
@@ -249,9 +249,11 @@ by_limit = {}
 for lim, g in table[table.limits != "none"].groupby("limits"):
     by_limit[lim] = {"diverged": int(g.k.sum()), "episodes": int(g.n.sum()),
                      "verdict": "agrees" if int(g.k.sum()) == 0 else "differs"}
-av21 = table[(table.limits == "angular velocity 2 rad/s") & (table.library_size == 21)]
-angvel_21 = ({"diverged": int(av21.k.sum()), "episodes": int(av21.n.sum()),
-              "target": "met" if int(av21.k.sum()) == 0 else "not met"} if len(av21) else {})
+has21 = [v for v in per_links.values() if v["angvel_diverged_21"] is not None]
+angvel_21 = ({"diverged": sum(v["angvel_diverged_21"] for v in has21),
+              "episodes": sum(v["angvel_episodes_21"] for v in has21)} if has21 else {})
+if angvel_21:
+    angvel_21["target"] = "met" if angvel_21["diverged"] == 0 else "not met"
 raw_vs = {int(d): {"raw": float(g.fraction_raw.max()), "wrapped": float(g.fraction_wrapped.max())}
           for d, g in metric_cmp.groupby("n_links")}
 weights = study.read_weights(args.data)

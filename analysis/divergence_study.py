@@ -140,16 +140,8 @@ QUICK = Study(links=(3, 5), seeds=(0, 1), sizes=(1, 6, 21), receding_steps=80, e
 MAIN = Study(refine=True, metrics=("folded", "wrapped"))
 
 
-#: ``evaluate.metric`` of :func:`_spec`: the metric of the diagnostics built on it
-#: (:mod:`analysis.jump_crossings`, :mod:`analysis.limited_library`,
-#: :mod:`analysis.refine_check`, :mod:`analysis.branch_check`, :mod:`analysis.online_ceiling`),
-#: whose files in docs/results were measured with it; the study passes its own ``metrics``.
-DIAGNOSTIC_METRIC = "wrapped"
-
-
 def _spec(study: Study, d: int):
-    """The pipeline's divergence-study config for ``d`` links with the study's episodes
-    (``evaluate.metric``: :data:`DIAGNOSTIC_METRIC`)."""
+    """The pipeline's divergence-study config for ``d`` links with the study's episodes."""
     from analysis.jobs import compose_config
     from experiments.config import validate
 
@@ -158,7 +150,7 @@ def _spec(study: Study, d: int):
         f"receding.horizon={study.horizon}", f"receding.steps={study.receding_steps}",
         f"evaluate.episodes={study.episodes}", f"evaluate.steps={study.episode_steps}",
         f"targets.jump_steps=[{','.join(map(str, study.jump_steps))}]",
-        "evaluate.library_file=unused.npz", f"evaluate.metric={DIAGNOSTIC_METRIC}"])
+        "evaluate.library_file=unused.npz"])
     return validate(cfg)
 
 
@@ -362,11 +354,12 @@ def run_one(study: Study, d: int, seed: int, cache: Path | None = None) -> pd.Da
         t_build += t_ref
         for size in study.sizes:
             lib = lib_all.subset([bi, *extras(study, size)])
-            metrics = [*study.metrics] + (["raw"] if study.raw_metric and base == "ahead"
-                                          and "raw" not in study.metrics else [])
-            for metric in metrics:
+            # the raw-metric check: base ahead, no limits (unless a study metric already)
+            check = (["raw"] if study.raw_metric and base == "ahead"
+                     and "raw" not in study.metrics else [])
+            for metric in (*study.metrics, *check):
                 for label, torque, angvel in LIMITS:
-                    if metric == "raw" and label != "none" and "raw" not in study.metrics:
+                    if metric in check and label != "none":
                         continue
                     lim = (label, torque, angvel)
                     std = _episodes(spec, sw, lib, lim, metric)

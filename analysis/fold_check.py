@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
             for s in r["by_size"].values():
                 s["reached_fraction"] = round(s.pop("reached") / s["episodes"], 4)
     text = json.dumps({"links": a.links, "seed": a.seed, "fold_from_default": FOLD_FROM,
-                       "limit": "angular velocity 2 rad/s", "variants": res}, indent=1)
+                       "limit": limits[1][0], "variants": res}, indent=1)
     print(text)
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)

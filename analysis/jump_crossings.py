@@ -62,10 +62,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--angular-velocity", type=float, default=None,
                     help="the joint angular-velocity limit in rad/s (default: the study's, "
                          "2 rad/s)")
-    ap.add_argument("--metric", choices=["folded", "wrapped", "raw"], default=None,
-                    help="the controller's metric (default: the study diagnostics' "
-                         "DIAGNOSTIC_METRIC, wrapped, that the JSON files in docs/results "
-                         "were measured with)")
+    ap.add_argument("--metric", choices=["folded", "wrapped", "raw"], default="wrapped",
+                    help="the controller's metric (default: wrapped, the one the JSON files "
+                         "in docs/results were measured with)")
     a = ap.parse_args(argv)
     if a.substeps < 1:
         ap.error(f"--substeps must be >= 1, got {a.substeps}")
@@ -74,9 +73,8 @@ def main(argv: list[str] | None = None) -> None:
     a.cache.mkdir(parents=True, exist_ok=True)
     pool = pooled(study, a.links, a.seed, a.cache)
     sw, spec = pool[:2]
-    if a.metric is not None:
-        spec = dataclasses.replace(spec, evaluate=dataclasses.replace(spec.evaluate,
-                                                                      metric=a.metric))
+    spec = dataclasses.replace(spec, evaluate=dataclasses.replace(spec.evaluate,
+                                                                  metric=a.metric))
     _, torque, angvel = next(lim for lim in LIMITS if lim[0].startswith("angular"))
     if a.angular_velocity is not None:
         if not a.angular_velocity > 0:

@@ -29,7 +29,7 @@ from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPStatus
-from rhddp.library import TrajectoryLibrary
+from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
 from rhddp.receding import STATIONARY_TORQUE, RecedingResult, build_library, concat_results
 from rhddp.refine import refine_library
 from rhddp.reward import swimmer_reward
@@ -253,7 +253,7 @@ class Evaluation:
 
 
 def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
-                  metric: str = "folded") -> np.ndarray:
+                  metric: str = DEFAULT_METRIC) -> np.ndarray:
     """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``
     (:meth:`TrajectoryLibrary.predict_value`, ``dz`` measured in the controller's metric)."""
     ok = index >= 0

@@ -4,6 +4,7 @@ each variant's ``dz`` against hand-worked values, and bad variants named in the 
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 import torch
@@ -21,7 +22,7 @@ def test_parse_variant_accepts_the_three_kinds_and_names_a_bad_one():
     assert parse_variant("folded:0.6") == ("folded", 0.6)
     assert parse_variant("clipped:0.25") == ("clipped", 0.25)
     for bad in ("folded", "wrapped:0.5", "sine:0.5", "folded:x", "clipped:1.5", "folded:0"):
-        with pytest.raises(ValueError, match=repr(bad).replace("(", r"\(")):
+        with pytest.raises(ValueError, match=re.escape(repr(bad))):
             parse_variant(bad)
 
 
@@ -56,7 +57,6 @@ def test_variant_libraries_change_only_the_angle_part_of_dz():
 def test_the_results_page_quotes_the_fold_check_files():
     """The table of docs/results.md's fold paragraph against the JSON files it links."""
     import json
-    import re
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[1]
