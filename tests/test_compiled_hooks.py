@@ -3,8 +3,10 @@
 ``SwimmerTask.policy_rollout`` (the line search's closed-loop rollouts) and
 ``SwimmerTask.cloud_samples`` (the collocation cloud) are optional Problem hooks; with them
 disabled the solver steps the problem through ``step`` and ``reward``. Both routes must give the
-same numbers: the cloud bitwise (the same float operations), the rollouts to rounding (the
-feedback term is summed in another order than torch's baddbmm).
+same numbers: the cloud's rewards and the next states of the points the kernel steps bitwise
+(the same float operations), the points that follow from them by the target-affine shortcut
+(``hooks.target_affine_expansion``) and the rollouts to rounding (another order of the same
+sums).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import contextlib
 from unittest import mock
 
+import numpy as np
 import pytest
 import torch
 
@@ -19,7 +22,7 @@ from rhddp.ddp import DDPSettings, solve
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel
 from rhddp.receding import base_task
-from rhddp.swimmer import Swimmer
+from rhddp.swimmer import Swimmer, hooks
 from rhddp.swimmer.task import SwimmerTask
 
 
@@ -98,8 +101,43 @@ def test_cloud_samples_equal_the_generic_cloud_bitwise(coords, n_links, batch, p
     fused = CollocationModel(task, X, U, cloud)
     with _generic("cloud_samples"):
         ref = CollocationModel(task, X, U, cloud)
-    for name in ("dY", "dr", "r", "finite_t"):
+    for name in ("dr", "r", "finite_t"):
         assert torch.equal(getattr(fused, name), getattr(ref, name)), name
+    computed, source, shift = hooks.target_affine_expansion(cloud.offsets.numpy())
+    stepped = torch.from_numpy(computed)
+    assert torch.equal(fused.dY[:, :, stepped], ref.dY[:, :, stepped])
+    # the others: the same numbers up to the rounding of one more addition
+    err = (fused.dY - ref.dY).abs().max()
+    assert 0.0 < err <= 8 * torch.finfo(torch.float64).eps * (1.0 + ref.dY.abs().max()), err
+
+
+@pytest.mark.parametrize("coords", ["internal", "absolute"])
+def test_target_affine_points_follow_their_source(coords):
+    """Which points of a cloud are stepped: those whose offset differs from another's only in
+    the first two entries (the target, or the position) follow from it; a cloud without such
+    pairs is stepped in full, bitwise as without the shortcut."""
+    task, X, U, _ = _problem(10, coords, 1, seed=4)
+    n, m = X.shape[-1], U.shape[-1]
+    offs = CollocationCloud(n, m, scale=1e-3).offsets.numpy()
+    computed, source, shift = hooks.target_affine_expansion(offs)
+    nz = n + m  # 32 internal, 33 absolute
+    # ±e_p (4), e_p0 + e_p1 and e_p + e_j (j > 1) follow: 65 of 561 internal points
+    assert len(computed) == len(offs) - (4 + 1 + 2 * (nz - 2))
+    for i in range(len(offs)):
+        j = computed[source[i]]
+        assert (offs[i, 2:] == offs[j, 2:]).all() and offs[j, :2].tolist() == [0.0, 0.0] or i == j
+        assert shift[i].tolist() == (offs[i, :2] - offs[j, :2]).tolist()
+    kernel = task.swimmer._kernel
+    internal = coords == "internal"
+    args = (X.numpy(), U.numpy())
+    full = kernel.cloud_residuals(*args, offs, internal=internal)
+    short = kernel.cloud_residuals(*args, offs, internal=internal,
+                                   expand=(computed, source, shift))
+    np.testing.assert_allclose(short, full, rtol=0, atol=1e-14)
+    # a cloud in general position has no such pairs
+    g = np.random.default_rng(0)
+    generic = 1e-3 * g.standard_normal((600, n + m))
+    assert hooks.target_affine_expansion(generic) is None
 
 
 def test_cloud_samples_float32_and_non_finite_steps():
@@ -114,7 +152,10 @@ def test_cloud_samples_float32_and_non_finite_steps():
     assert torch.equal(fused.finite_t, ref.finite_t)
     assert not bool(fused.finite_t[1, 4]) and int((~fused.finite_t).sum()) == 1
     good = fused.finite_t
-    assert torch.equal(fused.dY[good], ref.dY[good])
+    stepped = torch.from_numpy(hooks.target_affine_expansion(cloud.offsets.numpy())[0])
+    assert torch.equal(fused.dY[:, :, stepped][good], ref.dY[:, :, stepped][good])
+    err = (fused.dY[good] - ref.dY[good]).abs().max()
+    assert err <= 8 * torch.finfo(torch.float32).eps * (1.0 + ref.dY[good].abs().max()), err
 
 
 @pytest.mark.parametrize("q_model", ["collocation", "derivatives"])

@@ -159,6 +159,7 @@ def test_partial_rebuilds_equal_full_rebuilds(builds):
         step, reward, final_reward = task.step, task.reward, task.final_reward
         reward_derivatives = task.reward_derivatives
         final_reward_derivatives = task.final_reward_derivatives
+        cloud_samples = task.cloud_samples  # the same cloud (its shortcut rounds differently)
 
     builds.clear()
     full = solve(NoTake(), x, U0, st)

@@ -80,9 +80,9 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
 
 
 @pytest.mark.parametrize("internal", [False, True])
-@pytest.mark.parametrize("n_links,batch", [(3, 7), (5, 7), (10, 3)])
+@pytest.mark.parametrize("n_links,batch", [(3, 12), (5, 9), (10, 5)])
 def test_blocked_complex_step_jacobians(n_links, batch, internal):
-    """The blocked complex-step Jacobians (B (n+m) perturbed copies, 64 per block, blocks not
+    """The blocked complex-step Jacobians (B (n+m) perturbed copies, 128 per block, blocks not
     aligned with samples) equal the per-sample complex-step kernel and torch's jacfwd."""
     from rhddp.swimmer.kernel import _chunks, _jac_batch
 

@@ -65,6 +65,69 @@ def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets:
     p = offsets.shape[0]
     if not _compiled_batch(swimmer, B * (N1 - 1) * p, X, U, offsets):
         return None
-    dY = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), _numpy(offsets),
-                                         internal=internal)
+    offs = _numpy(offsets)
+    dY = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
+                                         expand=target_affine_expansion(offs))
     return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
+
+
+_EXPANSIONS: dict[bytes, tuple | None] = {}
+
+
+def target_affine_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Which points of a cloud ``offs (p, n+m)`` the kernel must step, and how the others
+    follow (docs/design.md §4, "Target-affine samples"), or None when none follows.
+
+    A point whose offset differs from another point's only in the first two entries (the
+    target in internal states, the position in absolute ones) follows from it: those entries
+    enter one step affinely (a rotation and a shift for internal states, a shift for absolute
+    ones) and no other entry depends on them. The minimal cloud of a 10-link swimmer has 65
+    such points of 561 (the ``±e_p`` and ``e_p + e_j`` of the two target entries). Returns
+    ``(computed (pc,), source (p,), shift (p, 2))``: the points to step; for each point, the
+    index into ``computed`` of the point it is taken from (itself for a computed one) and the
+    difference of their first two entries. Cached by the offsets' bytes.
+    """
+    key = offs.tobytes() + bytes(str(offs.shape), "ascii") + bytes(str(offs.dtype), "ascii")
+    if key in _EXPANSIONS:
+        return _EXPANSIONS[key]
+    base: dict[bytes, int] = {}
+    for i, row in enumerate(offs):  # the points with zero target entries, by their rest
+        if row[0] == 0.0 and row[1] == 0.0:
+            base.setdefault((row[2:] + 0.0).tobytes(), i)  # + 0.0: -0.0 is 0.0
+    src = np.arange(len(offs))
+    for i, row in enumerate(offs):
+        j = base.get((row[2:] + 0.0).tobytes())
+        if j is not None and j != i:
+            src[i] = j
+    out = None
+    if (src != np.arange(len(offs))).any():
+        computed = np.flatnonzero(src == np.arange(len(offs)))
+        position = np.full(len(offs), -1, dtype=np.int64)
+        position[computed] = np.arange(len(computed))
+        source = position[src]
+        shift = np.ascontiguousarray(offs[:, :2] - offs[src, :2], dtype=np.float64)
+        out = (computed, source, shift)
+    if len(_EXPANSIONS) >= 16:
+        _EXPANSIONS.clear()
+    _EXPANSIONS[key] = out
+    return out
+
+
+_DISTINCT: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
+
+
+def distinct_rows(offsets: torch.Tensor, columns: tuple[int, ...]
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The distinct rows of ``offsets[:, columns]`` and, for each row of ``offsets``, the index
+    of its distinct row: ``(rows (q, len(columns)), inverse (p,))``, cached by the offsets'
+    values. A quantity that depends only on those columns (the reward on the target entries
+    and the torques) is then computed once per distinct row, with the same arithmetic."""
+    key = (offsets.numpy().tobytes(), tuple(offsets.shape), str(offsets.dtype), columns)
+    hit = _DISTINCT.get(key)
+    if hit is None:
+        sub = offsets[:, list(columns)] + 0.0  # -0.0 is 0.0
+        rows, inverse = torch.unique(sub, dim=0, return_inverse=True)
+        if len(_DISTINCT) >= 16:
+            _DISTINCT.clear()
+        hit = _DISTINCT[key] = (rows, inverse)
+    return hit

@@ -4,7 +4,7 @@ Why a second implementation: an eager PyTorch step of the 10-link swimmer is ~19
 operations, so it costs milliseconds even for one swimmer, and the DDP line search and the
 collocation clouds call it thousands of times. These kernels do one swimmer at a time in
 compiled loops over the batch (threads over chunks of the batch), or, for batches of 10 and
-more, in SIMD blocks of 64 samples (see the blocked kernels below).
+more, in SIMD blocks of 128 samples (see the blocked kernels below).
 
 The kernels are generic in the number type: called with ``complex128`` arrays they propagate a
 complex perturbation, which gives *complex-step* derivatives, exact to rounding error
@@ -443,15 +443,32 @@ class Kernel:
         return Xout, Uout
 
     def cloud_residuals(self, X: np.ndarray, U: np.ndarray, offs: np.ndarray,
-                        internal: bool = False) -> np.ndarray:
+                        internal: bool = False, expand: tuple | None = None) -> np.ndarray:
         """``[1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]`` as ``(B N p, 1+n)`` (see
-        :func:`_cloud_range`) for contiguous arrays of one float dtype."""
+        :func:`_cloud_range`) for contiguous arrays of one float dtype.
+
+        ``expand = (computed, source, shift)``: step only the points ``offs[computed]`` and take
+        the others from them (:func:`_cloud_expand`), exact up to rounding because the target
+        entries (internal) or positions (absolute) enter the step affinely."""
         t = X.dtype.type
         B, N1, n = X.shape
-        S = B * (N1 - 1) * offs.shape[0]
+        G = B * (N1 - 1)
+        if expand is not None:
+            computed, source, shift = expand
+            offs_c = np.ascontiguousarray(offs[computed])
+            S = G * offs_c.shape[0]
+            dYc = np.empty((S, 1 + n), dtype=X.dtype)
+            CS = np.empty((S, 2), dtype=X.dtype)
+            args = (X, U, offs_c, self.params[t], self.mu[t], t(self.total_mass),
+                    t(self.sub_dt), self.substeps, internal, dYc, CS)
+            _over_samples(_cloud_range, _cloud_batch, args, S)
+            dY = np.empty((G * offs.shape[0], 1 + n), dtype=X.dtype)
+            _cloud_expand(dYc, CS, source, shift.astype(X.dtype), dY)
+            return dY
+        S = G * offs.shape[0]
         dY = np.empty((S, 1 + n), dtype=X.dtype)
         args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
-                self.substeps, internal, dY)
+                self.substeps, internal, dY, np.empty((0, 2), dtype=X.dtype))
         _over_samples(_cloud_range, _cloud_batch, args, S)
         return dY
 
@@ -474,7 +491,7 @@ class Kernel:
         Xn = np.empty((B, n))
         args = (X, U, self.params[np.float64], self.mu[np.float64], self.total_mass, self.sub_dt,
                 self.substeps, 1e-30, Fxu, Xn, internal)
-        if B * D >= _BLOCK:  # blocked: the B (n+m) perturbed copies, 64 at a time
+        if B * D >= _BLOCK:  # blocked: the B (n+m) perturbed copies, a block at a time
             n_blocks = -(-(B * D) // _BLOCK)
             threads = _threads() if B * D >= 4 * _PARALLEL_MIN_BATCH else 1
             if threads == 1:
@@ -493,7 +510,9 @@ class Kernel:
 # vectorizes (SIMD) — the serial chain recursion and the trigonometry then run on several
 # swimmers per instruction. Used for plain float batches of absolute and internal states; the
 # per-sample kernels above remain for small batches.
-_BLOCK = 64
+#: Samples per block. 128 rather than 64: the 10-link collocation cloud (22,440 samples) ran
+#: 9-13 % faster in thread time, bit-identical, and the 3-link one 10 % (docs/performance.md).
+_BLOCK = 128
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -859,7 +878,7 @@ def _blocked_batch(X, U, P, mu, total_mass, dt, substeps, out, internal, n_chunk
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, c0_, c1_):
     """Complex-step Jacobians in SIMD blocks: the columns ``c0_ <= c < c1_`` of the B (n+m)
-    perturbed copies (sample ``c // (n+m)``, direction ``c % (n+m)``), 64 per block, through
+    perturbed copies (sample ``c // (n+m)``, direction ``c % (n+m)``), ``_BLOCK`` per block, through
     the blocked kernels in complex128. Writes ``Fxu (B, n, n+m)`` and ``Xnext (B, n)``."""
     n = X.shape[1]
     m = U.shape[1]
@@ -953,10 +972,13 @@ def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps
 # Collocation clouds: the samples (x_k + dx_i, u_k + du_i) of every time step, stepped in
 # blocks, written straight into the homogeneous residuals [1, F - x_{k+1}] the Q-model fits.
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, s0, s1):
+def _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, s0, s1):
     """Cloud samples ``s0 <= s < s1`` of ``X (B, N+1, n)``, ``U (B, N, m)``, offsets
     ``offs (p, n+m)``: sample ``s`` is point ``s % p`` of step ``s // p`` (problem-major).
-    Writes ``dY (B N p, 1+n)``."""
+    Writes ``dY (B N p, 1+n)`` and, when ``CS`` has rows, ``CS[s] = (cos, sin)`` of the
+    rotation that maps a change of the sample's target entries ``z[:2]`` to the change of its
+    next state's (:func:`_cloud_expand`): the nose link's new angle for internal states, the
+    identity ``(1, 0)`` for absolute ones (their positions translate)."""
     N, n = X.shape[1] - 1, X.shape[2]
     m = U.shape[2]
     p = offs.shape[0]
@@ -982,12 +1004,44 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, s0, 
             dY[s, 0] = 1.0
             for c in range(n):
                 dY[s, 1 + c] = ob[c, j] - X[b, k + 1, c]
+        if CS.shape[0] > 0:
+            c0 = work[5]
+            for j in range(L):
+                CS[g0 + j, 0] = c0[0, j] if internal else 1.0
+                CS[g0 + j, 1] = c0[1, j] if internal else 0.0
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _cloud_batch(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, n_chunks):
+def _cloud_batch(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, n_chunks):
     """:func:`_cloud_range` over all samples, ``n_chunks`` chunks of whole blocks in
     parallel."""
     for ci in numba.prange(n_chunks):
         a, b = _chunk_span(ci, n_chunks, dY.shape[0])
-        _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, a, b)
+        _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, a, b)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cloud_expand(dYc, CS, source, shift, dY):
+    """The full cloud from its computed points (docs/design.md §4, "Target-affine samples").
+
+    ``dYc (G pc, 1+n)``, ``CS (G pc, 2)``: the computed points of ``G`` steps (pc each);
+    ``source (p,)``: the computed point each point of the cloud is taken from, ``shift (p, 2)``:
+    its target entries minus that point's (zero for the computed points themselves). The next
+    state's target entries are affine in the state's, ``z'[:2] = R(z'_rest) z[:2] + c``, with
+    ``R = [[c, −s], [s, c]]`` from ``CS``; every other entry does not depend on them. Writes
+    ``dY (G p, 1+n)``."""
+    p = source.shape[0]
+    pc = CS.shape[0] // max(1, dY.shape[0] // p)
+    width = dY.shape[1]
+    for g in range(dY.shape[0] // p):
+        for i in range(p):
+            r = g * pc + source[i]
+            o = g * p + i
+            for c in range(width):
+                dY[o, c] = dYc[r, c]
+            d0 = shift[i, 0]
+            d1 = shift[i, 1]
+            if d0 != 0.0 or d1 != 0.0:
+                cs, sn = CS[r, 0], CS[r, 1]
+                dY[o, 1] += cs * d0 - sn * d1
+                dY[o, 2] += sn * d0 + cs * d1

@@ -118,10 +118,15 @@ class SwimmerTask:
         if dY is None:
             return None
         n = X.shape[-1]
+        if self.coordinates == "internal":  # the reward needs only p = z[:2] and u
+            # evaluated once per distinct (p, u) offset of the cloud (78 of the 10-link minimal
+            # cloud's 561 points), each exactly as at its points
+            rows, inverse = hooks.distinct_rows(offsets, (0, 1, *range(n, offsets.shape[1])))
+            p = X[:, :-1, None, :2] + rows[:, :2]
+            r = reward_from_offset(p, U.unsqueeze(2) + rows[:, 2:], cx=self.cx, cu=self.cu,
+                                   form=self.reward_form)
+            return dY, r[:, :, inverse]
         Uc = U.unsqueeze(2) + offsets[:, n:]
-        if self.coordinates == "internal":  # the reward needs only p = z[:2]
-            p = X[:, :-1, None, :2] + offsets[:, :2]
-            return dY, reward_from_offset(p, Uc, cx=self.cx, cu=self.cu, form=self.reward_form)
         return dY, self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
 
     def policy_rollout(self, X: Tensor, U_ff: Tensor, K: Tensor):
