@@ -16,7 +16,8 @@ the online controller against its 50 ms deadline (issue 16).
    wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
    step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
    over 50 ms. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
-   capped ones (``--deadline-caps``, ``warm_iterations`` k), whose applied torques are
+   capped ones (``--deadline-caps``, ``warm_iterations`` k; ``--deadline-warm-mu``: k with
+   ``warm_regularization``), whose applied torques are
    compared with a converged re-solve from the same state and warm start (in one more run of
    the same, deterministic episode, not timed: the reference solves would evict the timed
    steps' data from the caches). The
@@ -158,15 +159,17 @@ def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) 
 
 
 # ---------------------------------------------------------------------- 3. the deadline
-def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool) -> dict:
+def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
+                     warm_mu: bool = False) -> dict:
     """The online episode of module docstring item 3: ``steps`` warm calls of a fresh
-    ``MPCController(warm_iterations=warm)`` after its cold one and the plant's step with that
-    control (untimed), the target moved
+    ``MPCController(warm_iterations=warm)`` (with ``warm_regularization`` when ``warm_mu``)
+    after its cold one and the plant's step with that control (untimed), the target moved
     3 m to the side of the nose before call ``jump``. Returns per-step wall and CPU times
     (ms), sweeps, and with ``compare`` the largest ``|u − u*|`` per step against a converged
     re-solve from the same state and warm start, and ``max |u*|``."""
     sw = Swimmer(d)
-    mpc = MPCController(sw, RecedingSettings(warm_iterations=warm))
+    extra = {"warm_regularization": True} if warm_mu else {}  # a baseline may predate it
+    mpc = MPCController(sw, RecedingSettings(warm_iterations=warm, **extra))
     x, tg = base_task(sw)
     x = sw.step(x, mpc(to_internal(sw, x, tg)).u)  # the cold start and its step, not timed
     converged = dataclasses.replace(mpc.settings.ddp, max_iterations=_CONVERGED)
@@ -205,12 +208,12 @@ def baseline_tree(rev: str) -> Path:
 
 
 def episode_subprocess(tree: Path, args: argparse.Namespace, warm: int,
-                       compare: bool = False) -> dict:
+                       compare: bool = False, warm_mu: bool = False) -> dict:
     """:func:`deadline_episode` in a fresh subprocess of this script that imports ``rhddp``
     from ``tree`` (the baseline's worktree or this checkout), with the same thread settings:
     every row's episodes start from the same state of a new process (heap, caches)."""
     spec = {"d": args.deadline_links, "steps": args.deadline_steps, "jump": args.deadline_jump,
-            "warm": warm, "compare": compare}
+            "warm": warm, "compare": compare, **({"warm_mu": True} if warm_mu else {})}
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, __file__, "--threads", str(args.threads), "--episode-json",
            json.dumps(spec)]
@@ -262,25 +265,27 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
 
 def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     """Item 3 of the module docstring: the rows and their statistics."""
-    variants = [("baseline", _CONVERGED)] if args.baseline else []
-    variants += [("rhddp", _CONVERGED)] + [(f"rhddp, ≤ {k} sweeps", k) for k in args.deadline_caps]
+    variants = [("baseline", _CONVERGED, False)] if args.baseline else []
+    variants += ([("rhddp", _CONVERGED, False)]
+                 + [(f"rhddp, ≤ {k} sweeps", k, False) for k in args.deadline_caps]
+                 + [(f"rhddp, ≤ {k} sweeps, warm mu", k, True) for k in args.deadline_warm_mu])
     here = Path(__file__).resolve().parent.parent
     trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
-             for name, _ in variants}
-    runs: dict[str, list[dict]] = {name: [] for name, _ in variants}
+             for name, _, _ in variants}
+    runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
     for rep in range(args.repeats):
-        for name, warm in variants:  # interleaved, so that a change of load hits all alike
+        for name, warm, warm_mu in variants:  # interleaved: a change of load hits all alike
             t0 = time.perf_counter()
-            out = episode_subprocess(trees[name], args, warm)
+            out = episode_subprocess(trees[name], args, warm, warm_mu=warm_mu)
             runs[name].append(out)
             print(f"  repeat {rep + 1}/{args.repeats} {name}: median "
                   f"{statistics.median(out['wall']):.1f} ms, max {max(out['wall']):.1f} ms "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
     # the capped rows' torques against converged re-solves: the same (deterministic) episode
     # once more, not timed, so that the reference solves do not disturb the timed steps' caches
-    for name, warm in variants:
+    for name, warm, warm_mu in variants:
         if warm < _CONVERGED:
-            ref = episode_subprocess(trees[name], args, warm, compare=True)
+            ref = episode_subprocess(trees[name], args, warm, compare=True, warm_mu=warm_mu)
             if ref["sweeps"] != runs[name][0]["sweeps"]:
                 raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
             runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
@@ -294,7 +299,7 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
              "median / p95 / max (share of the largest converged torque; step of the max) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
-    for name, _ in variants:
+    for name, _, _ in variants:
         row, st = deadline_row(name, runs[name], base)
         lines.append(row)
         stats[name] = st
@@ -451,6 +456,8 @@ def main() -> None:
     ap.add_argument("--deadline-jump", type=int, default=110)
     ap.add_argument("--deadline-caps", type=int, nargs="*", default=[1, 2],
                     help="warm_iterations of the capped rows")
+    ap.add_argument("--deadline-warm-mu", type=int, nargs="*", default=[1],
+                    help="warm_iterations of the capped rows with warm_regularization")
     ap.add_argument("--repeats", type=int, default=2, help="episodes per deadline row")
     ap.add_argument("--baseline-rev", default=BASELINE_REV,
                     help="git revision of the deadline baseline (today's implementation)")

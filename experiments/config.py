@@ -147,7 +147,7 @@ def _check_receding(self: Any) -> None:
 RecedingConfig = schema_of(
     RecedingSettings, "RecedingConfig", check=_check_receding,
     # the cold solve's iterations are solver.max_iterations, the weights reward.cx/cu
-    exclude=("first_iterations", "ddp", "cx", "cu", "reward_form"),
+    exclude=("first_iterations", "ddp", "cx", "cu", "reward_form", "warm_regularization"),
     types={"plan_steps": list[int]}, convert={"plan_steps": tuple},
     doc="""``receding/``: receding-horizon DDP (:class:`rhddp.receding.RecedingSettings`).
 

@@ -134,7 +134,7 @@ def _cold_solve(task, z0: torch.Tensor, U0: torch.Tensor, settings, st: Receding
     J = res.total_reward[still]
     better = alt.total_reward > J + 1e-9 * (1 + J.abs())  # not a rounding-level tie
     rows, keep = still[better], better.nonzero().flatten()
-    for name in ("X", "U", "k", "K", "V0", "Vx", "Vxx", "total_reward"):
+    for name in ("X", "U", "k", "K", "V0", "Vx", "Vxx", "total_reward", "mu"):
         getattr(res, name)[rows] = getattr(alt, name)[keep]
     res.iterations[rows] = res.iterations[rows] + alt.iterations[keep]
     for r, j in zip(rows.tolist(), keep.tolist(), strict=True):
@@ -151,6 +151,15 @@ def plan_in_world(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
     for k in range(U.shape[1]):
         X.append(swimmer.step(X[-1], U[:, k], check=False))
     return torch.stack(X, 1)
+
+
+def warm_mu(res, st: RecedingSettings) -> torch.Tensor | None:
+    """The next warm re-solve's initial ``mu`` (:attr:`RecedingSettings.warm_regularization`):
+    ``res.mu`` where that solve ended damped (``mu > mu_min``), else ``mu_init``; None when
+    the setting is off (the solver's default)."""
+    if not st.warm_regularization:
+        return None
+    return torch.where(res.mu > st.ddp.mu_min, res.mu, torch.full_like(res.mu, st.ddp.mu_init))
 
 
 def shift(U: torch.Tensor) -> torch.Tensor:
@@ -211,10 +220,12 @@ def receding_horizon(
     X[:, 0] = x
     Z[:, 0] = to_internal(swimmer, x, targets, check=False)
     cache = ModelCache()  # the plant is the model: each re-solve reuses N-1 steps of the model
+    mu0 = None
     for t in tqdm(range(T), disable=None if progress is None else not progress,
                   desc="receding horizon", leave=False):
         res = (_cold_solve(task, Z[:, t], U, cold, st, cache) if t == 0 else
-               solve(task, Z[:, t], U, warm, cache=cache))
+               solve(task, Z[:, t], U, warm, cache=cache, mu0=mu0))
+        mu0 = warm_mu(res, st)
         u = apply_limits(res.U[:, 0], Z[:, t], limits, swimmer.n_links)
         Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
         V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]
@@ -425,9 +436,11 @@ class MPCController:
         self.U: torch.Tensor | None = None
         self.last_sweeps: torch.Tensor | None = None
         self.cache = ModelCache()
+        self.mu0: torch.Tensor | None = None
 
     def reset(self) -> None:
         self.U = None
+        self.mu0 = None
         self.cache.clear()
 
     def __call__(self, z: torch.Tensor) -> Control:
@@ -441,8 +454,9 @@ class MPCController:
         # a cold plan that never moves is solved again from seeded noise, as the first step
         # of receding_horizon is (_cold_solve)
         res = (_cold_solve(self.task, z, U, settings, st, self.cache) if cold
-               else solve(self.task, z, U, settings, cache=self.cache))
+               else solve(self.task, z, U, settings, cache=self.cache, mu0=self.mu0))
         self.U = shift(res.U)
+        self.mu0 = warm_mu(res, st)
         self.last_sweeps = res.iterations
         u = apply_limits(res.U[:, 0], z, self.limits, self.swimmer.n_links)
         return Control(u=u, index=torch.full((B,), -1, dtype=torch.long))

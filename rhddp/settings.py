@@ -47,6 +47,13 @@ class RecedingSettings:
     reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
         studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
         config key.
+    warm_regularization: start each warm re-solve's Levenberg–Marquardt ``mu`` where the
+        previous solve ended, for the problems whose previous solve ended damped
+        (``mu > ddp.mu_min``); the others start at ``ddp.mu_init`` as without it. A re-solve
+        that converged ends undamped, so converged re-solves are unchanged; for capped ones
+        (``warm_iterations`` 1-2) after a target jump it saves the climb of ``mu`` from 0 that
+        each step otherwise repeats (6-7 extra backward sweeps, docs/design.md §5). Off by
+        default; not a pipeline config key (the pipeline's libraries re-solve to convergence).
     """
 
     horizon: int = 40
@@ -60,6 +67,7 @@ class RecedingSettings:
     cx: float = _REWARD.cx
     cu: float = _REWARD.cu
     reward_form: str = "paper"
+    warm_regularization: bool = False
 
     def __post_init__(self) -> None:
         for name in ("horizon", "first_iterations", "warm_iterations"):

@@ -256,3 +256,31 @@ def _one(s: Iterate, i: int) -> Iterate:
     t = _iterate()
     t.code = s.code[i : i + 1]
     return t
+
+
+def test_mu0_sets_each_problems_initial_regularization():
+    """``solve(mu0=...)``: each problem's first sweep runs with its own ``mu0`` (the recorded
+    ``mu`` of iteration 0); without it every problem starts at ``settings.mu_init``."""
+    lq = _lq()
+    B, N = 3, 4
+    x0 = torch.randn(B, 3, generator=torch.Generator().manual_seed(1), dtype=F64)
+    U0 = torch.zeros(B, N, 2, dtype=F64)
+    st = DDPSettings(max_iterations=3, mu_init=0.0)
+    mu0 = torch.tensor([0.0, 0.3, 7.0], dtype=F64)
+    res = solve(lq, x0, U0, st, mu0=mu0)
+    assert torch.equal(res.history.mu[0], mu0)
+    assert torch.equal(solve(lq, x0, U0, st).history.mu[0], torch.zeros(B, dtype=F64))
+    # the same problem solved alone from that mu: the batch does not couple problems
+    one = solve(lq, x0[2:], U0[2:], st, mu0=mu0[2:])
+    torch.testing.assert_close(one.U, res.U[2:], rtol=1e-12, atol=1e-12)
+    assert mu0.tolist() == [0.0, 0.3, 7.0]  # not modified in place
+
+
+@pytest.mark.parametrize("bad", [torch.tensor([0.1, 0.2]), torch.tensor([[0.1]]),
+                                 torch.tensor([-1.0]), torch.tensor([float("nan")]), 0.5])
+def test_bad_mu0_is_refused(bad):
+    lq = _lq()
+    with pytest.raises(ValueError, match="mu0"):
+        solve(lq, torch.zeros(1, 3, dtype=F64), torch.zeros(1, 2, 2, dtype=F64),
+              DDPSettings(max_iterations=1), mu0=bad if not isinstance(bad, torch.Tensor)
+              else bad.to(F64))

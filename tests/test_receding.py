@@ -131,6 +131,47 @@ def test_mpc_controller_warm_starts():
     assert mpc.U.shape == (1, 15, 2) and int(mpc.last_sweeps.max()) <= 5
 
 
+def test_warm_regularization_starts_a_re_solve_where_a_damped_one_ended(monkeypatch):
+    """``warm_regularization``: each warm re-solve gets ``mu0 = res.mu`` of the previous
+    solve where that one ended damped (``mu > mu_min``), ``mu_init`` where not; off, ``mu0`` is
+    None. Recorded through the solver calls of a capped MPC episode with a target jump."""
+    import rhddp.receding as receding
+
+    calls = []
+    real = receding.solve
+
+    def recording(*a, **k):
+        res = real(*a, **k)
+        calls.append((k.get("mu0"), res.mu.clone()))
+        return res
+
+    monkeypatch.setattr(receding, "solve", recording)
+    sw = Swimmer(3)
+    x, tg = base_task(sw)
+    out = {}
+    for flag in (False, True):
+        calls.clear()
+        st = RecedingSettings(horizon=15, first_iterations=30, warm_iterations=1,
+                              warm_regularization=flag)
+        mpc, y, us = MPCController(sw, st), x.clone(), []
+        for t in range(12):
+            # the target jumps 3 m behind the nose: the capped re-solves end damped
+            target = tg if t < 6 else sw.nose(y) + torch.tensor([[3.0, 0.0]], dtype=sw.dtype)
+            us.append(mpc(to_internal(sw, y, target)).u)
+            y = sw.step(y, us[-1])
+        warm = calls[-11:]  # the re-solves after the cold one (and its restart)
+        if not flag:
+            assert all(mu0 is None for mu0, _ in warm)
+        else:
+            mu_min = st.ddp.mu_min
+            for (_, before), (mu0, _) in zip(warm[:-1], warm[1:], strict=True):
+                want = torch.where(before > mu_min, before, torch.zeros_like(before))
+                assert torch.equal(mu0, want)
+            assert any(float(before.max()) > mu_min for _, before in warm[:-1])  # exercised
+        out[flag] = torch.cat(us)
+    assert torch.equal(out[False][:1], out[True][:1])  # the cold step is the same
+
+
 def swim_and_stop(n_links: int, target_offset, steps: int, horizon: int = 40):
     """Build a one-trajectory library for the task, then control the swimmer with it."""
     sw = Swimmer(n_links)

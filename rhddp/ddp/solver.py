@@ -74,8 +74,10 @@ class Iterate:
         self.code[mask & (self.code == _RUNNING)] = _CODE[status]
 
 
-def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings) -> Iterate:
-    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped."""
+def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
+                    mu0: Tensor | None = None) -> Iterate:
+    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped. ``mu0``:
+    (B,) initial ``mu`` (default ``st.mu_init``)."""
     B, N, m = U0.shape
     n = x0.shape[-1]
     U = U0.clone()
@@ -90,7 +92,8 @@ def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings) -
     code[~finite] = _CODE[DDPStatus.NON_FINITE]
     return Iterate(
         X=X, U=U, J=J, code=code,
-        mu=torch.full((B,), st.mu_init, dtype=dtype, device=device),
+        mu=(torch.full((B,), st.mu_init, dtype=dtype, device=device) if mu0 is None
+            else _checked_mu0(mu0, B).to(dtype=dtype, device=device).clone()),
         delta=torch.ones(B, dtype=dtype, device=device),
         k=U.new_zeros(B, N, m), K=U.new_zeros(B, N, m, n),
         Vt=U.new_zeros(B, N + 1, 1 + n, 1 + n),
@@ -98,6 +101,15 @@ def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings) -
         dV_full=U.new_zeros(B),
         stale=torch.ones(B, dtype=torch.bool, device=device),
     )
+
+
+def _checked_mu0(mu0, B: int) -> Tensor:
+    if not isinstance(mu0, Tensor) or mu0.shape != (B,):
+        raise ValueError(f"mu0 must be a ({B},) tensor (one initial mu per problem), got "
+                         f"{getattr(mu0, 'shape', type(mu0).__name__)}")
+    if not bool((torch.isfinite(mu0) & (mu0 >= 0)).all()):
+        raise ValueError(f"mu0 must be finite and >= 0, got {mu0.tolist()}")
+    return mu0
 
 
 def increase_regularization(s: Iterate, mask: Tensor, st: DDPSettings) -> None:
@@ -247,13 +259,16 @@ def solve(
     settings: DDPSettings | None = None,
     *,
     cache: ModelCache | None = None,
+    mu0: Tensor | None = None,
 ) -> DDPResult:
     """Maximize ``sum_k r(x_k, u_k) + r_f(x_N)`` for B problems at once by DDP.
 
     x0: (B, n) initial states; U0: (B, N, m) initial actions. Every problem has its own
     ``mu``, line search and status; nothing loops over B. ``cache``: a :class:`ModelCache`
     shared by successive receding-horizon solves of the same problem (optional; the answer is
-    the same up to ``cache.rtol`` effects, only cheaper). Each iteration applies, to every
+    the same up to ``cache.rtol`` effects, only cheaper). ``mu0``: (B,) initial ``mu`` of each
+    problem (default ``settings.mu_init``; e.g. the ``mu`` a previous solve ended with,
+    :attr:`rhddp.receding.RecedingSettings.warm_regularization`). Each iteration applies, to every
     problem still running, these rules in this order:
 
     1. **Model** (:func:`build_or_reuse_model`). Build the Q-model (derivatives or
@@ -294,7 +309,7 @@ def solve(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
     context = model_context(n, m, st, dtype, device)
-    s = initial_iterate(problem, x0, U0, st)
+    s = initial_iterate(problem, x0, U0, st, mu0)
     J0 = s.J.clone()
     for it in range(st.max_iterations + 1):
         if not bool(s.running.any()):
