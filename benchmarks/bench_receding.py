@@ -33,6 +33,8 @@ the online controller against its 50 ms deadline (issue 16).
     python benchmarks/bench_receding.py --breakdown --skip-issue4
 
 4. ``--breakdown``: where a warm 10-link re-solve's CPU time goes, part by part.
+5. ``--model-check``: iterations of cheaper Q-models (Gauss–Newton, with part of the
+   second-order term) against collocation on the deadline episode's warm re-solves.
 """
 
 from __future__ import annotations
@@ -396,6 +398,82 @@ def breakdown(d: int, warmup: int, steps: int) -> list[str]:
     return lines
 
 
+def _second_order_model(part: str):
+    """A :class:`DerivativeModel` with the ``V'_x · F_zz`` term of the next state's entries
+    ``part`` (``"all"`` or ``"target"``: only ``z'[:2]``), ``F_zz`` by central differences
+    (h = 1e-5) of the swimmer task's complex-step Jacobians."""
+    from rhddp.ddp.qmodel import DerivativeModel
+
+    class Model(DerivativeModel):
+        @classmethod
+        def build(cls, problem, X, U, settings, context):
+            return cls(problem, X, U)
+
+        def __init__(self, problem, X, U, *, second_order=False):
+            super().__init__(problem, X, U)
+            n, h = X.shape[-1], 1e-5
+            Z = torch.cat([X[:, :-1], U], -1)
+            eye = torch.eye(Z.shape[-1], dtype=Z.dtype)
+
+            def jac(Zs):
+                _, F_x, F_u = problem.step_jacobians(Zs[..., :n].contiguous(),
+                                                     Zs[..., n:].contiguous())
+                return torch.cat([F_x, F_u], -1)
+
+            F_zz = ((jac(Z.unsqueeze(2) + h * eye) - jac(Z.unsqueeze(2) - h * eye)) / (2 * h))
+            F_zz = F_zz.permute(0, 1, 3, 4, 2)  # (B, N, n, n+m, n+m)
+            self.F_zz = 0.5 * (F_zz + F_zz.transpose(-1, -2))
+            if part == "target":
+                self.F_zz[:, :, 2:] = 0.0
+    return Model
+
+
+def model_check(d: int, steps: tuple[int, ...], jump: int) -> list[str]:
+    """Item 5: does a Q-model cheaper than the full quadratic fit converge like it? At the
+    warm re-solves ``steps`` of the deadline episode (converged MPC, target jump at ``jump``),
+    each model solves the same problem (state and warm start) to the receding tolerance, at
+    most 30 iterations: collocation (the default), Gauss–Newton derivatives, derivatives with
+    the full second-order term, and Gauss–Newton plus the second-order term of the target
+    entries only (whose dependence on the state is known in closed form)."""
+    from rhddp.ddp.qmodel import Q_MODELS
+    from rhddp.ddp.settings import QModel
+
+    sw = Swimmer(d)
+    mpc = MPCController(sw, RecedingSettings())
+    x, tg = base_task(sw)
+    x = sw.step(x, mpc(to_internal(sw, x, tg)).u)
+    cases = []
+    for t in range(max(steps) + 1):
+        if t == jump:
+            tg = sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+        z = to_internal(sw, x, tg)
+        U_warm = mpc.U.clone()
+        u = mpc(z).u
+        if t in steps:
+            cases.append((t, z, U_warm))
+        x = sw.step(x, u)
+    base = dataclasses.replace(default_ddp(), max_iterations=30)
+    models = (("collocation", "collocation", None), ("Gauss–Newton", "derivatives", None),
+              ("full second order", "derivatives", "all"),
+              ("Gauss–Newton + target part", "derivatives", "target"))
+    lines = [f"Iterations to the receding tolerance (at most 30) of warm re-solves of the {d}-link "
+             f"deadline episode (target jump at step {jump}); the objective J reached.", "",
+             "| step | " + " | ".join(name for name, _, _ in models) + " |",
+             "|---|" + "---|" * len(models)]
+    for t, z, U_warm in cases:
+        cells = []
+        for _, q_model, part in models:
+            patch = (mock.patch.dict(Q_MODELS, {QModel.derivatives: _second_order_model(part)})
+                     if part else contextlib.nullcontext())
+            with patch:
+                r = solve(mpc.task, z, U_warm, dataclasses.replace(base, q_model=q_model))
+            tag = "" if r.status[0].name == "CONVERGED" else " (not converged)"
+            cells.append(f"{int(r.iterations[0])}{tag}, J = {float(r.total_reward[0]):.6f}")
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def issue4(args: argparse.Namespace) -> list[str]:
     """Items 1 and 2 of the module docstring: the table lines."""
     lines = ["| links | Q-model | variant | cold solve (s) | mean (ms) | median (ms) | p95 (ms) | "
@@ -463,6 +541,8 @@ def main() -> None:
                     help="git revision of the deadline baseline (today's implementation)")
     ap.add_argument("--breakdown", action="store_true",
                     help="item 4: where a warm 10-link re-solve's CPU time goes")
+    ap.add_argument("--model-check", action="store_true",
+                    help="item 5: cheaper Q-models against collocation on warm re-solves")
     ap.add_argument("--episode-json", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -486,6 +566,9 @@ def main() -> None:
         lines += ([""] if len(lines) > 2 else []) + rows
     if args.breakdown:
         lines += ([""] if len(lines) > 2 else []) + breakdown(args.deadline_links, 15, 40)
+    if args.model_check:
+        lines += ([""] if len(lines) > 2 else []) + model_check(
+            args.deadline_links, (1, 5, 20, 60, 110, 111, 115, 152, 153, 155), args.deadline_jump)
     text = "\n".join(lines)
     print("\n" + text)
     if args.out:
