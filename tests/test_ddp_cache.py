@@ -11,7 +11,7 @@ import torch
 
 from rhddp.ddp import DDPSettings, ModelCache, solve
 from rhddp.ddp.forward import rollout
-from rhddp.ddp.qmodel import CollocationCloud, build_model
+from rhddp.ddp.qmodel import CollocationCloud, build_model, model_context
 from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import to_internal
@@ -94,6 +94,71 @@ def test_cache_misses_when_the_start_or_the_problem_differs(solved):
                                shift(res.U), cloud) is None
     assert cache.misses == 3 and cache.hits == 0
     assert cache.shifted_model(task, st, X1, shift(res.U), cloud) is not None
+
+
+def _moved(solved, jump):
+    """A solved plan and the next warm start with the target moved by ``jump`` (world frame)."""
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model="collocation", max_iterations=30)
+    cache = ModelCache()
+    res = solve(task, z, U0, st, cache=cache)
+    x1 = sw.step(x, res.U[:, 0])
+    z1 = to_internal(sw, x1, tg + torch.tensor(jump, dtype=torch.float64))
+    U1 = shift(res.U)
+    X1, _, _ = rollout(task, z1, U1)
+    return task, st, cache, X1, U1, z1
+
+
+@pytest.mark.parametrize("jump", [[0.0, 3.0], [2.0, -1.0], [1e-3, 0.0]])
+def test_a_moved_target_carries_the_model_over(solved, jump):
+    """The target entries z[:2] enter a step affinely: after a target move the shifted model,
+    its target entries moved (``CollocationModel.target_moved``), equals the model built afresh
+    at the new nominal: the rewards bitwise, the next states to rounding."""
+    task, st, cache, X1, U1, _ = _moved(solved, jump)
+    cloud = model_context(9, 2, st, torch.float64, None)  # the solver's own cloud
+    moved = cache.shifted_model(task, st, X1, U1, cloud)
+    assert moved is not None and cache.hits == 1 and cache.retargets == 1
+    fresh = build_model(task, X1, U1, st, cloud)
+    for name in ("r", "dr", "finite_t"):
+        assert torch.equal(getattr(moved, name), getattr(fresh, name)), name
+    err = (moved.dY - fresh.dY).abs().max()
+    assert err <= 64 * torch.finfo(torch.float64).eps * (1.0 + fresh.dY.abs().max()), err
+    torch.testing.assert_close(moved.rot, fresh.rot, rtol=0, atol=1e-15)
+
+
+def test_a_re_solve_after_a_target_move_is_the_same_with_and_without_the_cache(solved):
+    """The plan agrees to 1e-9; the gains and value models to within the models' own rounding
+    noise (as in the test below: the change a 1e-15 nudge of the start causes)."""
+    task, st, cache, X1, U1, z1 = _moved(solved, [0.0, 3.0])
+    carried = solve(task, z1, U1, st, cache=cache)
+    assert cache.retargets == 1
+    plain = solve(task, z1, U1, st)
+    g = torch.Generator().manual_seed(1)
+    nudged = solve(task, z1 + 1e-15 * torch.randn(z1.shape, generator=g, dtype=z1.dtype), U1, st)
+    assert carried.status == plain.status
+    assert torch.equal(carried.iterations, plain.iterations)
+    for name in ("U", "total_reward"):
+        torch.testing.assert_close(getattr(carried, name), getattr(plain, name), rtol=1e-9,
+                                   atol=1e-9, msg=name)
+    for name in ("K", "Vxx"):
+        diff = (getattr(carried, name) - getattr(plain, name)).abs().max()
+        noise = (getattr(nudged, name) - getattr(plain, name)).abs().max()
+        scale = getattr(plain, name).abs().max()
+        assert diff <= 2.0 * noise + 1e-12 * scale, (name, float(diff), float(noise))
+        assert diff <= 1e-5 * scale, (name, float(diff), float(scale))
+
+
+def test_a_moved_target_is_not_carried_without_the_target_affine_data(solved):
+    """The generic cloud (no ``rot``), or a start whose body also moved, rebuilds."""
+    task, st, cache, X1, U1, _ = _moved(solved, [0.0, 3.0])
+    cloud = model_context(9, 2, st, torch.float64, None)
+    body = X1.clone()
+    body[:, :, 5] += 1e-4  # a relative angle: not the target
+    Xb, _, _ = rollout(task, body[:, 0], U1)
+    assert cache.shifted_model(task, st, Xb, U1, cloud) is None
+    cache._entry[-1].rot = None  # as a model from the generic cloud has
+    assert cache.shifted_model(task, st, X1, U1, cloud) is None
+    assert cache.misses == 2 and cache.retargets == 0
 
 
 @pytest.mark.parametrize("q_model", ["collocation", "derivatives"])

@@ -165,7 +165,8 @@ def test_compiled_rollouts_and_clouds_with_substeps_equal_torch(substeps, intern
     p = 4
     offs = 0.01 * torch.randn(p, n + m, generator=g, dtype=F64)
     Uc = U_ff[:, 0]
-    dY = hooks.cloud_residuals(sw, X, Uc, offs, internal=internal)
+    dY, rot = hooks.cloud_residuals(sw, X, Uc, offs, internal=internal)
+    assert (rot is None) == (not internal)
     xs = (X[:, :-1, None] + offs[:, :n]).reshape(-1, n)
     us = (Uc[:, :, None] + offs[:, n:]).reshape(-1, m)
     want = step(xs, us).reshape(B, N, p, n) - X[:, 1:, None]

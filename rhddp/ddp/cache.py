@@ -28,12 +28,20 @@ class ModelCache:
     own ``O(s)`` error; the tolerance used is ``max(rtol, 100 eps)`` of the states' dtype
     (float32 plant and model states differ by rounding of ~1e-7). ``hits`` / ``misses`` count
     the two cases.
+
+    A moved target: when the new nominal repeats the old one except in the first two state
+    entries (the internal coordinates' target, moved by the user or a jump) and the model's
+    problem is target-affine (a collocation model with ``rot``, :class:`~rhddp.ddp.problem.
+    CloudSamples`), the shifted model is carried over with those entries moved
+    (:meth:`~rhddp.ddp.qmodel.CollocationModel.target_moved`, exact up to rounding) instead of
+    rebuilt; ``retargets`` counts these hits.
     """
 
     def __init__(self, rtol: float = 1e-9) -> None:
         self.rtol = float(rtol)
         self.hits = 0
         self.misses = 0
+        self.retargets = 0
         self.clear()
 
     def clear(self) -> None:
@@ -63,9 +71,16 @@ class ModelCache:
         tol = max(self.rtol, 100.0 * torch.finfo(X.dtype).eps)
         same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= tol * (1.0 + Xp[:, 1:].abs())
         same_u = U[:, :-1] == Up[:, 1:]
-        if not (bool(same_x.all()) and bool(same_u.all())):
+        moved = (bool(same_u.all()) and not bool(same_x.all())
+                 and getattr(model, "rot", None) is not None and X.shape[-1] > 2
+                 and bool(same_x[..., 2:].all()) and hasattr(problem, "cloud_rewards"))
+        if not (bool(same_x.all()) and bool(same_u.all())) and not moved:
             self.misses += 1
             return None
         self.hits += 1
         N = U.shape[1]
-        return model.shifted(build_model(problem, X[:, N - 1 :], U[:, N - 1 :], st, cloud))
+        out = model.shifted(build_model(problem, X[:, N - 1 :], U[:, N - 1 :], st, cloud))
+        if moved:  # the first N-1 steps were built at Xp[:, 1:], the target elsewhere
+            self.retargets += 1
+            out = out.target_moved(problem, X, U, Xp[:, 1:], N - 1)
+        return out

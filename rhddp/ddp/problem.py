@@ -116,10 +116,18 @@ class PolicyRollout(Protocol):
 class CloudSamples(Protocol):
     """The collocation Q-model's cloud samples computed by the problem itself."""
 
-    def cloud_samples(self, X: Tensor, U: Tensor, offsets: Tensor) -> tuple[Tensor, Tensor] | None:
+    def cloud_samples(self, X: Tensor, U: Tensor, offsets: Tensor) -> tuple[Tensor, ...] | None:
         """X: (B, N+1, n), U: (B, N, m), offsets: (p, n+m) ->
         ``dY = [1, step(x_k + dx_i, u_k + du_i) - x_{k+1}]`` (B, N, p, 1+n) and
-        ``r = reward(x_k + dx_i, u_k + du_i)`` (B, N, p); None declines."""
+        ``r = reward(x_k + dx_i, u_k + du_i)`` (B, N, p); None declines.
+
+        Optionally a third element ``rot (B, N, p, 2)``: the problem declares its first two
+        state entries a *target* that enters a step affinely, ``step(x + [δ, 0], u) =
+        step(x, u) + [R δ, 0]`` with ``R = [[c, −s], [s, c]]``, ``(c, s) = rot`` of the point
+        (a function of the other entries and ``u`` only). :class:`~rhddp.ddp.ModelCache` then
+        carries a model across a move of the target (docs/design.md §5); with it the problem
+        also offers ``cloud_rewards(X, U, offsets) -> r (B, N, p)``, the second element alone.
+        """
         ...
 
 

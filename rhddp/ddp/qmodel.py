@@ -390,8 +390,9 @@ class CollocationModel(_Batched):
     hook (the same numbers, computed by the problem; see :mod:`rhddp.ddp.problem`).
     """
 
-    _batched = ("r", "dr", "dY", "finite_t")
+    _batched = ("r", "dr", "dY", "rot", "finite_t")
     _timed = _batched
+    rot: Tensor | None = None
 
     @classmethod
     def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> CollocationCloud:
@@ -411,7 +412,8 @@ class CollocationModel(_Batched):
         hook = capability(problem, CloudSamples)
         samples = None if hook is None else hook.cloud_samples(X, U, cloud.offsets)
         if samples is not None:  # the problem's own (compiled) cloud, the same numbers
-            self.dY, rc = samples
+            self.dY, rc = samples[:2]
+            self.rot = samples[2] if len(samples) > 2 else None  # a target-affine problem
         else:
             Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
             Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
@@ -425,6 +427,27 @@ class CollocationModel(_Batched):
         self.dr = rc - self.r.unsqueeze(-1)
         self.cloud = cloud
         self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)
+
+    def target_moved(self, problem: Problem, X: Tensor, U: Tensor, built_at: Tensor,
+                     steps: int) -> CollocationModel:
+        """This model with the target entries of its first ``steps`` steps moved to the nominal
+        ``(X, U)`` (docs/design.md §5, "A moved target"): those steps' data were built at the
+        states ``built_at (B, steps+1, n)``, which differ from ``X[:, :steps+1]`` only in the
+        first two (target) entries, with the same controls. Exact up to rounding for a
+        target-affine problem (:class:`~rhddp.ddp.problem.CloudSamples`, ``rot``): a point's
+        next target entries move by ``R δ`` when its own move by ``δ``. Needs ``self.rot``."""
+        c, s = self.rot[:, :steps, :, 0], self.rot[:, :steps, :, 1]  # (B, steps, p)
+        d = X[:, :steps, :2] - built_at[:, :steps, :2]  # δ_k: (B, steps, 2)
+        back = built_at[:, 1:steps + 1, :2] - X[:, 1:steps + 1, :2]  # the old x_{k+1} - new
+        out = copy.copy(self)
+        dY = self.dY.clone()
+        dY[:, :steps, :, 1] += back[..., None, 0] + (c * d[..., None, 0] - s * d[..., None, 1])
+        dY[:, :steps, :, 2] += back[..., None, 1] + (s * d[..., None, 0] + c * d[..., None, 1])
+        out.dY = dY
+        out.r = problem.reward(X[:, :-1], U)
+        out.dr = problem.cloud_rewards(X, U, self.cloud.offsets) - out.r.unsqueeze(-1)
+        out.finite_t = _finite_steps(out.dY) & _finite_steps(out.dr)
+        return out
 
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
         """The backward sweep in one compiled loop (:mod:`rhddp.ddp.backward_kernel`) for CPU

@@ -58,17 +58,22 @@ def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets:
     """The collocation cloud's next-state residuals in compiled code.
 
     X: (B, N+1, n) nominal (absolute or, ``internal``, internal states), U: (B, N, m),
-    offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``,
-    or None where the compiled kernel does not apply (module docstring).
+    offsets: (p, n+m) -> ``dY (B, N, p, 1+n) = [1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]``
+    and, for internal states, each point's ``(cos, sin) (B, N, p, 2)`` of the rotation ``R``
+    with ``z'[:2] = R z[:2] + c`` (docs/design.md §4, "Target-affine samples"; None for
+    absolute ones); or None where the compiled kernel does not apply (module docstring).
     """
     B, N1, n = X.shape
     p = offsets.shape[0]
     if not _compiled_batch(swimmer, B * (N1 - 1) * p, X, U, offsets):
         return None
     offs = _numpy(offsets)
-    dY = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
-                                         expand=target_affine_expansion(offs))
-    return torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
+    out = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
+                                          expand=target_affine_expansion(offs),
+                                          rotations=internal)
+    dY, rot = out if internal else (out, None)
+    dY = torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
+    return dY, None if rot is None else torch.from_numpy(rot).reshape(B, N1 - 1, p, 2)
 
 
 _EXPANSIONS: dict[bytes, tuple | None] = {}

@@ -443,16 +443,19 @@ class Kernel:
         return Xout, Uout
 
     def cloud_residuals(self, X: np.ndarray, U: np.ndarray, offs: np.ndarray,
-                        internal: bool = False, expand: tuple | None = None) -> np.ndarray:
+                        internal: bool = False, expand: tuple | None = None,
+                        rotations: bool = False):
         """``[1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]`` as ``(B N p, 1+n)`` (see
         :func:`_cloud_range`) for contiguous arrays of one float dtype.
 
         ``expand = (computed, source, shift)``: step only the points ``offs[computed]`` and take
         the others from them (:func:`_cloud_expand`), exact up to rounding because the target
-        entries (internal) or positions (absolute) enter the step affinely."""
+        entries (internal) or positions (absolute) enter the step affinely. ``rotations``: also
+        return each point's ``(cos, sin)`` of that affine map, ``(B N p, 2)``."""
         t = X.dtype.type
         B, N1, n = X.shape
         G = B * (N1 - 1)
+        p = offs.shape[0]
         if expand is not None:
             computed, source, shift = expand
             offs_c = np.ascontiguousarray(offs[computed])
@@ -462,15 +465,18 @@ class Kernel:
             args = (X, U, offs_c, self.params[t], self.mu[t], t(self.total_mass),
                     t(self.sub_dt), self.substeps, internal, dYc, CS)
             _over_samples(_cloud_range, _cloud_batch, args, S)
-            dY = np.empty((G * offs.shape[0], 1 + n), dtype=X.dtype)
+            dY = np.empty((G * p, 1 + n), dtype=X.dtype)
             _cloud_expand(dYc, CS, source, shift.astype(X.dtype), dY)
-            return dY
-        S = G * offs.shape[0]
+            if not rotations:
+                return dY
+            return dY, CS.reshape(G, -1, 2)[:, source].reshape(G * p, 2)
+        S = G * p
         dY = np.empty((S, 1 + n), dtype=X.dtype)
+        CS = np.empty((S if rotations else 0, 2), dtype=X.dtype)
         args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
-                self.substeps, internal, dY, np.empty((0, 2), dtype=X.dtype))
+                self.substeps, internal, dY, CS)
         _over_samples(_cloud_range, _cloud_batch, args, S)
-        return dY
+        return (dY, CS) if rotations else dY
 
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         t = X.dtype.type

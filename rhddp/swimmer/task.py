@@ -113,10 +113,18 @@ class SwimmerTask:
         """The collocation cloud's samples in compiled code
         (:class:`~rhddp.ddp.problem.CloudSamples`): ``dY (B, N, p, 1+n)`` and the rewards
         ``(B, N, p)``, or None."""
-        dY = hooks.cloud_residuals(self.swimmer, X, U, offsets,
-                                   internal=self.coordinates == "internal")
-        if dY is None:
+        out = hooks.cloud_residuals(self.swimmer, X, U, offsets,
+                                    internal=self.coordinates == "internal")
+        if out is None:
             return None
+        dY, rot = out
+        if rot is not None:  # internal: the target entries z[:2] are affine (CloudSamples)
+            return dY, self.cloud_rewards(X, U, offsets), rot
+        return dY, self.cloud_rewards(X, U, offsets)
+
+    def cloud_rewards(self, X: Tensor, U: Tensor, offsets: Tensor) -> Tensor:
+        """The rewards ``(B, N, p)`` at the cloud points ``(x_k, u_k) + offsets`` (``X (B, N+1,
+        n)``, ``U (B, N, m)``, ``offsets (p, n+m)``), as ``reward`` computes them."""
         n = X.shape[-1]
         if self.coordinates == "internal":  # the reward needs only p = z[:2] and u
             # evaluated once per distinct (p, u) offset of the cloud (78 of the 10-link minimal
@@ -125,9 +133,9 @@ class SwimmerTask:
             p = X[:, :-1, None, :2] + rows[:, :2]
             r = reward_from_offset(p, U.unsqueeze(2) + rows[:, 2:], cx=self.cx, cu=self.cu,
                                    form=self.reward_form)
-            return dY, r[:, :, inverse]
+            return r[:, :, inverse]
         Uc = U.unsqueeze(2) + offsets[:, n:]
-        return dY, self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
+        return self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
 
     def policy_rollout(self, X: Tensor, U_ff: Tensor, K: Tensor):
         """The line search's closed-loop rollouts in compiled code
