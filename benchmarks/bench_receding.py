@@ -15,7 +15,8 @@ the online controller against its 50 ms deadline (issue 16).
    side of the nose at step ``--deadline-jump`` (default 110) without warning. Per step: the
    wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
    step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
-   over 50 ms. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
+   over 50 ms; and the step's work, which the machine's load does not change: backward sweeps
+   (regularization repeats included) and full collocation models. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
    capped ones (``--deadline-caps``, ``warm_iterations`` k; ``--deadline-warm-mu``: k with
    ``warm_regularization``), whose applied torques are
    compared with a converged re-solve from the same state and warm start (in one more run of
@@ -172,20 +173,25 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
     sw = Swimmer(d)
     extra = {"warm_regularization": True} if warm_mu else {}  # a baseline may predate it
     mpc = MPCController(sw, RecedingSettings(warm_iterations=warm, **extra))
+    work = _count_work()
     x, tg = base_task(sw)
     x = sw.step(x, mpc(to_internal(sw, x, tg)).u)  # the cold start and its step, not timed
     converged = dataclasses.replace(mpc.settings.ddp, max_iterations=_CONVERGED)
-    out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": []}
+    out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": [],
+           "backward_sweeps": [], "full_models": []}
     for t in range(steps):
         if t == jump:  # the surprise: 3 m to the side of the nose, in the world frame
             tg = sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
+        work.update(sweeps=0, models=0)
         w0, c0 = time.perf_counter(), time.thread_time()
         u = mpc(z).u
         out["cpu"].append(1e3 * (time.thread_time() - c0))
         out["wall"].append(1e3 * (time.perf_counter() - w0))
         out["sweeps"].append(int(mpc.last_sweeps[0]))
+        out["backward_sweeps"].append(work["sweeps"])
+        out["full_models"].append(work["models"])
         if compare:
             ref = solve(mpc.task, z, U_warm, converged)
             u_ref = apply_limits(ref.U[:, 0], z, mpc.limits, sw.n_links)
@@ -194,6 +200,30 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
         x = sw.step(x, u)
     out["final_distance"] = float(torch.linalg.vector_norm(to_internal(sw, x, tg)[0, :2]))
     return out
+
+
+def _count_work() -> dict:
+    """Count, from now on, the backward sweeps (every call of the solver's ``backward_sweep``,
+    regularization repeats included) and the full collocation models (built for more than one
+    step: not the one-step tail of a reused model) into the returned dict: the work of a step,
+    independent of the machine's load. Works on the baseline's tree too (same names)."""
+    import rhddp.ddp.qmodel as qmodel
+    import rhddp.ddp.solver as solver
+
+    counts = {"sweeps": 0, "models": 0}
+    sweep, init = solver.backward_sweep, qmodel.CollocationModel.__init__
+
+    def counted_sweep(*a, **k):
+        counts["sweeps"] += 1
+        return sweep(*a, **k)
+
+    def counted_init(self, problem, X, U, *a, **k):
+        counts["models"] += int(U.shape[1] > 1)
+        return init(self, problem, X, U, *a, **k)
+
+    solver.backward_sweep = counted_sweep
+    qmodel.CollocationModel.__init__ = counted_init
+    return counts
 
 
 def baseline_tree(rev: str) -> Path:
@@ -246,6 +276,10 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
           "cpu_misses": sum(t > DEADLINE_MS for t in cpu),
           "steps": len(wall), "sweeps_max": max(sweeps),
           "sweeps_gt2": sum(s > 2 for s in sweeps) / len(sweeps)}
+    bs = [c for r in runs for c in r.get("backward_sweeps", [])]
+    fm = [c for r in runs for c in r.get("full_models", [])]
+    st.update(backward_mean=statistics.mean(bs), backward_max=max(bs),
+              models_mean=statistics.mean(fm), models_max=max(fm))
     ratio = (f"{st['p50'] / base['p50']:.2f} / {st['p99'] / base['p99']:.2f}"
              if base is not None else "-")
     gaps = [g for r in runs for g in r["gaps"]]
@@ -261,7 +295,9 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     row = (f"| {name} | {st['p50']:.1f} | {st['p95']:.1f} | {st['p99']:.1f} | {st['max']:.1f} | "
            f"{st['mean']:.1f} | {st['misses']} / {st['steps']} | {st['cpu_p50']:.1f} / "
            f"{st['cpu_p99']:.1f} / {st['cpu_max']:.1f} | {st['cpu_misses']} | "
-           f"{st['sweeps_gt2']:.0%}, {st['sweeps_max']} | {ratio} | {du} |")
+           f"{st['sweeps_gt2']:.0%}, {st['sweeps_max']} | {st['backward_mean']:.2f} / "
+           f"{st['backward_max']} | {st['models_mean']:.2f} / {st['models_max']} | {ratio} | "
+           f"{du} |")
     return row, st
 
 
@@ -297,9 +333,10 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
              f"{args.repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
              "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
-             "| CPU over 50 ms | sweeps > 2, most | p50 / p99 vs baseline | torque vs converged: "
+             "| CPU over 50 ms | sweeps > 2, most | backward sweeps per step: mean / most | "
+             "full models per step: mean / most | p50 / p99 vs baseline | torque vs converged: "
              "median / p95 / max (share of the largest converged torque; step of the max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
     for name, _, _ in variants:
         row, st = deadline_row(name, runs[name], base)

@@ -222,3 +222,22 @@ def test_hooks_fall_back_for_other_dtypes_and_dual_tangents():
         _, _, J, _ = line_search(task, X, U, torch.zeros_like(U), dual_K,
                                  torch.ones(6, dtype=torch.float64))
         assert fwAD.unpack_dual(J).tangent is not None
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("coords", ["internal", "absolute"])
+@pytest.mark.parametrize("batch", [1, 3, 12])
+def test_open_loop_rollout_equals_the_solver_loop_bitwise(coords, batch, dtype):
+    """``SwimmerTask.open_loop_rollout`` (the solver's initial rollout in one compiled loop,
+    or the kernel's batched steps from 10 samples on) gives the states of ``N`` calls of
+    ``step`` exactly; it declines for tensors the kernel does not take."""
+    task, X, U, g = _problem(5, coords, batch, dtype=dtype, seed=batch)
+    assert task.open_loop_rollout(X[:, 0], U) is not None
+    fused = rollout(task, X[:, 0], U)
+    with _generic("open_loop_rollout"):
+        ref = rollout(task, X[:, 0], U)
+    for a, b in zip(fused, ref, strict=True):
+        assert torch.equal(a, b)
+    assert task.open_loop_rollout(X[:, 0], U.clone().requires_grad_()) is None
+    other = U.double() if dtype == torch.float32 else U.float()
+    assert task.open_loop_rollout(X[:, 0], other) is None

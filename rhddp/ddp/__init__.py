@@ -21,6 +21,7 @@ _EXPORTS = {
     "RewardDerivatives": ".problem",
     "FinalRewardDerivatives": ".problem",
     "Restrictable": ".problem",
+    "OpenLoopRollout": ".problem",
     "PolicyRollout": ".problem",
     "CloudSamples": ".problem",
     "capability": ".problem",

@@ -27,11 +27,15 @@ def _finite(X: Tensor, U: Tensor, J: Tensor) -> Tensor:
 
 
 def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Open-loop rollout. x0: (B, n), U: (B, N, m) -> X (B, N+1, n), J (B,), finite (B,)."""
-    xs = [x0]
-    for t in range(U.shape[1]):
-        xs.append(problem.step(xs[-1], U[:, t]))
-    X = torch.stack(xs, 1)
+    """Open-loop rollout. x0: (B, n), U: (B, N, m) -> X (B, N+1, n), J (B,), finite (B,).
+    Through the problem's ``open_loop_rollout`` hook where it offers one (the same states)."""
+    hook = getattr(problem, "open_loop_rollout", None)
+    X = None if hook is None else hook(x0, U)
+    if X is None:
+        xs = [x0]
+        for t in range(U.shape[1]):
+            xs.append(problem.step(xs[-1], U[:, t]))
+        X = torch.stack(xs, 1)
     J = total_reward(problem, X, U)
     return X, J, _finite(X, U, J)
 

@@ -26,6 +26,7 @@ protocol                    method                                         used 
 :class:`RewardDerivatives`  ``reward_derivatives(x, u) -> (r, r_z, r_zz)`` derivative Q-model
 :class:`FinalRewardDerivatives` ``final_reward_derivatives(x) -> (r, r_x, r_xx)`` final value
 :class:`Restrictable`       ``take(idx) -> problem of the rows idx``       partial rebuilds
+:class:`OpenLoopRollout`    ``open_loop_rollout(x0, U) -> X|None``          initial rollout
 :class:`PolicyRollout`      ``policy_rollout(X, U_ff, K) -> (X^, U^)|None`` line search
 :class:`CloudSamples`       ``cloud_samples(X, U, offsets) -> (dY, r)|None`` collocation model
 =========================== ============================================== ==================
@@ -97,6 +98,16 @@ class Restrictable(Protocol):
     def take(self, idx: Tensor) -> Problem:
         """idx: (b,) row indices -> the problem of those b rows (a problem without
         per-problem parameters may return itself)."""
+        ...
+
+
+@runtime_checkable
+class OpenLoopRollout(Protocol):
+    """The solver's initial open-loop rollout done by the problem itself (compiled code)."""
+
+    def open_loop_rollout(self, x0: Tensor, U: Tensor) -> Tensor | None:
+        """x0: (B, n), U: (B, N, m) -> X (B, N+1, n), the states ``step`` gives one step at a
+        time; None declines (the solver's loop runs)."""
         ...
 
 

@@ -1,8 +1,9 @@
 """The swimmer task's compiled solver hooks (docs/design.md §4): solver work done by the numba
 kernels of :mod:`rhddp.swimmer.kernel` for :class:`rhddp.swimmer.task.SwimmerTask`.
 
-:func:`policy_rollout` runs the line search's closed-loop rollouts and :func:`cloud_residuals`
-the collocation cloud's next-state residuals (it knows the cloud's layout). Each returns None
+:func:`open_loop_rollout` runs the solver's initial rollout, :func:`policy_rollout` the line
+search's closed-loop rollouts and :func:`cloud_residuals` the collocation cloud's next-state
+residuals (it knows the cloud's layout). Each returns None
 where the compiled kernel does not apply, and the solver's own torch code runs instead: the
 torch backend, gradients or dual tangents, non-CPU tensors, tensors not of the swimmer's
 dtype, or fewer samples than one blocked batch of the kernel.
@@ -30,6 +31,16 @@ def _compiled_batch(swimmer: Swimmer, count: int, *tensors: torch.Tensor) -> boo
 
 def _numpy(t: torch.Tensor) -> np.ndarray:
     return t.contiguous().numpy()
+
+
+def open_loop_rollout(swimmer: Swimmer, x0: torch.Tensor, U: torch.Tensor, *,
+                      internal: bool = False):
+    """The solver's initial rollout ``X (B, N+1, n)`` from ``x0 (B, n)`` under ``U (B, N, m)``
+    in compiled code: bitwise the states ``N`` calls of the swimmer's step give, without their
+    per-call overhead. None where the compiled kernel does not apply (module docstring)."""
+    if not (swimmer._use_kernel(x0, U) and x0.dtype == U.dtype == swimmer.dtype):
+        return None
+    return torch.from_numpy(swimmer._kernel.rollout(_numpy(x0), _numpy(U), internal=internal))
 
 
 def policy_rollout(swimmer: Swimmer, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,

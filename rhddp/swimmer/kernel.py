@@ -309,6 +309,23 @@ def _step_serial(X, U, P, mu, total_mass, dt, substeps, out, internal):
         _any_step_one(X[b], U[b], P, mu, total_mass, dt, substeps, out[b], K, S, W, internal)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rollout_serial(x0, U, P, mu, total_mass, dt, substeps, X, internal):
+    """Open-loop rollouts ``X (B, N+1, n)`` from ``x0 (B, n)`` under ``U (B, N, m)``, one sample
+    at a time: each step is :func:`_step_serial`'s, so the rollout is bitwise ``N`` calls of
+    :meth:`Kernel.step` for batches below the blocked size."""
+    n = 4 + 2 * P.shape[1]
+    K = np.empty((6, n), dtype=X.dtype)
+    S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
+    W = np.empty((4, n), dtype=X.dtype)
+    for b in range(X.shape[0]):
+        for i in range(X.shape[2]):
+            X[b, 0, i] = x0[b, i]
+        for t in range(U.shape[1]):
+            _any_step_one(X[b, t], U[b, t], P, mu, total_mass, dt, substeps, X[b, t + 1], K, S,
+                          W, internal)
+
+
 def _chunks(batch: int, n_chunks: int) -> np.ndarray:
     return np.linspace(0, batch, n_chunks + 1).astype(np.int64)
 
@@ -427,6 +444,23 @@ class Kernel:
         else:
             _step_batch(*args, self._bounds(X.shape[0]))
         return out
+
+    def rollout(self, x0: np.ndarray, U: np.ndarray, internal: bool = False) -> np.ndarray:
+        """Open-loop rollouts ``(B, N+1, n)`` from ``x0 (B, n)`` under ``U (B, N, m)``
+        (contiguous, one float dtype): bitwise ``N`` calls of :meth:`step`, in one compiled
+        loop below the blocked batch size."""
+        B, N = U.shape[:2]
+        X = np.empty((B, N + 1, x0.shape[1]), dtype=x0.dtype)
+        if B >= _BLOCKED_MIN_BATCH:
+            X[:, 0] = x0
+            for t in range(N):
+                X[:, t + 1] = self.step(np.ascontiguousarray(X[:, t]),
+                                        np.ascontiguousarray(U[:, t]), internal)
+            return X
+        t_ = x0.dtype.type
+        _rollout_serial(x0, U, self.params[t_], self.mu[t_], t_(self.total_mass),
+                        t_(self.sub_dt), self.substeps, X, internal)
+        return X
 
     def policy_rollout(self, x0: np.ndarray, Xn: np.ndarray, Uff: np.ndarray, K: np.ndarray,
                        owner: np.ndarray, internal: bool = False

@@ -4,8 +4,9 @@
 :class:`SwimmerTask` implements :class:`rhddp.ddp.problem.Problem` and its optional
 capabilities :class:`~rhddp.ddp.problem.StepJacobians`,
 :class:`~rhddp.ddp.problem.RewardDerivatives`, :class:`~rhddp.ddp.problem.FinalRewardDerivatives`,
-:class:`~rhddp.ddp.problem.Restrictable`, :class:`~rhddp.ddp.problem.PolicyRollout` and
-:class:`~rhddp.ddp.problem.CloudSamples` (the last two by the compiled kernels,
+:class:`~rhddp.ddp.problem.Restrictable`, :class:`~rhddp.ddp.problem.OpenLoopRollout`,
+:class:`~rhddp.ddp.problem.PolicyRollout` and :class:`~rhddp.ddp.problem.CloudSamples` (the
+last three by the compiled kernels,
 :mod:`rhddp.swimmer.hooks`). Shapes as in :mod:`rhddp.ddp.problem`: ``x: (B, ..., n)``,
 ``u: (B, ..., m)``, rewards ``(B, ...)``, maximized.
 """
@@ -136,6 +137,12 @@ class SwimmerTask:
             return r[:, :, inverse]
         Uc = U.unsqueeze(2) + offsets[:, n:]
         return self.reward(X[:, :-1].unsqueeze(2) + offsets[:, :n], Uc)
+
+    def open_loop_rollout(self, x0: Tensor, U: Tensor):
+        """The solver's initial rollout in compiled code
+        (:class:`~rhddp.ddp.problem.OpenLoopRollout`), or None."""
+        return hooks.open_loop_rollout(self.swimmer, x0, U,
+                                       internal=self.coordinates == "internal")
 
     def policy_rollout(self, X: Tensor, U_ff: Tensor, K: Tensor):
         """The line search's closed-loop rollouts in compiled code
