@@ -311,6 +311,10 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
              for name, _, _ in variants}
     runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
+    if args.deadline_json:  # re-render an earlier run's table from its JSON file
+        with open(args.deadline_json) as fh:
+            runs = json.load(fh)["runs"]
+        return deadline_table(args, runs, len(next(iter(runs.values()))))
     for rep in range(args.repeats):
         for name, warm, warm_mu in variants:  # interleaved: a change of load hits all alike
             t0 = time.perf_counter()
@@ -327,10 +331,24 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
             if ref["sweeps"] != runs[name][0]["sweeps"]:
                 raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
             runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
-    base = deadline_row("", runs["baseline"], None)[1] if args.baseline else None
+    return deadline_table(args, runs, args.repeats)
+
+
+def paired_ratio(runs: list[dict], base: list[dict]) -> float:
+    """Median over steps of this row's wall time over the baseline's at the same step of the
+    same repeat (run seconds apart): less sensitive to a load that changes between episodes
+    than a ratio of two rows' percentiles."""
+    return statistics.median(t / b for r, rb in zip(runs, base, strict=True)
+                             for t, b in zip(r["wall"], rb["wall"], strict=True))
+
+
+def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeats: int
+                   ) -> tuple[list[str], dict]:
+    """The markdown table of item 3 from the episodes' records ``runs`` (name -> repeats)."""
+    base = deadline_row("", runs["baseline"], None)[1] if "baseline" in runs else None
     lines = [f"Deadline episode: {args.deadline_links} links, collocation, one swimmer, "
              f"{args.deadline_steps} warm steps, target jump at step {args.deadline_jump}, "
-             f"{args.repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
+             f"{repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
              "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
              "| CPU over 50 ms | sweeps > 2, most | backward sweeps per step: mean / most | "
@@ -338,11 +356,20 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
              "median / p95 / max (share of the largest converged torque; step of the max) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
-    for name, _, _ in variants:
+    for name in runs:
         row, st = deadline_row(name, runs[name], base)
         lines.append(row)
         stats[name] = st
         print(row, flush=True)
+    if base is not None:
+        paired = {name: paired_ratio(runs[name], runs["baseline"]) for name in runs
+                  if name != "baseline"}
+        for name, value in paired.items():
+            stats[name]["paired_ratio"] = value
+        lines += ["", "Median over steps of the time over the baseline's at the same step and "
+                  "repeat: " + "; ".join(f"{name} {value:.3f}" for name, value in paired.items())
+                  + "."]
+        print(lines[-1], flush=True)
     return lines, {"stats": stats, "runs": runs}
 
 
@@ -352,7 +379,8 @@ _TIMED = (
     ("rhddp.swimmer.kernel:Kernel", "cloud_residuals", "kernel: collocation clouds"),
     ("rhddp.ddp.backward_kernel", "collocation_sweep", "kernel: backward sweeps"),
     ("rhddp.swimmer.kernel:Kernel", "policy_rollout", "kernel: line-search rollouts"),
-    ("rhddp.swimmer.kernel:Kernel", "step", "kernel: single steps (initial rollout)"),
+    ("rhddp.swimmer.kernel:Kernel", "step", "kernel: single steps"),
+    ("rhddp.swimmer.kernel:Kernel", "rollout", "kernel: the initial rollout"),
     ("rhddp.swimmer.task:SwimmerTask", "cloud_samples", "task: cloud rewards (torch)"),
     ("rhddp.ddp.solver", "initial_iterate", "solver: initial rollout"),
     ("rhddp.ddp.solver", "build_or_reuse_model", "solver: rule 1 (model)"),
@@ -574,6 +602,8 @@ def main() -> None:
     ap.add_argument("--deadline-warm-mu", type=int, nargs="*", default=[1],
                     help="warm_iterations of the capped rows with warm_regularization")
     ap.add_argument("--repeats", type=int, default=2, help="episodes per deadline row")
+    ap.add_argument("--deadline-json", default=None,
+                    help="re-render the deadline table from this earlier --out JSON file")
     ap.add_argument("--baseline-rev", default=BASELINE_REV,
                     help="git revision of the deadline baseline (today's implementation)")
     ap.add_argument("--breakdown", action="store_true",
@@ -611,7 +641,7 @@ def main() -> None:
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text + "\n")
-        if record is not None:
+        if record is not None and not args.deadline_json:  # a re-render keeps its source
             with open(Path(args.out).with_suffix(".json"), "w") as fh:
                 json.dump({"command": " ".join(sys.argv), **record}, fh)
 

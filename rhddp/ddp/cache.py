@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from rhddp.ddp.problem import Problem
+from rhddp.ddp.problem import CloudSamples, Problem, capability
 from rhddp.ddp.qmodel import build_model
 from rhddp.ddp.settings import DDPSettings
 
@@ -73,7 +73,9 @@ class ModelCache:
         same_u = U[:, :-1] == Up[:, 1:]
         moved = (bool(same_u.all()) and not bool(same_x.all())
                  and getattr(model, "rot", None) is not None and X.shape[-1] > 2
-                 and bool(same_x[..., 2:].all()) and hasattr(problem, "cloud_rewards"))
+                 and bool(same_x[..., 2:].all())
+                 and capability(problem, CloudSamples) is not None
+                 and hasattr(problem, "cloud_rewards"))  # part of CloudSamples' rot contract
         if not (bool(same_x.all()) and bool(same_u.all())) and not moved:
             self.misses += 1
             return None

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from rhddp.ddp.problem import Problem
+from rhddp.ddp.problem import OpenLoopRollout, Problem, capability
 
 
 def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:
@@ -29,8 +29,8 @@ def _finite(X: Tensor, U: Tensor, J: Tensor) -> Tensor:
 def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     """Open-loop rollout. x0: (B, n), U: (B, N, m) -> X (B, N+1, n), J (B,), finite (B,).
     Through the problem's ``open_loop_rollout`` hook where it offers one (the same states)."""
-    hook = getattr(problem, "open_loop_rollout", None)
-    X = None if hook is None else hook(x0, U)
+    hook = capability(problem, OpenLoopRollout)
+    X = None if hook is None else hook.open_loop_rollout(x0, U)
     if X is None:
         xs = [x0]
         for t in range(U.shape[1]):
