@@ -241,3 +241,25 @@ def test_open_loop_rollout_equals_the_solver_loop_bitwise(coords, batch, dtype):
     assert task.open_loop_rollout(X[:, 0], U.clone().requires_grad_()) is None
     other = U.double() if dtype == torch.float32 else U.float()
     assert task.open_loop_rollout(X[:, 0], other) is None
+
+
+def test_target_affine_shortcut_moves_receding_runs_no_more_than_rounding(monkeypatch):
+    """Receding-horizon runs with and without the target-affine cloud shortcut differ by no
+    more than a 1e-15 nudge of the start moves them (the collocation fit divides rounding by
+    s² = 1e-6): the shortcut changes the numbers at the solver's own rounding noise."""
+    from rhddp.receding import RecedingSettings, receding_horizon
+
+    sw = Swimmer(3)
+    st = RecedingSettings(horizon=20, steps=8)
+    x0, tg = base_task(sw)
+    short = receding_horizon(sw, x0, tg, st)
+    g = torch.Generator().manual_seed(1)
+    nudged = receding_horizon(sw, x0 + 1e-15 * torch.randn(x0.shape, generator=g,
+                                                           dtype=x0.dtype), tg, st)
+    monkeypatch.setattr(hooks, "target_affine_expansion", lambda offs: None)
+    full = receding_horizon(sw, x0, tg, st)
+    assert torch.equal(short.sweeps, full.sweeps)
+    for name in ("X", "U", "K", "Vzz"):
+        a, b, c = getattr(short, name), getattr(full, name), getattr(nudged, name)
+        diff, noise = (a - b).abs().max(), (c - b).abs().max()
+        assert diff <= 4.0 * noise + 1e-12 * b.abs().max(), (name, float(diff), float(noise))
