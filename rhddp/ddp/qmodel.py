@@ -152,9 +152,11 @@ class _Batched:
     def assign(self, idx: Tensor, other) -> None:
         """Overwrite the problems ``idx (b,)`` with ``other`` (a model of those b problems)."""
         for name in self._batched:
-            value = getattr(self, name)
-            if value is not None:
-                value[idx] = getattr(other, name)
+            value, new = getattr(self, name), getattr(other, name)
+            if value is not None and new is None:  # optional data the rebuild lacks
+                setattr(self, name, None)
+            elif value is not None:
+                value[idx] = new
 
     def shifted(self, tail):
         """The model of the nominal shifted by one step: this model's steps ``1..N-1`` followed
@@ -165,9 +167,9 @@ class _Batched:
         """
         out = copy.copy(self)
         for name in self._timed:
-            value = getattr(self, name)
-            if value is not None:
-                setattr(out, name, torch.cat((value[:, 1:], getattr(tail, name)), 1))
+            value, end = getattr(self, name), getattr(tail, name)
+            if value is not None:  # optional data the tail lacks are dropped
+                setattr(out, name, None if end is None else torch.cat((value[:, 1:], end), 1))
         return out
 
     def take(self, idx: Tensor):
