@@ -16,12 +16,12 @@ the online controller against its 50 ms deadline (issue 16).
    wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
    step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
    over 50 ms; and the step's work, which the machine's load does not change: backward sweeps
-   (regularization repeats included) and full collocation models. Rows: converged re-solves (``warm_iterations`` 10, run to the tolerance) and
-   capped ones (``--deadline-caps``, ``warm_iterations`` k; ``--deadline-warm-mu``: k with
-   ``warm_regularization``), whose applied torques are
-   compared with a converged re-solve from the same state and warm start (in one more run of
-   the same, deterministic episode, not timed: the reference solves would evict the timed
-   steps' data from the caches). The
+   (regularization repeats included) and full collocation models. Rows: converged re-solves
+   (``warm_iterations`` 10, run to the tolerance) and capped ones (``--deadline-caps``,
+   ``warm_iterations`` k; ``--deadline-warm-mu``: k with ``warm_regularization``), whose
+   applied torques are compared with a converged re-solve from the same state and warm start
+   (in one more run of the same, deterministic episode, not timed: the reference solves would
+   evict the timed steps' data from the caches). The
    baseline row is today's implementation in the same run: the package at git revision
    ``--baseline-rev`` (default :data:`BASELINE_REV`), checked out in a git worktree. Every
    episode runs in a fresh subprocess of this script (importing ``rhddp`` from the worktree or
