@@ -306,7 +306,8 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     variants = [("baseline", _CONVERGED, False)] if args.baseline else []
     variants += ([("rhddp", _CONVERGED, False)]
                  + [(f"rhddp, ≤ {k} sweeps", k, False) for k in args.deadline_caps]
-                 + [(f"rhddp, ≤ {k} sweeps, warm mu", k, True) for k in args.deadline_warm_mu])
+                 + [(f"rhddp, ≤ {k} sweeps, warm regularization", k, True)
+                    for k in args.deadline_warm_mu])
     here = Path(__file__).resolve().parent.parent
     trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
              for name, _, _ in variants}

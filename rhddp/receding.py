@@ -154,12 +154,12 @@ def plan_in_world(swimmer, x: torch.Tensor, U: torch.Tensor) -> torch.Tensor:
 
 
 def warm_mu(res, st: RecedingSettings) -> torch.Tensor | None:
-    """The next warm re-solve's initial ``mu`` (:attr:`RecedingSettings.warm_regularization`):
-    ``res.mu`` where that solve ended damped (``mu > mu_min``), else ``mu_init``; None when
+    """The next warm re-solve's ``mu_fallback`` (:attr:`RecedingSettings.warm_regularization`):
+    ``res.mu`` where that solve ended damped (``mu > mu_min``), else 0 (no fallback); None when
     the setting is off (the solver's default)."""
     if not st.warm_regularization:
         return None
-    return torch.where(res.mu > st.ddp.mu_min, res.mu, torch.full_like(res.mu, st.ddp.mu_init))
+    return torch.where(res.mu > st.ddp.mu_min, res.mu, torch.zeros_like(res.mu))
 
 
 def shift(U: torch.Tensor) -> torch.Tensor:
@@ -220,12 +220,12 @@ def receding_horizon(
     X[:, 0] = x
     Z[:, 0] = to_internal(swimmer, x, targets, check=False)
     cache = ModelCache()  # the plant is the model: each re-solve reuses N-1 steps of the model
-    mu0 = None
+    mu_fallback = None
     for t in tqdm(range(T), disable=None if progress is None else not progress,
                   desc="receding horizon", leave=False):
         res = (_cold_solve(task, Z[:, t], U, cold, st, cache) if t == 0 else
-               solve(task, Z[:, t], U, warm, cache=cache, mu0=mu0))
-        mu0 = warm_mu(res, st)
+               solve(task, Z[:, t], U, warm, cache=cache, mu_fallback=mu_fallback))
+        mu_fallback = warm_mu(res, st)
         u = apply_limits(res.U[:, 0], Z[:, t], limits, swimmer.n_links)
         Ua[:, t], k[:, t], K[:, t] = u, res.k[:, 0], res.K[:, 0]
         V0[:, t], Vz[:, t], Vzz[:, t] = res.V0[:, 0], res.Vx[:, 0], res.Vxx[:, 0]
@@ -436,11 +436,11 @@ class MPCController:
         self.U: torch.Tensor | None = None
         self.last_sweeps: torch.Tensor | None = None
         self.cache = ModelCache()
-        self.mu0: torch.Tensor | None = None
+        self.mu_fallback: torch.Tensor | None = None
 
     def reset(self) -> None:
         self.U = None
-        self.mu0 = None
+        self.mu_fallback = None
         self.cache.clear()
 
     def __call__(self, z: torch.Tensor) -> Control:
@@ -454,9 +454,10 @@ class MPCController:
         # a cold plan that never moves is solved again from seeded noise, as the first step
         # of receding_horizon is (_cold_solve)
         res = (_cold_solve(self.task, z, U, settings, st, self.cache) if cold
-               else solve(self.task, z, U, settings, cache=self.cache, mu0=self.mu0))
+               else solve(self.task, z, U, settings, cache=self.cache,
+                          mu_fallback=self.mu_fallback))
         self.U = shift(res.U)
-        self.mu0 = warm_mu(res, st)
+        self.mu_fallback = warm_mu(res, st)
         self.last_sweeps = res.iterations
         u = apply_limits(res.U[:, 0], z, self.limits, self.swimmer.n_links)
         return Control(u=u, index=torch.full((B,), -1, dtype=torch.long))

@@ -47,12 +47,13 @@ class RecedingSettings:
     reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
         studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
         config key.
-    warm_regularization: start each warm re-solve's Levenberg–Marquardt ``mu`` where the
-        previous solve ended, for the problems whose previous solve ended damped
-        (``mu > ddp.mu_min``); the others start at ``ddp.mu_init`` as without it. A re-solve
-        that converged ends undamped, so converged re-solves are unchanged; for capped ones
-        (``warm_iterations`` 1-2) after a target jump it saves the climb of ``mu`` from 0 that
-        each step otherwise repeats (6-7 extra backward sweeps, docs/design.md §5). Off by
+    warm_regularization: when a warm re-solve's regularization must grow (a failed backward
+        sweep or a rejected step), let it jump straight to the ``mu`` the previous solve ended
+        with, for the problems whose previous solve ended damped (``mu > ddp.mu_min``;
+        ``solve(..., mu_fallback=...)``); every re-solve still starts undamped. A re-solve that
+        converged ends undamped, so converged re-solves are unchanged; capped ones
+        (``warm_iterations`` 1-2) after a target jump skip the climb of ``mu`` from 0 that each
+        step otherwise repeats (6-7 failed backward sweeps, docs/design.md §5). Off by
         default; not a pipeline config key (the pipeline's libraries re-solve to convergence).
     """
 

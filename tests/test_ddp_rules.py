@@ -258,29 +258,46 @@ def _one(s: Iterate, i: int) -> Iterate:
     return t
 
 
-def test_mu0_sets_each_problems_initial_regularization():
-    """``solve(mu0=...)``: each problem's first sweep runs with its own ``mu0`` (the recorded
-    ``mu`` of iteration 0); without it every problem starts at ``settings.mu_init``."""
+def test_mu_fallback_is_the_least_mu_an_increase_goes_to():
+    """``mu_fallback``: an increase of the regularization (a failed sweep, a rejected step)
+    goes to ``max(schedule, mu_fallback)`` per problem; problems not in the mask keep theirs,
+    and ``mu_max`` still stops a problem."""
+    st = DDPSettings(mu_min=1e-6, mu_growth=2.0, mu_max=100.0)
+    s = _iterate(B=3)
+    s.mu_fallback = torch.tensor([0.0, 5.0, 500.0], dtype=F64)
+    increase_regularization(s, torch.tensor([True, True, True]), st)
+    assert s.mu.tolist() == [1e-6, 5.0, 500.0] and s.delta.tolist() == [2.0, 2.0, 2.0]
+    assert [_status_of(s, b) for b in range(3)] == [None, None, DDPStatus.REGULARIZATION_LIMIT]
+    s = _iterate(B=2, mu=0.5)
+    s.mu_fallback = torch.tensor([3.0, 3.0], dtype=F64)
+    increase_regularization(s, torch.tensor([False, True]), st)
+    assert s.mu.tolist() == [0.5, 3.0]  # 0.5 * 2 = 1 < 3: the fallback
+
+
+def _status_of(s: Iterate, b: int):
+    code = int(s.code[b])
+    return None if code == 0 else list(DDPStatus)[code - 1]
+
+
+def test_solve_with_a_zero_fallback_is_the_solve_without():
+    """A fallback of 0 never binds (``max(mu, 0) = mu``): the same solve bitwise; and every
+    problem still starts at ``mu_init``."""
     lq = _lq()
-    B, N = 3, 4
-    x0 = torch.randn(B, 3, generator=torch.Generator().manual_seed(1), dtype=F64)
-    U0 = torch.zeros(B, N, 2, dtype=F64)
-    st = DDPSettings(max_iterations=3, mu_init=0.0)
-    mu0 = torch.tensor([0.0, 0.3, 7.0], dtype=F64)
-    res = solve(lq, x0, U0, st, mu0=mu0)
-    assert torch.equal(res.history.mu[0], mu0)
-    assert torch.equal(solve(lq, x0, U0, st).history.mu[0], torch.zeros(B, dtype=F64))
-    # the same problem solved alone from that mu: the batch does not couple problems
-    one = solve(lq, x0[2:], U0[2:], st, mu0=mu0[2:])
-    torch.testing.assert_close(one.U, res.U[2:], rtol=1e-12, atol=1e-12)
-    assert mu0.tolist() == [0.0, 0.3, 7.0]  # not modified in place
+    x0 = torch.randn(3, 3, generator=torch.Generator().manual_seed(1), dtype=F64)
+    U0 = torch.zeros(3, 4, 2, dtype=F64)
+    st = DDPSettings(max_iterations=3)
+    a = solve(lq, x0, U0, st)
+    b = solve(lq, x0, U0, st, mu_fallback=torch.zeros(3, dtype=F64))
+    c = solve(lq, x0, U0, st, mu_fallback=torch.full((3,), 7.0, dtype=F64))
+    assert torch.equal(a.U, b.U) and torch.equal(a.history.mu, b.history.mu)
+    assert torch.equal(c.history.mu[0], torch.zeros(3, dtype=F64))  # starts undamped
 
 
 @pytest.mark.parametrize("bad", [torch.tensor([0.1, 0.2]), torch.tensor([[0.1]]),
                                  torch.tensor([-1.0]), torch.tensor([float("nan")]), 0.5])
-def test_bad_mu0_is_refused(bad):
+def test_bad_mu_fallback_is_refused(bad):
     lq = _lq()
-    with pytest.raises(ValueError, match="mu0"):
+    with pytest.raises(ValueError, match="mu_fallback"):
         solve(lq, torch.zeros(1, 3, dtype=F64), torch.zeros(1, 2, 2, dtype=F64),
-              DDPSettings(max_iterations=1), mu0=bad if not isinstance(bad, torch.Tensor)
-              else bad.to(F64))
+              DDPSettings(max_iterations=1),
+              mu_fallback=bad if not isinstance(bad, torch.Tensor) else bad.to(F64))

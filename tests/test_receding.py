@@ -131,10 +131,11 @@ def test_mpc_controller_warm_starts():
     assert mpc.U.shape == (1, 15, 2) and int(mpc.last_sweeps.max()) <= 5
 
 
-def test_warm_regularization_starts_a_re_solve_where_a_damped_one_ended(monkeypatch):
-    """``warm_regularization``: each warm re-solve gets ``mu0 = res.mu`` of the previous
-    solve where that one ended damped (``mu > mu_min``), ``mu_init`` where not; off, ``mu0`` is
-    None. Recorded through the solver calls of a capped MPC episode with a target jump."""
+def test_warm_regularization_falls_back_to_the_mu_a_damped_re_solve_ended_with(monkeypatch):
+    """``warm_regularization``: each warm re-solve gets ``mu_fallback = res.mu`` of the previous
+    solve where that one ended damped (``mu > mu_min``), 0 where not; off, it is None. Recorded
+    through the solver calls of a capped MPC episode with a target jump; with it the episode
+    needs fewer backward sweeps."""
     import rhddp.receding as receding
 
     calls = []
@@ -142,15 +143,26 @@ def test_warm_regularization_starts_a_re_solve_where_a_damped_one_ended(monkeypa
 
     def recording(*a, **k):
         res = real(*a, **k)
-        calls.append((k.get("mu0"), res.mu.clone()))
+        calls.append((k.get("mu_fallback"), res.mu.clone()))
         return res
 
     monkeypatch.setattr(receding, "solve", recording)
+    import rhddp.ddp.solver as solver
+
+    sweeps = {"n": 0}
+    real_sweep = solver.backward_sweep
+
+    def counted(*a, **k):
+        sweeps["n"] += 1
+        return real_sweep(*a, **k)
+
+    monkeypatch.setattr(solver, "backward_sweep", counted)
     sw = Swimmer(3)
     x, tg = base_task(sw)
-    out = {}
+    out, work = {}, {}
     for flag in (False, True):
         calls.clear()
+        sweeps["n"] = 0
         st = RecedingSettings(horizon=15, first_iterations=30, warm_iterations=1,
                               warm_regularization=flag)
         mpc, y, us = MPCController(sw, st), x.clone(), []
@@ -161,15 +173,17 @@ def test_warm_regularization_starts_a_re_solve_where_a_damped_one_ended(monkeypa
             y = sw.step(y, us[-1])
         warm = calls[-11:]  # the re-solves after the cold one (and its restart)
         if not flag:
-            assert all(mu0 is None for mu0, _ in warm)
+            assert all(fallback is None for fallback, _ in warm)
         else:
             mu_min = st.ddp.mu_min
-            for (_, before), (mu0, _) in zip(warm[:-1], warm[1:], strict=True):
+            for (_, before), (fallback, _) in zip(warm[:-1], warm[1:], strict=True):
                 want = torch.where(before > mu_min, before, torch.zeros_like(before))
-                assert torch.equal(mu0, want)
+                assert torch.equal(fallback, want)
             assert any(float(before.max()) > mu_min for _, before in warm[:-1])  # exercised
         out[flag] = torch.cat(us)
+        work[flag] = sweeps["n"]
     assert torch.equal(out[False][:1], out[True][:1])  # the cold step is the same
+    assert work[True] < work[False], work  # the climbs of mu after the jump are skipped
 
 
 def swim_and_stop(n_links: int, target_offset, steps: int, horizon: int = 40):

@@ -46,7 +46,8 @@ class Iterate:
     iterations: (B,) iterations run; k, K, Vt: the last successful sweep's policy and
     homogeneous value model of each problem; dV_full: (B,) that sweep's full-step expected
     improvement; model: the Q-model at the nominal (None before the first); stale: (B,) the
-    nominal moved since the model was built.
+    nominal moved since the model was built; mu_fallback: (B,) or None, the least ``mu`` an
+    increase of the regularization goes to (:func:`increase_regularization`).
     """
 
     X: Tensor
@@ -62,6 +63,7 @@ class Iterate:
     dV_full: Tensor
     stale: Tensor
     model: object = None
+    mu_fallback: Tensor | None = None
     history: dict[str, list[Tensor]] = field(default_factory=lambda: {k: [] for k in _HISTORY})
 
     @property
@@ -75,9 +77,8 @@ class Iterate:
 
 
 def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
-                    mu0: Tensor | None = None) -> Iterate:
-    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped. ``mu0``:
-    (B,) initial ``mu`` (default ``st.mu_init``)."""
+                    mu_fallback: Tensor | None = None) -> Iterate:
+    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped."""
     B, N, m = U0.shape
     n = x0.shape[-1]
     U = U0.clone()
@@ -92,31 +93,35 @@ def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
     code[~finite] = _CODE[DDPStatus.NON_FINITE]
     return Iterate(
         X=X, U=U, J=J, code=code,
-        mu=(torch.full((B,), st.mu_init, dtype=dtype, device=device) if mu0 is None
-            else _checked_mu0(mu0, B).to(dtype=dtype, device=device).clone()),
+        mu=torch.full((B,), st.mu_init, dtype=dtype, device=device),
         delta=torch.ones(B, dtype=dtype, device=device),
         k=U.new_zeros(B, N, m), K=U.new_zeros(B, N, m, n),
         Vt=U.new_zeros(B, N + 1, 1 + n, 1 + n),
         iterations=torch.zeros(B, dtype=torch.long, device=device),
         dV_full=U.new_zeros(B),
         stale=torch.ones(B, dtype=torch.bool, device=device),
+        mu_fallback=(None if mu_fallback is None else
+                     _checked_mu_fallback(mu_fallback, B).to(dtype=dtype, device=device)),
     )
 
 
-def _checked_mu0(mu0, B: int) -> Tensor:
-    if not isinstance(mu0, Tensor) or mu0.shape != (B,):
-        raise ValueError(f"mu0 must be a ({B},) tensor (one initial mu per problem), got "
-                         f"{getattr(mu0, 'shape', type(mu0).__name__)}")
-    if not bool((torch.isfinite(mu0) & (mu0 >= 0)).all()):
-        raise ValueError(f"mu0 must be finite and >= 0, got {mu0.tolist()}")
-    return mu0
+def _checked_mu_fallback(mu, B: int) -> Tensor:
+    if not isinstance(mu, Tensor) or mu.shape != (B,):
+        raise ValueError(f"mu_fallback must be a ({B},) tensor (one mu per problem), got "
+                         f"{getattr(mu, 'shape', type(mu).__name__)}")
+    if not bool((torch.isfinite(mu) & (mu >= 0)).all()):
+        raise ValueError(f"mu_fallback must be finite and >= 0, got {mu.tolist()}")
+    return mu
 
 
 def increase_regularization(s: Iterate, mask: Tensor, st: DDPSettings) -> None:
-    """``delta = max(growth, delta*growth)``, ``mu = max(mu_min, mu*delta)`` where ``mask``;
-    a problem pushed past ``mu_max`` stops with REGULARIZATION_LIMIT."""
+    """``delta = max(growth, delta*growth)``, ``mu = max(mu_min, mu*delta)`` where ``mask``, and
+    at least ``s.mu_fallback`` when given; a problem pushed past ``mu_max`` stops with
+    REGULARIZATION_LIMIT."""
     d = torch.clamp(s.delta * st.mu_growth, min=st.mu_growth)
     m = torch.clamp(s.mu * d, min=st.mu_min)
+    if s.mu_fallback is not None:
+        m = torch.maximum(m, s.mu_fallback)
     s.mu, s.delta = torch.where(mask, m, s.mu), torch.where(mask, d, s.delta)
     s.stop(mask & (s.mu > st.mu_max), DDPStatus.REGULARIZATION_LIMIT)
 
@@ -259,16 +264,17 @@ def solve(
     settings: DDPSettings | None = None,
     *,
     cache: ModelCache | None = None,
-    mu0: Tensor | None = None,
+    mu_fallback: Tensor | None = None,
 ) -> DDPResult:
     """Maximize ``sum_k r(x_k, u_k) + r_f(x_N)`` for B problems at once by DDP.
 
     x0: (B, n) initial states; U0: (B, N, m) initial actions. Every problem has its own
     ``mu``, line search and status; nothing loops over B. ``cache``: a :class:`ModelCache`
     shared by successive receding-horizon solves of the same problem (optional; the answer is
-    the same up to ``cache.rtol`` effects, only cheaper). ``mu0``: (B,) initial ``mu`` of each
-    problem (default ``settings.mu_init``; e.g. the ``mu`` a previous solve ended with,
-    :attr:`rhddp.receding.RecedingSettings.warm_regularization`). Each iteration applies, to every
+    the same up to ``cache.rtol`` effects, only cheaper). ``mu_fallback``: (B,) the least ``mu``
+    each increase of a problem's regularization goes to (rules 2 and 5), e.g. the ``mu`` a
+    previous, similar solve needed (:attr:`rhddp.receding.RecedingSettings.warm_regularization`);
+    every problem still starts at ``settings.mu_init``. Each iteration applies, to every
     problem still running, these rules in this order:
 
     1. **Model** (:func:`build_or_reuse_model`). Build the Q-model (derivatives or
@@ -309,7 +315,7 @@ def solve(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
     context = model_context(n, m, st, dtype, device)
-    s = initial_iterate(problem, x0, U0, st, mu0)
+    s = initial_iterate(problem, x0, U0, st, mu_fallback)
     J0 = s.J.clone()
     for it in range(st.max_iterations + 1):
         if not bool(s.running.any()):
