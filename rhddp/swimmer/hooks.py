@@ -79,15 +79,30 @@ def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets:
     if not _compiled_batch(swimmer, B * (N1 - 1) * p, X, U, offsets):
         return None
     offs = _numpy(offsets)
+    expand = per_cloud(offsets, "expansion", lambda: target_affine_expansion(offs))
     out = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
-                                          expand=target_affine_expansion(offs),
-                                          rotations=internal)
+                                          expand=expand, rotations=internal)
     dY, rot = out if internal else (out, None)
     dY = torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)
     return dY, None if rot is None else torch.from_numpy(rot).reshape(B, N1 - 1, p, 2)
 
 
-_EXPANSIONS: dict[bytes, tuple | None] = {}
+_PER_CLOUD: dict[tuple, tuple] = {}
+
+
+def per_cloud(offsets: torch.Tensor, what, compute):
+    """``compute()`` once per cloud: cached by the offsets tensor's identity and version (the
+    solver passes the same cached cloud at every step, ``CollocationCloud.cached``); the entry
+    holds the tensor, so its id is not reused while cached."""
+    key = (id(offsets), what)
+    hit = _PER_CLOUD.get(key)
+    if hit is not None and hit[0] is offsets and hit[1] == offsets._version:
+        return hit[2]
+    value = compute()
+    if len(_PER_CLOUD) >= 32:
+        _PER_CLOUD.clear()
+    _PER_CLOUD[key] = (offsets, offsets._version, value)
+    return value
 
 
 def target_affine_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -101,11 +116,8 @@ def target_affine_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     such points of 561 (the ``±e_p`` and ``e_p + e_j`` of the two target entries). Returns
     ``(computed (pc,), source (p,), shift (p, 2))``: the points to step; for each point, the
     index into ``computed`` of the point it is taken from (itself for a computed one) and the
-    difference of their first two entries. Cached by the offsets' bytes.
+    difference of their first two entries.
     """
-    key = offs.tobytes() + bytes(str(offs.shape), "ascii") + bytes(str(offs.dtype), "ascii")
-    if key in _EXPANSIONS:
-        return _EXPANSIONS[key]
     base: dict[bytes, int] = {}
     for i, row in enumerate(offs):  # the points with zero target entries, by their rest
         if row[0] == 0.0 and row[1] == 0.0:
@@ -123,27 +135,16 @@ def target_affine_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
         source = position[src]
         shift = np.ascontiguousarray(offs[:, :2] - offs[src, :2], dtype=np.float64)
         out = (computed, source, shift)
-    if len(_EXPANSIONS) >= 16:
-        _EXPANSIONS.clear()
-    _EXPANSIONS[key] = out
     return out
-
-
-_DISTINCT: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
 
 
 def distinct_rows(offsets: torch.Tensor, columns: tuple[int, ...]
                   ) -> tuple[torch.Tensor, torch.Tensor]:
     """The distinct rows of ``offsets[:, columns]`` and, for each row of ``offsets``, the index
-    of its distinct row: ``(rows (q, len(columns)), inverse (p,))``, cached by the offsets'
-    values. A quantity that depends only on those columns (the reward on the target entries
-    and the torques) is then computed once per distinct row, with the same arithmetic."""
-    key = (offsets.numpy().tobytes(), tuple(offsets.shape), str(offsets.dtype), columns)
-    hit = _DISTINCT.get(key)
-    if hit is None:
+    of its distinct row: ``(rows (q, len(columns)), inverse (p,))``, once per cloud
+    (:func:`per_cloud`). A quantity that depends only on those columns (the reward on the target
+    entries and the torques) is then computed once per distinct row, with the same arithmetic."""
+    def compute():
         sub = offsets[:, list(columns)] + 0.0  # -0.0 is 0.0
-        rows, inverse = torch.unique(sub, dim=0, return_inverse=True)
-        if len(_DISTINCT) >= 16:
-            _DISTINCT.clear()
-        hit = _DISTINCT[key] = (rows, inverse)
-    return hit
+        return torch.unique(sub, dim=0, return_inverse=True)
+    return per_cloud(offsets, ("distinct", columns), compute)
