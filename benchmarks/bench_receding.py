@@ -162,6 +162,11 @@ def nn_times(points: int, queries: int, d: int, method: str, repeats: int = 20) 
 
 
 # ---------------------------------------------------------------------- 3. the deadline
+def jumped_target(sw, x: torch.Tensor) -> torch.Tensor:
+    """The deadline episode's surprise: 3 m to the side of the nose, in the world frame."""
+    return sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+
+
 def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
                      warm_mu: bool = False) -> dict:
     """The online episode of module docstring item 3: ``steps`` warm calls of a fresh
@@ -180,8 +185,8 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
     out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": [],
            "backward_sweeps": [], "full_models": []}
     for t in range(steps):
-        if t == jump:  # the surprise: 3 m to the side of the nose, in the world frame
-            tg = sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+        if t == jump:
+            tg = jumped_target(sw, x)
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
         work.update(sweeps=0, models=0)
@@ -511,7 +516,7 @@ def model_check(d: int, steps: tuple[int, ...], jump: int) -> list[str]:
     cases = []
     for t in range(max(steps) + 1):
         if t == jump:
-            tg = sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+            tg = jumped_target(sw, x)
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
         u = mpc(z).u

@@ -132,7 +132,7 @@ def test_target_affine_points_follow_their_source(coords):
     args = (X.numpy(), U.numpy())
     full = kernel.cloud_residuals(*args, offs, internal=internal)
     short = kernel.cloud_residuals(*args, offs, internal=internal,
-                                   expand=(computed, source, shift))
+                                   expand=hooks.kernel_expansion(offs))
     np.testing.assert_allclose(short, full, rtol=0, atol=1e-14)
     # a cloud in general position has no such pairs
     g = np.random.default_rng(0)

@@ -79,7 +79,7 @@ def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets:
     if not _compiled_batch(swimmer, B * (N1 - 1) * p, X, U, offsets):
         return None
     offs = _numpy(offsets)
-    expand = per_cloud(offsets, "expansion", lambda: target_affine_expansion(offs))
+    expand = per_cloud(offsets, "expansion", lambda: kernel_expansion(offs))
     out = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
                                           expand=expand, rotations=internal)
     dY, rot = out if internal else (out, None)
@@ -136,6 +136,17 @@ def target_affine_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
         shift = np.ascontiguousarray(offs[:, :2] - offs[src, :2], dtype=np.float64)
         out = (computed, source, shift)
     return out
+
+
+def kernel_expansion(offs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`target_affine_expansion` as ``Kernel.cloud_residuals`` takes it: the computed
+    points' offsets (contiguous) instead of their indices, the shifts in the offsets' dtype;
+    built once per cloud (:func:`per_cloud`)."""
+    found = target_affine_expansion(offs)
+    if found is None:
+        return None
+    computed, source, shift = found
+    return np.ascontiguousarray(offs[computed]), source, shift.astype(offs.dtype)
 
 
 def distinct_rows(offsets: torch.Tensor, columns: tuple[int, ...]

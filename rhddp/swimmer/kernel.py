@@ -482,8 +482,9 @@ class Kernel:
         """``[1, F(x_k + dx_i, u_k + du_i) − x_{k+1}]`` as ``(B N p, 1+n)`` (see
         :func:`_cloud_range`) for contiguous arrays of one float dtype.
 
-        ``expand = (computed, source, shift)``: step only the points ``offs[computed]`` and take
-        the others from them (:func:`_cloud_expand`), exact up to rounding because the target
+        ``expand = (offs_c, source, shift)``: step only the points ``offs_c`` (contiguous, a
+        subset of ``offs``) and take the others from them (:func:`_cloud_expand`;
+        ``rhddp.swimmer.hooks.kernel_expansion``), exact up to rounding because the target
         entries (internal) or positions (absolute) enter the step affinely. ``rotations``: also
         return each point's ``(cos, sin)`` of that affine map, ``(B N p, 2)``."""
         t = X.dtype.type
@@ -491,8 +492,7 @@ class Kernel:
         G = B * (N1 - 1)
         p = offs.shape[0]
         if expand is not None:
-            computed, source, shift = expand
-            offs_c = np.ascontiguousarray(offs[computed])
+            offs_c, source, shift = expand
             S = G * offs_c.shape[0]
             dYc = np.empty((S, 1 + n), dtype=X.dtype)
             CS = np.empty((S, 2), dtype=X.dtype)
@@ -500,7 +500,7 @@ class Kernel:
                     t(self.sub_dt), self.substeps, internal, dYc, CS)
             _over_samples(_cloud_range, _cloud_batch, args, S)
             dY = np.empty((G * p, 1 + n), dtype=X.dtype)
-            _cloud_expand(dYc, CS, source, shift.astype(X.dtype), dY)
+            _cloud_expand(dYc, CS, source, shift, dY)
             if not rotations:
                 return dY
             return dY, CS.reshape(G, -1, 2)[:, source].reshape(G * p, 2)
@@ -1071,9 +1071,10 @@ def _cloud_expand(dYc, CS, source, shift, dY):
     ``R = [[c, −s], [s, c]]`` from ``CS``; every other entry does not depend on them. Writes
     ``dY (G p, 1+n)``."""
     p = source.shape[0]
-    pc = CS.shape[0] // max(1, dY.shape[0] // p)
+    G = dY.shape[0] // p
+    pc = CS.shape[0] // G if G > 0 else 0
     width = dY.shape[1]
-    for g in range(dY.shape[0] // p):
+    for g in range(G):
         for i in range(p):
             r = g * pc + source[i]
             o = g * p + i
