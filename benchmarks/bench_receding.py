@@ -16,7 +16,8 @@ the online controller against its 50 ms deadline (issue 16).
    wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
    step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
    over 50 ms; and the step's work, which the machine's load does not change: backward sweeps
-   (regularization repeats included) and full collocation models. Rows: converged re-solves
+   (regularization repeats included) and full collocation models; and its CPU time outside the
+   Q-model builds, what no cheaper Q-model could save. Rows: converged re-solves
    (``warm_iterations`` 10, run to the tolerance) and capped ones (``--deadline-caps``,
    ``warm_iterations`` k; ``--deadline-warm-mu``: k with ``warm_regularization``), whose
    applied torques are compared with a converged re-solve from the same state and warm start
@@ -183,13 +184,13 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
     x = sw.step(x, mpc(to_internal(sw, x, tg)).u)  # the cold start and its step, not timed
     converged = dataclasses.replace(mpc.settings.ddp, max_iterations=_CONVERGED)
     out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": [],
-           "backward_sweeps": [], "full_models": []}
+           "backward_sweeps": [], "full_models": [], "model_cpu": []}
     for t in range(steps):
         if t == jump:
             tg = jumped_target(sw, x)
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
-        work.update(sweeps=0, models=0)
+        work.update(sweeps=0, models=0, model_cpu=0.0)
         w0, c0 = time.perf_counter(), time.thread_time()
         u = mpc(z).u
         out["cpu"].append(1e3 * (time.thread_time() - c0))
@@ -197,6 +198,7 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
         out["sweeps"].append(int(mpc.last_sweeps[0]))
         out["backward_sweeps"].append(work["sweeps"])
         out["full_models"].append(work["models"])
+        out["model_cpu"].append(1e3 * work["model_cpu"])
         if compare:
             ref = solve(mpc.task, z, U_warm, converged)
             u_ref = apply_limits(ref.U[:, 0], z, mpc.limits, sw.n_links)
@@ -211,12 +213,16 @@ def _count_work() -> dict:
     """Count, from now on, the backward sweeps (every call of the solver's ``backward_sweep``,
     regularization repeats included) and the full collocation models (built for more than one
     step: not the one-step tail of a reused model) into the returned dict: the work of a step,
-    independent of the machine's load. Works on the baseline's tree too (same names)."""
+    independent of the machine's load. Also the thread time (s) spent building Q-models (every
+    ``CollocationModel``, tails included, and moving one's target), so that a step's time
+    outside them, what no cheaper model can save, is known. Works on the baseline's tree too
+    (same names)."""
     import rhddp.ddp.qmodel as qmodel
     import rhddp.ddp.solver as solver
 
-    counts = {"sweeps": 0, "models": 0}
+    counts = {"sweeps": 0, "models": 0, "model_cpu": 0.0}
     sweep, init = solver.backward_sweep, qmodel.CollocationModel.__init__
+    moved = getattr(qmodel.CollocationModel, "target_moved", None)  # newer than the baseline
 
     def counted_sweep(*a, **k):
         counts["sweeps"] += 1
@@ -224,10 +230,23 @@ def _count_work() -> dict:
 
     def counted_init(self, problem, X, U, *a, **k):
         counts["models"] += int(U.shape[1] > 1)
-        return init(self, problem, X, U, *a, **k)
+        t0 = time.thread_time()
+        try:
+            return init(self, problem, X, U, *a, **k)
+        finally:
+            counts["model_cpu"] += time.thread_time() - t0
+
+    def counted_moved(self, *a, **k):
+        t0 = time.thread_time()
+        try:
+            return moved(self, *a, **k)
+        finally:
+            counts["model_cpu"] += time.thread_time() - t0
 
     solver.backward_sweep = counted_sweep
     qmodel.CollocationModel.__init__ = counted_init
+    if moved is not None:
+        qmodel.CollocationModel.target_moved = counted_moved
     return counts
 
 
@@ -285,6 +304,16 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     fm = [c for r in runs for c in r.get("full_models", [])]
     st.update(backward_mean=statistics.mean(bs), backward_max=max(bs),
               models_mean=statistics.mean(fm), models_max=max(fm))
+    # the step's CPU time outside the Q-model builds: what no cheaper model could save
+    rest = [c - m for r in runs if "model_cpu" in r for c, m in zip(r["cpu"], r["model_cpu"],
+                                                                    strict=True)]
+    outside = "-"
+    if rest:
+        st.update(rest_p50=statistics.median(rest), rest_p99=percentile(rest, 99),
+                  rest_max=max(rest), rest_over_50=sum(t > DEADLINE_MS for t in rest),
+                  rest_over_25=sum(t > DEADLINE_MS / 2 for t in rest))
+        outside = (f"{st['rest_p50']:.1f} / {st['rest_p99']:.1f} / {st['rest_max']:.1f} "
+                   f"({st['rest_over_25']}, {st['rest_over_50']})")
     ratio = (f"{st['p50'] / base['p50']:.2f} / {st['p99'] / base['p99']:.2f}"
              if base is not None else "-")
     gaps = [g for r in runs for g in r["gaps"]]
@@ -301,8 +330,8 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
            f"{st['mean']:.1f} | {st['misses']} / {st['steps']} | {st['cpu_p50']:.1f} / "
            f"{st['cpu_p99']:.1f} / {st['cpu_max']:.1f} | {st['cpu_misses']} | "
            f"{st['sweeps_gt2']:.0%}, {st['sweeps_max']} | {st['backward_mean']:.2f} / "
-           f"{st['backward_max']} | {st['models_mean']:.2f} / {st['models_max']} | {ratio} | "
-           f"{du} |")
+           f"{st['backward_max']} | {st['models_mean']:.2f} / {st['models_max']} | {outside} | "
+           f"{ratio} | {du} |")
     return row, st
 
 
@@ -358,9 +387,10 @@ def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeat
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
              "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
              "| CPU over 50 ms | sweeps > 2, most | backward sweeps per step: mean / most | "
-             "full models per step: mean / most | p50 / p99 vs baseline | torque vs converged: "
+             "full models per step: mean / most | CPU outside the Q-models: p50 / p99 / max "
+             "(steps over 25, over 50 ms) | p50 / p99 vs baseline | torque vs converged: "
              "median / p95 / max (share of the largest converged torque; step of the max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
     for name in runs:
         row, st = deadline_row(name, runs[name], base)
