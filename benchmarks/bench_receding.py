@@ -75,6 +75,8 @@ _CONVERGED = RecedingSettings().warm_iterations
 BASELINE_REV = "e4b8568"
 #: The online controller's deadline: the control period dt = 0.05 s.
 DEADLINE_MS = 50.0
+#: Issue 16's goal for the worst step of a capped re-solve.
+CAPPED_GOAL_MS = 25.0
 
 
 class _NoReuse(ModelCache):
@@ -228,25 +230,23 @@ def _count_work() -> dict:
         counts["sweeps"] += 1
         return sweep(*a, **k)
 
+    def model_timed(f):
+        def g(*a, **k):
+            t0 = time.thread_time()
+            try:
+                return f(*a, **k)
+            finally:
+                counts["model_cpu"] += time.thread_time() - t0
+        return g
+
     def counted_init(self, problem, X, U, *a, **k):
         counts["models"] += int(U.shape[1] > 1)
-        t0 = time.thread_time()
-        try:
-            return init(self, problem, X, U, *a, **k)
-        finally:
-            counts["model_cpu"] += time.thread_time() - t0
-
-    def counted_moved(self, *a, **k):
-        t0 = time.thread_time()
-        try:
-            return moved(self, *a, **k)
-        finally:
-            counts["model_cpu"] += time.thread_time() - t0
+        return init(self, problem, X, U, *a, **k)
 
     solver.backward_sweep = counted_sweep
-    qmodel.CollocationModel.__init__ = counted_init
+    qmodel.CollocationModel.__init__ = model_timed(counted_init)
     if moved is not None:
-        qmodel.CollocationModel.target_moved = counted_moved
+        qmodel.CollocationModel.target_moved = model_timed(moved)
     return counts
 
 
@@ -311,7 +311,7 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     if rest:
         st.update(rest_p50=statistics.median(rest), rest_p99=percentile(rest, 99),
                   rest_max=max(rest), rest_over_50=sum(t > DEADLINE_MS for t in rest),
-                  rest_over_25=sum(t > DEADLINE_MS / 2 for t in rest))
+                  rest_over_25=sum(t > CAPPED_GOAL_MS for t in rest))
         outside = (f"{st['rest_p50']:.1f} / {st['rest_p99']:.1f} / {st['rest_max']:.1f} "
                    f"({st['rest_over_25']}, {st['rest_over_50']})")
     ratio = (f"{st['p50'] / base['p50']:.2f} / {st['p99'] / base['p99']:.2f}"
