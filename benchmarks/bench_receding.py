@@ -14,10 +14,11 @@ the online controller against its 50 ms deadline (issue 16).
    (default 220) from the straight start 5 m from its target, whose target jumps 3 m to the
    side of the nose at step ``--deadline-jump`` (default 110) without warning. Per step: the
    wall-clock time of the call (the deadline's measure) and the thread's CPU time (what the
-   step costs without preemption by other processes); p50 / p95 / p99 / max and the steps
-   over 50 ms; and the step's work, which the machine's load does not change: backward sweeps
-   (regularization repeats included) and full collocation models; and its CPU time outside the
-   Q-model builds, what no cheaper Q-model could save. Rows: converged re-solves
+   step costs without preemption by other processes); p50 / p95 / p99 / max / min and the
+   steps over 50 ms; and the step's work, which the machine's load does not change: backward
+   sweeps (regularization repeats included) and full collocation models; and its CPU time in
+   the Q-model builds (a floor: no step can be faster than its models with everything else
+   free) and outside them (what no cheaper Q-model could save). Rows: converged re-solves
    (``warm_iterations`` 10, run to the tolerance) and capped ones (``--deadline-caps``,
    ``warm_iterations`` k; ``--deadline-warm-mu``: k with ``warm_regularization``), whose
    applied torques are compared with a converged re-solve from the same state and warm start
@@ -294,7 +295,8 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     cpu = [t for r in runs for t in r["cpu"]]
     sweeps = [s for r in runs for s in r["sweeps"]]
     st = {"p50": statistics.median(wall), "p95": percentile(wall, 95),
-          "p99": percentile(wall, 99), "max": max(wall), "mean": statistics.mean(wall),
+          "p99": percentile(wall, 99), "max": max(wall), "min": min(wall),
+          "mean": statistics.mean(wall),
           "cpu_p50": statistics.median(cpu), "cpu_p99": percentile(cpu, 99), "cpu_max": max(cpu),
           "misses": sum(t > DEADLINE_MS for t in wall),
           "cpu_misses": sum(t > DEADLINE_MS for t in cpu),
@@ -307,6 +309,14 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     # the step's CPU time outside the Q-model builds: what no cheaper model could save
     rest = [c - m for r in runs if "model_cpu" in r for c, m in zip(r["cpu"], r["model_cpu"],
                                                                     strict=True)]
+    # ... and inside them: with everything else free, a step could not be faster than this
+    inside = [m for r in runs for m in r.get("model_cpu", [])]
+    models = "-"
+    if inside:
+        st.update(model_p50=statistics.median(inside), model_p99=percentile(inside, 99),
+                  model_max=max(inside), model_over_50=sum(t > DEADLINE_MS for t in inside))
+        models = (f"{st['model_p50']:.1f} / {st['model_p99']:.1f} / {st['model_max']:.1f} "
+                  f"({st['model_over_50']})")
     outside = "-"
     if rest:
         st.update(rest_p50=statistics.median(rest), rest_p99=percentile(rest, 99),
@@ -327,11 +337,11 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     else:
         du = "-"
     row = (f"| {name} | {st['p50']:.1f} | {st['p95']:.1f} | {st['p99']:.1f} | {st['max']:.1f} | "
-           f"{st['mean']:.1f} | {st['misses']} / {st['steps']} | {st['cpu_p50']:.1f} / "
-           f"{st['cpu_p99']:.1f} / {st['cpu_max']:.1f} | {st['cpu_misses']} | "
-           f"{st['sweeps_gt2']:.0%}, {st['sweeps_max']} | {st['backward_mean']:.2f} / "
-           f"{st['backward_max']} | {st['models_mean']:.2f} / {st['models_max']} | {outside} | "
-           f"{ratio} | {du} |")
+           f"{st['min']:.1f} | {st['mean']:.1f} | {st['misses']} / {st['steps']} | "
+           f"{st['cpu_p50']:.1f} / {st['cpu_p99']:.1f} / {st['cpu_max']:.1f} | "
+           f"{st['cpu_misses']} | {st['sweeps_gt2']:.0%}, {st['sweeps_max']} | "
+           f"{st['backward_mean']:.2f} / {st['backward_max']} | {st['models_mean']:.2f} / "
+           f"{st['models_max']} | {models} | {outside} | {ratio} | {du} |")
     return row, st
 
 
@@ -385,12 +395,13 @@ def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeat
              f"{args.deadline_steps} warm steps, target jump at step {args.deadline_jump}, "
              f"{repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
-             "| variant | p50 (ms) | p95 | p99 | max | mean | over 50 ms | CPU p50 / p99 / max "
-             "| CPU over 50 ms | sweeps > 2, most | backward sweeps per step: mean / most | "
-             "full models per step: mean / most | CPU outside the Q-models: p50 / p99 / max "
-             "(steps over 25, over 50 ms) | p50 / p99 vs baseline | torque vs converged: "
-             "median / p95 / max (share of the largest converged torque; step of the max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| variant | p50 (ms) | p95 | p99 | max | min | mean | over 50 ms | CPU p50 / p99 / "
+             "max | CPU over 50 ms | sweeps > 2, most | backward sweeps per step: mean / most | "
+             "full models per step: mean / most | CPU in the Q-models: p50 / p99 / max (steps "
+             "over 50 ms) | CPU outside the Q-models: p50 / p99 / max (steps over 25, over "
+             "50 ms) | p50 / p99 vs baseline | torque vs converged: median / p95 / max (share "
+             "of the largest converged torque; step of the max) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     stats = {}
     for name in runs:
         row, st = deadline_row(name, runs[name], base)
@@ -406,7 +417,38 @@ def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeat
                   "repeat: " + "; ".join(f"{name} {value:.3f}" for name, value in paired.items())
                   + "."]
         print(lines[-1], flush=True)
+    lines += ["", *floor_table(runs)]
     return lines, {"stats": stats, "runs": runs}
+
+
+def floor_table(runs: dict[str, list[dict]]) -> list[str]:
+    """The steps of each row grouped by their work: full models, and whether the backward
+    sweep had to be repeated with a larger regularization (backward sweeps beyond one per
+    iteration and the final one). The load changes a group's times, not its membership (the
+    episode is deterministic): how many steps must have at least a group's fastest time, and
+    what its models alone cost."""
+    lines = ["Steps by their work (the episode is deterministic: the same steps in every repeat; "
+             "wall ms over all repeats, the Q-models' CPU ms alone):", "",
+             "| variant | full models | regularization repeats | steps per repeat | min | "
+             "p50 | max | over 25 / over 50 ms (all repeats) | Q-models alone: min / max |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, reps in runs.items():
+        if not all("model_cpu" in r and "backward_sweeps" in r for r in reps):
+            continue  # an old file without the per-step work
+        groups: dict[tuple[int, bool], list[tuple[float, float]]] = {}
+        for r in reps:
+            for w, m, f, b, its in zip(r["wall"], r["model_cpu"], r["full_models"],
+                                      r["backward_sweeps"], r["sweeps"], strict=True):
+                groups.setdefault((f, b > its + 1), []).append((w, m))
+        for (f, rep), steps in sorted(groups.items()):
+            wall = [w for w, _ in steps]
+            model = [m for _, m in steps]
+            lines.append(
+                f"| {name} | {f} | {'yes' if rep else 'no'} | {len(steps) / len(reps):g} | "
+                f"{min(wall):.1f} | {statistics.median(wall):.1f} | {max(wall):.1f} | "
+                f"{sum(w > CAPPED_GOAL_MS for w in wall)} / {sum(w > DEADLINE_MS for w in wall)}"
+                f" | {min(model):.1f} / {max(model):.1f} |")
+    return lines
 
 
 # ---------------------------------------------------------------------- 4. where the time goes

@@ -1,0 +1,83 @@
+"""The statistics of the deadline benchmark's tables (benchmarks/bench_receding.py --deadline,
+docs/performance.md "Online RH-DDP against the 50 ms deadline"), on hand-made step records
+whose answers are known: the nearest-rank percentile, the time in and outside the Q-models,
+and the steps grouped by their work (the floor no load can lower)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("bench_receding",
+                                              REPO / "benchmarks" / "bench_receding.py")
+bench = importlib.util.module_from_spec(spec)
+sys.modules["bench_receding"] = bench
+spec.loader.exec_module(bench)
+
+
+def record(wall, models, sweeps, backward, model_cpu):
+    """One episode's per-step record as deadline_episode returns it (CPU = wall)."""
+    return {"wall": list(wall), "cpu": list(wall), "sweeps": list(sweeps),
+            "backward_sweeps": list(backward), "full_models": list(models),
+            "model_cpu": list(model_cpu), "gaps": [], "u_ref_max": []}
+
+
+def test_percentile_is_nearest_rank():
+    v = list(range(1, 221))  # 220 steps: p99 is the third largest
+    assert bench.percentile(v, 99) == 218
+    assert bench.percentile(v, 50) == 110
+    assert bench.percentile([5.0], 99) == 5.0
+
+
+def test_row_splits_time_into_models_and_the_rest():
+    r = record(wall=[30.0, 60.0, 20.0], models=[1, 3, 1], sweeps=[1, 3, 1],
+               backward=[2, 4, 2], model_cpu=[14.0, 45.0, 13.0])
+    _, st = bench.deadline_row("x", [r], None)
+    assert st["min"] == 20.0 and st["max"] == 60.0
+    assert (st["model_p50"], st["model_max"], st["model_over_50"]) == (14.0, 45.0, 0)
+    assert (st["rest_p50"], st["rest_max"]) == (15.0, 16.0)
+    # a step's models alone bound its time from below, so their percentiles do too
+    assert st["model_p99"] <= st["p99"]
+
+
+def test_floor_groups_steps_by_models_and_regularization_repeats():
+    # step 0: 1 model, plain (2 backward sweeps for 1 iteration); step 1: 1 model with two
+    # regularization repeats (4 sweeps); step 2: 3 models, plain (4 sweeps for 3 iterations)
+    reps = [record(wall=[22.0, 28.0, 57.0], models=[1, 1, 3], sweeps=[1, 1, 3],
+                   backward=[2, 4, 4], model_cpu=[14.0, 15.0, 41.0]),
+            record(wall=[26.0, 30.0, 63.0], models=[1, 1, 3], sweeps=[1, 1, 3],
+                   backward=[2, 4, 4], model_cpu=[16.0, 17.0, 44.0])]
+    lines = bench.floor_table({"v": reps})
+    rows = [line for line in lines if line.startswith("| v |")]
+    assert rows == [
+        "| v | 1 | no | 1 | 22.0 | 24.0 | 26.0 | 1 / 0 | 14.0 / 16.0 |",
+        "| v | 1 | yes | 1 | 28.0 | 29.0 | 30.0 | 2 / 0 | 15.0 / 17.0 |",
+        "| v | 3 | no | 1 | 57.0 | 60.0 | 63.0 | 2 / 2 | 41.0 / 44.0 |",
+    ]
+
+
+def test_floor_skips_records_without_the_work():
+    old = {"wall": [1.0], "cpu": [1.0], "sweeps": [1]}  # a JSON file older than the columns
+    assert [line for line in bench.floor_table({"old": [old]}) if line.startswith("| old")] == []
+
+
+@pytest.mark.parametrize("with_baseline", [True, False])
+def test_table_renders_every_row_and_the_floor(with_baseline):
+    r = record(wall=[30.0, 60.0], models=[1, 3], sweeps=[1, 3], backward=[2, 4],
+               model_cpu=[14.0, 45.0])
+    runs = {"rhddp": [r]}
+    if with_baseline:
+        runs = {"baseline": [r], **runs}
+    args = argparse.Namespace(deadline_links=10, deadline_steps=2, deadline_jump=1,
+                              baseline_rev="abc", threads=1)
+    lines, out = bench.deadline_table(args, runs, 1)
+    header = next(line for line in lines if line.startswith("| variant | p50"))
+    body = [line for line in lines if line.startswith("| rhddp |")]
+    assert header.count("|") == body[0].count("|")  # one cell per column
+    assert any(line.startswith("Steps by their work") for line in lines)
+    assert ("paired_ratio" in out["stats"]["rhddp"]) == with_baseline
