@@ -430,25 +430,36 @@ def floor_table(runs: dict[str, list[dict]]) -> list[str]:
     lines = ["Steps by their work (the episode is deterministic: the same steps in every repeat; "
              "wall ms over all repeats, the Q-models' CPU ms alone):", "",
              "| variant | full models | regularization repeats | steps per repeat | min | "
-             "p50 | max | over 25 / over 50 ms (all repeats) | Q-models alone: min / max |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "p50 | max | p50 of each repeat: lowest / highest | over 25 / over 50 ms (all "
+             "repeats) | Q-models alone: min / max |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    slowest = []
     for name, reps in runs.items():
         if not all("model_cpu" in r and "backward_sweeps" in r for r in reps):
             continue  # an old file without the per-step work
-        groups: dict[tuple[int, bool], list[tuple[float, float]]] = {}
-        for r in reps:
+        groups: dict[tuple[int, bool], list[list[tuple[float, float]]]] = {}
+        for i, r in enumerate(reps):
             for w, m, f, b, its in zip(r["wall"], r["model_cpu"], r["full_models"],
                                       r["backward_sweeps"], r["sweeps"], strict=True):
-                groups.setdefault((f, b > its + 1), []).append((w, m))
-        for (f, rep), steps in sorted(groups.items()):
-            wall = [w for w, _ in steps]
-            model = [m for _, m in steps]
+                groups.setdefault((f, b > its + 1), [[] for _ in reps])[i].append((w, m))
+        for (f, rep), per_repeat in sorted(groups.items()):
+            wall = [w for steps in per_repeat for w, _ in steps]
+            model = [m for steps in per_repeat for _, m in steps]
+            medians = [statistics.median(w for w, _ in steps) for steps in per_repeat]
             lines.append(
-                f"| {name} | {f} | {'yes' if rep else 'no'} | {len(steps) / len(reps):g} | "
+                f"| {name} | {f} | {'yes' if rep else 'no'} | {len(wall) / len(reps):g} | "
                 f"{min(wall):.1f} | {statistics.median(wall):.1f} | {max(wall):.1f} | "
+                f"{min(medians):.1f} / {max(medians):.1f} | "
                 f"{sum(w > CAPPED_GOAL_MS for w in wall)} / {sum(w > DEADLINE_MS for w in wall)}"
                 f" | {min(model):.1f} / {max(model):.1f} |")
-    return lines
+        # whether the same steps (the same work) are the slowest in every repeat, or the load
+        # picks others: each repeat's slowest steps as step (full models)
+        top = ["; ".join(f"{t} ({r['full_models'][t]})" for t in
+                         sorted(range(len(r["wall"])), key=r["wall"].__getitem__)[::-1][:6])
+               for r in reps]
+        slowest.append(f"- {name}: " + " | ".join(top))
+    return [*lines, "", "The six slowest steps of each repeat, slowest first: step (full models)",
+            "", *slowest]
 
 
 # ---------------------------------------------------------------------- 4. where the time goes

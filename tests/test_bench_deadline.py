@@ -55,10 +55,12 @@ def test_floor_groups_steps_by_models_and_regularization_repeats():
     lines = bench.floor_table({"v": reps})
     rows = [line for line in lines if line.startswith("| v |")]
     assert rows == [
-        "| v | 1 | no | 1 | 22.0 | 24.0 | 26.0 | 1 / 0 | 14.0 / 16.0 |",
-        "| v | 1 | yes | 1 | 28.0 | 29.0 | 30.0 | 2 / 0 | 15.0 / 17.0 |",
-        "| v | 3 | no | 1 | 57.0 | 60.0 | 63.0 | 2 / 2 | 41.0 / 44.0 |",
+        "| v | 1 | no | 1 | 22.0 | 24.0 | 26.0 | 22.0 / 26.0 | 1 / 0 | 14.0 / 16.0 |",
+        "| v | 1 | yes | 1 | 28.0 | 29.0 | 30.0 | 28.0 / 30.0 | 2 / 0 | 15.0 / 17.0 |",
+        "| v | 3 | no | 1 | 57.0 | 60.0 | 63.0 | 57.0 / 63.0 | 2 / 2 | 41.0 / 44.0 |",
     ]
+    # each repeat's slowest steps, slowest first, with their models
+    assert "- v: 2 (3); 1 (1); 0 (1) | 2 (3); 1 (1); 0 (1)" in lines
 
 
 def test_floor_skips_records_without_the_work():
