@@ -45,6 +45,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import heapq
 import json
 import math
 import os
@@ -306,11 +307,11 @@ def deadline_row(name: str, runs: list[dict], base: dict | None) -> tuple[str, d
     fm = [c for r in runs for c in r.get("full_models", [])]
     st.update(backward_mean=statistics.mean(bs), backward_max=max(bs),
               models_mean=statistics.mean(fm), models_max=max(fm))
-    # the step's CPU time outside the Q-model builds: what no cheaper model could save
-    rest = [c - m for r in runs if "model_cpu" in r for c, m in zip(r["cpu"], r["model_cpu"],
-                                                                    strict=True)]
-    # ... and inside them: with everything else free, a step could not be faster than this
-    inside = [m for r in runs for m in r.get("model_cpu", [])]
+    # the step's CPU time in the Q-model builds (with everything else free, a step could not
+    # be faster) and outside them (what no cheaper model could save); "-" for old files
+    timed = [(c, m) for r in runs if "model_cpu" in r
+             for c, m in zip(r["cpu"], r["model_cpu"], strict=True)]
+    inside, rest = [m for _, m in timed], [c - m for c, m in timed]
     models = "-"
     if inside:
         st.update(model_p50=statistics.median(inside), model_p99=percentile(inside, 99),
@@ -445,7 +446,8 @@ def floor_table(runs: dict[str, list[dict]]) -> list[str]:
         for (f, rep), per_repeat in sorted(groups.items()):
             wall = [w for steps in per_repeat for w, _ in steps]
             model = [m for steps in per_repeat for _, m in steps]
-            medians = [statistics.median(w for w, _ in steps) for steps in per_repeat]
+            # (a repeat may lack a group if a changed solver made the episode differ)
+            medians = [statistics.median(w for w, _ in steps) for steps in per_repeat if steps]
             lines.append(
                 f"| {name} | {f} | {'yes' if rep else 'no'} | {len(wall) / len(reps):g} | "
                 f"{min(wall):.1f} | {statistics.median(wall):.1f} | {max(wall):.1f} | "
@@ -455,7 +457,7 @@ def floor_table(runs: dict[str, list[dict]]) -> list[str]:
         # whether the same steps (the same work) are the slowest in every repeat, or the load
         # picks others: each repeat's slowest steps as step (full models)
         top = ["; ".join(f"{t} ({r['full_models'][t]})" for t in
-                         sorted(range(len(r["wall"])), key=r["wall"].__getitem__)[::-1][:6])
+                         heapq.nlargest(6, range(len(r["wall"])), key=r["wall"].__getitem__))
                for r in reps]
         slowest.append(f"- {name}: " + " | ".join(top))
     return [*lines, "", "The six slowest steps of each repeat, slowest first: step (full models)",

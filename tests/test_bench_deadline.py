@@ -63,6 +63,19 @@ def test_floor_groups_steps_by_models_and_regularization_repeats():
     assert "- v: 2 (3); 1 (1); 0 (1) | 2 (3); 1 (1); 0 (1)" in lines
 
 
+def test_floor_tolerates_a_group_missing_from_a_repeat():
+    # the second repeat never repeated a sweep: its (1 model, repeats) group is empty
+    reps = [record(wall=[22.0, 28.0], models=[1, 1], sweeps=[1, 1], backward=[2, 4],
+                   model_cpu=[14.0, 15.0]),
+            record(wall=[24.0, 26.0], models=[1, 1], sweeps=[1, 1], backward=[2, 2],
+                   model_cpu=[14.0, 15.0])]
+    rows = [line for line in bench.floor_table({"v": reps}) if line.startswith("| v |")]
+    assert rows == [
+        "| v | 1 | no | 1.5 | 22.0 | 24.0 | 26.0 | 22.0 / 25.0 | 1 / 0 | 14.0 / 15.0 |",
+        "| v | 1 | yes | 0.5 | 28.0 | 28.0 | 28.0 | 28.0 / 28.0 | 1 / 0 | 15.0 / 15.0 |",
+    ]
+
+
 def test_floor_skips_records_without_the_work():
     old = {"wall": [1.0], "cpu": [1.0], "sweeps": [1]}  # a JSON file older than the columns
     assert [line for line in bench.floor_table({"old": [old]}) if line.startswith("| old")] == []
