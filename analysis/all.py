@@ -22,13 +22,13 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
 - ``fig1``: experiment=fig1 (3 links, N = 40, plans kept at three moments) -> Fig. 1a;
 - ``fig1b``: experiment=fig1b (3 links, far targets: the limit cycle) -> Fig. 1b;
 - ``fig2``: experiment=fig2 (5 links swimming to targets 5 m away) -> Fig. 2a;
-- ``divergence``: :mod:`analysis.divergence_study` (the episodes of
+- ``divergence``: :mod:`analysis.studies.divergence` (the episodes of
   experiment=divergence_paper; nested libraries per link count and library seed, three base
   trajectories, limits none / angular velocity 2 rad/s / torque 10 N m, blow-ups,
   integrator check, raw-metric variant) -> divergence vs. library size;
 - ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and reward, with
   the exact equations and eq. (8), and with each of the two changes alone
-  (:data:`analysis.divergence_study.RLPY`, :func:`variant_studies`) ->
+  (:data:`analysis.studies.divergence.RLPY`, :func:`variant_studies`) ->
   :mod:`analysis.divergence_rlpy`;
 - ``links``: experiment=links for each link count -> time to target, final error;
 - ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
@@ -51,8 +51,8 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
-from analysis.divergence_study import MAIN, QUICK, RLPY, Study  # noqa: E402
 from analysis.solver_runs import SolverRuns  # noqa: E402
+from analysis.studies.divergence import MAIN, QUICK, RLPY, Study  # noqa: E402
 
 log = logging.getLogger("analysis.all")
 
@@ -154,9 +154,9 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
                     ) -> dict[str, list[str]]:
     """Run (or reuse) every experiment of profile ``p``; the run directories per experiment.
     ``study_so_far``: the divergence study is not run, its files finished so far are read."""
-    from analysis import divergence_study
     from analysis.jobs import run_job
     from analysis.solver_runs import run as solver_run
+    from analysis.studies.divergence import run as study_run
 
     dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
                                                    "variant", "links", "solver")}
@@ -164,12 +164,12 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
         dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
     study_dir = out / "analysis" / f"divergence-study{p.suffix}"
     tic = time.perf_counter()
-    dirs["divergence"].append(str(divergence_study.run(study_dir, p.divergence,
+    dirs["divergence"].append(str(study_run(study_dir, p.divergence,
                                                        compute=not study_so_far)))
     log.info("divergence study: %s (%.0f s)", study_dir, time.perf_counter() - tic)
     for name, st in variant_studies(p.variant, p.suffix):
         tic = time.perf_counter()
-        dirs["variant"].append(str(divergence_study.run(out / "analysis" / name, st,
+        dirs["variant"].append(str(study_run(out / "analysis" / name, st,
                                                         compute=not study_so_far)))
         log.info("variant study: %s (%.0f s)", name, time.perf_counter() - tic)
     for d in p.link_counts:

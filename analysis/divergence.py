@@ -8,7 +8,7 @@
 # the torque to large but finite values, non-divergence can be guaranteed"* (footnote: *"We
 # actually constrain angular velocities"*).
 #
-# Data: the divergence study (`python -m analysis.divergence_study`, run by `analysis.all`): for
+# Data: the divergence study (`python -m analysis.studies.divergence`, run by `analysis.all`): for
 # each link count and library seed, nested libraries (a base trajectory - target 5 m straight
 # ahead, aside or behind - plus seeded rest starts and, half of each size step's extras, refined
 # trajectories started where the smaller library failed on training episodes, `rhddp.refine`; 150
@@ -38,8 +38,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from analysis import common
-from analysis import divergence_study as study
 from analysis import metrics as M
+from analysis.studies import divergence as study
 from rhddp.swimmer.divergence import Divergence
 
 args = common.parse_args("divergence", "divergence vs. library size")

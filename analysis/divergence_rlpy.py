@@ -6,7 +6,7 @@
 # `|p|²/(|p| + 1)` in place of eq. (8) (docs/design.md, "A studied variant"). If the authors'
 # swimmer carried the same term, the divergence the paper reports for single-trajectory
 # controllers might come from it rather than from the library. This script sets the divergence
-# study run with the variant (`python -m analysis.divergence_study --rlpy`: libraries built and
+# study run with the variant (`python -m analysis.studies.divergence --rlpy`: libraries built and
 # evaluated with the variant's equations and reward) beside the same study with the exact
 # equations and eq. (8) (`--rlpy --equations exact --reward-form paper`) and with each change
 # alone (`--equations exact`: the variant's reward only; `--reward-form paper`: its equations
@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from analysis import common
-from analysis import divergence_study as study
 from analysis import metrics as M
+from analysis.studies import divergence as study
 
 args = common.parse_args("divergence_rlpy", "the RLPy/GRL variant beside the exact equations")
 
@@ -44,7 +44,7 @@ for d in args.data:
     key, name = VARIANTS[(params["equations"], params["reward_form"])]
     frames.append(df[df.metric == "wrapped"].assign(variant=name, key=key))
 if not frames:
-    raise SystemExit("no finished variant study to draw (python -m analysis.divergence_study "
+    raise SystemExit("no finished variant study to draw (python -m analysis.studies.divergence "
                      "--rlpy, or python -m analysis.all)")
 df = pd.concat(frames, ignore_index=True)
 df["reached"] = df.reached.astype(bool)

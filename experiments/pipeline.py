@@ -22,16 +22,15 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from experiments import library_builder
 from experiments.config import RunConfig, TargetKind, receding_settings, to_library
 from experiments.rundir import RunContext, atomic_path
-from experiments.schema import branch_count, refine_count, round_counts
 from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
 from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPStatus
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
-from rhddp.receding import STATIONARY_TORQUE, RecedingResult, build_library, concat_results
-from rhddp.refine import refine_library
+from rhddp.receding import STATIONARY_TORQUE, RecedingResult
 from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
     FixedTargets,
@@ -87,26 +86,12 @@ def _np(t: torch.Tensor) -> np.ndarray:
 def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, RecedingResult]:
     """The library of ``library.size`` receding-horizon trajectories: the base and rest starts
     (and branches) in one batch, then ``library.refine_fraction``'s refined ones in
-    ``library.refine_rounds`` rounds (:func:`rhddp.refine.refine_library`)."""
+    ``library.refine_rounds`` rounds on :func:`refine_episodes`
+    (:func:`experiments.library_builder.build`)."""
     L = spec.library
-    st = receding_settings(spec)
-    refined = refine_count(L.size, L.refine_fraction)
-    lib, res = build_library(
-        swimmer, L.size - refined, st, seed=L.seed, distance=tuple(L.distance),
-        branches=branch_count(L.size, L.branch_fraction), progress=spec.runtime.progress,
-    )
-    counts = round_counts(refined, L.refine_rounds)
-    if refined:
-        lib, runs, rounds = refine_library(swimmer, lib, counts,
-                                           refine_episodes(spec, swimmer, L.seed), st,
-                                           progress=spec.runtime.progress)
-        res = concat_results(res, runs)
-        for r, rd in enumerate(rounds):
-            log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
-                     "%.0f%%; %d trajectories added", r, L.refine_episodes, 100 * rd.reached,
-                     100 * rd.diverged, counts[r])
-    lib.metadata.update(q_model=spec.solver.q_model.value, receding_seed=spec.receding.seed,
-                        size=L.size, refined=refined, refine_rounds=len(counts))
+    lib, res = library_builder.build(swimmer, L, receding_settings(spec),
+                                     episodes=refine_episodes(spec, swimmer, L.seed),
+                                     progress=spec.runtime.progress)
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",
              spec.library.size, spec.receding.steps, len(lib), spec.receding.horizon,
              describe_sweeps(sweep_stats(res.sweeps)))

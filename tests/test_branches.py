@@ -12,7 +12,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from analysis.divergence_study import Study, extras, run_one
+from analysis.studies.divergence import Study, extras
+from analysis.studies.divergence.measure import run_one
 from experiments.config import ConfigError, LibraryConfig
 from experiments.schema import branch_count
 from rhddp.receding import (

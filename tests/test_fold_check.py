@@ -1,5 +1,6 @@
-"""analysis.fold_check's policy variants (the diagnostic behind the folded metric's default):
-each variant's ``dz`` against hand-worked values, and bad variants named in the error."""
+"""analysis.studies.divergence.fold_check's policy variants (the diagnostic behind the folded
+metric's default): each variant's ``dz`` against hand-worked values, and bad variants named in
+the error."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 import torch
 from test_periodic import coiled_library
 
-from analysis.fold_check import parse_variant, variant_library
+from analysis.studies.divergence.fold_check import parse_variant, variant_library
 from rhddp.library import folded_difference, wrapped_difference
 from rhddp.swimmer.coordinates import internal_slices
 

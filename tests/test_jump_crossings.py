@@ -1,5 +1,5 @@
-"""analysis.jump_crossings.crossing_parts: the first torque crossing of an episode taken apart
-(docs/results.md, "Where we differ"), against values worked out by hand."""
+"""analysis.studies.divergence.jump_crossings.crossing_parts: the first torque crossing of an
+episode taken apart (docs/results.md, "Where we differ"), against values worked out by hand."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def _library():
 
 
 def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
-    from analysis.jump_crossings import _summary, crossing_parts
+    from analysis.studies.divergence.jump_crossings import _summary, crossing_parts
 
     lib = _library()
     sl = internal_slices(3)
@@ -77,7 +77,7 @@ def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
 
 
 def test_over_limit_share_counts_points_with_a_fast_joint():
-    from analysis.jump_crossings import over_limit_share
+    from analysis.studies.divergence.libraries import over_limit_share
 
     lib = _library()
     w = internal_slices(3)["ANGVEL"]
@@ -89,8 +89,9 @@ def test_over_limit_share_counts_points_with_a_fast_joint():
 
 
 def test_results_page_quotes_the_crossing_files():
-    """The numbers docs/results.md ("Where we differ") quotes from analysis.jump_crossings are
-    the ones in the JSON files it links (docs/results/angvel_crossings_*.json)."""
+    """The numbers docs/results.md ("Where we differ") quotes from
+    analysis.studies.divergence.jump_crossings are the ones in the JSON files it links
+    (docs/results/angvel_crossings_*.json)."""
     import json
     from pathlib import Path
 
@@ -140,8 +141,8 @@ def test_results_page_quotes_the_crossing_files():
 
 
 def test_results_page_quotes_the_limited_library_file():
-    """docs/results.md's numbers from ``python -m analysis.limited_library`` are the ones in
-    docs/results/limited_library.json."""
+    """docs/results.md's numbers from ``python -m analysis.studies.divergence.limited_library``
+    are the ones in docs/results/limited_library.json."""
     import json
     from pathlib import Path
 

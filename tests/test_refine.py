@@ -138,7 +138,7 @@ def test_refine_zero_counts_is_the_library_itself(swimmer3, tiny_library3, tiny_
 
 
 def test_study_schedule_and_extras_nest_with_refined_trajectories():
-    from analysis.divergence_study import Study, extras, schedule
+    from analysis.studies.divergence import Study, extras, schedule
 
     st = Study(bases=("ahead", "behind"), sizes=(1, 6, 11, 21, 41), refine=True)
     assert schedule(st) == [(1, 0, 0), (6, 3, 2), (11, 6, 4), (21, 11, 9), (41, 21, 19)]
@@ -156,7 +156,9 @@ def test_study_schedule_and_extras_nest_with_refined_trajectories():
 
 
 def test_a_tiny_study_with_refinement_runs(tmp_path):
-    from analysis.divergence_study import Study, base_library, extras, run_one
+    from analysis.studies.divergence import Study, extras
+    from analysis.studies.divergence.libraries import base_library
+    from analysis.studies.divergence.measure import run_one
 
     st = Study(links=(3,), seeds=(0,), bases=("ahead",), sizes=(1, 3), receding_steps=24,
                episodes=4, episode_steps=30, jump_steps=(10, 20), raw_metric=False,

@@ -10,10 +10,9 @@ from dataclasses import asdict
 from pathlib import Path
 
 from experiments import config
-from experiments.checks import check_library_file
 from experiments.interact.camera import Camera
 from experiments.interact.config import InteractConfig
-from experiments.schema import branch_count
+from experiments.library_file import check_library_file
 
 log = logging.getLogger(__name__)
 
@@ -36,9 +35,12 @@ def cache_path(spec: InteractConfig) -> Path:
 
 
 def load_library(spec: InteractConfig, swimmer):
-    """The library: ``library.file``, else the cached build, else a build (then cached)."""
+    """The library: ``library.file``, else the cached build, else a build (then cached;
+    :func:`experiments.library_builder.build` of the pipeline's ``library`` section that
+    ``spec.library`` describes, no refinement)."""
+    from experiments import library_builder
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
-    from rhddp.receding import RecedingSettings, build_library
+    from rhddp.receding import RecedingSettings
 
     expect = swimmer_metadata(swimmer, cx=spec.reward.cx, cu=spec.reward.cu)
     if spec.library.file:
@@ -47,20 +49,22 @@ def load_library(spec: InteractConfig, swimmer):
         log.info("library %s: %d points, %d trajectories", spec.library.file, len(lib),
                  lib.n_trajectories)
         return lib
-    cache = cache_path(spec)
-    if spec.library.cache and cache.is_file():
-        lib = TrajectoryLibrary.load(cache, expect=expect)
-        log.info("library from the cache %s: %d points", cache, len(lib))
-        return lib
     L = spec.library
-    log.info("building a library: %d trajectories x %d steps, horizon %d (pass library.file= "
-             "to skip this)", L.size, L.steps, L.horizon)
     st = RecedingSettings(horizon=L.horizon, steps=L.steps, warm_iterations=L.warm_iterations,
                           cx=spec.reward.cx, cu=spec.reward.cu)
-    lib, _ = build_library(swimmer, L.size, st, seed=L.seed, distance=tuple(L.distance),
-                           branches=branch_count(L.size, L.branch_fraction), progress=None)
-    if L.cache:
-        lib.save(cache)
+    section = config.LibraryConfig(size=L.size, seed=L.seed, distance=list(L.distance),
+                                   branch_fraction=L.branch_fraction)
+
+    def make():
+        log.info("building a library: %d trajectories x %d steps, horizon %d (pass "
+                 "library.file= to skip this)", L.size, L.steps, L.horizon)
+        return library_builder.build(swimmer, section, st)[0]
+
+    cache = cache_path(spec) if L.cache else None
+    lib, built = library_builder.load_or_build(cache, make, expect=expect)
+    if not built:
+        log.info("library from the cache %s: %d points", cache, len(lib))
+    elif cache is not None:
         log.info("library cached in %s", cache)
     return lib
 

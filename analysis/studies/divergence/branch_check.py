@@ -2,10 +2,11 @@
 "Where we differ"): does a library whose extras partly start on other trajectories, swimming,
 reach and diverge differently from one whose extras all start at rest?
 
-    python -m analysis.branch_check --links 10 [--seeds 0 1 2] [--out outputs/analysis/branch-check]
+    python -m analysis.studies.divergence.branch_check --links 10 [--seeds 0 1 2]
+        [--out outputs/analysis/branch-check]
 
 For each library seed: the study's three base trajectories (target 5 m ahead, aside, behind)
-and 20 rest-start extras (:func:`analysis.divergence_study.pooled` with sizes 1 and 21, 150
+and 20 rest-start extras (:func:`.libraries.pooled` with sizes 1 and 21, 150
 receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``; the 20 are drawn anew, not the
 study's first 20 of 40), and 10 branch trajectories, each started on one of the first 10
 extras drawn uniformly (one :func:`rhddp.receding.branch_tasks` call, steps >= 20, seed
@@ -57,7 +58,9 @@ def _branch_library(sw, st, lib_all, seed: int, path: Path):
 def run_seed(d: int, seed: int, out: Path) -> dict:
     import torch
 
-    from analysis.divergence_study import LIMITS, Study, _episodes, pooled
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import pooled
+    from analysis.studies.divergence.study import LIMITS, Study
 
     path = out / f"d{d}_s{seed}.json"
     if path.is_file():
@@ -73,7 +76,7 @@ def run_seed(d: int, seed: int, out: Path) -> dict:
                 "branch": lib_all.subset([bi, *range(3, 13)]).merge(blib)}
         for kind, lib in libs.items():
             for label, torque, angvel in LIMITS[:2]:
-                e = _episodes(spec, sw, lib, (label, torque, angvel), "wrapped")
+                e = run_episodes(spec, sw, lib, (label, torque, angvel), "wrapped")
                 rows.append({"base": base, "library": kind, "limits": label,
                              "episodes": int(e["reached"].size),
                              "diverged": int(e["diverged"].sum()),
@@ -84,7 +87,7 @@ def run_seed(d: int, seed: int, out: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m analysis.branch_check",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.branch_check",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

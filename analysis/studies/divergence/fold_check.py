@@ -2,8 +2,8 @@
 diagnostic of the divergence study (docs/results.md, "Where we differ"), behind the default
 ``"folded"`` metric and its :data:`rhddp.library.FOLD_FROM`.
 
-    python -m analysis.fold_check [--links 10] [--seed 0] [--variants wrapped folded:0.6 ...]
-                                  [--cache outputs/analysis/divergence-study] [--out FILE]
+    python -m analysis.studies.divergence.fold_check [--links 10] [--seed 0]
+        [--variants wrapped folded:0.6 ...] [--cache outputs/analysis/divergence-study] [--out FILE]
 
 On the study's libraries of one link count and seed (every base and size, the study's own
 cache: pass its directory) and its episodes, without limits and under the paper's
@@ -79,10 +79,12 @@ def variant_library(lib, kind: str, c: float | None):
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    from analysis.divergence_study import LIMITS, MAIN, _episodes, base_library, extras, pooled
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import base_library, pooled
+    from analysis.studies.divergence.study import LIMITS, MAIN, extras
     from rhddp.library import FOLD_FROM
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.fold_check",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.fold_check",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
@@ -109,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
             lib = lib_all.subset([bi, *extras(study, size)])
             for v, (kind, c) in variants.items():
                 for lim in limits:
-                    ep = _episodes(spec, sw, variant_library(lib, kind, c), lim, "wrapped")
+                    ep = run_episodes(spec, sw, variant_library(lib, kind, c), lim, "wrapped")
                     r = res[v][lim[0]]
                     r["diverged"] += int(ep["diverged"].sum())
                     r["episodes"] += int(ep["diverged"].size)

@@ -3,8 +3,8 @@ study (docs/results.md, "Where we differ"): for one link count and library seed,
 of the study is evaluated under the paper's limit (2 rad/s at the joints), and each diverged
 episode's step and reason are set against the surprise jumps of the target.
 
-    python -m analysis.jump_crossings [--links 10] [--seed 0] [--cache DIR] [--window 2]
-                                      [--angular-velocity 2] [--metric wrapped]
+    python -m analysis.studies.divergence.jump_crossings [--links 10] [--seed 0] [--cache DIR]
+        [--window 2] [--angular-velocity 2] [--metric wrapped]
 
 The pooled library is built once into ``--cache`` (``lib_d<links>_s<seed>.npz``, the study's
 own cache format: pass the study's directory to reuse its library). Prints one JSON object:
@@ -38,20 +38,14 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import (
-        BLOW_UP_FACTOR,
-        LIMITS,
-        MAIN,
-        _episodes,
-        base_library,
-        extras,
-        pooled,
-    )
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import base_library, over_limit_share, pooled
+    from analysis.studies.divergence.study import BLOW_UP_FACTOR, LIMITS, MAIN, extras
     from experiments.config import make_swimmer
     from experiments.pipeline import evaluate
     from rhddp.swimmer.divergence import Divergence
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.jump_crossings",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.jump_crossings",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
@@ -114,10 +108,10 @@ def main(argv: list[str] | None = None) -> None:
                 sim.metrics(spec.evaluate.reach_radius)["time_to_target"]).sum())
             div = sim.diverged.numpy()
             if div.any():  # blow-ups (the study's: bounds 1000x), and with substeps
-                big = _episodes(spec, sw, lib, lim, spec.evaluate.metric, BLOW_UP_FACTOR)
+                big = run_episodes(spec, sw, lib, lim, spec.evaluate.metric, BLOW_UP_FACTOR)
                 blow["blow_ups"] += int(big["diverged"].sum())
                 if big["diverged"].any():
-                    blow["blow_ups_with_substeps"] += int(_episodes(
+                    blow["blow_ups_with_substeps"] += int(run_episodes(
                         spec, fine, lib, lim, spec.evaluate.metric,
                         BLOW_UP_FACTOR)["diverged"].sum())
             steps, why = sim.diverged_step.numpy()[div], sim.reason.numpy()[div]
@@ -139,15 +133,6 @@ def main(argv: list[str] | None = None) -> None:
                           "max_torque": round(spikes["max_torque"], 1),
                           "crossed_then_diverged": spikes["later_diverged"]},
                       "first_crossing_step": _summary(part_rows)}))
-
-
-def over_limit_share(lib, limit: float) -> float:
-    """The share of ``lib``'s points at which some joint's relative angular velocity is above
-    ``limit``: how often the library's own trajectories move faster than the limit allows."""
-    from rhddp.swimmer.coordinates import internal_slices
-
-    w = lib.z[:, internal_slices(lib.n_links)["ANGVEL"]]
-    return float(((w[:, 1:] - w[:, :-1]).abs().amax(1) > limit).double().mean())
 
 
 def crossing_parts(sim, lib, metric: str, bound: float, jumps, window: int) -> list[dict]:

@@ -2,8 +2,8 @@
 diagnostic of the divergence study, docs/results.md "Where we differ"). Also re-runs the
 torque-limited episodes of one library that diverged with the plant in RK4 substeps.
 
-    python -m analysis.limit_rules [--links 10] [--seed 0] [--base ahead] [--sizes 1 6 21 41]
-                                   [--cache outputs/analysis/divergence-study]
+    python -m analysis.studies.divergence.limit_rules [--links 10] [--seed 0] [--base ahead]
+        [--sizes 1 6 21 41] [--cache outputs/analysis/divergence-study]
 
 On the study's episodes and its rest-start libraries (base and the first ``size − 1`` rest
 starts of the pooled library, no refined ones), under the paper's limit (2 rad/s at the
@@ -75,7 +75,9 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import LIMITS, MAIN, _episodes, pooled
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import pooled
+    from analysis.studies.divergence.study import LIMITS, MAIN
     from experiments.config import make_swimmer
     from experiments.pipeline import episode_starts, target_schedule
     from experiments.schema import to_library
@@ -83,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
     from rhddp.settings import Limits
     from rhddp.simulate import simulate
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.limit_rules",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.limit_rules",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
@@ -134,9 +136,9 @@ def main(argv: list[str] | None = None) -> None:
     out["torque_limit_single_trajectory"] = {
         "seed": a.integrator_seed, "base": a.integrator_base,
         "diverged_1_substep": np.flatnonzero(
-            _episodes(spec2, sw2, lib, torque, "wrapped")["diverged"]).tolist(),
+            run_episodes(spec2, sw2, lib, torque, "wrapped")["diverged"]).tolist(),
         "diverged_5_substeps": np.flatnonzero(
-            _episodes(spec2, fine, lib, torque, "wrapped")["diverged"]).tolist()}
+            run_episodes(spec2, fine, lib, torque, "wrapped")["diverged"]).tolist()}
     print(json.dumps(out))
 
 

@@ -3,9 +3,9 @@ A check of the divergence study's explanation (docs/results.md, "Where we differ
 limit the body leaves the library's shapes, whose trajectories move joints faster than the
 limit allows) against its obvious remedy.
 
-    python -m analysis.limited_library [--links 10] [--seeds 0 1 2] [--rest 20]
-                                       [--angular-velocity 2] [--cache DIR]
-                                       [--out docs/results/limited_library.json]
+    python -m analysis.studies.divergence.limited_library [--links 10] [--seeds 0 1 2]
+        [--rest 20] [--angular-velocity 2] [--cache DIR]
+        [--out docs/results/limited_library.json]
 
 For each library seed, two libraries of the base trajectory (target ahead) and the study's
 first ``--rest`` rest starts control the study's episodes (``experiment=divergence_paper``:
@@ -37,7 +37,8 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
     """``(swimmer, spec, {"plain": library, "limited": library})`` of one seed."""
     import torch
 
-    from analysis.divergence_study import BASES, MAIN, pooled
+    from analysis.studies.divergence.libraries import pooled
+    from analysis.studies.divergence.study import BASES, MAIN
     from rhddp.library import TrajectoryLibrary, swimmer_metadata
     from rhddp.receding import base_task, receding_horizon, sample_tasks
     from rhddp.settings import Limits
@@ -65,15 +66,16 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
 
 def one(links: int, seed: int, rest: int, limit: float, cache: Path) -> dict:
     """Both libraries' diverged / reached counts with no limits and under the limit."""
-    from analysis.divergence_study import LIMITS, _episodes
-    from analysis.jump_crossings import over_limit_share
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import over_limit_share
+    from analysis.studies.divergence.study import LIMITS
 
     sw, spec, libs = libraries(links, seed, rest, limit, cache)
     out = {"links": links, "seed": seed, "rest": rest, "limit_rad_s": limit}
     for name, lib in libs.items():
         row = {"points": len(lib), "points_over_limit": round(over_limit_share(lib, limit), 3)}
         for label, lims in (("none", LIMITS[0]), ("limit", ("angular velocity", None, limit))):
-            ep = _episodes(spec, sw, lib, lims, "wrapped")
+            ep = run_episodes(spec, sw, lib, lims, "wrapped")
             row[label] = {"diverged": int(ep["diverged"].sum()),
                           "reached": int(ep["reached"].sum()), "episodes": len(ep["reached"])}
         out[name] = row
@@ -83,7 +85,7 @@ def one(links: int, seed: int, rest: int, limit: float, cache: Path) -> dict:
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.limited_library",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.limited_library",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

@@ -2,7 +2,7 @@
 re-solves at every step reaches, the ceiling for a library's reach (docs/results.md, "Where
 we differ").
 
-    python -m analysis.online_ceiling [--links 10] [--episodes 32]
+    python -m analysis.studies.divergence.online_ceiling [--links 10] [--episodes 32]
 
 ``--episodes`` evaluation episodes drawn as the study's are (``experiment=divergence_paper``,
 its seed: starts at rest, first targets 3-6 m away, two surprise jumps within 1 rad of
@@ -28,19 +28,20 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
     import torch
 
-    from analysis.divergence_study import Study, _setup
+    from analysis.studies.divergence.libraries import setup
+    from analysis.studies.divergence.study import Study
     from experiments.pipeline import episode_starts, target_schedule
     from experiments.schema import to_library
     from rhddp.receding import MPCController
     from rhddp.simulate import simulate
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.online_ceiling",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.online_ceiling",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--episodes", type=int, default=32)
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    sw, spec, st = _setup(dataclasses.replace(Study(), episodes=a.episodes), a.links, 0)
+    sw, spec, st = setup(dataclasses.replace(Study(), episodes=a.episodes), a.links, 0)
     ev = spec.evaluate
     start_seed, jump_seed = (int(s.generate_state(1)[0])
                              for s in np.random.SeedSequence(ev.seed).spawn(2))

@@ -2,15 +2,15 @@
 refined libraries (docs/results.md, "Where we differ"; docs/design.md §5, "Refined
 trajectories") against two alternatives on the same episodes.
 
-    python -m analysis.refine_check [--links 3 5 10] [--seeds 0 1 2] [--bases ahead ...]
-                                    [--cache DIR] [--out docs/results/refine_check.json]
+    python -m analysis.studies.divergence.refine_check [--links 3 5 10] [--seeds 0 1 2]
+        [--bases ahead ...] [--cache DIR] [--out docs/results/refine_check.json]
 
 For each link count, library seed and base trajectory, three 21-trajectory libraries control
 the study's episodes (``experiment=divergence_paper``: 256 episodes, 400 steps, two surprise
 jumps; no limits):
 
 - ``rest``: the base and 20 rest starts (the study's library before refinement);
-- ``refined``: the study's own (:data:`analysis.divergence_study.MAIN`): the base, 11 rest
+- ``refined``: the study's own (:data:`.study.MAIN`): the base, 11 rest
   starts and 9 refined trajectories started at the worst training episodes;
 - ``random``: the same schedule, but the refined starts at uniformly drawn training episodes
   (``pick="random"``): closed-loop states with the task's targets, chosen blind.
@@ -37,7 +37,9 @@ SIZE = 21
 
 def one(links: int, seed: int, base: int, cache: Path) -> dict:
     """The three libraries' reached / diverged fractions for one configuration."""
-    from analysis.divergence_study import LIMITS, MAIN, _episodes, base_library, extras, pooled
+    from analysis.studies.divergence.episodes import run_episodes
+    from analysis.studies.divergence.libraries import base_library, pooled
+    from analysis.studies.divergence.study import LIMITS, MAIN, extras
 
     study = MAIN
     pool = pooled(study, links, seed, cache)
@@ -51,7 +53,7 @@ def one(links: int, seed: int, base: int, cache: Path) -> dict:
             lib_all, _ = base_library(study, links, seed, base, cache, pool,
                                       pick="worst" if kind == "refined" else "random")
             ids = extras(study, SIZE)
-        ep = _episodes(spec, sw, lib_all.subset([base, *ids]), LIMITS[0], "wrapped")
+        ep = run_episodes(spec, sw, lib_all.subset([base, *ids]), LIMITS[0], "wrapped")
         out[kind] = {"reached": float(ep["reached"].mean()),
                      "diverged": float(ep["diverged"].mean())}
     return out
@@ -60,7 +62,7 @@ def one(links: int, seed: int, base: int, cache: Path) -> dict:
 def main(argv: list[str] | None = None) -> None:
     import torch
 
-    ap = argparse.ArgumentParser(prog="python -m analysis.refine_check",
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.refine_check",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/results/refine_check.json"))
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    from analysis.divergence_study import MAIN
+    from analysis.studies.divergence.study import MAIN
 
     keep = a.cache / "refine-check"
     keep.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,43 @@
+"""The divergence study (paper §4, docs/studies/divergence.md) and its diagnostics.
+
+The study, in modules by role:
+
+- :mod:`.study`: what a study runs (:class:`Study`; :data:`MAIN`, the results page's;
+  :data:`QUICK`; :data:`RLPY`, the RLPy/GRL variant) and which trajectories each library
+  holds (:func:`schedule`, :func:`extras`);
+- :mod:`.libraries`: the pooled and refined libraries (:mod:`experiments.library_builder`);
+- :mod:`.episodes`: one library on the study's episodes, and the blow-up check;
+- :mod:`.measure`: every configuration of one link count and seed, the weight check;
+- :mod:`.cache`: the study's files, their reuse and resumption, and reading them back;
+- ``python -m analysis.studies.divergence``: the command line (:mod:`.__main__`).
+
+The diagnostics, one module and command each (``python -m
+analysis.studies.divergence.<name>``), use the study's public functions above:
+:mod:`.branch_check`, :mod:`.fold_check`, :mod:`.jump_crossings`, :mod:`.limit_rules`,
+:mod:`.limited_library`, :mod:`.refine_check`, :mod:`.online_ceiling`.
+"""
+
+import os
+
+os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
+
+from analysis.studies.divergence.cache import (  # noqa: E402
+    params_of,
+    read,
+    read_dirs,
+    read_weights,
+    run,
+)
+from analysis.studies.divergence.study import (  # noqa: E402
+    BASES,
+    LIMITS,
+    MAIN,
+    QUICK,
+    RLPY,
+    Study,
+    extras,
+    schedule,
+)
+
+__all__ = ["BASES", "LIMITS", "MAIN", "QUICK", "RLPY", "Study", "extras", "params_of", "read",
+           "read_dirs", "read_weights", "run", "schedule"]
