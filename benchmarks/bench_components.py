@@ -22,15 +22,13 @@ from unittest import mock
 
 import numba
 import torch
-from bench_receding import median_time, trajectory_library
+from _common import median_time, trajectory_library
 from scipy.spatial import cKDTree
 
-from rhddp.coordinates import to_internal
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel
-from rhddp.problem import SwimmerTask
-from rhddp.receding import RecedingSettings, _cold_start, _task, base_task
-from rhddp.swimmer import Swimmer
+from rhddp.receding import RecedingSettings, _cold_start, _task
+from rhddp.swimmer import Swimmer, SwimmerTask, base_task, to_internal
 
 
 def main() -> None:

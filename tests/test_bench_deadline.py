@@ -1,7 +1,8 @@
-"""The statistics of the deadline benchmark's tables (benchmarks/bench_receding.py --deadline,
-docs/performance.md "Online RH-DDP against the 50 ms deadline"), on hand-made step records
-whose answers are known: the nearest-rank percentile, the time in and outside the Q-models,
-and the steps grouped by their work (the floor no load can lower)."""
+"""The statistics of the deadline benchmark's tables (benchmarks/bench_deadline.py,
+docs/performance.md, "The 50 ms deadline"), on hand-made step records whose answers are
+known: the nearest-rank percentile, the time in and outside the Q-models, and the steps
+grouped by their work (the floor no load can lower); and the re-render of the published
+tables from their JSON file."""
 
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("bench_receding",
-                                              REPO / "benchmarks" / "bench_receding.py")
+sys.path.insert(0, str(REPO / "benchmarks"))  # the benchmarks import their _common module
+spec = importlib.util.spec_from_file_location("bench_deadline",
+                                              REPO / "benchmarks" / "bench_deadline.py")
 bench = importlib.util.module_from_spec(spec)
-sys.modules["bench_receding"] = bench
+sys.modules["bench_deadline"] = bench
 spec.loader.exec_module(bench)
 
 
@@ -88,11 +90,27 @@ def test_table_renders_every_row_and_the_floor(with_baseline):
     runs = {"rhddp": [r]}
     if with_baseline:
         runs = {"baseline": [r], **runs}
-    args = argparse.Namespace(deadline_links=10, deadline_steps=2, deadline_jump=1,
-                              baseline_rev="abc", threads=1)
+    args = argparse.Namespace(links=10, steps=2, jump=1, baseline_rev="abc", threads=1)
     lines, out = bench.deadline_table(args, runs, 1)
     header = next(line for line in lines if line.startswith("| variant | p50"))
     body = [line for line in lines if line.startswith("| rhddp |")]
     assert header.count("|") == body[0].count("|")  # one cell per column
     assert any(line.startswith("Steps by their work") for line in lines)
     assert ("paired_ratio" in out["stats"]["rhddp"]) == with_baseline
+
+
+def test_converged_cap_is_the_receding_default():
+    from rhddp import RecedingSettings
+
+    assert bench.CONVERGED == RecedingSettings().warm_iterations
+
+
+def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys):
+    # docs/performance.md cites docs/results/bench_receding_deadline.md as re-rendered from
+    # its JSON file: the command's defaults must give it byte for byte
+    src = REPO / "docs" / "results" / "bench_receding_deadline"
+    out = tmp_path / "deadline.md"
+    args = bench.parser().parse_args(["--from-json", str(src.with_suffix(".json"))])
+    rows, _ = bench.deadline(args)
+    bench.report([rows], args.threads, str(out))
+    assert out.read_bytes() == src.with_suffix(".md").read_bytes()

@@ -1,0 +1,89 @@
+"""Helpers shared by the receding-horizon benchmarks (``bench_receding.py``,
+``bench_controller.py``, ``bench_deadline.py``, ``bench_receding_breakdown.py``,
+``bench_qmodels.py``, ``bench_components.py``).
+
+Imports of ``rhddp`` stay inside the functions: ``bench_deadline.py`` runs its episodes in
+subprocesses that import ``rhddp`` from another git revision's tree, where this module's
+helpers must import too.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import torch
+
+#: The receding default of iterations per warm re-solve, enough to converge to the tolerance
+#: (``RecedingSettings().warm_iterations``; a test checks the two agree).
+CONVERGED = 10
+
+
+def set_threads(threads: int) -> None:
+    """torch's and numba's thread counts (numba only where it imports)."""
+    torch.set_num_threads(threads)
+    try:
+        import numba
+
+        numba.set_num_threads(threads)
+    except ImportError:
+        pass
+
+
+def median_time(fn: Callable[[], object], repeats: int = 20) -> float:
+    """Median seconds of ``repeats`` calls of ``fn()`` after one untimed call."""
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """Nearest-rank percentile: the smallest value with at least ``q`` % of the values at or
+    below it (p99 of 220 steps: the third largest)."""
+    v = sorted(values)
+    return v[max(0, math.ceil(q / 100 * len(v)) - 1)]
+
+
+def trajectory_library(points: int, queries: int, d: int):
+    """A trajectory-like library (100 seeded random walks of ``points // 100`` internal states)
+    and ``queries`` query states near its points: ``(TrajectoryLibrary, (queries, nz))``."""
+    from rhddp import TrajectoryLibrary
+    from rhddp.swimmer import internal_dim
+
+    g = torch.Generator().manual_seed(0)
+    nz, m = internal_dim(d), d - 1
+    walks = torch.randn(100, points // 100, nz, generator=g, dtype=torch.float64) * 0.1
+    z = torch.cumsum(walks, 1).reshape(-1, nz)
+    lib = TrajectoryLibrary(z=z, u=torch.randn(len(z), m, generator=g, dtype=torch.float64),
+                            K=torch.randn(len(z), m, nz, generator=g, dtype=torch.float64),
+                            metadata={"n_links": d})
+    q = z[torch.randint(0, len(z), (queries,), generator=g)]
+    return lib, q + 0.05 * torch.randn(queries, nz, generator=g, dtype=torch.float64)
+
+
+def jumped_target(sw, x: torch.Tensor) -> torch.Tensor:
+    """The deadline episode's surprise: 3 m to the side of the nose, in the world frame.
+    ``x: (1, n)`` world state; returns ``(1, 2)``."""
+    return sw.nose(x) + torch.tensor([[0.0, 3.0]], dtype=sw.dtype)
+
+
+def report(sections: Sequence[Sequence[str]], threads: int, out: str | None) -> str:
+    """The benchmark's report: ``threads: N``, then the sections separated by blank lines;
+    printed, and written to ``out`` (markdown) when given. Returns the text."""
+    lines = [f"threads: {threads}", ""]
+    for i, section in enumerate(sections):
+        lines += ([""] if i else []) + list(section)
+    text = "\n".join(lines)
+    print("\n" + text)
+    sys.stdout.flush()
+    if out:
+        with open(out, "w") as fh:
+            fh.write(text + "\n")
+    return text
