@@ -142,9 +142,11 @@ def receding_speed(p: SolverRuns) -> pd.DataFrame:
     """Each warm receding-horizon step timed on its own (``MPCController``, the plant stepped
     between calls), after a cold solve that is timed separately: the mean of the warm steps
     (a whole run's time minus a cold solve's would be dominated by noise)."""
-    from rhddp.receding import MPCController, RecedingSettings, base_task
+    from rhddp.mpc import MPCController
+    from rhddp.receding import RecedingSettings
     from rhddp.swimmer import Swimmer
     from rhddp.swimmer.coordinates import internal_dim, to_internal
+    from rhddp.swimmer.tasks import base_task
 
     rows = []
     for d in p.receding_links:

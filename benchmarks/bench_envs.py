@@ -10,7 +10,7 @@
     ``Swimmer-v5`` (3 links) measured in the same run, and the ratios against it. MuJoCo is
     optional (``pip install -e '.[bench]'``); without it that column is skipped with a message.
     Also the vector env at 1024 ten-link swimmers against the raw batched kernel
-    (``Swimmer._kernel.step`` on the same batch), in the same run.
+    (``Swimmer.kernel.step`` on the same batch), in the same run.
 (b) Reference scores with the default task (targets 1-4 m away in any direction, 10 s
     episodes): mean ± std of the episode return, success rate (nose within 0.3 m and CoM
     slower than 0.1 m/s at the end) and divergence rate, for 3, 5 and 10 links, for a random
@@ -44,8 +44,10 @@ import torch
 import rhddp.envs  # noqa: F401  (registers rhddp/Swimmer-v0)
 from rhddp.controller import LibraryController, Limits
 from rhddp.envs import ENV_ID
-from rhddp.receding import MPCController, RecedingSettings, build_library
+from rhddp.mpc import MPCController
+from rhddp.receding import RecedingSettings
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.tasks import build_library
 
 SEED = 1000
 
@@ -152,7 +154,7 @@ def vector_vs_kernel(num_envs: int, n_links: int, steps: int, repeats: int) -> d
     actions = rng.uniform(box.low, box.high, (steps, *box.shape)).astype(box.dtype)
     envs.reset(seed=0)
     envs.step(actions[0])
-    kernel = envs.unwrapped.swimmer._kernel
+    kernel = envs.unwrapped.swimmer.kernel
     X = envs.unwrapped._x.copy()
     U = actions[0].astype(np.float64)
     vec, raw = [], []

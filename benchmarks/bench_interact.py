@@ -38,10 +38,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for `experiments
 
 def synthetic_library(d: int, points: int, seed: int = 0):
     """``points`` trajectory-like internal states with travelling-wave controls, zero gains."""
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
     from rhddp.swimmer import Swimmer
     from rhddp.swimmer.coordinates import internal_dim
     from rhddp.swimmer.params import CU, CX
+    from rhddp.swimmer.system import swimmer_metadata
 
     g = torch.Generator().manual_seed(seed)
     nz, m = internal_dim(d), d - 1

@@ -282,7 +282,8 @@ def _library_file(files: Path) -> Path:
     import torch
 
     from rhddp import Swimmer
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.swimmer.system import swimmer_metadata
 
     g = torch.Generator().manual_seed(0)
     P, nz = 12, 2 * 3 + 3

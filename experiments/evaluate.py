@@ -30,7 +30,8 @@ def run(cfg: DictConfig, output_dir: str | os.PathLike | None = None) -> dict[st
 
 def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:
     from experiments import pipeline as pl
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.swimmer.system import swimmer_metadata
 
     pl.set_threads(spec.runtime.threads)
     pl.save_config(cfg, ctx)

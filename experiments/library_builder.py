@@ -36,19 +36,18 @@ import torch
 from experiments.schema import branch_count, refine_count, round_counts
 from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
-from rhddp.receding import (
-    RecedingResult,
+from rhddp.library import TrajectoryLibrary
+from rhddp.receding import RecedingResult, concat_results, receding_horizon
+from rhddp.refine import Episodes, refine_library
+from rhddp.settings import RecedingSettings
+from rhddp.swimmer.system import swimmer_metadata
+from rhddp.swimmer.tasks import (
     base_task,
     branch_min_step,
     branch_starts,
     build_library,
-    concat_results,
-    receding_horizon,
     sample_tasks,
 )
-from rhddp.refine import Episodes, refine_library
-from rhddp.settings import RecedingSettings
 
 log = logging.getLogger(__name__)
 

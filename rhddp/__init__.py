@@ -9,6 +9,10 @@ The paper's pipeline, in the order data flows through it::
     Swimmer -> SwimmerTask -> solve (DDPSettings) -> receding_horizon (RecedingSettings)
             -> build_library -> TrajectoryLibrary -> LibraryController (Limits) -> simulate
 
+Everything from ``receding_horizon`` on is written against :class:`rhddp.system.System` (a
+plant with its stored coordinates); the swimmer is one (:mod:`rhddp.swimmer.system`), the
+cart-pole another (:mod:`rhddp.cartpole.system`); ``build_library`` is the swimmer's.
+
 Names are imported lazily (PEP 562): ``import rhddp.ddp`` does not import the swimmer.
 """
 
@@ -35,13 +39,16 @@ _EXPORTS = {
     # receding horizon, library, control, closed loop
     "receding_horizon": "rhddp.receding",
     "RecedingSettings": "rhddp.settings",
-    "build_library": "rhddp.receding",
+    "build_library": "rhddp.swimmer.tasks",
     "refine_library": "rhddp.refine",
-    "MPCController": "rhddp.receding",
+    "MPCController": "rhddp.mpc",
     "TrajectoryLibrary": "rhddp.library",
     "LibraryController": "rhddp.controller",
     "Limits": "rhddp.settings",
     "simulate": "rhddp.simulate",  # the module, callable as its simulate()
+    # what the method needs from a plant
+    "System": "rhddp.system",
+    "StoredCoordinates": "rhddp.system",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,25 +1,27 @@
-"""Controllers on internal states: the library's nearest-neighbour controller, limits
+"""Controllers on stored states: the library's nearest-neighbour controller, limits
 (docs/design.md §5).
 
-A controller maps a batch of internal states ``z: (B, nz)`` to a :class:`Control` with the
-torques ``u: (B, m)`` and, for library controllers, the index of the nearest stored point.
-The online receding-horizon controller (MPC) lives in :mod:`rhddp.receding`
-(:class:`rhddp.receding.MPCController`) and has the same interface.
+A controller maps a batch of stored states ``z: (B, nz)`` (the swimmer's internal
+coordinates, :mod:`rhddp.system`) to a :class:`Control` with the actions ``u: (B, m)`` and,
+for library controllers, the index of the nearest stored point. The online receding-horizon
+controller (MPC) lives in :mod:`rhddp.mpc` (:class:`rhddp.mpc.MPCController`) and has the
+same interface.
 
-The library controller searches with the relative angles wrapped to ``(−π, π]`` and, by
-default (``metric="folded"``), feeds the policy each wrapped angle difference folded back to 0
-at half a turn (continuous in the state; the same as the wrapped one within
-``FOLD_FROM · π``); ``"wrapped"``: the wrapped difference itself in the policy too; ``"raw"``:
-the paper's plain differences everywhere (:mod:`rhddp.library`, docs/design.md §5).
+The library controller searches with the periodic coordinates (the swimmer's relative
+angles) wrapped to half a period and, by default (``metric="folded"``), feeds the policy each
+wrapped difference folded back to 0 at half a period (continuous in the state; the same as
+the wrapped one within ``FOLD_FROM`` of a half period); ``"wrapped"``: the wrapped difference
+itself in the policy too; ``"raw"``: the paper's plain differences everywhere
+(:mod:`rhddp.library`, docs/design.md §5).
 
 Limits (paper §3.4's footnote: bounded torques make viscous dissipation a Lyapunov function;
 limiting angular velocities guarantees non-divergence):
 
-- ``torque``: every ``|τ_j|`` is clipped to the limit.
-- ``angular_velocity``: at a joint whose relative angular velocity ``θ̂̇_j = θ̇_{j+1} − θ̇_j``
-  exceeds the limit in magnitude, a torque that would speed it up further is set to zero.
-  Joint ``j``'s torque does work ``−τ_j θ̂̇_j``, so beyond the limit the torques can only take
-  energy out of the shape motion.
+- ``torque``: every ``|u_j|`` is clipped to the limit.
+- ``angular_velocity``: where the rate ``w_j`` that action ``j`` drives (:data:`rhddp.system.
+  Rates`; the swimmer's relative angular velocity ``θ̂̇_j = θ̇_{j+1} − θ̇_j``) exceeds the limit
+  in magnitude, an action that would speed it up further is set to zero. Action ``j`` does
+  work ``−u_j w_j``, so beyond the limit the actions can only take energy out of that motion.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import torch
 
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary, check_metric
 from rhddp.settings import Limits
-from rhddp.swimmer.coordinates import internal_slices
+from rhddp.system import Rates
 
 
 @dataclass
@@ -46,13 +48,20 @@ class Controller(Protocol):
     def __call__(self, z: torch.Tensor) -> Control: ...
 
 
-def apply_limits(u: torch.Tensor, z: torch.Tensor, limits: Limits | None, n_links: int):
-    """Apply :class:`Limits` to torques ``u (..., m)`` at internal states ``z (..., 2d+3)``."""
+def apply_limits(u: torch.Tensor, z: torch.Tensor, limits: Limits | None,
+                 rates: Rates | None):
+    """Apply :class:`Limits` to actions ``u (..., m)`` at stored states ``z (..., nz)``;
+    ``rates``: the :data:`rhddp.system.Rates` of the rate limit (None: a system without one,
+    where ``limits.angular_velocity`` is a ValueError)."""
     if limits is None or not limits.active:
         return u
     if limits.angular_velocity is not None:
-        w = z[..., internal_slices(n_links)["ANGVEL"]]
-        rel = w[..., 1:] - w[..., :-1]
+        if rates is None:
+            raise ValueError("an angular-velocity limit needs the system's rates "
+                             "(rhddp.system.Rates); this one has none")
+        a = [r[0] for r in rates]
+        b = [r[1] for r in rates]
+        rel = z[..., a] - z[..., b]
         pumping = (rel.abs() > limits.angular_velocity) & (u * rel < 0)
         u = torch.where(pumping, torch.zeros_like(u), u)
     if limits.torque is not None:
@@ -61,11 +70,12 @@ def apply_limits(u: torch.Tensor, z: torch.Tensor, limits: Limits | None, n_link
 
 
 class LibraryController:
-    """``u = u_j + K_j (z − z_j)`` for the nearest stored point ``j``, batched over swimmers.
+    """``u = u_j + K_j (z − z_j)`` for the nearest stored point ``j``, batched over plants.
 
     Args:
         library: the trajectory library.
-        limits: optional torque / angular-velocity limits.
+        limits: optional torque / angular-velocity limits (the latter with the library's
+            :attr:`TrajectoryLibrary.rates`).
         method: nearest-neighbour search, see :meth:`TrajectoryLibrary.nearest`.
         metric: ``"folded"`` (default: the search of ``"wrapped"``, ``z − z_j`` folded at
             half a turn), ``"wrapped"`` (relative angles modulo 2π in the search and in
@@ -92,4 +102,4 @@ class LibraryController:
         j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k)
         dz = lib.difference(z, j, self.metric)
         u = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
-        return Control(u=apply_limits(u, z, self.limits, lib.n_links), index=j)
+        return Control(u=apply_limits(u, z, self.limits, lib.rates), index=j)

@@ -14,8 +14,11 @@ returns; tests call the same methods directly.
   call, or ``speed · elapsed / dt`` when the caller passes the wall-clock time since the
   last tick) and returns what to draw.
 
-Each control step: internal state ``z = to_internal(x, target)``, torques ``u`` from the
-active controller, limits, divergence check, plant step. A step that diverges (the checks
+Each control step: stored state ``z`` (:meth:`rhddp.system.StoredCoordinates.to_stored`; the
+swimmer's internal state), torques ``u`` from the active controller, limits (the system's),
+divergence check (the system's), plant step. The plant is a :class:`rhddp.system.System` or
+a plant with a registered adapter (the swimmer) that also draws itself: ``joints(x)``, and,
+without ``x0``, ``straight_state()``. A step that diverges (the checks
 and bounds of :func:`rhddp.simulate.simulate`) is not applied: the swimmer freezes at its last
 finite state until ``reset``.
 
@@ -35,21 +38,18 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rhddp.controller import Controller, Limits, apply_limits
-from rhddp.swimmer.coordinates import to_internal
-from rhddp.swimmer.divergence import Divergence, check_divergence
-from rhddp.swimmer.params import DivergenceBounds
+from rhddp.controller import Controller, Limits
+from rhddp.system import Divergence, as_system
 
 
-def check_step(
-    swimmer, u: torch.Tensor, x_next: torch.Tensor, bounds: DivergenceBounds
-) -> Divergence:
+def check_step(swimmer, u: torch.Tensor, x_next: torch.Tensor, bounds) -> Divergence:
     """Why a step with torques ``u (m,)`` to ``x_next (n,)`` diverged, or ``NONE``.
 
-    The checks of :func:`rhddp.simulate.simulate`, in its order, for one swimmer
-    (:func:`rhddp.swimmer.divergence.check_divergence`).
+    The checks of :func:`rhddp.simulate.simulate`, in its order, for one plant
+    (:meth:`rhddp.system.System.divergence`; the swimmer's
+    :func:`rhddp.swimmer.divergence.check_divergence`).
     """
-    return Divergence(int(check_divergence(swimmer, u, x_next, bounds)))
+    return Divergence(int(as_system(swimmer).divergence(u, x_next, bounds)))
 
 
 @dataclass(frozen=True)
@@ -136,7 +136,8 @@ class InteractionSession:
     """One interactively controlled swimmer; see the module docstring.
 
     Args:
-        swimmer: the plant (:class:`rhddp.swimmer.Swimmer`).
+        swimmer: the plant (:class:`rhddp.swimmer.Swimmer`, or a :class:`rhddp.system.System`
+            that also has ``joints(x)`` and, without ``x0``, ``straight_state()``).
         controllers: name -> controller on internal states ``(1, nz)``; :meth:`next_mode`
             cycles through them in this order. Limits are applied here, so build them
             without limits. A controller with a ``reset()`` method (the MPC warm start) is
@@ -144,7 +145,8 @@ class InteractionSession:
         mode: the first active controller (default: the first one).
         angular_velocity_limit: the limit (rad/s) :meth:`toggle_limits` switches on and off.
         limits_on: whether the limit is on at the start.
-        bounds: divergence bounds (:class:`rhddp.simulate.DivergenceBounds`).
+        bounds: divergence bounds (None: the system's defaults; the swimmer's
+            :class:`rhddp.swimmer.DivergenceBounds`).
         x0: ``(n,)`` start state (default: straight, at rest, at the origin).
         target: ``(2,)`` first target (default: 5 m ahead of the nose).
         trail_length: nose positions kept for the trail.
@@ -159,7 +161,7 @@ class InteractionSession:
         mode: str | None = None,
         angular_velocity_limit: float = 2.0,
         limits_on: bool = False,
-        bounds: DivergenceBounds | None = None,
+        bounds=None,
         x0: torch.Tensor | None = None,
         target=None,
         trail_length: int = 200,
@@ -168,6 +170,7 @@ class InteractionSession:
         if not controllers:
             raise ValueError("at least one controller is needed")
         self.swimmer = swimmer
+        self.system = as_system(swimmer)
         self.controllers = dict(controllers)
         self.modes = list(self.controllers)
         mode = self.modes[0] if mode is None else mode
@@ -177,14 +180,14 @@ class InteractionSession:
         self.limits_value = float(angular_velocity_limit)
         Limits(angular_velocity=self.limits_value)  # validates the value
         self.limits_on = bool(limits_on)
-        self.bounds = DivergenceBounds() if bounds is None else bounds
-        dtype = swimmer.dtype
+        self.bounds = bounds
+        dtype = self.system.dtype
         self.x0 = (swimmer.straight_state() if x0 is None else x0.to(dtype)).clone()
-        swimmer.check_state(self.x0, "x0")
+        self.system.check_state(self.x0, "x0")
         if self.x0.ndim != 1:
-            raise ValueError(f"x0 must have shape ({swimmer.state_dim},), got "
+            raise ValueError(f"x0 must have shape ({self.system.state_dim},), got "
                              f"{tuple(self.x0.shape)}")
-        nose0 = swimmer.nose(self.x0)
+        nose0 = self.system.marker(self.x0)
         self.target0 = (nose0 + torch.tensor([-5.0, 0.0], dtype=dtype) if target is None
                         else torch.as_tensor(target, dtype=dtype).clone())
         if self.target0.shape != (2,):
@@ -202,7 +205,7 @@ class InteractionSession:
         self.target = self.target0.clone()
         self.step_count = 0
         self.divergence = Divergence.NONE
-        self.u = torch.zeros(self.swimmer.action_dim, dtype=self.swimmer.dtype)
+        self.u = torch.zeros(self.system.action_dim, dtype=self.system.dtype)
         self.index, self.sweeps = -1, None
         self.trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
         self.trail.append(self.nose_np())
@@ -212,17 +215,17 @@ class InteractionSession:
 
     @property
     def t(self) -> float:
-        return self.step_count * self.swimmer.dt
+        return self.step_count * self.system.dt
 
     @property
     def limits(self) -> Limits | None:
         return Limits(angular_velocity=self.limits_value) if self.limits_on else None
 
     def nose_np(self) -> np.ndarray:
-        return self.swimmer.nose(self.x).numpy().copy()
+        return self.system.marker(self.x).numpy().copy()
 
     def distance(self) -> float:
-        return float(torch.linalg.vector_norm(self.target - self.swimmer.nose(self.x)))
+        return float(torch.linalg.vector_norm(self.target - self.system.marker(self.x)))
 
     def _reset_controller(self) -> None:
         reset = getattr(self.controllers[self.mode], "reset", None)
@@ -237,7 +240,7 @@ class InteractionSession:
         """
         if not (math.isfinite(x) and math.isfinite(y)):
             return False
-        self.target = torch.tensor([float(x), float(y)], dtype=self.swimmer.dtype)
+        self.target = torch.tensor([float(x), float(y)], dtype=self.system.dtype)
         return True
 
     def toggle_pause(self) -> None:
@@ -277,18 +280,18 @@ class InteractionSession:
         """
         if self.divergence != Divergence.NONE:
             return 0.0
-        sw = self.swimmer
-        z = to_internal(sw, self.x[None], self.target[None], check=False)
+        sw = self.system
+        z = sw.coordinates.to_stored(self.x[None], self.target[None])
         t0 = time.perf_counter()
         out = self.controllers[self.mode](z)
         spent = time.perf_counter() - t0
-        u = apply_limits(out.u.to(sw.dtype), z, self.limits, sw.n_links)[0]
+        u = sw.apply_limits(out.u.to(sw.dtype), z, self.limits)[0]
         self.u = u
         self.index = int(out.index[0]) if out.index.numel() else -1
         sweeps = getattr(self.controllers[self.mode], "last_sweeps", None)
         self.sweeps = int(sweeps[0]) if sweeps is not None else None
         if bool(torch.isfinite(u).all()):
-            x_next = sw.step(self.x, u, check=False)
+            x_next = sw.step(self.x, u)
         else:
             x_next = torch.full_like(self.x, math.nan)
         why = check_step(sw, u, x_next, self.bounds)
@@ -310,7 +313,7 @@ class InteractionSession:
                 are due, at most ``ceil(speed) + 1`` per tick (``ceil(speed)`` when the
                 controller cannot keep up); the rest is dropped, not accumulated.
         """
-        dt = self.swimmer.dt
+        dt = self.system.dt
         steps, spent = 0, 0.0
         if not self.paused and self.divergence == Divergence.NONE:
             self._due += self.speed * (1.0 if elapsed is None else elapsed / dt)

@@ -1,16 +1,19 @@
 """Trajectory library: pooled local models, nearest-neighbour lookup, save/load (docs/design.md §5).
 
-A library holds ``P`` local models in internal coordinates (docs/design.md §3), each
+A library holds ``P`` local models in a system's stored coordinates (:mod:`rhddp.system`; the
+swimmer's internal coordinates, docs/design.md §3), each
 ``(z_j, u_j, K_j)`` with its value model ``(V0_j, Vz_j, Vzz_j)`` and the id of the
-trajectory it came from. The controller at internal state ``z`` picks the nearest stored
+trajectory it came from. The controller at stored state ``z`` picks the nearest stored
 ``z_j`` and applies ``u = u_j + K_j (z − z_j)`` (:mod:`rhddp.controller`).
 
-Periodic coordinates (docs/design.md §5, "Relative angles are periodic"): the relative joint
-angles ``θ̂`` (``REL_ANG``) are stored unwrapped, but the dynamics are 2π-periodic in each of
-them. The library's ``period (nz,)`` says which coordinates are angles (2π on ``REL_ANG``, 0
-elsewhere, :func:`angle_period`). Under the ``"wrapped"`` metric every difference
-``z − z_j`` (distance, policy, value prediction) takes those coordinates modulo their
-period, into ``(−period/2, period/2]``: :func:`wrapped_difference`, the one place it is done.
+Periodic coordinates (docs/design.md §5, "Relative angles are periodic"): an angle (the
+swimmer's relative joint angles ``θ̂``, the cart-pole's pole angle) is stored unwrapped, but
+the dynamics are 2π-periodic in it. The library's ``period (nz,)`` says which coordinates are
+periodic (0 elsewhere): given, or from the metadata's ``period``, or, for a swimmer library
+(metadata ``n_links``), 2π on ``REL_ANG`` (:func:`angle_period`). Under the ``"wrapped"``
+metric every difference ``z − z_j`` (distance, policy, value prediction) takes those
+coordinates modulo their period, into ``(−period/2, period/2]``: :func:`wrapped_difference`,
+the one place it is done.
 
 Metrics (:data:`METRICS`), chosen per query (:meth:`TrajectoryLibrary.nearest`) and per
 controller:
@@ -35,8 +38,11 @@ Shapes: ``z: (P, nz)``, ``u: (P, m)``, ``K: (P, m, nz)``, ``V0: (P,)``, ``Vz: (P
 
 File format 2: one ``.npz`` archive (no pickles) with the arrays above (``scale`` and
 ``period`` included) and a JSON ``metadata`` entry: ``format_version``, ``coordinates``
-("internal"), the swimmer's parameters, the reward weights, and anything the builder adds.
-:meth:`TrajectoryLibrary.load` validates it. Format-1 files (no ``period``) still load; they
+("internal"), the system's parameters (the swimmer's: :func:`rhddp.swimmer.system.
+swimmer_metadata`), the reward weights, and anything the builder adds.
+:meth:`TrajectoryLibrary.load` validates it. A library of another system than the swimmer
+has no ``n_links``; its metadata gives ``period`` (a list of ``nz`` floats) and, for the rate
+limit, ``rates`` (:data:`rhddp.system.Rates`). Format-1 files (no ``period``) still load; they
 get the period derived from their ``n_links``, so they behave exactly as a format-2 library
 built from the same points: wrapped (and folded) under the default metric, their old
 behaviour under ``metric="raw"``. Saving writes format 2.
@@ -56,21 +62,24 @@ from typing import Any
 import numpy as np
 import torch
 
-from rhddp.swimmer.coordinates import internal_dim, internal_slices
-
 FORMAT_VERSION = 2
 #: Older formats :meth:`TrajectoryLibrary.load` reads (module docstring).
 READABLE_FORMATS = (1, 2)
 _ARRAYS = ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale", "period")
 _ARRAYS_V1 = _ARRAYS[:-1]
 _BRUTE_FORCE_MAX = 2_000
+#: The metadata :meth:`TrajectoryLibrary.check_compatible` compares where both sides name
+#: them: the swimmer's parameters, the control period, the reward weights, another system's
+#: ``system`` name.
+COMPATIBILITY_KEYS = ("n_links", "link_length", "link_mass", "kn", "kt", "dt", "substeps",
+                      "cx", "cu", "system")
 
 #: Metrics of :meth:`TrajectoryLibrary.nearest` (module docstring); the first is the default.
 METRICS = ("folded", "wrapped", "raw")
 #: The controller's metric unless told otherwise.
 DEFAULT_METRIC = METRICS[0]
 #: Where the ``"folded"`` metric's ``dz`` starts to fold back, as a share of a half period
-#: (chosen by the divergence study, docs/results.md; :mod:`analysis.fold_check`).
+#: (chosen by the divergence study, docs/results.md; :mod:`analysis.studies.divergence.fold_check`).
 FOLD_FROM = 0.6
 
 
@@ -84,11 +93,26 @@ def check_metric(metric: str, k: int = 1) -> None:
                          f"got {k!r}")
 
 
+def _swimmer_dim(n_links: int) -> int:
+    """A ``d``-link swimmer's internal dimension ``2d + 3`` (docs/design.md §3): the stored
+    layout of every library whose metadata gives ``n_links``."""
+    return 2 * n_links + 3
+
+
 def angle_period(n_links: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
-    """``(2d+3,)`` period of each internal coordinate: 2π on ``REL_ANG``, 0 (none) elsewhere."""
-    period = torch.zeros(internal_dim(n_links), dtype=dtype)
-    period[internal_slices(n_links)["REL_ANG"]] = 2 * math.pi
+    """``(2d+3,)`` period of each of a ``d``-link swimmer's internal coordinates: 2π on the
+    relative angles ``REL_ANG = 2 .. d``, 0 (none) elsewhere (docs/design.md §3; the layout
+    of format-1 files, which store no period)."""
+    period = torch.zeros(_swimmer_dim(n_links), dtype=dtype)
+    period[2 : n_links + 1] = 2 * math.pi
     return period
+
+
+def swimmer_rates(n_links: int) -> tuple[tuple[int, int], ...]:
+    """The :data:`rhddp.system.Rates` of a ``d``-link swimmer's internal coordinates: joint
+    ``j``'s relative angular velocity ``θ̇_{j+1} − θ̇_j`` (``ANGVEL = d+3 ..``)."""
+    w = n_links + 3
+    return tuple((w + j + 1, w + j) for j in range(n_links - 1))
 
 
 def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | float):
@@ -127,27 +151,12 @@ def folded_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | f
     return torch.where(fold, back, w)
 
 
-def swimmer_metadata(swimmer, *, cx: float, cu: float) -> dict[str, Any]:
-    """The parameters a library depends on: swimmer geometry, drag, dt, reward weights."""
-    return {
-        "n_links": swimmer.n_links,
-        "link_length": [float(v) for v in swimmer.link_length],
-        "link_mass": [float(v) for v in swimmer.link_mass],
-        "kn": swimmer.kn,
-        "kt": swimmer.kt,
-        "dt": swimmer.dt,
-        "substeps": swimmer.substeps,
-        "cx": float(cx),
-        "cu": float(cu),
-    }
-
-
 @dataclass
 class TrajectoryLibrary:
     """Local linear controllers pooled from receding-horizon trajectories.
 
     Args:
-        z: ``(P, nz)`` stored internal states.
+        z: ``(P, nz)`` stored states.
         u: ``(P, m)`` stored controls.
         K: ``(P, m, nz)`` feedback gains.
         V0, Vz, Vzz: value model at each point (``(P,)``, ``(P, nz)``, ``(P, nz, nz)``);
@@ -156,8 +165,11 @@ class TrajectoryLibrary:
         scale: ``(nz,)`` metric weights: distances are ``|scale ⊙ (z − z_j)|`` (wrapped or
             raw, module docstring); ones if not given.
         period: ``(nz,)`` period of each coordinate, 0 where it is not periodic; if not
-            given, :func:`angle_period` of ``n_links`` (2π on the relative angles).
-        metadata: see :func:`swimmer_metadata`; must contain ``n_links``.
+            given, the metadata's ``period``, or :func:`angle_period` of ``n_links`` (2π on
+            a swimmer's relative angles).
+        metadata: :meth:`rhddp.system.StoredCoordinates.metadata` (the swimmer's:
+            :func:`rhddp.swimmer.system.swimmer_metadata`); must contain ``n_links`` (a
+            swimmer library) or ``period`` (module docstring).
     """
 
     z: torch.Tensor
@@ -176,13 +188,17 @@ class TrajectoryLibrary:
         if z.ndim != 2:
             raise ValueError(f"z must have shape (P, nz), got {tuple(z.shape)}")
         P, nz = z.shape
-        if "n_links" not in self.metadata:
-            raise ValueError("library metadata must contain 'n_links'")
-        d = int(self.metadata["n_links"])
-        if nz != internal_dim(d):
-            raise ValueError(f"z has {nz} columns, but a {d}-link internal state has "
-                             f"{internal_dim(d)}")
-        m = d - 1
+        if "n_links" in self.metadata:  # a swimmer library (module docstring)
+            d = int(self.metadata["n_links"])
+            if nz != _swimmer_dim(d):
+                raise ValueError(f"z has {nz} columns, but a {d}-link internal state has "
+                                 f"{_swimmer_dim(d)}")
+            m = d - 1
+        elif "period" in self.metadata or self.period is not None:
+            m = self.u.shape[-1] if self.u.ndim == 2 else -1
+        else:
+            raise ValueError("library metadata must contain 'n_links' (a swimmer library) or "
+                             "'period' (another system's, rhddp.library)")
         if self.V0 is None:
             self.V0 = z.new_zeros(P)
         if self.Vz is None:
@@ -194,7 +210,9 @@ class TrajectoryLibrary:
         if self.scale is None:
             self.scale = z.new_ones(nz)
         if self.period is None:
-            self.period = angle_period(d, z.dtype)
+            self.period = (torch.as_tensor(self.metadata["period"], dtype=z.dtype)
+                           if "period" in self.metadata else
+                           angle_period(int(self.metadata["n_links"]), z.dtype))
         expected = {
             "u": (P, m), "K": (P, m, nz), "V0": (P,), "Vz": (P, nz), "Vzz": (P, nz, nz),
             "trajectory": (P,), "scale": (nz,), "period": (nz,),
@@ -221,7 +239,18 @@ class TrajectoryLibrary:
 
     @property
     def n_links(self) -> int:
+        """A swimmer library's number of links (KeyError for another system's)."""
         return int(self.metadata["n_links"])
+
+    @property
+    def rates(self) -> tuple[tuple[int, int], ...] | None:
+        """The :data:`rhddp.system.Rates` of the rate limit: the metadata's ``rates``, a
+        swimmer's joint rates (:func:`swimmer_rates`), or None."""
+        if "rates" in self.metadata:
+            return tuple((int(a), int(b)) for a, b in self.metadata["rates"])
+        if "n_links" in self.metadata:
+            return swimmer_rates(self.n_links)
+        return None
 
     @property
     def n_trajectories(self) -> int:
@@ -254,12 +283,16 @@ class TrajectoryLibrary:
         )
 
     def check_compatible(self, metadata: dict[str, Any]) -> None:
-        """Raise ValueError if ``metadata`` describes a different swimmer or reward."""
-        for key in ("n_links", "link_length", "link_mass", "kn", "kt", "dt", "substeps", "cx",
-                    "cu"):
+        """Raise ValueError if ``metadata`` describes a different system or reward (the
+        parameters both name, of :data:`COMPATIBILITY_KEYS`)."""
+        for key in COMPATIBILITY_KEYS:
             if key in metadata and key in self.metadata:
                 a, b = metadata[key], self.metadata[key]
-                if not np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float)):
+                if isinstance(a, str) or isinstance(b, str):
+                    same = a == b
+                else:
+                    same = np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+                if not same:
                     raise ValueError(
                         f"library was built for {key}={b!r}, but {key}={a!r} was requested"
                     )
@@ -414,8 +447,9 @@ class TrajectoryLibrary:
         from its ``n_links``: module docstring).
 
         Args:
-            expect: metadata the caller needs (e.g. :func:`swimmer_metadata` of the swimmer
-                it will control); a mismatch is a ValueError naming the field.
+            expect: metadata the caller needs (e.g.
+                :func:`rhddp.swimmer.system.swimmer_metadata` of the swimmer it will
+                control); a mismatch is a ValueError naming the field.
         """
         path = Path(path)
         if not path.is_file():

@@ -1,7 +1,8 @@
 """Library refinement: extra trajectories started where the library's own controller fails
 (docs/design.md §5, "Refined trajectories").
 
-A library built from starts at rest (:func:`rhddp.receding.build_library`) has never seen the
+Generic (:mod:`rhddp.system`); the swimmer's example. A library built from starts at rest
+(:func:`rhddp.swimmer.tasks.build_library`) has never seen the
 states its closed loop actually visits after a surprise: a swimmer already swimming, turned
 the wrong way, whose target has just moved. Refinement runs the library controller on
 *training* episodes (drawn like the evaluation's, with seeds of their own), picks the worst of
@@ -23,10 +24,11 @@ import numpy as np
 import torch
 
 from rhddp.controller import LibraryController
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
 from rhddp.settings import RecedingSettings
 from rhddp.simulate import SimulationResult, TargetSchedule, simulate
+from rhddp.system import as_system
 
 #: A training episode batch: ``(x0 (E, n), target schedule, steps)``; see :func:`refine_library`.
 Episodes = Callable[[int], tuple[torch.Tensor, TargetSchedule, int]]
@@ -124,7 +126,7 @@ def refine_library(
         raise ValueError("refine_library needs a library with at least one trajectory (its "
                          "controller finds the failures)")
     make = controller or (lambda lib: LibraryController(lib))
-    meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
+    meta = as_system(swimmer).coordinates.metadata(st)
     library.check_compatible(meta)
     runs: RecedingResult | None = None
     log: list[RefineRound] = []

@@ -11,9 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from rhddp.ddp.settings import DDPSettings, QModel
-from rhddp.swimmer.params import RewardWeights
 
-_REWARD = RewardWeights()
+#: The reward weights' defaults: the swimmer's eq. (8) weights
+#: (:class:`rhddp.swimmer.params.RewardWeights`, equal by a test), plain floats so that the
+#: method's settings import nothing of a system. Another system reads them as it likes.
+CX = 2.0
+CU = 0.04
 
 
 def default_ddp() -> DDPSettings:
@@ -43,7 +46,8 @@ class RecedingSettings:
     seed: seed of that noise.
     plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
     ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
-    cx, cu: reward weights (eq. 8; defaults: :class:`rhddp.swimmer.params.RewardWeights`).
+    cx, cu: reward weights (eq. 8; defaults :data:`CX`, :data:`CU`, the swimmer's
+        :class:`rhddp.swimmer.params.RewardWeights`; another system's problem may use them).
     reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
         studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
         config key.
@@ -65,8 +69,8 @@ class RecedingSettings:
     seed: int = 0
     plan_steps: tuple[int, ...] = ()
     ddp: DDPSettings = field(default_factory=default_ddp)
-    cx: float = _REWARD.cx
-    cu: float = _REWARD.cu
+    cx: float = CX
+    cu: float = CU
     reward_form: str = "paper"
     warm_regularization: bool = False
 

@@ -13,8 +13,9 @@ import torch
 
 from rhddp.controller import Control
 from rhddp.interact import InteractionSession
-from rhddp.receding import RecedingSettings, build_library
+from rhddp.receding import RecedingSettings
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.tasks import build_library
 
 
 class Constant:

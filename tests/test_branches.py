@@ -16,18 +16,16 @@ from analysis.studies.divergence import Study, extras
 from analysis.studies.divergence.measure import run_one
 from experiments.config import ConfigError, LibraryConfig
 from experiments.schema import branch_count
-from rhddp.receding import (
-    RecedingSettings,
+from rhddp.receding import RecedingSettings, concat_results, receding_horizon
+from rhddp.swimmer import Swimmer
+from rhddp.swimmer.tasks import (
     base_task,
     branch_min_step,
     branch_starts,
     branch_tasks,
     build_library,
-    concat_results,
-    receding_horizon,
     sample_tasks,
 )
-from rhddp.swimmer import Swimmer
 
 ST = RecedingSettings(horizon=12, steps=6)
 

@@ -21,9 +21,9 @@ import torch
 from rhddp.ddp import DDPSettings, solve
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel
-from rhddp.receding import base_task
 from rhddp.swimmer import Swimmer, hooks
 from rhddp.swimmer.task import SwimmerTask
+from rhddp.swimmer.tasks import base_task
 
 
 @contextlib.contextmanager
@@ -127,7 +127,7 @@ def test_target_affine_points_follow_their_source(coords):
         j = computed[source[i]]
         assert (offs[i, 2:] == offs[j, 2:]).all() and offs[j, :2].tolist() == [0.0, 0.0] or i == j
         assert shift[i].tolist() == (offs[i, :2] - offs[j, :2]).tolist()
-    kernel = task.swimmer._kernel
+    kernel = task.swimmer.kernel
     internal = coords == "internal"
     args = (X.numpy(), U.numpy())
     full = kernel.cloud_residuals(*args, offs, internal=internal)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import torch
 from test_library import make_library
 
-from rhddp.controller import LibraryController, Limits, apply_limits
+from rhddp.controller import LibraryController, Limits
 from rhddp.swimmer.coordinates import internal_slices
+from rhddp.swimmer.system import apply_limits
 
 
 def test_library_controller_is_nearest_linear_policy():

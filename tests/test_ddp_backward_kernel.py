@@ -9,10 +9,10 @@ import torch
 from rhddp.ddp.backward import backward_sweep
 from rhddp.ddp.forward import rollout
 from rhddp.ddp.qmodel import CollocationCloud, CollocationModel, final_value
-from rhddp.receding import sample_tasks
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import to_internal
 from rhddp.swimmer.task import SwimmerTask
+from rhddp.swimmer.tasks import sample_tasks
 
 
 def _model(d: int, B: int, pattern: str, dtype=torch.float64):

@@ -12,10 +12,11 @@ import torch
 from rhddp.ddp import DDPSettings, ModelCache, solve
 from rhddp.ddp.forward import rollout
 from rhddp.ddp.qmodel import CollocationCloud, build_model, model_context
-from rhddp.receding import RecedingSettings, base_task, receding_horizon, shift
+from rhddp.receding import RecedingSettings, receding_horizon, shift
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import to_internal
 from rhddp.swimmer.task import SwimmerTask
+from rhddp.swimmer.tasks import base_task
 
 
 @pytest.fixture
@@ -238,7 +239,7 @@ def test_partial_rebuilds_equal_full_rebuilds(builds):
 def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(builds):
     """MPC re-solve: the first model is the cached one shifted plus a one-step tail; every
     later model (one per accepted step) is built in full."""
-    from rhddp.receding import MPCController
+    from rhddp.mpc import MPCController
 
     sw = Swimmer(3)
     mpc = MPCController(sw, RecedingSettings(horizon=20))
@@ -257,7 +258,7 @@ def test_a_warm_re_solve_builds_only_the_tail_of_its_first_model(builds):
 def test_float32_re_solves_reuse_the_model():
     """float32 plant and model states differ by rounding (~1e-7): the tolerance follows the
     dtype, so float32 re-solves hit the cache too."""
-    from rhddp.receding import MPCController
+    from rhddp.mpc import MPCController
 
     sw = Swimmer(3, dtype=torch.float32)
     mpc = MPCController(sw, RecedingSettings(horizon=20))
@@ -271,7 +272,7 @@ def test_float32_re_solves_reuse_the_model():
 
 def test_partial_rebuilds_with_a_shared_target_of_shape_1_2():
     """A target (1, 2) is shared by the batch: ``take`` keeps it (it used to be indexed)."""
-    from rhddp.receding import sample_tasks
+    from rhddp.swimmer.tasks import sample_tasks
 
     sw = Swimmer(3)
     x, _ = sample_tasks(sw, 4, seed=0)  # different headings and shapes

@@ -19,8 +19,9 @@ import torch
 
 from rhddp.controller import Control
 from rhddp.interact import check_step
-from rhddp.simulate import Divergence, DivergenceBounds, FixedTargets, simulate
+from rhddp.simulate import Divergence, FixedTargets, simulate
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.params import DivergenceBounds
 
 EPS = 1e-9
 BIG = DivergenceBounds(max_torque=1e9, max_angular_velocity=1e9, max_energy=1e9)

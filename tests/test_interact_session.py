@@ -18,8 +18,10 @@ from interact_fixtures import Constant, ahead, session_with
 from experiments.interact.bindings import KEYS, SPEEDS, Bindings
 from rhddp.controller import LibraryController, Limits
 from rhddp.interact import check_step
-from rhddp.receding import MPCController, RecedingSettings
-from rhddp.simulate import Divergence, DivergenceBounds, FixedTargets, simulate
+from rhddp.mpc import MPCController
+from rhddp.receding import RecedingSettings
+from rhddp.simulate import Divergence, FixedTargets, simulate
+from rhddp.swimmer.params import DivergenceBounds
 
 pytest_plugins = ["interact_fixtures"]
 

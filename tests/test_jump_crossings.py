@@ -8,10 +8,11 @@ from types import SimpleNamespace
 
 import torch
 
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import internal_dim, internal_slices
 from rhddp.swimmer.params import CU, CX
+from rhddp.swimmer.system import swimmer_metadata
 
 
 def _library():

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 import torch
 
-from rhddp.library import FORMAT_VERSION, TrajectoryLibrary, swimmer_metadata
+from rhddp.library import FORMAT_VERSION, TrajectoryLibrary
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import internal_dim
 from rhddp.swimmer.params import CU, CX
+from rhddp.swimmer.system import swimmer_metadata
 
 
 def make_library(n_links=3, points=50, seed=0, scale=None) -> TrajectoryLibrary:

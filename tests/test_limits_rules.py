@@ -10,9 +10,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rhddp.controller import apply_limits
 from rhddp.settings import Limits
 from rhddp.swimmer import internal_slices
+from rhddp.swimmer.system import apply_limits
 
 D = 4  # links
 EPS = 1e-9

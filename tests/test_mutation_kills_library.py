@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from rhddp.controller import apply_limits
 from rhddp.settings import Limits
 from rhddp.swimmer import internal_slices
+from rhddp.swimmer.system import apply_limits
 
 D = 4  # links
 F64 = torch.float64
@@ -116,8 +116,8 @@ def test_metadata_names_every_parameter_and_each_mismatch_is_refused():
     """swimmer_metadata: the swimmer's geometry, drag, dt, substeps and the reward weights under
     these names (docs/design.md §5); check_compatible refuses a change of any one of them,
     naming it, and ignores keys either side lacks."""
-    from rhddp.library import swimmer_metadata
     from rhddp.swimmer import Swimmer
+    from rhddp.swimmer.system import swimmer_metadata
 
     sw = Swimmer(3)
     meta = swimmer_metadata(sw, cx=1.5, cu=0.25)

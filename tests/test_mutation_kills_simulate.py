@@ -17,7 +17,6 @@ import torch
 from rhddp.controller import Control
 from rhddp.simulate import (
     Divergence,
-    DivergenceBounds,
     FixedTargets,
     JumpingTargets,
     MovingTargets,
@@ -26,6 +25,7 @@ from rhddp.simulate import (
 )
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.divergence import check_divergence
+from rhddp.swimmer.params import DivergenceBounds
 
 BIG = 1e9
 

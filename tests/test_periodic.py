@@ -25,12 +25,12 @@ from rhddp.library import (
     TrajectoryLibrary,
     angle_period,
     folded_difference,
-    swimmer_metadata,
     wrapped_difference,
 )
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import internal_dim, internal_slices
 from rhddp.swimmer.params import CU, CX
+from rhddp.swimmer.system import swimmer_metadata
 
 TWO_PI = 2 * math.pi
 F64 = torch.float64

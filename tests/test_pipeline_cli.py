@@ -16,8 +16,9 @@ import pytest
 import torch
 
 from experiments.sinks.parquet_sink import read_sweep
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.system import swimmer_metadata
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "TQDM_DISABLE": "1", "OMP_WAIT_POLICY": "PASSIVE", "PYTHONPATH": str(ROOT)}

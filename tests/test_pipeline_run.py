@@ -16,8 +16,9 @@ from hydra import compose, initialize_config_dir
 from experiments import build_library, evaluate, rundir
 from experiments import run as main_job
 from experiments.sinks import parquet_sink as pqs
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.system import swimmer_metadata
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 TINY = ["experiment=tiny"]  # 3 links, N = 10, 10 receding steps, 2 trajectories, 2 x 20 steps

@@ -12,17 +12,12 @@ import torch
 
 from rhddp.controller import LibraryController
 from rhddp.ddp import DDPSettings
-from rhddp.receding import (
-    MPCController,
-    RecedingSettings,
-    base_task,
-    receding_horizon,
-    shift,
-    stationary,
-)
+from rhddp.mpc import MPCController
+from rhddp.receding import RecedingSettings, receding_horizon, shift, stationary
 from rhddp.simulate import FixedTargets, simulate
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.coordinates import to_internal
+from rhddp.swimmer.tasks import base_task
 
 
 def rotate(sw: Swimmer, x: torch.Tensor, target: torch.Tensor, phi: float, shift_xy):
@@ -136,7 +131,7 @@ def test_warm_regularization_falls_back_to_the_mu_a_damped_re_solve_ended_with(m
     solve where that one ended damped (``mu > mu_min``), 0 where not; off, it is None. Recorded
     through the solver calls of a capped MPC episode with a target jump; with it the episode
     needs fewer backward sweeps."""
-    import rhddp.receding as receding
+    import rhddp.mpc as receding  # MPCController's module: its warm re-solves
 
     calls = []
     real = receding.solve

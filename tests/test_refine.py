@@ -33,7 +33,7 @@ def tiny_settings3():
 
 @pytest.fixture(scope="module")
 def tiny_library3(swimmer3, tiny_settings3):
-    from rhddp.receding import build_library
+    from rhddp.swimmer.tasks import build_library
 
     return build_library(swimmer3, 2, tiny_settings3, seed=3)[0]
 
@@ -180,7 +180,7 @@ def test_the_pipeline_builds_refined_trajectories_from_its_training_episodes():
     from analysis.jobs import compose_config
     from experiments.config import make_swimmer, receding_settings, validate
     from experiments.pipeline import build, refine_episodes
-    from rhddp.receding import build_library
+    from rhddp.swimmer.tasks import build_library
 
     over = ["experiment=tiny", "library.size=5", "receding.steps=6", "evaluate.steps=20",
             "library.refine_fraction=0.5", "library.refine_episodes=8"]

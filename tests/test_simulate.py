@@ -8,16 +8,10 @@ import pytest
 import torch
 
 from rhddp.controller import Control
-from rhddp.simulate import (
-    Divergence,
-    DivergenceBounds,
-    FixedTargets,
-    JumpingTargets,
-    MovingTargets,
-    simulate,
-)
+from rhddp.simulate import Divergence, FixedTargets, JumpingTargets, MovingTargets, simulate
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.divergence import check_divergence
+from rhddp.swimmer.params import DivergenceBounds
 
 
 class Scripted:

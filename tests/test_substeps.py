@@ -96,7 +96,7 @@ def test_kernel_steps_equal_torch(substeps, internal, batch):
     step = (lambda s: s.step_internal) if internal else (lambda s: s.step)  # noqa: E731
     out = step(sw)(x, u)
     torch.testing.assert_close(out, step(ref)(x, u), rtol=1e-12, atol=1e-12)
-    kern = sw._kernel
+    kern = sw.kernel
     serial = np.empty_like(x.numpy())
     _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
                  kern.total_mass, kern.sub_dt, kern.substeps, serial, internal)
@@ -197,7 +197,8 @@ def test_substeps_is_a_config_key_with_a_range_check():
 
 
 def test_a_library_built_with_substeps_refuses_another_count():
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.swimmer.system import swimmer_metadata
 
     nz = internal_dim(3)
     meta5 = swimmer_metadata(Swimmer(3, substeps=5), cx=2.0, cu=0.04)

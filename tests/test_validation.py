@@ -17,8 +17,9 @@ from hydra import compose, initialize_config_dir
 
 from experiments.checks import config_groups, unknown_override
 from experiments.config import ConfigError, RunConfig, validate
-from rhddp.library import TrajectoryLibrary, swimmer_metadata
+from rhddp.library import TrajectoryLibrary
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.system import swimmer_metadata
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "TQDM_DISABLE": "1", "OMP_WAIT_POLICY": "PASSIVE", "PYTHONPATH": str(ROOT)}

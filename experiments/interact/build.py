@@ -39,8 +39,9 @@ def load_library(spec: InteractConfig, swimmer):
     :func:`experiments.library_builder.build` of the pipeline's ``library`` section that
     ``spec.library`` describes, no refinement)."""
     from experiments import library_builder
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
     from rhddp.receding import RecedingSettings
+    from rhddp.swimmer.system import swimmer_metadata
 
     expect = swimmer_metadata(swimmer, cx=spec.reward.cx, cu=spec.reward.cu)
     if spec.library.file:
@@ -76,7 +77,8 @@ def make_session(spec: InteractConfig, swimmer, library):
     from rhddp.controller import LibraryController
     from rhddp.ddp import DDPSettings
     from rhddp.interact import InteractionSession
-    from rhddp.receding import MPCController, RecedingSettings
+    from rhddp.mpc import MPCController
+    from rhddp.receding import RecedingSettings
 
     m = spec.mpc
     mpc = MPCController(swimmer, RecedingSettings(

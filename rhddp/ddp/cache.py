@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from rhddp.ddp.problem import CloudSamples, Problem, capability
+from rhddp.ddp.problem import CloudSamples, MovableTarget, Problem, capability
 from rhddp.ddp.qmodel import build_model
 from rhddp.ddp.settings import DDPSettings
 
@@ -29,10 +29,11 @@ class ModelCache:
     (float32 plant and model states differ by rounding of ~1e-7). ``hits`` / ``misses`` count
     the two cases.
 
-    A moved target: when the new nominal repeats the old one except in the first two state
-    entries (the internal coordinates' target, moved by the user or a jump) and the model's
-    problem is target-affine (a collocation model with ``rot``, :class:`~rhddp.ddp.problem.
-    CloudSamples`), the shifted model is carried over with those entries moved
+    A moved target: when the new nominal repeats the old one except in the problem's target
+    entries (the swimmer's internal coordinates' target, moved by the user or a jump) and the
+    problem is a :class:`~rhddp.ddp.problem.MovableTarget` (a collocation model with its
+    points' data ``rot``, :class:`~rhddp.ddp.problem.CloudSamples`), the shifted model is
+    carried over with those entries moved
     (:meth:`~rhddp.ddp.qmodel.CollocationModel.target_moved`, exact up to rounding) instead of
     rebuilt; ``retargets`` counts these hits.
     """
@@ -71,11 +72,11 @@ class ModelCache:
         tol = max(self.rtol, 100.0 * torch.finfo(X.dtype).eps)
         same_x = (X[:, :-1] - Xp[:, 1:]).abs() <= tol * (1.0 + Xp[:, 1:].abs())
         same_u = U[:, :-1] == Up[:, 1:]
+        movable = capability(problem, MovableTarget)
         moved = (bool(same_u.all()) and not bool(same_x.all())
-                 and getattr(model, "rot", None) is not None and X.shape[-1] > 2
-                 and bool(same_x[..., 2:].all())
-                 and capability(problem, CloudSamples) is not None
-                 and hasattr(problem, "cloud_rewards"))  # part of CloudSamples' rot contract
+                 and getattr(model, "rot", None) is not None
+                 and capability(problem, CloudSamples) is not None and movable is not None
+                 and _same_but_target(same_x, movable.target_slice))
         if not (bool(same_x.all()) and bool(same_u.all())) and not moved:
             self.misses += 1
             return None
@@ -86,3 +87,11 @@ class ModelCache:
             self.retargets += 1
             out = out.target_moved(problem, X, U, Xp[:, 1:], N - 1)
         return out
+
+
+def _same_but_target(same_x: Tensor, target: slice) -> bool:
+    """Whether ``same_x (B, N, n)`` holds everywhere but in the entries ``target``, and there
+    are entries besides them."""
+    other = torch.ones(same_x.shape[-1], dtype=torch.bool)
+    other[target] = False
+    return bool(other.any()) and bool(same_x[..., other].all())

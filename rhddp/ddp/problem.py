@@ -29,6 +29,8 @@ protocol                    method                                         used 
 :class:`OpenLoopRollout`    ``open_loop_rollout(x0, U) -> X|None``          initial rollout
 :class:`PolicyRollout`      ``policy_rollout(X, U_ff, K) -> (X^, U^)|None`` line search
 :class:`CloudSamples`       ``cloud_samples(X, U, offsets) -> (dY, r)|None`` collocation model
+:class:`MovableTarget`      ``moved_target(aux, delta) -> shift``           carried models
+:class:`SecondOrderTerms`   ``step_second_order(x, u, lam) -> (F, F_x, F_u, lam.F_zz)`` full DDP
 =========================== ============================================== ==================
 
 A hook that returns None declines for that call (e.g. a dtype its compiled code does not
@@ -132,13 +134,50 @@ class CloudSamples(Protocol):
         ``dY = [1, step(x_k + dx_i, u_k + du_i) - x_{k+1}]`` (B, N, p, 1+n) and
         ``r = reward(x_k + dx_i, u_k + du_i)`` (B, N, p); None declines.
 
-        Optionally a third element ``rot (B, N, p, 2)``: the problem declares its first two
-        state entries a *target* that enters a step affinely, ``step(x + [δ, 0], u) =
-        step(x, u) + [R δ, 0]`` with ``R = [[c, −s], [s, c]]``, ``(c, s) = rot`` of the point
-        (a function of the other entries and ``u`` only). :class:`~rhddp.ddp.ModelCache` then
-        carries a model across a move of the target (docs/design.md §5); with it the problem
-        also offers ``cloud_rewards(X, U, offsets) -> r (B, N, p)``, the second element alone.
+        Optionally a third element ``aux (B, N, p, a)``, the points' data of a
+        :class:`MovableTarget` problem (the swimmer's rotations ``(c, s)``): with it
+        :class:`~rhddp.ddp.ModelCache` carries a model across a move of the target
+        (docs/design.md §5).
         """
+        ...
+
+
+@runtime_checkable
+class MovableTarget(Protocol):
+    """A problem whose state entries ``target_slice`` are a *target* that enters a step
+    affinely: ``step(x + δ, u) = step(x, u) + shift(δ)`` for a move ``δ`` of those entries
+    alone, where ``shift`` moves only the next state's target entries and depends on the
+    point through the data ``aux`` that :meth:`CloudSamples.cloud_samples` returns as its
+    third element (the swimmer's internal coordinates: ``shift(δ) = R δ`` with ``R`` the
+    rotation ``[[c, −s], [s, c]]``, ``aux = (c, s)``). A collocation model built before the
+    target moved is then moved with it exactly, up to rounding
+    (:meth:`~rhddp.ddp.qmodel.CollocationModel.target_moved`), instead of rebuilt."""
+
+    target_slice: slice
+
+    def moved_target(self, aux: Tensor, delta: Tensor) -> Tensor:
+        """aux: (B, s, p, a) the points' data, delta: (B, s, k) each step's move of the
+        target -> (B, s, p, k) the move of each point's next target entries."""
+        ...
+
+    def cloud_rewards(self, X: Tensor, U: Tensor, offsets: Tensor) -> Tensor:
+        """The rewards ``(B, N, p)`` at the cloud points, the second element of
+        :meth:`CloudSamples.cloud_samples` alone."""
+        ...
+
+
+@runtime_checkable
+class SecondOrderTerms(Protocol):
+    """Full DDP's step terms computed by the problem (e.g. a compiled adjoint): the step, its
+    Jacobians and the contraction ``λᵀ F_zz = Σ_i λ_i ∂²F_i/∂z²`` with a given ``λ``, never
+    the tensor ``F_zz`` (docs/design.md §4). The derivative Q-model with ``second_order``
+    calls it once per step of every backward sweep, with ``λ = V'_x`` of that sweep (it is
+    known only there); it never declines (None is not an answer)."""
+
+    def step_second_order(self, x: Tensor, u: Tensor, lam: Tensor
+                          ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """x: (..., n), u: (..., m), lam: (..., n) -> F (..., n), F_x (..., n, n),
+        F_u (..., n, m), ``λᵀ F_zz`` (..., n+m, n+m) (symmetric), ``z = [x, u]``."""
         ...
 
 

@@ -53,8 +53,10 @@ from rhddp.ddp.problem import (
     CloudSamples,
     FinalRewardDerivatives,
     RewardDerivatives,
+    SecondOrderTerms,
     StepJacobians,
     capability,
+    take_problems,
 )
 from rhddp.ddp.settings import DDPSettings, QModel
 
@@ -186,11 +188,16 @@ class DerivativeModel(_Batched):
     """Eq. (4) from derivatives of F and r at the nominal (X, U).
 
     X: (B, N+1, n) nominal states, U: (B, N, m) nominal actions. ``second_order`` adds the
-    ``V'_x . F_zz`` contraction (full DDP); otherwise Gauss-Newton (iLQR).
+    ``V'_x . F_zz`` contraction (full DDP); otherwise Gauss-Newton (iLQR). A problem with
+    :class:`~rhddp.ddp.problem.SecondOrderTerms` gives ``F_z`` and the contraction at each
+    sweep's ``V'_x`` (:meth:`q_tilde`), the model keeping only the nominal ``Xk, Uk``.
     """
 
-    _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "finite_t")
+    _batched = ("r", "r_tilde", "F_tilde", "F_tilde_T", "F_zz", "Xk", "Uk", "finite_t")
     _timed = _batched
+    Xk: Tensor | None = None
+    Uk: Tensor | None = None
+    second: SecondOrderTerms | None = None
 
     @classmethod
     def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> None:
@@ -210,6 +217,14 @@ class DerivativeModel(_Batched):
             r, g, H = analytic.reward_derivatives(Xk, U)
         else:
             r, g, H = value_grad_hessian(problem.reward, Xk, U)
+        self.second = capability(problem, SecondOrderTerms) if second_order else None
+        if self.second is not None:  # F_z and V'_x . F_zz come at each sweep's V'_x (q_tilde)
+            self.r, self.r_tilde, self.Xk, self.Uk = r, _homogeneous(r, g, H), Xk, U
+            self.F_tilde = self.F_tilde_T = self.F_zz = None
+            # finite (x, u) <=> finite F_z, as step_jacobians' NaN rows
+            self.finite_t = (_finite_steps(self.r_tilde) & _finite_steps(Xk)
+                             & _finite_steps(U))
+            return
         jacobians = capability(problem, StepJacobians)
         if jacobians is not None:  # e.g. a compiled kernel
             _, F_x, F_u = jacobians.step_jacobians(Xk, U)
@@ -235,10 +250,34 @@ class DerivativeModel(_Batched):
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
+        if self.second is not None:
+            return self._q_tilde_second_order(k, Vt)
         Qt = torch.baddbmm(self.r_tilde[:, k], self.F_tilde_T[:, k], Vt @ self.F_tilde[:, k])
         if self.F_zz is not None:
             Qt[:, 1:, 1:] += torch.einsum("bi,bijk->bjk", Vt[:, 1:, 0], self.F_zz[:, k])
         return Qt
+
+    def _q_tilde_second_order(self, k: int, Vt: Tensor) -> Tensor:
+        """Eq. (4) at step k with the problem's ``F_z`` and ``V'_x . F_zz``, ``V'_x = Vt[:, 1:,
+        0]`` (:class:`~rhddp.ddp.problem.SecondOrderTerms`)."""
+        _, F_x, F_u, VF_zz = self.second.step_second_order(self.Xk[:, k], self.Uk[:, k],
+                                                           Vt[:, 1:, 0])
+        n = F_x.shape[-1]
+        F_t = F_x.new_zeros(F_x.shape[0], 1 + n, 1 + n + F_u.shape[-1])
+        F_t[:, 0, 0] = 1.0
+        F_t[:, 1:, 1:1 + n] = F_x
+        F_t[:, 1:, 1 + n:] = F_u
+        Qt = torch.baddbmm(self.r_tilde[:, k], F_t.transpose(-1, -2), Vt @ F_t)
+        Qt[:, 1:, 1:] += VF_zz
+        return Qt
+
+    def take(self, idx: Tensor) -> DerivativeModel:
+        """The model restricted to the problems idx: (b,), and its problem's hook too."""
+        out = super().take(idx)
+        if self.second is not None:
+            out.second = capability(take_problems(self.second, idx), SecondOrderTerms) \
+                or self.second
+        return out
 
 
 def cloud_pattern(pattern: str | Tensor, nz: int, dtype: torch.dtype) -> Tensor:
@@ -435,16 +474,18 @@ class CollocationModel(_Batched):
         """This model with the target entries of its first ``steps`` steps moved to the nominal
         ``(X, U)`` (docs/design.md §5, "A moved target"): those steps' data were built at the
         states ``built_at (B, steps+1, n)``, which differ from ``X[:, :steps+1]`` only in the
-        first two (target) entries, with the same controls. Exact up to rounding for a
-        target-affine problem (:class:`~rhddp.ddp.problem.CloudSamples`, ``rot``): a point's
-        next target entries move by ``R δ`` when its own move by ``δ``. Needs ``self.rot``."""
-        c, s = self.rot[:, :steps, :, 0], self.rot[:, :steps, :, 1]  # (B, steps, p)
-        d = X[:, :steps, :2] - built_at[:, :steps, :2]  # δ_k: (B, steps, 2)
-        back = built_at[:, 1:steps + 1, :2] - X[:, 1:steps + 1, :2]  # the old x_{k+1} - new
+        target entries (``problem.target_slice``), with the same controls. Exact up to rounding
+        for a :class:`~rhddp.ddp.problem.MovableTarget` problem: a point's next target entries
+        move by ``problem.moved_target(rot, δ)`` when its own move by ``δ``. Needs
+        ``self.rot``, the points' data of that move (:class:`~rhddp.ddp.problem.CloudSamples`'
+        third element)."""
+        t = problem.target_slice
+        d = X[:, :steps, t] - built_at[:, :steps, t]  # δ_k: (B, steps, k)
+        back = built_at[:, 1:steps + 1, t] - X[:, 1:steps + 1, t]  # the old x_{k+1} - new
         out = copy.copy(self)
-        dY = self.dY.clone()
-        dY[:, :steps, :, 1] += back[..., None, 0] + (c * d[..., None, 0] - s * d[..., None, 1])
-        dY[:, :steps, :, 2] += back[..., None, 1] + (s * d[..., None, 0] + c * d[..., None, 1])
+        dY = self.dY.clone()  # column 1 + i holds state entry i
+        dY[:, :steps, :, 1 + t.start:1 + t.stop] += (
+            back[..., None, :] + problem.moved_target(self.rot[:, :steps], d))
         out.dY = dY
         out.r = problem.reward(X[:, :-1], U)
         out.dr = problem.cloud_rewards(X, U, self.cloud.offsets) - out.r.unsqueeze(-1)

@@ -5,12 +5,19 @@
   ``geometry`` (kinematics and energies), ``kernel`` (the same equations compiled by numba);
 - task: ``coordinates`` (internal coordinates), ``reward`` (eq. 8), ``task``
   (:class:`SwimmerTask`, a DDP problem), ``hooks`` (its compiled solver hooks);
-- closed loop: ``divergence`` (the one divergence check).
+- closed loop: ``divergence`` (the one divergence check);
+- the method's view of it: ``system`` (:class:`SwimmerSystem`, the swimmer as a
+  :class:`rhddp.system.System`, registered for :func:`rhddp.system.as_system`), ``tasks``
+  (the library's starts and targets, :func:`build_library`, refinement's episodes).
 
 Names are imported lazily (PEP 562): ``import rhddp.swimmer.params`` does not import torch.
 """
 
 from rhddp._lazy import lazy_exports
+from rhddp.system import register_adapter
+
+# the method's functions take a Swimmer itself (rhddp.system.as_system)
+register_adapter("rhddp.swimmer.model.Swimmer", "rhddp.swimmer.system:SwimmerSystem")
 
 _EXPORTS = {
     # defaults (torch-free)
@@ -39,6 +46,16 @@ _EXPORTS = {
     # when a simulated swimmer has diverged
     "Divergence": ".divergence",
     "check_divergence": ".divergence",
+    # the swimmer as the method's system; its tasks
+    "SwimmerSystem": ".system",
+    "swimmer_metadata": ".system",
+    "apply_limits": ".system",
+    "base_task": ".tasks",
+    "sample_tasks": ".tasks",
+    "branch_tasks": ".tasks",
+    "branch_starts": ".tasks",
+    "branch_min_step": ".tasks",
+    "build_library": ".tasks",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -11,7 +11,6 @@ entry, and the environments' compiled step calls the same functions on its numpy
 
 from __future__ import annotations
 
-import enum
 import math
 
 import numba
@@ -19,29 +18,7 @@ import numpy as np
 import torch
 
 from rhddp.swimmer.params import DivergenceBounds
-
-
-class Divergence(enum.IntEnum):
-    """Why a swimmer was stopped (0: it was not)."""
-
-    NONE = 0
-    NON_FINITE = 1
-    TORQUE = 2
-    ANGULAR_VELOCITY = 3
-    ENERGY = 4
-
-    @property
-    def message(self) -> str:
-        return _MESSAGES[self]
-
-
-_MESSAGES = {
-    Divergence.NONE: "",
-    Divergence.NON_FINITE: "non-finite state or torque",
-    Divergence.TORQUE: "torque beyond the divergence bound",
-    Divergence.ANGULAR_VELOCITY: "angular velocity beyond the divergence bound",
-    Divergence.ENERGY: "kinetic energy beyond the divergence bound",
-}
+from rhddp.system import Divergence  # noqa: F401 (re-exported: its home is the method's side)
 
 # the codes as plain ints, for the compiled functions
 NONE, NON_FINITE, TORQUE = int(Divergence.NONE), int(Divergence.NON_FINITE), int(Divergence.TORQUE)

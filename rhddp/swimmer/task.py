@@ -123,6 +123,19 @@ class SwimmerTask:
             return dY, self.cloud_rewards(X, U, offsets), rot
         return dY, self.cloud_rewards(X, U, offsets)
 
+    #: The internal state's target entries ``z[:2]`` (:class:`~rhddp.ddp.problem.
+    #: MovableTarget`; only the internal task's cloud returns the rotations it needs).
+    target_slice = slice(0, 2)
+
+    def moved_target(self, rot: Tensor, delta: Tensor) -> Tensor:
+        """A point's next target entries move by ``R δ`` when its own move by ``δ``, with
+        ``R = [[c, −s], [s, c]]`` its rotation to the next nose frame: ``rot (B, s, p, 2)``
+        the points' ``(c, s)``, ``delta (B, s, 2)`` -> ``(B, s, p, 2)``
+        (:class:`~rhddp.ddp.problem.MovableTarget`)."""
+        c, s = rot[..., 0], rot[..., 1]
+        return torch.stack((c * delta[..., None, 0] - s * delta[..., None, 1],
+                            s * delta[..., None, 0] + c * delta[..., None, 1]), -1)
+
     def cloud_rewards(self, X: Tensor, U: Tensor, offsets: Tensor) -> Tensor:
         """The rewards ``(B, N, p)`` at the cloud points ``(x_k, u_k) + offsets`` (``X (B, N+1,
         n)``, ``U (B, N, m)``, ``offsets (p, n+m)``), as ``reward`` computes them."""
@@ -174,7 +187,7 @@ class SwimmerTask:
             return T, grad, hess
         sw = self.swimmer
         th = x[..., sw.ANG]
-        a = sw._nose_row.to(x.dtype)
+        a = sw.constants.nose_row.to(x.dtype)
         d = sw.n_links
         # J = d nose / d [pos, θ] (..., 2, 2+d); p = target − nose, so dp/dx = −J
         J = x.new_zeros(*x.shape[:-1], 2, 2 + d)

@@ -38,9 +38,11 @@ def _branch_library(sw, st, lib_all, seed: int, path: Path):
     import numpy as np
     import torch
 
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
-    from rhddp.receding import branch_tasks, receding_horizon
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.receding import receding_horizon
     from rhddp.swimmer.coordinates import from_internal
+    from rhddp.swimmer.system import swimmer_metadata
+    from rhddp.swimmer.tasks import branch_tasks
 
     if path.is_file():
         return TrajectoryLibrary.load(path)

@@ -85,7 +85,8 @@ def base_library(study: Study, d: int, seed: int, base: int, cache: Path | None 
     size's library."""
     from experiments.library_builder import refine_nested
     from experiments.pipeline import refine_episodes
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.swimmer.system import swimmer_metadata
 
     sw, sp, st, lib_all, _ = pooled(study, d, seed, cache) if pool is None else pool
     if not study.refine:

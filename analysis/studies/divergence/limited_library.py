@@ -39,9 +39,11 @@ def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
 
     from analysis.studies.divergence.libraries import pooled
     from analysis.studies.divergence.study import BASES, MAIN
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
-    from rhddp.receding import base_task, receding_horizon, sample_tasks
+    from rhddp.library import TrajectoryLibrary
+    from rhddp.receding import receding_horizon
     from rhddp.settings import Limits
+    from rhddp.swimmer.system import swimmer_metadata
+    from rhddp.swimmer.tasks import base_task, sample_tasks
 
     study = MAIN
     sw, spec, st, lib_all, _ = pooled(study, links, seed, cache)

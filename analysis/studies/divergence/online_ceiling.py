@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
     from analysis.studies.divergence.study import Study
     from experiments.pipeline import episode_starts, target_schedule
     from experiments.schema import to_library
-    from rhddp.receding import MPCController
+    from rhddp.mpc import MPCController
     from rhddp.simulate import simulate
 
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.online_ceiling",
