@@ -13,6 +13,8 @@ process:
   sweeps write one directory at a time) and keeps an earlier ``multirun.yaml``
   (``.sweeps/multirun-<time>.yaml``) before Hydra rewrites it. A job that fails to compose or
   validate ends the command with one line and exit status 1, with nothing written.
+  With ``hydra/launcher=slurm`` it first lets submitit learn job states from ``squeue`` on a
+  cluster without accounting (:mod:`experiments.slurm`).
 - ``on_multirun_end``: logs how many of the sweep's own jobs (its job list, not whatever
   else sits in the sweep directory) finished (and how many of those had finished before),
   failed (each has an ``error.txt``), are held by another process, or did not finish.
@@ -139,6 +141,10 @@ class PipelineCallback(Callback):
         from hydra.core.global_hydra import GlobalHydra
 
         self._started = time.time()
+        if "SlurmLauncher" in str(config.hydra.launcher.get("_target_", "")):
+            from experiments.slurm import use_squeue_fallback
+
+            use_squeue_fallback()  # job states without SLURM accounting (experiments/slurm.py)
         sweep_dir = Path(str(config.hydra.sweep.dir))
         jobs = sweep_jobs(config)
         if jobs is None:
