@@ -1,20 +1,16 @@
-"""Checks that run before Hydra creates anything: the command line's groups and keys, and the
-library file an entry point will read.
+"""The entry points' front door: checks of the command line that run before Hydra creates
+anything, and :func:`start`, which runs them and then the Hydra ``main``.
 
-- :func:`check_command_line`: an override whose first key is neither a config group nor a
-  key of the schema (``solvr=derivatives``) gets Hydra's hint "To append to your config use
-  +solvr=..." - and ``+solvr=...`` would then be dropped without a word. This check names
-  the groups and keys that exist instead; the entry points call it before ``hydra.main``.
-  Then (outside sweeps) :func:`composition_error` composes the config once, so that Hydra's
-  own composition errors (an unknown option ``solver=derivativs``, a value of the wrong type
-  or outside an enum) are one line too.
-- :func:`check_library_file`: a missing, non-zip, truncated, corrupt or mismatched library
-  ``.npz`` is one line naming the file and what is wrong. ``experiments.evaluate`` runs it in
-  its Hydra callback (:func:`experiments.config.validate` with ``files=True``) and
-  ``experiments.interact`` in its own, both before the run directory exists.
+:func:`check_command_line`: an override whose first key is neither a config group nor a key
+of the schema (``solvr=derivatives``) gets Hydra's hint "To append to your config use
++solvr=..." - and ``+solvr=...`` would then be dropped without a word. This check names the
+groups and keys that exist instead; the entry points call it before ``hydra.main``. Then
+(outside sweeps) :func:`composition_error` composes the config once, so that Hydra's own
+composition errors (an unknown option ``solver=derivativs``, a value of the wrong type or
+outside an enum) are one line too. Each failure exits with status 1 and one line on stderr.
 
-Each failure is a :class:`experiments.config.ConfigError` (``check_command_line`` exits with
-it: status 1, one line on stderr).
+The check of a library file an entry point reads is :mod:`experiments.library_file`. No
+library module imports this one: it imports the schemas it checks against (in :func:`start`).
 """
 
 from __future__ import annotations
@@ -22,13 +18,10 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import sys
-import zipfile
 from pathlib import Path
 from typing import Any
 
 from omegaconf import OmegaConf
-
-from experiments.config import ConfigError
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
@@ -154,35 +147,3 @@ def composition_error(config_name: str, overrides: list[str]) -> str | None:
             text += ": " + str(cause).split("full_key:")[0]
         return " ".join(text.split()) or type(exc).__name__
     return None
-
-
-# ---------------------------------------------------------------------- library files
-def check_library_file(path: str | Path, swimmer: Any, reward: Any, *, key: str) -> None:
-    """ConfigError (one line naming the file) unless ``path`` is a library built for the
-    validated ``swimmer`` and ``reward`` groups. Reads the whole file (imports torch).
-
-    key: the config key that named the file (``evaluate.library_file``, ``library.file``).
-    """
-    p = Path(path)
-    if not p.exists():
-        raise ConfigError(f"invalid {key}: no library file at {p}")
-    if not p.is_file():
-        raise ConfigError(f"invalid {key}: {p} is not a file")
-    if not zipfile.is_zipfile(p):
-        # before numpy, which takes any other file for a pickle and advises allow_pickle
-        what = "an empty file" if p.stat().st_size == 0 else "not an .npz (zip) archive"
-        # a zip file cut short loses its directory (at the end): a truncated library too
-        raise ConfigError(f"invalid {key}: {p} is not a library file: {what}, or one cut "
-                          "short")
-    from experiments.config import make_swimmer
-    from rhddp.library import TrajectoryLibrary, swimmer_metadata
-
-    expect = swimmer_metadata(make_swimmer(swimmer), cx=reward.cx, cu=reward.cu)
-    try:
-        TrajectoryLibrary.load(p, expect=expect)
-    except Exception as exc:  # anything the loader rejects, in its words
-        lines = str(exc).strip().splitlines() or [type(exc).__name__]
-        message = lines[0]
-        if str(p) not in message:
-            message = f"library file {p}: {message}"
-        raise ConfigError(f"invalid {key}: {message}") from exc

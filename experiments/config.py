@@ -40,18 +40,17 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from experiments.schema import (  # noqa: F401  (the schema machinery, re-exported)
+from experiments.schema import (  # noqa: F401  (the public schema machinery, re-exported)
     SEED_MAX,
     ConfigError,
-    _check,
-    _fraction,
-    _positive,
-    _range,
-    _reject_unknown_keys,
-    _seed,
     branch_count,
     from_mapping,
     refine_count,
+    require,
+    require_fraction,
+    require_positive,
+    require_range,
+    require_seed,
     schema_of,
     task_part,
     to_library,
@@ -81,18 +80,18 @@ class TargetKind(enum.Enum):
 
 # ---------------------------------------------------------------------- library schemas
 def _check_swimmer(self: Any) -> None:
-    _check(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
+    require(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
            f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
-    _positive(self, "swimmer", "kn", "kt", "dt")
-    _check(self.substeps >= 1, "swimmer.substeps", "must be >= 1", self.substeps)
-    _check(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
+    require_positive(self, "swimmer", "kn", "kt", "dt")
+    require(self.substeps >= 1, "swimmer.substeps", "must be >= 1", self.substeps)
+    require(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
     for name in ("link_length", "link_mass"):
         v = getattr(self, name)
         values = list(v) if isinstance(v, list | tuple) else [v]
         ok = (len(values) in (1, self.n_links) and all(
             isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
             and x > 0 for x in values))
-        _check(ok, f"swimmer.{name}",
+        require(ok, f"swimmer.{name}",
                f"must be a positive number or {self.n_links} positive numbers", v)
 
 
@@ -105,18 +104,18 @@ SwimmerConfig = schema_of(
 
 
 def _check_solver(self: Any) -> None:
-    _check(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
+    require(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
            self.max_iterations)
-    _check(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
+    require(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
            self.line_search_steps)
-    _positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
+    require_positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
               "tol_control")
-    _check(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
+    require(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
            "must be >= 0", (self.mu_init, self.mu_min))
-    _check(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
-    _check(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
-    _check(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
-    _check(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
+    require(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
+    require(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
+    require(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
+    require(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
            "must be 'minimal' or 'symmetric'", self.collocation_pattern)
 
 
@@ -135,12 +134,12 @@ SolverConfig = schema_of(
 def _check_receding(self: Any) -> None:
     for name in ("horizon", "steps", "warm_iterations"):
         v = getattr(self, name)
-        _check(v >= 1, f"receding.{name}", "must be >= 1", v)
-    _check(math.isfinite(self.init_noise) and self.init_noise >= 0, "receding.init_noise",
+        require(v >= 1, f"receding.{name}", "must be >= 1", v)
+    require(math.isfinite(self.init_noise) and self.init_noise >= 0, "receding.init_noise",
            "must be >= 0 and finite", self.init_noise)
-    _seed(self, "receding.seed")
+    require_seed(self, "receding.seed")
     bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
-    _check(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
+    require(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
            list(self.plan_steps))
 
 
@@ -160,7 +159,7 @@ RecedingConfig = schema_of(
 def _check_limits(self: Any) -> None:
     for name in ("torque", "angular_velocity"):
         v = getattr(self, name)
-        _check(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
+        require(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
                "must be positive or null", v)
 
 
@@ -170,7 +169,7 @@ LimitsConfig = schema_of(
 
 
 def _check_bounds(self: Any) -> None:
-    _positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
+    require_positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
 
 
 BoundsConfig = schema_of(
@@ -179,7 +178,7 @@ BoundsConfig = schema_of(
 
 
 def _check_reward(self: Any) -> None:
-    _positive(self, "reward", "cx", "cu")
+    require_positive(self, "reward", "cx", "cu")
 
 
 RewardConfig = schema_of(
@@ -220,22 +219,22 @@ class LibraryConfig:
     refine_episodes: int = 64
 
     def __post_init__(self) -> None:
-        _check(self.size >= 1, "library.size", "must be >= 1", self.size)
-        _seed(self, "library.seed")
-        _range(self, "library", "distance")
-        _fraction(self, "library.branch_fraction", "branch_fraction")
-        _fraction(self, "library.refine_fraction", "refine_fraction")
+        require(self.size >= 1, "library.size", "must be >= 1", self.size)
+        require_seed(self, "library.seed")
+        require_range(self, "library", "distance")
+        require_fraction(self, "library.branch_fraction", "branch_fraction")
+        require_fraction(self, "library.refine_fraction", "refine_fraction")
         for name in ("refine_rounds", "refine_episodes"):
             v = getattr(self, name)
-            _check(isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+            require(isinstance(v, int) and not isinstance(v, bool) and v >= 1,
                    f"library.{name}", "must be an integer >= 1", v)
         b = branch_count(self.size, self.branch_fraction)
         r = refine_count(self.size, self.refine_fraction)
-        _check(b + r <= self.size - 1, "library.refine_fraction",
+        require(b + r <= self.size - 1, "library.refine_fraction",
                f"leaves no room: {b} branch + {r} refined trajectories > the size - 1 = "
                f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
                self.refine_fraction)
-        _check(r <= self.refine_episodes, "library.refine_episodes",
+        require(r <= self.refine_episodes, "library.refine_episodes",
                f"must be >= the {r} refined trajectories (one start per training episode)",
                self.refine_episodes)
 
@@ -266,19 +265,19 @@ class TargetsConfig:
     speed: float = 0.1
 
     def __post_init__(self) -> None:
-        _range(self, "targets", "distance")
-        _range(self, "targets", "jump_radius")
-        _check(0 <= self.angle <= math.pi + 1e-9, "targets.angle", "must be in [0, pi]",
+        require_range(self, "targets", "distance")
+        require_range(self, "targets", "jump_radius")
+        require(0 <= self.angle <= math.pi + 1e-9, "targets.angle", "must be in [0, pi]",
                self.angle)
-        _check(0 <= self.jump_angle <= math.pi + 1e-9, "targets.jump_angle",
+        require(0 <= self.jump_angle <= math.pi + 1e-9, "targets.jump_angle",
                "must be in [0, pi]", self.jump_angle)
-        _positive(self, "targets", "radius", "speed")
-        _check(self.kind != TargetKind.jumps or len(self.jump_steps) > 0, "targets.jump_steps",
+        require_positive(self, "targets", "radius", "speed")
+        require(self.kind != TargetKind.jumps or len(self.jump_steps) > 0, "targets.jump_steps",
                "must not be empty for targets.kind=jumps", list(self.jump_steps))
-        _check(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
+        require(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
                list(self.jump_steps))
         # JumpingTargets draws one offset per listed step: a repeated step would waste one
-        _check(len(set(self.jump_steps)) == len(self.jump_steps), "targets.jump_steps",
+        require(len(set(self.jump_steps)) == len(self.jump_steps), "targets.jump_steps",
                "must not repeat a step", list(self.jump_steps))
 
 
@@ -312,14 +311,14 @@ class EvaluateConfig:
     def __post_init__(self) -> None:
         for name in ("episodes", "steps", "k"):
             v = getattr(self, name)
-            _check(v >= 1, f"evaluate.{name}", "must be >= 1", v)
-        _check(self.metric in LIBRARY_METRICS, "evaluate.metric",
+            require(v >= 1, f"evaluate.{name}", "must be >= 1", v)
+        require(self.metric in LIBRARY_METRICS, "evaluate.metric",
                f"must be one of {list(LIBRARY_METRICS)}", self.metric)
-        _check(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
+        require(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
                self.record_episodes)
-        _check(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
-        _positive(self, "evaluate", "reach_radius")
-        _seed(self, "evaluate.seed")
+        require(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
+        require_positive(self, "evaluate", "reach_radius")
+        require_seed(self, "evaluate.seed")
 
 
 @dataclass
@@ -338,7 +337,7 @@ class RuntimeConfig:
     wait_for_lock: bool = False
 
     def __post_init__(self) -> None:
-        _check(self.threads >= 1, "runtime.threads", "must be >= 1", self.threads)
+        require(self.threads >= 1, "runtime.threads", "must be >= 1", self.threads)
 
 
 @dataclass
@@ -362,12 +361,12 @@ class RunConfig:
     out_dir: str = "outputs"
 
     def __post_init__(self) -> None:
-        _check(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
+        require(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
                "name", "must be a non-empty name without '/'", self.name)
-        _seed(self, "seed")
-        _check(bool(self.out_dir), "out_dir", "must be a directory", self.out_dir)
+        require_seed(self, "seed")
+        require(bool(self.out_dir), "out_dir", "must be a directory", self.out_dir)
         late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
-        _check(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
+        require(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
                list(self.targets.jump_steps))
 
 
@@ -404,7 +403,7 @@ def validate(cfg: DictConfig, job: str | None = None, *, files: bool = False) ->
 
     job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements;
     files: also read the files the job will read (``evaluate.library_file``,
-    :func:`experiments.checks.check_library_file`; imports torch). A single run's callback
+    :func:`experiments.library_file.check_library_file`; imports torch). A single run's callback
     does, before Hydra creates its directory; a sweep does not, so that one bad file fails
     its own job only.
     """
@@ -414,14 +413,14 @@ def validate(cfg: DictConfig, job: str | None = None, *, files: bool = False) ->
         with contextlib.suppress(Exception):  # an odd value: the schema's checks report it
             seed = types.SimpleNamespace(seed=cfg.seed)
         if seed is not None:
-            _seed(seed, "seed")
+            require_seed(seed, "seed")
     obj = to_schema(cfg, RunConfig, "run_schema", "conf/config.yaml")
     _library_objects(obj)
     if job == "evaluate" and not obj.evaluate.library_file:
         raise ConfigError("invalid config: experiments.evaluate needs a library: pass "
                           "evaluate.library_file=path/to/library.npz")
     if files and job == "evaluate":
-        from experiments.checks import check_library_file
+        from experiments.library_file import check_library_file
 
         check_library_file(obj.evaluate.library_file, obj.swimmer, obj.reward,
                            key="evaluate.library_file")

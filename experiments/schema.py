@@ -1,6 +1,9 @@
-"""The machinery of the pipeline's config schemas: the error type, the range-check helpers,
-structured-config schemas generated from the library's dataclasses, and turning a composed
-config into a validated schema object (the groups themselves: :mod:`experiments.config`).
+"""The machinery of the pipeline's config schemas: the error type, the range-check helpers
+(``require*``, each raising :class:`ConfigError` that names the key), structured-config schemas
+generated from the library's dataclasses, and turning a composed config into a validated
+schema object. The groups themselves are in :mod:`experiments.config` (the pipeline's) and
+:mod:`experiments.interact.config` (the interaction's); both import this module, never each
+other's helpers.
 
 Imports neither torch nor the library.
 """
@@ -23,24 +26,24 @@ class ConfigError(CompactHydraException, ValueError):
     """An invalid configuration value. Hydra prints just the message and exits with 1."""
 
 
-def _check(ok: bool, key: str, message: str, value: Any) -> None:
+def require(ok: bool, key: str, message: str, value: Any) -> None:
     """Raise :class:`ConfigError` naming ``key`` and the bad ``value`` unless ``ok``."""
     if not ok:
         raise ConfigError(f"invalid config: {key} {message}, got {value!r}")
 
 
-def _positive(obj: Any, prefix: str, *names: str) -> None:
+def require_positive(obj: Any, prefix: str, *names: str) -> None:
     for name in names:
         v = getattr(obj, name)
-        _check(v is not None and math.isfinite(v) and v > 0, f"{prefix}.{name}",
+        require(v is not None and math.isfinite(v) and v > 0, f"{prefix}.{name}",
                "must be positive and finite", v)
 
 
-def _fraction(obj: Any, key: str, name: str) -> None:
+def require_fraction(obj: Any, key: str, name: str) -> None:
     v = getattr(obj, name)
     ok = (isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
           and 0 <= v <= 1)
-    _check(ok, key, "must be a number in [0, 1]", v)
+    require(ok, key, "must be a number in [0, 1]", v)
 
 
 def branch_count(size: int, fraction: float) -> int:
@@ -63,9 +66,9 @@ def round_counts(total: int, rounds: int) -> list[int]:
     return [total // k + (1 if i < total % k else 0) for i in range(k)]
 
 
-def _range(obj: Any, prefix: str, name: str) -> None:
+def require_range(obj: Any, prefix: str, name: str) -> None:
     v = list(getattr(obj, name))
-    _check(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",
+    require(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",
            "must be [low, high] with 0 < low <= high, finite", v)
 
 
@@ -74,9 +77,9 @@ def _range(obj: Any, prefix: str, name: str) -> None:
 SEED_MAX = 2**63 - 1
 
 
-def _seed(obj: Any, key: str, name: str = "seed") -> None:
+def require_seed(obj: Any, key: str, name: str = "seed") -> None:
     v = getattr(obj, name)
-    _check(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX, key,
+    require(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX, key,
            "must be an integer in [0, 2**63 - 1]", v)
 
 
@@ -170,11 +173,11 @@ def to_schema(cfg: DictConfig, schema: type, schema_name: str, config_file: str)
     if not isinstance(obj, schema):
         raise ConfigError(f"the config is not a {schema.__name__} (got {type(obj).__name__}); "
                           f"does {config_file} list {schema_name} first in its defaults?")
-    _reject_unknown_keys(task_part(cfg), schema)
+    reject_unknown_keys(task_part(cfg), schema)
     return obj
 
 
-def _reject_unknown_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
+def reject_unknown_keys(cfg: DictConfig, schema: type, prefix: str = "") -> None:
     """ConfigError for a key the schema lacks. OmegaConf rejects ``key=value`` for such a
     key, but ``+key=value`` (Hydra's own hint) adds it, and ``to_object`` drops it silently:
     the run would go on without the setting the user meant."""
@@ -187,4 +190,4 @@ def _reject_unknown_keys(cfg: DictConfig, schema: type, prefix: str = "") -> Non
                               f"{schema.__name__} has: {', '.join(fields)}")
         sub = OmegaConf.get_type(cfg, key)
         if dataclasses.is_dataclass(sub) and isinstance(cfg[key], DictConfig):
-            _reject_unknown_keys(cfg[key], sub, f"{prefix}{key}.")
+            reject_unknown_keys(cfg[key], sub, f"{prefix}{key}.")

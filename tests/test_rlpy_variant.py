@@ -130,7 +130,7 @@ def test_the_variant_energy_rate_is_the_power_of_its_extra_force():
 def test_the_variant_is_named_non_default_and_torch_only():
     assert Swimmer(3).equations == "exact"
     sw = Swimmer(3, equations="rlpy")
-    assert sw._kernel is None  # the kernels are the exact equations
+    assert sw.kernel is None  # the kernels are the exact equations
     x, u = sw.straight_state(batch_shape=(20,)), torch.zeros(20, 2, dtype=F64)
     x[:, sw.ANGVEL] = 1.0
     ref = Swimmer(3, equations="rlpy", backend="torch")

@@ -375,9 +375,9 @@ def _pair(d, dtype, tag):
 @LINKS_ALL
 def test_auto_backend_uses_the_kernel_for_plain_tensors(d):
     fast, slow, x, u = _pair(d, torch.float64, "dispatch")
-    assert fast._kernel is not None and fast._use_kernel(x, u)
-    assert slow._kernel is None
-    assert not fast._use_kernel(x.clone().requires_grad_(), u)
+    assert fast.kernel is not None and fast.uses_kernel(x, u)
+    assert slow.kernel is None
+    assert not fast.uses_kernel(x.clone().requires_grad_(), u)
 
 
 @LINKS_ALL

@@ -23,7 +23,7 @@ def _swimmers(n_links: int, g: torch.Generator) -> tuple[Swimmer, Swimmer]:
 
 def _per_sample(sw: Swimmer, x: torch.Tensor, u: torch.Tensor, internal: bool) -> torch.Tensor:
     """The one-swimmer-at-a-time kernel's steps of a float64 batch."""
-    kern = sw._kernel
+    kern = sw.kernel
     out = np.empty_like(x.numpy())
     _step_serial(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
                  kern.total_mass, kern.sub_dt, kern.substeps, out, internal)
@@ -98,7 +98,7 @@ def test_blocked_complex_step_jacobians(n_links, batch, internal):
         xn, F_x, F_u = sw.step_internal_jacobians(x, u)
     else:
         xn, F_x, F_u = sw.step_jacobians(x, u)
-    kern = sw._kernel
+    kern = sw.kernel
     F_ref = np.empty((batch, n, n + n_links - 1))
     X_ref = np.empty((batch, n))
     _jac_batch(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],

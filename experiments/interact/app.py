@@ -17,10 +17,10 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from experiments.checks import check_library_file
 from experiments.config import ConfigError
 from experiments.interact.build import load_library, make_camera, make_session, make_swimmer
 from experiments.interact.config import validate
+from experiments.library_file import check_library_file
 
 log = logging.getLogger(__name__)
 

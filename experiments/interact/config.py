@@ -20,19 +20,18 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
 
-from experiments.config import (
-    QModel,
-    RewardConfig,
-    SwimmerConfig,
-    _check,
-    _fraction,
-    _positive,
-    _range,
-    _seed,
+from experiments.config import RewardConfig, SwimmerConfig
+from experiments.interact.bindings import SPEEDS
+from experiments.schema import (
+    require,
+    require_fraction,
+    require_positive,
+    require_range,
+    require_seed,
     schema_of,
     to_schema,
 )
-from experiments.interact.bindings import SPEEDS
+from rhddp.ddp.settings import QModel
 from rhddp.swimmer.params import DivergenceBounds
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
@@ -40,7 +39,7 @@ CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
 def _at_least_one(obj: Any, prefix: str, *names: str) -> None:
     for name in names:
-        _check(getattr(obj, name) >= 1, f"{prefix}.{name}", "must be >= 1", getattr(obj, name))
+        require(getattr(obj, name) >= 1, f"{prefix}.{name}", "must be >= 1", getattr(obj, name))
 
 
 class ControllerMode(enum.Enum):
@@ -74,9 +73,9 @@ class InteractLibraryConfig:
 
     def __post_init__(self) -> None:
         _at_least_one(self, "library", "size", "steps", "horizon", "warm_iterations")
-        _seed(self, "library.seed")
-        _range(self, "library", "distance")
-        _fraction(self, "library.branch_fraction", "branch_fraction")
+        require_seed(self, "library.seed")
+        require_range(self, "library", "distance")
+        require_fraction(self, "library.branch_fraction", "branch_fraction")
 
 
 @dataclass
@@ -104,11 +103,11 @@ class InteractLimitsConfig:
     angular_velocity: float = 2.0
 
     def __post_init__(self) -> None:
-        _positive(self, "limits", "angular_velocity")
+        require_positive(self, "limits", "angular_velocity")
 
 
 def _check_bounds(self: Any) -> None:
-    _positive(self, "bounds", "max_torque", "max_angular_velocity", "max_energy")
+    require_positive(self, "bounds", "max_torque", "max_angular_velocity", "max_energy")
 
 
 InteractBoundsConfig = schema_of(
@@ -136,7 +135,7 @@ class ViewConfig:
     target_radius: float = 0.3
 
     def __post_init__(self) -> None:
-        _positive(self, "view", "width", "height", "dpi", "half_width", "target_radius")
+        require_positive(self, "view", "width", "height", "dpi", "half_width", "target_radius")
         _at_least_one(self, "view", "trail")
 
 
@@ -171,11 +170,11 @@ class InteractConfig:
     out_dir: str = "outputs"
 
     def __post_init__(self) -> None:
-        _check(self.speed in SPEEDS, "speed", f"must be one of {list(SPEEDS)}", self.speed)
-        _check(self.max_frames is None or self.max_frames >= 1, "max_frames",
+        require(self.speed in SPEEDS, "speed", f"must be one of {list(SPEEDS)}", self.speed)
+        require(self.max_frames is None or self.max_frames >= 1, "max_frames",
                "must be >= 1 or null", self.max_frames)
-        _check(self.threads >= 1, "threads", "must be >= 1", self.threads)
-        _check(math.isfinite(self.start_distance) and self.start_distance >= 0,
+        require(self.threads >= 1, "threads", "must be >= 1", self.threads)
+        require(math.isfinite(self.start_distance) and self.start_distance >= 0,
                "start_distance", "must be >= 0", self.start_distance)
 
 

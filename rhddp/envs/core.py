@@ -161,9 +161,9 @@ class EnvTask:
         # the constants of the compiled loops, converted once
         self._geometry = (
             torch.stack((swimmer.link_length, swimmer.link_mass, swimmer.inertia)).numpy(),
-            swimmer._Bt.contiguous().numpy(), swimmer.total_mass, fast.ANGLE_CODES[config.angles])
+            swimmer.constants.Bt.numpy(), swimmer.total_mass, fast.ANGLE_CODES[config.angles])
         self._workspaces: dict[int, fast.Workspace] = {}
-        kernel = swimmer._kernel  # the compiled RK4 step that Swimmer.step dispatches to
+        kernel = swimmer.kernel  # the compiled RK4 step that Swimmer.step dispatches to
         self._rk4 = kernel.step if kernel is not None else self._torch_step
 
     def _torch_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -207,7 +207,7 @@ class EnvTask:
         sizes last used (the single env: always 1; a vector env: ``N`` and its live subsets)."""
         ws = self._workspaces.pop(B, None)
         if ws is None:
-            ws = fast.Workspace(B, self.swimmer.n_links, self.swimmer._nose_row,
+            ws = fast.Workspace(B, self.swimmer.n_links, self.swimmer.constants.nose_row,
                                 relative=self.config.angles == "sincos")
             if len(self._workspaces) >= 4:
                 del self._workspaces[next(iter(self._workspaces))]

@@ -11,7 +11,7 @@ result in the last bit; here every row is computed as a one-swimmer batch.
 
 Shapes as in :mod:`rhddp.envs.core`: ``x (B, n)``, ``z (B, nz)``, ``u (B, m)``, ``target (B, 2)``;
 ``G (3, d)``: the swimmer's ``link_length``, ``link_mass`` and ``inertia`` rows; ``nose_row (d,)``
-and ``Bt (d, d)``: its ``_nose_row`` and ``_Bt`` (:mod:`rhddp.swimmer.geometry`).
+and ``Bt (d, d)``: its constants' ``nose_row`` and ``Bt`` (:mod:`rhddp.swimmer.constants`).
 
 The sines, cosines and the reward's square root are the exceptions: torch's (MKL VML)
 functions and libm's differ in the last bit for a fraction of a percent of arguments, so
@@ -221,8 +221,8 @@ class Workspace:
 
     def trig(self) -> None:
         """``c``, ``s`` of ``ang`` and ``nose = (cos θ · a, sin θ · a)`` with ``a`` the swimmer's
-        ``_nose_row`` (``SwimmerGeometry.nose``), torch's functions (module docstring); the two
-        products row by row in torch's one-row order (:func:`nose_rows`) where
+        ``constants.nose_row`` (``SwimmerGeometry.nose``), torch's functions (module
+        docstring); the two products row by row in torch's one-row order (:func:`nose_rows`) where
         :func:`one_row_dot_matches`, else torch's batched product."""
         torch.cos(self._ang, out=self._c)
         torch.sin(self._ang, out=self._s)

@@ -17,39 +17,39 @@ a pure couple on link i does virtual work on ``θ_i`` alone.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 import torch.nn.functional as tnf
 
-if TYPE_CHECKING:
-    from rhddp.swimmer.model import Swimmer
+from rhddp.swimmer.constants import SwimmerConstants
 
 
-def links_first_dynamics(sw: Swimmer, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+def links_first_dynamics(k: SwimmerConstants, x: torch.Tensor, u: torch.Tensor,
+                         equations: str = "exact") -> torch.Tensor:
     """``f`` in the links-first layout: ``x: (n, B)``, ``u: (m, B)`` -> ``(n, B)``.
 
-    Per-link constants are the swimmer's ``(d, 1)`` columns; the chain recursion walks rows.
+    k: the swimmer's constants, whose per-link ``(d, 1)`` columns broadcast over the batch;
+    the chain recursion walks rows. equations: ``"exact"`` or ``"rlpy"`` (module docstring).
     """
-    d = sw.n_links
+    d = k.n_links
     th, v, w = x[2 : 2 + d], x[2 + d : 4 + d], x[4 + d :]
     c, s = torch.cos(th), torch.sin(th)
-    length, inv_m, beta, h, half_l = sw._col
+    col = k.columns
+    length, inv_m, beta, h, half_l = col.length, col.inv_m, col.beta, col.h, col.half_l
     # centre velocities ẋ_i = v_cm + Σ_j B_ij l_j θ̇_j e_j, e_j = (−sin θ_j, cos θ_j)
     lw = length * w
-    vx = v[:1] - sw._B @ (lw * s)
-    vy = v[1:] + sw._B @ (lw * c)
+    vx = v[:1] - k.B @ (lw * s)
+    vy = v[1:] + k.B @ (lw * c)
     # drag at the centre: −kn l (ẋ·n̂) n̂ − kt l (ẋ·t̂) t̂
-    an = sw._kn_l_col * (vx * s - vy * c)
-    at = sw._kt_l_col * (vx * c + vy * s)
+    an = col.kn_l * (vx * s - vy * c)
+    at = col.kt_l * (vx * c + vy * s)
     Fx = -an * s - at * c
     Fy = an * c - at * s
     # torque on link i: drag −kn l³ θ̇/12 plus τ_i − τ_{i−1} (τ_0 = τ_d = 0)
     tau = tnf.pad(u, (0, 0, 1, 1))
-    T = tau[1:] - tau[:-1] - sw._rot_drag_col * w
-    if sw.equations == "rlpy":
+    T = tau[1:] - tau[:-1] - col.rot_drag * w
+    if equations == "rlpy":
         # A pure couple on link i is a generalized force on θ_i alone: the variant's extra term
-        T = T + rlpy_extra_force(sw, c, s, w)
+        T = T + rlpy_extra_force(k, c, s, w)
 
     # Link-wise pieces of the joint equations: C_i = β_i e_i e_iᵀ − I/m_i couples the two
     # joints of link i; the diagonal block of joint j is D_j = I/m_j + I/m_{j+1} + β e eᵀ
@@ -74,12 +74,12 @@ def links_first_dynamics(sw: Swimmer, x: torch.Tensor, u: torch.Tensor) -> torch
     zero = torch.zeros_like(fx[0])
     fx, fy = torch.stack((zero, *fx, zero)), torch.stack((zero, *fy, zero))
     sx, sy = fx[:-1] + fx[1:], fy[:-1] + fy[1:]
-    alpha = (T - half_l * (c * sy - s * sx)) / sw._inertia_col
-    acc = torch.stack((Fx.sum(0), Fy.sum(0))) / sw.total_mass
+    alpha = (T - half_l * (c * sy - s * sx)) / col.inertia
+    acc = torch.stack((Fx.sum(0), Fy.sum(0))) / k.total_mass
     return torch.cat((v, w, acc, alpha), dim=0)
 
 
-def rlpy_extra_force(sw: Swimmer, c: torch.Tensor, s: torch.Tensor,
+def rlpy_extra_force(k: SwimmerConstants, c: torch.Tensor, s: torch.Tensor,
                      w: torch.Tensor) -> torch.Tensor:
     """The RLPy/GRL variant's extra generalized force on each angle (``equations="rlpy"``,
     docs/design.md §2), links first: ``c, s = cos θ, sin θ`` and ``w = θ̇``, ``(d, B)`` ->
@@ -87,7 +87,7 @@ def rlpy_extra_force(sw: Swimmer, c: torch.Tensor, s: torch.Tensor,
 
     ``sin(θ_i − θ_k) = s_i c_k − c_i s_k``, so the sum is two matrix products.
     """
-    G = sw._G
+    G = k.G
     return w * (s * (G @ (c * w)) - c * (G @ (s * w)))
 
 

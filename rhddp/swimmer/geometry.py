@@ -13,8 +13,9 @@ import torch
 class SwimmerGeometry:
     """Link centres, chain points, nose, velocities, energy and power of a swimmer, and its
     straight start state: the part of :class:`rhddp.swimmer.Swimmer` that reads the state's
-    geometry. It uses the named state slices, the link constants and ``_check_geometry`` that
-    ``Swimmer.__init__`` sets up.
+    geometry. It uses the named state slices, the link constants (``constants``, a
+    :class:`rhddp.swimmer.constants.SwimmerConstants`, and its ``link_length``, ``link_mass``,
+    ``inertia``, ``total_mass``) and ``_check_geometry`` that ``Swimmer.__init__`` sets up.
     """
 
     def link_centres(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
@@ -24,7 +25,8 @@ class SwimmerGeometry:
         th = x[..., self.ANG]
         lc, ls = self.link_length * torch.cos(th), self.link_length * torch.sin(th)
         cm = x[..., self.POS]
-        return torch.stack((lc @ self._Bt, ls @ self._Bt), dim=-1) + cm[..., None, :]
+        Bt = self.constants.Bt
+        return torch.stack((lc @ Bt, ls @ Bt), dim=-1) + cm[..., None, :]
 
     def joints(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """The ``d+1`` chain points, nose first, then each link's ``+`` end: ``(..., d+1, 2)``."""
@@ -32,7 +34,8 @@ class SwimmerGeometry:
             self._check_geometry(x)
         centres = self.link_centres(x, check=False)
         th = x[..., self.ANG]
-        half = self._half_l[..., :, None] * torch.stack((torch.cos(th), torch.sin(th)), dim=-1)
+        t_hat = torch.stack((torch.cos(th), torch.sin(th)), dim=-1)
+        half = self.constants.half_l[..., :, None] * t_hat
         return torch.cat((centres[..., :1, :] - half[..., :1, :], centres + half), dim=-2)
 
     def nose(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
@@ -41,7 +44,7 @@ class SwimmerGeometry:
             self._check_geometry(x)
         # x_1 − ½ l_1 t̂_1 = x_cm + Σ_j (B_1j l_j − ½ l_1 δ_1j) t̂_j: one row of B, not all centres
         th = x[..., self.ANG]
-        a = self._nose_row
+        a = self.constants.nose_row
         return x[..., self.POS] + torch.stack((torch.cos(th) @ a, torch.sin(th) @ a), dim=-1)
 
     def link_velocities(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
@@ -50,7 +53,8 @@ class SwimmerGeometry:
             self._check_geometry(x)
         th, w = x[..., self.ANG], x[..., self.ANGVEL]
         lw = self.link_length * w
-        vrel = torch.stack((-(lw * torch.sin(th)) @ self._Bt, (lw * torch.cos(th)) @ self._Bt), -1)
+        Bt = self.constants.Bt
+        vrel = torch.stack((-(lw * torch.sin(th)) @ Bt, (lw * torch.cos(th)) @ Bt), -1)
         return vrel + x[..., None, self.VEL]
 
     def kinetic_energy(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
@@ -74,7 +78,8 @@ class SwimmerGeometry:
         c, s = torch.cos(th), torch.sin(th)
         vn = v[..., 0] * s - v[..., 1] * c
         vt = v[..., 0] * c + v[..., 1] * s
-        per_link = self._kn_l * vn**2 + self._kt_l * vt**2 + self._rot_drag * w**2
+        k = self.constants
+        per_link = k.kn_l * vn**2 + k.kt_l * vt**2 + k.rot_drag * w**2
         return -per_link.sum(-1)
 
     def joint_power(self, x: torch.Tensor, u: torch.Tensor, *, check: bool = True) -> torch.Tensor:

@@ -11,10 +11,13 @@ dtype, or fewer samples than one blocked batch of the kernel.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 
-from rhddp.swimmer.model import Swimmer
+if TYPE_CHECKING:  # only the annotations: the hooks reach the swimmer's kernel through
+    from rhddp.swimmer.model import Swimmer  # its public handle (Swimmer.kernel, .uses_kernel)
 
 try:
     from rhddp.swimmer.kernel import _BLOCKED_MIN_BATCH
@@ -25,7 +28,7 @@ except ImportError:  # pragma: no cover - numba missing (the swimmer then has no
 def _compiled_batch(swimmer: Swimmer, count: int, *tensors: torch.Tensor) -> bool:
     """The compiled batch kernels (rollouts, clouds) apply: ``count`` samples, at least a
     blocked batch, and tensors the kernel takes as they are (the swimmer's dtype)."""
-    return (count >= _BLOCKED_MIN_BATCH and swimmer._use_kernel(*tensors)
+    return (count >= _BLOCKED_MIN_BATCH and swimmer.uses_kernel(*tensors)
             and all(t.dtype == swimmer.dtype for t in tensors))
 
 
@@ -38,9 +41,9 @@ def open_loop_rollout(swimmer: Swimmer, x0: torch.Tensor, U: torch.Tensor, *,
     """The solver's initial rollout ``X (B, N+1, n)`` from ``x0 (B, n)`` under ``U (B, N, m)``
     in compiled code: bitwise the states ``N`` calls of the swimmer's step give, without their
     per-call overhead. None where the compiled kernel does not apply (module docstring)."""
-    if not (swimmer._use_kernel(x0, U) and x0.dtype == U.dtype == swimmer.dtype):
+    if not (swimmer.uses_kernel(x0, U) and x0.dtype == U.dtype == swimmer.dtype):
         return None
-    return torch.from_numpy(swimmer._kernel.rollout(_numpy(x0), _numpy(U), internal=internal))
+    return torch.from_numpy(swimmer.kernel.rollout(_numpy(x0), _numpy(U), internal=internal))
 
 
 def policy_rollout(swimmer: Swimmer, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,
@@ -57,7 +60,7 @@ def policy_rollout(swimmer: Swimmer, x0: torch.Tensor, X: torch.Tensor, U_ff: to
         return None
     owner = np.repeat(np.arange(B, dtype=np.int64), A)
     x0s = np.repeat(_numpy(x0), A, axis=0)
-    Xh, Uh = swimmer._kernel.policy_rollout(x0s, _numpy(X), _numpy(U_ff).reshape(B * A, N, m),
+    Xh, Uh = swimmer.kernel.policy_rollout(x0s, _numpy(X), _numpy(U_ff).reshape(B * A, N, m),
                                             _numpy(K), owner, internal=internal)
     n = X.shape[-1]
     return (torch.from_numpy(Xh).reshape(B, A, N + 1, n),
@@ -80,7 +83,7 @@ def cloud_residuals(swimmer: Swimmer, X: torch.Tensor, U: torch.Tensor, offsets:
         return None
     offs = _numpy(offsets)
     expand = per_cloud(offsets, "expansion", lambda: kernel_expansion(offs))
-    out = swimmer._kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
+    out = swimmer.kernel.cloud_residuals(_numpy(X), _numpy(U), offs, internal=internal,
                                           expand=expand, rotations=internal)
     dY, rot = out if internal else (out, None)
     dY = torch.from_numpy(dY).reshape(B, N1 - 1, p, 1 + n)

@@ -14,8 +14,8 @@ perturbations (the complex ``sincos`` assumes a tiny imaginary part); the Jacobi
 run the B (n+m) perturbed copies through the blocked kernels.
 
 Parameter layout ``P`` (float64, shape ``(9, d)``): rows ``length, inv_m, beta, h, half_l,
-kn_l, kt_l, rot_drag, inertia`` (the same constants as in ``Swimmer``), plus ``mu = m / M``
-passed separately, and the total mass ``M``.
+kn_l, kt_l, rot_drag, inertia`` (``SwimmerConstants.kernel_params``), plus ``mu = m / M``
+passed separately (``SwimmerConstants.mass_fraction``), and the total mass ``M``.
 
 Time step: the compiled functions take ``dt``, the length of one RK4 *substep*, and
 ``substeps``, how many of them make one step (docs/design.md §2); :class:`Kernel` passes
@@ -415,6 +415,13 @@ class Kernel:
         self.dt = float(dt)
         self.substeps = int(substeps)
         self.sub_dt = self.dt / self.substeps  # the compiled functions' ``dt``: one substep
+
+    @classmethod
+    def of(cls, constants, dt: float, substeps: int = 1) -> Kernel:
+        """The kernel of a swimmer's constants (:class:`rhddp.swimmer.constants.SwimmerConstants`:
+        its ``kernel_params``, ``mass_fraction`` and ``total_mass``), control period ``dt``."""
+        return cls(constants.kernel_params, constants.mass_fraction, constants.total_mass, dt,
+                   substeps)
 
     def _bounds(self, batch: int) -> np.ndarray:
         threads = _threads() if batch >= _PARALLEL_MIN_BATCH else 1

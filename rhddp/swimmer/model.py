@@ -10,8 +10,11 @@ Notation, fixed for the whole package:
 - Link ``i+1`` hangs off the ``+`` end of link ``i``: the joint between them is at
   ``x_i + ½ l_i t̂_i = x_{i+1} − ½ l_{i+1} t̂_{i+1}``. The nose is the free (``−``) end of link 1.
 
-The continuous dynamics are in :mod:`rhddp.swimmer.dynamics`, the geometry and energies in
-:mod:`rhddp.swimmer.geometry`, the compiled kernels in :mod:`rhddp.swimmer.kernel`.
+The derived constants are one object, :class:`rhddp.swimmer.constants.SwimmerConstants`
+(``Swimmer.constants``), which the continuous dynamics (:mod:`rhddp.swimmer.dynamics`), the
+geometry and energies (:mod:`rhddp.swimmer.geometry`) and the compiled kernels
+(:mod:`rhddp.swimmer.kernel`) take. The compiled kernel has one public handle,
+:attr:`Swimmer.kernel`, and :meth:`Swimmer.uses_kernel` says whether it takes given tensors.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Any
 import torch
 
 from rhddp.integrators import rk4_substeps
+from rhddp.swimmer.constants import SwimmerConstants
 from rhddp.swimmer.coordinates import from_internal, internal_dim, to_internal
 from rhddp.swimmer.dynamics import links_first_dynamics
 from rhddp.swimmer.geometry import SwimmerGeometry
@@ -158,50 +162,23 @@ class Swimmer(SwimmerGeometry):
         self.VEL = slice(2 + d, 4 + d)
         self.ANGVEL = slice(4 + d, 4 + 2 * d)
 
-        l64 = _per_link(link_length, "link_length", d)
-        m64 = _per_link(link_mass, "link_mass", d)
-        inertia64 = m64 * l64**2 / 12.0
-        # x̄_i = Σ_j B_ij l_j t̂_j: centres relative to the CoM are linear in the l_j t̂_j.
-        # A: x_i − x_1 = ½ l_1 t̂_1 + l_2 t̂_2 + … + ½ l_i t̂_i.
-        idx = torch.arange(d)
-        i, j = idx[:, None], idx[None, :]
-        A = 0.5 * ((j <= i - 1).double() + ((j >= 1) & (j <= i)).double())
-        mu = m64 / m64.sum()
-        B = A - (mu @ A)[None, :]
-
-        def c(t: torch.Tensor) -> torch.Tensor:
-            return t.to(dtype).contiguous()
-
-        self.link_length = c(l64)
-        self.link_mass = c(m64)
-        self.inertia = c(inertia64)
-        self.total_mass = float(m64.sum())
-        self._Bt = c(B.T)
-        nose_row = B[0] * l64
-        nose_row[0] -= 0.5 * l64[0]
-        self._nose_row = c(nose_row)
-        self._inv_m = c(1.0 / m64)
-        self._beta = c(l64**2 / (4.0 * inertia64))  # κ g gᵀ = β e eᵀ, with g = ½ l e, κ = 1/I
-        self._h = c(l64 / (2.0 * inertia64))  # κ g = h e
-        self._half_l = c(0.5 * l64)
-        self._rot_drag = c(self.kn * l64**3 / 12.0)
-        self._kn_l = c(self.kn * l64)
-        self._kt_l = c(self.kt * l64)
-        # the same constants as (d, 1) columns for the links-first layout of the dynamics
-        self._B = c(B)
-        cols = (self.link_length, self._inv_m, self._beta, self._h, self._half_l)
-        self._col = tuple(t[:, None].contiguous() for t in cols)
-        self._kn_l_col, self._kt_l_col = self._kn_l[:, None], self._kt_l[:, None]
-        self._rot_drag_col, self._inertia_col = self._rot_drag[:, None], self.inertia[:, None]
-        # the RLPy/GRL variant's extra force (class docstring): G = Pᵀ diag(m) P, P_ik = B_ik l_k
-        P64 = B * l64[None, :]
-        self._G = c(P64.T @ (m64[:, None] * P64))
+        self.constants = k = SwimmerConstants.build(
+            _per_link(link_length, "link_length", d), _per_link(link_mass, "link_mass", d),
+            self.kn, self.kt, dtype)
+        self.link_length = k.link_length
+        self.link_mass = k.link_mass
+        self.inertia = k.inertia
+        self.total_mass = k.total_mass
         self._kernel = None
         if _Kernel is not None and backend != "torch" and equations == "exact":
-            rows = (l64, 1.0 / m64, l64**2 / (4.0 * inertia64), l64 / (2.0 * inertia64), 0.5 * l64,
-                    self.kn * l64, self.kt * l64, self.kn * l64**3 / 12.0, inertia64)
-            self._kernel = _Kernel(torch.stack(rows).numpy(), mu.numpy(), self.total_mass, self.dt,
-                                   self.substeps)
+            self._kernel = _Kernel.of(k, self.dt, self.substeps)
+
+    @property
+    def kernel(self):
+        """The compiled numba kernel (:class:`rhddp.swimmer.kernel.Kernel`) bound to this
+        swimmer's constants, or None (the torch backend, ``equations="rlpy"``, numba
+        missing). Whether it may take given tensors: :meth:`uses_kernel`."""
+        return self._kernel
 
     def __repr__(self) -> str:
         return (
@@ -275,7 +252,7 @@ class Swimmer(SwimmerGeometry):
             ``(..., 4+2d)`` time derivative ``[q̇, q̈]``.
         """
         x, u = self._pair(x, u, check)
-        if self._use_kernel(x, u):
+        if self.uses_kernel(x, u):
             return self._kernel_call(self._kernel.dynamics, x, u)
         return self._f(x, u)
 
@@ -283,7 +260,7 @@ class Swimmer(SwimmerGeometry):
         """One step of length ``dt`` with ``u`` held constant: ``substeps`` classical RK4 steps
         of ``dt / substeps`` each (one RK4 step by default): ``(..., 4+2d)``."""
         x, u = self._pair(x, u, check)
-        if self._use_kernel(x, u):
+        if self.uses_kernel(x, u):
             return self._kernel_call(self._kernel.step, x, u)
         return self._step(x, u)
 
@@ -308,27 +285,11 @@ class Swimmer(SwimmerGeometry):
         """
         if check:
             z, u = self._check_internal_pair(z, u)
-        if self._use_kernel(z, u):
+        if self.uses_kernel(z, u):
             Z = z.reshape(-1, z.shape[-1]).contiguous().numpy()
             U = u.reshape(-1, self.action_dim).contiguous().numpy()
             return torch.from_numpy(self._kernel.step(Z, U, internal=True)).reshape(z.shape)
         return self._step_internal_torch(z, u)
-
-    # The solver's compiled hooks live in rhddp.swimmer.hooks (solver work, not physics); these
-    # two names stay on Swimmer so that existing callers keep working.
-    def policy_rollout(self, x0: torch.Tensor, X: torch.Tensor, U_ff: torch.Tensor,
-                       K: torch.Tensor, *, internal: bool = False):
-        """:func:`rhddp.swimmer.hooks.policy_rollout` for this swimmer."""
-        from rhddp.swimmer import hooks
-
-        return hooks.policy_rollout(self, x0, X, U_ff, K, internal=internal)
-
-    def cloud_residuals(self, X: torch.Tensor, U: torch.Tensor, offsets: torch.Tensor, *,
-                        internal: bool = False):
-        """:func:`rhddp.swimmer.hooks.cloud_residuals` for this swimmer."""
-        from rhddp.swimmer import hooks
-
-        return hooks.cloud_residuals(self, X, U, offsets, internal=internal)
 
     def step_internal_jacobians(self, z: torch.Tensor, u: torch.Tensor):
         """:meth:`step_internal` and its Jacobians ``F_z (..., nz, nz)``, ``F_u (..., nz, m)``."""
@@ -365,7 +326,7 @@ class Swimmer(SwimmerGeometry):
         jac = jac.reshape(*batch, n, n + m)
         return xn.reshape(*batch, n), jac[..., :n], jac[..., n:]
 
-    def _use_kernel(self, *tensors: torch.Tensor) -> bool:
+    def uses_kernel(self, *tensors: torch.Tensor) -> bool:
         """Whether the compiled kernel may take these tensors: CPU, no gradients, no functorch
         wrappers or forward-mode tangents (the kernel would drop them)."""
         if self._kernel is None or any(t.device.type != "cpu" for t in tensors):
@@ -407,4 +368,4 @@ class Swimmer(SwimmerGeometry):
 
     def _f_links_first(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """``f`` in the links-first layout: ``x: (n, B)``, ``u: (m, B)`` -> ``(n, B)``."""
-        return links_first_dynamics(self, x, u)
+        return links_first_dynamics(self.constants, x, u, self.equations)
