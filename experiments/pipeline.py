@@ -333,7 +333,7 @@ def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
                       default_blueprint=rs.blueprint(library=res is not None)) as rec:
         if res is not None:
             rs.log_library(rec, joints=_np(swimmer.joints(res.X)), targets=_np(res.targets),
-                           V0=_np(res.V0), sweeps=_np(res.sweeps))
+                           V0=_np(res.V0), sweeps=_np(res.sweeps), dt=swimmer.dt)
         if ev is not None:
             sim, k = ev.sim, min(spec.evaluate.record_episodes, ev.sim.rewards.shape[0])
             if k:

@@ -9,12 +9,15 @@ Entities (``e`` = episode ``000``, ``001``, …; ``k`` = library trajectory):
 - ``/world/e/swimmer`` line strip of the links, ``/world/e/nose`` point, ``/world/e/trail``
   the nose's last positions, ``/world/e/target`` a ring of the reach radius;
 - ``/plots/{torque,angular_velocity,reward,value,nn_index,distance}/e`` scalars;
-- ``/library/k/swimmer`` (timeline ``receding_step``), ``/library/k/nose_path`` and
+- ``/library/k/swimmer``, ``/library/k/nose_path`` and
   ``/library/k/target`` (static), ``/library/stored`` the nose positions of every stored
   point; ``/library_plots/{V0,sweeps}/k`` scalars.
 
-Timelines: ``step`` (control step), ``time`` (s) for the episodes; ``receding_step`` for the
-library's trajectories. Read back without a viewer with ``rerun.chunk.RrdReader``.
+Timelines: ``step`` (control step) and ``time`` (s) carry everything that changes, the
+episodes and the library's trajectories alike (a receding step is one control step of the
+plant), so every view of the blueprint shows data on the timeline it opens on (``time``,
+:data:`TIMELINE`); the library's series also carry ``receding_step``. Read back without a
+viewer with ``rerun.chunk.RrdReader``.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ import rerun.blueprint as rrb
 
 from experiments.rundir import atomic_path
 
+#: The timeline the recordings' blueprint opens on.
+TIMELINE = "time"
 PLOTS = ("torque", "angular_velocity", "reward", "value", "nn_index", "distance")
 
 _PALETTE = np.array([
@@ -56,7 +61,7 @@ def blueprint(*, library: bool = True) -> rrb.Blueprint:
             rrb.TimeSeriesView(origin="/library_plots/sweeps", name="DDP sweeps per step"),
         ))
     return rrb.Blueprint(rrb.Horizontal(*parts, column_shares=[3, 2, 2][: len(parts)]),
-                         collapse_panels=False)
+                         rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
 
 
 @contextlib.contextmanager
@@ -157,21 +162,27 @@ def log_library(
     targets: np.ndarray,
     V0: np.ndarray,
     sweeps: np.ndarray,
+    dt: float,
 ) -> None:
-    """Log the library's ``L`` receding-horizon trajectories of ``T`` steps.
+    """Log the library's ``L`` receding-horizon trajectories of ``T`` steps, on the timelines
+    ``receding_step``, ``step`` and ``time`` (``dt`` s per receding step).
 
     Args:
         joints: ``(L, T+1, d+1, 2)`` link end points along each run (nose first).
         targets: ``(L, 2)`` each run's target; V0, sweeps: ``(L, T)`` the kept value and the
             DDP iterations at each receding step. The stored points are ``joints[:, :T]``.
+        dt: control period (s).
     """
     L, T1 = joints.shape[:2]
     steps = np.arange(T1)
+
+    def index(s: np.ndarray) -> list[rr.TimeColumn]:
+        return [rr.TimeColumn("receding_step", sequence=s), *_index(s, dt)]
+
     for k in range(L):
         tag = f"{k:03d}"
         c = np.append(color(k), 255).astype(np.uint8)
-        rec.send_columns(f"/library/{tag}/swimmer",
-                         indexes=[rr.TimeColumn("receding_step", sequence=steps)],
+        rec.send_columns(f"/library/{tag}/swimmer", indexes=index(steps),
                          columns=rr.LineStrips2D.columns(strips=list(joints[k]),
                                                          colors=np.tile(c, (T1, 1))))
         rec.log(f"/library/{tag}/nose_path", rr.LineStrips2D([joints[k, :, 0]], colors=[c],
@@ -179,12 +190,11 @@ def log_library(
         rec.log(f"/library/{tag}/target", rr.Ellipses2D(centers=[targets[k]],
                                                          half_sizes=[[0.3, 0.3]], colors=[c]),
                 static=True)
-        index = [rr.TimeColumn("receding_step", sequence=steps[:-1])]
         rec.log(f"/library_plots/V0/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
-        rec.send_columns(f"/library_plots/V0/{tag}", indexes=index,
+        rec.send_columns(f"/library_plots/V0/{tag}", indexes=index(steps[:-1]),
                          columns=rr.Scalars.columns(scalars=V0[k]))
         rec.log(f"/library_plots/sweeps/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
-        rec.send_columns(f"/library_plots/sweeps/{tag}", indexes=index,
+        rec.send_columns(f"/library_plots/sweeps/{tag}", indexes=index(steps[:-1]),
                          columns=rr.Scalars.columns(scalars=sweeps[k].astype(np.float64)))
     stored = joints[:, :-1, 0].reshape(-1, 2)
     colors = np.repeat(np.stack([np.append(color(k), 255) for k in range(L)]).astype(np.uint8),
