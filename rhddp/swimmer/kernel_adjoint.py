@@ -282,15 +282,15 @@ def _nose_offset_vjp(th, P, mu, oxb, oyb, thbar, R):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step_vjp_one(z, u, lam, P, mu, total_mass, dt, substeps, internal, zbar, ubar, T):
-    """``zbar = F_zᵀ λ``, ``ubar = F_uᵀ λ`` (both written) of one step at ``(z, u)``, absolute
-    or ``internal``. T: the work arrays of :func:`_work`."""
+def _step_vjp_one(z, u, lam, P, mu, total_mass, dt, substeps, internal, zo, zbar, ubar, T):
+    """The step ``zo = F(z, u)`` and ``zbar = F_zᵀ λ``, ``ubar = F_uᵀ λ`` (all written) at
+    ``(z, u)``, absolute or ``internal``. T: the work arrays of :func:`_work`."""
     XS, SS, k, xa, xb, ob, xab, kb, tb, oc, G, R, th = T
     d = P.shape[1]
     for i in range(ubar.shape[0]):
         ubar[i] = 0.0 * lam[0]
     if not internal:
-        _rk4_forward(z, u, P, mu, total_mass, dt, substeps, xb, XS, SS, k)
+        _rk4_forward(z, u, P, mu, total_mass, dt, substeps, zo, XS, SS, k)
         for i in range(lam.shape[0]):
             ob[i] = lam[i]
         _rk4_vjp(u, P, mu, total_mass, dt, substeps, XS, SS, ob, zbar, ubar, kb, tb, oc, G)
@@ -313,6 +313,14 @@ def _step_vjp_one(z, u, lam, P, mu, total_mass, dt, substeps, internal, zbar, ub
     py = -z[1] - (xb[1] + oy)
     vx = xb[2 + d]
     vy = xb[3 + d]
+    zo[0] = px * c0 + py * s0
+    zo[1] = px * s0 - py * c0
+    for i in range(d - 1):
+        zo[2 + i] = xb[3 + i] - xb[2 + i]
+    zo[d + 1] = vx * c0 + vy * s0
+    zo[d + 2] = vx * s0 - vy * c0
+    for i in range(d):
+        zo[d + 3 + i] = xb[4 + d + i]
     # reverse of the map back: out0 = px c + py s, out1 = px s − py c (and the velocity)
     l0, l1, lv0, lv1 = lam[0], lam[1], lam[d + 1], lam[d + 2]
     pxb = l0 * c0 + l1 * s0
@@ -360,25 +368,27 @@ def _work(like, d, substeps):
     return (np.empty((substeps, 4, n), dtype=t), np.empty((substeps, 4, _N_SCRATCH, d), dtype=t),
             np.empty((4, n), dtype=t), np.empty(n, dtype=t), np.empty(n, dtype=t),
             np.empty(n, dtype=t), np.empty(n, dtype=t), np.empty(n, dtype=t),
-            np.zeros(n, dtype=t), np.empty(n, dtype=t), np.empty((_N_ADJ, d), dtype=t), np.empty((2, d), dtype=t),
-            np.empty(d, dtype=t))
+            np.zeros(n, dtype=t), np.empty(n, dtype=t), np.empty((_N_ADJ, d), dtype=t),
+            np.empty((2, d), dtype=t), np.empty(d, dtype=t))
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _vjp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, Zbar, Ubar, b0, b1):
     """:func:`_step_vjp_one` of the samples ``b0 <= b < b1`` (real arithmetic)."""
     T = _work(X, P.shape[1], substeps)
+    zo = np.empty(X.shape[1], dtype=X.dtype)
     for b in range(b0, b1):
-        _step_vjp_one(X[b], U[b], Lam[b], P, mu, total_mass, dt, substeps, internal, Zbar[b],
-                      Ubar[b], T)
+        _step_vjp_one(X[b], U[b], Lam[b], P, mu, total_mass, dt, substeps, internal, zo,
+                      Zbar[b], Ubar[b], T)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, H, c0, c1):
-    """Rows of ``λᵀ F_zz``: columns ``c0 <= c < c1`` of the ``B (n+m)`` complex-step copies
-    (sample ``c // (n+m)``, direction ``c % (n+m)``) of the reverse pass. ``X (B, n)``,
-    ``U (B, m)``, ``Lam (B, n)`` -> ``H (B, n+m, n+m)``, row ``c % (n+m)`` of sample ``c //
-    (n+m)``."""
+def _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H, c0, c1):
+    """Columns ``c0 <= c < c1`` of the ``B (n+m)`` complex-step copies (sample ``c // (n+m)``,
+    direction ``j = c % (n+m)``) of the step and its reverse pass: ``X (B, n)``, ``U (B, m)``,
+    ``Lam (B, n)`` -> row ``j`` of ``H (B, n+m, n+m) = λᵀ F_zz`` (the reverse pass), column
+    ``j`` of ``Fz (B, n, n+m)`` (the forward pass: the complex-step Jacobian) and, at ``j = 0``,
+    the step ``F (B, n)``."""
     n = X.shape[1]
     m = U.shape[1]
     D = n + m
@@ -387,6 +397,7 @@ def _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, H, c0, c
     xc = np.empty(n, dtype=np.complex128)
     uc = np.empty(m, dtype=np.complex128)
     lc = np.empty(n, dtype=np.complex128)
+    zo = np.empty(n, dtype=np.complex128)
     zb = np.empty(n, dtype=np.complex128)
     ub = np.empty(m, dtype=np.complex128)
     for c in range(c0, c1):
@@ -401,19 +412,23 @@ def _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, H, c0, c
             xc[j] = X[b, j] + 1j * h
         else:
             uc[j - n] = U[b, j - n] + 1j * h
-        _step_vjp_one(xc, uc, lc, P, mu, total_mass, dt, substeps, internal, zb, ub, T)
+        _step_vjp_one(xc, uc, lc, P, mu, total_mass, dt, substeps, internal, zo, zb, ub, T)
         for i in range(n):
             H[b, j, i] = zb[i].imag / h
+            Fz[b, i, j] = zo[i].imag / h
+        if j == 0:
+            for i in range(n):
+                F[b, i] = zo[i].real
         for i in range(m):
             H[b, j, n + i] = ub[i].imag / h
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _hvp_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, H, bounds):
+def _hvp_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H, bounds):
     """:func:`_hvp_range` over the chunks ``bounds`` of all columns, in parallel."""
     for ci in numba.prange(bounds.shape[0] - 1):
-        _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, H, bounds[ci],
-                   bounds[ci + 1])
+        _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H,
+                   bounds[ci], bounds[ci + 1])
 
 
 #: Columns (sample-directions) from which the contraction runs on several threads.
@@ -433,20 +448,23 @@ def step_vjp(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *, internal:
 
 
 def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
-                      internal: bool = False) -> np.ndarray:
-    """``λᵀ F_zz = Σ_i λ_i ∂²F_i/∂z²`` ``(B, n+m, n+m)`` of the kernel's step, ``z = [x, u]``,
-    for float64 ``X (B, n)``, ``U (B, m)``, ``Lam (B, n)``: complex step over the reverse pass
-    (module docstring), ``n+m`` directions per sample, symmetrized."""
+                      internal: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's step ``F (B, n)``, its Jacobian ``F_z (B, n, n+m)`` (``z = [x, u]``) and
+    ``λᵀ F_zz = Σ_i λ_i ∂²F_i/∂z²`` ``(B, n+m, n+m)``, symmetrized, for float64 ``X (B, n)``,
+    ``U (B, m)``, ``Lam (B, n)``: ``n+m`` complex-step directions per sample through the step
+    and its reverse pass (module docstring); the Jacobian is the forward pass's, free."""
     X, U, Lam = (np.ascontiguousarray(a, dtype=np.float64) for a in (X, U, Lam))
     B, n = X.shape
     D = n + U.shape[1]
+    F = np.empty((B, n))
+    Fz = np.empty((B, n, D))
     H = np.empty((B, D, D))
     cols = B * D
     args = (X, U, Lam, kernel.params[np.float64], kernel.mu[np.float64], kernel.total_mass,
-            kernel.sub_dt, kernel.substeps, internal, 1e-30, H)
+            kernel.sub_dt, kernel.substeps, internal, 1e-30, F, Fz, H)
     threads = _threads() if cols >= _PARALLEL_MIN_COLUMNS else 1
     if threads == 1:
         _hvp_range(*args, 0, cols)
     else:
         _hvp_batch(*args, _chunks(cols, threads))
-    return 0.5 * (H + H.transpose(0, 2, 1))
+    return F, Fz, 0.5 * (H + H.transpose(0, 2, 1))

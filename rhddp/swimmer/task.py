@@ -238,3 +238,10 @@ class SwimmerTask:
         F_x = torch.where(bad[..., None, None], nan, F_x)
         F_u = torch.where(bad[..., None, None], nan, F_u)
         return F, F_x, F_u
+
+    def step_second_order(self, x: Tensor, u: Tensor, lam: Tensor):
+        """F, F_x, F_u and ``λᵀ F_zz (..., n+m, n+m)`` for full DDP
+        (:class:`~rhddp.ddp.problem.SecondOrderTerms`; :mod:`rhddp.swimmer.hooks_second_order`)."""
+        from rhddp.swimmer import hooks_second_order
+
+        return hooks_second_order.step_second_order(self, x, u, lam)
