@@ -3,7 +3,8 @@
 Plain dataclasses, no torch: the Hydra pipeline's schemas (``experiments/config.py``) are built
 from them, so that a bad override fails before any heavy import. :mod:`rhddp.receding` and
 :mod:`rhddp.controller` re-export them; the DDP solver's own settings are
-:class:`rhddp.ddp.DDPSettings`, the swimmer's and the reward's :mod:`rhddp.swimmer.params`.
+:class:`rhddp.ddp.DDPSettings`, the swimmer's :mod:`rhddp.swimmer.params`; the reward's
+weights (:class:`RewardWeights`) are here.
 """
 
 from __future__ import annotations
@@ -12,11 +13,23 @@ from dataclasses import dataclass, field
 
 from rhddp.ddp.settings import DDPSettings, QModel
 
-#: The reward weights' defaults: the swimmer's eq. (8) weights
-#: (:class:`rhddp.swimmer.params.RewardWeights`, equal by a test), plain floats so that the
-#: method's settings import nothing of a system. Another system reads them as it likes.
-CX = 2.0
-CU = 0.04
+
+@dataclass(kw_only=True)
+class RewardWeights:
+    """The weights of the reward, paper eq. (8) (docs/design.md §3):
+    ``r = −cx |p|² / sqrt(|p|² + 1) − cu |u|²``.
+
+    Their home is here, with the receding-horizon settings that carry them
+    (:attr:`RecedingSettings.cx`, ``cu``), so that the method's settings import nothing of
+    a system; :mod:`rhddp.swimmer.params` re-exports them. Another system's problem may read
+    ``cx, cu`` as it likes (the cart-pole's ignores them)."""
+
+    cx: float = 2.0
+    cu: float = 0.04
+
+
+CX = RewardWeights().cx
+CU = RewardWeights().cu
 
 
 def default_ddp() -> DDPSettings:
@@ -46,8 +59,7 @@ class RecedingSettings:
     seed: seed of that noise.
     plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
     ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
-    cx, cu: reward weights (eq. 8; defaults :data:`CX`, :data:`CU`, the swimmer's
-        :class:`rhddp.swimmer.params.RewardWeights`; another system's problem may use them).
+    cx, cu: reward weights (eq. 8; defaults: :class:`RewardWeights`).
     reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
         studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
         config key.

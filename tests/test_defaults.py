@@ -29,7 +29,7 @@ CONF = REPO / "conf"
 #: Config group -> (the library default it must equal, the home docs/pipeline.md names).
 HOMES = {
     "swimmer": (SwimmerParams(), "rhddp.swimmer.params.SwimmerParams"),
-    "reward": (RewardWeights(), "rhddp.swimmer.params.RewardWeights"),
+    "reward": (RewardWeights(), "rhddp.settings.RewardWeights"),
     "evaluate.limits": (Limits(), "rhddp.controller.Limits"),
     "evaluate.bounds": (DivergenceBounds(), "rhddp.swimmer.params.DivergenceBounds"),
     "receding": (RecedingSettings(), "rhddp.receding.RecedingSettings"),
@@ -174,8 +174,8 @@ def test_the_env_docs_table_is_the_library_defaults():
 #: (module, the line of a default as written there, the same line with another value).
 EDITS = [
     ("rhddp.ddp.settings", "    mu_growth: float = 2.0\n", "    mu_growth: float = 3.0\n"),
+    ("rhddp.settings", "    cu: float = 0.04\n", "    cu: float = 0.05\n"),
     ("rhddp.swimmer.params", "    kn: float = 7.5\n", "    kn: float = 8.5\n"),
-    ("rhddp.swimmer.params", "    cu: float = 0.04\n", "    cu: float = 0.05\n"),
     ("rhddp.swimmer.params", "    max_energy: float = 1e3\n", "    max_energy: float = 2e3\n"),
     ("rhddp.settings", "tol_control=1e-4)", "tol_control=2e-4)"),
     ("rhddp.settings", "    warm_iterations: int = 10\n", "    warm_iterations: int = 12\n"),

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# the reward weights' home is the method's settings, which carry them (RecedingSettings)
+from rhddp.settings import RewardWeights
+
 
 @dataclass(kw_only=True)
 class SwimmerParams:
@@ -27,15 +30,6 @@ class SwimmerParams:
     kt: float = 0.3
     dt: float = 0.05
     substeps: int = 1
-
-
-@dataclass(kw_only=True)
-class RewardWeights:
-    """The weights of the reward, paper eq. (8) (docs/design.md §3):
-    ``r = −cx |p|² / sqrt(|p|² + 1) − cu |u|²``."""
-
-    cx: float = 2.0
-    cu: float = 0.04
 
 
 CX = RewardWeights().cx
