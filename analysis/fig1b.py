@@ -13,8 +13,8 @@
 # offset (relative angles, CoM velocity in the nose-link frame, angular velocities). The
 # absolute state's position and heading, and the target offset, drift while the swimmer
 # swims, so they would turn any cycle into a helix. Relative angles enter as
-# `(cos θ̂_j, sin θ̂_j)`: they are stored unwrapped (`rhddp.coordinates`), and during the start
-# a joint may turn by a full 2π, which leaves the same shape 2π away.
+# `(cos θ̂_j, sin θ̂_j)`: they are stored unwrapped (`rhddp.swimmer.coordinates`), and during the
+# start a joint may turn by a full 2π, which leaves the same shape 2π away.
 #
 # Measured, on the trajectories that stay in the linear regime (target > 2 m away) after a
 # transient (the first third of the run): the gait period (autocorrelation), how close

@@ -8,8 +8,8 @@
 # to it."*
 #
 # No experiment is needed: the curve is the library's own reward term
-# (`rhddp.reward.target_reward`, cx = 1). Measured: where it is within 5 % of its two regimes
-# (closed forms in `analysis.metrics.reward_regimes`), and its slope far away (the constant
+# (`rhddp.swimmer.reward.target_reward`, cx = 1). Measured: where it is within 5 % of its two
+# regimes (closed forms in `analysis.metrics.reward_regimes`), and its slope far away (the constant
 # "pull" that makes the far-field solution independent of the distance).
 #
 #     python -m analysis.fig2b [--figures docs/figures]
@@ -21,7 +21,7 @@ import torch
 
 from analysis import common
 from analysis import metrics as M
-from rhddp.reward import target_reward
+from rhddp.swimmer.reward import target_reward
 
 args = common.parse_args("fig2b", "Fig. 2b: the reward shape", needs_data=False)
 

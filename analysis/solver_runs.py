@@ -66,8 +66,7 @@ class SolverRuns:
 def _problem(d: int, B: int, N: int):
     import torch
 
-    from rhddp.problem import SwimmerTask
-    from rhddp.swimmer import Swimmer
+    from rhddp.swimmer import Swimmer, SwimmerTask
 
     sw = Swimmer(d)
     x0 = sw.straight_state(batch_shape=(B,))

@@ -36,8 +36,7 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 import torch  # noqa: E402
 
 from rhddp.ddp import DDPSettings, solve  # noqa: E402
-from rhddp.problem import SwimmerTask  # noqa: E402
-from rhddp.swimmer import Swimmer  # noqa: E402
+from rhddp.swimmer import Swimmer, SwimmerTask  # noqa: E402
 
 DT = torch.float64
 N = 40
@@ -162,7 +161,7 @@ def plain_ilqr_batched(sw, x0: torch.Tensor, targets: torch.Tensor, U: torch.Ten
     ``torch.func.vmap`` over the problems of the per-step ``jacfwd`` / ``hessian`` / ``grad``
     (still a Python loop over time), a Python line search over step sizes with a per-problem
     acceptance and ``mu``, stop per problem on a small relative improvement."""
-    from rhddp.reward import reward_from_offset
+    from rhddp.swimmer.reward import reward_from_offset
 
     B, n, m = x0.shape[0], sw.state_dim, sw.action_dim
 

@@ -27,11 +27,9 @@ from experiments.config import RunConfig, TargetKind, receding_settings, to_libr
 from experiments.rundir import RunContext, atomic_path
 from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
-from rhddp.coordinates import internal_slices
 from rhddp.ddp import DDPStatus
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
 from rhddp.receding import STATIONARY_TORQUE, RecedingResult
-from rhddp.reward import swimmer_reward
 from rhddp.simulate import (
     FixedTargets,
     JumpingTargets,
@@ -40,6 +38,8 @@ from rhddp.simulate import (
     simulate,
 )
 from rhddp.swimmer import Swimmer
+from rhddp.swimmer.coordinates import internal_slices
+from rhddp.swimmer.reward import swimmer_reward
 
 log = logging.getLogger(__name__)
 

@@ -14,8 +14,12 @@ plant with its stored coordinates); the swimmer is one (:mod:`rhddp.swimmer.syst
 cart-pole another (:mod:`rhddp.cartpole.system`); ``build_library`` is the swimmer's.
 
 Names are imported lazily (PEP 562): ``import rhddp.ddp`` does not import the swimmer.
+Importing the package sets ``OMP_WAIT_POLICY=PASSIVE`` unless the variable is set already
+(:mod:`rhddp._threads`; too late for a process that imported torch before rhddp).
 """
 
+# first, before anything imports torch: OMP_WAIT_POLICY=PASSIVE unless the user chose a policy
+from rhddp import _threads  # noqa: F401
 from rhddp._lazy import lazy_exports
 
 _EXPORTS = {
