@@ -12,6 +12,7 @@ import torch
 from torch import Tensor
 
 from rhddp.ddp.problem import OpenLoopRollout, Problem, capability
+from rhddp.ddp.step_kernels import StepKernels
 
 
 def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:
@@ -26,11 +27,16 @@ def _finite(X: Tensor, U: Tensor, J: Tensor) -> Tensor:
             & torch.isfinite(J))
 
 
-def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def rollout(problem: Problem, x0: Tensor, U: Tensor, kernels: StepKernels | None = None
+            ) -> tuple[Tensor, Tensor, Tensor]:
     """Open-loop rollout. x0: (B, n), U: (B, N, m) -> X (B, N+1, n), J (B,), finite (B,).
-    Through the problem's ``open_loop_rollout`` hook where it offers one (the same states)."""
+    Through the problem's ``open_loop_rollout`` hook where it offers one (the same states),
+    else through ``kernels``, the solver's compiled loop over the problem's step, where given
+    (:mod:`rhddp.ddp.step_kernels`)."""
     hook = capability(problem, OpenLoopRollout)
     X = None if hook is None else hook.open_loop_rollout(x0, U)
+    if X is None and kernels is not None:
+        X = kernels.open_loop(x0, U)
     if X is None:
         xs = [x0]
         for t in range(U.shape[1]):
@@ -41,11 +47,13 @@ def rollout(problem: Problem, x0: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Te
 
 
 def line_search(
-    problem: Problem, X: Tensor, U: Tensor, k: Tensor, K: Tensor, alphas: Tensor
+    problem: Problem, X: Tensor, U: Tensor, k: Tensor, K: Tensor, alphas: Tensor,
+    kernels: StepKernels | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """Closed-loop rollouts for all step sizes in one batch.
 
     X: (B, N+1, n), U: (B, N, m) nominal; k: (B, N, m), K: (B, N, m, n); alphas: (A,).
+    Through the problem's ``policy_rollout`` hook, else ``kernels`` (as :func:`rollout`).
     Returns X^ (B, A, N+1, n), U^ (B, A, N, m), J (B, A), finite (B, A).
     """
     B, N, m = U.shape
@@ -53,6 +61,8 @@ def line_search(
     U_ff = U.unsqueeze(1) + alphas[None, :, None, None] * k.unsqueeze(1)  # (B, A, N, m)
     hook = getattr(problem, "policy_rollout", None)
     fused = None if hook is None else hook(X, U_ff, K)
+    if fused is None and kernels is not None:  # the solver's compiled loop over its step
+        fused = kernels.policy(X, U_ff, K)
     if fused is not None:  # the problem's own (compiled) rollouts
         Xh, Uh = fused
     else:

@@ -62,6 +62,7 @@ from rhddp.ddp.settings import DDPSettings, QModel
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from rhddp.ddp.problem import Problem
+    from rhddp.ddp.step_kernels import StepKernels
 
 
 def _directions(X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -206,10 +207,11 @@ class DerivativeModel(_Batched):
 
     @classmethod
     def build(cls, problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings,
-              context: None) -> DerivativeModel:
-        return cls(problem, X, U, second_order=settings.second_order)
+              context: None, kernels: StepKernels | None = None) -> DerivativeModel:
+        return cls(problem, X, U, second_order=settings.second_order, kernels=kernels)
 
-    def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False):
+    def __init__(self, problem: Problem, X: Tensor, U: Tensor, *, second_order: bool = False,
+                 kernels: StepKernels | None = None):
         Xk = X[:, :-1]
         n = X.shape[-1]
         analytic = capability(problem, RewardDerivatives)
@@ -229,6 +231,9 @@ class DerivativeModel(_Batched):
         if jacobians is not None:  # e.g. a compiled kernel
             _, F_x, F_u = jacobians.step_jacobians(Xk, U)
             F_z = torch.cat([F_x, F_u], -1).to(X.dtype)
+        elif kernels is not None and not second_order:  # the solver's compiled step
+            _, F_x, F_u = kernels.jacobians(Xk, U)
+            F_z = torch.cat([F_x, F_u], -1)
         else:
             F_z = _jacobian(problem.step, Xk, U)[1]  # (B, N, n, n+m)
         self.r = r  # (B, N)
@@ -444,10 +449,12 @@ class CollocationModel(_Batched):
 
     @classmethod
     def build(cls, problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings,
-              context: CollocationCloud) -> CollocationModel:
-        return cls(problem, X, U, context)
+              context: CollocationCloud, kernels: StepKernels | None = None
+              ) -> CollocationModel:
+        return cls(problem, X, U, context, kernels)
 
-    def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud):
+    def __init__(self, problem: Problem, X: Tensor, U: Tensor, cloud: CollocationCloud,
+                 kernels: StepKernels | None = None):
         n = cloud.n
         Xk = X[:, :-1]
         hook = capability(problem, CloudSamples)
@@ -458,7 +465,7 @@ class CollocationModel(_Batched):
         else:
             Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
             Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
-            Fc = problem.step(Xc, Uc)
+            Fc = problem.step(Xc, Uc) if kernels is None else kernels.step(Xc, Uc)
             rc = problem.reward(Xc, Uc)
             # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous
             # form.
@@ -540,6 +547,9 @@ def model_context(n: int, m: int, settings: DDPSettings, dtype, device):
     return Q_MODELS[QModel(settings.q_model)].context(n, m, settings, dtype, device)
 
 
-def build_model(problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings, context):
-    """The Q-model of kind ``settings.q_model`` at the nominal X: (B, N+1, n), U: (B, N, m)."""
-    return Q_MODELS[QModel(settings.q_model)].build(problem, X, U, settings, context)
+def build_model(problem: Problem, X: Tensor, U: Tensor, settings: DDPSettings, context,
+                kernels: StepKernels | None = None):
+    """The Q-model of kind ``settings.q_model`` at the nominal X: (B, N+1, n), U: (B, N, m);
+    ``kernels``: the solver's compiled loops over the problem's step, for a problem without
+    compiled hooks (:mod:`rhddp.ddp.step_kernels`)."""
+    return Q_MODELS[QModel(settings.q_model)].build(problem, X, U, settings, context, kernels)

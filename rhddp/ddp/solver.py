@@ -27,6 +27,7 @@ from rhddp.ddp.problem import Problem, take_problems
 from rhddp.ddp.qmodel import build_model, final_value, model_context
 from rhddp.ddp.result import DDPHistory, DDPResult, DDPStatus
 from rhddp.ddp.settings import DDPSettings
+from rhddp.ddp.step_kernels import StepKernels, step_kernels
 
 __all__ = ["DDPHistory", "DDPResult", "DDPSettings", "DDPStatus", "ModelCache", "solve"]
 
@@ -63,6 +64,7 @@ class Iterate:
     dV_full: Tensor
     stale: Tensor
     model: object = None
+    kernels: StepKernels | None = None
     mu_fallback: Tensor | None = None
     history: dict[str, list[Tensor]] = field(default_factory=lambda: {k: [] for k in _HISTORY})
 
@@ -77,12 +79,15 @@ class Iterate:
 
 
 def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
-                    mu_fallback: Tensor | None = None) -> Iterate:
-    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped."""
+                    mu_fallback: Tensor | None = None,
+                    kernels: StepKernels | None = None) -> Iterate:
+    """Roll out U0 from x0; a problem whose rollout is non-finite starts stopped. ``kernels``:
+    the compiled loops over the problem's step the solve uses (:mod:`rhddp.ddp.step_kernels`),
+    kept on the iterate."""
     B, N, m = U0.shape
     n = x0.shape[-1]
     U = U0.clone()
-    X, J, finite = rollout(problem, x0, U)
+    X, J, finite = rollout(problem, x0, U, kernels)
     if X.shape[0] != B or J.shape != (B,):
         raise ValueError(
             f"the problem maps a batch of {B} to {tuple(J.shape)} rewards: its per-problem "
@@ -100,6 +105,7 @@ def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
         iterations=torch.zeros(B, dtype=torch.long, device=device),
         dV_full=U.new_zeros(B),
         stale=torch.ones(B, dtype=torch.bool, device=device),
+        kernels=kernels,
         mu_fallback=(None if mu_fallback is None else
                      _checked_mu_fallback(mu_fallback, B).to(dtype=dtype, device=device)),
     )
@@ -148,16 +154,17 @@ def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
             s.stale[:] = False
     need = running & s.stale
     if s.model is None:
-        s.model = build_model(problem, s.X, s.U, st, context)
+        s.model = build_model(problem, s.X, s.U, st, context, s.kernels)
     elif bool(need.any()):
         sub = None
         if not bool(need.all()):
             idx = need.nonzero().squeeze(1)
             sub = take_problems(problem, idx)
         if sub is not None:
-            s.model.assign(idx, build_model(sub, s.X[idx], s.U[idx], st, context))
+            # a restriction keeps the step (the kernels were recorded on one row)
+            s.model.assign(idx, build_model(sub, s.X[idx], s.U[idx], st, context, s.kernels))
         else:
-            s.model = build_model(problem, s.X, s.U, st, context)
+            s.model = build_model(problem, s.X, s.U, st, context, s.kernels)
     s.stale[:] = False
     s.stop(running & ~s.model.finite, DDPStatus.NON_FINITE)
 
@@ -213,7 +220,7 @@ class Steps:
 
 def try_steps(s: Iterate, problem: Problem, sweep: Sweep, alphas: Tensor) -> Steps:
     """Rule 5, first half: every step size ``alpha`` rolled out in one batch."""
-    Xh, Uh, Jh, finite = line_search(problem, s.X, s.U, s.k, s.K, alphas)
+    Xh, Uh, Jh, finite = line_search(problem, s.X, s.U, s.k, s.K, alphas, s.kernels)
     return Steps(Xh, Uh, Jh, finite, sweep.expected(alphas))
 
 
@@ -315,7 +322,7 @@ def solve(
         0.0, math.log10(st.alpha_min), st.line_search_steps, dtype=dtype, device=device
     )
     context = model_context(n, m, st, dtype, device)
-    s = initial_iterate(problem, x0, U0, st, mu_fallback)
+    s = initial_iterate(problem, x0, U0, st, mu_fallback, step_kernels(problem, x0, U0))
     J0 = s.J.clone()
     for it in range(st.max_iterations + 1):
         if not bool(s.running.any()):

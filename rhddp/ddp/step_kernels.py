@@ -1,0 +1,278 @@
+"""Compiled loops over a problem's own step, for problems without compiled hooks
+(docs/design.md §4, "The generic path").
+
+A problem written as plain torch code (:class:`~rhddp.ddp.problem.Problem`) pays eager torch's
+per-operation overhead (microseconds) on every one of its operations, and the solver's
+rollouts are sequential in time: a line search of ``N`` steps calls ``step`` ``N`` times on a
+few dozen rows, whatever the batch. Here the step is recorded once as scalar code
+(:mod:`rhddp.ddp.scalar_program`) and compiled with numba into four loops:
+
+* ``open_loop(x0, U)``: the initial rollout (:func:`rhddp.ddp.forward.rollout`);
+* ``policy(X, U_ff, K)``: the line search's closed-loop rollouts of every step size
+  (:func:`rhddp.ddp.forward.line_search`, paper eq. 7);
+* ``step(X, U)``: the step at many points (the collocation cloud);
+* ``jacobians(X, U)``: the step and its Jacobians ``F_x, F_u`` at many points, by forward-mode
+  differentiation of the scalar code (the derivative Q-model, eq. 4).
+
+They compute what ``problem.step`` computes, up to rounding (the same operations, but libm's
+``sin`` is not torch's, and torch divides by a scalar through its reciprocal).
+
+When they are used (:func:`step_kernels`): CPU float64 tensors without autograd, a problem
+that offers none of the compiled hooks for the same work, a step of at least
+:data:`MIN_TORCH_OPS` torch operations per call (below that eager torch is cheap enough and
+compiling does not pay), a step the recorder understands, and a compiled step that agrees
+with ``problem.step`` at the solve's own initial states and actions (checked at every solve,
+so a problem whose constants changed is recorded again). :func:`disabled` turns them off.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import weakref
+from collections.abc import Iterator
+
+import numba
+import numpy as np
+import torch
+from torch import Tensor
+from torch.overrides import TorchFunctionMode
+
+from rhddp.ddp.problem import (
+    CloudSamples,
+    OpenLoopRollout,
+    PolicyRollout,
+    StepJacobians,
+    capability,
+)
+from rhddp.ddp.scalar_program import ScalarProgram, UnsupportedStepError, scalar_program
+
+#: The fewest torch calls in one ``step`` for which the compiled loops are used.
+MIN_TORCH_OPS = 32
+_ENABLED = [True]
+_KERNELS: dict[str, dict[str, object]] = {}  # compiled functions by the program's source
+_BY_PROBLEM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_HOOKS = (OpenLoopRollout, PolicyRollout, CloudSamples, StepJacobians)
+
+
+@contextlib.contextmanager
+def disabled() -> Iterator[None]:
+    """Within the block the solver uses its eager torch loops only (a reference for tests
+    and benchmarks)."""
+    _ENABLED.append(False)
+    try:
+        yield
+    finally:
+        _ENABLED.pop()
+
+
+class _Count(TorchFunctionMode):
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        self.calls += 1
+        return func(*args, **(kwargs or {}))
+
+
+def torch_ops(step, x: Tensor, u: Tensor) -> int:
+    """The number of torch calls of one ``step(x, u)`` (x: (b, n), u: (b, m))."""
+    with torch.no_grad(), _Count() as count:
+        step(x, u)
+    return count.calls
+
+
+def _names(prefix: str, k: int) -> list[str]:
+    return [f"{prefix}{i}" for i in range(k)]
+
+
+def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
+    """The four kernels' source code around the program's statements."""
+    def body(indent: str) -> str:
+        return "".join(f"{indent}{line}\n" for line in p.lines)
+
+    def advance(indent: str) -> str:
+        tmp = "".join(f"{indent}n{i} = {f}\n" for i, f in enumerate(p.F))
+        return tmp + "".join(f"{indent}x{i} = n{i}\n" for i in range(n))
+
+    xs, us = _names("x", n), _names("u", m)
+    load_x = lambda src, ind: "".join(f"{ind}x{i} = {src}{i}]\n" for i in range(n))  # noqa: E731
+    store_x = lambda dst, ind: "".join(f"{ind}{dst}{i}] = x{i}\n" for i in range(n))  # noqa: E731
+    src = {}
+    src["open_loop"] = (
+        "def open_loop(X0, U, Xs):\n"
+        "    for r in range(U.shape[0]):\n"
+        + load_x("X0[r, ", "        ") + store_x("Xs[r, 0, ", "        ")
+        + "        for t in range(U.shape[1]):\n"
+        + "".join(f"            u{j} = U[r, t, {j}]\n" for j in range(m))
+        + body("            ") + advance("            ")
+        + store_x("Xs[r, t + 1, ", "            ")
+    )
+    gain = lambda j: " + ".join(f"K[b, t, {j}, {i}] * d{i}" for i in range(n))  # noqa: E731
+    src["policy"] = (
+        "def policy(X, U_ff, K, Xh, Uh):\n"
+        "    for b in range(U_ff.shape[0]):\n"
+        "        for a in range(U_ff.shape[1]):\n"
+        + load_x("X[b, 0, ", "            ") + store_x("Xh[b, a, 0, ", "            ")
+        + "            for t in range(U_ff.shape[2]):\n"
+        + "".join(f"                d{i} = x{i} - X[b, t, {i}]\n" for i in range(n))
+        + "".join(f"                u{j} = U_ff[b, a, t, {j}] + ({gain(j)})\n"
+                  f"                Uh[b, a, t, {j}] = u{j}\n" for j in range(m))
+        + body("                ") + advance("                ")
+        + store_x("Xh[b, a, t + 1, ", "                ")
+    )
+    load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
+            + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
+    src["step"] = (
+        "def step(X, U, F):\n"
+        "    for r in range(X.shape[0]):\n" + load + body("        ")
+        + "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
+    )
+    del xs, us
+    return src
+
+
+def _jacobian_source(p: ScalarProgram, n: int, m: int) -> str:
+    load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
+            + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
+    out = "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
+    out += "".join(f"        J[r, {i}, {k}] = {d}\n"
+                   for i, row in enumerate(p.dF) for k, d in enumerate(row))
+    return ("def jacobians(X, U, F, J):\n"
+            "    for r in range(X.shape[0]):\n" + load
+            + "".join(f"        {line}\n" for line in p.lines) + out)
+
+
+def _compile(source: str, name: str):
+    key = hashlib.sha1(source.encode()).hexdigest()
+    entry = _KERNELS.get(key)
+    if entry is None:
+        scope: dict[str, object] = {"math": math, "np": np}
+        exec(compile(source, f"<rhddp step kernel {name} {key[:8]}>", "exec"), scope)  # noqa: S102
+        entry = _KERNELS[key] = {"fn": numba.njit(nogil=True, error_model="numpy")(scope[name])}
+        if len(_KERNELS) > 256:
+            _KERNELS.pop(next(iter(_KERNELS)))
+    return entry["fn"]
+
+
+class StepKernels:
+    """The compiled loops over one recorded step (module docstring). Tensors are CPU float64;
+    the jacobian kernel is recorded and compiled on first use."""
+
+    def __init__(self, step, program: ScalarProgram, n: int, m: int, at: tuple[Tensor, Tensor]):
+        self.n, self.m = n, m
+        self._step_fn, self._at = step, at
+        self._src = _sources(program, n, m)
+        self._fns: dict[str, object] = {}
+        self._jac_src: str | None = None
+
+    def _fn(self, name: str):
+        fn = self._fns.get(name)
+        if fn is None:
+            if name == "jacobians":
+                if self._jac_src is None:
+                    p = scalar_program(self._step_fn, self.n, self.m, *self._at, derivatives=True)
+                    self._jac_src = _jacobian_source(p, self.n, self.m)
+                fn = _compile(self._jac_src, name)
+            else:
+                fn = _compile(self._src[name], name)
+            self._fns[name] = fn
+        return fn
+
+    def open_loop(self, x0: Tensor, U: Tensor) -> Tensor:
+        """x0: (B, n), U: (B, N, m) -> X (B, N+1, n)."""
+        B, N, _ = U.shape
+        Xs = np.empty((B, N + 1, self.n))
+        self._fn("open_loop")(_np(x0), _np(U), Xs)
+        return torch.from_numpy(Xs)
+
+    def policy(self, X: Tensor, U_ff: Tensor, K: Tensor) -> tuple[Tensor, Tensor]:
+        """X: (B, N+1, n), U_ff: (B, A, N, m), K: (B, N, m, n) -> X^ (B, A, N+1, n),
+        U^ (B, A, N, m) with ``u_t = U_ff[:, a, t] + K_t (x_t - X_t)``."""
+        B, A, N, m = U_ff.shape
+        Xh, Uh = np.empty((B, A, N + 1, self.n)), np.empty((B, A, N, m))
+        self._fn("policy")(_np(X), _np(U_ff), _np(K), Xh, Uh)
+        return torch.from_numpy(Xh), torch.from_numpy(Uh)
+
+    def step(self, X: Tensor, U: Tensor) -> Tensor:
+        """X: (..., n), U: (..., m) with the same leading dims -> F (..., n)."""
+        lead = X.shape[:-1]
+        F = np.empty((math.prod(lead), self.n))
+        self._fn("step")(_np(X.reshape(-1, self.n)), _np(U.reshape(-1, self.m)), F)
+        return torch.from_numpy(F).view(*lead, self.n)
+
+    def jacobians(self, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """X: (..., n), U: (..., m) -> F (..., n), F_x (..., n, n), F_u (..., n, m)."""
+        lead, n = X.shape[:-1], self.n
+        P = math.prod(lead)
+        F, J = np.empty((P, n)), np.empty((P, n, n + self.m))
+        self._fn("jacobians")(_np(X.reshape(-1, n)), _np(U.reshape(-1, self.m)), F, J)
+        J = torch.from_numpy(J).view(*lead, n, n + self.m)
+        return torch.from_numpy(F).view(*lead, n), J[..., :n], J[..., n:]
+
+
+def _np(t: Tensor) -> np.ndarray:
+    return t.detach().contiguous().numpy()
+
+
+def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
+    """The compiled loops for ``problem`` in a solve from x0: (B, n), U0: (B, N, m), or None
+    where they do not apply (module docstring)."""
+    if (not _ENABLED[-1] or x0.device.type != "cpu" or x0.dtype != torch.float64
+            or U0.dtype != torch.float64 or x0.requires_grad or U0.requires_grad
+            or U0.shape[1] == 0):
+        return None
+    if any(capability(problem, hook) is not None for hook in _HOOKS):
+        return None  # the problem's own compiled code serves (and its results stay its own)
+    n, m = x0.shape[-1], U0.shape[-1]
+    u0 = U0[:, 0]
+    try:
+        entry = _BY_PROBLEM.get(problem)
+    except TypeError:  # not hashable / weak-referenceable: no memory between solves
+        entry = None
+    if entry is None:
+        if torch_ops(problem.step, x0[:1], u0[:1]) < MIN_TORCH_OPS:
+            return _remember(problem, False)
+        try:
+            program = scalar_program(problem.step, n, m, x0[0], u0[0])
+        except UnsupportedStepError:
+            return _remember(problem, False)
+        entry = StepKernels(problem.step, program, n, m, (x0[0].clone(), u0[0].clone()))
+        _remember(problem, entry)
+    if entry is False:
+        return None
+    if not _agrees(problem, entry, x0, u0):
+        _remember(problem, None)  # record again next time (the problem may have changed)
+        return None
+    return entry
+
+
+def _remember(problem, entry):
+    with contextlib.suppress(TypeError):
+        _BY_PROBLEM[problem] = entry
+    return None if entry is False else entry
+
+
+def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor) -> bool:
+    """The compiled step equals ``problem.step`` to rounding at the solve's initial rows and at
+    a spread of points around them."""
+    g = torch.Generator().manual_seed(0)
+    dx = torch.randn(3, *x0.shape, generator=g, dtype=x0.dtype)
+    du = torch.randn(3, *u0.shape, generator=g, dtype=u0.dtype)
+    scale = 1.0 + x0.abs().amax(0)
+    X = torch.cat([x0[None], x0 + 0.1 * scale * dx]).transpose(0, 1)  # (B, 4, n), batch first
+    U = torch.cat([u0[None], u0 + 0.1 * (1.0 + u0.abs()) * du]).transpose(0, 1)
+    with torch.no_grad():
+        ref = problem.step(X, U)
+    try:
+        got = kernels.step(X, U)
+    except Exception:  # noqa: BLE001 - a kernel that cannot run is not used
+        return False
+    ok_ref = torch.isfinite(ref)
+    if not bool((ok_ref == torch.isfinite(got)).all()):
+        return False
+    err = (got - ref).abs()[ok_ref]
+    tol = 1e-9 * (1.0 + ref.abs()[ok_ref])
+    return bool((err <= tol).all())
