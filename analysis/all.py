@@ -26,7 +26,7 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
   experiment=divergence_paper; nested libraries per link count and library seed, three base
   trajectories, limits none / angular velocity 2 rad/s / torque 10 N m, blow-ups,
   integrator check, raw-metric variant) -> divergence vs. library size;
-- ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and reward, with
+- ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and RLPy's reward, with
   the exact equations and eq. (8), and with each of the two changes alone
   (:data:`analysis.studies.divergence.RLPY`, :func:`variant_studies`) ->
   :mod:`analysis.divergence_rlpy`;

@@ -2,8 +2,9 @@
 # # The RLPy/GRL equations: does the paper's divergence follow from them?
 #
 # The public ports of the authors' code (RLPy 2013, GRL 2016) integrate angular equations with
-# an extra term `+ Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k` (they do not conserve energy) and reward
-# `|p|²/(|p| + 1)` in place of eq. (8) (docs/design.md, "A studied variant"). If the authors'
+# an extra term `+ Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k` (they do not conserve energy), and RLPy's
+# rewards `|p|²/(|p| + 1)` in place of eq. (8) (GRL's rewards the centre of mass's distance;
+# docs/design.md, "A studied variant"). If the authors'
 # swimmer carried the same term, the divergence the paper reports for single-trajectory
 # controllers might come from it rather than from the library. This script sets the divergence
 # study run with the variant (`python -m analysis.studies.divergence --rlpy`: libraries built and

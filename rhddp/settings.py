@@ -60,7 +60,7 @@ class RecedingSettings:
     plan_steps: receding steps at which to keep the whole finite-horizon plan (Fig. 1a).
     ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
     cx, cu: reward weights (eq. 8; defaults: :class:`RewardWeights`).
-    reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy/GRL ports' ``|p|²/(|p|+1)``, a
+    reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy port's ``|p|²/(|p|+1)``, a
         studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
         config key.
     warm_regularization: when a warm re-solve's regularization must grow (a failed backward

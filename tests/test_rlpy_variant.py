@@ -1,4 +1,4 @@
-"""The RLPy/GRL equations and reward, a named non-default variant (docs/design.md §2, §3).
+"""The RLPy/GRL equations and RLPy's reward, a named non-default variant (docs/design.md §2, §3).
 
 Ground truths, each independent of the code under test: the extra generalized force
 ``Σ_k G_ik sin(θ_i − θ_k) θ̇_i θ̇_k`` from its formula with ``P`` built here from the chain

@@ -5,8 +5,10 @@
 Rewards are maximized. Shapes: ``p: (..., 2)``, ``u: (..., m)`` -> ``(...,)``.
 
 ``form`` picks the target term: ``"paper"`` (default) is eq. (8); ``"rlpy"`` is the public
-RLPy/GRL ports' ``−cx |p|² / (|p| + 1)`` (a studied non-default variant, docs/design.md §3),
-with the same far (``≈ |p|``) and near (``≈ |p|²``) behaviour.
+RLPy port's ``−cx |p|² / (|p| + 1)`` (a studied non-default variant, docs/design.md §3),
+with the same far (``≈ |p|``) and near (``≈ |p|²``) behaviour. It is RLPy's alone: GRL's
+swimmer, which shares RLPy's equations of motion, rewards the centre of mass's distance ``d``
+instead (first ``−|x_cm|²``, since 2019 ``−cx d² / sqrt(d² + 1) − cu |u|²``, eq. (8)'s shape).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import torch
 
 from rhddp.swimmer.params import CU, CX
 
-#: The target term's forms: eq. (8) (the default) and the RLPy/GRL ports' variant.
+#: The target term's forms: eq. (8) (the default) and the RLPy port's variant.
 REWARD_FORMS = ("paper", "rlpy")
 
 

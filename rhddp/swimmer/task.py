@@ -50,7 +50,7 @@ class SwimmerTask:
     absolute state (and target) into the task's state.
 
     Reward ``-cx |p|^2 / sqrt(|p|^2 + 1) - cu |u|^2`` per step (``reward="paper"``, eq. 8;
-    ``reward="rlpy"``: the RLPy/GRL ports' ``-cx |p|^2 / (|p| + 1) - cu |u|^2``, a studied
+    ``reward="rlpy"``: the RLPy port's ``-cx |p|^2 / (|p| + 1) - cu |u|^2``, a studied
     non-default variant, docs/design.md §3); final reward ``final_weight`` times its state
     part. ``step_jacobians`` uses the swimmer's compiled
     complex-step Jacobians (chained with the coordinate maps' for internal coordinates).

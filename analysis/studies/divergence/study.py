@@ -117,7 +117,7 @@ class Study:
                              "(branches=True and refine=True)")
 
 
-#: The RLPy/GRL ports' equations and reward (issue 14, item 4): does the paper's divergence
+#: The RLPy/GRL ports' equations and RLPy's reward (issue 14, item 4): does the paper's divergence
 #: follow from them? Torch backend only (slow), so smaller: ~7 min at 3 links, ~25 at 5 here.
 RLPY = Study(links=(3, 5), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 6, 21),
              equations="rlpy", reward_form="rlpy", raw_metric=False, weight_check=False)
