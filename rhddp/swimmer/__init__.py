@@ -1,8 +1,10 @@
 """The d-link swimmer (docs/design.md §2, §3): physics, internal coordinates, reward, task.
 
 - physics: ``params`` (the defaults, torch-free), ``model`` (:class:`Swimmer`: parameters,
-  validation, stepping, backend dispatch), ``dynamics`` (the torch equations of motion),
-  ``geometry`` (kinematics and energies), ``kernel`` (the same equations compiled by numba);
+  validation, stepping, backend dispatch), ``constants`` (:class:`SwimmerConstants`, the derived
+  constants that ``dynamics``, ``geometry`` and ``kernel`` take), ``dynamics`` (the torch
+  equations of motion), ``geometry`` (kinematics and energies), ``kernel`` (the same equations
+  compiled by numba, reached through ``Swimmer.kernel``);
 - task: ``coordinates`` (internal coordinates), ``reward`` (eq. 8), ``task``
   (:class:`SwimmerTask`, a DDP problem), ``hooks`` (its compiled solver hooks);
 - closed loop: ``divergence`` (the one divergence check);
