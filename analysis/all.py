@@ -269,6 +269,10 @@ def main(argv: list[str] | None = None) -> None:
     if str(a.results) != "-":
         results.render(a.figures / common.NUMBERS, a.results, figures=a.figures)
         log.info("results page: %s", a.results)
+        for name in results.STUDY_PAGES:
+            page = results.render_study(name, a.figures / common.NUMBERS,
+                                        a.results.parent / "studies" / f"{name}.md")
+            log.info("study page: %s", page)
         if default:
             results.render_readme(a.figures / common.NUMBERS, REPO / "README.md")
     log.info("profile %s: experiments %.0f s, all %.0f s; figures in %s", a.profile, t_exp,

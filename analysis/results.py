@@ -9,6 +9,11 @@ Python's format spec (``{{fig1b.period_s:.2f}}``); a missing or null value rende
 is typed in by hand that no command reproduces: the prose quotes the paper and states rules,
 the numbers come from the data. The README's results paragraph is rendered the same way
 (``analysis/readme_template.md``, between marker lines), so the two cannot disagree.
+
+Study pages are rendered the same way (:data:`STUDY_PAGES`): the divergence study's
+(``docs/studies/divergence.md``, template ``analysis/studies/divergence/page_template.md``)
+also reads its diagnostics' JSON files in ``docs/results/``, as ``{{files.<group>.<key>}}``
+(:func:`analysis.studies.divergence.quotes.numbers`).
 """
 
 from __future__ import annotations
@@ -29,6 +34,11 @@ TEMPLATE = Path(__file__).with_name("results_template.md")
 README_TEMPLATE = Path(__file__).with_name("readme_template.md")
 README_BEGIN = "<!-- results: rendered by analysis.results from docs/figures/numbers.json -->"
 README_END = "<!-- /results -->"
+#: Study pages: name -> template; each renders to ``docs/studies/<name>.md`` (the default
+#: profile) from the figures' numbers and :func:`study_numbers`.
+STUDY_PAGES = {"divergence": REPO / "analysis" / "studies" / "divergence" / "page_template.md"}
+#: The diagnostics' files the study pages quote.
+RESULTS_DIR = REPO / "docs" / "results"
 FIELD = re.compile(r"\{\{\s*([A-Za-z0-9_.\-]+)\s*(?::([^}]*))?\}\}")
 MISSING = "n/a"
 
@@ -83,6 +93,28 @@ def render(numbers_path: Path, out: Path, *, figures: Path | None = None,
     return out
 
 
+def study_numbers(numbers: dict[str, Any], results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
+    """The numbers a study page reads: the figures' ``numbers`` and the diagnostics' quoted
+    values under ``files`` (:func:`analysis.studies.divergence.quotes.numbers`)."""
+    from analysis.studies.divergence import quotes
+
+    return {**numbers, **quotes.numbers(results_dir)}
+
+
+def render_study(name: str, numbers_path: Path, out: Path, *,
+                 results_dir: Path = RESULTS_DIR) -> Path:
+    """The study page ``name`` (:data:`STUDY_PAGES`) rendered from ``numbers_path`` and the
+    files in ``results_dir`` into ``out``."""
+    numbers = study_numbers(json.loads(Path(numbers_path).read_text()), results_dir)
+    text = fill(STUDY_PAGES[name].read_text(), numbers, "../figures")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)
+    return out
+
+
 def render_readme(numbers_path: Path, readme: Path, *,
                   template: Path = README_TEMPLATE) -> str:
     """README.md's text with the block between :data:`README_BEGIN` and :data:`README_END`
@@ -111,6 +143,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="also render this README's results block ('-': none)")
     a = ap.parse_args(argv)
     print(render(a.numbers, a.out))
+    for name in STUDY_PAGES:
+        print(render_study(name, a.numbers, Path(a.out).parent / "studies" / f"{name}.md"))
     if str(a.readme) != "-":
         render_readme(a.numbers, a.readme)
 

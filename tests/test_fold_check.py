@@ -55,8 +55,9 @@ def test_variant_libraries_change_only_the_angle_part_of_dz():
                        lib.nearest(q, metric="wrapped"))
 
 
-def test_the_results_page_quotes_the_fold_check_files():
-    """The table of docs/results.md's fold paragraph against the JSON files it links."""
+def test_the_study_page_quotes_the_fold_check_files():
+    """The table of docs/studies/divergence.md's fold paragraph against the JSON files it
+    links."""
     import json
     from pathlib import Path
 
@@ -67,7 +68,7 @@ def test_the_results_page_quotes_the_fold_check_files():
     rows = {"wrapped": "wrapped", "folded from 0.75π": "folded:0.75",
             "folded from 0.6π (the default)": "folded:0.6", "folded from 0.5π": "folded:0.5",
             "clipped at ±0.5π": "clipped:0.5"}
-    page = (repo / "docs" / "results.md").read_text()
+    page = (repo / "docs" / "studies" / "divergence.md").read_text()
     seen = 0
     for line in page.splitlines():
         m = re.match(r"\s*\| (.+?) \| (\d+) \| (\d+) \| ([\d.]+) % \|$", line)

@@ -1,5 +1,5 @@
 """analysis.studies.divergence.jump_crossings.crossing_parts: the first torque crossing of an
-episode taken apart (docs/results.md, "Where we differ"), against values worked out by hand."""
+episode taken apart (docs/studies/divergence.md), against values worked out by hand."""
 
 from __future__ import annotations
 
@@ -89,15 +89,15 @@ def test_over_limit_share_counts_points_with_a_fast_joint():
     assert over_limit_share(lib, 0.1) == 0.75
 
 
-def test_results_page_quotes_the_crossing_files():
-    """The numbers docs/results.md ("Where we differ") quotes from
+def test_study_page_quotes_the_crossing_files():
+    """The numbers docs/studies/divergence.md quotes from
     analysis.studies.divergence.jump_crossings are the ones in the JSON files it links
     (docs/results/angvel_crossings_*.json)."""
     import json
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[1]
-    text = " ".join((repo / "analysis" / "results_template.md").read_text().split())
+    text = " ".join((repo / "docs" / "studies" / "divergence.md").read_text().split())
     load = lambda name: json.loads(  # noqa: E731
         (repo / "docs" / "results" / f"angvel_crossings_{name}.json").read_text())
     two = [load(f"d10_s{s}") for s in range(3)]
@@ -116,12 +116,12 @@ def test_results_page_quotes_the_crossing_files():
     quoted = [
         f"{slash(torque)} episodes crossed the torque bound",
         f"at most {max(r['torque_bound_lifted']['max_torque'] for r in two)} N m",
-        f"In all {total}, and in all {d5['diverged']} at 5 links",
+        f"In {total} of all {total}, and in {d5['diverged']} of the {d5['diverged']} at 5 links",
         f"(median {slash(f['shape_rad_median'] for f in first)} rad at 10 links, "
         f"{d5['first_crossing_step']['shape_rad_median']} at 5)",
         f"{sum(after)} of the {total} ({slash(after)})",
-        f"{sum(f['switched_trajectory'] for f in first)} of the {total} and all "
-        f"{d5['first_crossing_step']['switched_trajectory']} at 5 links",
+        f"{sum(f['switched_trajectory'] for f in first)} of the {total} and "
+        f"{d5['first_crossing_step']['switched_trajectory']} of the {d5['diverged']} at 5 links",
         f"{slash(r['diverged'] for r in five)} episodes at 5 rad/s against "
         f"{slash(r['diverged'] for r in two)} at 2 rad/s",
         f"{slash(r['reached'] for r in five)} of 3840 against "
@@ -132,23 +132,25 @@ def test_results_page_quotes_the_crossing_files():
         f"{w10['diverged']} crossed and {w10['reached']} reached",
     ]
     for q in quoted:
-        assert q in text, f"docs/results.md should quote {q!r} (from the JSON files)"
+        assert q in text, f"docs/studies/divergence.md should quote {q!r} (from the JSON files)"
     assert all(r["torque_bound_lifted"]["crossed_then_diverged"] == 0 for r in two + [d5])
     blown = [r["blow_ups"] for r in two]
-    assert "1 each for 10-link seeds 0 and 1" in text and blown == [1, 1, 0]
+    assert f"`blow_ups`: {slash(blown)} for seeds 0 / 1 / 2 at 10 links" in text
+    assert blown == [1, 1, 0]
     assert d5["blow_ups"] == 0
-    kept = [r["blow_ups_with_substeps"] for r in two[:2]]
-    assert f"`blow_ups_with_substeps`: {kept[0]} and {kept[1]})" in text
+    kept = [r["blow_ups_with_substeps"] for r in two]
+    assert f"`blow_ups_with_substeps`: {slash(kept)})" in text and kept == [0, 0, 0]
 
 
-def test_results_page_quotes_the_limited_library_file():
-    """docs/results.md's numbers from ``python -m analysis.studies.divergence.limited_library``
-    are the ones in docs/results/limited_library.json."""
+def test_study_page_quotes_the_limited_library_file():
+    """docs/studies/divergence.md's numbers from ``python -m
+    analysis.studies.divergence.limited_library`` are the ones in
+    docs/results/limited_library.json."""
     import json
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[1]
-    text = " ".join((repo / "analysis" / "results_template.md").read_text().split())
+    text = " ".join((repo / "docs" / "studies" / "divergence.md").read_text().split())
     rows = json.loads((repo / "docs" / "results" / "limited_library.json").read_text())["rows"]
     assert [r["seed"] for r in rows] == [0, 1, 2]
     slash = lambda xs: " / ".join(str(x) for x in xs)  # noqa: E731
@@ -164,4 +166,5 @@ def test_results_page_quotes_the_limited_library_file():
         + slash(f"{100 * r['limited']['points_over_limit']:.1f}" for r in rows) + " %",
     ]
     for q in quoted:
-        assert q in text, f"docs/results.md should quote {q!r} (from limited_library.json)"
+        assert q in text, (f"docs/studies/divergence.md should quote {q!r} (from "
+                           "limited_library.json)")

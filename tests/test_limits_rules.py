@@ -71,7 +71,7 @@ def test_no_limits_change_nothing():
 
 
 def test_the_dropped_predictive_rules_of_analysis_limit_rules():
-    """The two rejected angular-velocity rules (docs/results.md, "Where we differ") do what
+    """The two rejected angular-velocity rules (docs/studies/divergence.md) do what
     analysis/studies/divergence/limit_rules.py says: ``scaled`` only shrinks the torques and
     keeps every joint's next relative velocity within the limit (to the linearisation's
     accuracy); ``lookahead`` zeroes exactly the torques that the step would take past the

@@ -1,0 +1,153 @@
+"""The numbers the study page (docs/studies/divergence.md) quotes from the diagnostics' files.
+
+Each diagnostic of :mod:`analysis.studies.divergence` writes a JSON file into docs/results/
+(its command is on the page beside each quote); :func:`numbers` reads them and gives every
+value the page's template (``analysis/studies/divergence/page_template.md``) names, under
+``files.<group>.<key>``. A value quoted per seed is one string, the seeds' values joined by
+`` / `` (seeds 0 / 1 / 2), formatted as the page shows them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+SEEDS = (0, 1, 2)
+
+
+def _load(results: Path, name: str) -> dict:
+    return json.loads((results / f"{name}.json").read_text())
+
+
+def _slash(values) -> str:
+    return " / ".join(str(v) for v in values)
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def crossings(results: Path) -> dict[str, Any]:
+    """``angvel_crossings_*.json`` (:mod:`.jump_crossings`): 10 links, seeds 0-2, at 2 and
+    5 rad/s (seed 2 also at 10), and 5 links seed 2."""
+    two = [_load(results, f"angvel_crossings_d10_s{s}") for s in SEEDS]
+    five = [_load(results, f"angvel_crossings_d10_s{s}_w5") for s in SEEDS]
+    d5 = _load(results, "angvel_crossings_d5_s2")
+    w10 = _load(results, "angvel_crossings_d10_s2_w10")
+    first = [r["first_crossing_step"] for r in two]
+    torque = [r["reasons"].get("TORQUE", 0) for r in two]
+    return {
+        "episodes": two[0]["episodes"],
+        "torque": _slash(torque), "total": sum(torque),
+        "angvel": _slash(r["reasons"].get("ANGULAR_VELOCITY", 0) for r in two),
+        "max_torque_lifted": max(r["torque_bound_lifted"]["max_torque"] for r in two),
+        "crossed_then_diverged": sum(r["torque_bound_lifted"]["crossed_then_diverged"]
+                                     for r in [*two, d5]),
+        "d5": d5["diverged"],
+        "d5_rel_ang": d5["first_crossing_step"]["largest_part"].get("REL_ANG", 0),
+        "rel_ang": sum(f["largest_part"].get("REL_ANG", 0) for f in first),
+        "shape_median": _slash(f["shape_rad_median"] for f in first),
+        "d5_shape_median": d5["first_crossing_step"]["shape_rad_median"],
+        "after_jump": _slash(f["after_a_jump"] for f in first),
+        "after_jump_total": sum(f["after_a_jump"] for f in first),
+        "d5_after_jump": d5["first_crossing_step"]["after_a_jump"],
+        "switched_total": sum(f["switched_trajectory"] for f in first),
+        "d5_switched": d5["first_crossing_step"]["switched_trajectory"],
+        "over_2": _slash(_pct(r["library_points_over_limit"]) for r in two),
+        "d5_over_2": _pct(d5["library_points_over_limit"]),
+        "diverged_5": _slash(r["diverged"] for r in five),
+        "diverged_2": _slash(r["diverged"] for r in two),
+        "reached_5": _slash(r["reached"] for r in five),
+        "reached_2": _slash(r["reached"] for r in two),
+        "over_5": _slash(_pct(r["library_points_over_limit"]) for r in five[:2]),
+        "w10_diverged": w10["diverged"], "w10_reached": w10["reached"],
+        "blow_ups": _slash(r["blow_ups"] for r in two),
+        "blow_ups_with_substeps": _slash(r["blow_ups_with_substeps"] for r in two),
+        "substeps": two[0]["substeps"],
+    }
+
+
+def limited(results: Path) -> dict[str, Any]:
+    """``limited_library.json`` (:mod:`.limited_library`): per seed, the study's libraries
+    (``plain``) and those swum under the limit (``limited``)."""
+    rows = json.loads((results / "limited_library.json").read_text())["rows"]
+    get = lambda lib, lim, key: _slash(r[lib][lim][key] for r in rows)  # noqa: E731
+    return {
+        "episodes": rows[0]["plain"]["none"]["episodes"],
+        **{f"{lib}_{lim}_{key}": get(lib, lim, key) for lib in ("plain", "limited")
+           for lim in ("none", "limit") for key in ("diverged", "reached")},
+        "limited_over_limit": _slash(_pct(r["limited"]["points_over_limit"]) for r in rows),
+    }
+
+
+#: The fold check's rows as the page's table lists them: (variant key, file).
+FOLD_ROWS = (("wrapped", "fold_check_d10_s0_base"), ("folded:0.75", "fold_check_d10_s0"),
+             ("folded:0.6", "fold_check_d10_s0_base"), ("folded:0.5", "fold_check_d10_s0"),
+             ("clipped:0.5", "fold_check_d10_s0"))
+
+
+def fold(results: Path) -> dict[str, Any]:
+    """``fold_check_d10_s0*.json`` (:mod:`.fold_check`): each policy variant's divergences
+    without limits and under the angular-velocity limit, and its reach with 21 trajectories
+    (no limits), keyed by the variant with ``:`` and ``.`` as ``_``."""
+    out: dict[str, Any] = {}
+    for key, name in FOLD_ROWS:
+        data = _load(results, name)
+        v = data["variants"][key]
+        out[key.replace(":", "_").replace(".", "_")] = {
+            "none": v["none"]["diverged"], "limit": v[data["limit"]]["diverged"],
+            "reached_21": _pct(v["none"]["by_size"]["21"]["reached_fraction"]),
+            "episodes": v["none"]["episodes"]}
+    return out
+
+
+def limit_rules(results: Path) -> dict[str, Any]:
+    """``limit_rules_d10.json`` (:mod:`.limit_rules`): each rule's reach over the library
+    sizes (min-max, %), and the one torque-limited divergence."""
+    data = _load(results, "limit_rules_d10")
+
+    def span(rule: str) -> str:
+        r = [100 * v["reached"] for v in data["rules"][rule].values()]
+        return f"{min(r):.0f}-{max(r):.0f}"
+
+    t = data["torque_limit_single_trajectory"]
+    return {"scaled": span("scaled"), "lookahead": span("lookahead"),
+            "pipeline": span("pipeline"), "sizes": ", ".join(data["rules"]["pipeline"]),
+            "torque_seed": t["seed"], "torque_base": t["base"],
+            "torque_diverged": len(t["diverged_1_substep"]),
+            "torque_diverged_substeps": len(t["diverged_5_substeps"])}
+
+
+def refine(results: Path) -> dict[str, Any]:
+    """``refine_check_d{5,10}.json`` (:mod:`.refine_check`): rest starts, refined and randomly
+    placed closed-loop starts, 21 trajectories, base ahead."""
+    out: dict[str, Any] = {}
+    for d in (5, 10):
+        data = _load(results, f"refine_check_d{d}")
+        s = data["summary"][str(d)]
+        out[f"d{d}"] = {
+            **{f"{k}_{m}": _pct(s[k][m]) for k in ("rest", "refined", "random")
+               for m in ("reached", "diverged")},
+            **{f"{k}_seeds": _slash(_pct(r[k]["reached"]) for r in data["rows"])
+               for k in ("rest", "refined", "random")},
+            "episodes": data["episodes_per_configuration"],
+            "beats_rest": s["refined_beats_rest"], "beats_random": s["refined_beats_random"],
+            "configurations": s["configurations"]}
+    return out
+
+
+def branch(results: Path) -> dict[str, Any]:
+    """``branch_check_d10.json`` (:mod:`.branch_check`): branch against rest-start extras,
+    pooled over the seeds, reached (%), no limits."""
+    p = _load(results, "branch_check_d10")["pooled"]
+    return {"branch_reached": p["branch, none"]["reached_pct"],
+            "rest_reached": p["rest, none"]["reached_pct"]}
+
+
+def numbers(results: Path) -> dict[str, Any]:
+    """Every quoted value, under ``files``: ``{"files": {"crossings": {...}, ...}}``."""
+    results = Path(results)
+    return {"files": {"crossings": crossings(results), "limited": limited(results),
+                      "fold": fold(results), "limit_rules": limit_rules(results),
+                      "refine": refine(results), "branch": branch(results)}}
