@@ -98,9 +98,9 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
     return graph
 
 
-def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """One circle per strongly connected component of more than one module (Tarjan), each
-    as a closed path ``[a, b, ..., a]``."""
+def tangles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan): the sets of
+    modules that all reach each other."""
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -131,7 +131,12 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     for v in sorted(graph):
         if v not in index:
             visit(v)
-    return [_circle(graph, comp) for comp in components]
+    return components
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One circle per :func:`tangles` component, as a closed path ``[a, b, ..., a]``."""
+    return [_circle(graph, comp) for comp in tangles(graph)]
 
 
 def _circle(graph: dict[str, set[str]], comp: set[str]) -> list[str]:
@@ -168,6 +173,8 @@ def test_cycles_finds_a_circle():
 
 
 def test_no_import_cycles():
-    found = cycles(import_graph())
-    text = "\n".join(" -> ".join(c) for c in found)
+    graph = import_graph()
+    found = tangles(graph)
+    text = "\n".join(f"{' -> '.join(_circle(graph, comp))}  (all of: {', '.join(sorted(comp))})"
+                     for comp in found)
     assert not found, f"import circles:\n{text}"
