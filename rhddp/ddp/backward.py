@@ -28,6 +28,8 @@ from typing import Protocol, runtime_checkable
 import torch
 from torch import Tensor
 
+from rhddp.ddp.rows import set_rows
+
 
 @runtime_checkable
 class FusedSweep(Protocol):
@@ -63,7 +65,7 @@ class Sweep:
     def assign(self, idx: Tensor, other: Sweep) -> None:
         """Overwrite the problems idx: (b,) with other (a sweep of b problems)."""
         for name in ("k", "K", "Vt", "dV1", "dV2", "ok"):
-            getattr(self, name)[idx] = getattr(other, name)
+            set_rows(getattr(self, name), idx, getattr(other, name))
 
 
 def backward_sweep(model, Vt_N: Tensor, mu: Tensor, n: int, *, fused: bool = True) -> Sweep:

@@ -16,6 +16,53 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _factor(Qt, size, s1, m, mub, L, Y, Wk, y0k, Vk):
+    """One step of the regularized sweep from the flattened homogeneous Qt (size^2,):
+    the Cholesky ``L`` of ``mu I - Q_uu``, ``Y = L^{-1} Q_us``, ``Wk = L^{-T} Y = [k, K]``
+    (m, s1), ``y0k = Y[:, 0]`` and ``Vk = Qt_ss + Y^T Y + mu W^T W`` (s1, s1); False where
+    the factorization fails (L, Y scratch (m, m), (m, s1))."""
+    # Cholesky of H = mu I - Q_uu (lower), Q_uu = Qt[s1:, s1:]
+    for i in range(m):
+        for j in range(i + 1):
+            acc = -Qt[(s1 + i) * size + s1 + j]
+            if i == j:
+                acc += mub
+            for t in range(j):
+                acc -= L[i, t] * L[j, t]
+            if i == j:
+                if not acc > 0.0:  # also catches NaN
+                    return False
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    # Y = L^{-1} Q_us, Q_us = Qt[s1:, :s1]
+    for c in range(s1):
+        for i in range(m):
+            acc = Qt[(s1 + i) * size + c]
+            for t in range(i):
+                acc -= L[i, t] * Y[t, c]
+            Y[i, c] = acc / L[i, i]
+    # W = L^{-T} Y
+    for c in range(s1):
+        for i in range(m - 1, -1, -1):
+            acc = Y[i, c]
+            for t in range(i + 1, m):
+                acc -= L[t, i] * Wk[t, c]
+            Wk[i, c] = acc / L[i, i]
+    for i in range(m):
+        y0k[i] = Y[i, 0]
+    # Vt = Qt_ss + Y^T Y + mu W^T W
+    for i in range(s1):
+        for j in range(i, s1):
+            acc = Qt[i * size + j]
+            for t in range(m):
+                acc += Y[t, i] * Y[t, j] + mub * Wk[t, i] * Wk[t, j]
+            Vk[i, j] = acc
+            Vk[j, i] = acc
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sweep(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, W, Vt_all, y0, info):
     """dY (B, N, p, s1), dr (B, N, p), r (B, N); the fit: ``rows, weights (size^2, w)`` if
     ``use_gather`` else the dense ``P (p, size^2)``; Vt_N (B, s1, s1), mu (B,).
@@ -60,51 +107,9 @@ def _sweep(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, W, Vt_all, y0, inf
             else:
                 Qt[:] = np.dot(q, P)
             Qt[0] = 2.0 * (r[b, k] + V0)
-            # Cholesky of H = mu I - Q_uu (lower), Q_uu = Qt[s1:, s1:]
-            failed = False
-            for i in range(m):
-                for j in range(i + 1):
-                    acc = -Qt[(s1 + i) * size + s1 + j]
-                    if i == j:
-                        acc += mub
-                    for t in range(j):
-                        acc -= L[i, t] * L[j, t]
-                    if i == j:
-                        if not acc > 0.0:  # also catches NaN
-                            failed = True
-                            break
-                        L[i, i] = np.sqrt(acc)
-                    else:
-                        L[i, j] = acc / L[j, j]
-                if failed:
-                    break
-            if failed:
+            if not _factor(Qt, size, s1, m, mub, L, Y, W[b, k], y0[b, k], Vt_all[b, k]):
                 info[b] = 1 + k
                 break
-            # Y = L^{-1} Q_us, Q_us = Qt[s1:, :s1]
-            for c in range(s1):
-                for i in range(m):
-                    acc = Qt[(s1 + i) * size + c]
-                    for t in range(i):
-                        acc -= L[i, t] * Y[t, c]
-                    Y[i, c] = acc / L[i, i]
-            # W = L^{-T} Y
-            for c in range(s1):
-                for i in range(m - 1, -1, -1):
-                    acc = Y[i, c]
-                    for t in range(i + 1, m):
-                        acc -= L[t, i] * W[b, k, t, c]
-                    W[b, k, i, c] = acc / L[i, i]
-            for i in range(m):
-                y0[b, k, i] = Y[i, 0]
-            # Vt = Qt_ss + Y^T Y + mu W^T W
-            for i in range(s1):
-                for j in range(i, s1):
-                    acc = Qt[i * size + j]
-                    for t in range(m):
-                        acc += Y[t, i] * Y[t, j] + mub * W[b, k, t, i] * W[b, k, t, j]
-                    Vt_all[b, k, i, j] = acc
-                    Vt_all[b, k, j, i] = acc
 
 
 def collocation_sweep(dY, dr, r, fit_gather, P, Vt_N, mu, m):
@@ -126,4 +131,42 @@ def collocation_sweep(dY, dr, r, fit_gather, P, Vt_N, mu, m):
     cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731 - no copy when it is already
     _sweep(dY, dr, r, rows, cast(weights), cast(P), use_gather, cast(Vt_N), cast(mu), W,
            Vt_all, y0, info)
+    return W, Vt_all, y0, info
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _derivative_sweep(r_tilde, F_tilde, Vt_N, mu, W, Vt_all, y0, info):
+    """The derivative model's sweep: ``Qt = r_tilde + F_tilde^T V' F_tilde`` (eq. 4,
+    Gauss-Newton) then :func:`_factor`. r_tilde (B, N, size, size), F_tilde (B, N, s1, size),
+    Vt_N (B, s1, s1), mu (B,); writes W, Vt_all, y0, info as :func:`_sweep`."""
+    B, N, s1, size = F_tilde.shape
+    m = size - s1
+    Qt = np.empty(size * size, dtype=r_tilde.dtype)
+    L = np.empty((m, m), dtype=r_tilde.dtype)
+    Y = np.empty((m, s1), dtype=r_tilde.dtype)
+    for b in range(B):
+        info[b] = 0
+        Vt_all[b, N] = Vt_N[b]
+        for k in range(N - 1, -1, -1):
+            F = F_tilde[b, k]
+            A = np.dot(Vt_all[b, k + 1], F)  # (s1, size)
+            Q = np.dot(F.T, A)
+            for i in range(size):
+                for j in range(size):
+                    Qt[i * size + j] = r_tilde[b, k, i, j] + Q[i, j]
+            if not _factor(Qt, size, s1, m, mu[b], L, Y, W[b, k], y0[b, k], Vt_all[b, k]):
+                info[b] = 1 + k
+                break
+
+
+def derivative_sweep(r_tilde, F_tilde, Vt_N, mu):
+    """Run :func:`_derivative_sweep` on float64 numpy arrays; returns (W, Vt_all, y0, info)."""
+    B, N, s1, size = F_tilde.shape
+    m = size - s1
+    W = np.zeros((B, N, m, s1))
+    Vt_all = np.zeros((B, N + 1, s1, s1))
+    y0 = np.zeros((B, N, m))
+    info = np.zeros(B, dtype=np.int64)
+    _derivative_sweep(np.ascontiguousarray(r_tilde), np.ascontiguousarray(F_tilde),
+                      np.ascontiguousarray(Vt_N), np.ascontiguousarray(mu), W, Vt_all, y0, info)
     return W, Vt_all, y0, info

@@ -58,6 +58,7 @@ from rhddp.ddp.problem import (
     capability,
     take_problems,
 )
+from rhddp.ddp.rows import rows, set_rows
 from rhddp.ddp.settings import DDPSettings, QModel
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -159,7 +160,7 @@ class _Batched:
             if value is not None and new is None:  # optional data the rebuild lacks
                 setattr(self, name, None)
             elif value is not None:
-                value[idx] = new
+                set_rows(value, idx, new)
 
     def shifted(self, tail):
         """The model of the nominal shifted by one step: this model's steps ``1..N-1`` followed
@@ -181,7 +182,7 @@ class _Batched:
         for name in self._batched:
             value = getattr(self, name)
             if value is not None:
-                setattr(out, name, value[idx])
+                setattr(out, name, rows(value, idx))
         return out
 
 
@@ -199,6 +200,7 @@ class DerivativeModel(_Batched):
     Xk: Tensor | None = None
     Uk: Tensor | None = None
     second: SecondOrderTerms | None = None
+    compiled: bool = False  # built with the step kernels: the sweep is compiled too
 
     @classmethod
     def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> None:
@@ -245,6 +247,9 @@ class DerivativeModel(_Batched):
         self.F_tilde = F_tilde
         self.F_tilde_T = F_tilde.transpose(-1, -2)
         self.F_zz = None
+        # the compiled sweep goes with the compiled step: a problem with its own hooks, or
+        # none that the step kernels serve, keeps the torch sweep and its numbers
+        self.compiled = kernels is not None and jacobians is None and not second_order
         if second_order:
             # F_zz: (B, N, n, n+m, n+m) by forward-over-forward on (n+m)^2 directions.
             _, dJ = _jacobian(lambda x, u: _jacobian(problem.step, x, u)[1].flatten(-2), Xk, U)
@@ -252,6 +257,18 @@ class DerivativeModel(_Batched):
         self.finite_t = _finite_steps(self.r_tilde) & _finite_steps(F_tilde)
         if self.F_zz is not None:
             self.finite_t &= _finite_steps(self.F_zz)
+
+    def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
+        """The Gauss-Newton backward sweep in one compiled loop
+        (:func:`rhddp.ddp.backward_kernel.derivative_sweep`) for a model built with the step
+        kernels (CPU float64), else None. Returns tensors (W, Vt_all, y0, info)."""
+        if not self.compiled or Vt_N.requires_grad or self.F_zz is not None:
+            return None
+        from rhddp.ddp.backward_kernel import derivative_sweep
+
+        np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
+        out = derivative_sweep(np_(self.r_tilde), np_(self.F_tilde), np_(Vt_N), np_(mu))
+        return tuple(torch.from_numpy(a) for a in out)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
         """Qt (B, 1+n+m, 1+n+m) at step k from the value model Vt (B, 1+n, 1+n) at k+1."""
