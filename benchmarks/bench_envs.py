@@ -15,9 +15,10 @@
     episodes): mean ± std of the episode return, success rate (nose within 0.3 m and CoM
     slower than 0.1 m/s at the end) and divergence rate, for 3, 5 and 10 links, for a random
     policy (uniform in the action box), the zero policy, the RH-DDP library controller (a
-    small library from ``build_library``) and online RH-DDP (``MPCController``). Episode
-    ``i`` is sub-environment ``i`` after ``reset(seed=SEED)``, i.e. the single env reset
-    with ``seed=SEED + i``: every policy meets the same starts and targets.
+    small library from ``experiments.library_builder.build``) and online RH-DDP
+    (``MPCController``). Episode ``i`` is sub-environment ``i`` after ``reset(seed=SEED)``,
+    i.e. the single env reset with ``seed=SEED + i``: every policy meets the same starts and
+    targets.
 
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_envs.py [--quick] [--out FILE]
     OMP_WAIT_POLICY=PASSIVE python benchmarks/bench_envs.py --skip-throughput --skip-scores \
@@ -42,12 +43,13 @@ import numpy as np
 import torch
 
 import rhddp.envs  # noqa: F401  (registers rhddp/Swimmer-v0)
+from experiments import library_builder
+from experiments.config import LibraryConfig
 from rhddp.controller import LibraryController, Limits
 from rhddp.envs import ENV_ID
 from rhddp.mpc import MPCController
 from rhddp.receding import RecedingSettings
 from rhddp.swimmer import Swimmer
-from rhddp.swimmer.tasks import build_library
 
 SEED = 1000
 
@@ -262,7 +264,9 @@ def scores(links: tuple[int, ...], args) -> list[Score]:
         sw = Swimmer(d)
         st = rh_settings(args.build_steps, args.q_model, args.horizon, args.warm, args.first)
         t0 = time.perf_counter()
-        lib, _ = build_library(sw, args.library_size, st, seed=0, distance=(1.0, 4.0))
+        lib, _ = library_builder.build(
+            sw, LibraryConfig(size=args.library_size, seed=0, distance=[1.0, 4.0]), st,
+            progress=False)
         build = time.perf_counter() - t0
         ctl = LibraryController(lib, Limits(torque=limit))
         note = (f"{args.library_size} trajectories × {args.build_steps} steps "

@@ -51,7 +51,7 @@ from rhddp.swimmer.tasks import (
 
 log = logging.getLogger(__name__)
 
-#: The base task's target distance from the nose (m): :func:`rhddp.receding.base_task`'s.
+#: The base task's target distance from the nose (m), :func:`rhddp.swimmer.tasks.base_task`'s.
 BASE_DISTANCE = 5.0
 
 
@@ -96,13 +96,14 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
 def pool(swimmer, library: Any, settings: RecedingSettings, base_angles: Sequence[float],
          ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """One batch of receding-horizon runs: a base task per entry of ``base_angles`` (rad from
-    straight ahead, target :data:`BASE_DISTANCE` from the nose, :func:`rhddp.receding.base_task`)
-    in that order, then the ``library.size − 1`` extras :func:`build` would draw for one base
-    (``library.seed``, ``library.distance``; ``library.branch_fraction`` of them branches,
-    run in a second batch from the rest starts' trajectories). No refinement
-    (``library.refine_fraction`` is not read: :func:`refine_nested`). The library's metadata
-    is the swimmer's (:func:`rhddp.library.swimmer_metadata`); trajectory ids follow the runs:
-    bases ``0 … B−1``, rest starts, then branches."""
+    straight ahead, target :data:`BASE_DISTANCE` from the nose,
+    :func:`rhddp.swimmer.tasks.base_task`) in that order, then the ``library.size − 1``
+    extras :func:`build` would draw for one base (``library.seed``, ``library.distance``;
+    ``library.branch_fraction`` of them branches, run in a second batch from the rest
+    starts' trajectories). No refinement (``library.refine_fraction`` is not read:
+    :func:`refine_nested`). The library's metadata is the swimmer's
+    (:func:`rhddp.swimmer.system.swimmer_metadata`); trajectory ids follow the runs: bases
+    ``0 … B−1``, rest starts, then branches."""
     L = library
     branches = branch_count(L.size, L.branch_fraction)
     rest = L.size - 1 - branches

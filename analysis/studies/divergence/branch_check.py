@@ -9,9 +9,9 @@ For each library seed: the study's three base trajectories (target 5 m ahead, as
 and 20 rest-start extras (:func:`.libraries.pooled` with sizes 1 and 21, 150
 receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``; the 20 are drawn anew, not the
 study's first 20 of 40), and 10 branch trajectories, each started on one of the first 10
-extras drawn uniformly (one :func:`rhddp.receding.branch_tasks` call, steps >= 20, seed
+extras drawn uniformly (one :func:`rhddp.swimmer.tasks.branch_tasks` call, steps >= 20, seed
 ``SeedSequence([seed, 1])``; ``<out>/branch_d<links>_s<seed>.npz``). This is the rule before
-:func:`rhddp.receding.branch_starts`, which ``build_library`` uses now (branch ``j`` on the
+:func:`rhddp.swimmer.tasks.branch_starts`, which ``build_library`` uses now (branch ``j`` on the
 first ``j + 1`` rest starts); it was kept so that the numbers in docs/results.md reproduce.
 Per base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras) and *branch*
 (base + the first 10 rest extras + the 10 branches), each on the study's 256 surprise-jump

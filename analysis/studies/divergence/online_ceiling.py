@@ -8,7 +8,7 @@ we differ").
 its seed: starts at rest, first targets 3-6 m away, two surprise jumps within 1 rad of
 straight behind, 400 steps; with fewer episodes than the study's 256 the draws are not the
 study's first ones, but come from the same distribution), controlled
-by :class:`rhddp.receding.MPCController` with the study's receding settings (horizon N = 40,
+by :class:`rhddp.mpc.MPCController` with the study's receding settings (horizon N = 40,
 the collocation Q-model run to its tolerances), no limits. Prints one JSON object: the
 fraction that reached the last target (0.3 m), diverged, and the wall time.
 """

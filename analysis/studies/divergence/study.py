@@ -11,13 +11,13 @@ its libraries holds (:func:`schedule`, :func:`extras`); its other modules build 
 For each link count and library seed one batch of receding-horizon trajectories is built
 (:func:`rhddp.receding.receding_horizon`): the three *base* trajectories (a straight swimmer at
 rest, its target 5 m from the nose straight ahead, aside or behind) and ``max(sizes) − 1``
-extra ones from seeded random starts and targets (:func:`rhddp.receding.sample_tasks`;
+extra ones from seeded random starts and targets (:func:`rhddp.swimmer.tasks.sample_tasks`;
 :func:`experiments.library_builder.pool`). The
 library of size ``k`` with base ``b`` is base ``b`` plus the first ``k − 1`` extras, so the
 libraries of one seed are nested (a larger library only adds trajectories). With
 ``--branches`` every second extra is a branch trajectory instead (``library.branch_fraction
 =0.5``), started on a rest start's trajectory, swimming, with a new target (:func:`extras`,
-:func:`rhddp.receding.branch_starts`); the libraries stay nested. The study of the results
+:func:`rhddp.swimmer.tasks.branch_starts`); the libraries stay nested. The study of the results
 page (:data:`MAIN`, the CLI's default; ``--no-refine`` for rest starts only) *refines*: each
 step up in size adds half its extras as trajectories started where the smaller library's
 controller failed on training episodes (:func:`schedule`, :func:`.libraries.base_library`,
@@ -156,7 +156,7 @@ def extras(study: Study, size: int) -> list[int]:
     """The trajectory ids of the extras of the library of ``size`` (after its base): the rest
     starts in order, or with ``study.branches`` rest 0, branch 0, rest 1, branch 1, … —
     ``floor((size − 1) / 2)`` branches, each on a rest start the library holds
-    (:func:`rhddp.receding.branch_starts`), so the libraries of a seed stay nested and each is
+    (:func:`rhddp.swimmer.tasks.branch_starts`), so the libraries of a seed stay nested and each is
     drawn as ``build_library(size, branches=(size - 1) // 2)`` draws one. With
     ``study.refine``: the :func:`schedule`'s rest starts, then its refined trajectories, whose
     ids follow the pooled library's (:func:`.libraries.base_library`)."""
