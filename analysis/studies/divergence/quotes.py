@@ -138,11 +138,14 @@ def refine(results: Path) -> dict[str, Any]:
 
 
 def branch(results: Path) -> dict[str, Any]:
-    """``branch_check_d10.json`` (:mod:`.branch_check`): branch against rest-start extras,
-    pooled over the seeds, reached (%), no limits."""
-    p = _load(results, "branch_check_d10")["pooled"]
-    return {"branch_reached": p["branch, none"]["reached_pct"],
-            "rest_reached": p["rest, none"]["reached_pct"]}
+    """``branch_check_d{5,10}.json`` (:mod:`.branch_check`): branch against rest-start
+    extras, pooled over the seeds, reached and diverged (%), no limits."""
+    out: dict[str, Any] = {}
+    for d in (5, 10):
+        p = _load(results, f"branch_check_d{d}")["pooled"]
+        out[f"d{d}"] = {f"{kind}_{m}": p[f"{kind}, none"][f"{m}_pct"]
+                        for kind in ("branch", "rest") for m in ("reached", "diverged")}
+    return out
 
 
 def numbers(results: Path) -> dict[str, Any]:
