@@ -80,7 +80,7 @@ class InteractLibraryConfig:
 
 @dataclass
 class MPCConfig:
-    """``mpc``: online receding-horizon DDP (:class:`rhddp.receding.MPCController`).
+    """``mpc``: online receding-horizon DDP (:class:`rhddp.mpc.MPCController`).
 
     first_iterations: DDP iterations of a cold solve (on switching to MPC and on reset);
     warm_iterations: per control step, warm-started from the shifted plan.

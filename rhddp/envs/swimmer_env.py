@@ -90,7 +90,7 @@ class SwimmerEnv(gym.Env):
         link_length, link_mass, kn, kt, dt: swimmer parameters (:class:`rhddp.Swimmer`).
         max_torque: action limit (N m). time_limit: episode length (s).
         target_distance, target_angle, shape_noise: the start rule (:class:`TaskConfig`).
-        cx, cu: eq. (8) weights. bounds: :class:`~rhddp.simulate.DivergenceBounds` or a dict.
+        cx, cu: eq. (8) weights. bounds: :class:`~rhddp.swimmer.DivergenceBounds` or a dict.
         success_radius, success_speed: what ``info["is_success"]`` means.
         angles: the observation's relative angles, ``"wrapped"`` (default), ``"raw"`` or
             ``"sincos"`` (:class:`~rhddp.envs.core.TaskConfig`).
