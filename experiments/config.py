@@ -194,10 +194,10 @@ class LibraryConfig:
 
     size: trajectories (1: only the base one, a straight swimmer with its target 5 m ahead);
     the ``size − 1`` others start at rest with a random heading and jittered shape, target at
-    a distance uniform in ``distance`` in a random direction (:func:`rhddp.swimmer.tasks.sample_tasks`),
+    a distance uniform in ``distance`` in a random direction (:func:`rhddp.swimmer.sample_tasks`),
     drawn from ``seed``. ``branch_fraction``: ``floor(branch_fraction · (size − 1))`` of those
     instead start on the rest starts' trajectories, swimming, at a step ``>= 20``, with a new
-    target drawn the same way (:func:`rhddp.swimmer.tasks.branch_starts`); 0 (the default): every
+    target drawn the same way (:func:`rhddp.swimmer.branch_starts`); 0 (the default): every
     extra at rest (0.5, every second extra, did not reach or diverge better over three
     library seeds: docs/results.md, "Where we differ").
 
