@@ -116,6 +116,23 @@ def test_second_order_terms_match_torch_func(d: int, substeps: int, coordinates:
 
 
 @pytest.mark.parametrize("coordinates", COORDS)
+@pytest.mark.parametrize(("d", "substeps"), CASES)
+def test_blocked_kernel_matches_the_per_sample_reference(d: int, substeps: int,
+                                                         coordinates: str) -> None:
+    """The SIMD-blocked pass (which takes the first two directions from the affine target or
+    position entries) gives the per-sample reference's F, F_z and λᵀ F_zz to rounding, over
+    several blocks (150 samples) and a partial one."""
+    task = _task(d, coordinates, substeps)
+    for B in (1, 150):
+        x, u, lam = (t.numpy() for t in _points(task, B, seed=B + d))
+        kw = {"internal": coordinates == "internal"}
+        fast = ka.step_second_order(task.swimmer._kernel, x, u, lam, **kw)
+        ref = ka.step_second_order(task.swimmer._kernel, x, u, lam, blocked=False, **kw)
+        for a, r in zip(fast, ref, strict=True):
+            assert float(abs(a - r).max()) <= 1e-14 * float(abs(r).max())
+
+
+@pytest.mark.parametrize("coordinates", COORDS)
 def test_torch_fallback_matches_the_kernel(coordinates: str) -> None:
     """A swimmer without a kernel (backend="torch") gets the same terms from torch.func."""
     compiled, eager = _task(4, coordinates, 2), _task(4, coordinates, 2, backend="torch")

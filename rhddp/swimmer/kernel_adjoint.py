@@ -25,10 +25,20 @@ The adjoint of each piece of a step (:func:`rhddp.swimmer.kernel._f_one` and RK4
 
 from __future__ import annotations
 
+import threading
+
 import numba
 import numpy as np
 
-from rhddp.swimmer.kernel import _N_SCRATCH, _chunks, _f_one, _nose_offset, _threads, sincos
+from rhddp.swimmer.kernel import (
+    _BLOCK,
+    _N_SCRATCH,
+    _chunks,
+    _f_one,
+    _nose_offset,
+    _threads,
+    sincos,
+)
 
 #: Rows of the adjoint scratch ``G (_N_ADJ, d)`` of :func:`_f_vjp`.
 _N_ADJ = 15
@@ -435,6 +445,24 @@ def _hvp_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H
 _PARALLEL_MIN_COLUMNS = 64
 
 
+_WORK: dict[tuple, tuple] = {}
+
+
+def _serial_work(kernel, m: int) -> tuple:
+    """The blocked work arrays of one thread (``kernel_adjoint_block.hvp_work``), kept per
+    shape and calling thread: allocating their ~2 MB cost as much as a 10-link call's work."""
+    from rhddp.swimmer.kernel_adjoint_block import hvp_work
+
+    d = kernel.params[np.float64].shape[1]
+    key = (d, m, kernel.substeps, threading.get_ident())
+    work = _WORK.get(key)
+    if work is None:
+        if len(_WORK) >= 16:
+            _WORK.clear()
+        work = _WORK[key] = hvp_work(d, m, kernel.substeps)
+    return work
+
+
 def step_vjp(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *, internal: bool = False
              ) -> tuple[np.ndarray, np.ndarray]:
     """``(F_xᵀ λ (B, n), F_uᵀ λ (B, m))`` of the kernel's step for float64 ``X (B, n)``,
@@ -448,11 +476,14 @@ def step_vjp(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *, internal:
 
 
 def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
-                      internal: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      internal: bool = False, blocked: bool = True
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The kernel's step ``F (B, n)``, its Jacobian ``F_z (B, n, n+m)`` (``z = [x, u]``) and
     ``λᵀ F_zz = Σ_i λ_i ∂²F_i/∂z²`` ``(B, n+m, n+m)``, symmetrized, for float64 ``X (B, n)``,
     ``U (B, m)``, ``Lam (B, n)``: ``n+m`` complex-step directions per sample through the step
-    and its reverse pass (module docstring); the Jacobian is the forward pass's, free."""
+    and its reverse pass (module docstring); the Jacobian is the forward pass's, free.
+    ``blocked``: in SIMD blocks of samples (:mod:`rhddp.swimmer.kernel_adjoint_block`), else
+    one column at a time (the per-sample reference, the same arithmetic)."""
     X, U, Lam = (np.ascontiguousarray(a, dtype=np.float64) for a in (X, U, Lam))
     B, n = X.shape
     D = n + U.shape[1]
@@ -463,7 +494,16 @@ def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
     args = (X, U, Lam, kernel.params[np.float64], kernel.mu[np.float64], kernel.total_mass,
             kernel.sub_dt, kernel.substeps, internal, 1e-30, F, Fz, H)
     threads = _threads() if cols >= _PARALLEL_MIN_COLUMNS else 1
-    if threads == 1:
+    if blocked:
+        from rhddp.swimmer.kernel_adjoint_block import _hvp_blocked_batch, _hvp_blocked_range
+
+        cols = B * (D - 2)  # the first two directions follow (_hvp_blocked_range)
+        n_chunks = min(threads, -(-cols // _BLOCK))
+        if n_chunks <= 1:
+            _hvp_blocked_range(*args, 0, cols, _serial_work(kernel, U.shape[1]))
+        else:
+            _hvp_blocked_batch(*args, n_chunks)
+    elif threads == 1:
         _hvp_range(*args, 0, cols)
     else:
         _hvp_batch(*args, _chunks(cols, threads))
