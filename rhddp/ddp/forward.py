@@ -15,8 +15,12 @@ from rhddp.ddp.problem import OpenLoopRollout, Problem, capability
 from rhddp.ddp.step_kernels import StepKernels
 
 
-def total_reward(problem: Problem, X: Tensor, U: Tensor) -> Tensor:
-    """J = sum_k r(x_k, u_k) + r_f(x_N). X: (..., N+1, n), U: (..., N, m) -> (...)."""
+def total_reward(problem: Problem, X: Tensor, U: Tensor,
+                 kernels: StepKernels | None = None) -> Tensor:
+    """J = sum_k r(x_k, u_k) + r_f(x_N). X: (..., N+1, n), U: (..., N, m) -> (...); through
+    ``kernels``' compiled rewards where they have them."""
+    if kernels is not None and kernels.rewards:
+        return kernels.reward(X[..., :-1, :], U).sum(-1) + kernels.final_reward(X[..., -1, :])
     return problem.reward(X[..., :-1, :], U).sum(-1) + problem.final_reward(X[..., -1, :])
 
 
@@ -42,7 +46,7 @@ def rollout(problem: Problem, x0: Tensor, U: Tensor, kernels: StepKernels | None
         for t in range(U.shape[1]):
             xs.append(problem.step(xs[-1], U[:, t]))
         X = torch.stack(xs, 1)
-    J = total_reward(problem, X, U)
+    J = total_reward(problem, X, U, kernels)
     return X, J, _finite(X, U, J)
 
 
@@ -76,5 +80,5 @@ def line_search(
             us.append(u)
         Xh = torch.stack(xs, 2)
         Uh = torch.stack(us, 2)
-    J = total_reward(problem, Xh, Uh)
+    J = total_reward(problem, Xh, Uh, kernels)
     return Xh, Uh, J, _finite(Xh, Uh, J)

@@ -53,6 +53,7 @@ from rhddp.ddp.problem import (
     CloudSamples,
     FinalRewardDerivatives,
     RewardDerivatives,
+    SecondOrderSweep,
     SecondOrderTerms,
     StepJacobians,
     capability,
@@ -261,7 +262,14 @@ class DerivativeModel(_Batched):
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
         """The Gauss-Newton backward sweep in one compiled loop
         (:func:`rhddp.ddp.backward_kernel.derivative_sweep`) for a model built with the step
-        kernels (CPU float64), else None. Returns tensors (W, Vt_all, y0, info)."""
+        kernels (CPU float64), else None. Returns tensors (W, Vt_all, y0, info). Full DDP
+        whose problem runs its own sweep (:class:`~rhddp.ddp.problem.SecondOrderSweep`): that
+        sweep, or None where it declines."""
+        if self.second is not None:
+            hook = capability(self.second, SecondOrderSweep)
+            if hook is None or Vt_N.requires_grad:
+                return None
+            return hook.second_order_sweep(self.Xk, self.Uk, self.r_tilde, Vt_N, mu)
         if not self.compiled or Vt_N.requires_grad or self.F_zz is not None:
             return None
         from rhddp.ddp.backward_kernel import derivative_sweep
@@ -483,12 +491,14 @@ class CollocationModel(_Batched):
             Xc = Xk.unsqueeze(2) + cloud.offsets[:, :n]  # (B, N, p, n)
             Uc = U.unsqueeze(2) + cloud.offsets[:, n:]  # (B, N, p, m)
             Fc = problem.step(Xc, Uc) if kernels is None else kernels.step(Xc, Uc)
-            rc = problem.reward(Xc, Uc)
+            reward = kernels.reward if kernels is not None and kernels.rewards else None
+            rc = problem.reward(Xc, Uc) if reward is None else reward(Xc, Uc)
             # [1, F(z_i) - x_{k+1}]: (B, N, p, 1+n); V' is evaluated through this homogeneous
             # form.
             self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1),
                                  Fc - X[:, 1:].unsqueeze(2)], -1)
-        self.r = problem.reward(Xk, U)  # (B, N) at the nominal, for Q_0
+        compiled = kernels is not None and kernels.rewards  # the same reward as the cloud's
+        self.r = (kernels.reward if compiled else problem.reward)(Xk, U)  # (B, N), for Q_0
         self.dr = rc - self.r.unsqueeze(-1)
         self.cloud = cloud
         self.finite_t = _finite_steps(self.dY) & _finite_steps(self.dr)

@@ -12,7 +12,8 @@ overhead.
 
 Only a subset of ATen is understood: element-wise arithmetic and the usual functions, indexing
 and reshaping, stacking, sums and small matrix products, comparisons with ``where``/``clamp``,
-constants. Anything else raises :class:`UnsupportedStepError`, and the solver keeps its torch code.
+constants. Anything else raises :class:`UnsupportedStepError`, and the solver keeps its torch
+code.
 The recording is at one point, so Python control flow on tensor values is frozen there;
 :mod:`rhddp.ddp.step_kernels` checks the compiled step against ``problem.step`` before using
 it.
@@ -275,9 +276,12 @@ def scalar_program(step, n: int, m: int, x: Tensor, u: Tensor, *,
                    derivatives: bool = False) -> ScalarProgram:
     """Record ``step`` on one row and write it as scalar statements.
 
-    step: the problem's ``step``; x: (n,), u: (m,) the point it is recorded at (Python
+    step: the problem's ``step`` (or ``reward``: a function of the row with one value per
+    row, then ``F`` has one entry); x: (n,), u: (m,) the point it is recorded at (Python
     control flow on values follows that point). ``derivatives``: also the partials
-    ``dF_i/dz_j``. Raises :class:`UnsupportedStepError` for an operation outside the supported set.
+    ``dF_i/dz_j``. Raises :class:`UnsupportedStepError` for an operation outside the
+    supported set or an output of another shape (e.g. a per-problem parameter broadcast
+    against the row).
     """
     from torch.fx.experimental.proxy_tensor import make_fx
 
@@ -313,10 +317,12 @@ def scalar_program(step, n: int, m: int, x: Tensor, u: Tensor, *,
             F_out = env[F_out.name] if hasattr(F_out, "name") else None
         else:
             raise UnsupportedStepError(node.op)
-    if not isinstance(F_out, np.ndarray) or F_out.shape != (1, n):
-        shape = getattr(F_out, "shape", None)
-        raise UnsupportedStepError(f"step output of shape {shape} for one row")
-    F = [F_out[0, i].v for i in range(n)]
+    shape = getattr(F_out, "shape", None)
+    if shape == (1,):  # a scalar function of the row (a reward)
+        F_out = F_out.reshape(1, 1)
+    elif not isinstance(F_out, np.ndarray) or shape != (1, n):
+        raise UnsupportedStepError(f"output of shape {shape} for one row")
+    F = [s.v for s in F_out[0]]
     dF = None
     if derivatives:
         dF = [[("0.0" if (s.d is None or s.d[k] is None) else s.d[k]) for k in range(nz)]

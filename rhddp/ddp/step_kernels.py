@@ -134,6 +134,16 @@ def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
     return src
 
 
+def _reward_source(p: ScalarProgram, n: int, m: int, name: str) -> str:
+    """A scalar function of the rows: ``reward(X, U, R)`` or ``final(X, R)``."""
+    load = "".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
+    if name == "reward":
+        load += "".join(f"        u{j} = U[r, {j}]\n" for j in range(m))
+    head = "def reward(X, U, R):\n" if name == "reward" else "def final(X, R):\n"
+    return (head + "    for r in range(X.shape[0]):\n" + load
+            + "".join(f"        {line}\n" for line in p.lines) + f"        R[r] = {p.F[0]}\n")
+
+
 def _jacobian_source(p: ScalarProgram, n: int, m: int) -> str:
     load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
             + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
@@ -161,10 +171,17 @@ class StepKernels:
     """The compiled loops over one recorded step (module docstring). Tensors are CPU float64;
     the jacobian kernel is recorded and compiled on first use."""
 
-    def __init__(self, step, program: ScalarProgram, n: int, m: int, at: tuple[Tensor, Tensor]):
+    def __init__(self, step, program: ScalarProgram, n: int, m: int, at: tuple[Tensor, Tensor],
+                 rewards: tuple[ScalarProgram, ScalarProgram] | None = None):
         self.n, self.m = n, m
         self._step_fn, self._at = step, at
         self._src = _sources(program, n, m)
+        #: the reward and final reward are compiled too (recorded on one row: no
+        #: per-problem parameters); else None and they stay the problem's torch code
+        self.rewards = rewards is not None
+        if rewards is not None:
+            self._src["reward"] = _reward_source(rewards[0], n, m, "reward")
+            self._src["final"] = _reward_source(rewards[1], n, m, "final")
         self._fns: dict[str, object] = {}
         self._jac_src: str | None = None
 
@@ -203,6 +220,20 @@ class StepKernels:
         self._fn("step")(_np(X.reshape(-1, self.n)), _np(U.reshape(-1, self.m)), F)
         return torch.from_numpy(F).view(*lead, self.n)
 
+    def reward(self, X: Tensor, U: Tensor) -> Tensor:
+        """X: (..., n), U: (..., m) -> the problem's reward (...)."""
+        lead = X.shape[:-1]
+        R = np.empty(math.prod(lead))
+        self._fn("reward")(_np(X.reshape(-1, self.n)), _np(U.reshape(-1, self.m)), R)
+        return torch.from_numpy(R).view(lead)
+
+    def final_reward(self, X: Tensor) -> Tensor:
+        """X: (..., n) -> the problem's final reward (...)."""
+        lead = X.shape[:-1]
+        R = np.empty(math.prod(lead))
+        self._fn("final")(_np(X.reshape(-1, self.n)), R)
+        return torch.from_numpy(R).view(lead)
+
     def jacobians(self, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """X: (..., n), U: (..., m) -> F (..., n), F_x (..., n, n), F_u (..., n, m)."""
         lead, n = X.shape[:-1], self.n
@@ -239,7 +270,13 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
             program = scalar_program(problem.step, n, m, x0[0], u0[0])
         except UnsupportedStepError:
             return _remember(problem, False)
-        entry = StepKernels(problem.step, program, n, m, (x0[0].clone(), u0[0].clone()))
+        try:
+            rewards = (scalar_program(problem.reward, n, m, x0[0], u0[0]),
+                       scalar_program(lambda x, u: problem.final_reward(x), n, m, x0[0], u0[0]))
+        except UnsupportedStepError:  # e.g. a per-problem target: the torch rewards serve
+            rewards = None
+        entry = StepKernels(problem.step, program, n, m, (x0[0].clone(), u0[0].clone()),
+                            rewards)
         _remember(problem, entry)
     if entry is False:
         return None
@@ -265,14 +302,19 @@ def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor) -> bool:
     X = torch.cat([x0[None], x0 + 0.1 * scale * dx]).transpose(0, 1)  # (B, 4, n), batch first
     U = torch.cat([u0[None], u0 + 0.1 * (1.0 + u0.abs()) * du]).transpose(0, 1)
     with torch.no_grad():
-        ref = problem.step(X, U)
-    try:
-        got = kernels.step(X, U)
-    except Exception:  # noqa: BLE001 - a kernel that cannot run is not used
-        return False
-    ok_ref = torch.isfinite(ref)
-    if not bool((ok_ref == torch.isfinite(got)).all()):
-        return False
-    err = (got - ref).abs()[ok_ref]
-    tol = 1e-9 * (1.0 + ref.abs()[ok_ref])
-    return bool((err <= tol).all())
+        pairs = [(problem.step(X, U), lambda: kernels.step(X, U))]
+        if kernels.rewards:
+            pairs += [(problem.reward(X, U), lambda: kernels.reward(X, U)),
+                      (problem.final_reward(X), lambda: kernels.final_reward(X))]
+    for ref, compiled in pairs:
+        try:
+            got = compiled()
+        except Exception:  # noqa: BLE001 - a kernel that cannot run is not used
+            return False
+        ok_ref = torch.isfinite(ref)
+        if got.shape != ref.shape or not bool((ok_ref == torch.isfinite(got)).all()):
+            return False
+        err = (got - ref).abs()[ok_ref]
+        if not bool((err <= 1e-9 * (1.0 + ref.abs()[ok_ref])).all()):
+            return False
+    return True
