@@ -38,8 +38,9 @@ Shapes: ``z: (P, nz)``, ``u: (P, m)``, ``K: (P, m, nz)``, ``V0: (P,)``, ``Vz: (P
 
 File format 2: one ``.npz`` archive (no pickles) with the arrays above (``scale`` and
 ``period`` included) and a JSON ``metadata`` entry: ``format_version``, ``coordinates``
-("internal"), the system's parameters (the swimmer's: :func:`rhddp.swimmer.system.
-swimmer_metadata`), the reward weights, and anything the builder adds.
+("internal": the system's stored coordinates, the swimmer's internal ones), the system's
+parameters (the swimmer's: :func:`rhddp.swimmer.system.swimmer_metadata`), the reward
+weights, and anything the builder adds.
 :meth:`TrajectoryLibrary.load` validates it. A library of another system than the swimmer
 has no ``n_links``; its metadata gives ``period`` (a list of ``nz`` floats) and, for the rate
 limit, ``rates`` (:data:`rhddp.system.Rates`). Format-1 files (no ``period``) still load; they
