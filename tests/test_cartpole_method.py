@@ -20,6 +20,7 @@ from rhddp.controller import LibraryController
 from rhddp.library import TrajectoryLibrary
 from rhddp.mpc import MPCController
 from rhddp.receding import receding_horizon
+from rhddp.refine import refine_library
 from rhddp.settings import Limits, RecedingSettings
 from rhddp.simulate import FixedTargets, simulate
 from rhddp.system import Divergence, StoredCoordinates, System, as_system
@@ -119,3 +120,19 @@ def test_mpc_swings_up_as_receding_horizon_does(cartpole, runs):
     err = angle_error(sim.states[0, :, 1])
     assert float(err[-5:].max()) < 0.1, err[-5:]
     assert mpc.last_sweeps is not None and int(mpc.last_sweeps[0]) >= 1
+
+
+def test_refinement_grows_a_cartpole_library(cartpole, runs):
+    """:func:`rhddp.refine.refine_library` on the cart-pole: one round of one trajectory,
+    started at the worst training episode's last target change (the hanging start, where
+    the cart's target jumps), joins the library as a third trajectory."""
+    lib = runs.to_library(cartpole.coordinates.metadata(SETTINGS))
+    st = RecedingSettings(horizon=40, steps=10, init_noise=0.1)
+
+    def episodes(r):
+        return hanging(3), FixedTargets(torch.tensor([[0.2], [-0.4], [0.8]], dtype=F64)), 30
+
+    grown, added, log = refine_library(cartpole, lib, [1], episodes, st)
+    assert len(grown) == len(lib) + 10 and grown.n_trajectories == 3
+    assert added.X.shape == (1, 11, 4) and log[0].steps == [0]
+    torch.testing.assert_close(grown.z[:len(lib)], lib.z, rtol=0, atol=0)
