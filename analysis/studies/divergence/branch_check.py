@@ -1,6 +1,6 @@
-"""Branch trajectories against rest starts on the divergence study's episodes (docs/results.md,
-"Where we differ"): does a library whose extras partly start on other trajectories, swimming,
-reach and diverge differently from one whose extras all start at rest?
+"""Branch trajectories against rest starts on the divergence study's episodes
+(docs/studies/divergence.md): does a library whose extras partly start on other trajectories,
+swimming, reach and diverge differently from one whose extras all start at rest?
 
     python -m analysis.studies.divergence.branch_check --links 10 [--seeds 0 1 2]
         [--out outputs/analysis/branch-check]

@@ -1,5 +1,5 @@
 """How should the library policy treat a relative angle far from the stored point's? A
-diagnostic of the divergence study (docs/results.md, "Where we differ"), behind the default
+diagnostic of the divergence study (docs/studies/divergence.md), behind the default
 ``"folded"`` metric and its :data:`rhddp.library.FOLD_FROM`.
 
     python -m analysis.studies.divergence.fold_check [--links 10] [--seed 0]

@@ -1,5 +1,5 @@
 """When do episodes under the angular-velocity limit diverge? A diagnostic of the divergence
-study (docs/results.md, "Where we differ"): for one link count and library seed, every library
+study (docs/studies/divergence.md): for one link count and library seed, every library
 of the study is evaluated under the paper's limit (2 rad/s at the joints), and each diverged
 episode's step and reason are set against the surprise jumps of the target.
 

@@ -1,5 +1,5 @@
 """Angular-velocity limit rules that act before a joint is fast, against the pipeline's (a
-diagnostic of the divergence study, docs/results.md "Where we differ"). Also re-runs the
+diagnostic of the divergence study, docs/studies/divergence.md). Also re-runs the
 torque-limited episodes of one library that diverged with the plant in RK4 substeps.
 
     python -m analysis.studies.divergence.limit_rules [--links 10] [--seed 0] [--base ahead]

@@ -1,5 +1,5 @@
 """Would trajectories swum under the angular-velocity limit avoid the limit's torque crossings?
-A check of the divergence study's explanation (docs/results.md, "Where we differ": under the
+A check of the divergence study's explanation (docs/studies/divergence.md: under the
 limit the body leaves the library's shapes, whose trajectories move joints faster than the
 limit allows) against its obvious remedy.
 

@@ -1,5 +1,5 @@
 """Does refinement help because it looks at failures? A check of the divergence study's
-refined libraries (docs/results.md, "Where we differ"; docs/design.md §5, "Refined
+refined libraries (docs/studies/divergence.md; docs/design.md §5, "Refined
 trajectories") against two alternatives on the same episodes.
 
     python -m analysis.studies.divergence.refine_check [--links 3 5 10] [--seeds 0 1 2]
