@@ -12,7 +12,8 @@ study's first 20 of 40), and 10 branch trajectories, each started on one of the 
 extras drawn uniformly (one :func:`rhddp.swimmer.tasks.branch_tasks` call, steps >= 20, seed
 ``SeedSequence([seed, 1])``; ``<out>/branch_d<links>_s<seed>.npz``). This is the rule before
 :func:`rhddp.swimmer.tasks.branch_starts`, which ``build_library`` uses now (branch ``j`` on the
-first ``j + 1`` rest starts); it was kept so that the numbers in docs/results.md reproduce.
+first ``j + 1`` rest starts); it was kept so that the numbers in docs/studies/divergence.md
+reproduce.
 Per base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras) and *branch*
 (base + the first 10 rest extras + the 10 branches), each on the study's 256 surprise-jump
 episodes, without limits and under the 2 rad/s angular-velocity limit. Writes

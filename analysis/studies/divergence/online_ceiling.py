@@ -1,6 +1,5 @@
 """Online receding-horizon DDP on the divergence study's episodes: what a controller that
-re-solves at every step reaches, the ceiling for a library's reach (docs/results.md, "Where
-we differ").
+re-solves at every step reaches, the ceiling for a library's reach (docs/studies/divergence.md).
 
     python -m analysis.studies.divergence.online_ceiling [--links 10] [--episodes 32]
 
