@@ -113,12 +113,15 @@ def _jacobian(fn, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor]:
     return val[..., 0, :], dval.transpose(-1, -2)
 
 
-def final_value(problem: Problem, X_N: Tensor) -> Tensor:
+def final_value(problem: Problem, X_N: Tensor, kernels: StepKernels | None = None) -> Tensor:
     """Homogeneous quadratic model of the final reward at X_N: (B, n) -> Vt (B, 1+n, 1+n).
 
-    From the problem's optional ``final_reward_derivatives(x) -> (r, r_x, r_xx)``, else by
+    From the problem's optional ``final_reward_derivatives(x) -> (r, r_x, r_xx)``, else from
+    the solver's compiled final reward (``kernels``, :mod:`rhddp.ddp.step_kernels`), else by
     autograd."""
     hook = capability(problem, FinalRewardDerivatives)
+    if hook is None and kernels is not None and kernels.final_derivatives:
+        hook = kernels
     if hook is not None:
         return _homogeneous(*hook.final_reward_derivatives(X_N))
     return _homogeneous(*value_grad_hessian(problem.final_reward, X_N))

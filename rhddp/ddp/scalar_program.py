@@ -377,7 +377,11 @@ def _call(w: _Writer, node, env: dict) -> np.ndarray:
         return a
     a = args[0]
     if base == "select":
-        return np.take(a, args[2], axis=args[1])
+        out = np.take(a, args[2], axis=args[1])
+        if not isinstance(out, np.ndarray):  # one element: keep it a 0-d array
+            out = np.array(None, dtype=object)
+            out[()] = np.take(a, args[2], axis=args[1])
+        return out
     if base == "slice":
         dim = args[1] if len(args) > 1 else 0
         start = args[2] if len(args) > 2 else None
@@ -424,16 +428,32 @@ def _call(w: _Writer, node, env: dict) -> np.ndarray:
             raise UnsupportedStepError(f"{name} with beta/alpha")
         prod = _matmul(w, args[1], args[2])
         return _elementwise(lambda s, t: w.binary("add", s, t), _arr(w, a), prod)
+    if base == "select_backward":  # (grad, input sizes, dim, index): grad placed in zeros
+        out = _zeros(args[1])
+        idx = [slice(None)] * out.ndim
+        idx[args[2]] = args[3]
+        g = _arr(w, a)
+        out[tuple(idx)] = g[()] if g.ndim == 0 else g  # a 0-d array's element, not the array
+        return out
     if base in ("scalar_tensor", "full", "zeros", "ones", "full_like", "zeros_like",
-                "ones_like"):
+                "ones_like", "new_zeros", "new_ones"):
         if isinstance(meta, Tensor):
-            value = {"zeros": 0.0, "zeros_like": 0.0, "ones": 1.0, "ones_like": 1.0}.get(
-                base, args[0] if base == "scalar_tensor" else args[1])
+            value = {"zeros": 0.0, "zeros_like": 0.0, "ones": 1.0, "ones_like": 1.0,
+                     "new_zeros": 0.0, "new_ones": 1.0}.get(base)
+            if value is None:
+                value = args[0] if base == "scalar_tensor" else args[1]
             out = np.empty(tuple(meta.shape), dtype=object)
             for idx in np.ndindex(out.shape):
                 out[idx] = _lit(value)
             return out
     raise UnsupportedStepError(name)
+
+
+def _zeros(shape) -> np.ndarray:
+    out = np.empty(tuple(shape), dtype=object)
+    for idx in np.ndindex(out.shape):
+        out[idx] = _lit(0.0)
+    return out
 
 
 def _val(a, env: dict):

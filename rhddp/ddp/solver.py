@@ -48,7 +48,10 @@ class Iterate:
     homogeneous value model of each problem; dV_full: (B,) that sweep's full-step expected
     improvement; model: the Q-model at the nominal (None before the first); stale: (B,) the
     nominal moved since the model was built; mu_fallback: (B,) or None, the least ``mu`` an
-    increase of the regularization goes to (:func:`increase_regularization`).
+    increase of the regularization goes to (:func:`increase_regularization`); kernels: the
+    solver's compiled loops over the problem's step, or None (:mod:`rhddp.ddp.step_kernels`);
+    Vt_N: (B, 1+n, 1+n) the final value model at ``X[:, -1]``, recomputed when a step was
+    accepted (``final_moved``).
     """
 
     X: Tensor
@@ -65,6 +68,8 @@ class Iterate:
     stale: Tensor
     model: object = None
     kernels: StepKernels | None = None
+    Vt_N: Tensor | None = None
+    final_moved: bool = True
     mu_fallback: Tensor | None = None
     history: dict[str, list[Tensor]] = field(default_factory=lambda: {k: [] for k in _HISTORY})
 
@@ -174,7 +179,9 @@ def regularized_sweep(s: Iterate, problem: Problem, st: DDPSettings) -> Sweep:
     for the problems whose factorization failed (until it succeeds or ``mu > mu_max``).
     The running problems keep the sweep's policy and value model."""
     n = s.X.shape[-1]
-    Vt_N = final_value(problem, s.X[:, -1])
+    if s.Vt_N is None or s.final_moved:  # else the last sweep's (the same X_N, no step taken)
+        s.Vt_N, s.final_moved = final_value(problem, s.X[:, -1], s.kernels), False
+    Vt_N = s.Vt_N
     s.stop(~torch.isfinite(Vt_N).flatten(1).all(1), DDPStatus.NON_FINITE)
     sweep = backward_sweep(s.model, Vt_N, s.mu, n)
     fail = s.running & ~sweep.ok
@@ -255,6 +262,7 @@ def accept_or_reject(s: Iterate, steps: Steps, search: Tensor, dV: Tensor, alpha
     s.stop(rejected & (dV <= 100.0 * eps * (1.0 + s.J.abs())), DDPStatus.CONVERGED)
     increase_regularization(s, rejected & s.running, st)
     s.stale |= accepted
+    s.final_moved = s.final_moved or bool(accepted.any())
     return accepted, alpha, actual, expected
 
 

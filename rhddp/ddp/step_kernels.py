@@ -46,6 +46,7 @@ from rhddp.ddp.problem import (
     StepJacobians,
     capability,
 )
+from rhddp.ddp.qmodel import value_grad_hessian
 from rhddp.ddp.scalar_program import ScalarProgram, UnsupportedStepError, scalar_program
 
 #: The fewest torch calls in one ``step`` for which the compiled loops are used.
@@ -144,13 +145,13 @@ def _reward_source(p: ScalarProgram, n: int, m: int, name: str) -> str:
             + "".join(f"        {line}\n" for line in p.lines) + f"        R[r] = {p.F[0]}\n")
 
 
-def _jacobian_source(p: ScalarProgram, n: int, m: int) -> str:
+def _jacobian_source(p: ScalarProgram, n: int, m: int, name: str = "jacobians") -> str:
     load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
             + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
     out = "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
     out += "".join(f"        J[r, {i}, {k}] = {d}\n"
                    for i, row in enumerate(p.dF) for k, d in enumerate(row))
-    return ("def jacobians(X, U, F, J):\n"
+    return (f"def {name}(X, U, F, J):\n"
             "    for r in range(X.shape[0]):\n" + load
             + "".join(f"        {line}\n" for line in p.lines) + out)
 
@@ -172,7 +173,7 @@ class StepKernels:
     the jacobian kernel is recorded and compiled on first use."""
 
     def __init__(self, step, program: ScalarProgram, n: int, m: int, at: tuple[Tensor, Tensor],
-                 rewards: tuple[ScalarProgram, ScalarProgram] | None = None):
+                 rewards: tuple[ScalarProgram, ...] | None = None):
         self.n, self.m = n, m
         self._step_fn, self._at = step, at
         self._src = _sources(program, n, m)
@@ -182,6 +183,11 @@ class StepKernels:
         if rewards is not None:
             self._src["reward"] = _reward_source(rewards[0], n, m, "reward")
             self._src["final"] = _reward_source(rewards[1], n, m, "final")
+        #: the final reward's gradient and Hessian compiled too (forward mode over the
+        #: recorded reverse-mode gradient), for the final value model
+        self.final_derivatives = rewards is not None and len(rewards) > 2
+        if self.final_derivatives:
+            self._src["final_derivs"] = _jacobian_source(rewards[2], n, m, "final_derivs")
         self._fns: dict[str, object] = {}
         self._jac_src: str | None = None
 
@@ -234,6 +240,18 @@ class StepKernels:
         self._fn("final")(_np(X.reshape(-1, self.n)), R)
         return torch.from_numpy(R).view(lead)
 
+    def final_reward_derivatives(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """X: (..., n) -> r (...), r_x (..., n), r_xx (..., n, n) (symmetrized) of the final
+        reward."""
+        lead, n = X.shape[:-1], self.n
+        P = math.prod(lead)
+        G, J = np.empty((P, n)), np.empty((P, n, n + self.m))
+        Xf = _np(X.reshape(-1, n))
+        self._fn("final_derivs")(Xf, np.zeros((P, self.m)), G, J)
+        H = torch.from_numpy(J[:, :, :n]).view(*lead, n, n)
+        return (self.final_reward(X), torch.from_numpy(G).view(*lead, n),
+                0.5 * (H + H.transpose(-1, -2)))
+
     def jacobians(self, X: Tensor, U: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """X: (..., n), U: (..., m) -> F (..., n), F_x (..., n, n), F_u (..., n, m)."""
         lead, n = X.shape[:-1], self.n
@@ -275,6 +293,12 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
                        scalar_program(lambda x, u: problem.final_reward(x), n, m, x0[0], u0[0]))
         except UnsupportedStepError:  # e.g. a per-problem target: the torch rewards serve
             rewards = None
+        if rewards is not None:
+            try:
+                rewards += (scalar_program(_final_gradient(problem), n, m, x0[0], u0[0],
+                                           derivatives=True),)
+            except UnsupportedStepError:
+                pass
         entry = StepKernels(problem.step, program, n, m, (x0[0].clone(), u0[0].clone()),
                             rewards)
         _remember(problem, entry)
@@ -284,6 +308,14 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
         _remember(problem, None)  # record again next time (the problem may have changed)
         return None
     return entry
+
+
+def _final_gradient(problem):
+    """One row's gradient of the final reward, (1, n) -> (1, n), by reverse mode (recorded by
+    :func:`scalar_program` as the ATen operations autograd runs)."""
+    def grad(x: Tensor, u: Tensor) -> Tensor:
+        return torch.func.grad(lambda z: problem.final_reward(z[None])[0])(x[0])[None]
+    return grad
 
 
 def _remember(problem, entry):
@@ -306,6 +338,10 @@ def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor) -> bool:
         if kernels.rewards:
             pairs += [(problem.reward(X, U), lambda: kernels.reward(X, U)),
                       (problem.final_reward(X), lambda: kernels.final_reward(X))]
+    if kernels.final_derivatives:
+        _, g, H = value_grad_hessian(problem.final_reward, X)
+        pairs += [(g, lambda: kernels.final_reward_derivatives(X)[1]),
+                  (H, lambda: kernels.final_reward_derivatives(X)[2])]
     for ref, compiled in pairs:
         try:
             got = compiled()
