@@ -1,3 +1,27 @@
 """Puts the repository root on ``sys.path`` (pytest's rootdir conftest), so that the tests
 import the ``experiments`` package however pytest is started (``pytest`` or
-``python -m pytest``)."""
+``python -m pytest``); and, before pytest-xdist starts its workers, compiles the numba
+kernels once into their on-disk cache (:mod:`tests.numba_warmup`), so that the workers load
+them instead of each compiling them again (docs/testing.md, "Compiled kernels").
+
+``RHDDP_TEST_WARMUP=0`` skips the warm-up."""
+
+from __future__ import annotations
+
+import os
+
+
+def pytest_configure(config) -> None:
+    """In the xdist controller only (``-n N`` with N ≥ 1; not in a worker, not in a
+    one-process run, whose kernels compile on first use all the same)."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    if config.option.collectonly or os.environ.get("RHDDP_TEST_WARMUP", "1") == "0":
+        return
+    from tests.numba_warmup import warm_up
+
+    seconds = warm_up(processes=config.option.numprocesses)
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_line(f"numba kernels compiled or loaded from their cache in "
+                            f"{seconds:.1f} s (tests/numba_warmup.py)")
