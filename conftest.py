@@ -20,8 +20,12 @@ def pytest_configure(config) -> None:
         return
     from tests.numba_warmup import warm_up
 
-    seconds = warm_up(processes=config.option.numprocesses)
+    try:
+        seconds = warm_up(processes=config.option.numprocesses)
+        line = (f"numba kernels compiled or loaded from their cache in {seconds:.1f} s "
+                "(tests/numba_warmup.py)")
+    except Exception as e:  # an optimisation only: the tests (test_*.py) check the kernels
+        line = f"numba warm-up failed ({e!r}): each worker compiles the kernels it calls"
     reporter = config.pluginmanager.get_plugin("terminalreporter")
     if reporter is not None:
-        reporter.write_line(f"numba kernels compiled or loaded from their cache in "
-                            f"{seconds:.1f} s (tests/numba_warmup.py)")
+        reporter.write_line(line)

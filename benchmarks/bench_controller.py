@@ -37,7 +37,7 @@ def controller_table(args: argparse.Namespace) -> list[str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--points", type=int, default=10_000, help="library points")
     ap.add_argument("--swimmers", type=int, default=1024, help="queries per control step")

@@ -359,7 +359,7 @@ def floor_table(runs: dict[str, list[dict]]) -> list[str]:
 
 def parser() -> argparse.ArgumentParser:
     """The command line of the module docstring."""
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--steps", type=int, default=220, help="warm steps of the episode")
     ap.add_argument("--jump", type=int, default=110, help="the step the target jumps at")

@@ -108,7 +108,7 @@ def model_check(d: int, steps: tuple[int, ...], jump: int) -> list[str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--at", type=int, nargs="+", default=list(STEPS),
                     help="the episode's warm steps whose re-solves are checked")

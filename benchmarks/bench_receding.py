@@ -117,7 +117,7 @@ def step_table(args: argparse.Namespace) -> list[str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
     ap.add_argument("--steps", type=int, default=100, help="warm steps timed per row")
     ap.add_argument("--q-models", nargs="+", default=["collocation", "derivatives"])

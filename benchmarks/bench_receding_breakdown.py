@@ -121,7 +121,7 @@ def breakdown(d: int, warmup: int, steps: int) -> list[str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--warmup", type=int, default=15, help="warm steps before the timed ones")
     ap.add_argument("--steps", type=int, default=40, help="warm steps timed")
