@@ -174,6 +174,29 @@ def test_model_matches_the_torch_second_order_model(d: int, substeps: int,
     torch.testing.assert_close(fast.finite_t, ref.finite_t)
 
 
+@pytest.mark.parametrize("coordinates", COORDS)
+@pytest.mark.parametrize(("d", "substeps"), CASES)
+def test_compiled_sweep_matches_the_torch_sweep(d: int, substeps: int, coordinates: str) -> None:
+    """The whole second-order sweep in one compiled loop (SecondOrderSweep) against the torch
+    loop over the same model's q_tilde: gains, value models, expected improvements, status."""
+    task = _task(d, coordinates, substeps)
+    X, U = _nominal(task, 6, seed=d + 1)
+    model = DerivativeModel(task, X, U, second_order=True)
+    n = task.state_dim
+    Vt_N = final_value(task, X[:, -1])
+    solved = 0
+    for mu in (torch.tensor([0.0, 0.0], dtype=DT), torch.tensor([1.0, 1e4], dtype=DT)):
+        fused = backward_sweep(model, Vt_N, mu, n)
+        loop = backward_sweep(model, Vt_N, mu, n, fused=False)
+        torch.testing.assert_close(fused.ok, loop.ok)
+        ok = loop.ok
+        solved += int(ok.sum())
+        for name in ("k", "K", "Vt", "dV1", "dV2") if bool(ok.any()) else ():
+            a, b = getattr(fused, name)[ok], getattr(loop, name)[ok]
+            assert float((a - b).abs().max()) <= 1e-10 * (1.0 + float(b.abs().max())), name
+    assert solved > 0
+
+
 def test_model_batch_operations_keep_the_nominal() -> None:
     """take / shifted / assign carry the nominal the hook is evaluated at."""
     task = _task(3, "internal")

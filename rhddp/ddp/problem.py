@@ -31,6 +31,7 @@ protocol                    method                                         used 
 :class:`CloudSamples`       ``cloud_samples(X, U, offsets) -> (dY, r)|None`` collocation model
 :class:`MovableTarget`      ``moved_target(aux, delta) -> shift``           carried models
 :class:`SecondOrderTerms`   ``step_second_order(x, u, lam) -> (F, F_x, F_u, lam.F_zz)`` full DDP
+:class:`SecondOrderSweep`   ``second_order_sweep(X, U, r_tilde, Vt_N, mu) -> sweep|None`` full DDP
 =========================== ============================================== ==================
 
 A hook that returns None declines for that call (e.g. a dtype its compiled code does not
@@ -178,6 +179,21 @@ class SecondOrderTerms(Protocol):
                           ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """x: (..., n), u: (..., m), lam: (..., n) -> F (..., n), F_x (..., n, n),
         F_u (..., n, m), ``λᵀ F_zz`` (..., n+m, n+m) (symmetric), ``z = [x, u]``."""
+        ...
+
+
+@runtime_checkable
+class SecondOrderSweep(Protocol):
+    """Full DDP's whole backward sweep run by the problem (compiled code): the equations of the
+    torch sweep over :class:`SecondOrderTerms` (docs/design.md §4), with ``V'_x`` of each step
+    at hand inside the problem's own loop."""
+
+    def second_order_sweep(self, X: Tensor, U: Tensor, r_tilde: Tensor, Vt_N: Tensor,
+                           mu: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor] | None:
+        """X: (B, N, n), U: (B, N, m) the nominal steps, r_tilde: (B, N, 1+n+m, 1+n+m) the
+        reward's homogeneous model, Vt_N: (B, 1+n, 1+n), mu: (B,) -> W (B, N, m, 1+n),
+        Vt_all (B, N+1, 1+n, 1+n), y0 (B, N, m), info (B,) as
+        :class:`rhddp.ddp.backward.FusedSweep`; None declines (the torch sweep runs)."""
         ...
 
 

@@ -77,3 +77,22 @@ def step_second_order(task: SwimmerTask, x: Tensor, u: Tensor, lam: Tensor
     F, F_z, H = (t.to(x.dtype) for t in (F, F_z, H))
     F_z = F_z.reshape(*batch, n, n + m)
     return F.reshape(*batch, n), F_z[..., :n], F_z[..., n:], H.reshape(*batch, n + m, n + m)
+
+
+def second_order_sweep(task: SwimmerTask, X: Tensor, U: Tensor, r_tilde: Tensor, Vt_N: Tensor,
+                       mu: Tensor):
+    """Full DDP's backward sweep in one compiled loop
+    (:class:`~rhddp.ddp.problem.SecondOrderSweep`; ``kernel_adjoint.second_order_sweep``):
+    ``X (B, N, n)``, ``U (B, N, m)`` the nominal steps, ``r_tilde (B, N, size, size)``,
+    ``Vt_N (B, 1+n, 1+n)``, ``mu (B,)`` -> ``(W, Vt_all, y0, info)`` tensors of ``Vt_N``'s
+    dtype, or None where the kernel does not apply (then the torch sweep runs)."""
+    from rhddp.swimmer import kernel_adjoint
+
+    kernel = _kernel(task.swimmer, X, U, r_tilde, Vt_N)
+    if kernel is None or X.shape[0] == 0 or X.shape[1] == 0:
+        return None
+    np_ = lambda t: t.detach().to(torch.float64).contiguous().numpy()  # noqa: E731
+    out = kernel_adjoint.second_order_sweep(kernel, np_(X), np_(U), np_(r_tilde), np_(Vt_N),
+                                            np_(mu), internal=task.coordinates == "internal")
+    W, Vt_all, y0, info = (torch.from_numpy(a) for a in out)
+    return W.to(Vt_N.dtype), Vt_all.to(Vt_N.dtype), y0.to(Vt_N.dtype), info

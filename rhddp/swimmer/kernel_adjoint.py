@@ -508,3 +508,27 @@ def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
     else:
         _hvp_batch(*args, _chunks(cols, threads))
     return F, Fz, 0.5 * (H + H.transpose(0, 2, 1))
+
+
+def second_order_sweep(kernel, X: np.ndarray, U: np.ndarray, r_tilde: np.ndarray,
+                       Vt_N: np.ndarray, mu: np.ndarray, *, internal: bool = False):
+    """Full DDP's backward sweep with the compiled second-order terms, in one compiled loop
+    (``kernel_adjoint_block._second_order_sweep``), for float64 numpy arrays: the nominal
+    steps ``X (B, N, n)``, ``U (B, N, m)``, the reward's ``r_tilde (B, N, size, size)``,
+    ``Vt_N (B, 1+n, 1+n)``, ``mu (B,)`` -> ``(W, Vt_all, y0, info)``
+    (:class:`rhddp.ddp.backward.FusedSweep`). One thread."""
+    from rhddp.swimmer.kernel_adjoint_block import _second_order_sweep
+
+    c = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    X, U, r_tilde, Vt_N, mu = c(X), c(U), c(r_tilde), c(Vt_N), c(mu)
+    B, N, n = X.shape
+    m = U.shape[2]
+    W = np.zeros((B, N, m, n + 1))
+    Vt_all = np.zeros((B, N + 1, n + 1, n + 1))
+    y0 = np.zeros((B, N, m))
+    info = np.zeros(B, dtype=np.int64)
+    _second_order_sweep(X, U, r_tilde, Vt_N, mu, kernel.params[np.float64],
+                        kernel.mu[np.float64], kernel.total_mass, kernel.sub_dt,
+                        kernel.substeps, internal, 1e-30, W, Vt_all, y0, info,
+                        _serial_work(kernel, m))
+    return W, Vt_all, y0, info

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from rhddp.ddp.backward_kernel import _factor
 from rhddp.swimmer.kernel import _BLOCK, _N_SCRATCH, _f_block, _nose_offset_block, _padded, sincos
 
 #: Rows of the adjoint scratch ``G``: 15 per link (those of ``kernel_adjoint._f_vjp``), then
@@ -464,3 +465,59 @@ def _hvp_blocked_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, 
         W = hvp_work(P.shape[1], m, substeps)
         _hvp_blocked_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H,
                            a, b, W)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _second_order_sweep(X, U, r_tilde, Vt_N, mu, P, mu_l, total_mass, dt, substeps, internal,
+                        h, W, Vt_all, y0, info, work):
+    """Full DDP's backward sweep in one loop (docs/design.md §4, eqs. 4-6): at each step ``k``
+    (from the last), ``λ = V'_x`` of every problem from the step after, ``F_z`` and ``λᵀ F_zz``
+    of all problems at once (:func:`_hvp_blocked_range`), ``Qt = r̃ + F̃ᵀ V' F̃ + [0, λᵀ F_zz]``
+    and the regularized factorization (``rhddp.ddp.backward_kernel._factor``).
+
+    X (B, N, n), U (B, N, m) the nominal steps, r_tilde (B, N, size, size), Vt_N (B, s1, s1),
+    mu (B,); writes W (B, N, m, s1), Vt_all (B, N+1, s1, s1), y0 (B, N, m) and info (B,) as
+    ``backward_kernel._sweep`` (0, or 1 + the step whose factorization failed; a failed
+    problem's later steps are left zero)."""
+    B, N, n = X.shape
+    m = U.shape[2]
+    s1 = n + 1
+    size = s1 + m
+    Xk = np.empty((B, n))
+    Uk = np.empty((B, m))
+    Lk = np.empty((B, n))
+    F = np.empty((B, n))
+    Fz = np.empty((B, n, n + m))
+    H = np.empty((B, n + m, n + m))
+    Ft = np.zeros((s1, size))
+    Ft[0, 0] = 1.0
+    Qt = np.empty(size * size)
+    L = np.empty((m, m))
+    Y = np.empty((m, s1))
+    for b in range(B):
+        info[b] = 0
+        Vt_all[b, N] = Vt_N[b]
+    for k in range(N - 1, -1, -1):
+        for b in range(B):
+            for i in range(n):
+                Xk[b, i] = X[b, k, i]
+                Lk[b, i] = Vt_all[b, k + 1, 1 + i, 0]
+            for i in range(m):
+                Uk[b, i] = U[b, k, i]
+        _hvp_blocked_range(Xk, Uk, Lk, P, mu_l, total_mass, dt, substeps, internal, h, F, Fz, H,
+                           0, B * (n + m - 2), work)
+        for b in range(B):
+            if info[b] != 0:
+                continue
+            for i in range(n):
+                for j in range(n + m):
+                    Ft[1 + i, 1 + j] = Fz[b, i, j]
+            Q = np.dot(Ft.T, np.dot(Vt_all[b, k + 1], Ft))
+            for i in range(size):
+                for j in range(size):
+                    Qt[i * size + j] = r_tilde[b, k, i, j] + Q[i, j]
+            for i in range(n + m):
+                for j in range(n + m):
+                    Qt[(1 + i) * size + 1 + j] += 0.5 * (H[b, i, j] + H[b, j, i])
+            if not _factor(Qt, size, s1, m, mu[b], L, Y, W[b, k], y0[b, k], Vt_all[b, k]):
+                info[b] = 1 + k

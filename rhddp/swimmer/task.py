@@ -245,3 +245,11 @@ class SwimmerTask:
         from rhddp.swimmer import hooks_second_order
 
         return hooks_second_order.step_second_order(self, x, u, lam)
+
+    def second_order_sweep(self, X: Tensor, U: Tensor, r_tilde: Tensor, Vt_N: Tensor,
+                           mu: Tensor):
+        """Full DDP's backward sweep in compiled code
+        (:class:`~rhddp.ddp.problem.SecondOrderSweep`), or None."""
+        from rhddp.swimmer import hooks_second_order
+
+        return hooks_second_order.second_order_sweep(self, X, U, r_tilde, Vt_N, mu)
