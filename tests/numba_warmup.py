@@ -51,6 +51,8 @@ def _swimmer(dtype) -> None:
         for q_model in ("collocation", "derivatives"):
             solve(task, task.initial_state(x), torch.zeros(B, 8, m, dtype=dtype),
                   DDPSettings(q_model=q_model, max_iterations=2))
+        if dtype == torch.float64:  # full DDP's compiled terms and sweep, both coordinates
+            _second_order(task, x, B, m)
     if dtype == torch.float64:  # receding horizon runs in float64 (internal coordinates)
         for q_model in ("collocation", "derivatives"):
             st = RecedingSettings()
@@ -61,6 +63,28 @@ def _swimmer(dtype) -> None:
             z = to_internal(sw, x, sw.nose(x) + torch.tensor([5.0, 1.0], dtype=dtype))
             for _ in range(2):
                 mpc(z)
+
+
+def _second_order(task, x, B: int, m: int) -> None:
+    """Full DDP on the swimmer's compiled adjoint (rhddp.swimmer.kernel_adjoint): the fused
+    sweep of a solve, the per-step terms and the per-sample reference passes."""
+    import torch
+
+    from rhddp.ddp import DDPSettings, solve
+    from rhddp.swimmer import SwimmerTask
+    from rhddp.swimmer import kernel_adjoint as ka
+
+    for coordinates in ("absolute", "internal"):
+        t = SwimmerTask(task.swimmer, task.target, coordinates=coordinates)
+        z = t.initial_state(x)
+        U = torch.zeros(B, 8, m, dtype=z.dtype)
+        solve(t, z, U, DDPSettings(q_model="derivatives", second_order=True, max_iterations=2))
+        t.step_second_order(z, U[:, 0], z)
+        if B == 1:
+            a = (z.numpy(), U[:, 0].numpy(), z.numpy())
+            ka.step_vjp(t.swimmer.kernel, *a, internal=coordinates == "internal")
+            ka.step_second_order(t.swimmer.kernel, *a, internal=coordinates == "internal",
+                                 blocked=False)
 
 
 def _envs() -> None:
