@@ -12,7 +12,8 @@ RK4-step equivalent that does not depend on the machine's speed), and the 10-lin
 throughput is printed beside them.
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_qmodel_cost.py
-        [--links 3 5 10] [--coordinates internal] [--repeats 5] [--solve] [--out FILE]
+        [--links 3 5 10] [--coordinates internal] [--repeats 5] [--solve]
+        [--torch-links 3] [--out FILE]
 """
 
 from __future__ import annotations
@@ -105,6 +106,33 @@ def cost_table(links, coordinates: str, repeats: int) -> list[str]:
     return lines
 
 
+class WithoutCompiledSecondOrder:
+    """The task without its second-order hooks: full DDP's torch ``F_zz`` (forward over
+    forward, ``DerivativeModel``'s fallback), the model ``second_order=True`` had before."""
+
+    def __init__(self, task: SwimmerTask):
+        self.task = task
+        self.state_dim, self.action_dim = task.state_dim, task.action_dim
+        for name in ("step", "reward", "final_reward", "step_jacobians", "reward_derivatives",
+                     "final_reward_derivatives", "open_loop_rollout", "policy_rollout"):
+            setattr(self, name, getattr(task, name))
+
+
+def torch_rows(links, coordinates: str) -> list[str]:
+    """Full DDP with torch's ``F_zz`` on the same problems (slow: only small link counts)."""
+    lines = ["", f"The same solves, full DDP with torch's F_zz ({coordinates} coordinates):", "",
+             "| links | full DDP (torch F_zz) |", "|---|---|"]
+    for d in links:
+        task, z0, U0 = problem(d, coordinates)
+        st = DDPSettings(q_model="derivatives", second_order=True, max_iterations=200)
+        t = time.thread_time()
+        r = solve(WithoutCompiledSecondOrder(task), z0, U0, st)
+        t = time.thread_time() - t
+        lines.append(f"| {d} | {int(r.iterations[0])}, {float(r.total_reward[0]):.4f}, {t:.2f} s |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def solve_table(links, coordinates: str) -> list[str]:
     """Iterations, objective and thread time to the solver's default tolerance, same start."""
     lines = [f"bench_ddp.py's problem ({coordinates} coordinates, from zero controls, at most 200 "
@@ -134,6 +162,8 @@ def main() -> None:
     ap.add_argument("--coordinates", default="internal", choices=("absolute", "internal"))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--solve", action="store_true", help="also the solves to the tolerance")
+    ap.add_argument("--torch-links", type=int, nargs="*", default=[],
+                    help="with --solve: also full DDP with torch's F_zz at these link counts")
     ap.add_argument("--out", default=None, help="write the tables here (markdown)")
     args = ap.parse_args()
     set_threads(1)
@@ -143,7 +173,9 @@ def main() -> None:
     print(head[0], flush=True)
     sections = [head, cost_table(args.links, args.coordinates, args.repeats)]
     if args.solve:
-        sections.append(solve_table(args.links, args.coordinates))
+        sections.append(solve_table(args.links, args.coordinates)
+                        + (torch_rows(args.torch_links, args.coordinates)
+                           if args.torch_links else []))
     report(sections, 1, args.out)
 
 
