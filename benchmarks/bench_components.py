@@ -57,7 +57,8 @@ def main() -> None:
     Uc = (U.unsqueeze(2) + cloud.offsets[:, n:]).reshape(-1, m)
 
     def generic(hook: str):
-        return mock.patch.object(SwimmerTask, hook, None)
+        # a hook that returns None declines (the solver's protocols): its torch path runs
+        return mock.patch.object(SwimmerTask, hook, lambda *a, **k: None)
 
     rows = [("internal step of the cloud", f"{len(Xc):,} states",
              median_time(lambda: sw.step_internal(Xc, Uc, check=False), r), None)]

@@ -39,7 +39,7 @@ def _second_order_model(part: str):
 
     class Model(DerivativeModel):
         @classmethod
-        def build(cls, problem, X, U, settings, context):
+        def build(cls, problem, X, U, settings, context, kernels=None):
             return cls(problem, X, U)
 
         def __init__(self, problem, X, U, *, second_order=False):

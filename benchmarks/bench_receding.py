@@ -31,6 +31,11 @@ from rhddp.settings import default_ddp
 from rhddp.swimmer import Swimmer, SwimmerTask, apply_limits, base_task, to_internal
 
 
+def _decline(*args, **kwargs) -> None:
+    """A compiled hook's stand-in that declines (the solver's protocols: None declines)."""
+    return None
+
+
 class _NoReuse(ModelCache):
     """Baseline: every re-solve builds its first model in full."""
 
@@ -53,9 +58,10 @@ def rh_step_times(d: int, steps: int, q_model: str, fast: bool = True,
     with contextlib.ExitStack() as stack:
         if not fast:
             mpc.cache = _NoReuse()
-            stack.enter_context(mock.patch.object(CollocationModel, "fused_sweep", None))
+            # a hook that returns None declines: the solver runs its torch path instead
+            stack.enter_context(mock.patch.object(CollocationModel, "fused_sweep", _decline))
             for hook in ("policy_rollout", "cloud_samples"):
-                stack.enter_context(mock.patch.object(SwimmerTask, hook, None))
+                stack.enter_context(mock.patch.object(SwimmerTask, hook, _decline))
         return _run(sw, mpc, x, tg, steps)
 
 
