@@ -68,8 +68,7 @@ def step_seconds(sw: Swimmer, internal: bool, repeats: int) -> float:
     rng = np.random.default_rng(0)
     X = 0.3 * rng.normal(size=(8192, n))
     U = rng.normal(size=(8192, sw.action_dim))
-    kernel = getattr(sw, "kernel", None) or sw._kernel
-    return thread_time(lambda: kernel.step(X, U, internal=internal), repeats) / X.shape[0]
+    return thread_time(lambda: sw.kernel.step(X, U, internal=internal), repeats) / X.shape[0]
 
 
 def backward_model_seconds(task: SwimmerTask, X: torch.Tensor, U: torch.Tensor,

@@ -83,7 +83,7 @@ class _WithoutSecondOrder:
 def test_reverse_pass_matches_autograd(d: int, substeps: int, coordinates: str) -> None:
     task = _task(d, coordinates, substeps)
     x, u, lam = _points(task, 6, seed=d)
-    zb, ub = ka.step_vjp(task.swimmer._kernel, x.numpy(), u.numpy(), lam.numpy(),
+    zb, ub = ka.step_vjp(task.swimmer.kernel, x.numpy(), u.numpy(), lam.numpy(),
                          internal=coordinates == "internal")
     xr, ur = x.clone().requires_grad_(), u.clone().requires_grad_()
     gx, gu = torch.autograd.grad((_torch_step(task)(xr, ur) * lam).sum(), (xr, ur))
@@ -126,8 +126,8 @@ def test_blocked_kernel_matches_the_per_sample_reference(d: int, substeps: int,
     for B in (1, 150):
         x, u, lam = (t.numpy() for t in _points(task, B, seed=B + d))
         kw = {"internal": coordinates == "internal"}
-        fast = ka.step_second_order(task.swimmer._kernel, x, u, lam, **kw)
-        ref = ka.step_second_order(task.swimmer._kernel, x, u, lam, blocked=False, **kw)
+        fast = ka.step_second_order(task.swimmer.kernel, x, u, lam, **kw)
+        ref = ka.step_second_order(task.swimmer.kernel, x, u, lam, blocked=False, **kw)
         for a, r in zip(fast, ref, strict=True):
             assert float(abs(a - r).max()) <= 1e-14 * float(abs(r).max())
 

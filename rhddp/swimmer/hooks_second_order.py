@@ -20,11 +20,9 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
 
 def _kernel(swimmer: Swimmer, *tensors: Tensor):
-    """The swimmer's compiled kernel if it may take these tensors, else None (the public handle
-    ``Swimmer.kernel`` / ``uses_kernel`` where the swimmer has it)."""
-    kernel = getattr(swimmer, "kernel", None) or getattr(swimmer, "_kernel", None)
-    uses = getattr(swimmer, "uses_kernel", None) or swimmer._use_kernel
-    return kernel if kernel is not None and uses(*tensors) else None
+    """The swimmer's compiled kernel (``Swimmer.kernel``) if it may take these tensors, else
+    None."""
+    return swimmer.kernel if swimmer.uses_kernel(*tensors) else None
 
 
 def _torch_terms(task: SwimmerTask, x: Tensor, u: Tensor, lam: Tensor
