@@ -170,3 +170,91 @@ def derivative_sweep(r_tilde, F_tilde, Vt_N, mu):
     _derivative_sweep(np.ascontiguousarray(r_tilde), np.ascontiguousarray(F_tilde),
                       np.ascontiguousarray(Vt_N), np.ascontiguousarray(mu), W, Vt_all, y0, info)
     return W, Vt_all, y0, info
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _row_ok(info, W, Vt_all, b):
+    """Row b's sweep succeeded: its factorizations and every entry of W, Vt_all finite."""
+    if info[b] != 0:
+        return False
+    for v in W[b].ravel():
+        if not np.isfinite(v):
+            return False
+    for v in Vt_all[b].ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _grow(b, mu, delta, fallback, growth, mu_min, mu_max, limit):
+    """``increase_regularization`` of :mod:`rhddp.ddp.solver` for row b; False once
+    ``mu > mu_max`` (the row stops with REGULARIZATION_LIMIT)."""
+    d = max(delta[b] * growth, growth)
+    m = max(mu[b] * d, mu_min)
+    if fallback.shape[0] > 0:
+        m = max(m, fallback[b])
+    mu[b], delta[b] = m, d
+    if m > mu_max:
+        limit[b] = True
+        return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _regularized_collocation(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, delta, running,
+                             fallback, growth, mu_min, mu_max, W, Vt_all, y0, info, limit):
+    for b in range(dY.shape[0]):
+        s = slice(b, b + 1)
+        _sweep(dY[s], dr[s], r[s], rows, weights, P, use_gather, Vt_N[s], mu[s], W[s],
+               Vt_all[s], y0[s], info[s])
+        while running[b] and not _row_ok(info, W, Vt_all, b):
+            if not _grow(b, mu, delta, fallback, growth, mu_min, mu_max, limit):
+                break
+            _sweep(dY[s], dr[s], r[s], rows, weights, P, use_gather, Vt_N[s], mu[s], W[s],
+                   Vt_all[s], y0[s], info[s])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _regularized_derivative(r_tilde, F_tilde, Vt_N, mu, delta, running, fallback, growth,
+                            mu_min, mu_max, W, Vt_all, y0, info, limit):
+    for b in range(F_tilde.shape[0]):
+        s = slice(b, b + 1)
+        _derivative_sweep(r_tilde[s], F_tilde[s], Vt_N[s], mu[s], W[s], Vt_all[s], y0[s],
+                          info[s])
+        while running[b] and not _row_ok(info, W, Vt_all, b):
+            if not _grow(b, mu, delta, fallback, growth, mu_min, mu_max, limit):
+                break
+            _derivative_sweep(r_tilde[s], F_tilde[s], Vt_N[s], mu[s], W[s], Vt_all[s], y0[s],
+                              info[s])
+
+
+def regularized_sweep(kind, data, m, Vt_N, mu, delta, running, fallback, growth, mu_min,
+                      mu_max):
+    """Rule 2 of :func:`rhddp.ddp.solve` in one compiled loop: each problem's sweep, repeated
+    with a larger ``mu`` (the solver's ``increase_regularization``) while it fails, for the
+    running problems (B,) bool. ``kind``: ``"collocation"`` with ``data = (dY, dr, r,
+    fit_gather, P)`` (as :func:`collocation_sweep`) or ``"derivatives"`` with ``data =
+    (r_tilde, F_tilde)``; m: action dimension; float64 numpy arrays. Returns (W, Vt_all, y0,
+    info, mu, delta, limit): the sweep, the updated (B,) mu and delta, and limit (B,) bool,
+    the problems pushed past ``mu_max``."""
+    B, s1 = Vt_N.shape[0], Vt_N.shape[-1]
+    mu, delta = np.array(mu, dtype=np.float64), np.array(delta, dtype=np.float64)
+    fb = np.zeros(0) if fallback is None else np.ascontiguousarray(fallback, dtype=np.float64)
+    limit, info = np.zeros(B, dtype=np.bool_), np.zeros(B, dtype=np.int64)
+    running, Vt_N = np.ascontiguousarray(running, dtype=np.bool_), np.ascontiguousarray(Vt_N)
+    rule = (float(growth), float(mu_min), float(mu_max))
+    N = data[0].shape[1]
+    W, Vt_all, y0 = np.zeros((B, N, m, s1)), np.zeros((B, N + 1, s1, s1)), np.zeros((B, N, m))
+    if kind == "collocation":
+        dY, dr, r, fit_gather, P = data
+        use_gather = fit_gather is not None
+        rows, weights = fit_gather if use_gather else (np.zeros((1, 1), np.int64), np.zeros((1, 1)))
+        P = np.zeros((1, 1)) if use_gather else P
+        _regularized_collocation(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, delta,
+                                 running, fb, *rule, W, Vt_all, y0, info, limit)
+    else:
+        r_tilde, F_tilde = (np.ascontiguousarray(a) for a in data)
+        _regularized_derivative(r_tilde, F_tilde, Vt_N, mu, delta, running, fb, *rule, W,
+                                Vt_all, y0, info, limit)
+    return W, Vt_all, y0, info, mu, delta, limit

@@ -262,6 +262,15 @@ class DerivativeModel(_Batched):
         if self.F_zz is not None:
             self.finite_t &= _finite_steps(self.F_zz)
 
+    def sweep_data(self) -> tuple | None:
+        """For the solver's compiled rule 2 (:func:`rhddp.ddp.backward_kernel.
+        regularized_sweep`): ("derivatives", (r_tilde, F_tilde), m) as numpy, or None."""
+        if not self.compiled or self.F_zz is not None:
+            return None
+        np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
+        m = self.r_tilde.shape[-1] - self.F_tilde.shape[-2]
+        return "derivatives", (np_(self.r_tilde), np_(self.F_tilde)), m
+
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
         """The Gauss-Newton backward sweep in one compiled loop
         (:func:`rhddp.ddp.backward_kernel.derivative_sweep`) for a model built with the step
@@ -467,6 +476,7 @@ class CollocationModel(_Batched):
     _batched = ("r", "dr", "dY", "rot", "finite_t")
     _timed = _batched
     rot: Tensor | None = None
+    compiled: bool = False  # built with the step kernels: rule 2 is compiled too
 
     @classmethod
     def context(cls, n: int, m: int, settings: DDPSettings, dtype, device) -> CollocationCloud:
@@ -500,6 +510,7 @@ class CollocationModel(_Batched):
             # form.
             self.dY = torch.cat([torch.ones_like(rc).unsqueeze(-1),
                                  Fc - X[:, 1:].unsqueeze(2)], -1)
+        self.compiled = kernels is not None  # built on the generic compiled path
         compiled = kernels is not None and kernels.rewards  # the same reward as the cloud's
         self.r = (kernels.reward if compiled else problem.reward)(Xk, U)  # (B, N), for Q_0
         self.dr = rc - self.r.unsqueeze(-1)
@@ -528,6 +539,18 @@ class CollocationModel(_Batched):
         out.dr = problem.cloud_rewards(X, U, self.cloud.offsets) - out.r.unsqueeze(-1)
         out.finite_t = _finite_steps(out.dY) & _finite_steps(out.dr)
         return out
+
+    def sweep_data(self) -> tuple | None:
+        """For the solver's compiled rule 2 (:func:`rhddp.ddp.backward_kernel.
+        regularized_sweep`): ("collocation", (dY, dr, r, gather, P), m) as numpy, or None."""
+        if not self.compiled or self.dY.dtype != torch.float64:
+            return None
+        np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
+        cloud = self.cloud
+        gather = None if cloud.gather is None else (np_(cloud.gather[0]), np_(cloud.gather[1]))
+        P = None if cloud.gather is not None else np_(cloud.P)
+        m = cloud.size - self.dY.shape[-1]
+        return "collocation", (np_(self.dY), np_(self.dr), np_(self.r), gather, P), m
 
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
         """The backward sweep in one compiled loop (:mod:`rhddp.ddp.backward_kernel`) for CPU

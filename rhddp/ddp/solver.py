@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-from rhddp.ddp.backward import Sweep, backward_sweep
+from rhddp.ddp.backward import Sweep, _finish, backward_sweep
 from rhddp.ddp.cache import ModelCache
 from rhddp.ddp.forward import line_search, rollout
 from rhddp.ddp.problem import Problem, take_problems
@@ -183,23 +183,44 @@ def regularized_sweep(s: Iterate, problem: Problem, st: DDPSettings) -> Sweep:
         s.Vt_N, s.final_moved = final_value(problem, s.X[:, -1], s.kernels), False
     Vt_N = s.Vt_N
     s.stop(~torch.isfinite(Vt_N).flatten(1).all(1), DDPStatus.NON_FINITE)
-    sweep = backward_sweep(s.model, Vt_N, s.mu, n)
-    fail = s.running & ~sweep.ok
-    while bool(fail.any()):
-        increase_regularization(s, fail, st)
-        fail &= s.running
-        if not bool(fail.any()):
-            break
-        idx = fail.nonzero().squeeze(1)
-        sub = backward_sweep(s.model.take(idx), Vt_N[idx], s.mu[idx], n)
-        sweep.assign(idx, sub)
-        fail[idx] = ~sub.ok
+    data = s.model.sweep_data() if getattr(s.model, "compiled", False) else None
+    if data is not None:  # the generic compiled path: the whole rule in one numba loop
+        sweep = _compiled_sweep(s, st, Vt_N, data)
+    else:
+        sweep = backward_sweep(s.model, Vt_N, s.mu, n)
+        fail = s.running & ~sweep.ok
+        while bool(fail.any()):
+            increase_regularization(s, fail, st)
+            fail &= s.running
+            if not bool(fail.any()):
+                break
+            idx = fail.nonzero().squeeze(1)
+            sub = backward_sweep(s.model.take(idx), Vt_N[idx], s.mu[idx], n)
+            sweep.assign(idx, sub)
+            fail[idx] = ~sub.ok
     r3 = s.running[:, None, None]
     s.k = torch.where(r3, sweep.k, s.k)
     s.K = torch.where(r3[..., None], sweep.K, s.K)
     s.Vt = torch.where(r3[..., None], sweep.Vt, s.Vt)
     s.dV_full = torch.where(s.running, sweep.dV1 + 0.5 * sweep.dV2, s.dV_full)
     return sweep
+
+
+def _compiled_sweep(s: Iterate, st: DDPSettings, Vt_N: Tensor, data: tuple) -> Sweep:
+    """Rule 2 for a model built with the step kernels: the sweeps and their regularization
+    increases (:func:`increase_regularization`'s formula, row by row) in one compiled loop
+    (:func:`rhddp.ddp.backward_kernel.regularized_sweep`); the same numbers for every problem
+    still running afterwards."""
+    from rhddp.ddp.backward_kernel import regularized_sweep as compiled
+
+    kind, arrays, m = data
+    np_ = lambda t: None if t is None else t.detach().contiguous().numpy()  # noqa: E731
+    W, Vt_all, y0, info, mu, delta, limit = (torch.from_numpy(a) for a in compiled(
+        kind, arrays, m, np_(Vt_N), np_(s.mu), np_(s.delta), np_(s.running),
+        np_(s.mu_fallback), st.mu_growth, st.mu_min, st.mu_max))
+    s.mu, s.delta = mu, delta
+    s.stop(limit, DDPStatus.REGULARIZATION_LIMIT)
+    return _finish(W, Vt_all, y0, info == 0, mu)
 
 
 def converged(s: Iterate, sweep: Sweep, st: DDPSettings) -> Tensor:

@@ -281,6 +281,7 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
         entry = _BY_PROBLEM.get(problem)
     except TypeError:  # not hashable / weak-referenceable: no memory between solves
         entry = None
+    recorded = entry is None
     if entry is None:
         if torch_ops(problem.step, x0[:1], u0[:1]) < MIN_TORCH_OPS:
             return _remember(problem, False)
@@ -304,7 +305,7 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
         _remember(problem, entry)
     if entry is False:
         return None
-    if not _agrees(problem, entry, x0, u0):
+    if not _agrees(problem, entry, x0, u0, full=recorded):
         _remember(problem, None)  # record again next time (the problem may have changed)
         return None
     return entry
@@ -324,9 +325,10 @@ def _remember(problem, entry):
     return None if entry is False else entry
 
 
-def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor) -> bool:
-    """The compiled step equals ``problem.step`` to rounding at the solve's initial rows and at
-    a spread of points around them."""
+def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor, full: bool = True) -> bool:
+    """The compiled step (and rewards) equal the problem's to rounding at the solve's initial
+    rows and at a spread of points around them; ``full``: the final reward's derivatives too
+    (once, when recorded: they come from the same recorded function)."""
     g = torch.Generator().manual_seed(0)
     dx = torch.randn(3, *x0.shape, generator=g, dtype=x0.dtype)
     du = torch.randn(3, *u0.shape, generator=g, dtype=u0.dtype)
@@ -338,7 +340,7 @@ def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor) -> bool:
         if kernels.rewards:
             pairs += [(problem.reward(X, U), lambda: kernels.reward(X, U)),
                       (problem.final_reward(X), lambda: kernels.final_reward(X))]
-    if kernels.final_derivatives:
+    if full and kernels.final_derivatives:
         _, g, H = value_grad_hessian(problem.final_reward, X)
         pairs += [(g, lambda: kernels.final_reward_derivatives(X)[1]),
                   (H, lambda: kernels.final_reward_derivatives(X)[2])]
