@@ -28,10 +28,15 @@ so a problem whose constants changed is recorded again). :func:`disabled` turns 
 from __future__ import annotations
 
 import contextlib
+import getpass
 import hashlib
+import importlib.util
 import math
+import os
+import tempfile
 import weakref
 from collections.abc import Iterator
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -156,13 +161,45 @@ def _jacobian_source(p: ScalarProgram, n: int, m: int, name: str = "jacobians") 
             + "".join(f"        {line}\n" for line in p.lines) + out)
 
 
+def cache_dir() -> Path:
+    """Where the generated kernels' sources (and numba's cache of their machine code) are
+    kept between processes: ``$RHDDP_KERNEL_CACHE``, else ``rhddp_kernels_<user>`` in the
+    temporary directory. A file is named by the hash of its source, so it never goes stale."""
+    env = os.environ.get("RHDDP_KERNEL_CACHE")
+    if env:
+        return Path(env)
+    try:
+        user = getpass.getuser()
+    except Exception:  # noqa: BLE001 - no login name: the uid will do
+        user = str(os.getuid()) if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"rhddp_kernels_{user}"
+
+
 def _compile(source: str, name: str):
+    """The numba function ``name`` defined by ``source``, compiled once per source: in this
+    process (a dict) and across processes (numba's file cache beside a source file)."""
     key = hashlib.sha1(source.encode()).hexdigest()
     entry = _KERNELS.get(key)
     if entry is None:
-        scope: dict[str, object] = {"math": math, "np": np}
-        exec(compile(source, f"<rhddp step kernel {name} {key[:8]}>", "exec"), scope)  # noqa: S102
-        entry = _KERNELS[key] = {"fn": numba.njit(nogil=True, error_model="numpy")(scope[name])}
+        header = ("import math\nimport numba\nimport numpy as np\n\n\n"
+                  "@numba.njit(cache=True, nogil=True, error_model=\"numpy\")\n")
+        try:
+            folder = cache_dir()
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / f"k_{name}_{key[:16]}.py"
+            if not path.exists():
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(header + source)
+                os.replace(tmp, path)  # atomic: concurrent processes write the same text
+            spec = importlib.util.spec_from_file_location(path.stem, path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            fn = getattr(module, name)
+        except OSError:  # no writable cache: compile in memory
+            scope: dict[str, object] = {"math": math, "np": np}
+            exec(compile(source, f"<rhddp step kernel {name} {key[:8]}>", "exec"), scope)  # noqa: S102
+            fn = numba.njit(nogil=True, error_model="numpy")(scope[name])
+        entry = _KERNELS[key] = {"fn": fn}
         if len(_KERNELS) > 256:
             _KERNELS.pop(next(iter(_KERNELS)))
     return entry["fn"]
