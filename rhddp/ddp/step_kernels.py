@@ -33,6 +33,7 @@ import hashlib
 import importlib.util
 import math
 import os
+import sys
 import tempfile
 import weakref
 from collections.abc import Iterator
@@ -175,15 +176,17 @@ def cache_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"rhddp_kernels_{user}"
 
 
-def _compile(source: str, name: str):
+def _compile(source: str, name: str, in_memory: bool = False):
     """The numba function ``name`` defined by ``source``, compiled once per source: in this
     process (a dict) and across processes (numba's file cache beside a source file)."""
-    key = hashlib.sha1(source.encode()).hexdigest()
+    key = hashlib.sha1(source.encode()).hexdigest() + ("m" if in_memory else "")
     entry = _KERNELS.get(key)
     if entry is None:
         header = ("import math\nimport numba\nimport numpy as np\n\n\n"
                   "@numba.njit(cache=True, nogil=True, error_model=\"numpy\")\n")
         try:
+            if in_memory:
+                raise OSError("in memory")
             folder = cache_dir()
             folder.mkdir(parents=True, exist_ok=True)
             path = folder / f"k_{name}_{key[:16]}.py"
@@ -193,6 +196,8 @@ def _compile(source: str, name: str):
                 os.replace(tmp, path)  # atomic: concurrent processes write the same text
             spec = importlib.util.spec_from_file_location(path.stem, path)
             module = importlib.util.module_from_spec(spec)
+            # registered, so that numba's cache records and finds the module by its name
+            sys.modules[path.stem] = module
             spec.loader.exec_module(module)
             fn = getattr(module, name)
         except OSError:  # no writable cache: compile in memory
@@ -227,6 +232,7 @@ class StepKernels:
             self._src["final_derivs"] = _jacobian_source(rewards[2], n, m, "final_derivs")
         self._fns: dict[str, object] = {}
         self._jac_src: str | None = None
+        self.in_memory = False  # True: compiled without numba's file cache
 
     def _fn(self, name: str):
         fn = self._fns.get(name)
@@ -235,9 +241,9 @@ class StepKernels:
                 if self._jac_src is None:
                     p = scalar_program(self._step_fn, self.n, self.m, *self._at, derivatives=True)
                     self._jac_src = _jacobian_source(p, self.n, self.m)
-                fn = _compile(self._jac_src, name)
+                fn = _compile(self._jac_src, name, self.in_memory)
             else:
-                fn = _compile(self._src[name], name)
+                fn = _compile(self._src[name], name, self.in_memory)
             self._fns[name] = fn
         return fn
 
@@ -342,7 +348,11 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
         _remember(problem, entry)
     if entry is False:
         return None
-    if not _agrees(problem, entry, x0, u0, full=recorded):
+    agrees = _agrees(problem, entry, x0, u0, full=recorded)
+    if agrees is None and not entry.in_memory:  # a kernel that did not load: compile afresh
+        entry.in_memory, entry._fns = True, {}
+        agrees = _agrees(problem, entry, x0, u0, full=True)
+    if not agrees:
         _remember(problem, None)  # record again next time (the problem may have changed)
         return None
     return entry
@@ -362,10 +372,12 @@ def _remember(problem, entry):
     return None if entry is False else entry
 
 
-def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor, full: bool = True) -> bool:
+def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor,
+            full: bool = True) -> bool | None:
     """The compiled step (and rewards) equal the problem's to rounding at the solve's initial
     rows and at a spread of points around them; ``full``: the final reward's derivatives too
-    (once, when recorded: they come from the same recorded function)."""
+    (once, when recorded: they come from the same recorded function). None: a kernel failed
+    to run."""
     g = torch.Generator().manual_seed(0)
     dx = torch.randn(3, *x0.shape, generator=g, dtype=x0.dtype)
     du = torch.randn(3, *u0.shape, generator=g, dtype=u0.dtype)
@@ -385,7 +397,7 @@ def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor, full: bool = 
         try:
             got = compiled()
         except Exception:  # noqa: BLE001 - a kernel that cannot run is not used
-            return False
+            return None
         ok_ref = torch.isfinite(ref)
         if got.shape != ref.shape or not bool((ok_ref == torch.isfinite(got)).all()):
             return False
