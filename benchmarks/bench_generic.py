@@ -6,7 +6,9 @@ A plain :class:`rhddp.ddp.problem.Problem` with no compiled hooks
 :func:`rhddp.ddp.solve` with each Q-model (docs/performance.md, "Solver: generic path").
 Reports per Q-model the iterations, the worst final angle from the upright, the wall time
 (median of ``--repeats`` solves after one warm-up solve, whose time, compilation included,
-is reported as ``first``) and the time per iteration.
+is reported as ``first``) and the time per iteration. Each solver runs in its own worker
+process, and the timed solves are interleaved (every repeat runs each solver once), so that
+the machine's load falls alike on all of them.
 
 ``--baseline REV`` also runs the same problem on the solver of git revision REV (checked
 out with ``git worktree add`` into a temporary folder, this tree's ``rhddp/cartpole`` copied
@@ -34,10 +36,8 @@ ROOT = Path(__file__).resolve().parents[1]
 Q_MODELS = ("collocation", "derivatives")
 
 
-def measure(q_model: str, iterations: int, repeats: int, eager: bool) -> dict:
-    """Solve the swing-up ``1 + repeats`` times with ``q_model``; the numbers of the last."""
-    import contextlib
-
+def _setup(eager: bool):
+    """The problem, its start and a function solving it with a Q-model (a closure)."""
     import torch
 
     from rhddp.cartpole import CartPoleSwingUp, angle_error, hanging
@@ -48,47 +48,73 @@ def measure(q_model: str, iterations: int, repeats: int, eager: bool) -> dict:
     x0 = hanging(B)
     g = torch.Generator().manual_seed(0)
     U0 = 0.1 * torch.randn(B, N, 1, generator=g, dtype=torch.float64)
-    settings = DDPSettings(q_model=q_model, max_iterations=iterations)
-    off = contextlib.nullcontext()
-    if eager:
-        from rhddp.ddp.step_kernels import disabled
 
-        off = disabled()
-    times = []
-    with off:
-        for _ in range(1 + repeats):
+    def run(q_model: str, iterations: int) -> dict:
+        import contextlib
+
+        off = contextlib.nullcontext()
+        if eager:
+            from rhddp.ddp.step_kernels import disabled
+
+            off = disabled()
+        settings = DDPSettings(q_model=q_model, max_iterations=iterations)
+        with off:
             t = time.perf_counter()
             res = solve(problem, x0, U0, settings)
-            times.append(time.perf_counter() - t)
-    its = int(res.iterations.max())
-    wall = statistics.median(times[1:]) if repeats else times[0]
-    return {
-        "q_model": q_model, "first_s": times[0], "wall_s": wall, "times_s": times[1:],
-        "iterations": its, "iterations_each": res.iterations.tolist(),
-        "ms_per_iteration": 1e3 * wall / max(its, 1),
-        "angle_error_rad": float(angle_error(res.X[:, -1, 1]).max()),
-        "status": [s.name for s in res.status],
-        "total_reward": res.total_reward.tolist(),
-    }
+            wall = time.perf_counter() - t
+        return {"q_model": q_model, "wall_s": wall, "iterations": int(res.iterations.max()),
+                "iterations_each": res.iterations.tolist(),
+                "angle_error_rad": float(angle_error(res.X[:, -1, 1]).max()),
+                "status": [s.name for s in res.status],
+                "total_reward": res.total_reward.tolist()}
+
+    return run
 
 
-def worker(args) -> None:
-    out = [measure(q, args.iterations, args.repeats, args.eager_worker) for q in args.q_models]
-    print(json.dumps(out))
+def serve(args) -> None:
+    """A worker: one warm-up solve per Q-model (its time reported as ``first``), then one
+    timed solve per Q-model name read from stdin, each answered with a JSON line."""
+    run = _setup(args.eager_worker)
+    first = {q: run(q, args.iterations)["wall_s"] for q in args.q_models}
+    print(json.dumps(first), flush=True)
+    for line in sys.stdin:
+        print(json.dumps(run(line.strip(), args.iterations)), flush=True)
 
 
-def _subprocess_run(tree: Path, args, eager: bool = False) -> list[dict]:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker",
-           "--iterations", str(args.iterations), "--repeats", str(args.repeats),
-           "--q-models", *args.q_models]
-    if eager:
-        cmd.append("--eager-worker")
-    env = dict(os.environ, PYTHONPATH=str(tree), TQDM_DISABLE="1")
-    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    done = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"run in {tree} failed:\n{done.stderr[-4000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+class _Worker:
+    def __init__(self, tree: Path, args, eager: bool = False) -> None:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker",
+               "--iterations", str(args.iterations), "--q-models", *args.q_models]
+        if eager:
+            cmd.append("--eager-worker")
+        env = dict(os.environ, PYTHONPATH=str(tree), TQDM_DISABLE="1")
+        env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        self.proc = subprocess.Popen(cmd, cwd=tree, env=env, stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        self.first = self._answer()
+
+    def _answer(self):
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker {self.proc.args} failed (exit {self.proc.wait()})")
+        return json.loads(line)
+
+    def solve(self, q_model: str) -> dict:
+        self.proc.stdin.write(q_model + "\n")
+        self.proc.stdin.flush()
+        return self._answer()
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def _summary(first: dict, runs: list[dict], q_model: str) -> dict:
+    mine = [r for r in runs if r["q_model"] == q_model]
+    wall = statistics.median(r["wall_s"] for r in mine)
+    last = mine[-1]
+    return {**last, "first_s": first[q_model], "times_s": [r["wall_s"] for r in mine],
+            "wall_s": wall, "ms_per_iteration": 1e3 * wall / max(last["iterations"], 1)}
 
 
 def _baseline_tree(rev: str, where: Path) -> Path:
@@ -117,7 +143,8 @@ def _table(rows: dict[str, list[dict]]) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--iterations", type=int, default=200, help="max DDP iterations")
-    ap.add_argument("--repeats", type=int, default=3, help="timed solves after a warm-up")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timed solves per solver after a warm-up, interleaved")
     ap.add_argument("--q-models", nargs="+", default=list(Q_MODELS), choices=Q_MODELS)
     ap.add_argument("--baseline", metavar="REV", help="also run git revision REV's solver")
     ap.add_argument("--eager", action="store_true",
@@ -127,20 +154,31 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eager-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        worker(args)
+        serve(args)
         return
-    rows = {"this tree": _subprocess_run(ROOT, args)}
-    if args.eager:
-        rows["this, eager"] = _subprocess_run(ROOT, args, eager=True)
     tmp = None
+    workers: dict[str, _Worker] = {}
     try:
+        workers["this tree"] = _Worker(ROOT, args)
+        if args.eager:
+            workers["this, eager"] = _Worker(ROOT, args, eager=True)
         if args.baseline:
             tmp = Path(tempfile.mkdtemp(prefix="bench_generic_"))
             tree = _baseline_tree(args.baseline, tmp)
             rev = subprocess.run(["git", "rev-parse", "--short", args.baseline], cwd=ROOT,
                                  capture_output=True, text=True, check=True).stdout.strip()
-            rows[f"base {rev}"] = _subprocess_run(tree, args)
+            workers[f"base {rev}"] = _Worker(tree, args)
+        # interleaved: every repeat runs each solver once, so all see the same machine load
+        runs: dict[str, list[dict]] = {name: [] for name in workers}
+        for _ in range(args.repeats):
+            for q in args.q_models:
+                for name, w in workers.items():
+                    runs[name].append(w.solve(q))
+        rows = {name: [_summary(w.first, runs[name], q) for q in args.q_models]
+                for name, w in workers.items()}
     finally:
+        for w in workers.values():
+            w.close()
         if tmp is not None:
             subprocess.run(["git", "worktree", "remove", "--force", str(tmp / "baseline")],
                            cwd=ROOT, check=False, capture_output=True)
