@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import os
 
+import pytest
 
+
+@pytest.hookimpl(trylast=True)  # after the terminal reporter is registered, to report to it
 def pytest_configure(config) -> None:
     """In the xdist controller only (``-n N`` with N ≥ 1; not in a worker, not in a
     one-process run, whose kernels compile on first use all the same)."""
