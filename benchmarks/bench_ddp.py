@@ -1,4 +1,4 @@
-"""Benchmark of rhddp.ddp.solve on the swimmer against the peers of issue 3.
+"""Benchmark of rhddp.ddp.solve on the swimmer against other solvers.
 
 Task: a straight d-link swimmer at rest, a target 5 m from its nose (problem b of a batch
 at angle 2 + 2 pi b / B), N = 40, dt = 0.05, from zero controls, absolute coordinates.

@@ -1,4 +1,4 @@
-"""Benchmarks of the Gymnasium environment ``rhddp/Swimmer-v0`` (issue 8).
+"""Benchmarks of the Gymnasium environment ``rhddp/Swimmer-v0``.
 
 (a) Throughput: environment steps per second of the batched ``SwimmerVectorEnv``
     (``make_vec(..., vectorization_mode="vector_entry_point")``) against Gymnasium's

@@ -1,4 +1,4 @@
-"""Frame budget of the real-time interaction (issue 7): control + draw time per frame.
+"""Frame budget of the real-time interaction: control + draw time per frame.
 
 For each link count and controller mode, a scripted user drags the target to a new place
 every ``--drag-every`` frames (press, a few motion events, release) while the session runs

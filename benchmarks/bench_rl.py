@@ -1,4 +1,4 @@
-"""RL reference scores on ``rhddp/Swimmer-v0`` (issue 16): Stable-Baselines3 PPO and SAC.
+"""RL reference scores on ``rhddp/Swimmer-v0``: Stable-Baselines3 PPO and SAC.
 
 Each algorithm trains for a fixed budget of environment steps (``BUDGET``) at 3 and 5 links,
 3 seeds, through SB3's standard API on the single env, and is evaluated on the episodes of

@@ -1,4 +1,4 @@
-"""Fault and bad-input campaign of the pipeline (issue 15): nothing lost, nothing corrupt.
+"""Fault and bad-input campaign of the pipeline: nothing lost, nothing corrupt.
 
 Three parts, all on ``experiment=tiny`` runs in a scratch directory:
 
