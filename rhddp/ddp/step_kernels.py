@@ -91,10 +91,6 @@ def torch_ops(step, x: Tensor, u: Tensor) -> int:
     return count.calls
 
 
-def _names(prefix: str, k: int) -> list[str]:
-    return [f"{prefix}{i}" for i in range(k)]
-
-
 def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
     """The four kernels' source code around the program's statements."""
     def body(indent: str) -> str:
@@ -104,7 +100,6 @@ def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
         tmp = "".join(f"{indent}n{i} = {f}\n" for i, f in enumerate(p.F))
         return tmp + "".join(f"{indent}x{i} = n{i}\n" for i in range(n))
 
-    xs, us = _names("x", n), _names("u", m)
     load_x = lambda src, ind: "".join(f"{ind}x{i} = {src}{i}]\n" for i in range(n))  # noqa: E731
     store_x = lambda dst, ind: "".join(f"{ind}{dst}{i}] = x{i}\n" for i in range(n))  # noqa: E731
     src = {}
@@ -137,7 +132,6 @@ def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
         "    for r in range(X.shape[0]):\n" + load + body("        ")
         + "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
     )
-    del xs, us
     return src
 
 
@@ -326,7 +320,11 @@ def step_kernels(problem, x0: Tensor, U0: Tensor) -> StepKernels | None:
         entry = None
     recorded = entry is None
     if entry is None:
-        if torch_ops(problem.step, x0[:1], u0[:1]) < MIN_TORCH_OPS:
+        try:
+            few = torch_ops(problem.step, x0[:1], u0[:1]) < MIN_TORCH_OPS
+        except Exception:  # noqa: BLE001 - e.g. a per-problem parameter needs all B rows
+            few = True
+        if few:
             return _remember(problem, False)
         try:
             program = scalar_program(problem.step, n, m, x0[0], u0[0])
