@@ -123,6 +123,14 @@ def test_where_the_solver_keeps_its_torch_loops():
 
     assert step_kernels(Hooked(), x0, U) is None
 
+    class PerProblemStep(CartPoleSwingUp):  # a (B, n) parameter in the step: not one row's
+        drift = torch.tensor([[0.0, 0.0, 0.1, 0.0], [0.0, 0.0, -0.1, 0.0]], dtype=D)
+
+        def step(self, x, u):
+            return super().step(x, u) + self.drift.view(-1, *([1] * (x.dim() - 2)), 4)
+
+    assert step_kernels(PerProblemStep(), x0, U) is None
+
 
 def test_changed_constants_are_recorded_again():
     problem = CartPoleSwingUp(dt=0.05)
