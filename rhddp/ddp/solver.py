@@ -80,7 +80,7 @@ class Iterate:
 
     def stop(self, mask: Tensor, status: DDPStatus) -> None:
         """Give the running problems in ``mask`` their final status."""
-        self.code[mask & (self.code == _RUNNING)] = _CODE[status]
+        self.code = torch.where(mask & (self.code == _RUNNING), _CODE[status], self.code)
 
 
 def initial_iterate(problem: Problem, x0: Tensor, U0: Tensor, st: DDPSettings,
@@ -266,14 +266,16 @@ def accept_or_reject(s: Iterate, steps: Steps, search: Tensor, dV: Tensor, alpha
           & search[:, None])
     best = torch.where(ok, steps.Jh, torch.full_like(steps.Jh, -math.inf)).argmax(1)
     accepted = ok.any(1)
-    rows = torch.arange(B, device=s.J.device)
+    # each problem's chosen step: row b * A + best[b] of the (B*A, ...) candidates
+    flat = torch.arange(B, device=s.J.device) * steps.Jh.shape[1] + best
+    pick = lambda T: T.flatten(0, 1).index_select(0, flat)  # noqa: E731 - T[rows, best]
     acc3 = accepted[:, None, None]
-    s.X = torch.where(acc3, steps.Xh[rows, best], s.X)
-    s.U = torch.where(acc3, steps.Uh[rows, best], s.U)
-    J_new = steps.Jh[rows, best]
+    s.X = torch.where(acc3, pick(steps.Xh), s.X)
+    s.U = torch.where(acc3, pick(steps.Uh), s.U)
+    J_new = pick(steps.Jh)
     zero = torch.zeros_like(s.J)
     actual = torch.where(accepted, J_new - s.J, zero)
-    expected = torch.where(accepted, steps.expected[rows, best],
+    expected = torch.where(accepted, pick(steps.expected),
                            torch.where(search, dV, zero))
     alpha = torch.where(accepted, alphas[best], zero)
     s.J = torch.where(accepted, J_new, s.J)
