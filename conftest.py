@@ -1,10 +1,10 @@
 """Puts the repository root on ``sys.path`` (pytest's rootdir conftest), so that the tests
 import the ``experiments`` package however pytest is started (``pytest`` or
-``python -m pytest``); and, before pytest-xdist starts its workers, compiles the numba
-kernels once into their on-disk cache (:mod:`tests.numba_warmup`), so that the workers load
-them instead of each compiling them again (docs/testing.md, "Compiled kernels").
-
-``RHDDP_TEST_WARMUP=0`` skips the warm-up."""
+``python -m pytest``); and, with ``RHDDP_TEST_WARMUP=1``, compiles the numba kernels once
+into their on-disk cache before pytest-xdist starts its workers (:mod:`tests.numba_warmup`),
+so that the workers load them instead of compiling them themselves. Off by default: on this
+project's 2-core machine a fresh clone's suite took longer with it than without
+(docs/testing.md, "Compiled kernels in a fresh clone")."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def pytest_configure(config) -> None:
     one-process run, whose kernels compile on first use all the same)."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
-    if config.option.collectonly or os.environ.get("RHDDP_TEST_WARMUP", "1") == "0":
+    if config.option.collectonly or os.environ.get("RHDDP_TEST_WARMUP", "0") != "1":
         return
     from tests.numba_warmup import warm_up
 

@@ -1,15 +1,16 @@
 """Compile the package's numba kernels once, into their on-disk cache, before the test workers
-start (docs/testing.md, "Compiled kernels").
+start (docs/testing.md, "Compiled kernels in a fresh clone").
 
 The kernels are ``@numba.njit(cache=True)``: each signature is compiled on its first call and
 saved in the source's ``__pycache__``, where later processes load it. In a fresh clone the
-cache is empty, and every pytest-xdist worker would compile the same signatures itself. The
-root ``conftest.py`` calls :func:`warm_up` in the controller process first, so the workers
-only load. It drives the kernels through the public API with the argument types the tests
-use (float64 and float32 swimmers, complex-step Jacobians, batches of one and of many,
-serial and threaded numba, internal and absolute coordinates, both Q-models, the
-environments' observation modes), not through the kernels' private functions: a signature
-it misses is only compiled later, in a worker, as before.
+cache is empty, and each pytest-xdist worker compiles the signatures its tests call. With
+``RHDDP_TEST_WARMUP=1`` the root ``conftest.py`` calls :func:`warm_up` in the controller
+process first, so the workers only load (off by default: on 2 cores it did not pay). It
+drives the kernels through the public API with the argument types the tests use (float64
+and float32 swimmers, complex-step Jacobians, batches of one and of many, serial and
+threaded numba, internal and absolute coordinates, both Q-models, full DDP's second-order
+terms, the environments' observation modes), not through the kernels' private functions:
+a signature it misses is only compiled later, in a worker, as before.
 
     python tests/numba_warmup.py          # the same by hand, in two processes
     python tests/numba_warmup.py float64  # one part (PARTS); NUMBA_DEBUG_CACHE=1 lists saves
