@@ -85,7 +85,11 @@ def render(numbers_path: Path, out: Path, *, figures: Path | None = None,
     figures = Path(figures or Path(numbers_path).parent)
     rel = os.path.relpath(figures.resolve(), Path(out).resolve().parent)
     text = fill(Path(template).read_text(), numbers, rel)
-    out = Path(out)
+    return _write(Path(out), text)
+
+
+def _write(out: Path, text: str) -> Path:
+    """``text`` into ``out`` through a temporary file beside it (a reader never sees half)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(text)
@@ -107,12 +111,7 @@ def render_study(name: str, numbers_path: Path, out: Path, *,
     files in ``results_dir`` into ``out``."""
     numbers = study_numbers(json.loads(Path(numbers_path).read_text()), results_dir)
     text = fill(STUDY_PAGES[name].read_text(), numbers, "../figures")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
-    return out
+    return _write(Path(out), text)
 
 
 def render_readme(numbers_path: Path, readme: Path, *,

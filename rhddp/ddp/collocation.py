@@ -243,17 +243,22 @@ class CollocationModel(_Batched):
         out.finite_t = _finite_steps(out.dY) & _finite_steps(out.dr)
         return out
 
-    def sweep_data(self) -> tuple | None:
-        """For the solver's compiled rule 2 (:func:`rhddp.ddp.backward_kernel.
-        regularized_sweep`): ("collocation", (dY, dr, r, gather, P), m) as numpy, or None."""
-        if not self.compiled or self.dY.dtype != torch.float64:
-            return None
+    def _sweep_arrays(self) -> tuple[tuple, int]:
+        """The compiled sweeps' inputs as numpy: ``(dY, dr, r, gather, P)`` and ``m``."""
         np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
         cloud = self.cloud
         gather = None if cloud.gather is None else (np_(cloud.gather[0]), np_(cloud.gather[1]))
         P = None if cloud.gather is not None else np_(cloud.P)
         m = cloud.size - self.dY.shape[-1]
-        return "collocation", (np_(self.dY), np_(self.dr), np_(self.r), gather, P), m
+        return (np_(self.dY), np_(self.dr), np_(self.r), gather, P), m
+
+    def sweep_data(self) -> tuple | None:
+        """For the solver's compiled rule 2 (:func:`rhddp.ddp.backward_kernel.
+        regularized_sweep`): ("collocation", (dY, dr, r, gather, P), m) as numpy, or None."""
+        if not self.compiled or self.dY.dtype != torch.float64:
+            return None
+        arrays, m = self._sweep_arrays()
+        return "collocation", arrays, m
 
     def fused_sweep(self, Vt_N: Tensor, mu: Tensor):
         """The backward sweep in one compiled loop (:mod:`rhddp.ddp.backward_kernel`) for CPU
@@ -263,13 +268,9 @@ class CollocationModel(_Batched):
             return None
         from rhddp.ddp.backward_kernel import collocation_sweep
 
-        np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
-        cloud = self.cloud
-        gather = None if cloud.gather is None else (np_(cloud.gather[0]), np_(cloud.gather[1]))
-        P = None if cloud.gather is not None else np_(cloud.P)
-        m = cloud.size - self.dY.shape[-1]
-        out = collocation_sweep(np_(self.dY), np_(self.dr), np_(self.r), gather, P,
-                                np_(Vt_N), np_(mu), m)
+        arrays, m = self._sweep_arrays()
+        out = collocation_sweep(*arrays, Vt_N.detach().contiguous().numpy(),
+                                mu.detach().contiguous().numpy(), m)
         return tuple(torch.from_numpy(a) for a in out)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
