@@ -33,14 +33,16 @@ def set_threads(threads: int) -> None:
         pass
 
 
-def median_time(fn: Callable[[], object], repeats: int = 20) -> float:
-    """Median seconds of ``repeats`` calls of ``fn()`` after one untimed call."""
+def median_time(fn: Callable[[], object], repeats: int = 20,
+                clock: Callable[[], float] = time.perf_counter) -> float:
+    """Median seconds of ``repeats`` calls of ``fn()`` after one untimed call, read on
+    ``clock`` (wall time by default; ``time.thread_time`` for thread CPU seconds)."""
     fn()
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return statistics.median(ts)
 
 

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from _common import report, set_threads  # noqa: E402
+from _common import median_time, report, set_threads  # noqa: E402
 
 from rhddp.ddp import DDPSettings, solve  # noqa: E402
 from rhddp.ddp.backward import backward_sweep  # noqa: E402
@@ -53,13 +52,7 @@ def problem(d: int, coordinates: str):
 
 def thread_time(fn, repeats: int) -> float:
     """Median thread CPU seconds of ``repeats`` calls after one untimed call."""
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.thread_time()
-        fn()
-        ts.append(time.thread_time() - t)
-    return statistics.median(ts)
+    return median_time(fn, repeats, clock=time.thread_time)
 
 
 def step_seconds(sw: Swimmer, internal: bool, repeats: int) -> float:
