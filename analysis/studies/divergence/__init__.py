@@ -19,6 +19,7 @@ analysis.studies.divergence.<name>``), use the study's public functions above:
 
 import os
 
+# before any numba import, for every submodule too (Python runs this file first)
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.studies.divergence.cache import (  # noqa: E402

@@ -27,10 +27,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
 from pathlib import Path
-
-os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 KINDS = ("wrapped", "folded", "clipped")
 

@@ -28,10 +28,7 @@ import argparse
 import collections
 import dataclasses
 import json
-import os
 from pathlib import Path
-
-os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -30,8 +30,6 @@ import json
 import os
 from pathlib import Path
 
-os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
-
 
 def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
     """``(swimmer, spec, {"plain": library, "limited": library})`` of one seed."""

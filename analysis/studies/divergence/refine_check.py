@@ -29,8 +29,6 @@ import json
 import os
 from pathlib import Path
 
-os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
-
 KINDS = ("rest", "refined", "random")
 SIZE = 21
 
