@@ -9,7 +9,8 @@ is what no rerun updates, so this test fails on any literal number in a template
 - its placeholders (``{{divergence.per_links.3.single:.1%}}``) and code spans (a command's
   flags, a config key: ```--links 10```, ```swimmer.substeps=5```);
 - references: section numbers (``§5``), equations (``eq. (8)``), the paper's figures
-  (``Fig. 1a``), issue numbers (``issue 14``), dates (``2026-12-22``), file names in links;
+  (``Fig. 1a``), issue numbers (``issue 14``), dates (``2026-12-22``), the years of the works cited
+  (``NIPS 2007``, ``RLPy 2013``), file names in links;
 - a study page's history blocks (``<!-- history -->`` ... ``<!-- /history -->``): runs that
   wrote no file, quoted as the study's history and marked as such on the page;
 
@@ -70,7 +71,7 @@ COMMENT = re.compile(r"<!--.*?-->", re.S)
 LINK_TARGET = re.compile(r"\]\([^)]*\)")
 REFERENCE = re.compile(
     r"§\s?\d+(\.\d+)*|eq(s)?\.\s?\(\d+\)(\s?(and|,|-)\s?\(\d+\))*|Fig\.\s?\d+[ab]?"
-    r"|issue\s?\d+(,\s?item\s?\d+)?|\b\d{4}-\d{2}-\d{2}\b|NIPS\s?\d{4}|\b(19|20)\d{2}\b")
+    r"|issue\s?\d+(,\s?item\s?\d+)?|\b\d{4}-\d{2}-\d{2}\b|(NIPS|RLPy|GRL)\s?(19|20)\d{2}\b")
 NUMBER = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?:e[+-]?\d+)?(?![\w])")
 
 
@@ -103,7 +104,8 @@ def test_the_scan_catches_a_typed_number():
     setting do not."""
     assert literal_numbers("diverged in 12.5 % of episodes")
     assert not literal_numbers("diverged in {{divergence.x:.1%}} of episodes at 100 N m")
-    assert not literal_numbers("see §5 and eq. (8), `--links 10`, 2026-12-22")
+    assert not literal_numbers("see §5 and eq. (8), `--links 10`, 2026-12-22, NIPS 2007")
+    assert literal_numbers("reached in 1950 episodes")  # a count, not a year
     assert not literal_numbers("<!-- history -->reached 70.9 %<!-- /history -->")
 
 
