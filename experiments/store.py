@@ -225,6 +225,9 @@ class TrajectoryStore:
         entry ``keys[i]``'s metadata.
         """
         out: dict[str, Arrays] = {}
+        first: dict[str, int] = {}  # a key's first row, as keys.index would give it
+        for i, k in enumerate(keys):
+            first.setdefault(k, i)
         for k in keys:
             got = self.get(k)
             if got is not None:
@@ -246,7 +249,7 @@ class TrajectoryStore:
                     else:
                         out[k] = got
                 if mine:
-                    rows = [keys.index(k) for k in mine]
+                    rows = [first[k] for k in mine]
                     arrays = solve(rows)
                     if len(arrays) != len(rows):
                         raise ValueError(f"solve returned {len(arrays)} entries for "
@@ -380,12 +383,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--older-than must be >= 0 days, got {args.older_than}")
     store = TrajectoryStore(args.root)
     if args.command == "list":
-        total = 0
+        n = total = 0
         for e in store.entries():
-            total += e.size
+            n, total = n + 1, total + e.size
             print(f"{e.key[:16]}  {e.size / 1024:9.1f} KiB  {e.meta.get('written', '?')}  "
                   f"{e.meta.get('host', '?')}")
-        print(f"{sum(1 for _ in store.entries())} entries, {total / 2**20:.1f} MiB in {args.root}")
+        print(f"{n} entries, {total / 2**20:.1f} MiB in {args.root}")
         return 0
     if args.command == "verify":
         problems = store.verify()
