@@ -93,12 +93,12 @@ class SwimmerConstants:
         def c(t: torch.Tensor) -> torch.Tensor:
             return t.to(dtype).contiguous()
 
-        per_link = dict(
-            length=c(l64), inv_m=c(1.0 / m64), beta=c(l64**2 / (4.0 * inertia64)),
-            h=c(l64 / (2.0 * inertia64)), half_l=c(0.5 * l64), kn_l=c(kn * l64),
-            kt_l=c(kt * l64), rot_drag=c(kn * l64**3 / 12.0), inertia=c(inertia64))
-        rows = (l64, 1.0 / m64, l64**2 / (4.0 * inertia64), l64 / (2.0 * inertia64), 0.5 * l64,
-                kn * l64, kt * l64, kn * l64**3 / 12.0, inertia64)
+        # float64, in LinkColumns' order: the kernels' rows as they are, the rest cast
+        per_link64 = dict(
+            length=l64, inv_m=1.0 / m64, beta=l64**2 / (4.0 * inertia64),
+            h=l64 / (2.0 * inertia64), half_l=0.5 * l64, kn_l=kn * l64, kt_l=kt * l64,
+            rot_drag=kn * l64**3 / 12.0, inertia=inertia64)
+        per_link = {k: c(v) for k, v in per_link64.items()}
         return cls(
             n_links=d, link_length=per_link["length"], link_mass=c(m64),
             inertia=per_link["inertia"], total_mass=float(m64.sum()), B=c(B), Bt=c(B.T),
@@ -106,4 +106,5 @@ class SwimmerConstants:
             h=per_link["h"], half_l=per_link["half_l"], rot_drag=per_link["rot_drag"],
             kn_l=per_link["kn_l"], kt_l=per_link["kt_l"], G=c(P64.T @ (m64[:, None] * P64)),
             columns=LinkColumns(**{k: v[:, None] for k, v in per_link.items()}),
-            kernel_params=torch.stack(rows).numpy(), mass_fraction=mu.numpy())
+            kernel_params=torch.stack(tuple(per_link64.values())).numpy(),
+            mass_fraction=mu.numpy())
