@@ -10,7 +10,7 @@
 - closed loop: ``divergence`` (the one divergence check);
 - the method's view of it: ``system`` (:class:`SwimmerSystem`, the swimmer as a
   :class:`rhddp.system.System`, registered for :func:`rhddp.system.as_system`), ``tasks``
-  (the library's starts and targets, :func:`build_library`, refinement's episodes).
+  (the library's starts and targets, :func:`build_library`).
 
 Names are imported lazily (PEP 562): ``import rhddp.swimmer.params`` does not import torch.
 """

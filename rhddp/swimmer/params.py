@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 # the reward weights' home is the method's settings, which carry them (RecedingSettings)
-from rhddp.settings import RewardWeights
+from rhddp.settings import CU, CX, RewardWeights  # noqa: F401 (re-exported)
 
 
 @dataclass(kw_only=True)
@@ -30,10 +30,6 @@ class SwimmerParams:
     kt: float = 0.3
     dt: float = 0.05
     substeps: int = 1
-
-
-CX = RewardWeights().cx
-CU = RewardWeights().cu
 
 
 @dataclass(kw_only=True)
