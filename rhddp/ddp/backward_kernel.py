@@ -116,22 +116,25 @@ def collocation_sweep(dY, dr, r, fit_gather, P, Vt_N, mu, m):
     """Run :func:`_sweep` on numpy arrays; returns (W, Vt_all, y0, info) as numpy arrays."""
     B, N, p, s1 = dY.shape
     dtype = dY.dtype
-    if fit_gather is not None:
-        rows, weights = fit_gather
-        use_gather = True
-        P = np.zeros((1, 1), dtype=dtype)
-    else:
-        rows = np.zeros((1, 1), dtype=np.int64)
-        weights = np.zeros((1, 1), dtype=dtype)
-        use_gather = False
     W = np.zeros((B, N, m, s1), dtype=dtype)
     Vt_all = np.zeros((B, N + 1, s1, s1), dtype=dtype)
     y0 = np.zeros((B, N, m), dtype=dtype)
     info = np.zeros(B, dtype=np.int64)
     cast = lambda a: np.asarray(a, dtype=dtype)  # noqa: E731 - no copy when it is already
-    _sweep(dY, dr, r, rows, cast(weights), cast(P), use_gather, cast(Vt_N), cast(mu), W,
-           Vt_all, y0, info)
+    _sweep(dY, dr, r, *_fit_inputs(fit_gather, P, dtype), cast(Vt_N), cast(mu), W, Vt_all, y0,
+           info)
     return W, Vt_all, y0, info
+
+
+def _fit_inputs(fit_gather, P, dtype):
+    """:func:`_sweep`'s fit arguments ``(rows, weights, P, use_gather)``: the sparse gather
+    ``fit_gather = (rows, weights)`` where given (and a placeholder P), else the dense P (and
+    placeholder rows, weights); the floats as ``dtype`` (no copy when they are already)."""
+    if fit_gather is not None:
+        rows, weights = fit_gather
+        return rows, np.asarray(weights, dtype=dtype), np.zeros((1, 1), dtype=dtype), True
+    return (np.zeros((1, 1), dtype=np.int64), np.zeros((1, 1), dtype=dtype),
+            np.asarray(P, dtype=dtype), False)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -248,11 +251,8 @@ def regularized_sweep(kind, data, m, Vt_N, mu, delta, running, fallback, growth,
     W, Vt_all, y0 = np.zeros((B, N, m, s1)), np.zeros((B, N + 1, s1, s1)), np.zeros((B, N, m))
     if kind == "collocation":
         dY, dr, r, fit_gather, P = data
-        use_gather = fit_gather is not None
-        rows, weights = fit_gather if use_gather else (np.zeros((1, 1), np.int64), np.zeros((1, 1)))
-        P = np.zeros((1, 1)) if use_gather else P
-        _regularized_collocation(dY, dr, r, rows, weights, P, use_gather, Vt_N, mu, delta,
-                                 running, fb, *rule, W, Vt_all, y0, info, limit)
+        _regularized_collocation(dY, dr, r, *_fit_inputs(fit_gather, P, np.float64), Vt_N, mu,
+                                 delta, running, fb, *rule, W, Vt_all, y0, info, limit)
     else:
         r_tilde, F_tilde = (np.ascontiguousarray(a) for a in data)
         _regularized_derivative(r_tilde, F_tilde, Vt_N, mu, delta, running, fb, *rule, W,

@@ -123,12 +123,13 @@ class DerivativeModel(_Batched):
             if hook is None or Vt_N.requires_grad:
                 return None
             return hook.second_order_sweep(self.Xk, self.Uk, self.r_tilde, Vt_N, mu)
-        if not self.compiled or Vt_N.requires_grad or self.F_zz is not None:
+        data = None if Vt_N.requires_grad else self.sweep_data()
+        if data is None:
             return None
         from rhddp.ddp.backward_kernel import derivative_sweep
 
         np_ = lambda t: t.detach().contiguous().numpy()  # noqa: E731
-        out = derivative_sweep(np_(self.r_tilde), np_(self.F_tilde), np_(Vt_N), np_(mu))
+        out = derivative_sweep(*data[1], np_(Vt_N), np_(mu))
         return tuple(torch.from_numpy(a) for a in out)
 
     def q_tilde(self, k: int, Vt: Tensor) -> Tensor:
