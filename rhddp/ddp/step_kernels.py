@@ -125,29 +125,30 @@ def _sources(p: ScalarProgram, n: int, m: int) -> dict[str, str]:
         + body("                ") + advance("                ")
         + store_x("Xh[b, a, t + 1, ", "                ")
     )
-    load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
-            + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
     src["step"] = (
         "def step(X, U, F):\n"
-        "    for r in range(X.shape[0]):\n" + load + body("        ")
+        "    for r in range(X.shape[0]):\n" + _load_row(n, m) + body("        ")
         + "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
     )
     return src
 
 
+def _load_row(n: int, m: int) -> str:
+    """The statements that load row ``r`` of ``X`` (and of ``U``, m > 0) into the inputs."""
+    return ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
+            + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
+
+
 def _reward_source(p: ScalarProgram, n: int, m: int, name: str) -> str:
     """A scalar function of the rows: ``reward(X, U, R)`` or ``final(X, R)``."""
-    load = "".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
-    if name == "reward":
-        load += "".join(f"        u{j} = U[r, {j}]\n" for j in range(m))
+    load = _load_row(n, m if name == "reward" else 0)
     head = "def reward(X, U, R):\n" if name == "reward" else "def final(X, R):\n"
     return (head + "    for r in range(X.shape[0]):\n" + load
             + "".join(f"        {line}\n" for line in p.lines) + f"        R[r] = {p.F[0]}\n")
 
 
 def _jacobian_source(p: ScalarProgram, n: int, m: int, name: str = "jacobians") -> str:
-    load = ("".join(f"        x{i} = X[r, {i}]\n" for i in range(n))
-            + "".join(f"        u{j} = U[r, {j}]\n" for j in range(m)))
+    load = _load_row(n, m)
     out = "".join(f"        F[r, {i}] = {f}\n" for i, f in enumerate(p.F))
     out += "".join(f"        J[r, {i}, {k}] = {d}\n"
                    for i, row in enumerate(p.dF) for k, d in enumerate(row))
