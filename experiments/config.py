@@ -81,7 +81,7 @@ class TargetKind(enum.Enum):
 # ---------------------------------------------------------------------- library schemas
 def _check_swimmer(self: Any) -> None:
     require(MIN_LINKS <= self.n_links <= MAX_LINKS, "swimmer.n_links",
-           f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
+            f"must be between {MIN_LINKS} and {MAX_LINKS}", self.n_links)
     require_positive(self, "swimmer", "kn", "kt", "dt")
     require(self.substeps >= 1, "swimmer.substeps", "must be >= 1", self.substeps)
     require(self.kn > self.kt, "swimmer.kn", f"must exceed swimmer.kt={self.kt}", self.kn)
@@ -92,7 +92,7 @@ def _check_swimmer(self: Any) -> None:
             isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
             and x > 0 for x in values))
         require(ok, f"swimmer.{name}",
-               f"must be a positive number or {self.n_links} positive numbers", v)
+                f"must be a positive number or {self.n_links} positive numbers", v)
 
 
 SwimmerConfig = schema_of(
@@ -105,18 +105,18 @@ SwimmerConfig = schema_of(
 
 def _check_solver(self: Any) -> None:
     require(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
-           self.max_iterations)
+            self.max_iterations)
     require(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
-           self.line_search_steps)
+            self.line_search_steps)
     require_positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
-              "tol_control")
+                     "tol_control")
     require(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
-           "must be >= 0", (self.mu_init, self.mu_min))
+            "must be >= 0", (self.mu_init, self.mu_min))
     require(self.mu_growth > 1, "solver.mu_growth", "must be > 1", self.mu_growth)
     require(0 < self.mu_shrink < 1, "solver.mu_shrink", "must be in (0, 1)", self.mu_shrink)
     require(0 < self.alpha_min <= 1, "solver.alpha_min", "must be in (0, 1]", self.alpha_min)
     require(self.collocation_pattern in ("minimal", "symmetric"), "solver.collocation_pattern",
-           "must be 'minimal' or 'symmetric'", self.collocation_pattern)
+            "must be 'minimal' or 'symmetric'", self.collocation_pattern)
 
 
 SolverConfig = schema_of(
@@ -136,11 +136,11 @@ def _check_receding(self: Any) -> None:
         v = getattr(self, name)
         require(v >= 1, f"receding.{name}", "must be >= 1", v)
     require(math.isfinite(self.init_noise) and self.init_noise >= 0, "receding.init_noise",
-           "must be >= 0 and finite", self.init_noise)
+            "must be >= 0 and finite", self.init_noise)
     require_seed(self, "receding.seed")
     bad = [s for s in self.plan_steps if not 0 <= s < self.steps]
     require(not bad, "receding.plan_steps", f"must lie in [0, receding.steps={self.steps})",
-           list(self.plan_steps))
+            list(self.plan_steps))
 
 
 RecedingConfig = schema_of(
@@ -160,7 +160,7 @@ def _check_limits(self: Any) -> None:
     for name in ("torque", "angular_velocity"):
         v = getattr(self, name)
         require(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
-               "must be positive or null", v)
+                "must be positive or null", v)
 
 
 LimitsConfig = schema_of(
@@ -227,16 +227,16 @@ class LibraryConfig:
         for name in ("refine_rounds", "refine_episodes"):
             v = getattr(self, name)
             require(isinstance(v, int) and not isinstance(v, bool) and v >= 1,
-                   f"library.{name}", "must be an integer >= 1", v)
+                    f"library.{name}", "must be an integer >= 1", v)
         b = branch_count(self.size, self.branch_fraction)
         r = refine_count(self.size, self.refine_fraction)
         require(b + r <= self.size - 1, "library.refine_fraction",
-               f"leaves no room: {b} branch + {r} refined trajectories > the size - 1 = "
-               f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
-               self.refine_fraction)
+                f"leaves no room: {b} branch + {r} refined trajectories > the size - 1 = "
+                f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
+                self.refine_fraction)
         require(r <= self.refine_episodes, "library.refine_episodes",
-               f"must be >= the {r} refined trajectories (one start per training episode)",
-               self.refine_episodes)
+                f"must be >= the {r} refined trajectories (one start per training episode)",
+                self.refine_episodes)
 
 
 @dataclass
@@ -268,17 +268,17 @@ class TargetsConfig:
         require_range(self, "targets", "distance")
         require_range(self, "targets", "jump_radius")
         require(0 <= self.angle <= math.pi + 1e-9, "targets.angle", "must be in [0, pi]",
-               self.angle)
+                self.angle)
         require(0 <= self.jump_angle <= math.pi + 1e-9, "targets.jump_angle",
-               "must be in [0, pi]", self.jump_angle)
+                "must be in [0, pi]", self.jump_angle)
         require_positive(self, "targets", "radius", "speed")
         require(self.kind != TargetKind.jumps or len(self.jump_steps) > 0, "targets.jump_steps",
-               "must not be empty for targets.kind=jumps", list(self.jump_steps))
+                "must not be empty for targets.kind=jumps", list(self.jump_steps))
         require(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
-               list(self.jump_steps))
+                list(self.jump_steps))
         # JumpingTargets draws one offset per listed step: a repeated step would waste one
         require(len(set(self.jump_steps)) == len(self.jump_steps), "targets.jump_steps",
-               "must not repeat a step", list(self.jump_steps))
+                "must not repeat a step", list(self.jump_steps))
 
 
 @dataclass
@@ -313,9 +313,9 @@ class EvaluateConfig:
             v = getattr(self, name)
             require(v >= 1, f"evaluate.{name}", "must be >= 1", v)
         require(self.metric in LIBRARY_METRICS, "evaluate.metric",
-               f"must be one of {list(LIBRARY_METRICS)}", self.metric)
+                f"must be one of {list(LIBRARY_METRICS)}", self.metric)
         require(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
-               self.record_episodes)
+                self.record_episodes)
         require(self.trail_steps >= 1, "evaluate.trail_steps", "must be >= 1", self.trail_steps)
         require_positive(self, "evaluate", "reach_radius")
         require_seed(self, "evaluate.seed")
@@ -362,12 +362,12 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         require(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
-               "name", "must be a non-empty name without '/'", self.name)
+                "name", "must be a non-empty name without '/'", self.name)
         require_seed(self, "seed")
         require(bool(self.out_dir), "out_dir", "must be a directory", self.out_dir)
         late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
         require(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
-               list(self.targets.jump_steps))
+                list(self.targets.jump_steps))
 
 
 def register() -> None:

@@ -36,7 +36,7 @@ def require_positive(obj: Any, prefix: str, *names: str) -> None:
     for name in names:
         v = getattr(obj, name)
         require(v is not None and math.isfinite(v) and v > 0, f"{prefix}.{name}",
-               "must be positive and finite", v)
+                "must be positive and finite", v)
 
 
 def require_fraction(obj: Any, key: str, name: str) -> None:
@@ -69,7 +69,7 @@ def round_counts(total: int, rounds: int) -> list[int]:
 def require_range(obj: Any, prefix: str, name: str) -> None:
     v = list(getattr(obj, name))
     require(len(v) == 2 and 0 < v[0] <= v[1] and math.isfinite(v[1]), f"{prefix}.{name}",
-           "must be [low, high] with 0 < low <= high, finite", v)
+            "must be [low, high] with 0 < low <= high, finite", v)
 
 
 #: Seeds go to ``torch.Generator.manual_seed`` and ``numpy.random.SeedSequence``; the latter
@@ -80,7 +80,7 @@ SEED_MAX = 2**63 - 1
 def require_seed(obj: Any, key: str, name: str = "seed") -> None:
     v = getattr(obj, name)
     require(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= SEED_MAX, key,
-           "must be an integer in [0, 2**63 - 1]", v)
+            "must be an integer in [0, 2**63 - 1]", v)
 
 
 #: The library's field annotations (strings, PEP 563) that OmegaConf can type as they are.

@@ -172,10 +172,10 @@ class InteractConfig:
     def __post_init__(self) -> None:
         require(self.speed in SPEEDS, "speed", f"must be one of {list(SPEEDS)}", self.speed)
         require(self.max_frames is None or self.max_frames >= 1, "max_frames",
-               "must be >= 1 or null", self.max_frames)
+                "must be >= 1 or null", self.max_frames)
         require(self.threads >= 1, "threads", "must be >= 1", self.threads)
         require(math.isfinite(self.start_distance) and self.start_distance >= 0,
-               "start_distance", "must be >= 0", self.start_distance)
+                "start_distance", "must be >= 0", self.start_distance)
 
 
 def register() -> None:
