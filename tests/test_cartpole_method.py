@@ -4,11 +4,13 @@ its runs, the library's nearest-neighbour controller and online MPC, from hangin
 
 Ground truths: the pole's angle from the upright (:func:`rhddp.cartpole.problem.angle_error`,
 0 upright, π hanging) and the cart's offset from its target; MPC against the receding-horizon
-run it repeats step for step (the same cold start, warm starts and re-solves).
+run it repeats step for step (the same cold start, warm starts and re-solves: one problem's
+run, test_mpc_swings_up_as_receding_horizon_does).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -111,12 +113,20 @@ def test_the_library_controller_swings_up_and_holds_the_upright(cartpole, runs, 
 
 
 def test_mpc_swings_up_as_receding_horizon_does(cartpole, runs):
-    """Online MPC from hanging repeats the receding-horizon run toward the same target (the
-    same solves, batch of 1 instead of 2: equal up to rounding of the batched solver)."""
+    """Online MPC from hanging repeats, bitwise, the receding-horizon run of one problem
+    toward the same target (the same cold start, warm starts and re-solves).
+
+    Against the batch of 2 (``runs``) it is close, not equal: MPC's batch of 1 draws its
+    cold-start noise as the first row of ``_cold_start``, the run's target 1 got the second
+    row, and the two swing-ups converge to the same motion to about 3e-4 (and a batch of 1
+    and of 2 differ by 9e-5 even from the same draw); hence ``atol=1e-3``."""
     steps = 45
     mpc = MPCController(cartpole, SETTINGS)
     sim = simulate(cartpole, mpc, hanging(1), FixedTargets(TARGETS[1]), steps)
     torch.testing.assert_close(sim.states[0], runs.X[1, : steps + 1], rtol=0, atol=1e-3)
+    one = receding_horizon(cartpole, hanging(1), TARGETS[1], dataclasses.replace(
+        SETTINGS, steps=steps))
+    assert torch.equal(sim.states[0], one.X[0])
     err = angle_error(sim.states[0, :, 1])
     assert float(err[-5:].max()) < 0.1, err[-5:]
     assert mpc.last_sweeps is not None and int(mpc.last_sweeps[0]) >= 1
