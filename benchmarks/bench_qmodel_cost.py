@@ -19,6 +19,7 @@ throughput is printed beside them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -27,6 +28,7 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from _common import median_time, report, set_threads  # noqa: E402
+from bench_ddp import N, make  # noqa: E402
 
 from rhddp.ddp import DDPSettings, solve  # noqa: E402
 from rhddp.ddp.backward import backward_sweep  # noqa: E402
@@ -34,20 +36,17 @@ from rhddp.ddp.qmodel import build_model, final_value, model_context  # noqa: E4
 from rhddp.swimmer import Swimmer, SwimmerTask  # noqa: E402
 
 DT = torch.float64
-N = 40
 MODELS = (("collocation", DDPSettings(q_model="collocation")),
           ("full DDP (compiled)", DDPSettings(q_model="derivatives", second_order=True)),
           ("Gauss–Newton", DDPSettings(q_model="derivatives")))
 
 
 def problem(d: int, coordinates: str):
-    """bench_ddp.py's problem (B = 1): task, start state, zero controls."""
-    sw = Swimmer(d)
-    x0 = sw.straight_state(batch_shape=(1,))
-    ang = torch.tensor([2.0], dtype=DT)
-    target = sw.nose(x0) + 5.0 * torch.stack([torch.cos(ang), torch.sin(ang)], -1)
-    task = SwimmerTask(sw, target, coordinates=coordinates)
-    return task, task.initial_state(x0), torch.zeros(1, N, d - 1, dtype=DT)
+    """bench_ddp.py's problem (:func:`bench_ddp.make`, B = 1) in ``coordinates``: task, start
+    state, zero controls."""
+    sw, task, x0, U0 = make(d, 1)
+    task = SwimmerTask(sw, task.target, coordinates=coordinates)
+    return task, task.initial_state(x0), U0
 
 
 def thread_time(fn, repeats: int) -> float:
@@ -133,13 +132,11 @@ def solve_table(links, coordinates: str) -> list[str]:
              "|---|" + "---|" * len(MODELS)]
     for d in links:
         cells = []
-        for _, st in MODELS:
+        for _, model in MODELS:
             task, z0, U0 = problem(d, coordinates)
-            st = DDPSettings(q_model=st.q_model, second_order=st.second_order, max_iterations=200)
-            solve(task, z0, U0, DDPSettings(q_model=st.q_model, second_order=st.second_order,
-                                            max_iterations=1))  # warm-up (compilation)
+            solve(task, z0, U0, dataclasses.replace(model, max_iterations=1))  # compilation
             t = time.thread_time()
-            r = solve(task, z0, U0, st)
+            r = solve(task, z0, U0, dataclasses.replace(model, max_iterations=200))
             t = time.thread_time() - t
             tag = "" if r.status[0].name == "CONVERGED" else f" ({r.status[0].name.lower()})"
             cells.append(f"{int(r.iterations[0])}{tag}, {float(r.total_reward[0]):.4f}, {t:.2f} s")
