@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from dataclasses import asdict
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import pandas as pd
 
 from analysis.studies.divergence.measure import run_one, weight_check
 from analysis.studies.divergence.study import Study
+from experiments.rundir import atomic_path
 
 log = logging.getLogger("analysis.studies.divergence")
 
@@ -77,18 +77,16 @@ def run(out: Path, study: Study | None = None, *, compute: bool = True) -> Path:
                 missing.append(path.name)
                 continue
             df = run_one(study, d, seed, out)
-            tmp = path.with_suffix(".tmp")
-            df.to_parquet(tmp, index=False)
-            os.replace(tmp, path)  # whole files only: an interrupted run resumes here
+            with atomic_path(path) as tmp:  # whole files only: an interrupted run resumes here
+                df.to_parquet(tmp, index=False)
     weights = out / "weights.parquet"
     if study.weight_check and not weights.is_file() and compute:
         size = 21 if 21 in study.sizes else max(study.sizes)
         frames = [weight_check(study, d, study.seeds[0], size, out)
                   for d in study.links if d <= 5]
         if frames:
-            tmp = weights.with_suffix(".tmp")
-            pd.concat(frames, ignore_index=True).to_parquet(tmp, index=False)
-            os.replace(tmp, weights)
+            with atomic_path(weights) as tmp:
+                pd.concat(frames, ignore_index=True).to_parquet(tmp, index=False)
     df = read(out)
     col = "wall_s" if "wall_s" in df else "build_s"  # files of an earlier version: builds only
     wall = float(df.groupby(["n_links", "seed"])[col].first().sum())

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 
@@ -85,6 +84,8 @@ def one(links: int, seed: int, rest: int, limit: float, cache: Path) -> dict:
 def main(argv: list[str] | None = None) -> None:
     import torch
 
+    from experiments.rundir import write_text
+
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.limited_library",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
@@ -105,9 +106,7 @@ def main(argv: list[str] | None = None) -> None:
     for seed in a.seeds:
         path = keep / f"d{a.links}_s{seed}_r{a.rest}_w{a.angular_velocity:g}.json"
         if not path.is_file():
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(one(a.links, seed, a.rest, a.angular_velocity, a.cache)))
-            os.replace(tmp, path)
+            write_text(path, json.dumps(one(a.links, seed, a.rest, a.angular_velocity, a.cache)))
         rows.append(json.loads(path.read_text()))
         print(json.dumps(rows[-1]), flush=True)
     a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 KINDS = ("rest", "refined", "random")
@@ -60,6 +59,8 @@ def one(links: int, seed: int, base: int, cache: Path) -> dict:
 def main(argv: list[str] | None = None) -> None:
     import torch
 
+    from experiments.rundir import write_text
+
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.refine_check",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
@@ -82,9 +83,7 @@ def main(argv: list[str] | None = None) -> None:
                     continue
                 path = keep / f"d{d}_s{seed}_{name}.json"
                 if not path.is_file():
-                    tmp = path.with_suffix(".tmp")
-                    tmp.write_text(json.dumps(one(d, seed, bi, a.cache)))
-                    os.replace(tmp, path)
+                    write_text(path, json.dumps(one(d, seed, bi, a.cache)))
                 rows.append(json.loads(path.read_text()))
                 r = rows[-1]
                 print(f"{d} links, seed {seed}, {name}: " + ", ".join(
