@@ -28,6 +28,7 @@ so a problem whose constants changed is recorded again). :func:`disabled` turns 
 from __future__ import annotations
 
 import contextlib
+import functools
 import getpass
 import hashlib
 import importlib.util
@@ -390,8 +391,8 @@ def _agrees(problem, kernels: StepKernels, x0: Tensor, u0: Tensor,
                       (problem.final_reward(X), lambda: kernels.final_reward(X))]
     if full and kernels.final_derivatives:
         _, g, H = value_grad_hessian(problem.final_reward, X)
-        pairs += [(g, lambda: kernels.final_reward_derivatives(X)[1]),
-                  (H, lambda: kernels.final_reward_derivatives(X)[2])]
+        derivs = functools.cache(lambda: kernels.final_reward_derivatives(X))  # run once
+        pairs += [(g, lambda: derivs()[1]), (H, lambda: derivs()[2])]
     for ref, compiled in pairs:
         try:
             got = compiled()
