@@ -175,14 +175,13 @@ def log_library(
     """
     L, T1 = joints.shape[:2]
     steps = np.arange(T1)
-
-    def index(s: np.ndarray) -> list[rr.TimeColumn]:
-        return [rr.TimeColumn("receding_step", sequence=s), *_index(s, dt)]
-
+    # the same time columns for every run: the trajectory's points, and its steps (V0, sweeps)
+    points, kept = ([rr.TimeColumn("receding_step", sequence=s), *_index(s, dt)]
+                    for s in (steps, steps[:-1]))
     for k in range(L):
         tag = f"{k:03d}"
         c = np.append(color(k), 255).astype(np.uint8)
-        rec.send_columns(f"/library/{tag}/swimmer", indexes=index(steps),
+        rec.send_columns(f"/library/{tag}/swimmer", indexes=points,
                          columns=rr.LineStrips2D.columns(strips=list(joints[k]),
                                                          colors=np.tile(c, (T1, 1))))
         rec.log(f"/library/{tag}/nose_path", rr.LineStrips2D([joints[k, :, 0]], colors=[c],
@@ -191,10 +190,10 @@ def log_library(
                                                          half_sizes=[[0.3, 0.3]], colors=[c]),
                 static=True)
         rec.log(f"/library_plots/V0/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
-        rec.send_columns(f"/library_plots/V0/{tag}", indexes=index(steps[:-1]),
+        rec.send_columns(f"/library_plots/V0/{tag}", indexes=kept,
                          columns=rr.Scalars.columns(scalars=V0[k]))
         rec.log(f"/library_plots/sweeps/{tag}", rr.SeriesLines(names=[f"traj {k}"]), static=True)
-        rec.send_columns(f"/library_plots/sweeps/{tag}", indexes=index(steps[:-1]),
+        rec.send_columns(f"/library_plots/sweeps/{tag}", indexes=kept,
                          columns=rr.Scalars.columns(scalars=sweeps[k].astype(np.float64)))
     stored = joints[:, :-1, 0].reshape(-1, 2)
     colors = np.repeat(np.stack([np.append(color(k), 255) for k in range(L)]).astype(np.uint8),
