@@ -4,9 +4,7 @@ thread pools.
 OpenMP's default policy lets a worker thread spin (busy-wait) for a while after each parallel
 region instead of sleeping. For the solver's many small parallel calls (hundreds of tiny
 batched Cholesky factorizations per iteration) that spinning competes with the work itself
-for the cores, and on a loaded or shared machine it is ruinous: a plain script running 5
-derivative-model DDP iterations of a 3-link swimmer took 4 to 6 s with torch's OpenMP runtime
-started without ``OMP_WAIT_POLICY=PASSIVE``, 0.3 to 0.5 s with it (2 cores under load, 2026-12-23).
+for the cores, and on a loaded or shared machine it makes batched solves many times slower.
 
 So ``import rhddp`` (and so any ``import rhddp.<module>``, which imports the package first)
 sets ``OMP_WAIT_POLICY=PASSIVE`` in ``os.environ`` unless the user has set the variable to
