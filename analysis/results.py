@@ -128,9 +128,7 @@ def render_readme(numbers_path: Path, readme: Path, *,
     block = fill(Path(template).read_text(), numbers, "docs/figures").strip()
     new = f"{head}{README_BEGIN}\n{block}\n{README_END}{tail}"
     if new != text:
-        tmp = Path(readme).with_name(f".{Path(readme).name}.tmp")
-        tmp.write_text(new)
-        os.replace(tmp, readme)
+        _write(Path(readme), new)
     return new
 
 
