@@ -47,6 +47,7 @@ from experiments.schema import (  # noqa: F401  (the public schema machinery, re
     from_mapping,
     refine_count,
     require,
+    require_at_least_one,
     require_fraction,
     require_positive,
     require_range,
@@ -104,10 +105,7 @@ SwimmerConfig = schema_of(
 
 
 def _check_solver(self: Any) -> None:
-    require(self.max_iterations >= 1, "solver.max_iterations", "must be >= 1",
-            self.max_iterations)
-    require(self.line_search_steps >= 1, "solver.line_search_steps", "must be >= 1",
-            self.line_search_steps)
+    require_at_least_one(self, "solver", "max_iterations", "line_search_steps")
     require_positive(self, "solver", "collocation_scale", "mu_max", "alpha_min", "tol_expected",
                      "tol_control")
     require(self.mu_init >= 0 and self.mu_min >= 0, "solver.mu_init/mu_min",
@@ -132,9 +130,7 @@ SolverConfig = schema_of(
 
 
 def _check_receding(self: Any) -> None:
-    for name in ("horizon", "steps", "warm_iterations"):
-        v = getattr(self, name)
-        require(v >= 1, f"receding.{name}", "must be >= 1", v)
+    require_at_least_one(self, "receding", "horizon", "steps", "warm_iterations")
     require(math.isfinite(self.init_noise) and self.init_noise >= 0, "receding.init_noise",
             "must be >= 0 and finite", self.init_noise)
     require_seed(self, "receding.seed")
@@ -309,9 +305,7 @@ class EvaluateConfig:
     k: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "steps", "k"):
-            v = getattr(self, name)
-            require(v >= 1, f"evaluate.{name}", "must be >= 1", v)
+        require_at_least_one(self, "evaluate", "episodes", "steps", "k")
         require(self.metric in LIBRARY_METRICS, "evaluate.metric",
                 f"must be one of {list(LIBRARY_METRICS)}", self.metric)
         require(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",

@@ -32,6 +32,12 @@ def require(ok: bool, key: str, message: str, value: Any) -> None:
         raise ConfigError(f"invalid config: {key} {message}, got {value!r}")
 
 
+def require_at_least_one(obj: Any, prefix: str, *names: str) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        require(v >= 1, f"{prefix}.{name}", "must be >= 1", v)
+
+
 def require_positive(obj: Any, prefix: str, *names: str) -> None:
     for name in names:
         v = getattr(obj, name)

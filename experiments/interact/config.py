@@ -24,6 +24,7 @@ from experiments.config import RewardConfig, SwimmerConfig
 from experiments.interact.bindings import SPEEDS
 from experiments.schema import (
     require,
+    require_at_least_one,
     require_fraction,
     require_positive,
     require_range,
@@ -35,11 +36,6 @@ from rhddp.ddp.settings import QModel
 from rhddp.swimmer.params import DivergenceBounds
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-
-
-def _at_least_one(obj: Any, prefix: str, *names: str) -> None:
-    for name in names:
-        require(getattr(obj, name) >= 1, f"{prefix}.{name}", "must be >= 1", getattr(obj, name))
 
 
 class ControllerMode(enum.Enum):
@@ -72,7 +68,7 @@ class InteractLibraryConfig:
     cache: bool = True
 
     def __post_init__(self) -> None:
-        _at_least_one(self, "library", "size", "steps", "horizon", "warm_iterations")
+        require_at_least_one(self, "library", "size", "steps", "horizon", "warm_iterations")
         require_seed(self, "library.seed")
         require_range(self, "library", "distance")
         require_fraction(self, "library.branch_fraction", "branch_fraction")
@@ -92,7 +88,7 @@ class MPCConfig:
     q_model: QModel = QModel.collocation
 
     def __post_init__(self) -> None:
-        _at_least_one(self, "mpc", "horizon", "first_iterations", "warm_iterations")
+        require_at_least_one(self, "mpc", "horizon", "first_iterations", "warm_iterations")
 
 
 @dataclass
@@ -136,7 +132,7 @@ class ViewConfig:
 
     def __post_init__(self) -> None:
         require_positive(self, "view", "width", "height", "dpi", "half_width", "target_radius")
-        _at_least_one(self, "view", "trail")
+        require_at_least_one(self, "view", "trail")
 
 
 @dataclass
