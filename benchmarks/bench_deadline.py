@@ -13,13 +13,17 @@ outside them (what no cheaper Q-model could save). Rows: converged re-solves
 ``warm_iterations`` k; ``--caps-warm-regularization``: k with ``warm_regularization``), whose
 applied torques are compared with a converged re-solve from the same state and warm start (in
 one more run of the same, deterministic episode, not timed: the reference solves would evict
-the timed steps' data from the caches). The baseline row is an earlier implementation in the
+the timed steps' data from the caches). ``--q-models full`` adds the same rows for full DDP
+(``q_model="derivatives", second_order=True``, the compiled second-order terms): converged and
+capped at ``--full-caps``; its Q-model time is the models' builds and the second-order terms
+that each of its backward sweeps computes. The baseline row is an earlier implementation in the
 same run: the package at git revision ``--baseline-rev`` (default :data:`BASELINE_REV`),
 checked out in a git worktree. Every episode runs in a fresh subprocess of this script
 (importing ``rhddp`` from the worktree or from this checkout), the rows' episodes interleaved
 ``--repeats`` times. A second table groups each row's steps by their work.
 
     python benchmarks/bench_deadline.py [--caps 1 2] [--caps-warm-regularization 1]
+        [--q-models collocation full] [--full-caps 1]
         [--repeats 2] [--baseline-rev REV] [--no-baseline] [--out FILE]
     python benchmarks/bench_deadline.py --from-json FILE.json [--out FILE]
 
@@ -51,6 +55,9 @@ BASELINE_REV = "e4b8568"
 DEADLINE_MS = 50.0
 #: The goal for the worst step of a capped re-solve.
 CAPPED_GOAL_MS = 25.0
+#: The full DDP rows' tag (``q_model="derivatives", second_order=True``: the compiled
+#: second-order terms, :class:`rhddp.ddp.problem.SecondOrderTerms`).
+FULL_DDP = "full DDP"
 
 
 def _resolve(name: str, *modules: str):
@@ -65,10 +72,11 @@ def _resolve(name: str, *modules: str):
 
 
 def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
-                     warm_mu: bool = False) -> dict:
+                     warm_mu: bool = False, full: bool = False) -> dict:
     """The online episode of the module docstring: ``steps`` warm calls of a fresh
-    ``MPCController(warm_iterations=warm)`` (with ``warm_regularization`` when ``warm_mu``)
-    after its cold one and the plant's step with that control (untimed), the target moved
+    ``MPCController(warm_iterations=warm)`` (with ``warm_regularization`` when ``warm_mu``; with
+    full DDP's Q-model, ``q_model="derivatives", second_order=True``, when ``full``) after its
+    cold one and the plant's step with that control (untimed), the target moved
     3 m to the side of the nose before call ``jump``. Returns per-step wall and CPU times
     (ms), sweeps, and with ``compare`` the largest ``|u − u*|`` per step against a converged
     re-solve from the same state and warm start, and ``max |u*|``."""
@@ -81,6 +89,11 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
 
     sw = Swimmer(d)
     extra = {"warm_regularization": True} if warm_mu else {}  # a baseline may predate it
+    if full:
+        from rhddp.settings import default_ddp
+
+        extra["ddp"] = dataclasses.replace(default_ddp(), q_model="derivatives",
+                                           second_order=True)
     mpc = MPCController(sw, RecedingSettings(warm_iterations=warm, **extra))
     work = _count_work()
     x, tg = base_task(sw)
@@ -114,22 +127,31 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
 
 def _count_work() -> dict:
     """Count, from now on, the backward sweeps (every call of the solver's ``backward_sweep``,
-    regularization repeats included) and the full collocation models (built for more than one
-    step: not the one-step tail of a reused model) into the returned dict: the work of a step,
-    independent of the machine's load. Also the thread time (s) spent building Q-models (every
-    ``CollocationModel``, tails included, and moving one's target), so that a step's time
-    outside them, what no cheaper model can save, is known. Works on the baseline's tree too
-    (same names)."""
+    regularization repeats included; a compiled Gauss–Newton rule 2, whose repeats stay inside
+    one call, counts once) and the full Q-models (built for more than one step: not the
+    one-step tail of a reused model) into the returned dict: the work of a step, independent
+    of the machine's load. Also the thread time (s) spent in the Q-models (every
+    ``CollocationModel`` and ``DerivativeModel`` built, tails included, moving a collocation
+    model's target, and full DDP's second-order terms, which its compiled sweep computes at
+    each sweep's ``V'_x``: the whole ``fused_sweep`` of a second-order model), so that a step's
+    time outside them, what no cheaper model can save, is known. Works on the baseline's tree
+    too (same names; the newer ones are looked up)."""
     import rhddp.ddp.qmodel as qmodel
     import rhddp.ddp.solver as solver
 
     counts = {"sweeps": 0, "models": 0, "model_cpu": 0.0}
     sweep, init = solver.backward_sweep, qmodel.CollocationModel.__init__
+    compiled = getattr(solver, "_compiled_sweep", None)  # newer than the baseline
     moved = getattr(qmodel.CollocationModel, "target_moved", None)  # newer than the baseline
+    derivative = getattr(qmodel, "DerivativeModel", None)
 
     def counted_sweep(*a, **k):
         counts["sweeps"] += 1
         return sweep(*a, **k)
+
+    def counted_compiled(*a, **k):
+        counts["sweeps"] += 1
+        return compiled(*a, **k)
 
     def model_timed(f):
         def g(*a, **k):
@@ -140,14 +162,29 @@ def _count_work() -> dict:
                 counts["model_cpu"] += time.thread_time() - t0
         return g
 
-    def counted_init(self, problem, X, U, *a, **k):
-        counts["models"] += int(U.shape[1] > 1)
-        return init(self, problem, X, U, *a, **k)
+    def counted(f):
+        def g(self, problem, X, U, *a, **k):
+            counts["models"] += int(U.shape[1] > 1)
+            return f(self, problem, X, U, *a, **k)
+        return g
 
     solver.backward_sweep = counted_sweep
-    qmodel.CollocationModel.__init__ = model_timed(counted_init)
+    if compiled is not None:
+        solver._compiled_sweep = counted_compiled
+    qmodel.CollocationModel.__init__ = model_timed(counted(init))
     if moved is not None:
         qmodel.CollocationModel.target_moved = model_timed(moved)
+    if derivative is not None:
+        derivative.__init__ = model_timed(counted(derivative.__init__))
+        fused = getattr(derivative, "fused_sweep", None)
+        if fused is not None:
+            second = model_timed(fused)
+
+            def fused_sweep(self, *a, **k):  # the second-order terms are computed in it
+                return (second if getattr(self, "second", None) is not None else fused)(
+                    self, *a, **k)
+
+            derivative.fused_sweep = fused_sweep
     return counts
 
 
@@ -165,12 +202,14 @@ def baseline_tree(rev: str) -> Path:
 
 
 def episode_subprocess(tree: Path, args: argparse.Namespace, warm: int,
-                       compare: bool = False, warm_mu: bool = False) -> dict:
+                       compare: bool = False, warm_mu: bool = False, full: bool = False
+                       ) -> dict:
     """:func:`deadline_episode` in a fresh subprocess of this script that imports ``rhddp``
     from ``tree`` (the baseline's worktree or this checkout), with the same thread settings:
     every row's episodes start from the same state of a new process (heap, caches)."""
     spec = {"d": args.links, "steps": args.steps, "jump": args.jump,
-            "warm": warm, "compare": compare, **({"warm_mu": True} if warm_mu else {})}
+            "warm": warm, "compare": compare, **({"warm_mu": True} if warm_mu else {}),
+            **({"full": True} if full else {})}
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, __file__, "--threads", str(args.threads), "--episode-json",
            json.dumps(spec)]
@@ -245,32 +284,47 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
         with open(args.from_json) as fh:
             runs = json.load(fh)["runs"]
         return deadline_table(args, runs, len(next(iter(runs.values()))))
-    variants = [("baseline", CONVERGED, False)] if args.baseline else []
-    variants += ([("rhddp", CONVERGED, False)]
-                 + [(f"rhddp, ≤ {k} sweeps", k, False) for k in args.caps]
-                 + [(f"rhddp, ≤ {k} sweeps, warm regularization", k, True)
-                    for k in args.caps_warm_regularization])
+    variants = rows_of(args)
     here = Path(__file__).resolve().parent.parent
     trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
-             for name, _, _ in variants}
-    runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
+             for name, _, _, _ in variants}
+    runs: dict[str, list[dict]] = {name: [] for name, _, _, _ in variants}
     for rep in range(args.repeats):
-        for name, warm, warm_mu in variants:  # interleaved: a change of load hits all alike
+        for name, warm, warm_mu, full in variants:  # interleaved: a load change hits all alike
             t0 = time.perf_counter()
-            out = episode_subprocess(trees[name], args, warm, warm_mu=warm_mu)
+            out = episode_subprocess(trees[name], args, warm, warm_mu=warm_mu, full=full)
             runs[name].append(out)
             print(f"  repeat {rep + 1}/{args.repeats} {name}: median "
                   f"{statistics.median(out['wall']):.1f} ms, max {max(out['wall']):.1f} ms "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
     # the capped rows' torques against converged re-solves: the same (deterministic) episode
     # once more, not timed, so that the reference solves do not disturb the timed steps' caches
-    for name, warm, warm_mu in variants:
+    for name, warm, warm_mu, full in variants:
         if warm < CONVERGED:
-            ref = episode_subprocess(trees[name], args, warm, compare=True, warm_mu=warm_mu)
+            ref = episode_subprocess(trees[name], args, warm, compare=True, warm_mu=warm_mu,
+                                     full=full)
             if ref["sweeps"] != runs[name][0]["sweeps"]:
                 raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
             runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
     return deadline_table(args, runs, args.repeats)
+
+
+def rows_of(args: argparse.Namespace) -> list[tuple[str, int, bool, bool]]:
+    """The rows to run, ``(name, warm_iterations, warm_regularization, full DDP)``: the
+    baseline (``--baseline``), then per ``--q-models`` entry collocation's rows (converged,
+    ``--caps``, ``--caps-warm-regularization``) and full DDP's (converged, ``--full-caps``)."""
+    rows = [("baseline", CONVERGED, False, False)] if args.baseline else []
+    for q_model in args.q_models:
+        if q_model == "collocation":
+            rows += ([("rhddp", CONVERGED, False, False)]
+                     + [(f"rhddp, ≤ {k} sweeps", k, False, False) for k in args.caps]
+                     + [(f"rhddp, ≤ {k} sweeps, warm regularization", k, True, False)
+                        for k in args.caps_warm_regularization])
+        else:
+            rows += ([(f"rhddp, {FULL_DDP}, converged", CONVERGED, False, True)]
+                     + [(f"rhddp, {FULL_DDP}, ≤ {k} sweeps", k, False, True)
+                        for k in args.full_caps])
+    return rows
 
 
 def paired_ratio(runs: list[dict], base: list[dict]) -> float:
@@ -285,7 +339,9 @@ def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeat
                    ) -> tuple[list[str], dict]:
     """The markdown tables from the episodes' records ``runs`` (name -> repeats)."""
     base = deadline_row("", runs["baseline"], None)[1] if "baseline" in runs else None
-    lines = [f"Deadline episode: {args.links} links, collocation, one swimmer, "
+    models = ("collocation and full DDP (compiled second order)"
+              if any(FULL_DDP in name for name in runs) else "collocation")
+    lines = [f"Deadline episode: {args.links} links, {models}, one swimmer, "
              f"{args.steps} warm steps, target jump at step {args.jump}, "
              f"{repeats} repeats pooled (interleaved); baseline: git {args.baseline_rev}; "
              f"deadline {DEADLINE_MS:.0f} ms; threads: {args.threads}.", "",
@@ -367,6 +423,13 @@ def parser() -> argparse.ArgumentParser:
                     help="warm_iterations of the capped rows")
     ap.add_argument("--caps-warm-regularization", type=int, nargs="*", default=[1],
                     help="warm_iterations of the capped rows with warm_regularization")
+    ap.add_argument("--q-models", nargs="+", default=["collocation"],
+                    choices=("collocation", "full"),
+                    help="whose rows run: collocation's (converged, --caps, "
+                         "--caps-warm-regularization) and/or full DDP's (converged, "
+                         "--full-caps); the baseline row is collocation's at --baseline-rev")
+    ap.add_argument("--full-caps", type=int, nargs="*", default=[1],
+                    help="warm_iterations of full DDP's capped rows")
     ap.add_argument("--repeats", type=int, default=2, help="episodes per row")
     ap.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=True,
                     help="also run the baseline revision's episodes in the same run")

@@ -114,3 +114,26 @@ def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys):
     rows, _ = bench.deadline(args)
     bench.report([rows], args.threads, str(out))
     assert out.read_bytes() == src.with_suffix(".md").read_bytes()
+
+
+def test_q_models_choose_the_rows_and_the_default_keeps_collocations():
+    default = bench.rows_of(bench.parser().parse_args([]))
+    assert [name for name, *_ in default] == [
+        "baseline", "rhddp", "rhddp, ≤ 1 sweeps", "rhddp, ≤ 2 sweeps",
+        "rhddp, ≤ 1 sweeps, warm regularization"]
+    assert not any(full for *_, full in default)
+    both = bench.rows_of(bench.parser().parse_args(["--q-models", "collocation", "full",
+                                                    "--no-baseline"]))
+    full = [(name, warm) for name, warm, _, is_full in both if is_full]
+    assert full == [("rhddp, full DDP, converged", bench.CONVERGED),
+                    ("rhddp, full DDP, ≤ 1 sweeps", 1)]
+    assert [name for name, *_ in both][:1] == ["rhddp"]
+
+
+def test_header_names_full_ddp_only_when_its_rows_are_there():
+    r = record(wall=[30.0], models=[1], sweeps=[1], backward=[2], model_cpu=[14.0])
+    args = argparse.Namespace(links=10, steps=1, jump=1, baseline_rev="abc", threads=1)
+    head = bench.deadline_table(args, {"rhddp": [r]}, 1)[0][0]
+    assert "10 links, collocation, one swimmer" in head
+    head = bench.deadline_table(args, {"rhddp": [r], "rhddp, full DDP, converged": [r]}, 1)[0][0]
+    assert "collocation and full DDP" in head
