@@ -105,10 +105,12 @@ def test_converged_cap_is_the_receding_default():
     assert bench.CONVERGED == RecedingSettings().warm_iterations
 
 
-def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys):
+@pytest.mark.parametrize("name", ["bench_receding_deadline", "bench_receding_deadline_full_ddp"])
+def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys, name):
     # docs/performance.md cites docs/results/bench_receding_deadline.md as re-rendered from
-    # its JSON file: the command's defaults must give it byte for byte
-    src = REPO / "docs" / "results" / "bench_receding_deadline"
+    # its JSON file: the command's defaults must give it byte for byte (and the full DDP
+    # run's file, whose rows the same code renders)
+    src = REPO / "docs" / "results" / name
     out = tmp_path / "deadline.md"
     args = bench.parser().parse_args(["--from-json", str(src.with_suffix(".json"))])
     rows, _ = bench.deadline(args)
