@@ -26,3 +26,59 @@ import os
 DEFAULT_WAIT_POLICY = "PASSIVE"
 
 os.environ.setdefault("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY)
+
+
+# ---------------------------------------------------------------------------------------
+# Parallel chunks of the compiled kernels. The kernels release the GIL (numba ``nogil=True``),
+# so Python threads run their chunks of a batch in parallel. numba's own ``parallel=True``
+# loops would do the same, but compiling one costs ~13 s of CPU per signature (its parfor
+# passes), more than the kernel it calls (docs/design.md §2, "Two implementations of the same
+# equations").
+_POOL: list = [None, 0]  # the executor and its number of threads, of this process
+_POOL_LOCK = None
+
+
+def _forget_pool() -> None:
+    """In a forked child: the parent's threads do not exist here; start a new pool on need."""
+    _POOL[0], _POOL[1] = None, 0
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def _executor(workers: int):
+    global _POOL_LOCK
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    if _POOL_LOCK is None:
+        _POOL_LOCK = threading.Lock()
+    with _POOL_LOCK:
+        if _POOL[1] < workers:
+            old = _POOL[0]
+            _POOL[0], _POOL[1] = ThreadPoolExecutor(workers, "rhddp-kernel"), workers
+            if old is not None:
+                old.shutdown(wait=False)
+        return _POOL[0]
+
+
+def run_parallel(fn, arg_tuples) -> None:
+    """``fn(*args)`` for every ``args`` of ``arg_tuples``, at once: the first on the calling
+    thread, the others on a pool of worker threads (kept for the next call); returns when all
+    have finished, re-raising the first exception. For compiled functions that release the
+    GIL, each writing its own part of the output, so that the result does not depend on the
+    number of threads."""
+    arg_tuples = list(arg_tuples)
+    if len(arg_tuples) == 1:
+        fn(*arg_tuples[0])
+        return
+    pool = _executor(len(arg_tuples) - 1)
+    futures = [pool.submit(fn, *args) for args in arg_tuples[1:]]
+    try:
+        fn(*arg_tuples[0])
+    finally:
+        for f in futures:  # wait for all, even when the first chunk raised
+            f.exception()
+    for f in futures:
+        f.result()

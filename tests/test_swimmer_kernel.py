@@ -84,7 +84,7 @@ def test_blocked_internal_step_equals_per_sample_kernel_and_torch(n_links, batch
 def test_blocked_complex_step_jacobians(n_links, batch, internal):
     """The blocked complex-step Jacobians (B (n+m) perturbed copies, 128 per block, blocks not
     aligned with samples) equal the per-sample complex-step kernel and torch's jacfwd."""
-    from rhddp.swimmer.kernel import _chunks, _jac_batch
+    from rhddp.swimmer.kernel import _jac_range
 
     g = torch.Generator().manual_seed(n_links + 10 * batch)
     sw = Swimmer(n_links, link_length=0.5 + torch.rand(n_links, generator=g,
@@ -101,9 +101,9 @@ def test_blocked_complex_step_jacobians(n_links, batch, internal):
     kern = sw.kernel
     F_ref = np.empty((batch, n, n + n_links - 1))
     X_ref = np.empty((batch, n))
-    _jac_batch(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
+    _jac_range(x.numpy(), u.numpy(), kern.params[np.float64], kern.mu[np.float64],
                kern.total_mass, kern.sub_dt, kern.substeps, 1e-30, F_ref, X_ref, internal,
-               _chunks(batch, 1))
+               0, batch)
     assert torch.equal(torch.cat((F_x, F_u), -1), torch.from_numpy(F_ref))
     assert torch.equal(xn, torch.from_numpy(X_ref))
     ref = Swimmer(n_links, link_length=sw.link_length, backend="torch")

@@ -60,3 +60,75 @@ def test_importing_the_package_imports_no_torch():
     """Setting the policy costs nothing: the package itself stays torch-free."""
     code = "import sys, rhddp; print('torch' in sys.modules)"
     assert _run(code, None) == ["False"]
+
+
+def test_run_parallel_runs_every_chunk_and_reraises():
+    """``run_parallel`` calls the function once per argument tuple (the first on the calling
+    thread), returns after all of them, and re-raises a chunk's exception after waiting for
+    the others."""
+    import threading
+
+    from rhddp._threads import run_parallel
+
+    seen: list[tuple[int, int]] = []
+    lock = threading.Lock()
+
+    def chunk(a: int, b: int) -> None:
+        with lock:
+            seen.append((a, b, threading.get_ident()))
+
+    spans = [(0, 3), (3, 5), (5, 9)]
+    run_parallel(chunk, spans)
+    assert sorted(s[:2] for s in seen) == spans
+    assert seen and any(s[2] == threading.get_ident() for s in seen if s[:2] == (0, 3))
+
+    def failing(a: int, b: int) -> None:
+        chunk(a, b)
+        if a == 3:
+            raise ValueError(f"chunk {a}")
+
+    seen.clear()
+    with pytest.raises(ValueError, match="chunk 3"):
+        run_parallel(failing, spans)
+    assert sorted(s[:2] for s in seen) == spans
+
+
+def test_run_parallel_works_in_a_forked_child():
+    """A child forked after the pool started gets a pool of its own (the parent's threads do
+    not exist there): the call returns instead of waiting forever."""
+    import multiprocessing
+
+    from rhddp._threads import run_parallel
+
+    run_parallel(lambda a: None, [(0,), (1,)])  # the parent's pool exists
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child_sum, args=(q,))
+    p.start()
+    p.join(60)
+    assert p.exitcode == 0 and q.get(timeout=5) == 6
+
+
+def _child_sum(q) -> None:
+    from rhddp._threads import run_parallel
+
+    out = [0, 0, 0]
+
+    def put(i: int) -> None:
+        out[i] = i + 1
+
+    run_parallel(put, [(0,), (1,), (2,)])
+    q.put(sum(out))
+
+
+def test_no_numba_parallel_loops_in_the_package():
+    """The kernels thread through ``run_parallel``, not numba ``parallel=True`` loops, whose
+    compilation costs ~13 s of CPU per signature (docs/design.md §2): none in the package."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "rhddp"
+    hits = [f"{p.relative_to(root)}:{i + 1}" for p in sorted(root.rglob("*.py"))
+            for i, line in enumerate(p.read_text().splitlines())
+            if re.search(r"jit\(.*parallel\s*=\s*True|numba\.prange\(", line)]
+    assert hits == []

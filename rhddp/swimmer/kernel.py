@@ -32,6 +32,8 @@ import numba
 import numpy as np
 from numba.extending import overload
 
+from rhddp._threads import run_parallel
+
 # numba's OpenMP threading layer makes later MKL calls in the same process (torch's batched
 # Cholesky in the DDP backward sweep) 10–100× slower; its own work-queue layer does not.
 if "NUMBA_THREADING_LAYER" not in os.environ:
@@ -330,60 +332,74 @@ def _chunks(batch: int, n_chunks: int) -> np.ndarray:
     return np.linspace(0, batch, n_chunks + 1).astype(np.int64)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _step_batch(X, U, P, mu, total_mass, dt, substeps, out, internal, bounds):
+def _spans(bounds) -> list[tuple[int, int]]:
+    """``[(bounds[i], bounds[i+1])]``: the ranges of consecutive chunk bounds."""
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _chunk_spans(n_chunks: int, total: int) -> list[tuple[int, int]]:
+    """Samples ``[a, b)`` of each of ``n_chunks`` chunks of whole blocks (``_BLOCK`` samples)
+    of ``total`` samples."""
+    n_blocks = -(-total // _BLOCK)
+    return [((ci * n_blocks // n_chunks) * _BLOCK,
+             min(total, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)) for ci in range(n_chunks)]
+
+
+# The ``*_range`` functions below each compute the samples ``b0 <= b < b1`` of a batch with
+# their own scratch buffers; several threads run disjoint ranges of one batch at once
+# (:func:`rhddp._threads.run_parallel`, :meth:`Kernel.step` and the others).
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step_range(X, U, P, mu, total_mass, dt, substeps, out, internal, b0, b1):
+    """:func:`_step_serial` of the samples ``b0 <= b < b1``."""
     n = 4 + 2 * P.shape[1]
-    d = P.shape[1]
-    for ci in numba.prange(bounds.shape[0] - 1):
-        K = np.empty((6, n), dtype=X.dtype)
-        S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
-        W = np.empty((4, n), dtype=X.dtype)
-        for b in range(bounds[ci], bounds[ci + 1]):
-            _any_step_one(X[b], U[b], P, mu, total_mass, dt, substeps, out[b], K, S, W, internal)
+    K = np.empty((6, n), dtype=X.dtype)
+    S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
+    W = np.empty((4, n), dtype=X.dtype)
+    for b in range(b0, b1):
+        _any_step_one(X[b], U[b], P, mu, total_mass, dt, substeps, out[b], K, S, W, internal)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _f_batch(X, U, P, mu, total_mass, out, bounds):
-    d = P.shape[1]
-    for ci in numba.prange(bounds.shape[0] - 1):
-        S = np.empty((_N_SCRATCH, d), dtype=X.dtype)
-        for b in range(bounds[ci], bounds[ci + 1]):
-            _f_one(X[b], U[b], P, mu, total_mass, out[b], S)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _f_range(X, U, P, mu, total_mass, out, b0, b1):
+    """The dynamics ``f(x, u)`` of the samples ``b0 <= b < b1``."""
+    S = np.empty((_N_SCRATCH, P.shape[1]), dtype=X.dtype)
+    for b in range(b0, b1):
+        _f_one(X[b], U[b], P, mu, total_mass, out[b], S)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _jac_batch(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, bounds):
-    """Complex-step Jacobian ``[F_x F_u]`` (B, n, n+m) and the step itself (B, n)."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _jac_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, b0, b1):
+    """Complex-step Jacobian ``[F_x F_u]`` (B, n, n+m) and the step itself (B, n) of the
+    samples ``b0 <= b < b1``, one sample at a time."""
     n = X.shape[1]
     m = U.shape[1]
     d = P.shape[1]
     na = 4 + 2 * d
-    for ci in numba.prange(bounds.shape[0] - 1):
-        K = np.empty((6, na), dtype=np.complex128)
-        S = np.empty((_N_SCRATCH, d), dtype=np.complex128)
-        W = np.empty((4, na), dtype=np.complex128)
-        xc = np.empty(n, dtype=np.complex128)
-        uc = np.empty(m, dtype=np.complex128)
-        yc = np.empty(n, dtype=np.complex128)
-        for b in range(bounds[ci], bounds[ci + 1]):
+    K = np.empty((6, na), dtype=np.complex128)
+    S = np.empty((_N_SCRATCH, d), dtype=np.complex128)
+    W = np.empty((4, na), dtype=np.complex128)
+    xc = np.empty(n, dtype=np.complex128)
+    uc = np.empty(m, dtype=np.complex128)
+    yc = np.empty(n, dtype=np.complex128)
+    for b in range(b0, b1):
+        for i in range(n):
+            xc[i] = X[b, i]
+        for i in range(m):
+            uc[i] = U[b, i]
+        for k in range(n + m):
+            if k < n:
+                xc[k] = X[b, k] + 1j * h
+            else:
+                uc[k - n] = U[b, k - n] + 1j * h
+            _any_step_one(xc, uc, P, mu, total_mass, dt, substeps, yc, K, S, W, internal)
             for i in range(n):
-                xc[i] = X[b, i]
-            for i in range(m):
-                uc[i] = U[b, i]
-            for k in range(n + m):
-                if k < n:
-                    xc[k] = X[b, k] + 1j * h
-                else:
-                    uc[k - n] = U[b, k - n] + 1j * h
-                _any_step_one(xc, uc, P, mu, total_mass, dt, substeps, yc, K, S, W, internal)
-                for i in range(n):
-                    Fxu[b, i, k] = yc[i].imag / h
-                if k < n:
-                    xc[k] = X[b, k]
-                else:
-                    uc[k - n] = U[b, k - n]
-            for i in range(n):
-                Xnext[b, i] = yc[i].real
+                Fxu[b, i, k] = yc[i].imag / h
+            if k < n:
+                xc[k] = X[b, k]
+            else:
+                uc[k - n] = U[b, k - n]
+        for i in range(n):
+            Xnext[b, i] = yc[i].real
 
 
 def _threads() -> int:
@@ -394,14 +410,15 @@ def _threads() -> int:
     return max(1, min(numba.get_num_threads(), torch.get_num_threads()))
 
 
-def _over_samples(range_fn, batch_fn, args: tuple, total: int) -> None:
-    """``range_fn(*args, 0, total)`` on one thread, or ``batch_fn(*args, n_chunks)`` (chunks
-    of whole blocks in parallel) for large batches when several threads are allowed."""
+def _over_samples(range_fn, args: tuple, total: int) -> None:
+    """``range_fn(*args, 0, total)`` on one thread, or for large batches when several threads
+    are allowed ``range_fn(*args, a, b)`` on chunks ``[a, b)`` of whole blocks in parallel."""
     threads = _threads() if total >= _PARALLEL_MIN_BATCH else 1
     if threads == 1:
         range_fn(*args, 0, total)
     else:
-        batch_fn(*args, max(1, min(threads, -(-total // _BLOCK))))
+        n_chunks = max(1, min(threads, -(-total // _BLOCK)))
+        run_parallel(range_fn, [(*args, a, b) for a, b in _chunk_spans(n_chunks, total)])
 
 
 class Kernel:
@@ -442,14 +459,16 @@ class Kernel:
             if X.shape[0] < _PARALLEL_MIN_BATCH or threads == 1:
                 _blocked_range(*args, 0, n_blocks)
             else:
-                _blocked_batch(*args, max(1, min(threads, n_blocks)))
+                nc = max(1, min(threads, n_blocks))
+                run_parallel(_blocked_range, [(*args, ci * n_blocks // nc,
+                                               (ci + 1) * n_blocks // nc) for ci in range(nc)])
             return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
                 self.substeps, out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
             _step_serial(*args)
         else:
-            _step_batch(*args, self._bounds(X.shape[0]))
+            run_parallel(_step_range, [(*args, a, b) for a, b in _spans(self._bounds(X.shape[0]))])
         return out
 
     def rollout(self, x0: np.ndarray, U: np.ndarray, internal: bool = False) -> np.ndarray:
@@ -480,7 +499,7 @@ class Kernel:
         Uout = np.empty((S, N, m), dtype=x0.dtype)
         args = (x0, Xn, Uff, K, owner, self.params[t], self.mu[t], t(self.total_mass),
                 t(self.sub_dt), self.substeps, internal, Xout, Uout)
-        _over_samples(_policy_rollout_range, _policy_rollout_batch, args, S)
+        _over_samples(_policy_rollout_range, args, S)
         return Xout, Uout
 
     def cloud_residuals(self, X: np.ndarray, U: np.ndarray, offs: np.ndarray,
@@ -505,7 +524,7 @@ class Kernel:
             CS = np.empty((S, 2), dtype=X.dtype)
             args = (X, U, offs_c, self.params[t], self.mu[t], t(self.total_mass),
                     t(self.sub_dt), self.substeps, internal, dYc, CS)
-            _over_samples(_cloud_range, _cloud_batch, args, S)
+            _over_samples(_cloud_range, args, S)
             dY = np.empty((G * p, 1 + n), dtype=X.dtype)
             _cloud_expand(dYc, CS, source, shift, dY)
             if not rotations:
@@ -516,14 +535,14 @@ class Kernel:
         CS = np.empty((S if rotations else 0, 2), dtype=X.dtype)
         args = (X, U, offs, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
                 self.substeps, internal, dY, CS)
-        _over_samples(_cloud_range, _cloud_batch, args, S)
+        _over_samples(_cloud_range, args, S)
         return (dY, CS) if rotations else dY
 
     def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         t = X.dtype.type
         out = np.empty_like(X)
-        _f_batch(X, U, self.params[t], self.mu[t], t(self.total_mass), out,
-                 self._bounds(X.shape[0]))
+        args = (X, U, self.params[t], self.mu[t], t(self.total_mass), out)
+        run_parallel(_f_range, [(*args, a, b) for a, b in _spans(self._bounds(X.shape[0]))])
         return out
 
     def step_jacobian(
@@ -544,10 +563,13 @@ class Kernel:
             if threads == 1:
                 _jac_blocked_range(*args, 0, B * D)
             else:
-                _jac_blocked_batch(*args, max(1, min(threads, n_blocks)))
+                nc = max(1, min(threads, n_blocks))
+                run_parallel(_jac_blocked_range,
+                             [(*args, a, b) for a, b in _chunk_spans(nc, B * D)])
             return Xn, Fxu
         threads = _threads() if B >= 8 else 1
-        _jac_batch(*args, _chunks(B, max(1, min(threads, B))))
+        run_parallel(_jac_range, [(*args, a, b)
+                                  for a, b in _spans(_chunks(B, max(1, min(threads, B))))])
         return Xn, Fxu
 
 
@@ -864,14 +886,6 @@ def _block_buffers(like, n, m, d):
             np.empty((n, _BLOCK), dtype=t), _block_work(like, d))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _chunk_span(ci, n_chunks, total):
-    """Samples ``[a, b)`` of chunk ``ci`` of ``n_chunks`` chunks of whole blocks."""
-    n_blocks = (total + _BLOCK - 1) // _BLOCK
-    return ((ci * n_blocks // n_chunks) * _BLOCK,
-            min(total, ((ci + 1) * n_blocks // n_chunks) * _BLOCK))
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, L):
     """One step of the first ``L`` columns of ``xb`` into ``ob``: RK4 (:func:`_rk4_block`)
@@ -913,15 +927,6 @@ def _blocked_range(X, U, P, mu, total_mass, dt, substeps, out, internal, blk0, b
                 out[b0 + b, i] = ob[i, b]
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _blocked_batch(X, U, P, mu, total_mass, dt, substeps, out, internal, n_chunks):
-    """:func:`_blocked_range` over all blocks, ``n_chunks`` chunks in parallel."""
-    n_blocks = (X.shape[0] + _BLOCK - 1) // _BLOCK
-    for ci in numba.prange(n_chunks):
-        _blocked_range(X, U, P, mu, total_mass, dt, substeps, out, internal,
-                       ci * n_blocks // n_chunks, (ci + 1) * n_blocks // n_chunks)
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, c0_, c1_):
     """Complex-step Jacobians in SIMD blocks: the columns ``c0_ <= c < c1_`` of the B (n+m)
@@ -953,16 +958,6 @@ def _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, int
             if k == 0:
                 for i in range(n):
                     Xnext[b, i] = ob[i, j].real
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _jac_blocked_batch(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, n_chunks):
-    """:func:`_jac_blocked_range` over all columns, ``n_chunks`` chunks of whole blocks in
-    parallel."""
-    cols = X.shape[0] * (X.shape[1] + U.shape[1])
-    for ci in numba.prange(n_chunks):
-        a, b = _chunk_span(ci, n_chunks, cols)
-        _jac_blocked_range(X, U, P, mu, total_mass, dt, substeps, h, Fxu, Xnext, internal, a, b)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1002,17 +997,6 @@ def _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps
                 for i in range(n):
                     xb[i, j] = ob[i, j]
                     Xout[g0 + j, t + 1, i] = ob[i, j]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _policy_rollout_batch(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps, internal,
-                          Xout, Uout, n_chunks):
-    """:func:`_policy_rollout_range` over all samples, ``n_chunks`` chunks of whole blocks in
-    parallel."""
-    for ci in numba.prange(n_chunks):
-        a, b = _chunk_span(ci, n_chunks, x0.shape[0])
-        _policy_rollout_range(x0, Xn, Uff, K, owner, P, mu, total_mass, dt, substeps, internal,
-                              Xout, Uout, a, b)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1056,15 +1040,6 @@ def _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, 
             for j in range(L):
                 CS[g0 + j, 0] = c0[0, j] if internal else 1.0
                 CS[g0 + j, 1] = c0[1, j] if internal else 0.0
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _cloud_batch(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, n_chunks):
-    """:func:`_cloud_range` over all samples, ``n_chunks`` chunks of whole blocks in
-    parallel."""
-    for ci in numba.prange(n_chunks):
-        a, b = _chunk_span(ci, n_chunks, dY.shape[0])
-        _cloud_range(X, U, offs, P, mu, total_mass, dt, substeps, internal, dY, CS, a, b)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -30,12 +30,15 @@ import threading
 import numba
 import numpy as np
 
+from rhddp._threads import run_parallel
 from rhddp.swimmer.kernel import (
     _BLOCK,
     _N_SCRATCH,
+    _chunk_spans,
     _chunks,
     _f_one,
     _nose_offset,
+    _spans,
     _threads,
     sincos,
 )
@@ -433,14 +436,6 @@ def _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H
             H[b, j, n + i] = ub[i].imag / h
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _hvp_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H, bounds):
-    """:func:`_hvp_range` over the chunks ``bounds`` of all columns, in parallel."""
-    for ci in numba.prange(bounds.shape[0] - 1):
-        _hvp_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H,
-                   bounds[ci], bounds[ci + 1])
-
-
 #: Columns (sample-directions) from which the contraction runs on several threads.
 _PARALLEL_MIN_COLUMNS = 64
 
@@ -495,18 +490,20 @@ def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
             kernel.sub_dt, kernel.substeps, internal, 1e-30, F, Fz, H)
     threads = _threads() if cols >= _PARALLEL_MIN_COLUMNS else 1
     if blocked:
-        from rhddp.swimmer.kernel_adjoint_block import _hvp_blocked_batch, _hvp_blocked_range
+        from rhddp.swimmer.kernel_adjoint_block import _hvp_blocked_range
 
         cols = B * (D - 2)  # the first two directions follow (_hvp_blocked_range)
         n_chunks = min(threads, -(-cols // _BLOCK))
         if n_chunks <= 1:
             _hvp_blocked_range(*args, 0, cols, _serial_work(kernel, U.shape[1]))
-        else:
-            _hvp_blocked_batch(*args, n_chunks)
+        else:  # chunks of whole blocks, each thread with its own workspace
+            m = U.shape[1]
+            run_parallel(lambda a, b: _hvp_blocked_range(*args, a, b, _serial_work(kernel, m)),
+                         _chunk_spans(n_chunks, cols))
     elif threads == 1:
         _hvp_range(*args, 0, cols)
     else:
-        _hvp_batch(*args, _chunks(cols, threads))
+        run_parallel(_hvp_range, [(*args, a, b) for a, b in _spans(_chunks(cols, threads))])
     return F, Fz, 0.5 * (H + H.transpose(0, 2, 1))
 
 

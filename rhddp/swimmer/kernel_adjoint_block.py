@@ -451,22 +451,6 @@ def _hvp_blocked_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, 
                         H[b, i, i2] = 0.0
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _hvp_blocked_batch(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H,
-                       n_chunks):
-    """:func:`_hvp_blocked_range` over all columns, ``n_chunks`` chunks of whole blocks in
-    parallel."""
-    m = U.shape[1]
-    cols = X.shape[0] * (X.shape[1] + m - 2)
-    n_blocks = (cols + _BLOCK - 1) // _BLOCK
-    for ci in numba.prange(n_chunks):
-        a = (ci * n_blocks // n_chunks) * _BLOCK
-        b = min(cols, ((ci + 1) * n_blocks // n_chunks) * _BLOCK)
-        W = hvp_work(P.shape[1], m, substeps)
-        _hvp_blocked_range(X, U, Lam, P, mu, total_mass, dt, substeps, internal, h, F, Fz, H,
-                           a, b, W)
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _second_order_sweep(X, U, r_tilde, Vt_N, mu, P, mu_l, total_mass, dt, substeps, internal,
                         h, W, Vt_all, y0, info, work):
