@@ -46,6 +46,27 @@ def median_time(fn: Callable[[], object], repeats: int = 20,
     return statistics.median(ts)
 
 
+def step_times(sw, internal: bool, repeats: int, samples: int = 8192) -> list[float]:
+    """Thread seconds per sample of each of ``repeats`` calls of swimmer ``sw``'s compiled
+    step (``sw.kernel.step``, blocked) on ``samples`` seeded random states and controls,
+    after one untimed call; internal states with ``internal``. At the caller's thread
+    settings: one thread is the kernel's RK4 throughput that ``bench_qmodel_cost.py`` and
+    ``bench_deadline.py`` print beside their times."""
+    import numpy as np
+
+    n = 2 * sw.n_links + 3 if internal else sw.state_dim
+    rng = np.random.default_rng(0)
+    X = 0.3 * rng.normal(size=(samples, n))
+    U = rng.normal(size=(samples, sw.action_dim))
+    sw.kernel.step(X, U, internal=internal)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        sw.kernel.step(X, U, internal=internal)
+        ts.append((time.thread_time() - t0) / samples)
+    return ts
+
+
 def percentile(values: Sequence[float], q: float) -> float:
     """Nearest-rank percentile: the smallest value with at least ``q`` % of the values at or
     below it (p99 of 220 steps: the third largest)."""

@@ -22,9 +22,20 @@ checked out in a git worktree. Every episode runs in a fresh subprocess of this 
 (importing ``rhddp`` from the worktree or from this checkout), the rows' episodes interleaved
 ``--repeats`` times. A second table groups each row's steps by their work.
 
+The machines differ in speed from day to day, so the run measures the kernel's RK4 throughput
+(the compiled ``--links`` step, one thread, :func:`_common.step_times`) in this, the parent,
+process before and after the episodes, stores it in the JSON file (``throughput``) and states
+each row's goal (converged: p99 < 50 ms; capped: worst step < 25 ms) measured and scaled to
+1.0e6 steps/s (files without the key render without that table). ``--threads T`` sets torch's
+and numba's threads in every episode's process: the kernels split their large batches (the
+collocation cloud, the line search's rollouts, full DDP's adjoint directions) between ``T``
+threads. The CPU columns are the calling thread's time (with ``T`` > 1 its share of the
+split work, waits excluded: still a floor of the step's wall time); the goals' table gives the
+process's CPU time (all threads) over the wall time.
+
     python benchmarks/bench_deadline.py [--caps 1 2] [--caps-warm-regularization 1]
         [--q-models collocation full] [--full-caps 1]
-        [--repeats 2] [--baseline-rev REV] [--no-baseline] [--out FILE]
+        [--repeats 2] [--threads 1] [--baseline-rev REV] [--no-baseline] [--out FILE]
     python benchmarks/bench_deadline.py --from-json FILE.json [--out FILE]
 
 ``--out FILE`` writes the tables (markdown) and ``FILE.json`` with every step's times and
@@ -47,7 +58,7 @@ import time
 from pathlib import Path
 
 import torch
-from _common import CONVERGED, jumped_target, percentile, report, set_threads
+from _common import CONVERGED, jumped_target, percentile, report, set_threads, step_times
 
 #: The baseline's implementation: the solver before the deadline work (the commit before it).
 BASELINE_REV = "e4b8568"
@@ -58,6 +69,11 @@ CAPPED_GOAL_MS = 25.0
 #: The full DDP rows' tag (``q_model="derivatives", second_order=True``: the compiled
 #: second-order terms, :class:`rhddp.ddp.problem.SecondOrderTerms`).
 FULL_DDP = "full DDP"
+#: The kernel throughput the goals' times are also stated at (issue 30: the machines' 10-link
+#: RK4 step measured 7.0e5 to 1.5e6 steps/s, one thread, from one day to the next).
+REFERENCE_RATE = 1.0e6
+#: Calls of the compiled step (8192 samples each) before and after the episodes.
+THROUGHPUT_CALLS = 20
 
 
 def _resolve(name: str, *modules: str):
@@ -78,8 +94,9 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
     full DDP's Q-model, ``q_model="derivatives", second_order=True``, when ``full``) after its
     cold one and the plant's step with that control (untimed), the target moved
     3 m to the side of the nose before call ``jump``. Returns per-step wall and CPU times
-    (ms), sweeps, and with ``compare`` the largest ``|u − u*|`` per step against a converged
-    re-solve from the same state and warm start, and ``max |u*|``."""
+    (ms; the process's CPU time too, all its threads), sweeps, and with ``compare`` the
+    largest ``|u − u*|`` per step against a converged re-solve from the same state and
+    warm start, and ``max |u*|``."""
     from rhddp import MPCController, RecedingSettings
     from rhddp.ddp import solve
     from rhddp.swimmer import Swimmer, to_internal
@@ -100,16 +117,17 @@ def deadline_episode(d: int, steps: int, jump: int, warm: int, compare: bool,
     x = sw.step(x, mpc(to_internal(sw, x, tg)).u)  # the cold start and its step, not timed
     converged = dataclasses.replace(mpc.settings.ddp, max_iterations=CONVERGED)
     out = {"wall": [], "cpu": [], "sweeps": [], "gaps": [], "u_ref_max": [],
-           "backward_sweeps": [], "full_models": [], "model_cpu": []}
+           "backward_sweeps": [], "full_models": [], "model_cpu": [], "process_cpu": []}
     for t in range(steps):
         if t == jump:
             tg = jumped_target(sw, x)
         z = to_internal(sw, x, tg)
         U_warm = mpc.U.clone()
         work.update(sweeps=0, models=0, model_cpu=0.0)
-        w0, c0 = time.perf_counter(), time.thread_time()
+        w0, c0, p0 = time.perf_counter(), time.thread_time(), time.process_time()
         u = mpc(z).u
         out["cpu"].append(1e3 * (time.thread_time() - c0))
+        out["process_cpu"].append(1e3 * (time.process_time() - p0))
         out["wall"].append(1e3 * (time.perf_counter() - w0))
         out["sweeps"].append(int(mpc.last_sweeps[0]))
         out["backward_sweeps"].append(work["sweeps"])
@@ -282,9 +300,12 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
     their tables: ``(lines, {"stats": ..., "runs": ...})``."""
     if args.from_json:  # re-render an earlier run's tables from its JSON file
         with open(args.from_json) as fh:
-            runs = json.load(fh)["runs"]
-        return deadline_table(args, runs, len(next(iter(runs.values()))))
+            data = json.load(fh)
+        runs = data["runs"]
+        return deadline_table(args, runs, len(next(iter(runs.values()))),
+                              data.get("throughput"))  # absent from files before it
     variants = rows_of(args)
+    before = kernel_step_times(args)
     here = Path(__file__).resolve().parent.parent
     trees = {name: (baseline_tree(args.baseline_rev) if name == "baseline" else here)
              for name, _, _, _ in variants}
@@ -306,7 +327,27 @@ def deadline(args: argparse.Namespace) -> tuple[list[str], dict]:
             if ref["sweeps"] != runs[name][0]["sweeps"]:
                 raise RuntimeError(f"{name}: the comparison episode did not repeat the timed one")
             runs[name][0].update(gaps=ref["gaps"], u_ref_max=ref["u_ref_max"])
-    return deadline_table(args, runs, args.repeats)
+    after = kernel_step_times(args)
+    throughput = {"links": args.links, "coordinates": "absolute", "threads": 1,
+                  "samples": 8192, "calls": THROUGHPUT_CALLS,
+                  "before": 1 / statistics.median(before), "after": 1 / statistics.median(after),
+                  "steps_per_s": 1 / statistics.median(before + after)}
+    return deadline_table(args, runs, args.repeats, throughput)
+
+
+def kernel_step_times(args: argparse.Namespace) -> list[float]:
+    """The kernel's RK4 throughput in this (the parent) process, one thread whatever
+    ``--threads``: thread seconds per sample of :data:`THROUGHPUT_CALLS` calls of the
+    compiled ``--links`` step on 8192 absolute states (:func:`_common.step_times`, as
+    ``bench_qmodel_cost.py`` prints it). Measured before and after the episodes, with no
+    episode running."""
+    from rhddp.swimmer import Swimmer
+
+    set_threads(1)
+    try:
+        return step_times(Swimmer(args.links), False, THROUGHPUT_CALLS)
+    finally:
+        set_threads(args.threads)
 
 
 def rows_of(args: argparse.Namespace) -> list[tuple[str, int, bool, bool]]:
@@ -335,9 +376,11 @@ def paired_ratio(runs: list[dict], base: list[dict]) -> float:
                              for t, b in zip(r["wall"], rb["wall"], strict=True))
 
 
-def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeats: int
-                   ) -> tuple[list[str], dict]:
-    """The markdown tables from the episodes' records ``runs`` (name -> repeats)."""
+def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeats: int,
+                   throughput: dict | None = None) -> tuple[list[str], dict]:
+    """The markdown tables from the episodes' records ``runs`` (name -> repeats); with the
+    run's kernel ``throughput`` (:func:`deadline`'s, absent from older files) also the goals'
+    table, measured and scaled to :data:`REFERENCE_RATE`."""
     base = deadline_row("", runs["baseline"], None)[1] if "baseline" in runs else None
     models = ("collocation and full DDP (compiled second order)"
               if any(FULL_DDP in name for name in runs) else "collocation")
@@ -367,8 +410,43 @@ def deadline_table(args: argparse.Namespace, runs: dict[str, list[dict]], repeat
                   "repeat: " + "; ".join(f"{name} {value:.3f}" for name, value in paired.items())
                   + "."]
         print(lines[-1], flush=True)
+    if throughput is not None:
+        lines += ["", *goal_table(runs, stats, throughput)]
     lines += ["", *floor_table(runs)]
-    return lines, {"stats": stats, "runs": runs}
+    record = {"stats": stats, "runs": runs}
+    return lines, record if throughput is None else {**record, "throughput": throughput}
+
+
+def goal_table(runs: dict[str, list[dict]], stats: dict[str, dict], throughput: dict
+               ) -> list[str]:
+    """The goals of each row, as measured and scaled to :data:`REFERENCE_RATE` steps/s of the
+    kernel (time × throughput / rate: the time on a machine whose kernel step is that fast):
+    a converged row's p99 against :data:`DEADLINE_MS`, a capped row's worst step against
+    :data:`CAPPED_GOAL_MS`; and the process's CPU time over the wall time over all steps (all
+    threads: about 1 on one thread, up to the threads in use on more)."""
+    rate = throughput["steps_per_s"]
+    scale = rate / REFERENCE_RATE
+    lines = [f"Kernel throughput (this run, its parent process, one thread, no episode running): "
+             f"{throughput['links']}-link RK4 step {rate:.3g} steps/s (before the episodes "
+             f"{throughput['before']:.3g}, after {throughput['after']:.3g}; "
+             f"{throughput['coordinates']} states, {throughput['samples']} samples, median of "
+             f"{throughput['calls']} calls each). The goals measured and scaled to "
+             f"{REFERENCE_RATE:.1e} steps/s (time × {rate:.3g} / {REFERENCE_RATE:.1e} = "
+             f"time × {scale:.3f}):", "",
+             "| variant | goal | measured (ms) | scaled (ms) | met: measured / scaled | "
+             "process CPU / wall, all steps |",
+             "|---|---|---|---|---|---|"]
+    for name, st in stats.items():
+        capped = "≤" in name
+        key, goal = ("max", CAPPED_GOAL_MS) if capped else ("p99", DEADLINE_MS)
+        t, ts = st[key], st[key] * scale
+        cpu = [c for r in runs[name] for c in r.get("process_cpu", [])]
+        ratio = (f"{sum(cpu) / sum(w for r in runs[name] for w in r['wall']):.2f}"
+                 if cpu else "-")
+        lines.append(f"| {name} | {key} < {goal:.0f} ms | {t:.1f} | {ts:.1f} | "
+                     f"{'yes' if t < goal else 'no'} / {'yes' if ts < goal else 'no'} | "
+                     f"{ratio} |")
+    return lines
 
 
 def floor_table(runs: dict[str, list[dict]]) -> list[str]:
@@ -435,7 +513,8 @@ def parser() -> argparse.ArgumentParser:
                     help="also run the baseline revision's episodes in the same run")
     ap.add_argument("--baseline-rev", default=BASELINE_REV,
                     help="git revision of the baseline (an earlier implementation)")
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch's and numba's threads in every episode's process")
     ap.add_argument("--from-json", default=None,
                     help="re-render the tables from this earlier --out JSON file")
     ap.add_argument("--out", default=None, help="write the tables here (markdown) and every "

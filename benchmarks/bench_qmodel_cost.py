@@ -21,13 +21,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import statistics
 import time
 
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 
-import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from _common import median_time, report, set_threads  # noqa: E402
+from _common import median_time, report, set_threads, step_times  # noqa: E402
 from bench_ddp import N, make  # noqa: E402
 
 from rhddp.ddp import DDPSettings, solve  # noqa: E402
@@ -55,12 +55,9 @@ def thread_time(fn, repeats: int) -> float:
 
 
 def step_seconds(sw: Swimmer, internal: bool, repeats: int) -> float:
-    """Thread seconds of one compiled step (blocked, one thread) per sample."""
-    n = 2 * sw.n_links + 3 if internal else sw.state_dim
-    rng = np.random.default_rng(0)
-    X = 0.3 * rng.normal(size=(8192, n))
-    U = rng.normal(size=(8192, sw.action_dim))
-    return thread_time(lambda: sw.kernel.step(X, U, internal=internal), repeats) / X.shape[0]
+    """Thread seconds of one compiled step (blocked, one thread) per sample: the median of
+    :func:`_common.step_times`."""
+    return statistics.median(step_times(sw, internal, repeats))
 
 
 def backward_model_seconds(task: SwimmerTask, X: torch.Tensor, U: torch.Tensor,

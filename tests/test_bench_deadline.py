@@ -139,3 +139,40 @@ def test_header_names_full_ddp_only_when_its_rows_are_there():
     assert "10 links, collocation, one swimmer" in head
     head = bench.deadline_table(args, {"rhddp": [r], "rhddp, full DDP, converged": [r]}, 1)[0][0]
     assert "collocation and full DDP" in head
+
+
+def test_goals_table_states_each_goal_measured_and_scaled():
+    # a converged row's p99 against 50 ms and a capped row's worst step against 25 ms, scaled
+    # by the run's kernel throughput over 1.0e6 steps/s; process CPU over wall, all steps
+    conv = record(wall=[30.0, 60.0], models=[1, 3], sweeps=[1, 3], backward=[2, 4],
+                  model_cpu=[14.0, 45.0])
+    conv["process_cpu"] = [45.0, 90.0]
+    capped = record(wall=[20.0, 30.0], models=[1, 1], sweeps=[1, 1], backward=[2, 2],
+                    model_cpu=[13.0, 14.0])
+    runs = {"rhddp": [conv], "rhddp, ≤ 1 sweeps": [capped]}
+    throughput = {"links": 10, "coordinates": "absolute", "threads": 1, "samples": 8192,
+                  "calls": 20, "before": 7.9e5, "after": 8.1e5, "steps_per_s": 8.0e5}
+    args = argparse.Namespace(links=10, steps=2, jump=1, baseline_rev="abc", threads=2)
+    lines, out = bench.deadline_table(args, runs, 1, throughput)
+    assert out["throughput"] == throughput
+    assert any(line.startswith("Kernel throughput") and "8e+05 steps/s" in line
+               for line in lines)
+    rows = [line for line in lines if "ms |" in line and line.startswith("| rhddp")]
+    assert rows == ["| rhddp | p99 < 50 ms | 60.0 | 48.0 | no / yes | 1.50 |",
+                    "| rhddp, ≤ 1 sweeps | max < 25 ms | 30.0 | 24.0 | no / yes | - |"]
+    # without the throughput (an older file) neither the table nor the key
+    lines, out = bench.deadline_table(args, runs, 1)
+    assert "throughput" not in out and not any("Kernel throughput" in line for line in lines)
+
+
+def test_json_with_the_throughput_rerenders_its_goals(tmp_path):
+    r = record(wall=[30.0, 40.0], models=[1, 1], sweeps=[1, 1], backward=[2, 2],
+               model_cpu=[14.0, 15.0])
+    throughput = {"links": 10, "coordinates": "absolute", "threads": 1, "samples": 8192,
+                  "calls": 20, "before": 1.2e6, "after": 1.2e6, "steps_per_s": 1.2e6}
+    src = tmp_path / "run.json"
+    src.write_text(bench.json.dumps({"command": "x", "runs": {"rhddp": [r]},
+                                     "throughput": throughput}))
+    rows, out = bench.deadline(bench.parser().parse_args(["--from-json", str(src)]))
+    assert "| rhddp | p99 < 50 ms | 40.0 | 48.0 | yes / yes | - |" in rows
+    assert out["throughput"] == throughput
