@@ -12,6 +12,11 @@ import os
 
 import pytest
 
+if os.environ.get("PYTEST_XDIST_WORKER"):  # a worker: share compilations with the others
+    from tests.numba_compile_lock import install
+
+    install()
+
 
 @pytest.hookimpl(trylast=True)  # after the terminal reporter is registered, to report to it
 def pytest_configure(config) -> None:

@@ -78,6 +78,7 @@ class _WithoutSecondOrder:
         return self.task.final_reward_derivatives(x)
 
 
+@pytest.mark.slow  # the per-sample reference kernels: compiled for this test alone
 @pytest.mark.parametrize("coordinates", COORDS)
 @pytest.mark.parametrize(("d", "substeps"), CASES)
 def test_reverse_pass_matches_autograd(d: int, substeps: int, coordinates: str) -> None:
@@ -115,6 +116,7 @@ def test_second_order_terms_match_torch_func(d: int, substeps: int, coordinates:
     torch.testing.assert_close(H, H.transpose(-1, -2), atol=0, rtol=0)
 
 
+@pytest.mark.slow  # the per-sample reference kernels: compiled for this test alone
 @pytest.mark.parametrize("coordinates", COORDS)
 @pytest.mark.parametrize(("d", "substeps"), CASES)
 def test_blocked_kernel_matches_the_per_sample_reference(d: int, substeps: int,
