@@ -35,7 +35,10 @@ from rhddp import Swimmer
 
 LINKS_ALL = pytest.mark.parametrize("d", LINKS)
 BACKEND = pytest.mark.parametrize("backend", BACKENDS)
-DTYPE = pytest.mark.parametrize("dtype", DTYPES, ids=["f64", "f32"])
+# float32 first: in a fresh clone this file's worker then compiles the float32 kernels while
+# the worker that starts with test_coordinates.py compiles the float64 ones, instead of waiting
+# for them (tests/numba_compile_lock.py).
+DTYPE = pytest.mark.parametrize("dtype", DTYPES[::-1], ids=["f32", "f64"])
 
 
 def rtol(dtype: torch.dtype) -> float:

@@ -749,44 +749,34 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _rk4_block(x, u, P, mu, total_mass, dt, substeps, out, K, S, L):
     """One step for the first ``L`` columns of ``x (n, _BLOCK)``: ``substeps`` RK4 steps of
-    length ``dt``; K: (6, n, _BLOCK) (rows 0-4 the stages, 5 the state between substeps)."""
-    if substeps == 1:  # the paper's setting, without the copies
-        _rk4_block_substep(x, u, P, mu, total_mass, dt, out, K, S, L)
-        return
+    length ``dt``; K: (6, n, _BLOCK) (rows 0-3 the stages, 4 the stage argument, 5 the state
+    between substeps). One function, not a step calling a substep: every compiled level links
+    and emits its callees' code again, so each level costs compile time (docs/testing.md)."""
     n = x.shape[0]
-    xs = K[5]
-    for i in range(n):
-        for b in range(L):
-            xs[i, b] = x[i, b]
+    k1, k2, k3, k4, xt, xs = K[0], K[1], K[2], K[3], K[4], K[5]
     for k in range(substeps):
-        _rk4_block_substep(xs, u, P, mu, total_mass, dt, out, K, S, L)
+        xk = x if k == 0 else xs  # the paper's setting (one substep) reads x, without copies
+        _f_block(xk, u, P, mu, total_mass, k1, S, L)
+        for i in range(n):
+            for b in range(L):
+                xt[i, b] = xk[i, b] + 0.5 * dt * k1[i, b]
+        _f_block(xt, u, P, mu, total_mass, k2, S, L)
+        for i in range(n):
+            for b in range(L):
+                xt[i, b] = xk[i, b] + 0.5 * dt * k2[i, b]
+        _f_block(xt, u, P, mu, total_mass, k3, S, L)
+        for i in range(n):
+            for b in range(L):
+                xt[i, b] = xk[i, b] + dt * k3[i, b]
+        _f_block(xt, u, P, mu, total_mass, k4, S, L)
+        for i in range(n):
+            for b in range(L):
+                out[i, b] = xk[i, b] + (dt / 6.0) * (k1[i, b] + 2.0 * (k2[i, b] + k3[i, b])
+                                                     + k4[i, b])
         if k + 1 < substeps:
             for i in range(n):
                 for b in range(L):
                     xs[i, b] = out[i, b]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_block_substep(x, u, P, mu, total_mass, dt, out, K, S, L):
-    """One RK4 step of length ``dt`` for the first ``L`` columns of ``x (n, _BLOCK)``."""
-    n = x.shape[0]
-    k1, k2, k3, k4, xt = K[0], K[1], K[2], K[3], K[4]
-    _f_block(x, u, P, mu, total_mass, k1, S, L)
-    for i in range(n):
-        for b in range(L):
-            xt[i, b] = x[i, b] + 0.5 * dt * k1[i, b]
-    _f_block(xt, u, P, mu, total_mass, k2, S, L)
-    for i in range(n):
-        for b in range(L):
-            xt[i, b] = x[i, b] + 0.5 * dt * k2[i, b]
-    _f_block(xt, u, P, mu, total_mass, k3, S, L)
-    for i in range(n):
-        for b in range(L):
-            xt[i, b] = x[i, b] + dt * k3[i, b]
-    _f_block(xt, u, P, mu, total_mass, k4, S, L)
-    for i in range(n):
-        for b in range(L):
-            out[i, b] = x[i, b] + (dt / 6.0) * (k1[i, b] + 2.0 * (k2[i, b] + k3[i, b]) + k4[i, b])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -886,10 +876,12 @@ def _block_buffers(like, n, m, d):
             np.empty((n, _BLOCK), dtype=t), _block_work(like, d))
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _step_block(xb, ub, P, mu, total_mass, dt, substeps, ob, work, internal, L):
     """One step of the first ``L`` columns of ``xb`` into ``ob``: RK4 (:func:`_rk4_block`)
-    or, ``internal``, the internal-coordinate step (:func:`_internal_block`)."""
+    or, ``internal``, the internal-coordinate step (:func:`_internal_block`). Inlined into its
+    callers (numba IR), which then link the two steps themselves: a compiled level of its own
+    would emit their code once more (:func:`_rk4_block`)."""
     xa, xo, K, S, R, c0, ox, oy = work
     if internal:
         _internal_block(xb, ub, P, mu, total_mass, dt, substeps, ob, xa, xo, K, S, R, c0, ox, oy, L)
