@@ -6,9 +6,8 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export OMP_WAIT_POLICY ?= PASSIVE
 # pytest-xdist workers of `make test` / `make test-all` (whole files per worker, so a module's
-# fixtures run once); `make test TEST_WORKERS=0` runs in one process. `RHDDP_TEST_WARMUP=1
-# make test` compiles the numba kernels once before the workers start (tests/numba_warmup.py;
-# off by default: slower on 2 cores, docs/testing.md).
+# fixtures run once); `make test TEST_WORKERS=0` runs in one process. The workers share their
+# numba compilations in a fresh clone (tests/numba_compile_lock.py, docs/testing.md).
 TEST_WORKERS ?= auto
 
 .PHONY: venv run test test-all lint bench bench-ddp clean
