@@ -20,6 +20,7 @@ spec = importlib.util.spec_from_file_location("bench_deadline",
 bench = importlib.util.module_from_spec(spec)
 sys.modules["bench_deadline"] = bench
 spec.loader.exec_module(bench)
+import _deadline_tables as tables  # noqa: E402  (the tables' statistics, benchmarks/)
 
 
 def record(wall, models, sweeps, backward, model_cpu):
@@ -31,15 +32,15 @@ def record(wall, models, sweeps, backward, model_cpu):
 
 def test_percentile_is_nearest_rank():
     v = list(range(1, 221))  # 220 steps: p99 is the third largest
-    assert bench.percentile(v, 99) == 218
-    assert bench.percentile(v, 50) == 110
-    assert bench.percentile([5.0], 99) == 5.0
+    assert tables.percentile(v, 99) == 218
+    assert tables.percentile(v, 50) == 110
+    assert tables.percentile([5.0], 99) == 5.0
 
 
 def test_row_splits_time_into_models_and_the_rest():
     r = record(wall=[30.0, 60.0, 20.0], models=[1, 3, 1], sweeps=[1, 3, 1],
                backward=[2, 4, 2], model_cpu=[14.0, 45.0, 13.0])
-    _, st = bench.deadline_row("x", [r], None)
+    _, st = tables.deadline_row("x", [r], None)
     assert st["min"] == 20.0 and st["max"] == 60.0
     assert (st["model_p50"], st["model_max"], st["model_over_50"]) == (14.0, 45.0, 0)
     assert (st["rest_p50"], st["rest_max"]) == (15.0, 16.0)
@@ -54,7 +55,7 @@ def test_floor_groups_steps_by_models_and_regularization_repeats():
                    backward=[2, 4, 4], model_cpu=[14.0, 15.0, 41.0]),
             record(wall=[26.0, 30.0, 63.0], models=[1, 1, 3], sweeps=[1, 1, 3],
                    backward=[2, 4, 4], model_cpu=[16.0, 17.0, 44.0])]
-    lines = bench.floor_table({"v": reps})
+    lines = tables.floor_table({"v": reps})
     rows = [line for line in lines if line.startswith("| v |")]
     assert rows == [
         "| v | 1 | no | 1 | 22.0 | 24.0 | 26.0 | 22.0 / 26.0 | 1 / 0 | 14.0 / 16.0 |",
@@ -71,7 +72,7 @@ def test_floor_tolerates_a_group_missing_from_a_repeat():
                    model_cpu=[14.0, 15.0]),
             record(wall=[24.0, 26.0], models=[1, 1], sweeps=[1, 1], backward=[2, 2],
                    model_cpu=[14.0, 15.0])]
-    rows = [line for line in bench.floor_table({"v": reps}) if line.startswith("| v |")]
+    rows = [line for line in tables.floor_table({"v": reps}) if line.startswith("| v |")]
     assert rows == [
         "| v | 1 | no | 1.5 | 22.0 | 24.0 | 26.0 | 22.0 / 25.0 | 1 / 0 | 14.0 / 15.0 |",
         "| v | 1 | yes | 0.5 | 28.0 | 28.0 | 28.0 | 28.0 / 28.0 | 1 / 0 | 15.0 / 15.0 |",
@@ -80,7 +81,7 @@ def test_floor_tolerates_a_group_missing_from_a_repeat():
 
 def test_floor_skips_records_without_the_work():
     old = {"wall": [1.0], "cpu": [1.0], "sweeps": [1]}  # a JSON file older than the columns
-    assert [line for line in bench.floor_table({"old": [old]}) if line.startswith("| old")] == []
+    assert [line for line in tables.floor_table({"old": [old]}) if line.startswith("| old")] == []
 
 
 @pytest.mark.parametrize("with_baseline", [True, False])
@@ -91,7 +92,7 @@ def test_table_renders_every_row_and_the_floor(with_baseline):
     if with_baseline:
         runs = {"baseline": [r], **runs}
     args = argparse.Namespace(links=10, steps=2, jump=1, baseline_rev="abc", threads=1)
-    lines, out = bench.deadline_table(args, runs, 1)
+    lines, out = tables.deadline_table(args, runs, 1)
     header = next(line for line in lines if line.startswith("| variant | p50"))
     body = [line for line in lines if line.startswith("| rhddp |")]
     assert header.count("|") == body[0].count("|")  # one cell per column
@@ -135,9 +136,9 @@ def test_q_models_choose_the_rows_and_the_default_keeps_collocations():
 def test_header_names_full_ddp_only_when_its_rows_are_there():
     r = record(wall=[30.0], models=[1], sweeps=[1], backward=[2], model_cpu=[14.0])
     args = argparse.Namespace(links=10, steps=1, jump=1, baseline_rev="abc", threads=1)
-    head = bench.deadline_table(args, {"rhddp": [r]}, 1)[0][0]
+    head = tables.deadline_table(args, {"rhddp": [r]}, 1)[0][0]
     assert "10 links, collocation, one swimmer" in head
-    head = bench.deadline_table(args, {"rhddp": [r], "rhddp, full DDP, converged": [r]}, 1)[0][0]
+    head = tables.deadline_table(args, {"rhddp": [r], "rhddp, full DDP, converged": [r]}, 1)[0][0]
     assert "collocation and full DDP" in head
 
 
@@ -153,7 +154,7 @@ def test_goals_table_states_each_goal_measured_and_scaled():
     throughput = {"links": 10, "coordinates": "absolute", "threads": 1, "samples": 8192,
                   "calls": 20, "before": 7.9e5, "after": 8.1e5, "steps_per_s": 8.0e5}
     args = argparse.Namespace(links=10, steps=2, jump=1, baseline_rev="abc", threads=2)
-    lines, out = bench.deadline_table(args, runs, 1, throughput)
+    lines, out = tables.deadline_table(args, runs, 1, throughput)
     assert out["throughput"] == throughput
     assert any(line.startswith("Kernel throughput") and "8e+05 steps/s" in line
                for line in lines)
@@ -161,7 +162,7 @@ def test_goals_table_states_each_goal_measured_and_scaled():
     assert rows == ["| rhddp | p99 < 50 ms | 60.0 | 48.0 | no / yes | 1.50 |",
                     "| rhddp, ≤ 1 sweeps | max < 25 ms | 30.0 | 24.0 | no / yes | - |"]
     # without the throughput (an older file) neither the table nor the key
-    lines, out = bench.deadline_table(args, runs, 1)
+    lines, out = tables.deadline_table(args, runs, 1)
     assert "throughput" not in out and not any("Kernel throughput" in line for line in lines)
 
 
