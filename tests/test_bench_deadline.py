@@ -7,20 +7,14 @@ tables from their JSON file."""
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
+from benchmark_modules import load
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "benchmarks"))  # the benchmarks import their _common module
-spec = importlib.util.spec_from_file_location("bench_deadline",
-                                              REPO / "benchmarks" / "bench_deadline.py")
-bench = importlib.util.module_from_spec(spec)
-sys.modules["bench_deadline"] = bench
-spec.loader.exec_module(bench)
-import _deadline_tables as tables  # noqa: E402  (the tables' statistics, benchmarks/)
+bench = load("bench_deadline")
+tables = load("_deadline_tables")  # the tables' statistics
 
 
 def record(wall, models, sweeps, backward, model_cpu):

@@ -4,20 +4,10 @@ percentiles, RK4-step equivalents, the per-repeat spread and the ratio to colloc
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import torch
+from benchmark_modules import load
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "benchmarks"))  # the benchmarks import their _common module
-spec = importlib.util.spec_from_file_location("bench_receding_qmodels",
-                                              REPO / "benchmarks" / "bench_receding_qmodels.py")
-bench = importlib.util.module_from_spec(spec)
-sys.modules["bench_receding_qmodels"] = bench
-spec.loader.exec_module(bench)
-
+bench = load("bench_receding_qmodels")
 
 def record(cpu, model_cpu, sweeps, backward, not_converged=0):
     return {"cpu": list(cpu), "model_cpu": list(model_cpu), "sweeps": list(sweeps),
