@@ -36,6 +36,7 @@ def measure() -> dict:
     import numpy as np
     import torch
 
+    import rhddp
     from rhddp.swimmer import Swimmer
 
     k = Swimmer(10).kernel
@@ -62,6 +63,7 @@ def measure() -> dict:
                 times.append(time.perf_counter() - t0)
             out[f"{name} @{threads}"] = 1e3 * statistics.median(times)
     out["throughput"] = 4096 / (out["step 4096 @1"] * 1e-3)
+    out["rhddp"] = rhddp.__file__  # which tree this process imported
     return out
 
 
@@ -86,7 +88,11 @@ def main() -> None:
             env = {**os.environ, "PYTHONPATH": str(tree), "OMP_WAIT_POLICY": "PASSIVE"}
             done = subprocess.run([sys.executable, __file__, "--measure"], env=env, check=True,
                                   capture_output=True, text=True, cwd=tree)
-            runs[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+            result = json.loads(done.stdout.strip().splitlines()[-1])
+            where = Path(result.pop("rhddp")).resolve()
+            if not where.is_relative_to(tree.resolve()):
+                raise SystemExit(f"{name}: imported rhddp from {where}, not from {tree}")
+            runs[name].append(result)
     head = "| tree | 10-link step, one thread (steps/s) | " + " | ".join(
         f"{c}: 1 / 2 threads (ms)" for c in CALLS) + " |"
     lines = [f"10-link kernels, internal coordinates, float64; medians of {args.repeats} "

@@ -21,6 +21,7 @@ variable afterwards does not change it. Such a script should import rhddp first,
 from __future__ import annotations
 
 import os
+import threading
 
 #: The policy set for users who have not chosen one.
 DEFAULT_WAIT_POLICY = "PASSIVE"
@@ -35,12 +36,17 @@ os.environ.setdefault("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY)
 # passes), more than the kernel it calls (docs/design.md §2, "Two implementations of the same
 # equations").
 _POOL: list = [None, 0]  # the executor and its number of threads, of this process
-_POOL_LOCK = None
+_POOL_LOCK = threading.Lock()
+#: The pool's thread names: a chunk that itself asks for chunks runs them on its own thread.
+_THREAD_PREFIX = "rhddp-kernel"
 
 
 def _forget_pool() -> None:
-    """In a forked child: the parent's threads do not exist here; start a new pool on need."""
+    """In a forked child: the parent's threads (and a lock one of them held) do not exist
+    here; start a new pool on need."""
+    global _POOL_LOCK
     _POOL[0], _POOL[1] = None, 0
+    _POOL_LOCK = threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
@@ -48,18 +54,11 @@ if hasattr(os, "register_at_fork"):
 
 
 def _executor(workers: int):
-    global _POOL_LOCK
-    import threading
     from concurrent.futures import ThreadPoolExecutor
 
-    if _POOL_LOCK is None:
-        _POOL_LOCK = threading.Lock()
     with _POOL_LOCK:
-        if _POOL[1] < workers:
-            old = _POOL[0]
-            _POOL[0], _POOL[1] = ThreadPoolExecutor(workers, "rhddp-kernel"), workers
-            if old is not None:
-                old.shutdown(wait=False)
+        if _POOL[1] < workers:  # a larger pool; the old one is left to finish what it has
+            _POOL[0], _POOL[1] = ThreadPoolExecutor(workers, _THREAD_PREFIX), workers
         return _POOL[0]
 
 
@@ -68,10 +67,12 @@ def run_parallel(fn, arg_tuples) -> None:
     thread, the others on a pool of worker threads (kept for the next call); returns when all
     have finished, re-raising the first exception. For compiled functions that release the
     GIL, each writing its own part of the output, so that the result does not depend on the
-    number of threads."""
+    number of threads. Called from one of the pool's own threads, it runs them one after the
+    other there (no thread waits for a pool it occupies)."""
     arg_tuples = list(arg_tuples)
-    if len(arg_tuples) == 1:
-        fn(*arg_tuples[0])
+    if len(arg_tuples) <= 1 or threading.current_thread().name.startswith(_THREAD_PREFIX):
+        for args in arg_tuples:
+            fn(*args)
         return
     pool = _executor(len(arg_tuples) - 1)
     futures = [pool.submit(fn, *args) for args in arg_tuples[1:]]

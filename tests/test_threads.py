@@ -132,3 +132,26 @@ def test_no_numba_parallel_loops_in_the_package():
             for i, line in enumerate(p.read_text().splitlines())
             if re.search(r"jit\(.*parallel\s*=\s*True|numba\.prange\(", line)]
     assert hits == []
+
+
+def test_run_parallel_inside_a_chunk_and_with_nothing_to_run():
+    """A chunk that itself asks for chunks gets them run on its own thread (no pool thread
+    waits for a pool it occupies), and an empty list runs nothing."""
+    import threading
+
+    from rhddp._threads import run_parallel
+
+    done: list[int] = []
+
+    def inner(i: int) -> None:
+        done.append(i)
+
+    def outer(i: int) -> None:
+        run_parallel(inner, [(10 * i + j,) for j in range(3)])
+
+    t = threading.Thread(target=run_parallel, args=(outer, [(1,), (2,), (3,)]), daemon=True)
+    t.start()
+    t.join(30)
+    assert not t.is_alive() and sorted(done) == [10, 11, 12, 20, 21, 22, 30, 31, 32]
+    run_parallel(inner, [])
+    assert len(done) == 9
