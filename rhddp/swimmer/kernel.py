@@ -34,8 +34,10 @@ from numba.extending import overload
 
 from rhddp._threads import run_parallel
 
-# numba's OpenMP threading layer makes later MKL calls in the same process (torch's batched
-# Cholesky in the DDP backward sweep) 10–100× slower; its own work-queue layer does not.
+# The kernels run no numba parallel loops (their threads: rhddp._threads.run_parallel), but
+# numba.get_num_threads() (the thread count, _threads) starts numba's threading layer: its
+# OpenMP layer makes later MKL calls in the same process (torch's batched Cholesky in the DDP
+# backward sweep) 10–100× slower; its own work-queue layer does not.
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
