@@ -32,9 +32,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", DEFAULT_WAIT_POLICY)
 # ---------------------------------------------------------------------------------------
 # Parallel chunks of the compiled kernels. The kernels release the GIL (numba ``nogil=True``),
 # so Python threads run their chunks of a batch in parallel. numba's own ``parallel=True``
-# loops would do the same, but compiling one costs ~13 s of CPU per signature (its parfor
-# passes), more than the kernel it calls (docs/design.md §2, "Two implementations of the same
-# equations").
+# loops would do the same, but one costs more to compile than the kernel it calls (docs/design.md
+# §2, "Two implementations of the same equations"; docs/studies/test_warmup.md).
 _POOL: list = [None, 0]  # the executor and its number of threads, of this process
 _POOL_LOCK = threading.Lock()
 #: The pool's thread names: a chunk that itself asks for chunks runs them on its own thread.

@@ -3,7 +3,7 @@
 The package's kernels are ``@numba.njit(cache=True)``: a signature is compiled on its first
 call and saved in the source's ``__pycache__``, where later processes load it. In a fresh
 clone two workers that call the same kernel at about the same time both compile it (about a
-sixth of a fresh clone's compile time, docs/testing.md). :func:`install` wraps numba's
+tenth of a fresh clone's compile time, docs/studies/test_warmup.md). :func:`install` wraps numba's
 ``Dispatcher.compile`` so that compiling a signature of a cached ``rhddp`` function holds an
 exclusive ``flock`` named after the function and signature: a worker that needs a signature
 another worker is compiling waits for it and then, numba's own first step in ``compile``,
@@ -15,10 +15,9 @@ calls, whose locks are taken in the order of the call graph, which has no cycles
 worker, numba's own compiler lock is taken inside this one at the top and outside it for a
 callee, so two threads compiling *different* functions at once could deadlock; the tests'
 threads (``rhddp._threads.run_parallel``) call a kernel together only on the same function
-and signature, whose lock the second thread waits for. (Taking numba's lock first, and no lock
-for a signature already compiled, measured 235-239 s against 228 s for a fresh run: kept out.)
-Installed by the root ``conftest.py`` in xdist workers only (one process has no one to share
-with).
+and signature, whose lock the second thread waits for (the forms tried that cover it were
+slower: docs/studies/test_warmup.md). Installed by the root ``conftest.py`` in xdist
+workers only (one process has no one to share with).
 """
 
 from __future__ import annotations

@@ -123,7 +123,7 @@ def _child_sum(q) -> None:
 
 def test_no_numba_parallel_loops_in_the_package():
     """The kernels thread through ``run_parallel``, not numba ``parallel=True`` loops, whose
-    compilation costs ~13 s of CPU per signature (docs/design.md §2): none in the package."""
+    compilation costs more than the kernel they call (docs/design.md §2): none in the package."""
     import re
     from pathlib import Path
 

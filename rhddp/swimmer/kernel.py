@@ -339,6 +339,11 @@ def _spans(bounds) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
+def _on_chunks(range_fn, args: tuple, spans) -> None:
+    """``range_fn(*args, a, b)`` for every chunk ``(a, b)`` of ``spans``, in parallel."""
+    run_parallel(range_fn, [(*args, a, b) for a, b in spans])
+
+
 def _chunk_spans(n_chunks: int, total: int) -> list[tuple[int, int]]:
     """Samples ``[a, b)`` of each of ``n_chunks`` chunks of whole blocks (``_BLOCK`` samples)
     of ``total`` samples."""
@@ -420,7 +425,7 @@ def _over_samples(range_fn, args: tuple, total: int) -> None:
         range_fn(*args, 0, total)
     else:
         n_chunks = max(1, min(threads, -(-total // _BLOCK)))
-        run_parallel(range_fn, [(*args, a, b) for a, b in _chunk_spans(n_chunks, total)])
+        _on_chunks(range_fn, args, _chunk_spans(n_chunks, total))
 
 
 class Kernel:
@@ -462,15 +467,15 @@ class Kernel:
                 _blocked_range(*args, 0, n_blocks)
             else:
                 nc = max(1, min(threads, n_blocks))
-                run_parallel(_blocked_range, [(*args, ci * n_blocks // nc,
-                                               (ci + 1) * n_blocks // nc) for ci in range(nc)])
+                _on_chunks(_blocked_range, args, [(ci * n_blocks // nc, (ci + 1) * n_blocks // nc)
+                                                  for ci in range(nc)])
             return out
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), t(self.sub_dt),
                 self.substeps, out, internal)
         if X.shape[0] < _PARALLEL_MIN_BATCH or _threads() == 1:
             _step_serial(*args)
         else:
-            run_parallel(_step_range, [(*args, a, b) for a, b in _spans(self._bounds(X.shape[0]))])
+            _on_chunks(_step_range, args, _spans(self._bounds(X.shape[0])))
         return out
 
     def rollout(self, x0: np.ndarray, U: np.ndarray, internal: bool = False) -> np.ndarray:
@@ -544,7 +549,7 @@ class Kernel:
         t = X.dtype.type
         out = np.empty_like(X)
         args = (X, U, self.params[t], self.mu[t], t(self.total_mass), out)
-        run_parallel(_f_range, [(*args, a, b) for a, b in _spans(self._bounds(X.shape[0]))])
+        _on_chunks(_f_range, args, _spans(self._bounds(X.shape[0])))
         return out
 
     def step_jacobian(
@@ -566,12 +571,10 @@ class Kernel:
                 _jac_blocked_range(*args, 0, B * D)
             else:
                 nc = max(1, min(threads, n_blocks))
-                run_parallel(_jac_blocked_range,
-                             [(*args, a, b) for a, b in _chunk_spans(nc, B * D)])
+                _on_chunks(_jac_blocked_range, args, _chunk_spans(nc, B * D))
             return Xn, Fxu
         threads = _threads() if B >= 8 else 1
-        run_parallel(_jac_range, [(*args, a, b)
-                                  for a, b in _spans(_chunks(B, max(1, min(threads, B))))])
+        _on_chunks(_jac_range, args, _spans(_chunks(B, max(1, min(threads, B)))))
         return Xn, Fxu
 
 

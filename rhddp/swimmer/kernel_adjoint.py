@@ -38,6 +38,7 @@ from rhddp.swimmer.kernel import (
     _chunks,
     _f_one,
     _nose_offset,
+    _on_chunks,
     _spans,
     _threads,
     sincos,
@@ -503,7 +504,7 @@ def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
     elif threads == 1:
         _hvp_range(*args, 0, cols)
     else:
-        run_parallel(_hvp_range, [(*args, a, b) for a, b in _spans(_chunks(cols, threads))])
+        _on_chunks(_hvp_range, args, _spans(_chunks(cols, threads)))
     return F, Fz, 0.5 * (H + H.transpose(0, 2, 1))
 
 
