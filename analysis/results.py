@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis.common import FIGURES, NUMBERS, REPO
+from experiments.rundir import write_text
 
 TEMPLATE = Path(__file__).with_name("results_template.md")
 #: The README's measured-results paragraph: rendered from the same numbers as the results
@@ -85,16 +86,7 @@ def render(numbers_path: Path, out: Path, *, figures: Path | None = None,
     figures = Path(figures or Path(numbers_path).parent)
     rel = os.path.relpath(figures.resolve(), Path(out).resolve().parent)
     text = fill(Path(template).read_text(), numbers, rel)
-    return _write(Path(out), text)
-
-
-def _write(out: Path, text: str) -> Path:
-    """``text`` into ``out`` through a temporary file beside it (a reader never sees half)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
-    return out
+    return write_text(out, text)
 
 
 def study_numbers(numbers: dict[str, Any], results_dir: Path = RESULTS_DIR) -> dict[str, Any]:
@@ -111,7 +103,7 @@ def render_study(name: str, numbers_path: Path, out: Path, *,
     files in ``results_dir`` into ``out``."""
     numbers = study_numbers(json.loads(Path(numbers_path).read_text()), results_dir)
     text = fill(STUDY_PAGES[name].read_text(), numbers, "../figures")
-    return _write(Path(out), text)
+    return write_text(out, text)
 
 
 def render_readme(numbers_path: Path, readme: Path, *,
@@ -128,7 +120,7 @@ def render_readme(numbers_path: Path, readme: Path, *,
     block = fill(Path(template).read_text(), numbers, "docs/figures").strip()
     new = f"{head}{README_BEGIN}\n{block}\n{README_END}{tail}"
     if new != text:
-        _write(Path(readme), new)
+        write_text(readme, new)
     return new
 
 

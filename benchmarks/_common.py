@@ -23,12 +23,13 @@ CONVERGED = 10
 
 
 def set_threads(threads: int) -> None:
-    """torch's and numba's thread counts (numba only where it imports)."""
+    """torch's and numba's thread counts (numba only where it imports, and at most the threads
+    it started with)."""
     torch.set_num_threads(threads)
     try:
         import numba
 
-        numba.set_num_threads(threads)
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     except ImportError:
         pass
 

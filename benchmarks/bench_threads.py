@@ -6,7 +6,8 @@ Calls, internal coordinates, float64: one blocked step of 4096 states, one collo
 (N = 40 steps × 561 points = 22,440 states) and the complex-step Jacobians of 256 states.
 Each tree runs in its own subprocess (importing ``rhddp`` from the baseline's git worktree or
 from this checkout), the trees interleaved ``--repeats`` times; a cell is the median
-wall-clock ms of 15 calls after two untimed ones (the first compiles or loads the kernels),
+wall-clock ms of 15 calls after two untimed ones (the first compiles or loads the kernels;
+``_common.median_time``),
 the median over the repeats. The 10-link step's one-thread throughput of each subprocess is
 printed beside them.
 
@@ -22,8 +23,9 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
+
+from _common import median_time, set_threads
 
 #: The last revision whose kernels threaded through numba ``parallel=True`` loops.
 BASELINE_REV = "937f7d9"
@@ -32,9 +34,7 @@ CALLS = ("step 4096", "cloud 22,440", "Jacobians 256")
 
 def measure() -> dict:
     """This process's medians (ms) of each call at one and two threads, and the throughput."""
-    import numba
     import numpy as np
-    import torch
 
     import rhddp
     from rhddp.swimmer import Swimmer
@@ -51,17 +51,10 @@ def measure() -> dict:
                      strict=True))
     out: dict = {}
     for threads in (1, 2):
-        torch.set_num_threads(threads)
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        set_threads(threads)
         for name, fn in calls.items():
-            fn()
-            fn()
-            times = []
-            for _ in range(15):
-                t0 = time.perf_counter()
-                fn()
-                times.append(time.perf_counter() - t0)
-            out[f"{name} @{threads}"] = 1e3 * statistics.median(times)
+            fn()  # compiles or loads the kernels
+            out[f"{name} @{threads}"] = 1e3 * median_time(fn, 15)
     out["throughput"] = 4096 / (out["step 4096 @1"] * 1e-3)
     out["rhddp"] = rhddp.__file__  # which tree this process imported
     return out
@@ -102,11 +95,10 @@ def main() -> None:
         med = {key: statistics.median(r[key] for r in rs) for key in rs[0]}
         cells = [f"{med[f'{c} @1']:.2f} / {med[f'{c} @2']:.2f}" for c in CALLS]
         lines.append(f"| {name} | {med['throughput']:.3g} | " + " | ".join(cells) + " |")
-    text = "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"  # not _common.report: its "threads: N" header is one count
     print(text, end="")
     if args.out:
         Path(args.out).write_text(text)
-
 
 if __name__ == "__main__":
     main()

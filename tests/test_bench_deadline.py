@@ -100,14 +100,17 @@ def test_converged_cap_is_the_receding_default():
     assert bench.CONVERGED == RecedingSettings().warm_iterations
 
 
-@pytest.mark.parametrize("name", ["bench_receding_deadline", "bench_receding_deadline_full_ddp"])
-def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys, name):
+@pytest.mark.parametrize(("name", "threads"), [
+    ("bench_receding_deadline", 1), ("bench_receding_deadline_full_ddp", 1),
+    ("bench_receding_deadline_T1", 1), ("bench_receding_deadline_T2", 2)])
+def test_json_rerender_reproduces_the_published_tables(tmp_path, capsys, name, threads):
     # docs/performance.md cites docs/results/bench_receding_deadline.md as re-rendered from
     # its JSON file: the command's defaults must give it byte for byte (and the full DDP
     # run's file, whose rows the same code renders)
     src = REPO / "docs" / "results" / name
     out = tmp_path / "deadline.md"
-    args = bench.parser().parse_args(["--from-json", str(src.with_suffix(".json"))])
+    args = bench.parser().parse_args(["--from-json", str(src.with_suffix(".json")),
+                                      "--threads", str(threads)])
     rows, _ = bench.deadline(args)
     bench.report([rows], args.threads, str(out))
     assert out.read_bytes() == src.with_suffix(".md").read_bytes()
