@@ -26,6 +26,9 @@ runtime:
   progress: null
   record: true
   wait_for_lock: false  # true: wait for another invocation of the same run instead of refusing
+  # the trajectory store (experiments/store.py): every library trajectory, computed once and
+  # reused by any run (null: none)
+  store: ${out_dir}/store
 
 hydra:
   job:
@@ -36,7 +39,7 @@ hydra:
       override_dirname:
         # what names a run directory; these keys name the experiment or change no result
         exclude_keys: [name, out_dir, experiment, sweep, runtime.threads, runtime.progress,
-                       runtime.record, runtime.wait_for_lock]
+                       runtime.record, runtime.wait_for_lock, runtime.store]
   # Deterministic run directories (run key = overrides + config hash): a restarted sweep
   # finds its finished runs, and a single run with the same config as a sweep job reuses it.
   run:

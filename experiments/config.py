@@ -204,6 +204,16 @@ class LibraryConfig:
     round), and starts one trajectory at each of the worst episodes, at its state and target
     of the last target change before it failed (:func:`rhddp.refine.refine_library`). 0 here;
     ``experiment=divergence_paper`` sets 0.5 (docs/results.md, divergence vs. library size).
+    ``refine_metric``: the metric of the controller whose failures place the refined starts.
+
+    ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
+    refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
+    new trajectories on the library of the steps before (:func:`experiments.library_builder.
+    grow_schedule`): with the same ``grow``, the library of 21 is inside the library of 41,
+    so a sweep over ``library.size`` costs what its largest library costs (the trajectory
+    store, ``runtime.store``, keeps every trajectory and step). Empty (the default):
+    ``refine_rounds`` rounds. ``base_angle``: the base trajectory's target direction, rad
+    from straight ahead (0 ahead, 1.5708 aside, 3.1416 behind), 5 m from the nose.
     """
 
     size: int = 6
@@ -213,9 +223,22 @@ class LibraryConfig:
     refine_fraction: float = 0.0
     refine_rounds: int = 2
     refine_episodes: int = 64
+    refine_metric: str = LIBRARY_METRICS[0]
+    grow: list[int] = field(default_factory=list)
+    base_angle: float = 0.0
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
+        require(self.refine_metric in LIBRARY_METRICS, "library.refine_metric",
+                f"must be one of {list(LIBRARY_METRICS)}", self.refine_metric)
+        require(all(isinstance(g, int) and not isinstance(g, bool) and g >= 1
+                    for g in self.grow), "library.grow", "must be a list of sizes >= 1",
+                self.grow)
+        require(math.isfinite(self.base_angle), "library.base_angle", "must be finite (rad)",
+                self.base_angle)
+        require(not (self.grow and self.branch_fraction > 0), "library.grow",
+                "grows rest starts and refined trajectories: set library.branch_fraction=0 "
+                "with it", self.grow)
         require_seed(self, "library.seed")
         require_range(self, "library", "distance")
         require_fraction(self, "library.branch_fraction", "branch_fraction")
@@ -322,13 +345,16 @@ class RuntimeConfig:
     threads: torch and numba threads per run (1 on shared machines and in parallel sweeps);
     progress: tqdm bars (null: only on a terminal; TQDM_DISABLE=1 silences them);
     record: write the Rerun recording; wait_for_lock: wait for another process that holds the
-    run (or sweep) directory's lock instead of refusing (experiments.rundir.acquire).
+    run (or sweep) directory's lock instead of refusing (experiments.rundir.acquire);
+    store: the trajectory store's directory (``conf/config.yaml``: ``${out_dir}/store``;
+    null: no store, every trajectory computed), :mod:`experiments.store`.
     """
 
     threads: int = 1
     progress: bool | None = None
     record: bool = True
     wait_for_lock: bool = False
+    store: str | None = None
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "runtime.threads", "must be >= 1", self.threads)

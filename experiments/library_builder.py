@@ -26,6 +26,7 @@ in the same order.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,16 +37,20 @@ import torch
 from experiments.schema import branch_count, refine_count, round_counts
 from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
-from rhddp.library import TrajectoryLibrary
+from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
-from rhddp.refine import Episodes, refine_library
+from rhddp.refine import Episodes, failure_starts, refine_library, refined_seeds
 from rhddp.settings import RecedingSettings
+from rhddp.simulate import simulate
 from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import (
     base_task,
     branch_min_step,
+    branch_seeds,
     branch_starts,
     build_library,
+    receding_solver,
+    rest_seeds,
     sample_tasks,
 )
 
@@ -55,42 +60,226 @@ log = logging.getLogger(__name__)
 BASE_DISTANCE = 5.0
 
 
+# ---------------------------------------------------------------------- the store
+def system_spec(swimmer) -> dict[str, Any]:
+    """What a swimmer trajectory depends on of its swimmer: the library metadata's geometry,
+    drag, ``dt`` and substeps, and the equations, number type and backend (the compiled
+    kernels and torch agree to rounding, not bitwise)."""
+    meta = swimmer_metadata(swimmer, cx=0.0, cu=0.0)
+    del meta["cx"], meta["cu"]  # the reward's: in the receding settings
+    return {"system": "swimmer", **meta, "equations": swimmer.equations,
+            "dtype": str(swimmer.dtype).removeprefix("torch."),
+            "backend": "kernel" if getattr(swimmer, "_kernel", None) is not None else "torch"}
+
+
+def trajectory_spec(swimmer, settings: RecedingSettings, x0: torch.Tensor,
+                    target: torch.Tensor, seed: int) -> dict[str, Any]:
+    """The spec a stored trajectory is keyed by (:func:`experiments.store.key_of`): the
+    swimmer (:func:`system_spec`), the receding settings (their ``seed`` aside: a task's cold
+    start comes from its own ``seed``, :func:`rhddp.receding.task_noise`), the start ``x0 (n,)``,
+    the target ``(2,)`` and the noise seed."""
+    import dataclasses
+
+    return {"kind": "receding_trajectory", "swimmer": system_spec(swimmer),
+            "settings": dataclasses.replace(settings, seed=0), "x0": x0, "target": target,
+            "noise_seed": int(seed)}
+
+
+class StoreSolver:
+    """A :data:`rhddp.swimmer.tasks.Solve` through a trajectory store: the tasks it has are
+    read, the others solved in one batch (:func:`rhddp.swimmer.tasks.receding_solver`) and
+    filed, each at most once across concurrent jobs (:meth:`TrajectoryStore.compute`).
+    ``store=None``: solve everything. ``keys``: the store keys of every run solved so far, in
+    order (a refinement step's key names the library it refines by them)."""
+
+    def __init__(self, swimmer, settings: RecedingSettings, store=None, *,
+                 progress: bool | None = False) -> None:
+        self.swimmer, self.settings, self.store = swimmer, settings, store
+        self._solve = receding_solver(swimmer, settings, progress=progress)
+        self.keys: list[str] = []
+        self.computed = 0
+
+    def specs(self, x0: torch.Tensor, targets: torch.Tensor, seeds) -> list[dict[str, Any]]:
+        return [trajectory_spec(self.swimmer, self.settings, x0[i], targets[i], s)
+                for i, s in enumerate(seeds)]
+
+    def __call__(self, x0: torch.Tensor, targets: torch.Tensor, seeds) -> RecedingResult:
+        from experiments.store import key_of
+
+        seeds = [int(s) for s in seeds]
+        specs = self.specs(x0, targets, seeds)
+        keys = [key_of(sp) for sp in specs]
+        self.keys += keys
+        if self.store is None:
+            self.computed += len(keys)
+            return self._solve(x0, targets, seeds)
+
+        def solve(rows: list[int]):
+            self.computed += len(rows)
+            res = self._solve(x0[rows], targets[rows], [seeds[i] for i in rows])
+            return [res.run_arrays(j) for j in range(len(rows))]
+
+        runs = self.store.compute(keys, solve, specs=specs)
+        res = RecedingResult.from_runs(runs)
+        res.X, res.Z = res.X.to(self.swimmer.dtype), res.Z.to(self.swimmer.dtype)
+        return res
+
+
+def open_store(root: str | Path | None):
+    """The :class:`experiments.store.TrajectoryStore` under ``root`` (None: no store)."""
+    if root is None:
+        return None
+    from experiments.store import TrajectoryStore
+
+    return TrajectoryStore(root)
+
+
+# ---------------------------------------------------------------------- libraries
 def build(swimmer, library: Any, settings: RecedingSettings, *,
           episodes: Episodes | None = None, progress: bool | None = None,
+          store=None, episodes_spec: Any = None,
           ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """The library of ``library.size`` receding-horizon trajectories.
 
     swimmer: the :class:`rhddp.swimmer.Swimmer`; library: the ``library`` section
     (:class:`experiments.config.LibraryConfig`, or any object with its fields ``size``,
     ``seed``, ``distance``, ``branch_fraction``, ``refine_fraction``, ``refine_rounds``,
-    ``refine_episodes``); settings: the receding settings; episodes: the refinement rounds'
-    training episodes (:data:`rhddp.refine.Episodes`, e.g.
-    :func:`experiments.pipeline.refine_episodes`), needed when ``library.refine_fraction``
-    refines any. The base and rest starts (and branches) run in one batch, then the refined
-    ones round by round; the result holds the runs in that order, ``res.X: (size, T + 1, n)``.
-    The library's metadata also names its Q-model, receding seed, size and refinement."""
+    ``refine_episodes`` and optionally ``base_angle``, ``grow``, ``refine_metric``); settings:
+    the receding settings; episodes: the refinement rounds' training episodes
+    (:data:`rhddp.refine.Episodes`, e.g. :func:`experiments.pipeline.refine_episodes`), needed
+    when ``library.refine_fraction`` refines any; store: a
+    :class:`experiments.store.TrajectoryStore` that every trajectory (and, with
+    ``episodes_spec`` describing ``episodes``, every refinement step's choice of starts) is
+    read from or filed in (:class:`StoreSolver`); None: everything is computed here.
+
+    Without ``library.grow`` the base and rest starts (and branches) run in one batch, then
+    the refined ones in ``library.refine_rounds`` rounds. With it, the library grows through
+    the sizes of ``grow`` below ``size`` and then ``size`` (:func:`grow_schedule`), one
+    refinement round per step on the library of the steps so far: the libraries of one
+    ladder are nested, the one of 21 inside the one of 41. The result holds the runs in the
+    order base, rest starts (, branches), refined ones, ``res.X: (size, T + 1, n)``. The
+    library's metadata also names its Q-model, receding seed, size and refinement."""
     L = library
-    refined = refine_count(L.size, L.refine_fraction)
-    lib, res = build_library(
-        swimmer, L.size - refined, settings, seed=L.seed, distance=tuple(L.distance),
-        branches=branch_count(L.size, L.branch_fraction), progress=progress,
-    )
-    counts = round_counts(refined, L.refine_rounds)
-    if refined:
-        if episodes is None:
-            raise ValueError(f"library.refine_fraction={L.refine_fraction} refines {refined} "
-                             "trajectories: pass their training episodes (episodes=...)")
-        lib, runs, rounds = refine_library(swimmer, lib, counts, episodes, settings,
-                                           progress=progress)
-        res = concat_results(res, runs)
-        for r, rd in enumerate(rounds):
-            log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
-                     "%.0f%%; %d trajectories added", r, L.refine_episodes, 100 * rd.reached,
-                     100 * rd.diverged, counts[r])
+    solver = StoreSolver(swimmer, settings, store, progress=progress)
+    base_angle = float(getattr(L, "base_angle", 0.0))
+    grow = list(getattr(L, "grow", None) or ())
+    if grow and L.refine_fraction > 0:
+        lib, res, n_rounds, refined = _grow(swimmer, L, settings, solver, episodes,
+                                            episodes_spec, grow, base_angle)
+    else:
+        refined = refine_count(L.size, L.refine_fraction)
+        lib, res = build_library(
+            swimmer, L.size - refined, settings, seed=L.seed, distance=tuple(L.distance),
+            branches=branch_count(L.size, L.branch_fraction), base_angle=base_angle,
+            progress=progress, solve=solver,
+        )
+        counts = round_counts(refined, L.refine_rounds)
+        n_rounds = len(counts)
+        if refined:
+            if episodes is None:
+                raise ValueError(f"library.refine_fraction={L.refine_fraction} refines "
+                                 f"{refined} trajectories: pass their training episodes "
+                                 "(episodes=...)")
+            metric = getattr(L, "refine_metric", None)
+            make = None if metric is None else (lambda lb: LibraryController(lb, metric=metric))
+            lib, runs, rounds = refine_library(swimmer, lib, counts, episodes, settings,
+                                               controller=make, seed=L.seed,
+                                               progress=progress, solve=solver)
+            res = concat_results(res, runs)
+            for r, rd in enumerate(rounds):
+                log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
+                         "%.0f%%; %d trajectories added", r, L.refine_episodes,
+                         100 * rd.reached, 100 * rd.diverged, counts[r])
     lib.metadata.update(q_model=QModel(settings.ddp.q_model).value,
                         receding_seed=settings.seed, size=L.size, refined=refined,
-                        refine_rounds=len(counts))
+                        refine_rounds=n_rounds, base_angle=base_angle,
+                        trajectories_computed=solver.computed)
     return lib, res
+
+
+def grow_schedule(size: int, grow: Sequence[int], fraction: float) -> list[tuple[int, int, int]]:
+    """``(size, rest starts, refined)`` after each step of a library grown through the sizes
+    of ``grow`` below ``size``, then ``size``: a step up by ``Δ`` adds
+    ``⌊fraction · Δ⌋`` refined trajectories and the other ``Δ − ⌊fraction · Δ⌋`` as rest starts
+    (from 1, the base; ``grow=[6, 11, 21, 41]``, fraction 0.5: 6: 3/2, 11: 6/4, 21: 11/9,
+    41: 21/19)."""
+    out, rest, ref, prev = [], 0, 0, 1
+    for s in [*sorted({int(g) for g in grow if 1 < g < size}), size]:
+        step = s - prev
+        add = math.floor(fraction * step + 1e-12)
+        rest, ref, prev = rest + step - add, ref + add, s
+        out.append((s, rest, ref))
+    return out
+
+
+def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, grow,
+          base_angle: float):
+    """:func:`build` along :func:`grow_schedule` (one refinement round a step)."""
+    if branch_count(L.size, L.branch_fraction):
+        raise ValueError("library.grow grows a library of rest starts and refined "
+                         "trajectories: set library.branch_fraction=0 with it")
+    if episodes is None:
+        raise ValueError("library.grow with library.refine_fraction > 0 refines: pass the "
+                         "training episodes (episodes=...)")
+    steps = grow_schedule(L.size, grow, L.refine_fraction)
+    n_rest = steps[-1][1]
+    x0, tg = base_task(swimmer, BASE_DISTANCE, base_angle)
+    xs, ts = sample_tasks(swimmer, n_rest, seed=L.seed, distance=tuple(L.distance))
+    first = solver(torch.cat((x0, xs)), torch.cat((tg, ts)),
+                   [int(settings.seed), *rest_seeds(L.seed, n_rest)])
+    keys = list(solver.keys)
+    meta = swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)
+    pool_lib = first.to_library(meta)
+    metric = getattr(L, "refine_metric", None) or DEFAULT_METRIC
+    runs, rounds = None, 0
+    for r, (size, rest, ref) in enumerate(steps):
+        have = 0 if runs is None else runs.X.shape[0]
+        if ref == have:
+            continue
+        lib = pool_lib.subset(list(range(1 + rest)))
+        if runs is not None:
+            lib = lib.merge(runs.to_library(meta))
+        lib_keys = keys[:1 + rest] + keys[1 + n_rest:1 + n_rest + have]
+        xr, tr, rd = _refine_step(swimmer, lib, lib_keys, ref - have, episodes, episodes_spec,
+                                  r, metric, solver.store)
+        new = solver(xr, tr, refined_seeds(L.seed, r, ref - have))
+        keys = keys + solver.keys[len(keys):]
+        runs = new if runs is None else concat_results(runs, new)
+        rounds += 1
+        log.info("library growth to %d: %d training episodes reached %.0f%%, diverged %.0f%%; "
+                 "%d refined trajectories added", size, L.refine_episodes, 100 * rd[0],
+                 100 * rd[1], ref - have)
+    res = first if runs is None else concat_results(first, runs)
+    return res.to_library(meta), res, rounds, steps[-1][2]
+
+
+def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: int, episodes,
+                 episodes_spec, r: int, metric: str, store):
+    """One growth step's refined starts: the library controller (``metric``) on
+    ``episodes(r)``, the ``count`` worst episodes' starts (:func:`rhddp.refine.failure_starts`);
+    read from ``store`` when an earlier job chose them for the same library and episodes.
+    Returns ``(x0 (count, n), targets (count, 2), (reached, diverged))``."""
+    def choose(_rows=None):
+        x0, targets, steps = episodes(r)
+        sim = simulate(swimmer, LibraryController(lib, metric=metric), x0, targets, steps)
+        m = sim.metrics(0.3)
+        reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
+        xs, ts, eps, at = failure_starts(sim, count)
+        return [{"x0": xs.numpy(), "targets": ts.numpy(), "episodes": eps, "at": at,
+                 "reached": np.array(reached.mean()),
+                 "diverged": np.array(sim.diverged.double().mean().item())}]
+
+    if store is None or episodes_spec is None:
+        got = choose()[0]
+    else:
+        from experiments.store import key_of
+
+        spec = {"kind": "refine_step", "library": lib_keys, "episodes": episodes_spec,
+                "round": int(r), "count": int(count), "metric": metric, "reach_radius": 0.3}
+        got = store.compute([key_of(spec)], choose, specs=[spec])[0]
+    dt = swimmer.dtype
+    return (torch.from_numpy(got["x0"]).to(dt), torch.from_numpy(got["targets"]).to(dt),
+            (float(got["reached"]), float(got["diverged"])))
 
 
 def pool(swimmer, library: Any, settings: RecedingSettings, base_angles: Sequence[float],
@@ -112,11 +301,13 @@ def pool(swimmer, library: Any, settings: RecedingSettings, base_angles: Sequenc
     xs, ts = sample_tasks(swimmer, rest, seed=L.seed, distance=distance)
     x0 = torch.cat([x for x, _ in bases] + [xs])
     tg = torch.cat([t for _, t in bases] + [ts])
-    res = receding_horizon(swimmer, x0, tg, settings)
+    seeds = [int(settings.seed)] * len(bases) + rest_seeds(L.seed, rest)
+    res = receding_horizon(swimmer, x0, tg, settings, task_seeds=seeds)
     if branches:
         xb, tb = branch_starts(swimmer, res.X[len(bases):], branches, seed=L.seed,
                                distance=distance, min_step=branch_min_step(settings.steps))
-        res = concat_results(res, receding_horizon(swimmer, xb, tb, settings))
+        res = concat_results(res, receding_horizon(swimmer, xb, tb, settings,
+                                                   task_seeds=branch_seeds(L.seed, branches)))
     return res.to_library(swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)), res
 
 

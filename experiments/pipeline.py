@@ -91,6 +91,8 @@ def build(spec: RunConfig, swimmer: Swimmer) -> tuple[TrajectoryLibrary, Recedin
     L = spec.library
     lib, res = library_builder.build(swimmer, L, receding_settings(spec),
                                      episodes=refine_episodes(spec, swimmer, L.seed),
+                                     episodes_spec=refine_episodes_spec(spec, swimmer, L.seed),
+                                     store=library_builder.open_store(spec.runtime.store),
                                      progress=spec.runtime.progress)
     log.info("library: %d trajectories x %d receding steps = %d points (horizon %d); %s",
              spec.library.size, spec.receding.steps, len(lib), spec.receding.horizon,
@@ -214,6 +216,15 @@ def refine_episodes(spec: RunConfig, swimmer: Swimmer, seed: int):
         return x0, target_schedule(sp, swimmer, first, jump_seed), sp.evaluate.steps
 
     return episodes
+
+
+def refine_episodes_spec(spec: RunConfig, swimmer: Swimmer, seed: int) -> dict[str, Any]:
+    """What :func:`refine_episodes` depends on (a refinement step's store key,
+    :func:`experiments.library_builder.build`)."""
+    return {"draw": "experiments.pipeline.refine_episodes/1",
+            "swimmer": library_builder.system_spec(swimmer), "targets": spec.targets,
+            "steps": spec.evaluate.steps, "episodes": spec.library.refine_episodes,
+            "seed": int(seed)}
 
 
 def target_schedule(spec: RunConfig, swimmer: Swimmer, initial: torch.Tensor, seed: int):

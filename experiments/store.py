@@ -197,7 +197,8 @@ class TrajectoryStore:
         npz, meta_path = self._object(key, ".npz"), self._object(key, ".json")
         npz.parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
-        np.savez(buf, **{k: np.ascontiguousarray(v) for k, v in arrays.items()})
+        # np.asarray(order="C") keeps a 0-d array 0-d (np.ascontiguousarray makes it 1-d)
+        np.savez(buf, **{k: np.asarray(v, order="C") for k, v in arrays.items()})
         data = buf.getvalue()
         with _tmp_beside(npz) as tmp:
             tmp.write_bytes(data)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from rhddp.ddp import DDPStatus, ModelCache, solve
@@ -28,6 +29,11 @@ from rhddp.settings import Limits, RecedingSettings, default_ddp  # noqa: F401 (
 from rhddp.system import System, as_system
 
 _STATUS = list(DDPStatus)
+
+
+#: The per-run tensors of a :class:`RecedingResult` (all but the plans).
+_RUN_FIELDS = ("X", "Z", "U", "targets", "k", "K", "V0", "Vz", "Vzz", "sweeps", "status",
+               "distance")
 
 
 @dataclass
@@ -69,6 +75,28 @@ class RecedingResult:
                     else self.distance)
         return stationary(self.U, distance)
 
+    def run_arrays(self, i: int) -> dict[str, np.ndarray]:
+        """Run ``i`` as numpy arrays (its kept plans as ``plan_<t>``/``plan_abs_<t>``): what a
+        trajectory store files (:mod:`experiments.store`); :meth:`from_runs` stacks them."""
+        out = {f: getattr(self, f)[i].detach().cpu().numpy() for f in _RUN_FIELDS
+               if getattr(self, f) is not None}
+        for t in self.plans:
+            out[f"plan_{t}"] = self.plans[t][i].detach().cpu().numpy()
+            out[f"plan_abs_{t}"] = self.plans_abs[t][i].detach().cpu().numpy()
+        return out
+
+    @classmethod
+    def from_runs(cls, runs: list[dict[str, np.ndarray]]) -> RecedingResult:
+        """The batch of :meth:`run_arrays` results ``runs`` (in that order; at least one)."""
+        if not runs:
+            raise ValueError("from_runs needs at least one run")
+        stack = lambda name: torch.from_numpy(np.stack([r[name] for r in runs]))  # noqa: E731
+        steps = sorted(int(k[5:]) for k in runs[0] if k.startswith("plan_") and
+                       not k.startswith("plan_abs_"))
+        return cls(**{f: stack(f) for f in _RUN_FIELDS if f in runs[0]},
+                   plans={t: stack(f"plan_{t}") for t in steps},
+                   plans_abs={t: stack(f"plan_abs_{t}") for t in steps})
+
     def to_library(self, metadata: dict, *, trajectory_offset: int = 0) -> TrajectoryLibrary:
         """Pool the kept models of all runs (one trajectory id per run)."""
         B, T = self.U.shape[:2]
@@ -89,9 +117,34 @@ def _task(plant, st: RecedingSettings):
 
 def _cold_start(plant, B: int, st: RecedingSettings, noise: float | None = None,
                 seed: int | None = None) -> torch.Tensor:
-    """Seeded cold-start controls ``(B, N, m)``: ``init_noise`` (or ``noise``) times N(0, 1)."""
+    """Seeded cold-start controls ``(B, N, m)``: ``init_noise`` (or ``noise``) times N(0, 1),
+    one stream for the batch (row ``b`` depends on the rows before it)."""
     g = torch.Generator().manual_seed(int(st.seed if seed is None else seed))
     U = torch.randn(B, st.horizon, plant.action_dim, generator=g, dtype=torch.float64)
+    return ((st.init_noise if noise is None else noise) * U).to(plant.dtype)
+
+
+def check_task_seeds(task_seeds, B: int) -> list[int]:
+    """``task_seeds`` as a list of ``B`` ints in ``[0, 2**63)``, or a ValueError naming it."""
+    seeds = [task_seeds] if isinstance(task_seeds, int) else list(task_seeds)
+    if len(seeds) != B or any(isinstance(s, bool) or not isinstance(s, (int, np.integer))
+                              or not 0 <= int(s) < 2**63 for s in seeds):
+        raise ValueError(f"task_seeds must be {B} ints in [0, 2**63) (one per run), got "
+                         f"{task_seeds!r}")
+    return [int(s) for s in seeds]
+
+
+def task_noise(plant, seeds, st: RecedingSettings, noise: float | None = None,
+               offset: int = 0) -> torch.Tensor:
+    """Per-task cold-start controls ``(B, N, m)``: row ``b`` is ``init_noise`` (or ``noise``)
+    times N(0, 1) from its own generator seeded ``seeds[b] + offset``, so a run depends on its
+    own task only, never on the batch it is solved in (docs/design.md §5, "Task seeds"). For
+    one run with ``seeds = [settings.seed]`` this is :func:`_cold_start`'s stream exactly."""
+    rows = [torch.randn(st.horizon, plant.action_dim, dtype=torch.float64,
+                        generator=torch.Generator().manual_seed(int(s) + offset))
+            for s in seeds]
+    U = torch.stack(rows) if rows else torch.zeros(0, st.horizon, plant.action_dim,
+                                                   dtype=torch.float64)
     return ((st.init_noise if noise is None else noise) * U).to(plant.dtype)
 
 
@@ -117,9 +170,10 @@ def stationary(U: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
 
 
 def _cold_solve(system: System, task, z0: torch.Tensor, U0: torch.Tensor, settings,
-                st: RecedingSettings, cache: ModelCache):
+                st: RecedingSettings, cache: ModelCache, seeds: list[int] | None = None):
     """The first solve, and again from :data:`RESTART_NOISE` controls (seeded by
-    ``st.seed + 1``) for the problems whose plan is :func:`stationary`; a re-solve is kept
+    ``st.seed + 1`` for the batch, or per task by ``seeds[b] + 1``, :func:`task_noise`) for the
+    problems whose plan is :func:`stationary`; a re-solve is kept
     where it earns more reward. A straight swimmer at rest aimed at its target is a symmetric
     point of the reward, where every derivative with respect to the torques vanishes: from
     exactly zero controls (``init_noise = 0``) DDP stops there at once. (Below a horizon of
@@ -130,8 +184,12 @@ def _cold_solve(system: System, task, z0: torch.Tensor, U0: torch.Tensor, settin
     still = stationary(res.U, system.coordinates.distance(res.X)).nonzero().flatten()
     if not len(still):
         return res
-    U1 = _cold_start(system, len(z0), st, noise=RESTART_NOISE, seed=int(st.seed) + 1)
-    alt = solve(task, z0[still], U1[still], settings)
+    if seeds is None:
+        U1 = _cold_start(system, len(z0), st, noise=RESTART_NOISE, seed=int(st.seed) + 1)[still]
+    else:
+        U1 = task_noise(system, [seeds[i] for i in still.tolist()], st, noise=RESTART_NOISE,
+                        offset=1)
+    alt = solve(task, z0[still], U1, settings)
     J = res.total_reward[still]
     better = alt.total_reward > J + 1e-9 * (1 + J.abs())  # not a rounding-level tie
     rows, keep = still[better], better.nonzero().flatten()
@@ -177,6 +235,7 @@ def receding_horizon(
     *,
     U0: torch.Tensor | None = None,
     limits: Limits | None = None,
+    task_seeds=None,
     progress: bool | None = False,
 ) -> RecedingResult:
     """Run ``B`` receding-horizon DDP trajectories together.
@@ -188,6 +247,10 @@ def receding_horizon(
         targets: ``(B, k)`` or ``(k,)`` world targets, fixed during the run.
         settings: :class:`RecedingSettings`.
         U0: ``(B, N, m)`` controls for the cold start (default: seeded small noise).
+        task_seeds: ``B`` ints, one noise seed per run (:func:`task_noise`): each run's cold
+            start (and its restart, :func:`_cold_solve`) then comes from its own seed, so a
+            run is the same bitwise alone or in any batch. ``None``: one stream for the batch
+            from ``settings.seed`` (row ``b`` depends on ``B``). Not with ``U0``.
         limits: optional :class:`Limits` on the *executed* action: each step applies
             ``system.apply_limits(u[0])`` to the plant and records it as the step's control,
             so the trajectory is one the limited plant follows; the plans (and the gains ``K``)
@@ -207,7 +270,14 @@ def receding_horizon(
     N, T, m = st.horizon, st.steps, system.action_dim
     nz = coords.stored_dim
     task = coords.problem(st)
-    U = _cold_start(system, B, st) if U0 is None else U0.to(system.dtype).clone()
+    seeds = None if task_seeds is None else check_task_seeds(task_seeds, B)
+    if seeds is not None and U0 is not None:
+        raise ValueError("give receding_horizon U0 or task_seeds, not both (task_seeds draw "
+                         "the cold start's controls)")
+    if seeds is not None:
+        U = task_noise(system, seeds, st)
+    else:
+        U = _cold_start(system, B, st) if U0 is None else U0.to(system.dtype).clone()
     if U.shape != (B, N, m):
         raise ValueError(f"U0 must have shape {(B, N, m)}, got {tuple(U.shape)}")
     cold = dataclasses.replace(st.ddp, max_iterations=st.first_iterations)
@@ -228,7 +298,7 @@ def receding_horizon(
     mu_fallback = None
     for t in tqdm(range(T), disable=None if progress is None else not progress,
                   desc="receding horizon", leave=False):
-        res = (_cold_solve(system, task, Z[:, t], U, cold, st, cache) if t == 0 else
+        res = (_cold_solve(system, task, Z[:, t], U, cold, st, cache, seeds) if t == 0 else
                solve(task, Z[:, t], U, warm, cache=cache, mu_fallback=mu_fallback))
         mu_fallback = warm_mu(res, st)
         u = system.apply_limits(res.U[:, 0], Z[:, t], limits)

@@ -34,6 +34,18 @@ from rhddp.system import as_system
 Episodes = Callable[[int], tuple[torch.Tensor, TargetSchedule, int]]
 
 
+#: :func:`refined_seeds`' stream (the swimmer's rest starts and branches use 0 and 1,
+#: refinement's training episodes 2: :func:`rhddp.swimmer.tasks.task_seed`).
+REFINED = 3
+
+
+def refined_seeds(seed: int, r: int, count: int) -> list[int]:
+    """The cold-start noise seeds of round ``r``'s ``count`` refined runs: the first word of
+    ``SeedSequence([seed, REFINED, r, i])`` for run ``i``."""
+    return [int(np.random.SeedSequence([int(seed), REFINED, int(r), i]).generate_state(1)[0])
+            for i in range(count)]
+
+
 def failure_order(sim: SimulationResult, reach_radius: float = 0.3) -> np.ndarray:
     """Episode indices from worst to best: diverged (earliest divergence first), then those
     that never came within ``reach_radius`` of their last target (farthest at the end first),
@@ -103,6 +115,7 @@ def refine_library(
     pick: str = "worst",
     seed: int = 0,
     progress: bool | None = False,
+    solve: Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult] | None = None,
 ) -> tuple[TrajectoryLibrary, RecedingResult | None, list[RefineRound]]:
     """Grow ``library`` by ``sum(counts)`` refined trajectories, ``counts[r]`` in round ``r``.
 
@@ -111,10 +124,13 @@ def refine_library(
     :func:`failure_starts` of the result and runs :func:`rhddp.receding.receding_horizon` from
     them (``settings``), then adds those runs to the library. ``pick="random"`` takes
     uniformly drawn episodes instead of the worst (from ``SeedSequence([seed, r])``): the
-    control that tells whether looking at failures matters. Deterministic given
-    ``episodes``. Returns the grown library (its points in round order after the original
-    ones), the rounds' runs concatenated (None if no round added any) and a
-    :class:`RefineRound` per round."""
+    control that tells whether looking at failures matters. Round ``r``'s ``i``-th new run
+    has its own cold-start noise seed (:func:`refined_seeds`), so it does not depend on the
+    batch; ``solve(x0, targets, task_seeds)`` solves a round's runs (default
+    :func:`rhddp.receding.receding_horizon` with ``settings``; a trajectory store can stand in,
+    :mod:`experiments.store`). Deterministic given ``episodes``. Returns the grown library
+    (its points in round order after the original ones), the rounds' runs concatenated (None
+    if no round added any) and a :class:`RefineRound` per round."""
     st = RecedingSettings() if settings is None else settings
     counts = list(counts)
     for c in counts:
@@ -141,7 +157,9 @@ def refine_library(
         order = (None if pick == "worst" else np.random.default_rng(
             np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
         xs, ts, eps, at = failure_starts(sim, count, reach_radius, order=order)
-        res = receding_horizon(swimmer, xs, ts, st, progress=progress)
+        seeds = refined_seeds(seed, r, xs.shape[0])
+        res = (receding_horizon(swimmer, xs, ts, st, task_seeds=seeds, progress=progress)
+               if solve is None else solve(xs, ts, seeds))
         library = library.merge(res.to_library(meta))
         runs = res if runs is None else concat_results(runs, res)
         log.append(RefineRound(float(reached.mean()), float(sim.diverged.float().mean()),

@@ -21,6 +21,7 @@ from rhddp.swimmer import Swimmer
 from rhddp.swimmer.tasks import (
     base_task,
     branch_min_step,
+    branch_seeds,
     branch_starts,
     branch_tasks,
     build_library,
@@ -96,7 +97,8 @@ def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
     src = rp.X[1:, 1:ST.steps].reshape(-1, sw.state_dim)
     assert bool((res.X[3:, 0][:, None] == src[None]).all(-1).any(1).all())
     # and is a receding-horizon run of its own from there
-    again = receding_horizon(sw, res.X[3:, 0], res.targets[3:], ST)
+    again = receding_horizon(sw, res.X[3:, 0], res.targets[3:], ST,
+                             task_seeds=branch_seeds(5, 2))
     torch.testing.assert_close(res.U[3:], again.U, rtol=0, atol=0)
 
 

@@ -17,7 +17,7 @@ from experiments.config import LibraryConfig
 from rhddp.receding import RecedingSettings, receding_horizon
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.system import swimmer_metadata
-from rhddp.swimmer.tasks import base_task, build_library, sample_tasks
+from rhddp.swimmer.tasks import base_task, build_library, rest_seeds, sample_tasks
 
 ST = RecedingSettings(horizon=12, steps=6)
 
@@ -65,7 +65,8 @@ def test_pool_puts_every_base_first_then_the_shared_extras(sw):
     bases = [base_task(sw, library_builder.BASE_DISTANCE, a) for a in angles]
     xs, ts = sample_tasks(sw, 2, seed=1, distance=(2.0, 8.0))
     ref = receding_horizon(sw, torch.cat([x for x, _ in bases] + [xs]),
-                           torch.cat([t for _, t in bases] + [ts]), ST)
+                           torch.cat([t for _, t in bases] + [ts]), ST,
+                           task_seeds=[ST.seed] * 2 + rest_seeds(1, 2))
     assert res.X.shape[0] == 4 and torch.equal(res.X, ref.X)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from rhddp.refine import failure_order, failure_starts, refine_library
+from rhddp.refine import failure_order, failure_starts, refine_library, refined_seeds
 from rhddp.simulate import JumpingTargets, SimulationResult
 from rhddp.swimmer.divergence import Divergence
 
@@ -122,7 +122,7 @@ def test_refine_round_adds_the_runs_started_at_the_failures(swimmer3, tiny_libra
     xs, ts, eps, steps = failure_starts(sim, 2)
     assert log[0].episodes == eps.tolist() and log[0].steps == steps.tolist()
     assert torch.equal(runs.X[:, 0], xs)
-    ref = receding_horizon(sw, xs, ts, st)
+    ref = receding_horizon(sw, xs, ts, st, task_seeds=refined_seeds(0, 0, 2))  # own seeds
     assert torch.equal(runs.X, ref.X) and torch.equal(runs.U, ref.U)
     assert len(grown) == len(lib) + 2 * st.steps
     assert torch.equal(grown.z[: len(lib)], lib.z)

@@ -43,10 +43,13 @@ def test_a_torch_tensor_keys_like_its_array():
 def test_put_then_get_and_a_truncated_entry_is_not_read(tmp_path):
     s = TrajectoryStore(tmp_path)
     k = key_of("a")
-    arrays = {"X": np.random.default_rng(0).normal(size=(11, 4)), "sweeps": np.arange(10)}
+    arrays = {"X": np.random.default_rng(0).normal(size=(11, 4)), "sweeps": np.arange(10),
+              "share": np.array(0.25), "T": np.asfortranarray(np.ones((3, 2)))}
     s.put(k, arrays, spec="a")
     got = s.get(k)
-    assert set(got) == {"X", "sweeps"} and np.array_equal(got["X"], arrays["X"])
+    assert set(got) == {"X", "sweeps", "share", "T"}
+    for name, a in arrays.items():  # shapes kept, a 0-d array included
+        assert got[name].shape == a.shape and np.array_equal(got[name], a), name
     assert s.meta(k)["spec"] == "a" and s.verify() == []
     npz = tmp_path / "objects" / k[:2] / f"{k}.npz"
     npz.write_bytes(npz.read_bytes()[:-10])

@@ -14,6 +14,7 @@ Shapes: ``n = 4 + 2d`` absolute states, targets ``(…, 2)`` world points.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -22,6 +23,31 @@ from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
 from rhddp.settings import RecedingSettings
 from rhddp.swimmer.system import swimmer_metadata
+
+#: The streams of :func:`task_seed`: rest starts, branches, refinement's training episodes
+#: (:func:`experiments.pipeline.refine_episodes`) and refined trajectories
+#: (:func:`rhddp.refine.refined_seeds`).
+REST, BRANCH = 0, 1
+
+
+def task_seed(seed: int, stream: int, j: int) -> tuple[int, int]:
+    """The two seeds of task ``j`` of a stream: ``(draw, noise)``, the first two words of
+    ``SeedSequence([seed, stream, j])``. ``draw`` places its start and target, ``noise`` its
+    cold-start controls (:func:`rhddp.receding.task_noise`): task ``j`` depends on ``(seed, j)``
+    alone, so the tasks drawn for more trajectories begin with those drawn for fewer
+    (docs/design.md §5, "Task seeds")."""
+    a, b = np.random.SeedSequence([int(seed), int(stream), int(j)]).generate_state(2)
+    return int(a), int(b)
+
+
+def rest_seeds(seed: int, count: int) -> list[int]:
+    """The noise seeds of :func:`sample_tasks`'s ``count`` tasks (``task_seed(seed, REST, j)``)."""
+    return [task_seed(seed, REST, j)[1] for j in range(count)]
+
+
+def branch_seeds(seed: int, count: int) -> list[int]:
+    """The noise seeds of :func:`branch_starts`'s ``count`` tasks."""
+    return [task_seed(seed, BRANCH, j)[1] for j in range(count)]
 
 
 def sample_tasks(
@@ -33,21 +59,31 @@ def sample_tasks(
     Each start is a swimmer at rest at the origin with random heading and relative angles
     jittered by ``U(−angle_jitter, angle_jitter)``; its target lies at a uniform distance in
     ``distance`` from the nose in a uniformly random direction (so ahead, aside or behind).
+    Task ``j`` is drawn from its own generator (:func:`task_seed` ``(seed, REST, j)``), so the
+    tasks are prefix-closed: ``sample_tasks(sw, 21, seed=s)`` is the first 21 of
+    ``sample_tasks(sw, 41, seed=s)``. Their cold-start noise seeds: :func:`rest_seeds`.
     """
-    g = torch.Generator().manual_seed(int(seed))
-    dt = swimmer.dtype
-    uni = lambda *s: torch.rand(*s, generator=g, dtype=torch.float64)  # noqa: E731
-    heading = (uni(count) * 2 - 1) * torch.pi
-    rel = (uni(count, swimmer.n_links - 1) * 2 - 1) * angle_jitter
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ValueError(f"count must be an int >= 0, got {count!r}")
+    d = swimmer.n_links
+    draws = torch.empty(count, d + 2, dtype=torch.float64)  # heading, d − 1 angles, r, phi
+    for j in range(count):
+        g = torch.Generator().manual_seed(task_seed(seed, REST, j)[0])
+        draws[j] = torch.rand(d + 2, generator=g, dtype=torch.float64)
+    heading = (draws[:, 0] * 2 - 1) * torch.pi
+    rel = (draws[:, 1:d] * 2 - 1) * angle_jitter
     th = heading[:, None] + torch.cat((torch.zeros(count, 1, dtype=torch.float64),
                                        torch.cumsum(rel, -1)), -1)
     x = torch.zeros(count, swimmer.state_dim, dtype=torch.float64)
     x[:, swimmer.ANG] = th
-    x = x.to(dt)
-    r = distance[0] + (distance[1] - distance[0]) * uni(count)
-    phi = (uni(count) * 2 - 1) * torch.pi
-    targets = swimmer.nose(x) + (r[:, None] * torch.stack((phi.cos(), phi.sin()), -1)).to(dt)
-    return x, targets
+    x = x.to(swimmer.dtype)
+    r = distance[0] + (distance[1] - distance[0]) * draws[:, d]
+    phi = (draws[:, d + 1] * 2 - 1) * torch.pi
+    off = (r[:, None] * torch.stack((phi.cos(), phi.sin()), -1)).to(swimmer.dtype)
+    # the nose task by task: a batched nose can differ in the last bit with the batch's size
+    nose = (torch.cat([swimmer.nose(x[j:j + 1]) for j in range(count)]) if count else
+            torch.zeros(0, 2, dtype=swimmer.dtype))
+    return x, nose + off
 
 
 def branch_tasks(
@@ -113,7 +149,7 @@ def branch_starts(
     n = swimmer.state_dim
     xs, ts = [torch.empty(0, n, dtype=states.dtype)], [torch.empty(0, 2, dtype=states.dtype)]
     for j in range(count):
-        sj = int(np.random.SeedSequence([int(seed), 1, j]).generate_state(1)[0])
+        sj = task_seed(seed, BRANCH, j)[0]
         x, t = branch_tasks(swimmer, states[: j + 1], 1, seed=sj, distance=distance,
                             min_step=min_step)
         xs.append(x)
@@ -132,6 +168,40 @@ def base_task(swimmer, distance: float = 5.0, angle: float = 0.0
     return x, swimmer.nose(x) + ahead
 
 
+#: How a library's trajectories are solved: ``solve(x0 (B, n), targets (B, 2), task_seeds)``
+#: -> a :class:`~rhddp.receding.RecedingResult` of those ``B`` runs in that order (default:
+#: :func:`rhddp.receding.receding_horizon`; a trajectory store, :mod:`experiments.store`,
+#: reads the runs it has and solves the others).
+Solve = Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
+
+
+def receding_solver(swimmer, settings: RecedingSettings | None = None, *,
+                    progress: bool | None = False) -> Solve:
+    """The default :data:`Solve`: the tasks in one :func:`receding_horizon` batch, each run's
+    cold start from its own seed."""
+    st = RecedingSettings() if settings is None else settings
+
+    def solve(x0, targets, seeds):
+        return receding_horizon(swimmer, x0, targets, st, task_seeds=seeds, progress=progress)
+
+    return solve
+
+
+def library_tasks(swimmer, rest: int, settings: RecedingSettings, *, seed: int,
+                  distance: tuple[float, float] = (2.0, 8.0), base_distance: float = 5.0,
+                  base_angle: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, list[int]]:
+    """The first batch of :func:`build_library`: the base task (its noise seed
+    ``settings.seed``) and ``rest`` rest starts (:func:`sample_tasks`, :func:`rest_seeds`):
+    ``(x0 (1 + rest, n), targets (1 + rest, 2), task seeds)``."""
+    x0, tg = base_task(swimmer, base_distance, base_angle)
+    seeds = [int(settings.seed)]
+    if rest > 0:
+        xs, ts = sample_tasks(swimmer, rest, seed=seed, distance=distance)
+        x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))
+        seeds += rest_seeds(seed, rest)
+    return x0, tg, seeds
+
+
 def build_library(
     swimmer,
     size: int,
@@ -144,6 +214,7 @@ def build_library(
     branches: int = 0,
     min_step: int | None = None,
     progress: bool | None = False,
+    solve: Solve | None = None,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """A library of ``size`` receding-horizon trajectories: the base one (target
     ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
@@ -152,32 +223,34 @@ def build_library(
     trajectories (on the base's when there are none) at steps ``>= min_step`` (default
     :func:`branch_min_step`; :func:`branch_starts`: branch ``j`` on one of the first ``j + 1``,
     seeded from ``seed``).
+    Every task has its own noise seed (the base ``settings.seed``, the others
+    :func:`rest_seeds` and :func:`branch_seeds`), so a trajectory does not depend on the batch
+    and the libraries of one seed are nested: the library of 21 is the first 21 trajectories
+    of the library of 41 (with ``branches=0``). ``solve``: how the batches are solved
+    (:data:`Solve`, default :func:`receding_solver`).
     The result holds the runs in that order."""
     st = RecedingSettings() if settings is None else settings
-    if size < 1:
-        raise ValueError(f"library size must be >= 1, got {size}")
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ValueError(f"library size must be an int >= 1, got {size!r}")
     if isinstance(branches, bool) or not isinstance(branches, int) or not 0 <= branches < size:
         raise ValueError(f"branches must be an int in [0, size) = [0, {size}) (the base "
                          f"trajectory is never a branch), got {branches!r}")
+    solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve
     rest = size - 1 - branches
-    x0, tg = base_task(swimmer, base_distance, base_angle)
-    if rest > 0:
-        xs, ts = sample_tasks(swimmer, rest, seed=seed, distance=distance)
-        x0, tg = torch.cat((x0, xs)), torch.cat((tg, ts))
     min_step = branch_min_step(st.steps) if min_step is None else min_step
     if branches and not 0 <= min_step < st.steps:  # fail before the first batch
         raise ValueError(f"min_step must be in [0, receding steps = {st.steps}), got "
                          f"{min_step!r}")
-    res = receding_horizon(swimmer, x0, tg, st, progress=progress)
+    x0, tg, seeds = library_tasks(swimmer, rest, st, seed=seed, distance=distance,
+                                  base_distance=base_distance, base_angle=base_angle)
+    res = solve(x0, tg, seeds)
     if branches:
         # branch off the rest starts (the base when there are none), so that libraries with
         # different base trajectories share their branches' sources
         src = res.X[1:] if rest > 0 else res.X
         xb, tb = branch_starts(swimmer, src, branches, seed=seed, distance=distance,
                                min_step=min_step)
-        res = concat_results(res, receding_horizon(swimmer, xb, tb, st, progress=progress))
+        res = concat_results(res, solve(xb, tb, branch_seeds(seed, branches)))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches)
     return res.to_library(meta), res
-
-
