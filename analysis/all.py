@@ -22,10 +22,12 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
 - ``fig1``: experiment=fig1 (3 links, N = 40, plans kept at three moments) -> Fig. 1a;
 - ``fig1b``: experiment=fig1b (3 links, far targets: the limit cycle) -> Fig. 1b;
 - ``fig2``: experiment=fig2 (5 links swimming to targets 5 m away) -> Fig. 2a;
-- ``divergence``: :mod:`analysis.studies.divergence` (the episodes of
-  experiment=divergence_paper; nested libraries per link count and library seed, three base
-  trajectories, limits none / angular velocity 2 rad/s / torque 10 N m, blow-ups,
-  integrator check, raw-metric variant) -> divergence vs. library size;
+- ``divergence``: the pipeline's sweeps of ``experiment=divergence_study``
+  (:mod:`analysis.studies.divergence.sweep`: nested libraries per link count and library
+  seed, three base trajectories, limits none / angular velocity 2 rad/s / torque 10 N m,
+  blow-ups, integrator check, raw-metric and target-weight checks; ``python -m
+  experiments.run -m`` on the joblib launcher, one process per core) -> divergence vs.
+  library size;
 - ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and RLPy's reward, with
   the exact equations and eq. (8), and with each of the two changes alone
   (:data:`analysis.studies.divergence.RLPY`, :func:`variant_studies`) ->
@@ -41,6 +43,7 @@ import json
 import logging
 import os
 import runpy
+import subprocess
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -52,7 +55,8 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/be
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
 from analysis.solver_runs import SolverRuns  # noqa: E402
-from analysis.studies.divergence import MAIN, QUICK, RLPY, Study  # noqa: E402
+from analysis.studies.divergence import RLPY, Study  # noqa: E402
+from analysis.studies.divergence import sweep as study_sweep  # noqa: E402
 
 log = logging.getLogger("analysis.all")
 
@@ -77,7 +81,9 @@ class Profile:
     fig1: tuple[str, ...] = ("experiment=fig1",)
     fig1b: tuple[str, ...] = ("experiment=fig1b",)
     fig2: tuple[str, ...] = ("experiment=fig2",)
-    divergence: Study = MAIN
+    #: the divergence study's overrides: ``common`` to its four sweeps, and per sweep
+    #: (:data:`analysis.studies.divergence.sweep.SWEEPS`); none: the study at full size
+    divergence: dict[str, tuple[str, ...]] = field(default_factory=dict)
     #: the RLPy/GRL variant's study; its twin with the exact equations is derived from it
     variant: Study = RLPY
     links: tuple[str, ...] = ("experiment=links",)
@@ -105,7 +111,12 @@ PROFILES: dict[str, Profile] = {
         fig1b=("experiment=fig1b", "library.size=3", "receding.steps=160"),
         fig2=("experiment=fig2", "library.size=2", "receding.steps=120", "evaluate.episodes=4",
               "evaluate.steps=200"),
-        divergence=QUICK,
+        divergence={
+            "common": ("receding.steps=80", "evaluate.episodes=64", "evaluate.steps=300",
+                       "targets.jump_steps=[100,200]"),
+            **{sw: ("swimmer.n_links=3,5", "library.seed=0,1", "library.size=1,6,21")
+               for sw in ("divergence_study", "divergence_study_substeps",
+                          "divergence_study_raw")}},
         variant=replace(RLPY, links=(3,), sizes=(1, 6), receding_steps=80, episodes=64,
                         episode_steps=300, jump_steps=(100, 200)),
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
@@ -120,9 +131,15 @@ PROFILES: dict[str, Profile] = {
         fig1=("experiment=tiny", "receding.plan_steps=[2,4,6]", "library.size=1"),
         fig1b=("experiment=tiny", "receding.steps=16"),
         fig2=("experiment=tiny", "swimmer.n_links=5", "targets=fixed", "library.size=1"),
-        divergence=Study(links=(3,), seeds=(0,), bases=("ahead", "behind"), sizes=(1, 2),
-                         receding_steps=12, episodes=8, episode_steps=40, jump_steps=(15, 30),
-                         substeps=2),
+        divergence={
+            "common": ("receding.steps=12", "evaluate.episodes=8", "evaluate.steps=40",
+                       "targets.jump_steps=[15,30]", "library.refine_episodes=8",
+                       "library.grow=[2]", "swimmer.n_links=3", "library.seed=0"),
+            "divergence_study": ("library.base=ahead,behind", "library.size=1,2"),
+            "divergence_study_substeps": ("library.base=ahead,behind", "library.size=1,2",
+                                          "evaluate.substeps=2"),
+            "divergence_study_raw": ("library.size=1,2",),
+            "divergence_study_weights": ("library.size=2",)},
         # the variant's torch-only equations: a short horizon, so that its two builds take
         # about a second each (the test checks the four runs' plumbing, not their numbers)
         variant=replace(RLPY, links=(3,), sizes=(1, 2), horizon=10, receding_steps=6,
@@ -157,16 +174,19 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     from analysis.jobs import run_job
     from analysis.solver_runs import run as solver_run
     from analysis.studies.divergence import run as study_run
+    from experiments.readers import finished_runs
 
     dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
                                                    "variant", "links", "solver")}
     for key in ("fig1", "fig1b", "fig2"):
         dirs[key].append(str(run_job("run", _name(getattr(p, key), key, p, out))))
-    study_dir = out / "analysis" / f"divergence-study{p.suffix}"
     tic = time.perf_counter()
-    dirs["divergence"].append(str(study_run(study_dir, p.divergence,
-                                                       compute=not study_so_far)))
-    log.info("divergence study: %s (%.0f s)", study_dir, time.perf_counter() - tic)
+    if not study_so_far:
+        run_study(p, out)
+    study_dir = study_sweep.sweep_dir(out, p.suffix)
+    dirs["divergence"] = [str(d) for d in finished_runs([study_dir])]
+    log.info("divergence study: %d runs in %s (%.0f s)", len(dirs["divergence"]), study_dir,
+             time.perf_counter() - tic)
     for name, st in variant_studies(p.variant, p.suffix):
         tic = time.perf_counter()
         dirs["variant"].append(str(study_run(out / "analysis" / name, st,
@@ -180,6 +200,29 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     dirs["solver"].append(str(solver_run(solver_dir, p.solver)))
     log.info("solver tables: %s (%.0f s)", solver_dir, time.perf_counter() - tic)
     return dirs
+
+
+def run_study(p: Profile, out: Path) -> dict[str, float]:
+    """The divergence study's four sweeps (:func:`analysis.studies.divergence.sweep.commands`)
+    with the profile's overrides, one after the other, each on as many processes as there are
+    cores (``RHDDP_STUDY_JOBS`` sets another number); finished runs are reused. Returns the
+    seconds each sweep took."""
+    jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
+    common = p.divergence.get("common", ())
+    times = {}
+    for sw, cmd in zip(study_sweep.SWEEPS, study_sweep.commands((), p.suffix, out, jobs=jobs),
+                       strict=True):
+        i = cmd.index(f"sweep={sw}") + 1
+        cmd[i:i] = [*common, *p.divergence.get(sw, ())]
+        tic = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=REPO, env={**os.environ, "TQDM_DISABLE": "1"},
+                              capture_output=True, text=True)
+        times[sw] = time.perf_counter() - tic
+        if proc.returncode != 0:
+            raise SystemExit(f"the divergence study's sweep {sw} failed:\n"
+                             f"{' '.join(cmd)}\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
+        log.info("divergence study: sweep %s %.0f s", sw, times[sw])
+    return times
 
 
 def write_manifest(path: Path, dirs: dict[str, list[str]]) -> dict[str, list[str]]:

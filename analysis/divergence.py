@@ -8,8 +8,9 @@
 # the torque to large but finite values, non-divergence can be guaranteed"* (footnote: *"We
 # actually constrain angular velocities"*).
 #
-# Data: the divergence study (`python -m analysis.studies.divergence`, run by `analysis.all`): for
-# each link count and library seed, nested libraries (a base trajectory - target 5 m straight
+# Data: the divergence study, the pipeline's sweeps of `experiment=divergence_study`
+# (`analysis.studies.divergence.sweep`, run by `analysis.all`): for each link count and
+# library seed, nested libraries (a base trajectory - target 5 m straight
 # ahead, aside or behind - plus seeded rest starts and, half of each size step's extras, refined
 # trajectories started where the smaller library failed on training episodes, `rhddp.refine`; 150
 # receding steps each), evaluated on the pipeline's divergence episodes (start at rest, first
@@ -31,7 +32,7 @@
 # avoided" is read as a diverged fraction <= 5 % with 21 trajectories and no more than with
 # one; "non-divergence guaranteed" as no diverged episode under a limit.
 #
-#     python -m analysis.divergence [--data STUDY_DIR] [--figures docs/figures]
+#     python -m analysis.divergence [--data SWEEP_DIR] [--figures docs/figures]
 
 # %%
 import matplotlib.pyplot as plt
@@ -40,11 +41,13 @@ import numpy as np
 from analysis import common
 from analysis import metrics as M
 from analysis.studies import divergence as study
+from analysis.studies.divergence import sweep
+from experiments.library_builder import grow_schedule
 from rhddp.swimmer.divergence import Divergence
 
 args = common.parse_args("divergence", "divergence vs. library size")
-df = study.read_dirs(args.data)
-params = study.params_of(args.data)
+df = sweep.read(args.data)
+params = sweep.params(args.data)
 df["reached"] = df.reached.astype(bool)
 main_metric = params.get("metrics", ["wrapped"])[0]  # what studies before the field ran
 main = df[df.metric == main_metric]
@@ -256,7 +259,7 @@ if angvel_21:
     angvel_21["target"] = "met" if angvel_21["diverged"] == 0 else "not met"
 raw_vs = {int(d): {"raw": float(g.fraction_raw.max()), "wrapped": float(g.fraction_wrapped.max())}
           for d, g in metric_cmp.groupby("n_links")}
-weights = study.read_weights(args.data)
+weights = sweep.read_weights(args.data)
 weight_rows, weight_summary = ["| links | library | target weight | diverged, raw metric | "
                                "diverged, wrapped |", "|---:|---:|---:|---:|---:|"], {}
 if weights is not None:
@@ -274,9 +277,9 @@ if weights is not None:
 def _refined_text(params: dict) -> str:
     """How the study's extras were drawn, for the results page."""
     if params.get("refine"):
-        st = study.Study(**{k: tuple(v) if isinstance(v, list) else v
-                            for k, v in params.items() if k in study.Study.__dataclass_fields__})
-        held = ", ".join(f"{size}: {ref}" for size, _, ref in study.schedule(st) if size > 1)
+        steps = grow_schedule(max(params["sizes"]), params["grow"], params["refine_fraction"])
+        held = ", ".join(f"{size}: {ref}" for size, _, ref in steps
+                         if size > 1 and size in params["sizes"])
         return ("each step up in size adding half its extras (rounded down) as *refined* "
                 "trajectories, started where the smaller library failed on training episodes "
                 "of their own (`rhddp.refine`, docs/design.md §5; refined trajectories per "

@@ -12,6 +12,8 @@ defaults:
   - library: small
   - targets: jumps
   - evaluate: default
+  # limits=none|angular_velocity|torque sets evaluate.limits (conf/limits/; none chosen here)
+  - limits: null
   - experiment: null
   - sweep: null
 

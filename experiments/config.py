@@ -64,6 +64,14 @@ from rhddp.swimmer.params import DivergenceBounds, RewardWeights, SwimmerParams
 #: Link counts the pipeline accepts (the paper's range).
 MIN_LINKS, MAX_LINKS = 3, 10
 
+#: The base trajectory's target directions (:data:`rhddp.swimmer.tasks.BASES`, restated here
+#: so that validating a config does not import torch; a test checks they agree).
+BASE_NAMES = ("ahead", "aside", "behind")
+#: The files a run can write (``outputs``): the library, its tables, the episodes' tables.
+OUTPUTS = ("library", "receding", "plans", "episodes", "steps")
+#: What goes into the recording of the episodes (``evaluate.record``).
+RECORD_CHOICES = ("first", "outcomes")
+
 #: The library controller's metrics, default first: :data:`rhddp.library.METRICS` (restated
 #: so that this module stays torch-free; tests/test_periodic.py checks that they agree).
 LIBRARY_METRICS = ("folded", "wrapped", "raw")
@@ -212,8 +220,8 @@ class LibraryConfig:
     grow_schedule`): with the same ``grow``, the library of 21 is inside the library of 41,
     so a sweep over ``library.size`` costs what its largest library costs (the trajectory
     store, ``runtime.store``, keeps every trajectory and step). Empty (the default):
-    ``refine_rounds`` rounds. ``base_angle``: the base trajectory's target direction, rad
-    from straight ahead (0 ahead, 1.5708 aside, 3.1416 behind), 5 m from the nose.
+    ``refine_rounds`` rounds. ``base``: where the base trajectory's target lies, 5 m from the
+    nose: ``ahead`` (the default), ``aside`` or ``behind`` (:data:`rhddp.swimmer.tasks.BASES`).
     """
 
     size: int = 6
@@ -225,7 +233,7 @@ class LibraryConfig:
     refine_episodes: int = 64
     refine_metric: str = LIBRARY_METRICS[0]
     grow: list[int] = field(default_factory=list)
-    base_angle: float = 0.0
+    base: str = "ahead"
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
@@ -234,8 +242,8 @@ class LibraryConfig:
         require(all(isinstance(g, int) and not isinstance(g, bool) and g >= 1
                     for g in self.grow), "library.grow", "must be a list of sizes >= 1",
                 self.grow)
-        require(math.isfinite(self.base_angle), "library.base_angle", "must be finite (rad)",
-                self.base_angle)
+        require(self.base in BASE_NAMES, "library.base", f"must be one of {list(BASE_NAMES)}",
+                self.base)
         require(not (self.grow and self.branch_fraction > 0), "library.grow",
                 "grows rest starts and refined trajectories: set library.branch_fraction=0 "
                 "with it", self.grow)
@@ -313,6 +321,18 @@ class EvaluateConfig:
     policy and the value model), ``wrapped`` (modulo 2π everywhere) or ``raw`` (the paper's
     plain differences), see :mod:`rhddp.library`; k: 1 (the nearest point), or the number of
     nearest points among which the controller takes the one of highest predicted value.
+
+    record: which episodes the recording holds: ``first`` (the first ``record_episodes``) or
+    ``outcomes`` (the first diverged, the first that missed its last target and the first that
+    reached it, those that exist; a study's recording). blow_up_factor: when set (the
+    divergence study: 1000) and an episode diverged, the episodes are simulated again with
+    bounds that many times larger, and ``blow_up`` in the episodes table says which crossed
+    those too (or became non-finite): a numerical blow-up, not a brief crossing of a bound.
+    substeps: the plant's RK4 substeps in the episodes (null: ``swimmer.substeps``); the
+    library stays the one built with ``swimmer.substeps`` (is a divergence the integrator's or
+    the controller's?). target_weight: the weight of the target offset (the first two internal
+    coordinates) in the controller's metric, times the library's own scale (1: unchanged; the
+    study's check of "the target offset dominates the nearest neighbour").
     """
 
     episodes: int = 16
@@ -326,9 +346,23 @@ class EvaluateConfig:
     library_file: str | None = None
     metric: str = LIBRARY_METRICS[0]
     k: int = 1
+    record: str = "first"
+    blow_up_factor: float | None = None
+    substeps: int | None = None
+    target_weight: float = 1.0
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")
+        require_positive(self, "evaluate", "target_weight")
+        require(self.record in RECORD_CHOICES, "evaluate.record",
+                f"must be one of {list(RECORD_CHOICES)}", self.record)
+        require(self.blow_up_factor is None or (isinstance(self.blow_up_factor, (int, float))
+                                                and self.blow_up_factor > 1),
+                "evaluate.blow_up_factor", "must be null or a number > 1", self.blow_up_factor)
+        require(self.substeps is None or (isinstance(self.substeps, int)
+                                          and not isinstance(self.substeps, bool)
+                                          and self.substeps >= 1),
+                "evaluate.substeps", "must be null or an integer >= 1", self.substeps)
         require(self.metric in LIBRARY_METRICS, "evaluate.metric",
                 f"must be one of {list(LIBRARY_METRICS)}", self.metric)
         require(self.record_episodes >= 0, "evaluate.record_episodes", "must be >= 0",
@@ -365,7 +399,10 @@ class RunConfig:
     """The whole configuration of one run (``conf/config.yaml``).
 
     name: experiment name, the directory under ``out_dir/<entry point>/`` its runs go to;
-    seed: the default of ``library.seed`` and ``evaluate.seed`` (and the ``seed`` column).
+    seed: the default of ``library.seed`` and ``evaluate.seed`` (and the ``seed`` column);
+    outputs: the files the run writes besides ``config.yaml`` and ``done.json`` (default all
+    of :data:`OUTPUTS`: ``library.npz`` and the ``receding``, ``plans``, ``episodes`` and
+    ``steps`` tables; the divergence study keeps ``[episodes]``).
     """
 
     swimmer: SwimmerConfig = field(default_factory=SwimmerConfig)
@@ -379,8 +416,12 @@ class RunConfig:
     name: str = "main"
     seed: int = 0
     out_dir: str = "outputs"
+    outputs: list[str] = field(default_factory=lambda: list(OUTPUTS))
 
     def __post_init__(self) -> None:
+        bad = [o for o in self.outputs if o not in OUTPUTS]
+        require(not bad and len(set(self.outputs)) == len(self.outputs), "outputs",
+                f"must be distinct names among {list(OUTPUTS)}", list(self.outputs))
         require(bool(self.name) and "/" not in self.name and self.name not in (".", ".."),
                 "name", "must be a non-empty name without '/'", self.name)
         require_seed(self, "seed")

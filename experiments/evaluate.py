@@ -44,10 +44,11 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:
     config = pl.config_columns(spec, ctx, horizon=int(meta.get("horizon", -1)),
                                library_size=lib.n_trajectories,
                                q_model=str(meta.get("q_model", "")))
-    ev = pl.evaluate(spec, swimmer, lib)
-    paths = pl.write_evaluation(ctx, config, spec, swimmer, lib, ev)
+    plant = pl.episode_plant(spec, swimmer)
+    ev = pl.evaluate(spec, plant, lib)
+    paths = pl.write_evaluation(ctx, config, spec, plant, lib, ev)
     if spec.runtime.record:
-        paths["recording"] = pl.write_recording(ctx, spec, swimmer, lib=lib, ev=ev)
+        paths["recording"] = pl.write_recording(ctx, spec, plant, lib=lib, ev=ev)
     return {**pl.evaluation_summary(spec, ev), "library_file": str(spec.evaluate.library_file),
             "outputs": {k: str(p.relative_to(ctx.dir)) for k, p in paths.items()}}
 

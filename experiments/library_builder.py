@@ -44,6 +44,7 @@ from rhddp.settings import RecedingSettings
 from rhddp.simulate import simulate
 from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import (
+    BASES,
     base_task,
     branch_min_step,
     branch_seeds,
@@ -144,7 +145,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
     swimmer: the :class:`rhddp.swimmer.Swimmer`; library: the ``library`` section
     (:class:`experiments.config.LibraryConfig`, or any object with its fields ``size``,
     ``seed``, ``distance``, ``branch_fraction``, ``refine_fraction``, ``refine_rounds``,
-    ``refine_episodes`` and optionally ``base_angle``, ``grow``, ``refine_metric``); settings:
+    ``refine_episodes`` and optionally ``base``, ``grow``, ``refine_metric``); settings:
     the receding settings; episodes: the refinement rounds' training episodes
     (:data:`rhddp.refine.Episodes`, e.g. :func:`experiments.pipeline.refine_episodes`), needed
     when ``library.refine_fraction`` refines any; store: a
@@ -161,7 +162,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
     library's metadata also names its Q-model, receding seed, size and refinement."""
     L = library
     solver = StoreSolver(swimmer, settings, store, progress=progress)
-    base_angle = float(getattr(L, "base_angle", 0.0))
+    base_angle = BASES[getattr(L, "base", "ahead")]
     grow = list(getattr(L, "grow", None) or ())
     if grow and L.refine_fraction > 0:
         lib, res, n_rounds, refined = _grow(swimmer, L, settings, solver, episodes,
@@ -192,7 +193,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
                          100 * rd.reached, 100 * rd.diverged, counts[r])
     lib.metadata.update(q_model=QModel(settings.ddp.q_model).value,
                         receding_seed=settings.seed, size=L.size, refined=refined,
-                        refine_rounds=n_rounds, base_angle=base_angle,
+                        refine_rounds=n_rounds, base=getattr(L, "base", "ahead"),
                         trajectories_computed=solver.computed)
     return lib, res
 

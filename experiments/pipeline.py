@@ -69,8 +69,26 @@ def config_columns(spec: RunConfig, ctx: RunContext, *, horizon: int, library_si
         "n_links": spec.swimmer.n_links, "horizon": int(horizon),
         "library_size": int(library_size), "seed": spec.seed, "q_model": q_model,
         "targets": spec.targets.kind.value, "torque_limit": lim.torque,
-        "angular_velocity_limit": lim.angular_velocity,
+        "angular_velocity_limit": lim.angular_velocity, "library_seed": spec.library.seed,
+        "library_base": spec.library.base, "metric": spec.evaluate.metric,
+        "substeps": episode_substeps(spec), "target_weight": spec.evaluate.target_weight,
     }
+
+
+def episode_substeps(spec: RunConfig) -> int:
+    """The plant's RK4 substeps in the episodes (``evaluate.substeps``, else the swimmer's)."""
+    s = spec.evaluate.substeps
+    return spec.swimmer.substeps if s is None else int(s)
+
+
+def episode_plant(spec: RunConfig, swimmer: Swimmer) -> Swimmer:
+    """The swimmer the episodes run on: ``swimmer`` itself, or with ``evaluate.substeps`` RK4
+    substeps (the library stays the one built with ``swimmer.substeps``)."""
+    if episode_substeps(spec) == swimmer.substeps:
+        return swimmer
+    from experiments.config import make_swimmer
+
+    return make_swimmer(dataclasses.replace(spec.swimmer, substeps=episode_substeps(spec)))
 
 
 def save_config(cfg, ctx: RunContext) -> None:
@@ -144,8 +162,17 @@ def build_summary(lib: TrajectoryLibrary, res: RecedingResult, swimmer: Swimmer)
 
 def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,
                 lib: TrajectoryLibrary, res: RecedingResult) -> dict[str, Path]:
-    """Library file and the ``receding``/``plans`` tables."""
-    paths = {"library": lib.save(ctx.dir / LIBRARY_FILE)}
+    """Library file and the ``receding``/``plans`` tables (those of them ``outputs`` names)."""
+    paths = {"library": lib.save(ctx.dir / LIBRARY_FILE)} if "library" in spec.outputs else {}
+    if "receding" in spec.outputs:
+        paths["receding"] = _write_receding(ctx, config, spec, swimmer, res)
+    if "plans" in spec.outputs:
+        paths["plans"] = _write_plans(ctx, config, swimmer, res)
+    return paths
+
+
+def _write_receding(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,
+                    res: RecedingResult) -> Path:
     B, T = res.U.shape[:2]
     d = swimmer.n_links
     X = res.X[:, :T]
@@ -164,8 +191,12 @@ def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer
         "torque": _np(res.U).reshape(B * T, -1), "angular_velocity": w.reshape(B * T, d),
         "state": _np(X).reshape(B * T, -1), "internal": _np(res.Z[:, :T]).reshape(B * T, -1),
     }
-    paths["receding"] = pqs.write_table(ctx.dir, "receding",
-                                        pqs.make_table("receding", config, cols))
+    return pqs.write_table(ctx.dir, "receding", pqs.make_table("receding", config, cols))
+
+
+def _write_plans(ctx: RunContext, config: dict, swimmer: Swimmer, res: RecedingResult) -> Path:
+    B = res.U.shape[0]
+    d = swimmer.n_links
     rows: dict[str, list] = {k: [] for k in ("trajectory", "plan_step", "k", "time", "state",
                                              "internal", "angular_velocity")}
     wz = internal_slices(d)["ANGVEL"]
@@ -183,8 +214,7 @@ def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer
     empty = {"state": (0, n), "internal": (0, nz), "angular_velocity": (0, d)}
     cols = {k: (np.concatenate(v) if v else np.zeros(empty.get(k, (0,)))) for k, v in
             rows.items()}
-    paths["plans"] = pqs.write_table(ctx.dir, "plans", pqs.make_table("plans", config, cols))
-    return paths
+    return pqs.write_table(ctx.dir, "plans", pqs.make_table("plans", config, cols))
 
 
 # ---------------------------------------------------------------------- evaluate
@@ -241,11 +271,14 @@ def target_schedule(spec: RunConfig, swimmer: Swimmer, initial: torch.Tensor, se
 @dataclass
 class Evaluation:
     """Closed-loop episodes: the simulation, the library value model along them ``(E, T)``,
-    and the first targets' distances ``(E,)``."""
+    the first targets' distances ``(E,)`` and, with ``evaluate.blow_up_factor``, which
+    episodes blew up ``(E,)`` bool and why (``Divergence`` names, ``""`` for none)."""
 
     sim: SimulationResult
     value: np.ndarray
     start_distance: np.ndarray
+    blow_up: np.ndarray | None = None
+    blow_up_reason: list[str] | None = None
 
 
 def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
@@ -261,7 +294,49 @@ def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
 
 
 def evaluate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
-    """Run ``evaluate.episodes`` closed-loop episodes together."""
+    """Run ``evaluate.episodes`` closed-loop episodes together, and with
+    ``evaluate.blow_up_factor`` again under bounds that many times larger when any diverged
+    (:func:`blow_ups`)."""
+    out = _episodes(spec, swimmer, lib)
+    if spec.evaluate.blow_up_factor is not None:
+        out.blow_up, out.blow_up_reason = blow_ups(spec, swimmer, lib, out)
+    return out
+
+
+def blow_ups(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary, ev: Evaluation):
+    """Which episodes of ``ev`` also cross bounds ``evaluate.blow_up_factor`` times larger
+    (or become non-finite): ``(E,)`` bool and the reasons. Simulated only when some episode
+    crossed the ordinary bounds (a blow-up crosses them first, or is non-finite, which they
+    report too)."""
+    E = ev.sim.diverged.shape[0]
+    if not bool(ev.sim.diverged.any()):
+        return np.zeros(E, dtype=bool), [""] * E
+    f = float(spec.evaluate.blow_up_factor)
+    b = spec.evaluate.bounds
+    bounds = dataclasses.replace(b, max_torque=b.max_torque * f,
+                                 max_angular_velocity=b.max_angular_velocity * f,
+                                 max_energy=b.max_energy * f)
+    big = _episodes(dataclasses.replace(spec, evaluate=dataclasses.replace(
+        spec.evaluate, bounds=bounds)), swimmer, lib)
+    reasons = big.sim.reasons()
+    div = _np(big.sim.diverged).astype(bool)
+    return div, [r if d else "" for r, d in zip(reasons, div, strict=True)]
+
+
+def weighted(lib: TrajectoryLibrary, weight: float) -> TrajectoryLibrary:
+    """``lib`` with the target offset (internal coordinates 0 and 1) weighted ``weight`` times
+    more in every metric (``evaluate.target_weight``); ``lib`` itself for 1."""
+    if weight == 1.0:
+        return lib
+    scale = lib.scale.clone()
+    scale[:2] = scale[:2] * weight
+    return TrajectoryLibrary(z=lib.z, u=lib.u, K=lib.K, V0=lib.V0, Vz=lib.Vz, Vzz=lib.Vzz,
+                             trajectory=lib.trajectory, scale=scale, period=lib.period,
+                             metadata=dict(lib.metadata))
+
+
+def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
+    lib = weighted(lib, spec.evaluate.target_weight)
     ev = spec.evaluate
     start_seed, jump_seed = (int(s.generate_state(1)[0])
                              for s in np.random.SeedSequence(ev.seed).spawn(2))
@@ -305,9 +380,15 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
                                   "total_reward", "diverged", "diverged_time")},
         "diverged_step": _np(sim.diverged_step), "reason": sim.reasons(),
         "library_points": np.full(E, len(lib)),
+        "blow_up": np.zeros(E, dtype=bool) if ev.blow_up is None else ev.blow_up,
+        "blow_up_reason": [""] * E if ev.blow_up_reason is None else ev.blow_up_reason,
     }
-    paths = {"episodes": pqs.write_table(ctx.dir, "episodes",
-                                         pqs.make_table("episodes", config, cols))}
+    paths = {}
+    if "episodes" in spec.outputs:
+        paths["episodes"] = pqs.write_table(ctx.dir, "episodes",
+                                            pqs.make_table("episodes", config, cols))
+    if "steps" not in spec.outputs:
+        return paths
     X = sim.states[:, :T]
     alive = _np(sim.alive)
     nose, tgt = _np(sim.noses[:, :T]), _np(sim.targets)
@@ -333,6 +414,24 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
 
 
 # ---------------------------------------------------------------------- recording
+def recorded_episodes(spec: RunConfig, ev: Evaluation) -> list[int]:
+    """The episodes the recording holds (``evaluate.record``): the first
+    ``record_episodes``, or (``outcomes``) the first diverged, the first that missed its last
+    target and the first that reached it, in that order, those that exist."""
+    E = ev.sim.rewards.shape[0]
+    if spec.evaluate.record == "first":
+        return list(range(min(spec.evaluate.record_episodes, E)))
+    m = ev.sim.metrics(spec.evaluate.reach_radius)
+    div = _np(ev.sim.diverged).astype(bool)
+    reached = np.isfinite(_np(m["time_to_target"])) & ~div
+    out = []
+    for mask in (div, ~div & ~reached, reached):
+        hit = np.flatnonzero(mask)
+        if hit.size:
+            out.append(int(hit[0]))
+    return out
+
+
 def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
                     res: RecedingResult | None = None, lib: TrajectoryLibrary | None = None,
                     ev: Evaluation | None = None) -> Path:
@@ -341,20 +440,25 @@ def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
 
     path = ctx.dir / RECORDING_FILE
     with rs.recording(path, application_id=f"rhddp-{spec.name}", recording_id=ctx.run_id,
-                      default_blueprint=rs.blueprint(library=res is not None)) as rec:
+                      default_blueprint=rs.blueprint(
+                          library=res is not None,
+                          study=res is None and spec.evaluate.record == "outcomes")) as rec:
         if res is not None:
             rs.log_library(rec, joints=_np(swimmer.joints(res.X)), targets=_np(res.targets),
                            V0=_np(res.V0), sweeps=_np(res.sweeps), dt=swimmer.dt)
         if ev is not None:
-            sim, k = ev.sim, min(spec.evaluate.record_episodes, ev.sim.rewards.shape[0])
-            if k:
+            sim = ev.sim
+            pick = recorded_episodes(spec, ev)
+            if pick:
+                k = torch.tensor(pick)
                 rs.log_episodes(
-                    rec, joints=_np(swimmer.joints(sim.states[:k])), targets=_np(sim.targets[:k]),
-                    torque=_np(sim.actions[:k]),
-                    angular_velocity=_np(sim.states[:k, :-1, swimmer.ANGVEL]),
-                    reward=_np(sim.rewards[:k]), value=ev.value[:k], nn_index=_np(sim.index[:k]),
-                    alive=_np(sim.alive[:k]), dt=swimmer.dt,
+                    rec, joints=_np(swimmer.joints(sim.states[k])), targets=_np(sim.targets[k]),
+                    torque=_np(sim.actions[k]),
+                    angular_velocity=_np(sim.states[k, :-1][..., swimmer.ANGVEL]),
+                    reward=_np(sim.rewards[k]), value=ev.value[pick], nn_index=_np(sim.index[k]),
+                    alive=_np(sim.alive[k]), dt=swimmer.dt,
                     reach_radius=spec.evaluate.reach_radius,
-                    trail_steps=spec.evaluate.trail_steps,
+                    trail_steps=spec.evaluate.trail_steps, episode_ids=pick,
+                    reasons=[sim.reasons()[i] for i in pick],
                 )
     return path

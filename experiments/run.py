@@ -55,12 +55,15 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext, evaluate: bool = True) 
                                q_model=spec.solver.q_model.value)
     paths = pl.write_build(ctx, config, spec, swimmer, lib, res)
     ev, ev_summary = None, {}
+    plant = pl.episode_plant(spec, swimmer)
     if evaluate:
-        ev = pl.evaluate(spec, swimmer, lib)
-        paths |= pl.write_evaluation(ctx, config, spec, swimmer, lib, ev)
+        ev = pl.evaluate(spec, plant, lib)
+        paths |= pl.write_evaluation(ctx, config, spec, plant, lib, ev)
         ev_summary = pl.evaluation_summary(spec, ev)
     if spec.runtime.record:
-        paths["recording"] = pl.write_recording(ctx, spec, swimmer, res=res, lib=lib, ev=ev)
+        # the library's trajectories go with its table (outputs: receding)
+        paths["recording"] = pl.write_recording(
+            ctx, spec, plant, res=res if "receding" in spec.outputs else None, lib=lib, ev=ev)
     return {**pl.build_summary(lib, res, swimmer), **ev_summary,
             "outputs": {k: str(p.relative_to(ctx.dir)) for k, p in paths.items()}}
 

@@ -70,12 +70,18 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     assert set(manifest) == set(FIGURES)
     dirs = {d for v in manifest.values() for d in v}
     assert dirs and all((Path(d) / "done.json").is_file() for d in dirs)
-    # the divergence study: one directory, finished (its done.json), with one file per link
-    # count and library seed of the tiny profile's study
-    study = analysis_all.PROFILES["tiny"].divergence
-    (study_dir,) = manifest["divergence"]
-    assert len(list(Path(study_dir).glob("d*_s*.parquet"))) == len(study.links) * len(
-        study.seeds)
+    # the divergence study: the finished runs of the tiny profile's four sweeps of
+    # experiment=divergence_study, one directory each: 2 bases x 2 sizes x 3 limits x 2
+    # metrics, the 4 runs with 2 substeps, the 2 raw-metric ones, the 8 weight-check ones
+    # (one of which repeats a raw-metric run's config in a directory of its own)
+    runs = manifest["divergence"]
+    assert {Path(d).parent.name for d in runs} == {"divergence_study-tiny"}
+    assert len(runs) == 24 + 4 + 2 + 8
+    from experiments.readers import read_runs
+
+    ep = read_runs(runs)
+    assert ep.groupby("config_hash").episode.nunique().eq(8).all()
+    assert set(ep.substeps) == {1, 2} and set(ep.metric) == {"folded", "wrapped", "raw"}
     pairs = {(p["equations"], p["reward_form"]) for p in
              (json.loads((Path(d) / "params.json").read_text())
               for d in manifest["divergence_rlpy"])}

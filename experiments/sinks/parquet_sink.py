@@ -66,6 +66,8 @@ CONFIG_SCHEMA = pa.schema([
     ("run_id", STR), ("experiment", STR), ("config_hash", STR), ("n_links", I64),
     ("horizon", I64), ("library_size", I64), ("seed", I64), ("q_model", STR),
     ("targets", STR), ("torque_limit", F64), ("angular_velocity_limit", F64),
+    ("library_seed", I64), ("library_base", STR), ("metric", STR), ("substeps", I64),
+    ("target_weight", F64),
 ])
 
 
@@ -79,7 +81,7 @@ SCHEMAS: dict[str, pa.Schema] = {
         ("episode", I64), ("steps", I64), ("start_distance", F64), ("final_distance", F64),
         ("final_speed", F64), ("time_to_target", F64), ("total_reward", F64),
         ("diverged", BOOL), ("diverged_step", I64), ("diverged_time", F64), ("reason", STR),
-        ("library_points", I64),
+        ("library_points", I64), ("blow_up", BOOL), ("blow_up_reason", STR),
     ),
     "steps": _schema(
         ("episode", I64), ("step", I64), ("time", F64), ("alive", BOOL), ("reward", F64),

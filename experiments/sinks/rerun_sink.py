@@ -9,6 +9,7 @@ Entities (``e`` = episode ``000``, ``001``, …; ``k`` = library trajectory):
 - ``/world/e/swimmer`` line strip of the links, ``/world/e/nose`` point, ``/world/e/trail``
   the nose's last positions, ``/world/e/target`` a ring of the reach radius;
 - ``/plots/{torque,angular_velocity,reward,value,nn_index,distance}/e`` scalars;
+- ``/events/e`` text lines: the episode's start, its target jumps, its divergence;
 - ``/library/k/swimmer``, ``/library/k/nose_path`` and
   ``/library/k/target`` (static), ``/library/stored`` the nose positions of every stored
   point; ``/library_plots/{V0,sweeps}/k`` scalars.
@@ -36,6 +37,8 @@ from experiments.rundir import atomic_path
 #: The timeline the recordings' blueprint opens on.
 TIMELINE = "time"
 PLOTS = ("torque", "angular_velocity", "reward", "value", "nn_index", "distance")
+#: The series of the divergence study's blueprint (:func:`blueprint` with ``study``).
+STUDY_PLOTS = ("torque", "nn_index", "distance", "angular_velocity")
 
 _PALETTE = np.array([
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -47,8 +50,17 @@ def color(i: int) -> np.ndarray:
     return _PALETTE[i % len(_PALETTE)]
 
 
-def blueprint(*, library: bool = True) -> rrb.Blueprint:
-    """A 2-D view of the swimmers (and one of the library) beside the time series."""
+def blueprint(*, library: bool = True, study: bool = False) -> rrb.Blueprint:
+    """A 2-D view of the swimmers (and one of the library) beside the time series; with
+    ``study`` the divergence study's: the episodes, their events (start, target jumps,
+    divergence), the torques, the nearest-neighbour index and the distance to the target."""
+    if study:
+        return rrb.Blueprint(rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial2DView(origin="/world", name="episodes"),
+                         rrb.TextLogView(origin="/events", name="events"), row_shares=[3, 1]),
+            rrb.Vertical(*(rrb.TimeSeriesView(origin=f"/plots/{p}", name=p.replace("_", " "))
+                           for p in STUDY_PLOTS)),
+            column_shares=[3, 2]), rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
     spatial = [rrb.Spatial2DView(origin="/world", name="swimmers")]
     if library:
         spatial.append(rrb.Spatial2DView(origin="/library", name="library trajectories"))
@@ -110,22 +122,28 @@ def log_episodes(
     dt: float,
     reach_radius: float = 0.3,
     trail_steps: int = 100,
+    episode_ids: Sequence[int] | None = None,
+    reasons: Sequence[str] | None = None,
 ) -> None:
-    """Log ``E`` closed-loop episodes of ``T`` steps.
+    """Log ``E`` closed-loop episodes of ``T`` steps, and their events on ``/events/e``: the
+    start, each target jump, the divergence (``reasons[e]`` names it).
 
     Args:
         joints: ``(E, T+1, d+1, 2)`` link end points, the nose first.
         targets: ``(E, T, 2)``; torque ``(E, T, m)``; angular_velocity ``(E, T, d)``;
             reward, value ``(E, T)``; nn_index ``(E, T)`` int; alive ``(E, T)`` bool.
         dt: control period (s), for the ``time`` timeline.
+        episode_ids: the episodes' numbers in the run (their entity names; default 0 … E−1).
     """
     E = joints.shape[0]
+    ids = list(range(E)) if episode_ids is None else [int(i) for i in episode_ids]
     m, d = torque.shape[-1], angular_velocity.shape[-1]
     noses = joints[:, :, 0]
     distance = np.linalg.norm(targets - noses[:, :-1], axis=-1)  # as the steps table
     for e in range(E):
-        tag = f"{e:03d}"
+        tag = f"{ids[e]:03d}"
         live = np.flatnonzero(alive[e])
+        _events(rec, tag, targets[e], alive[e], dt, None if reasons is None else reasons[e])
         # drawn up to the state after the last live action (a diverged swimmer is frozen)
         frames = np.arange(live[-1] + 2 if len(live) else 1)
         index = _index(frames, dt)
@@ -153,6 +171,28 @@ def log_episodes(
             _scalars(rec, f"/plots/{name}/{tag}", lindex, series[e, live], [f"e{tag}"])
         _scalars(rec, f"/plots/nn_index/{tag}", lindex, nn_index[e, live].astype(np.float64),
                  [f"e{tag}"])
+
+
+def _events(rec: rr.RecordingStream, tag: str, targets: np.ndarray, alive: np.ndarray,
+            dt: float, reason: str | None) -> None:
+    """``/events/<tag>``: the episode's start, target jumps and divergence as text lines."""
+    jumps = np.flatnonzero(np.any(targets[1:] != targets[:-1], axis=-1)) + 1
+    steps, lines, levels = [0], [f"episode {tag}: start, target at "
+                                 f"({targets[0, 0]:.2f}, {targets[0, 1]:.2f})"], ["INFO"]
+    for t in jumps:
+        steps.append(int(t))
+        lines.append(f"episode {tag}: target jumped to ({targets[t, 0]:.2f}, "
+                     f"{targets[t, 1]:.2f})")
+        levels.append("INFO")
+    dead = np.flatnonzero(~alive)
+    if dead.size:
+        steps.append(int(dead[0]))
+        lines.append(f"episode {tag}: diverged" + (f" ({reason})" if reason else ""))
+        levels.append("ERROR")
+    order = np.argsort(steps, kind="stable")
+    rec.send_columns(f"/events/{tag}", indexes=_index(np.asarray(steps)[order], dt),
+                     columns=rr.TextLog.columns(text=[lines[i] for i in order],
+                                                level=[levels[i] for i in order]))
 
 
 def log_library(

@@ -157,6 +157,10 @@ def branch_starts(
     return torch.cat(xs), torch.cat(ts)
 
 
+#: The base trajectory's target directions by name, rad from straight ahead (:func:`base_task`).
+BASES = {"ahead": 0.0, "aside": math.pi / 2, "behind": math.pi}
+
+
 def base_task(swimmer, distance: float = 5.0, angle: float = 0.0
               ) -> tuple[torch.Tensor, torch.Tensor]:
     """The library's first trajectory: a straight swimmer at rest, target ``distance`` from the

@@ -1,0 +1,35 @@
+# @package _global_
+# The divergence study (paper §4) as pipeline runs: one run per link count, library seed,
+# base trajectory, library size, limit setting and controller metric, each a normal run
+# directory with its episodes table and a recording of its first diverged, missed and
+# reached episodes. The whole study is four sweeps of this preset (docs/pipeline.md,
+# "The divergence study"): sweep=divergence_study (the grid) and its checks
+# sweep=divergence_study_substeps, _raw and _weights, e.g.
+#   python -m experiments.run -m experiment=divergence_study sweep=divergence_study
+# and analysis/divergence.py draws the figure and its tables from them.
+# Libraries grow along library.grow, half of each size step refined where the smaller library
+# failed on training episodes; through the trajectory store (runtime.store) every library of
+# a link count and seed reuses the trajectories and refinement steps of the smaller ones.
+defaults:
+  - override /library: single
+  - override /targets: jumps
+  - override /evaluate: divergence
+  - override /limits: none
+
+name: divergence_study
+outputs: [episodes]
+library:
+  refine_fraction: 0.5
+  grow: [6, 11, 21, 41]
+receding:
+  horizon: 40
+  steps: 150
+targets:
+  distance: [3.0, 6.0]
+  jump_steps: [150, 250]
+  jump_angle: 1.0
+evaluate:
+  # the same episodes for every library seed (seed=... would move them)
+  seed: 0
+  blow_up_factor: 1000
+  record: outcomes

@@ -1,0 +1,16 @@
+# @package _global_
+# The divergence study's integrator check: every library without limits, its episodes with
+# the plant in 5 RK4 substeps (the library stays the one built with 1); a divergence that
+# disappears there is the integrator's, one that stays is the controller's (135 runs):
+#   python -m experiments.run -m experiment=divergence_study sweep=divergence_study_substeps
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      swimmer.n_links: 3,5,10
+      library.seed: 0,1,2
+      library.base: ahead,aside,behind
+      library.size: 1,6,11,21,41
+      limits: none
+      evaluate.metric: folded
+      evaluate.substeps: 5
