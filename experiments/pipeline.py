@@ -157,7 +157,9 @@ def build_summary(lib: TrajectoryLibrary, res: RecedingResult, swimmer: Swimmer)
             **{k: v for k, v in sweep_stats(res.sweeps).items() if k.endswith("_sweeps")},
             "receding_final_distance": [round(float(v), 4) for v in dist],
             # the library trajectories whose swimmer never moved (logged by build)
-            "stationary_trajectories": res.stationary().nonzero().flatten().tolist()}
+            "stationary_trajectories": res.stationary().nonzero().flatten().tolist(),
+            # trajectories solved by this run; the others were read from the store
+            "trajectories_computed": int(lib.metadata.get("trajectories_computed", 0))}
 
 
 def write_build(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Swimmer,

@@ -68,7 +68,13 @@ FORMAT_VERSION = 2
 READABLE_FORMATS = (1, 2)
 _ARRAYS = ("z", "u", "K", "V0", "Vz", "Vzz", "trajectory", "scale", "period")
 _ARRAYS_V1 = _ARRAYS[:-1]
+#: ``method="auto"`` searches exhaustively up to this many points, with a KD-tree above: the
+#: torch search, and the compiled one for wrapped metrics with ``k = 1`` up to
+#: :data:`_COMPILED_BRUTE_MAX` (faster than the tree on closed-loop queries of the divergence
+#: study's libraries up to 6,150 points: ``benchmarks/bench_study_eval.py``,
+#: docs/performance.md).
 _BRUTE_FORCE_MAX = 2_000
+_COMPILED_BRUTE_MAX = 8_000
 #: The metadata :meth:`TrajectoryLibrary.check_compatible` compares where both sides name
 #: them: the swimmer's parameters, the control period, the reward weights, another system's
 #: ``system`` name.
@@ -343,7 +349,9 @@ class TrajectoryLibrary:
         q = zq.reshape(-1, zq.shape[-1]).to(self.z.dtype)
         k = min(int(k), len(self))
         if method == "auto":
-            method = "brute" if len(self) <= _BRUTE_FORCE_MAX else "kdtree"
+            compiled = k == 1 and bool(self._periodic_columns(metric))
+            limit = _COMPILED_BRUTE_MAX if compiled else _BRUTE_FORCE_MAX
+            method = "brute" if len(self) <= limit else "kdtree"
         search = "wrapped" if metric == "folded" else metric  # the same distances
         if method == "brute":
             idx = self._nearest_brute(q, search, k)
@@ -362,6 +370,14 @@ class TrajectoryLibrary:
     def _nearest_brute(self, q: torch.Tensor, metric: str, k: int) -> torch.Tensor:
         s = self.scale
         cols = self._periodic_columns(metric)
+        if k == 1 and cols and q.device.type == "cpu" and not q.requires_grad:
+            # the compiled loop (rhddp._nearest): the same distances, without the (Q, P)
+            # wrapped difference of every periodic column
+            from rhddp._nearest import nearest_wrapped
+
+            zt, sc, pe = self._columns()
+            return torch.from_numpy(nearest_wrapped(q.detach().numpy(), zt, sc, pe,
+                                                    torch.get_num_threads()))
         if not cols:
             dist = torch.cdist(q * s, self.z * s)
         else:
@@ -376,6 +392,16 @@ class TrajectoryLibrary:
         if k == 1:
             return dist.argmin(-1)
         return torch.topk(dist, k, dim=-1, largest=False, sorted=True).indices
+
+    def _columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The points by column ``(nz, P)``, the scale and the period as numpy arrays of the
+        points' type, for :func:`rhddp._nearest.nearest_wrapped` (made once per library)."""
+        if "columns" not in self._trees:
+            z = self.z.detach().numpy()
+            self._trees["columns"] = (np.ascontiguousarray(z.T),
+                                      self.scale.detach().numpy().astype(z.dtype),
+                                      self.period.detach().numpy().astype(z.dtype))
+        return self._trees["columns"]
 
     def _nearest_kdtree(self, q: torch.Tensor, metric: str, k: int) -> torch.Tensor:
         tree = self._kdtree(metric)

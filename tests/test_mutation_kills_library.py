@@ -73,10 +73,13 @@ def test_a_period_below_one_is_still_periodic():
     torch.testing.assert_close(w, torch.tensor([0.1, 1.1], dtype=F64), rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("points, method", [(2000, "brute"), (2001, "kdtree")])
-def test_auto_searches_by_brute_force_up_to_2000_points(monkeypatch, points, method):
-    """docs/design.md §5: libraries of up to 2000 points use the batched distances, larger
-    ones the k-d tree."""
+@pytest.mark.parametrize("points, metric, k, method", [
+    (2000, "raw", 1, "brute"), (2001, "raw", 1, "kdtree"), (2000, "wrapped", 2, "brute"),
+    (2001, "wrapped", 2, "kdtree"), (8000, "wrapped", 1, "brute"),
+    (8001, "folded", 1, "kdtree")])
+def test_auto_searches_by_brute_force_up_to_its_limits(monkeypatch, points, metric, k, method):
+    """docs/design.md §5: the torch search up to 2000 points, the compiled one (a wrapped
+    metric, k = 1) up to 8000, the k-d tree above."""
     from test_library import make_library
 
     lib = make_library(points=points)
@@ -85,7 +88,7 @@ def test_auto_searches_by_brute_force_up_to_2000_points(monkeypatch, points, met
         real = getattr(lib, f"_nearest_{name}")
         monkeypatch.setattr(lib, f"_nearest_{name}",
                             lambda *a, _n=name, _f=real: used.append(_n) or _f(*a))
-    lib.nearest(lib.z[:3], method="auto")
+    lib.nearest(lib.z[:3], method="auto", metric=metric, k=k)
     assert used == [method]
 
 

@@ -6,9 +6,9 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      swimmer.n_links: 3,5,10
-      library.seed: 0,1,2
-      library.base: ahead
-      library.size: 1,6,11,21,41
       limits: none
       evaluate.metric: raw
+      swimmer.n_links: 3,5,10
+      library.base: ahead
+      library.size: 1,6,11,21,41
+      library.seed: 0,1,2

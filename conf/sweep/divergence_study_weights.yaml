@@ -7,10 +7,10 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      swimmer.n_links: 3,5
-      library.seed: 0
-      library.base: ahead
-      library.size: 21
       limits: none
       evaluate.metric: raw,wrapped
       evaluate.target_weight: 0.1,0.3,1.0,3.0
+      swimmer.n_links: 3,5
+      library.base: ahead
+      library.size: 21
+      library.seed: 0

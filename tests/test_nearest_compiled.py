@@ -1,0 +1,89 @@
+"""The compiled nearest-neighbour search (rhddp/_nearest.py) against the ground truth: the
+exhaustive search one coordinate at a time in plain Python (tests/test_library.py's
+``periodic_distance2``), and the torch form it replaced for ``k = 1`` (still the search for
+``k > 1``): the same index, ties to the lower index, angles many turns away, weights, float32,
+non-finite queries and any number of threads."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from rhddp._nearest import nearest_wrapped
+from rhddp.library import TrajectoryLibrary, angle_period, wrapped_difference
+
+F64 = torch.float64
+
+
+def _torch_nearest(q, z, scale, period):
+    d = torch.zeros(q.shape[0], z.shape[0], dtype=q.dtype)
+    for c in range(z.shape[1]):
+        w = wrapped_difference(q[:, c, None], z[None, :, c], period[c])
+        d += (scale[c] * w).square()
+    return d.argmin(-1)
+
+
+def _python_nearest(q, z, scale, period):
+    from test_library import periodic_distance2
+
+    return [min(range(len(z)), key=lambda j: (periodic_distance2(x, z[j], scale, period), j))
+            for x in q]
+
+
+def _data(P=300, Q=40, n_links=5, seed=0, dtype=F64):
+    g = torch.Generator().manual_seed(seed)
+    nz = 2 * n_links + 3
+    z = 3 * torch.randn(P, nz, generator=g, dtype=F64)
+    q = 3 * torch.randn(Q, nz, generator=g, dtype=F64)
+    period = angle_period(n_links)
+    # angles several turns away: the same points on the circle
+    turns = torch.randint(-3, 4, (Q, nz), generator=g).to(F64) * period
+    scale = 0.5 + torch.rand(nz, generator=g, dtype=F64)
+    return q.to(dtype), (q + turns).to(dtype), z.to(dtype), scale.to(dtype), period.to(dtype)
+
+
+def test_the_compiled_search_is_the_exhaustive_one():
+    q, q_turned, z, scale, period = _data()
+    zt = np.ascontiguousarray(z.numpy().T)
+    got = nearest_wrapped(q.numpy(), zt, scale.numpy(), period.numpy())
+    assert got.tolist() == _python_nearest(q, z, scale, period)
+    assert got.tolist() == _torch_nearest(q, z, scale, period).tolist()
+    turned = nearest_wrapped(q_turned.numpy(), zt, scale.numpy(), period.numpy())
+    assert turned.tolist() == got.tolist()
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_threads_and_float32_give_the_same_indices(threads):
+    q, _, z, scale, period = _data(dtype=torch.float32, seed=1)
+    zt = np.ascontiguousarray(z.numpy().T)
+    got = nearest_wrapped(q.numpy(), zt, scale.numpy(), period.numpy(), threads)
+    assert got.tolist() == _torch_nearest(q, z, scale, period).tolist()
+
+
+def test_ties_keep_the_lower_index_and_a_non_finite_query_gives_zero():
+    _, _, z, scale, period = _data(P=20, Q=1)
+    z = torch.cat((z, z))  # every point twice: the first copy is the answer
+    q = z[[3, 25, 39]].clone()
+    q[1, 0] = math.nan
+    zt = np.ascontiguousarray(z.numpy().T)
+    got = nearest_wrapped(q.numpy(), zt, scale.numpy(), period.numpy())
+    assert got.tolist() == [3, 0, 19]
+    assert _torch_nearest(q, z, scale, period).tolist()[0::2] == [3, 19]
+
+
+def test_the_library_uses_it_for_k_1_and_agrees_with_the_tree():
+    q, _, z, scale, period = _data(P=500, Q=64, seed=2)
+    P = z.shape[0]
+    lib = TrajectoryLibrary(z=z, u=torch.zeros(P, 4, dtype=F64),
+                            K=torch.zeros(P, 4, z.shape[1], dtype=F64),
+                            V0=torch.zeros(P, dtype=F64), Vz=torch.zeros_like(z),
+                            Vzz=torch.zeros(P, z.shape[1], z.shape[1], dtype=F64),
+                            trajectory=torch.zeros(P, dtype=torch.long), scale=scale,
+                            period=period)
+    brute = lib.nearest(q, "brute", metric="wrapped")
+    assert brute.tolist() == _torch_nearest(q, z, scale, period).tolist()
+    assert torch.equal(lib.nearest(q, "kdtree", metric="wrapped"), brute)
+    assert torch.equal(lib.nearest(q, "brute", metric="folded"), brute)
