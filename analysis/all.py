@@ -138,7 +138,7 @@ PROFILES: dict[str, Profile] = {
             "divergence_study": ("library.base=ahead,behind", "library.size=1,2"),
             "divergence_study_substeps": ("library.base=ahead,behind", "library.size=1,2",
                                           "evaluate.substeps=2"),
-            "divergence_study_raw": ("library.size=1,2",),
+            "divergence_study_raw": ("library.size=1,2", "evaluate.substeps=1,2"),
             "divergence_study_weights": ("library.size=2",)},
         # the variant's torch-only equations: a short horizon, so that its two builds take
         # about a second each (the test checks the four runs' plumbing, not their numbers)

@@ -35,6 +35,8 @@
 #     python -m analysis.divergence [--data SWEEP_DIR] [--figures docs/figures]
 
 # %%
+import json
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -291,6 +293,41 @@ def _refined_text(params: dict) -> str:
 
 reason_lines = [f"{r.n_links} links, limits {r.limits}: {r.episodes} x {r.reason}"
                 for _, r in reasons.iterrows()]
+
+
+# %% [markdown]
+# Before and after per-task seeds (issue 29): the published numbers of the study before every
+# library task had its own seeds (`docs/results/divergence_before_task_seeds.json`, the
+# results page at 69829dc) beside this study's, row by row; only for the study of the
+# results page (the same episodes, sizes and library trajectories), else not compared.
+
+# %%
+def before_after(table, per_links):
+    path = common.REPO / "docs" / "results" / "divergence_before_task_seeds.json"
+    same_study = (n_ep == 256 and params["episode_steps"] == 400
+                  and params["receding_steps"] == 150 and sizes == [1, 6, 11, 21, 41])
+    if not path.is_file() or not same_study:
+        return "(compared for the study of the results page only)", {}
+    old = json.loads(path.read_text())
+    before = {(r["n_links"], r["limits"], r["library_size"]): r for r in old["rows"]}
+    lines = ["| links | limits | library | diverged, before | diverged, after | "
+             "reached, before | reached, after |", "|---:|---|---:|---:|---:|---:|---:|"]
+    for _, r in table.sort_values(by).iterrows():
+        b = before.get((int(r.n_links), r.limits, int(r.library_size)))
+        if b is None:
+            continue
+        lines.append(f"| {r.n_links} | {r.limits} | {r.library_size} | "
+                     f"{b['diverged']}/{b['episodes']} | {r.k}/{r.n} | "
+                     f"{pct(b['reached'])}% | {pct(r.reached)}% |")
+    targets = {d: {"before": old["per_links"].get(str(d), {}).get("issue_target_21"),
+                   "after": v.get("issue_target_21"),
+                   "reached_21_before": old["per_links"].get(str(d), {}).get("reached_21"),
+                   "reached_21_after": v.get("reached_21")}
+               for d, v in per_links.items()}
+    return "\n".join(lines), {"revision": old["revision"], "targets": targets}
+
+
+before_after_md, before_after_summary = before_after(table, per_links)
 summary = {
     "episodes_per_point": n_ep, "seeds": int(n_seeds), "links": [int(d) for d in links],
     "seeds_per_links": {d: len(v) for d, v in seeds_of.items()},
@@ -307,6 +344,7 @@ summary = {
     "episode_steps": params["episode_steps"], "receding_steps": params["receding_steps"],
     "jump_steps": params["jump_steps"],
     "refined_text": _refined_text(params),
+    "before_after_md": before_after_md, "before_after": before_after_summary,
 }
 summary["per_links"]  # noqa: B018
 

@@ -44,7 +44,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 # Runs an entry point with a fault hook: RHDDP_FAULT="table:<k>" SIGKILLs the process right
 # after the k-th parquet table (0-based) is written to its temporary file, "recording" after
-# the recording's temporary file is saved; both before the rename that publishes the file.
+# the recording's temporary file is saved, "store:<k>" after the k-th file of a trajectory
+# store entry (its .npz, then its .json, entry after entry) is written and fsynced; all before
+# the rename that publishes the file.
 WRAPPER = r"""
 import os, runpy, signal, sys
 fault = os.environ.get("RHDDP_FAULT", "")
@@ -59,6 +61,15 @@ if fault:
                 os.kill(os.getpid(), signal.SIGKILL)
             count[0] += 1
         pq.write_table = write_table
+    elif kind == "store":
+        import experiments.store as st
+        real_replace, count = st._fsync_replace, [0]
+        def replace(tmp, path):  # the k-th file of a store entry: written, not yet renamed
+            if count[0] == int(k):
+                os.kill(os.getpid(), signal.SIGKILL)
+            count[0] += 1
+            real_replace(tmp, path)
+        st._fsync_replace = replace
     elif kind == "recording":
         import rerun as rr
         real_save = rr.RecordingStream.save
@@ -72,6 +83,7 @@ runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
 
 TINY = ["experiment=tiny", "runtime.threads=1"]
 TABLES_PER_RUN = 4  # receding, plans, episodes, steps
+STORE_FILES_PER_RUN = 4  # the tiny library's two trajectories, an .npz and a .json each
 
 # docs/pipeline.md, "Bad input": (entry point, overrides). Library files are added by kind.
 BAD_OVERRIDES: list[tuple[str, list[str]]] = [
@@ -126,6 +138,7 @@ class Report:
     multi_line: list[str] = field(default_factory=list)  # rejected, but not in one line
     bad_failures: list[str] = field(default_factory=list)
     wall_s: float = 0.0
+    store_entries: int = 0  # finished trajectory-store entries checked
 
     @property
     def ok(self) -> bool:
@@ -139,6 +152,7 @@ class Report:
             ("runs resumed to completion", f"{self.resumed} of {sum(self.faults.values())}"),
             ("finished results lost", str(len(self.lost))),
             ("corrupt files found", str(len(self.corrupt))),
+            ("trajectory-store entries checked (whole, readable)", str(self.store_entries)),
             ("temporary files left by killed writes (never read)", str(self.tmp_left)),
             ("concurrency cases (same run ×2, overlapping sweeps)",
              f"{self.concurrency_cases}, {len(self.concurrency)} failed"),
@@ -203,12 +217,13 @@ def _moment(run_dir: Path) -> str:
 
 def kills(root: Path, n: int, rng: random.Random, rep: Report, full_s: float,
           kinds: list[str] | None = None, extra: tuple[str, ...] = ()) -> None:
-    """``n`` runs, each killed once and resumed; ``kinds`` (timer, table, recording): the
-    kind of each kill, else drawn from ``rng`` (half of them timers)."""
+    """``n`` runs, each killed once and resumed; ``kinds`` (timer, table, recording, store):
+    the kind of each kill, else drawn from ``rng`` (two in five timers)."""
     out = root / "kills"
     for i in range(n):
         args = [*TINY, *extra, f"name=k{i}", f"seed={i}", f"out_dir={out}"]
-        kind = kinds[i] if kinds else rng.choice(["timer", "timer", "table", "recording"])
+        kind = kinds[i] if kinds else rng.choice(["timer", "timer", "table", "recording",
+                                                  "store"])
         if kind == "timer":
             proc = subprocess.Popen(_cmd("run", args), cwd=root, env=_env(),
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -218,11 +233,12 @@ def kills(root: Path, n: int, rng: random.Random, rep: Report, full_s: float,
             dirs = sorted((out / "run" / f"k{i}").glob("*/"))
             moment = _moment(dirs[0]) if dirs else "start (timer)"
         else:
-            k = rng.randrange(TABLES_PER_RUN)
-            fault = f"table:{k}" if kind == "table" else "recording"
+            k = rng.randrange(STORE_FILES_PER_RUN if kind == "store" else TABLES_PER_RUN)
+            fault = {"table": f"table:{k}", "store": f"store:{k}"}.get(kind, "recording")
             res = _run("run", args, root, fault)
-            moment = f"table write ({k + 1} of {TABLES_PER_RUN})" if kind == "table" \
-                else "recording write"
+            moment = {"table": f"table write ({k + 1} of {TABLES_PER_RUN})",
+                      "store": f"store write ({k + 1} of {STORE_FILES_PER_RUN})"}.get(
+                          kind, "recording write")
             if res.returncode != -signal.SIGKILL:
                 rep.resume_failures.append(f"k{i}: the {fault} fault did not fire "
                                            f"(exit {res.returncode})")
@@ -390,6 +406,18 @@ def check_files(root: Path, rep: Report) -> None:
                         rep.corrupt.append(f"{f}: output {q} missing")
         except Exception as e:  # noqa: BLE001
             rep.corrupt.append(f"{f}: {e}")
+    from experiments.store import TrajectoryStore
+
+    interrupted = ("temporary file", "arrays without metadata")
+    for objects in root.rglob("objects"):  # every trajectory store under root
+        store = TrajectoryStore(objects.parent)
+        for prob in store.verify():  # an interrupted write is not finished, and never read
+            if not prob.what.startswith(interrupted):
+                rep.corrupt.append(f"{objects.parent}: {prob.key[:12]}: {prob.what}")
+        for e in store.entries():
+            if store.get(e.key) is None:
+                rep.corrupt.append(f"{objects.parent}: {e.key[:12]}: finished, unreadable")
+            rep.store_entries += 1
     rep.tmp_left = len(list(root.rglob("*.tmp")))
     for d, text in rep.finished.items():
         done = Path(d) / "done.json"

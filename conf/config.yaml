@@ -29,8 +29,8 @@ runtime:
   record: true
   wait_for_lock: false  # true: wait for another invocation of the same run instead of refusing
   # the trajectory store (experiments/store.py): every library trajectory, computed once and
-  # reused by any run (null: none)
-  store: ${out_dir}/store
+  # reused by any run (null: none); the environment's RHDDP_STORE, if set, moves it
+  store: ${oc.env:RHDDP_STORE,${out_dir}/store}
 
 hydra:
   job:

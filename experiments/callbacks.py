@@ -81,6 +81,27 @@ def job_config(master: DictConfig, job: list[str]) -> DictConfig | None:
 
 _MISSING = object()
 
+
+def _by_group_choice(master: DictConfig, job: list[str], loader, bases: dict) -> DictConfig:
+    """A job's config, composed once per distinct set of its config-group choices
+    (``limits=torque``; ``bases`` caches them) and its leaf values applied to a copy as
+    :func:`job_config` applies them; a full composition when a leaf cannot be applied so."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(job)
+    groups = tuple(o for o, p in zip(job, parsed, strict=True)
+                   if OmegaConf.select(task_part(master), p.key_or_group, default=_MISSING,
+                                       throw_on_missing=False) is _MISSING
+                   or p.is_add() or p.is_delete() or p.package is not None
+                   or p.key_or_group.startswith("hydra"))
+    if groups not in bases:
+        bases[groups] = loader.load_sweep_config(master, list(groups))
+    base = bases[groups]
+    cfg = None
+    with contextlib.suppress(Exception):
+        cfg = job_config(base, [o for o in job if o not in groups])
+    return cfg if cfg is not None else loader.load_sweep_config(master, job)
+
 #: hydra.sweep.subdir of conf/config.yaml: a job's run directory is its run key
 SUBDIR = "${rhddp_run_key:${hydra.job.override_dirname}}"
 
@@ -154,13 +175,14 @@ class PipelineCallback(Callback):
             loader = GlobalHydra.instance().hydra.config_loader
             tic = time.perf_counter()
             names: list[str | None] = []
+            bases: dict[tuple[str, ...], DictConfig] = {}  # composed per group choice
             for job in jobs:
                 try:
                     cfg = None
                     with contextlib.suppress(Exception):  # anything odd: compose it
                         cfg = job_config(config, list(job))
                     if cfg is None:
-                        cfg = loader.load_sweep_config(config, list(job))
+                        cfg = _by_group_choice(config, list(job), loader, bases)
                     validate(cfg, job=config.hydra.job.name)
                     names.append(job_dir_name(config, list(job), cfg))
                 except Exception as exc:  # a composition error too, not only ConfigError

@@ -380,8 +380,9 @@ class RuntimeConfig:
     progress: tqdm bars (null: only on a terminal; TQDM_DISABLE=1 silences them);
     record: write the Rerun recording; wait_for_lock: wait for another process that holds the
     run (or sweep) directory's lock instead of refusing (experiments.rundir.acquire);
-    store: the trajectory store's directory (``conf/config.yaml``: ``${out_dir}/store``;
-    null: no store, every trajectory computed), :mod:`experiments.store`.
+    store: the trajectory store's directory (``conf/config.yaml``: ``$RHDDP_STORE`` if set,
+    else ``${out_dir}/store``; null: no store, every trajectory computed),
+    :mod:`experiments.store`.
     """
 
     threads: int = 1

@@ -72,11 +72,11 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     assert dirs and all((Path(d) / "done.json").is_file() for d in dirs)
     # the divergence study: the finished runs of the tiny profile's four sweeps of
     # experiment=divergence_study, one directory each: 2 bases x 2 sizes x 3 limits x 2
-    # metrics, the 4 runs with 2 substeps, the 2 raw-metric ones, the 8 weight-check ones
-    # (one of which repeats a raw-metric run's config in a directory of its own)
+    # metrics, the 8 runs with 2 substeps (2 bases x 2 sizes x 2 metrics), the 4 raw-metric
+    # ones (2 sizes x 1 and 2 substeps), the 8 weight-check ones
     runs = manifest["divergence"]
     assert {Path(d).parent.name for d in runs} == {"divergence_study-tiny"}
-    assert len(runs) == 24 + 4 + 2 + 8
+    assert len(runs) == 24 + 8 + 4 + 8
     from experiments.readers import read_runs
 
     ep = read_runs(runs)

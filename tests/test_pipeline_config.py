@@ -13,7 +13,7 @@ from hydra.errors import ConfigCompositionException, MissingConfigException
 from hydra.types import RunMode
 from omegaconf import OmegaConf
 
-from experiments.callbacks import job_config, sweep_jobs
+from experiments.callbacks import _by_group_choice, job_config, sweep_jobs
 from experiments.config import (
     MAX_LINKS,
     MIN_LINKS,
@@ -110,14 +110,17 @@ def test_sweep_preset(name):
     jobs = sweep_jobs(cfg)
     sizes = [len(str(v).split(",")) for v in params.values()]
     assert len(jobs) == math.prod(sizes)
+    loader, bases = GlobalHydra.instance().hydra.config_loader, {}
+    fast = lambda job: job_config(cfg, job) or _by_group_choice(cfg, job, loader, bases)  # noqa: E731
     seen: set[str] = set()
     for job in jobs:  # every swept value is valid (the callback checks every job)
         if not set(job) <= seen:
-            validate(job_config(cfg, list(job)))
+            validate(fast(list(job)))
             seen |= set(job)
-    # the fast path agrees with a full composition
-    job = list(jobs[-1])
-    assert config_hash(job_config(cfg, job)) == config_hash(compose("config", overrides=job))
+    # the fast paths agree with a full composition (a group choice such as limits=none
+    # composed once per choice, the leaf values applied to a copy)
+    for job in (list(jobs[0]), list(jobs[-1])):
+        assert config_hash(fast(job)) == config_hash(compose("config", overrides=job))
 
 
 def test_paper_sweep_is_the_issue_grid():

@@ -14,10 +14,11 @@ import rerun.chunk as rrc
 from experiments.sinks import rerun_sink as rs
 
 
-def _write(path, *, library: bool, episodes: bool) -> None:
+def _write(path, *, library: bool, episodes: bool, study: bool = False) -> None:
     rng = np.random.default_rng(0)
     d, T, L, E = 3, 12, 2, 2
-    with rs.recording(path, default_blueprint=rs.blueprint(library=library)) as rec:
+    with rs.recording(path, default_blueprint=rs.blueprint(library=library,
+                                                           study=study)) as rec:
         if library:
             rs.log_library(rec, joints=rng.normal(size=(L, T + 1, d + 1, 2)),
                            targets=rng.normal(size=(L, 2)), V0=rng.normal(size=(L, T)),
@@ -25,12 +26,17 @@ def _write(path, *, library: bool, episodes: bool) -> None:
         if episodes:
             alive = np.ones((E, T), bool)
             alive[1, 7:] = False  # a diverged episode
+            targets = rng.normal(size=(E, T, 2))
+            if study:  # a target that jumps once, at step 5
+                targets = np.repeat(targets[:, :1], T, axis=1)
+                targets[:, 5:] += 3.0
             rs.log_episodes(
                 rec, joints=rng.normal(size=(E, T + 1, d + 1, 2)),
-                targets=rng.normal(size=(E, T, 2)), torque=rng.normal(size=(E, T, d - 1)),
+                targets=targets, torque=rng.normal(size=(E, T, d - 1)),
                 angular_velocity=rng.normal(size=(E, T, d)), reward=rng.normal(size=(E, T)),
                 value=rng.normal(size=(E, T)), nn_index=rng.integers(0, 9, size=(E, T)),
-                alive=alive, dt=0.05)
+                alive=alive, dt=0.05, episode_ids=[4, 17] if study else None,
+                reasons=["", "torque beyond the divergence bound"] if study else None)
 
 
 def _views(reader: rrc.RrdReader) -> dict[str, str]:
@@ -104,3 +110,19 @@ def test_the_check_finds_an_empty_view(tmp_path):
             nn_index=np.zeros((1, 5), int), alive=np.ones((1, 5), bool), dt=0.05)
     assert set(_empty_views(path)) == {"library trajectories", "library V0",
                                        "DDP sweeps per step"}
+
+
+def test_the_study_recording_has_its_views_and_every_one_has_data(tmp_path):
+    """The divergence study's blueprint (evaluate.record=outcomes): the episodes, their
+    events, torques, nearest-neighbour index, distance and angular velocities."""
+    _write(tmp_path / "s.rrd", library=False, episodes=True, study=True)
+    reader = rrc.RrdReader(tmp_path / "s.rrd")
+    views = _views(reader)
+    assert set(views) == {"episodes", "events", "torque", "nn index", "distance",
+                          "angular velocity"}, views
+    assert _empty_views(tmp_path / "s.rrd") == []
+    rows = _timeline_rows(reader, rs.TIMELINE)
+    # the episodes under their own numbers; events: the start, the jump at step 5 and, for
+    # episode 17, its divergence at step 7
+    assert "/world/017/swimmer" in rows and "/world/001/swimmer" not in rows
+    assert rows["/events/017"] == 3 and rows["/events/004"] == 2

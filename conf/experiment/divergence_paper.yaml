@@ -1,11 +1,9 @@
 # @package _global_
-# The divergence study (paper §4) at the paper's horizon N = 40, one library:
+# The divergence study's episodes (paper §4) at the paper's horizon N = 40, one library:
 #   python -m experiments.run experiment=divergence_paper library.size=21
-# The whole study: build the libraries once (sweep=divergence_paper with
-# experiments.build_library), then evaluate each with evaluate.library_file=<library.npz>
-# and evaluate.limits.angular_velocity=null / 2.0 (experiments.evaluate); `python -m
-# analysis.all` does exactly that. (`experiments.run experiment=divergence_paper
-# sweep=divergence` gives the same grid but builds every library twice.)
+# The whole study, as `python -m analysis.all` runs it, is experiment=divergence_study
+# (nested libraries through the trajectory store, three base trajectories, the limits and
+# metrics as factors) with its four sweeps: docs/pipeline.md, "The divergence study".
 # Why N = 40: at N = 30 the base trajectory - a straight swimmer at rest with its target
 # straight ahead - is a local optimum of DDP: it never starts swimming, and the
 # single-trajectory library is one point repeated (the receding default is now N = 40 too).

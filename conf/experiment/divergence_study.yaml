@@ -1,12 +1,11 @@
 # @package _global_
-# The divergence study (paper §4) as pipeline runs: one run per link count, library seed,
-# base trajectory, library size, limit setting and controller metric, each a normal run
-# directory with its episodes table and a recording of its first diverged, missed and
-# reached episodes. The whole study is four sweeps of this preset (docs/pipeline.md,
-# "The divergence study"): sweep=divergence_study (the grid) and its checks
-# sweep=divergence_study_substeps, _raw and _weights, e.g.
+# The divergence study (paper §4) as pipeline runs, four sweeps of this preset:
 #   python -m experiments.run -m experiment=divergence_study sweep=divergence_study
-# and analysis/divergence.py draws the figure and its tables from them.
+# and its checks sweep=divergence_study_substeps, _raw and _weights (docs/pipeline.md, "The
+# divergence study"). One run per link count, library seed, base trajectory, library size,
+# limit setting and controller metric, each a normal run directory with its episodes table
+# and a recording of its first diverged, missed and reached episodes; analysis/divergence.py
+# draws the figure and its tables from them.
 # Libraries grow along library.grow, half of each size step refined where the smaller library
 # failed on training episodes; through the trajectory store (runtime.store) every library of
 # a link count and seed reuses the trajectories and refinement steps of the smaller ones.

@@ -9,7 +9,10 @@ The study, in modules by role:
 - :mod:`.episodes`: one library on the study's episodes, and the blow-up check;
 - :mod:`.measure`: every configuration of one link count and seed, the weight check;
 - :mod:`.cache`: the study's files, their reuse and resumption, and reading them back;
-- ``python -m analysis.studies.divergence``: the command line (:mod:`.__main__`).
+- :mod:`.sweep`: the study of the results page as the pipeline's four sweeps of
+  ``experiment=divergence_study``, and its rows read back from the runs;
+- ``python -m analysis.studies.divergence``: the command line (:mod:`.__main__`: the sweeps,
+  or ``--rlpy`` the RLPy/GRL variant's study on the machinery above).
 
 The diagnostics, one module and command each (``python -m
 analysis.studies.divergence.<name>``), use the study's public functions above:

@@ -1,7 +1,10 @@
-"""``python -m analysis.studies.divergence``: run (or resume) the divergence study
-(:mod:`.study`) into ``--out``.
+"""``python -m analysis.studies.divergence``: run (or resume) the divergence study, the
+pipeline's four sweeps of ``experiment=divergence_study`` (:mod:`.sweep`; finished runs are
+reused), or with ``--rlpy`` the RLPy/GRL variant's study (:data:`.study.RLPY`, its own files
+under ``--study-out``).
 
-    python -m analysis.studies.divergence --out outputs/analysis/divergence-study [--quick]
+    python -m analysis.studies.divergence [--quick] [--out outputs] [--jobs 2]
+    python -m analysis.studies.divergence --rlpy --study-out outputs/analysis/divergence-study-rlpy
 """
 
 from __future__ import annotations
@@ -9,51 +12,50 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 from pathlib import Path
-
-from analysis.studies.divergence.cache import run
-from analysis.studies.divergence.study import MAIN, QUICK, RLPY
-from analysis.studies.divergence.study import __doc__ as study_doc
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence",
-                                 description=study_doc.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("outputs/analysis/divergence-study"))
-    ap.add_argument("--quick", action="store_true", help="a small study (minutes)")
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("outputs"),
+                    help="the pipeline's out_dir (runs under <out>/run/divergence_study*)")
+    ap.add_argument("--quick", action="store_true", help="the quick profile's study (minutes)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="processes side by side (the joblib launcher; 1: one process)")
     ap.add_argument("--rlpy", action="store_true",
-                    help="the RLPy/GRL equations and reward (torch backend; slow)")
+                    help="the RLPy/GRL variant's study instead (torch backend; slow)")
+    ap.add_argument("--study-out", type=Path,
+                    default=Path("outputs/analysis/divergence-study-rlpy"),
+                    help="--rlpy: the variant study's directory")
     ap.add_argument("--equations", choices=["exact", "rlpy"],
-                    help="override the study's equations (e.g. --rlpy --equations exact: "
-                         "the variant's reward alone)")
+                    help="--rlpy: override the variant's equations")
     ap.add_argument("--reward-form", choices=["paper", "rlpy"],
-                    help="override the study's reward")
-    ap.add_argument("--branches", action=argparse.BooleanOptionalAction, default=None,
-                    help="every second extra trajectory a branch (rhddp.receding."
-                         "branch_starts); default: all extras start at rest")
-    ap.add_argument("--refine", action=argparse.BooleanOptionalAction, default=None,
-                    help="half of each size step's extras refined (rhddp.refine); default: "
-                         "on for the main study, off for --rlpy")
-    ap.add_argument("--links", type=int, nargs="+")
-    ap.add_argument("--seeds", type=int, nargs="+")
+                    help="--rlpy: override the variant's reward")
+    ap.add_argument("--links", type=int, nargs="+", help="--rlpy: link counts")
+    ap.add_argument("--seeds", type=int, nargs="+", help="--rlpy: library seeds")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
-    study = QUICK if a.quick else RLPY if a.rlpy else MAIN
-    if a.links:
-        study = dataclasses.replace(study, links=tuple(a.links))
-    if a.seeds:
-        study = dataclasses.replace(study, seeds=tuple(a.seeds))
+    if not a.rlpy:
+        os.environ["RHDDP_STUDY_JOBS"] = str(a.jobs)
+        from analysis.all import PROFILES, run_study
+
+        run_study(PROFILES["quick" if a.quick else "default"], a.out.resolve())
+        return
+    from analysis.studies.divergence.cache import run
+    from analysis.studies.divergence.study import RLPY
+
+    study = RLPY
+    for field, value in (("links", a.links), ("seeds", a.seeds)):
+        if value:
+            study = dataclasses.replace(study, **{field: tuple(value)})
     if a.equations:
         study = dataclasses.replace(study, equations=a.equations)
     if a.reward_form:
         study = dataclasses.replace(study, reward_form=a.reward_form)
-    if a.branches is not None:
-        study = dataclasses.replace(study, branches=a.branches,
-                                    refine=study.refine and not a.branches)
-    if a.refine is not None:
-        study = dataclasses.replace(study, refine=a.refine)
-    run(a.out, study)
+    run(a.study_out, study)
 
 
 if __name__ == "__main__":

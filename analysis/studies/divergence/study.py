@@ -1,4 +1,7 @@
-"""The divergence study (paper §4): closed-loop divergence under surprise target jumps against
+"""The divergence study's own machinery, kept for the RLPy/GRL variant (:data:`RLPY`,
+``python -m analysis.studies.divergence --rlpy``) and the diagnostics; the study of the results
+page is the pipeline's sweeps of ``experiment=divergence_study`` (:mod:`.sweep`). The study
+(paper §4): closed-loop divergence under surprise target jumps against
 library size, with library seeds, the single trajectory's target direction, limits, the
 library metric and the integrator as factors. This module defines what a study runs
 (:class:`Study`, the study of the results page :data:`MAIN`) and which trajectories each of
@@ -6,7 +9,7 @@ its libraries holds (:func:`schedule`, :func:`extras`); its other modules build 
 (:mod:`.libraries`), run the episodes (:mod:`.episodes`), measure one link count and seed
 (:mod:`.measure`) and keep the files (:mod:`.cache`, an interrupted study resumes).
 
-    python -m analysis.studies.divergence --out outputs/analysis/divergence-study [--quick]
+    python -m analysis.studies.divergence --rlpy --study-out outputs/analysis/divergence-study-rlpy
 
 For each link count and library seed one batch of receding-horizon trajectories is built
 (:func:`rhddp.receding.receding_horizon`): the three *base* trajectories (a straight swimmer at
