@@ -205,8 +205,8 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
 def run_study(p: Profile, out: Path) -> dict[str, float]:
     """The divergence study's four sweeps (:func:`analysis.studies.divergence.sweep.commands`)
     with the profile's overrides, one after the other, each on as many processes as there are
-    cores (``RHDDP_STUDY_JOBS`` sets another number); finished runs are reused. Returns the
-    seconds each sweep took."""
+    cores (``RHDDP_STUDY_JOBS`` sets another number); finished runs are reused. Each sweep's
+    log goes to ``<out>/analysis/<sweep><suffix>.log``. Returns the seconds each sweep took."""
     jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
     common = p.divergence.get("common", ())
     times = {}
@@ -218,6 +218,9 @@ def run_study(p: Profile, out: Path) -> dict[str, float]:
         proc = subprocess.run(cmd, cwd=REPO, env={**os.environ, "TQDM_DISABLE": "1"},
                               capture_output=True, text=True)
         times[sw] = time.perf_counter() - tic
+        logs = out / "analysis" / f"{sw}{p.suffix}.log"  # the multirun's own log
+        logs.parent.mkdir(parents=True, exist_ok=True)
+        logs.write_text(proc.stdout + proc.stderr)
         if proc.returncode != 0:
             raise SystemExit(f"the divergence study's sweep {sw} failed:\n"
                              f"{' '.join(cmd)}\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}")

@@ -176,6 +176,7 @@ def _env() -> dict[str, str]:
            "MPLBACKEND": "Agg"}
     env.pop("HYDRA_FULL_ERROR", None)
     env.pop("RHDDP_FAULT", None)
+    env.pop("RHDDP_STORE", None)  # each run's store under its out_dir, checked with it
     return env
 
 

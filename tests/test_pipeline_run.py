@@ -58,7 +58,7 @@ def test_tables(tiny_run):
     pl = pd.read_parquet(out / "tables/plans.parquet")
     assert len(ep) == 2 and len(st) == 2 * 20 and len(rh) == 2 * 10 and len(pl) == 2 * 41
     for df in (ep, st, rh, pl):
-        assert list(df.columns[:11]) == pqs.CONFIG_SCHEMA.names
+        assert list(df.columns[:len(pqs.CONFIG_SCHEMA)]) == pqs.CONFIG_SCHEMA.names
         row = df.iloc[0]
         assert (row.n_links, row.horizon, row.library_size, row.seed) == (3, 40, 2, 0)
         assert row.run_id == summary["run_id"] and row.experiment == "tiny"
@@ -230,7 +230,8 @@ def test_atomic_path_leaves_nothing_on_error(tmp_path):
 # ---------------------------------------------------------------------- parquet sink
 CONFIG = {"run_id": "e/r", "experiment": "e", "config_hash": "h", "n_links": 3, "horizon": 10,
           "library_size": 1, "seed": 0, "q_model": "collocation", "targets": "fixed",
-          "torque_limit": None, "angular_velocity_limit": 2.0}
+          "torque_limit": None, "angular_velocity_limit": 2.0, "library_seed": 0,
+          "library_base": "ahead", "metric": "folded", "substeps": 1, "target_weight": 1.0}
 
 
 def _plans(rows: int, d: int):

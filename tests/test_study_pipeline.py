@@ -55,13 +55,31 @@ def test_the_base_names_its_target_direction():
         assert lib.metadata["base"] == name
 
 
-@pytest.mark.parametrize("override, key", [
-    ("library.base=left", "library.base"), ("evaluate.blow_up_factor=1", "evaluate.blow_up_factor"),
-    ("evaluate.substeps=0", "evaluate.substeps"), ("evaluate.target_weight=0", "evaluate.target_weight"),
-    ("evaluate.record=all", "evaluate.record"), ("outputs=[episodes,video]", "outputs"),
-    ("library.grow=[0]", "library.grow"), ("library.refine_metric=cosine", "library.refine_metric"),
+def test_each_library_seed_solves_its_own_base_trajectory():
+    """The study's single-trajectory libraries differ between library seeds: the base's
+    cold-start noise is the library seed's (``receding.seed: ${library.seed}``), not one seed
+    for all, which would make the seeds' one-trajectory runs copies of each other."""
+    def base(seed: int):
+        with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+            spec = validate(compose("config", overrides=[
+                "experiment=divergence_study", f"library.seed={seed}", "library.size=1",
+                "swimmer.n_links=3", "receding.horizon=10", "receding.steps=3",
+                "runtime.store=null"]))
+        assert spec.receding.seed == seed
+        return pl.build(spec, make_swimmer(spec.swimmer))[1]
+
+    r0, r1 = base(0), base(1)
+    assert torch.equal(r0.X[0, 0], r1.X[0, 0]) and torch.equal(r0.targets, r1.targets)
+    assert not torch.allclose(r0.U, r1.U)
+
+
+@pytest.mark.parametrize("override", [
+    "library.base=left", "evaluate.blow_up_factor=1", "evaluate.substeps=0",
+    "evaluate.target_weight=0", "evaluate.record=all", "outputs=[episodes,video]",
+    "library.grow=[0]", "library.refine_metric=cosine",
 ])
-def test_bad_values_are_named(override, key):
+def test_bad_values_are_named(override):
+    key = override.split("=")[0]
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         validate(cfg(override))
 

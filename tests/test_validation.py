@@ -182,11 +182,11 @@ def test_bad_library_file_fails_before_any_directory(tmp_path, entry, kind):
 def test_unknown_group_names_the_groups():
     groups = config_groups("config")
     assert groups == ["swimmer", "solver", "receding", "library", "targets", "evaluate",
-                      "experiment", "sweep"]
+                      "limits", "experiment", "sweep"]
     message = unknown_override("solvr=derivatives", RunConfig, groups)
     assert "unknown config group or key 'solvr' (did you mean 'solver'?)" in message
-    assert "groups: swimmer, solver, receding, library, targets, evaluate, experiment, sweep" \
-        in message
+    assert ("groups: swimmer, solver, receding, library, targets, evaluate, limits, "
+            "experiment, sweep") in message
     for fine in ("solver=derivatives", "swimmer.n_links=4", "experiment=tiny", "seed=3",
                  "hydra/launcher=local", "hydra.verbose=true", "evaluate.limits.torque=1",
                  "swimmer.link_length=[1,2,3]"):

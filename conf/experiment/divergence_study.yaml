@@ -23,6 +23,9 @@ library:
 receding:
   horizon: 40
   steps: 150
+  # each library seed's base trajectory from its own cold-start noise (the rest starts and
+  # refined trajectories already draw theirs from library.seed)
+  seed: ${library.seed}
 targets:
   distance: [3.0, 6.0]
   jump_steps: [150, 250]

@@ -28,9 +28,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-#: The study's sweeps, in the order :func:`commands` runs them.
-SWEEPS = ("divergence_study", "divergence_study_substeps", "divergence_study_raw",
-          "divergence_study_weights")
+#: The study's sweeps, in the order :func:`commands` runs them (the grid, then its checks,
+#: the smallest first).
+SWEEPS = ("divergence_study", "divergence_study_weights", "divergence_study_raw",
+          "divergence_study_substeps")
 #: The preset's name, the run directories' parent: ``<out_dir>/run/<NAME><suffix>/``.
 NAME = "divergence_study"
 
