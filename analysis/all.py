@@ -33,7 +33,9 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
   (:data:`analysis.studies.divergence.RLPY`, :func:`variant_studies`) ->
   :mod:`analysis.divergence_rlpy`;
 - ``links``: experiment=links for each link count -> time to target, final error;
-- ``solver``: :mod:`analysis.solver_runs` -> DDP convergence from scratch, solver speed.
+- ``solver``: the pipeline's solver runs (:mod:`experiments.solver_runs`: ``python -m
+  experiments.solver_runs -m experiment=<e> sweep=<e>`` for each of :data:`SOLVER_SWEEPS`, on
+  the basic launcher: one timed run at a time) -> DDP convergence from scratch, solver speed.
 """
 
 from __future__ import annotations
@@ -54,7 +56,6 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
-from analysis.solver_runs import SolverRuns  # noqa: E402
 from analysis.studies.divergence import RLPY, Study  # noqa: E402
 from analysis.studies.divergence import sweep as study_sweep  # noqa: E402
 
@@ -88,20 +89,20 @@ class Profile:
     variant: Study = RLPY
     links: tuple[str, ...] = ("experiment=links",)
     link_counts: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
-    solver: SolverRuns = field(default_factory=SolverRuns)
+    #: the solver runs' overrides per sweep of :data:`SOLVER_SWEEPS` (none: the presets)
+    solver: dict[str, tuple[str, ...]] = field(default_factory=dict)
     common: tuple[str, ...] = ("runtime.record=false",)
 
 
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
-    "full": Profile(suffix="-full", solver=SolverRuns(convergence_batch=4)),
+    "full": Profile(suffix="-full", solver={"solver_convergence": ("measure.problems=4",)}),
     # ~2.5 h on 2 cores from scratch, most of it the divergence study (about 50 min: 3, 5,
     # 10 links x 3 library seeds) and the RLPy variant's four studies (about 1 h, measured on
     # 2026-12-20 with other jobs running); 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
-        solver=SolverRuns(convergence_links=(3, 5, 10), convergence_batch=2),
     ),
     # A few minutes: everything, small.
     "quick": Profile(
@@ -121,9 +122,9 @@ PROFILES: dict[str, Profile] = {
                         episode_steps=300, jump_steps=(100, 200)),
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
         link_counts=(3, 4, 5),
-        solver=SolverRuns(convergence_links=(3,), convergence_batch=2, convergence_iterations=60,
-                          speed_links=(3, 5, 7, 10), speed_iterations=2,
-                          receding_links=(3, 5, 10), receding_steps=4),
+        solver={"solver_convergence": ("swimmer.n_links=3", "measure.iterations=60"),
+                "solver_speed": ("swimmer.n_links=3,5,7,10", "measure.iterations=2"),
+                "receding_speed": ("swimmer.n_links=3,5,10", "measure.steps=4")},
     ),
     # Seconds: the tests' dataset (tiny preset with overrides).
     "tiny": Profile(
@@ -146,9 +147,11 @@ PROFILES: dict[str, Profile] = {
                         episodes=8, episode_steps=40, jump_steps=(15, 30), substeps=2),
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
-        solver=SolverRuns(convergence_links=(3,), convergence_batch=1, convergence_iterations=8,
-                          horizon=10, speed_links=(3, 4), speed_iterations=1,
-                          receding_links=(3,), receding_steps=2),
+        solver={"solver_convergence": ("swimmer.n_links=3", "measure.problems=1",
+                                       "measure.iterations=8", "measure.horizon=10"),
+                "solver_speed": ("swimmer.n_links=3,4", "measure.iterations=1",
+                                 "measure.horizon=10"),
+                "receding_speed": ("swimmer.n_links=3", "measure.steps=2", "measure.horizon=10")},
     ),
 }
 
@@ -172,7 +175,6 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     """Run (or reuse) every experiment of profile ``p``; the run directories per experiment.
     ``study_so_far``: the divergence study is not run, its files finished so far are read."""
     from analysis.jobs import run_job
-    from analysis.solver_runs import run as solver_run
     from analysis.studies.divergence import run as study_run
     from experiments.readers import finished_runs
 
@@ -195,11 +197,46 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     for d in p.link_counts:
         dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
                                                       "links", p, out))))
-    solver_dir = out / "analysis" / f"solver{p.suffix}"
     tic = time.perf_counter()
-    dirs["solver"].append(str(solver_run(solver_dir, p.solver)))
-    log.info("solver tables: %s (%.0f s)", solver_dir, time.perf_counter() - tic)
+    dirs["solver"] = [str(d) for d in finished_runs(run_solver(p, out))]
+    log.info("solver runs: %d (%.0f s)", len(dirs["solver"]), time.perf_counter() - tic)
     return dirs
+
+
+#: The solver runs' presets and sweeps (``conf/experiment/<e>.yaml``, ``conf/sweep/<e>.yaml``)
+SOLVER_SWEEPS = ("solver_convergence", "solver_speed", "receding_speed")
+
+
+def solver_commands(p: Profile, out: Path) -> list[list[str]]:
+    """``python -m experiments.solver_runs -m experiment=<e> sweep=<e>`` for each of
+    :data:`SOLVER_SWEEPS` with the profile's overrides, named ``<e><suffix>`` under ``out``,
+    on the basic launcher (one process: the timed runs do not share the cores)."""
+    return [[sys.executable, "-m", "experiments.solver_runs", "-m", f"experiment={e}",
+             f"sweep={e}", *p.solver.get(e, ()), f"name={e}{p.suffix}", f"out_dir={out}",
+             "runtime.threads=1"] for e in SOLVER_SWEEPS]
+
+
+def run_solver(p: Profile, out: Path) -> list[Path]:
+    """Run (or reuse) the solver sweeps; their sweep directories. Each multirun's log goes to
+    ``<out>/analysis/<sweep><suffix>.log``."""
+    dirs = []
+    for e, cmd in zip(SOLVER_SWEEPS, solver_commands(p, out), strict=True):
+        _multirun(cmd, out / "analysis" / f"{e}{p.suffix}.log", f"the solver sweep {e}")
+        dirs.append(out / "solver_runs" / f"{e}{p.suffix}")
+    return dirs
+
+
+def _multirun(cmd: list[str], logs: Path, what: str) -> float:
+    """Run one multirun command from the repository; its output to ``logs``; its seconds."""
+    tic = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=REPO, env={**os.environ, "TQDM_DISABLE": "1"},
+                          capture_output=True, text=True)
+    logs.parent.mkdir(parents=True, exist_ok=True)
+    logs.write_text(proc.stdout + proc.stderr)
+    if proc.returncode != 0:
+        raise SystemExit(f"{what} failed:\n{' '.join(cmd)}\n"
+                         f"{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
+    return time.perf_counter() - tic
 
 
 def run_study(p: Profile, out: Path) -> dict[str, float]:
@@ -214,16 +251,8 @@ def run_study(p: Profile, out: Path) -> dict[str, float]:
                        strict=True):
         i = cmd.index(f"sweep={sw}") + 1
         cmd[i:i] = [*common, *p.divergence.get(sw, ())]
-        tic = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=REPO, env={**os.environ, "TQDM_DISABLE": "1"},
-                              capture_output=True, text=True)
-        times[sw] = time.perf_counter() - tic
-        logs = out / "analysis" / f"{sw}{p.suffix}.log"  # the multirun's own log
-        logs.parent.mkdir(parents=True, exist_ok=True)
-        logs.write_text(proc.stdout + proc.stderr)
-        if proc.returncode != 0:
-            raise SystemExit(f"the divergence study's sweep {sw} failed:\n"
-                             f"{' '.join(cmd)}\n{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
+        times[sw] = _multirun(cmd, out / "analysis" / f"{sw}{p.suffix}.log",
+                              f"the divergence study's sweep {sw}")
         log.info("divergence study: sweep %s %.0f s", sw, times[sw])
     return times
 

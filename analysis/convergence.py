@@ -6,8 +6,9 @@
 # minimum."* §2.2.2 introduces the collocation-vector Q-model as an alternative to the
 # derivatives of eq. (4), at the cost of more dynamics evaluations.
 #
-# Data: `tables/ddp_convergence.parquet` written by `python -m analysis.solver_runs` (no
-# pipeline table records per-iteration rewards): the swimmer benchmark task (straight swimmer
+# Data: `tables/ddp_convergence.parquet` of the solver runs (`python -m experiments.solver_runs
+# -m experiment=solver_convergence sweep=solver_convergence`, one run per link count and
+# Q-model): the swimmer benchmark task (straight swimmer
 # at rest, target 5 m away at an angle, N = 40, zero initial controls), solved by
 # `rhddp.ddp.solve` with each Q-model (derivatives: Gauss-Newton, i.e. iLQR; collocation:
 # the least-squares fit of §2.2.2), the pipeline's default solver settings.
@@ -15,7 +16,7 @@
 # Measured: iterations until the reward is within 1e-3 (relative) of the best reward either
 # model reached on that problem, the final statuses, and the seconds per iteration.
 #
-#     python -m analysis.convergence [--data SOLVER_DIR] [--figures docs/figures]
+#     python -m analysis.convergence [--data RUN_OR_SWEEP_DIRS] [--figures docs/figures]
 
 # %%
 import matplotlib.pyplot as plt

@@ -2,7 +2,7 @@
 
 ``run_job("run", ["experiment=fig1"], out_dir="outputs")`` composes ``conf/config.yaml`` with
 the overrides through Hydra's compose API, and calls :func:`experiments.run.run` (or
-``build_library`` / ``evaluate``) on it with the output directory
+``build_library`` / ``evaluate`` / ``solver_runs``) on it with the output directory
 ``<out_dir>/<entry point>/<name>/<run key>``, the same one ``python -m experiments.run
 experiment=fig1`` would use (:func:`experiments.config.run_key` of the overrides that name a
 run). A finished run there is reused (the pipeline's completion marker); torch, numba and
@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from analysis.common import REPO
 
 CONF = REPO / "conf"
-ENTRIES = ("run", "build_library", "evaluate")
+ENTRIES = ("run", "build_library", "evaluate", "solver_runs")
 
 log = logging.getLogger(__name__)
 

@@ -7,15 +7,17 @@
 # `O(N p^γ2)` term, with `p` quadratic in `n + m`, *"increas[ing] the running time only by a
 # small factor"*. The swimmers run in real time in the paper's interactive package.
 #
-# Data: `tables/solver_speed.parquet` and `tables/receding_speed.parquet` of
-# `python -m analysis.solver_runs`: seconds per DDP iteration from scratch (one problem,
-# absolute coordinates, N = 40, one thread, each Q-model), and seconds per warm-started
+# Data: `tables/solver_speed.parquet` and `tables/receding_speed.parquet` of the solver runs
+# (`python -m experiments.solver_runs -m experiment=solver_speed sweep=solver_speed`, and the
+# same with `receding_speed`; one run per link count and Q-model): seconds per DDP iteration
+# from scratch (one problem, absolute coordinates, N = 40, one thread, each Q-model), and
+# seconds per warm-started
 # receding-horizon step of one swimmer (internal coordinates, collocation, as the pipeline
 # builds its libraries). Measured: the power-law exponent of each in the state dimension, the
 # collocation / derivatives ratio, and the receding-horizon step against the control period
 # dt = 0.05 s (real time).
 #
-#     python -m analysis.speed [--data SOLVER_DIR] [--figures docs/figures]
+#     python -m analysis.speed [--data RUN_OR_SWEEP_DIRS] [--figures docs/figures]
 
 # %%
 import matplotlib.pyplot as plt

@@ -79,6 +79,11 @@ LIBRARY_METRICS = ("folded", "wrapped", "raw")
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
 NON_RESULT_KEYS = ("name", "out_dir", "runtime")
+#: Optional sections, null unless a run sets them: left out of the config hash while null, so
+#: that adding one leaves every earlier run's hash (and directory) as it was.
+OPTIONAL_KEYS = ("measure",)
+#: The tables a solver run measures (``measure.table``, :mod:`experiments.solver_runs`).
+MEASURE_TABLES = ("ddp_convergence", "solver_speed", "receding_speed")
 
 
 class TargetKind(enum.Enum):
@@ -396,6 +401,40 @@ class RuntimeConfig:
 
 
 @dataclass
+class MeasureConfig:
+    """``measure``: what a solver run measures (``python -m experiments.solver_runs``,
+    :mod:`experiments.solver_runs`; null in every other run). The task is the DDP
+    benchmark's: a straight swimmer (``swimmer``) at rest, a target 5 m from its nose at
+    angle ``2 + 2 pi b / problems`` for problem ``b``, ``horizon`` steps, zero initial
+    controls, DDP with the ``solver`` group's settings.
+
+    table: ``ddp_convergence`` (DDP from scratch, every iteration's reward, ``iterations``
+    at most), ``solver_speed`` (seconds per iteration over ``iterations`` iterations, after
+    an untimed warm-up) or ``receding_speed`` (seconds per warm receding-horizon step,
+    ``MPCController``, over ``steps`` steps after an untimed pass; the ``receding`` group's
+    warm-up and horizon are not used: ``horizon`` and the solver's settings are);
+    problems: the batch of problems solved together; method: the measurement's version, in
+    the config hash so that runs measured the old way are not reused after it changes (3:
+    measured after the vectorized blocked kernels and the compiled line-search and cloud
+    hooks; 2: warm receding steps timed one by one; docs/performance.md).
+    """
+
+    table: str = "ddp_convergence"
+    problems: int = 2
+    iterations: int = 100
+    horizon: int = 40
+    steps: int = 6
+    method: int = 3
+
+    def __post_init__(self) -> None:
+        require(self.table in MEASURE_TABLES, "measure.table", f"must be one of "
+                f"{list(MEASURE_TABLES)}", self.table)
+        for name in ("problems", "iterations", "horizon", "steps"):
+            require(getattr(self, name) >= 1, f"measure.{name}", "must be >= 1",
+                    getattr(self, name))
+
+
+@dataclass
 class RunConfig:
     """The whole configuration of one run (``conf/config.yaml``).
 
@@ -418,6 +457,7 @@ class RunConfig:
     seed: int = 0
     out_dir: str = "outputs"
     outputs: list[str] = field(default_factory=lambda: list(OUTPUTS))
+    measure: MeasureConfig | None = None
 
     def __post_init__(self) -> None:
         bad = [o for o in self.outputs if o not in OUTPUTS]
@@ -463,7 +503,8 @@ def make_swimmer(swimmer: SwimmerConfig, **kwargs: Any):
 def validate(cfg: DictConfig, job: str | None = None, *, files: bool = False) -> RunConfig:
     """The config as a :class:`RunConfig`, with every range check run; else ConfigError.
 
-    job: the entry point (``run``, ``build_library``, ``evaluate``), for its own requirements;
+    job: the entry point (``run``, ``build_library``, ``evaluate``, ``solver_runs``), for its
+    own requirements;
     files: also read the files the job will read (``evaluate.library_file``,
     :func:`experiments.library_file.check_library_file`; imports torch). A single run's callback
     does, before Hydra creates its directory; a sweep does not, so that one bad file fails
@@ -478,6 +519,12 @@ def validate(cfg: DictConfig, job: str | None = None, *, files: bool = False) ->
             require_seed(seed, "seed")
     obj = to_schema(cfg, RunConfig, "run_schema", "conf/config.yaml")
     _library_objects(obj)
+    if (job == "solver_runs") != (obj.measure is not None):
+        raise ConfigError(
+            "invalid config: experiments.solver_runs needs a measure section (e.g. "
+            "experiment=solver_convergence)" if job == "solver_runs" else
+            f"invalid config: measure is set ({obj.measure.table}); it is what "
+            "python -m experiments.solver_runs measures, not a key of this entry point")
     if job == "evaluate" and not obj.evaluate.library_file:
         raise ConfigError("invalid config: experiments.evaluate needs a library: pass "
                           "evaluate.library_file=path/to/library.npz")
@@ -510,6 +557,9 @@ def config_hash(cfg: DictConfig, length: int = 8) -> str:
     data = OmegaConf.to_container(c, resolve=True, enum_to_str=True)
     for key in NON_RESULT_KEYS:
         data.pop(key, None)
+    for key in OPTIONAL_KEYS:
+        if data.get(key, 0) is None:
+            del data[key]
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:length]
 

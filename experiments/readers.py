@@ -46,7 +46,7 @@ def read_runs(run_dirs: Iterable[str | os.PathLike], table: str = "episodes",
               columns: list[str] | None = None) -> pd.DataFrame:
     """Table ``table`` of the given run directories, concatenated (a run without it is
     skipped); ``columns``: only these (the ``steps`` tables are large). ``table`` is one of
-    :data:`TABLES` or another table a script wrote beside them (``analysis.solver_runs``)."""
+    :data:`TABLES` or another run's table (the solver runs', :mod:`experiments.solver_runs`)."""
     files = [Path(d) / "tables" / f"{table}.parquet" for d in run_dirs]
     frames = [pd.read_parquet(f, columns=columns) for f in files if f.is_file()]
     if not frames:

@@ -82,8 +82,14 @@ def test_experiment_preset(name):
     assert head[0] == "# @package _global_"
     assert any("python -m experiments." in line and f"experiment={name}" in line
                for line in head), "the header must give the command that runs the preset"
-    spec = validate(compose("config", overrides=[f"experiment={name}"]))
+    cfg = compose("config", overrides=[f"experiment={name}"])
+    spec = validate(cfg, job=_job(cfg))
     assert spec.name == name
+
+
+def _job(cfg) -> str | None:
+    """The entry point a config is for: a ``measure`` section is a solver run's."""
+    return "solver_runs" if cfg.get("measure") is not None else None
 
 
 def test_tiny_experiment_is_tiny():
@@ -115,7 +121,8 @@ def test_sweep_preset(name):
     seen: set[str] = set()
     for job in jobs:  # every swept value is valid (the callback checks every job)
         if not set(job) <= seen:
-            validate(fast(list(job)))
+            job_cfg = fast(list(job))
+            validate(job_cfg, job=_job(job_cfg))
             seen |= set(job)
     # the fast paths agree with a full composition (a group choice such as limits=none
     # composed once per choice, the leaf values applied to a copy)
