@@ -29,9 +29,10 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
   experiments.run -m`` on the joblib launcher, one process per core) -> divergence vs.
   library size;
 - ``variant``: the same study, smaller, with the RLPy/GRL ports' equations and RLPy's reward, with
-  the exact equations and eq. (8), and with each of the two changes alone
-  (:data:`analysis.studies.divergence.RLPY`, :func:`variant_studies`) ->
-  :mod:`analysis.divergence_rlpy`;
+  the exact equations and eq. (8), and with each of the two changes alone: the pipeline's
+  sweeps of ``experiment=divergence_rlpy`` (``sweep=divergence_rlpy`` and
+  ``divergence_rlpy_substeps``) once per :data:`VARIANTS` entry (:func:`variant_commands`)
+  -> :mod:`analysis.divergence_rlpy`;
 - ``links``: experiment=links for each link count -> time to target, final error;
 - ``solver``: the pipeline's solver runs (:mod:`experiments.solver_runs`: ``python -m
   experiments.solver_runs -m experiment=<e> sweep=<e>`` for each of :data:`SOLVER_SWEEPS`, on
@@ -48,7 +49,7 @@ import runpy
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -56,7 +57,6 @@ os.environ.setdefault("TQDM_DISABLE", "1")
 os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")  # see benchmarks/bench_ddp.py
 
 from analysis.common import FIGURES, OUTPUTS, REPO  # noqa: E402
-from analysis.studies.divergence import RLPY, Study  # noqa: E402
 from analysis.studies.divergence import sweep as study_sweep  # noqa: E402
 
 log = logging.getLogger("analysis.all")
@@ -85,8 +85,9 @@ class Profile:
     #: the divergence study's overrides: ``common`` to its four sweeps, and per sweep
     #: (:data:`analysis.studies.divergence.sweep.SWEEPS`); none: the study at full size
     divergence: dict[str, tuple[str, ...]] = field(default_factory=dict)
-    #: the RLPy/GRL variant's study; its twin with the exact equations is derived from it
-    variant: Study = RLPY
+    #: the RLPy/GRL variant's sweeps' overrides: ``common`` to both, and per sweep of
+    #: :data:`VARIANT_SWEEPS` (none: the presets as they are)
+    variant: dict[str, tuple[str, ...]] = field(default_factory=dict)
     links: tuple[str, ...] = ("experiment=links",)
     link_counts: tuple[int, ...] = (3, 4, 5, 6, 7, 8, 9, 10)
     #: the solver runs' overrides per sweep of :data:`SOLVER_SWEEPS` (none: the presets)
@@ -118,8 +119,9 @@ PROFILES: dict[str, Profile] = {
             **{sw: ("swimmer.n_links=3,5", "library.seed=0,1", "library.size=1,6,21")
                for sw in ("divergence_study", "divergence_study_substeps",
                           "divergence_study_raw")}},
-        variant=replace(RLPY, links=(3,), sizes=(1, 6), receding_steps=80, episodes=64,
-                        episode_steps=300, jump_steps=(100, 200)),
+        variant={"common": ("receding.steps=80", "evaluate.episodes=64", "evaluate.steps=300",
+                            "targets.jump_steps=[100,200]", "swimmer.n_links=3",
+                            "library.size=1,6")},
         links=("experiment=links", "receding.steps=120", "evaluate.steps=150"),
         link_counts=(3, 4, 5),
         solver={"solver_convergence": ("swimmer.n_links=3", "measure.iterations=60"),
@@ -143,8 +145,10 @@ PROFILES: dict[str, Profile] = {
             "divergence_study_weights": ("library.size=2",)},
         # the variant's torch-only equations: a short horizon, so that its two builds take
         # about a second each (the test checks the four runs' plumbing, not their numbers)
-        variant=replace(RLPY, links=(3,), sizes=(1, 2), horizon=10, receding_steps=6,
-                        episodes=8, episode_steps=40, jump_steps=(15, 30), substeps=2),
+        variant={"common": ("receding.horizon=10", "receding.steps=6", "evaluate.episodes=8",
+                            "evaluate.steps=40", "targets.jump_steps=[15,30]",
+                            "swimmer.n_links=3", "library.size=1,2"),
+                 "divergence_rlpy_substeps": ("evaluate.substeps=2",)},
         links=("experiment=tiny", "targets=fixed", "library.size=1"),
         link_counts=(3, 4),
         solver={"solver_convergence": ("swimmer.n_links=3", "measure.problems=1",
@@ -160,14 +164,47 @@ def _name(overrides: tuple[str, ...], base: str, p: Profile, out: Path) -> list[
     return [*overrides, *p.common, f"name={base}{p.suffix}", f"out_dir={out}"]
 
 
-def variant_studies(variant: Study, suffix: str = "") -> list[tuple[str, Study]]:
-    """The RLPy/GRL variant's study and its three comparisons, each with its directory name:
-    both the variant's equations and reward, the exact equations and eq. (8), and each of the
-    variant's two changes alone (:mod:`analysis.divergence_rlpy`)."""
-    return [(f"divergence-study-rlpy{tag}{suffix}", replace(variant, equations=eq,
-                                                             reward_form=rw))
-            for tag, eq, rw in (("", "rlpy", "rlpy"), ("-exact", "exact", "paper"),
-                                ("-reward", "exact", "rlpy"), ("-equations", "rlpy", "paper"))]
+#: The RLPy/GRL variant and its three comparisons (:mod:`analysis.divergence_rlpy`): key,
+#: ``variant.equations``, ``variant.reward_form``. The exact twin first: its trajectories are
+#: the divergence study's rest starts, already in the store.
+VARIANTS = (("exact", "exact", "paper"), ("rlpy_reward", "exact", "rlpy"),
+            ("rlpy", "rlpy", "rlpy"), ("rlpy_equations", "rlpy", "paper"))
+#: The variant's sweeps (``conf/sweep/``), each run once per :data:`VARIANTS` entry.
+VARIANT_SWEEPS = ("divergence_rlpy", "divergence_rlpy_substeps")
+
+
+def variant_dir(out: Path, key: str, suffix: str = "") -> Path:
+    return Path(out) / "run" / f"divergence_rlpy-{key}{suffix}"
+
+
+def variant_commands(p: Profile, out: Path, *, jobs: int = 2
+                     ) -> list[tuple[str, str, list[str]]]:
+    """``(key, sweep, command)`` of every variant multirun: ``python -m experiments.run -m
+    experiment=divergence_rlpy sweep=<sweep>`` with the entry's ``variant.*`` and the profile's
+    overrides, named ``divergence_rlpy-<key><suffix>``, on the joblib launcher with ``jobs``
+    processes (1: the basic launcher)."""
+    launcher = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else [])
+    return [(key, sw, [sys.executable, "-m", "experiments.run", "-m",
+                       "experiment=divergence_rlpy", f"sweep={sw}",
+                       *p.variant.get("common", ()), *p.variant.get(sw, ()),
+                       f"variant.equations={eq}", f"variant.reward_form={rw}",
+                       f"name=divergence_rlpy-{key}{p.suffix}", f"out_dir={out}",
+                       "runtime.threads=1", *launcher])
+            for key, eq, rw in VARIANTS for sw in VARIANT_SWEEPS]
+
+
+def run_variant(p: Profile, out: Path) -> dict[str, float]:
+    """The variant's multiruns (:func:`variant_commands`), one after the other, on as many
+    processes as there are cores (``RHDDP_STUDY_JOBS``); finished runs are reused. Each
+    multirun's log goes to ``<out>/analysis/divergence_rlpy-<key>_<sweep><suffix>.log``.
+    Returns the seconds each variant took."""
+    jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
+    times: dict[str, float] = {}
+    for key, sw, cmd in variant_commands(p, out, jobs=jobs):
+        logs = out / "analysis" / f"divergence_rlpy-{key}_{sw}{p.suffix}.log"
+        times[key] = times.get(key, 0.0) + _multirun(cmd, logs, f"the variant's sweep {sw}")
+        log.info("variant %s: sweep %s done (%.0f s so far)", key, sw, times[key])
+    return times
 
 
 def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
@@ -175,7 +212,6 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     """Run (or reuse) every experiment of profile ``p``; the run directories per experiment.
     ``study_so_far``: the divergence study is not run, its files finished so far are read."""
     from analysis.jobs import run_job
-    from analysis.studies.divergence import run as study_run
     from experiments.readers import finished_runs
 
     dirs: dict[str, list[str]] = {k: [] for k in ("fig1", "fig1b", "fig2", "divergence",
@@ -189,11 +225,12 @@ def run_experiments(p: Profile, out: Path, *, study_so_far: bool = False
     dirs["divergence"] = [str(d) for d in finished_runs([study_dir])]
     log.info("divergence study: %d runs in %s (%.0f s)", len(dirs["divergence"]), study_dir,
              time.perf_counter() - tic)
-    for name, st in variant_studies(p.variant, p.suffix):
-        tic = time.perf_counter()
-        dirs["variant"].append(str(study_run(out / "analysis" / name, st,
-                                                        compute=not study_so_far)))
-        log.info("variant study: %s (%.0f s)", name, time.perf_counter() - tic)
+    tic = time.perf_counter()
+    if not study_so_far:
+        run_variant(p, out)
+    dirs["variant"] = [str(d) for key, _, _ in VARIANTS
+                       for d in finished_runs([variant_dir(out, key, p.suffix)])]
+    log.info("variant: %d runs (%.0f s)", len(dirs["variant"]), time.perf_counter() - tic)
     for d in p.link_counts:
         dirs["links"].append(str(run_job("run", _name((*p.links, f"swimmer.n_links={d}"),
                                                       "links", p, out))))

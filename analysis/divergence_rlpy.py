@@ -7,26 +7,32 @@
 # docs/design.md, "A studied variant"). If the authors'
 # swimmer carried the same term, the divergence the paper reports for single-trajectory
 # controllers might come from it rather than from the library. This script sets the divergence
-# study run with the variant (`python -m analysis.studies.divergence --rlpy`: libraries built and
-# evaluated with the variant's equations and reward) beside the same study with the exact
-# equations and eq. (8) (`--rlpy --equations exact --reward-form paper`) and with each change
-# alone (`--equations exact`: the variant's reward only; `--reward-form paper`: its equations
-# only): same link counts, library seed, base trajectories, extra trajectories' tasks, library
-# sizes, episodes, limits and metric. `analysis.all` runs all four.
+# study run with the variant (the pipeline's `python -m experiments.run -m
+# experiment=divergence_rlpy sweep=divergence_rlpy` and its `_substeps` check: libraries built
+# and evaluated with the variant's equations and reward) beside the same sweeps with the exact
+# equations and eq. (8) (`variant.equations=exact variant.reward_form=paper`) and with each
+# change alone (`variant.equations=exact`: the variant's reward only;
+# `variant.reward_form=paper`: its equations only): same link counts, library seed, base
+# trajectories, extra trajectories' tasks, library sizes, episodes, limits and metric.
+# `analysis.all` runs all four (`analysis.all.VARIANTS`), each under its own name.
 #
 # The paper's pattern, stated once: single-trajectory libraries diverge noticeably (95 %
 # Clopper-Pearson lower bound above 1 %) and 21 trajectories diverge at most 5 % and
 # significantly less (their intervals do not overlap).
 #
-#     python -m analysis.divergence_rlpy [--data STUDY_DIR ...] [--figures docs/figures]
+#     python -m analysis.divergence_rlpy [--data RUN_OR_SWEEP_DIRS] [--figures docs/figures]
 
 # %%
+import json
+
 import matplotlib.pyplot as plt
 import pandas as pd
+import yaml
 
 from analysis import common
 from analysis import metrics as M
-from analysis.studies import divergence as study
+from analysis.studies.divergence import sweep
+from experiments.readers import finished_runs
 
 args = common.parse_args("divergence_rlpy", "the RLPy/GRL variant beside the exact equations")
 
@@ -38,15 +44,26 @@ VARIANTS = {("exact", "paper"): ("exact", "exact equations, eq. (8)"),
             ("rlpy", "paper"): ("rlpy_equations", "RLPy/GRL equations, eq. (8)")}
 
 
-frames = []
-for d in args.data:
-    params = study.params_of([d])
-    df = study.read(d)
-    key, name = VARIANTS[(params["equations"], params["reward_form"])]
+def variant_of(run) -> tuple[str, str]:
+    """A run's (equations, reward form): its config's ``variant`` section (null: exact, eq. 8)."""
+    v = yaml.safe_load((run / "config.yaml").read_text()).get("variant") or {}
+    return v.get("equations", "exact"), v.get("reward_form", "paper")
+
+
+runs: dict[tuple[str, str], list] = {}
+for run in finished_runs(args.data):
+    runs.setdefault(variant_of(run), []).append(run)
+frames, wall, substeps = [], {}, 1
+for v, rs in runs.items():
+    key, name = VARIANTS[v]
+    df = sweep.read(rs)
     frames.append(df[df.metric == "wrapped"].assign(variant=name, key=key))
+    wall[key] = sum(json.loads((r / "done.json").read_text()).get("wall_time_s", 0.0) for r in rs)
+    substeps = max(substeps, *(int(yaml.safe_load((r / "config.yaml").read_text())
+                                   ["evaluate"].get("substeps") or 1) for r in rs))
 if not frames:
-    raise SystemExit("no finished variant study to draw (python -m analysis.studies.divergence "
-                     "--rlpy, or python -m analysis.all)")
+    raise SystemExit("no finished variant runs to draw (python -m experiments.run -m "
+                     "experiment=divergence_rlpy sweep=divergence_rlpy, or python -m analysis.all)")
 df = pd.concat(frames, ignore_index=True)
 df["reached"] = df.reached.astype(bool)
 df["blow_up"] = df.blow_up.astype(bool)
@@ -145,12 +162,10 @@ for eq, g in df[(df.limits == "none") & df.diverged.astype(bool)].groupby("key")
 for eq in df.key.unique():  # variants without a divergence
     integrator.setdefault(eq, {"diverged": 0, "blow_ups": 0, "blow_ups_with_substeps": 0,
                                "diverged_with_substeps": 0})
-wall = {eq: float(g.groupby(["n_links", "seed"]).wall_s.first().sum())
-        for eq, g in df.groupby("key") if "wall_s" in g}
 summary = {"table_md": "\n".join(rows), "base_md": "\n".join(base_rows),
            "verdict_md": "\n".join(verdict_lines),
            "verdicts": verdicts, "limited": limited, "integrator": integrator, "wall_s": wall,
-           "substeps": int(study.params_of(args.data)["substeps"]),
+           "substeps": substeps,
            "links": [int(x) for x in links],
            "episodes_per_point": int(df.episode.max()) + 1,
            "seeds": sorted(int(s) for s in df.seed.unique()),

@@ -81,7 +81,12 @@ LIBRARY_METRICS = ("folded", "wrapped", "raw")
 NON_RESULT_KEYS = ("name", "out_dir", "runtime")
 #: Optional sections, null unless a run sets them: left out of the config hash while null, so
 #: that adding one leaves every earlier run's hash (and directory) as it was.
-OPTIONAL_KEYS = ("measure",)
+OPTIONAL_KEYS = ("measure", "variant")
+#: The swimmer's equations and the receding reward's forms (``variant``): those of
+#: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
+#: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
+EQUATIONS = ("exact", "rlpy")
+REWARD_FORMS = ("paper", "rlpy")
 #: The tables a solver run measures (``measure.table``, :mod:`experiments.solver_runs`).
 MEASURE_TABLES = ("ddp_convergence", "solver_speed", "receding_speed")
 
@@ -401,6 +406,28 @@ class RuntimeConfig:
 
 
 @dataclass
+class VariantConfig:
+    """``variant``: the RLPy/GRL variant the divergence study is checked against
+    (``experiment=divergence_rlpy``; docs/design.md, "A studied variant"). Null in every
+    other run: the exact equations and eq. (8).
+
+    equations: the swimmer's (``exact``: the Euler–Lagrange equations; ``rlpy``: the RLPy/GRL
+    ports', with their extra generalized force, on the torch backend only: slow);
+    reward_form: the receding-horizon reward's (``paper``: eq. (8); ``rlpy``: RLPy's
+    ``|p|²/(|p| + 1)``). Both are in the trajectory store's keys.
+    """
+
+    equations: str = "exact"
+    reward_form: str = "paper"
+
+    def __post_init__(self) -> None:
+        require(self.equations in EQUATIONS, "variant.equations",
+                f"must be one of {list(EQUATIONS)}", self.equations)
+        require(self.reward_form in REWARD_FORMS, "variant.reward_form",
+                f"must be one of {list(REWARD_FORMS)}", self.reward_form)
+
+
+@dataclass
 class MeasureConfig:
     """``measure``: what a solver run measures (``python -m experiments.solver_runs``,
     :mod:`experiments.solver_runs`; null in every other run). The task is the DDP
@@ -458,6 +485,7 @@ class RunConfig:
     out_dir: str = "outputs"
     outputs: list[str] = field(default_factory=lambda: list(OUTPUTS))
     measure: MeasureConfig | None = None
+    variant: VariantConfig | None = None
 
     def __post_init__(self) -> None:
         bad = [o for o in self.outputs if o not in OUTPUTS]
@@ -485,9 +513,10 @@ def receding_settings(spec: RunConfig) -> RecedingSettings:
     """The receding-horizon settings of a validated config: ``receding``, with the DDP
     settings of ``solver`` (whose ``max_iterations`` is the cold solve's budget) and the
     weights of ``reward``."""
+    extra = {"reward_form": spec.variant.reward_form} if spec.variant is not None else {}
     return to_library(spec.receding, first_iterations=spec.solver.max_iterations,
                       ddp=to_library(spec.solver),
-                      **dataclasses.asdict(to_library(spec.reward)))
+                      **dataclasses.asdict(to_library(spec.reward)), **extra)
 
 
 def make_swimmer(swimmer: SwimmerConfig, **kwargs: Any):
@@ -497,6 +526,13 @@ def make_swimmer(swimmer: SwimmerConfig, **kwargs: Any):
     from rhddp.swimmer import Swimmer
 
     return Swimmer(**dataclasses.asdict(to_library(swimmer)), **kwargs)
+
+
+def run_swimmer(spec: RunConfig, swimmer: SwimmerConfig | None = None):
+    """The swimmer of a validated run config: :func:`make_swimmer` of its ``swimmer`` group
+    (or of ``swimmer``), with the ``variant``'s equations if it has one."""
+    extra = {"equations": spec.variant.equations} if spec.variant is not None else {}
+    return make_swimmer(spec.swimmer if swimmer is None else swimmer, **extra)
 
 
 # ---------------------------------------------------------------------- validation

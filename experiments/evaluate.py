@@ -18,7 +18,7 @@ import hydra
 from omegaconf import DictConfig
 
 from experiments import rundir
-from experiments.config import make_swimmer
+from experiments.config import run_swimmer
 from experiments.run import run_job
 
 log = logging.getLogger(__name__)
@@ -35,7 +35,7 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext) -> dict[str, Any]:
 
     pl.set_threads(spec.runtime.threads)
     pl.save_config(cfg, ctx)
-    swimmer = make_swimmer(spec.swimmer)
+    swimmer = run_swimmer(spec)
     lib = TrajectoryLibrary.load(spec.evaluate.library_file, expect=swimmer_metadata(
         swimmer, cx=spec.reward.cx, cu=spec.reward.cu))
     log.info("library %s: %d points from %d trajectories", spec.evaluate.library_file,

@@ -86,9 +86,9 @@ def episode_plant(spec: RunConfig, swimmer: Swimmer) -> Swimmer:
     substeps (the library stays the one built with ``swimmer.substeps``)."""
     if episode_substeps(spec) == swimmer.substeps:
         return swimmer
-    from experiments.config import make_swimmer
+    from experiments.config import run_swimmer
 
-    return make_swimmer(dataclasses.replace(spec.swimmer, substeps=episode_substeps(spec)))
+    return run_swimmer(spec, dataclasses.replace(spec.swimmer, substeps=episode_substeps(spec)))
 
 
 def save_config(cfg, ctx: RunContext) -> None:

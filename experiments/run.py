@@ -19,7 +19,7 @@ import hydra
 from omegaconf import DictConfig
 
 from experiments import rundir
-from experiments.config import make_swimmer, validate
+from experiments.config import run_swimmer, validate
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +48,7 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext, evaluate: bool = True) 
 
     pl.set_threads(spec.runtime.threads)
     pl.save_config(cfg, ctx)
-    swimmer = make_swimmer(spec.swimmer)
+    swimmer = run_swimmer(spec)
     lib, res = pl.build(spec, swimmer)
     config = pl.config_columns(spec, ctx, horizon=spec.receding.horizon,
                                library_size=spec.library.size,

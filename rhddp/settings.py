@@ -61,8 +61,8 @@ class RecedingSettings:
     ddp: the DDP settings (``max_iterations`` is overridden by the two fields above).
     cx, cu: reward weights (eq. 8; defaults: :class:`RewardWeights`).
     reward_form: ``"paper"`` (eq. 8) or ``"rlpy"`` (the RLPy port's ``|p|²/(|p|+1)``, a
-        studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); not a pipeline
-        config key.
+        studied non-default variant, :class:`rhddp.swimmer.task.SwimmerTask`); in the
+        pipeline ``variant.reward_form``, not a key of the ``receding`` group.
     warm_regularization: when a warm re-solve's regularization must grow (a failed backward
         sweep or a rejected step), let it jump straight to the ``mu`` the previous solve ended
         with, for the problems whose previous solve ended damped (``mu > ddp.mu_min``;

@@ -82,10 +82,17 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     ep = read_runs(runs)
     assert ep.groupby("config_hash").episode.nunique().eq(8).all()
     assert set(ep.substeps) == {1, 2} and set(ep.metric) == {"folded", "wrapped", "raw"}
-    pairs = {(p["equations"], p["reward_form"]) for p in
-             (json.loads((Path(d) / "params.json").read_text())
-              for d in manifest["divergence_rlpy"])}
+    # the RLPy/GRL variant: pipeline runs of experiment=divergence_rlpy, four names, each 2
+    # bases x 2 sizes x 3 limits + 4 with substeps; the variant section in every run's config
+    import yaml
+
+    variant = manifest["divergence_rlpy"]
+    configs = [yaml.safe_load((Path(d) / "config.yaml").read_text()) for d in variant]
+    pairs = {(c["variant"]["equations"], c["variant"]["reward_form"]) for c in configs}
     assert pairs == {("rlpy", "rlpy"), ("exact", "paper"), ("exact", "rlpy"), ("rlpy", "paper")}
+    assert {Path(d).parent.name for d in variant} == {
+        f"divergence_rlpy-{k}-tiny" for k in ("exact", "rlpy", "rlpy_reward", "rlpy_equations")}
+    assert len(variant) == 4 * (12 + 4)
     stamp = {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs}
     analysis_all.main([*argv, "--only", "fig2b"])
     assert {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs} == stamp

@@ -3,8 +3,8 @@
 The study, in modules by role:
 
 - :mod:`.study`: what a study runs (:class:`Study`; :data:`MAIN`, the results page's;
-  :data:`QUICK`; :data:`RLPY`, the RLPy/GRL variant) and which trajectories each library
-  holds (:func:`schedule`, :func:`extras`);
+  :data:`QUICK`; :data:`RLPY`, the RLPy/GRL variant as this machinery ran it) and which
+  trajectories each library holds (:func:`schedule`, :func:`extras`);
 - :mod:`.libraries`: the pooled and refined libraries (:mod:`experiments.library_builder`);
 - :mod:`.episodes`: one library on the study's episodes, and the blow-up check;
 - :mod:`.measure`: every configuration of one link count and seed, the weight check;
@@ -12,7 +12,7 @@ The study, in modules by role:
 - :mod:`.sweep`: the study of the results page as the pipeline's four sweeps of
   ``experiment=divergence_study``, and its rows read back from the runs;
 - ``python -m analysis.studies.divergence``: the command line (:mod:`.__main__`: the sweeps,
-  or ``--rlpy`` the RLPy/GRL variant's study on the machinery above).
+  or ``--rlpy`` the RLPy/GRL variant's, ``experiment=divergence_rlpy``: pipeline runs too).
 
 The diagnostics, one module and command each (``python -m
 analysis.studies.divergence.<name>``), use the study's public functions above:

@@ -1,6 +1,7 @@
-"""The divergence study's own machinery, kept for the RLPy/GRL variant (:data:`RLPY`,
-``python -m analysis.studies.divergence --rlpy``) and the diagnostics; the study of the results
-page is the pipeline's sweeps of ``experiment=divergence_study`` (:mod:`.sweep`). The study
+"""The divergence study's own machinery, kept for the diagnostics; the study of the results
+page is the pipeline's sweeps of ``experiment=divergence_study`` (:mod:`.sweep`) and its
+RLPy/GRL variant those of ``experiment=divergence_rlpy`` (:data:`RLPY` is what this machinery
+ran for it). The study
 (paper §4): closed-loop divergence under surprise target jumps against
 library size, with library seeds, the single trajectory's target direction, limits, the
 library metric and the integrator as factors. This module defines what a study runs
@@ -8,8 +9,6 @@ library metric and the integrator as factors. This module defines what a study r
 its libraries holds (:func:`schedule`, :func:`extras`); its other modules build the libraries
 (:mod:`.libraries`), run the episodes (:mod:`.episodes`), measure one link count and seed
 (:mod:`.measure`) and keep the files (:mod:`.cache`, an interrupted study resumes).
-
-    python -m analysis.studies.divergence --rlpy --study-out outputs/analysis/divergence-study-rlpy
 
 For each link count and library seed one batch of receding-horizon trajectories is built
 (:func:`rhddp.receding.receding_horizon`): the three *base* trajectories (a straight swimmer at
