@@ -42,9 +42,12 @@ Experiments of a profile (the presets are in ``conf/experiment/``):
 from __future__ import annotations
 
 import argparse
+import functools
+import hashlib
 import json
 import logging
 import os
+import re
 import runpy
 import subprocess
 import sys
@@ -202,7 +205,8 @@ def run_variant(p: Profile, out: Path) -> dict[str, float]:
     times: dict[str, float] = {}
     for key, sw, cmd in variant_commands(p, out, jobs=jobs):
         logs = out / "analysis" / f"divergence_rlpy-{key}_{sw}{p.suffix}.log"
-        times[key] = times.get(key, 0.0) + _multirun(cmd, logs, f"the variant's sweep {sw}")
+        times[key] = times.get(key, 0.0) + _multirun(cmd, logs, f"the variant's sweep {sw}",
+                                                     variant_dir(out, key, p.suffix))
         log.info("variant %s: sweep %s done (%.0f s so far)", key, sw, times[key])
     return times
 
@@ -258,14 +262,70 @@ def run_solver(p: Profile, out: Path) -> list[Path]:
     ``<out>/analysis/<sweep><suffix>.log``."""
     dirs = []
     for e, cmd in zip(SOLVER_SWEEPS, solver_commands(p, out), strict=True):
-        _multirun(cmd, out / "analysis" / f"{e}{p.suffix}.log", f"the solver sweep {e}")
-        dirs.append(out / "solver_runs" / f"{e}{p.suffix}")
+        sweep_dir = out / "solver_runs" / f"{e}{p.suffix}"
+        _multirun(cmd, out / "analysis" / f"{e}{p.suffix}.log", f"the solver sweep {e}",
+                  sweep_dir)
+        dirs.append(sweep_dir)
     return dirs
 
 
-def _multirun(cmd: list[str], logs: Path, what: str) -> float:
-    """Run one multirun command from the repository; its output to ``logs``; its seconds."""
+#: What a finished multirun's stamp depends on besides its command line: the configs and the
+#: code that compose, validate and name its jobs. A change there reruns the multirun (which
+#: still reuses every finished run whose config it names).
+STAMP_SOURCES = ("conf", "experiments", "rhddp")
+_SWEEP_LINE = re.compile(r"sweep .+?: (\d+) jobs: (\d+) runs finished, (\d+) failed")
+
+
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """A digest of the ``.py`` and ``.yaml`` files under :data:`STAMP_SOURCES`."""
+    h = hashlib.sha1()
+    for root in STAMP_SOURCES:
+        for f in sorted((REPO / root).rglob("*")):
+            if f.is_file() and f.suffix in (".py", ".yaml"):
+                h.update(str(f.relative_to(REPO)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def _finished(sweep_dir: Path) -> dict[str, str]:
+    from experiments.readers import finished_runs
+
+    return {r.name: json.loads((r / "done.json").read_text()).get("config_hash", "")
+            for r in finished_runs([sweep_dir])}
+
+
+def _stamp_holds(stamp: Path, key: dict, sweep_dir: Path) -> bool:
+    """Whether ``stamp`` records this multirun (same command and sources) as complete and
+    every run it listed is still there, finished, with the same config hash."""
+    try:
+        st = json.loads(stamp.read_text())
+    except (OSError, ValueError):
+        return False
+    if st.get("key") != key:
+        return False
+    for name, h in st.get("runs", {}).items():
+        done = sweep_dir / name / "done.json"
+        try:
+            if json.loads(done.read_text()).get("config_hash", "") != h:
+                return False
+        except (OSError, ValueError):
+            return False
+    return True
+
+
+def _multirun(cmd: list[str], logs: Path, what: str, sweep_dir: Path) -> float:
+    """Run one multirun command from the repository; its output to ``logs``; its seconds.
+
+    A multirun whose jobs all finished leaves a stamp beside its log (``<log>.complete.json``:
+    its command line, :func:`source_digest` and the finished runs of ``sweep_dir``); while the
+    stamp holds (:func:`_stamp_holds`) the command is not started again, so a second call
+    costs no job composition and validation (minutes for the study's 810 jobs)."""
     tic = time.perf_counter()
+    stamp = logs.with_name(logs.name + ".complete.json")
+    key = {"command": cmd[1:], "sources": source_digest()}
+    if _stamp_holds(stamp, key, sweep_dir):
+        log.info("%s: complete (%s), not rerun", what, stamp)
+        return 0.0
     proc = subprocess.run(cmd, cwd=REPO, env={**os.environ, "TQDM_DISABLE": "1"},
                           capture_output=True, text=True)
     logs.parent.mkdir(parents=True, exist_ok=True)
@@ -273,6 +333,13 @@ def _multirun(cmd: list[str], logs: Path, what: str) -> float:
     if proc.returncode != 0:
         raise SystemExit(f"{what} failed:\n{' '.join(cmd)}\n"
                          f"{proc.stdout[-3000:]}{proc.stderr[-3000:]}")
+    m = _SWEEP_LINE.search(proc.stdout + proc.stderr)
+    if m and int(m[1]) == int(m[2]) and int(m[3]) == 0:
+        from experiments.rundir import write_json
+
+        write_json(stamp, {"key": key, "runs": _finished(sweep_dir)})
+    else:
+        stamp.unlink(missing_ok=True)
     return time.perf_counter() - tic
 
 
@@ -289,7 +356,8 @@ def run_study(p: Profile, out: Path) -> dict[str, float]:
         i = cmd.index(f"sweep={sw}") + 1
         cmd[i:i] = [*common, *p.divergence.get(sw, ())]
         times[sw] = _multirun(cmd, out / "analysis" / f"{sw}{p.suffix}.log",
-                              f"the divergence study's sweep {sw}")
+                              f"the divergence study's sweep {sw}",
+                              study_sweep.sweep_dir(out, p.suffix))
         log.info("divergence study: sweep %s %.0f s", sw, times[sw])
     return times
 

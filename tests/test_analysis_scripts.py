@@ -98,6 +98,33 @@ def test_manifest_lists_finished_runs_and_a_second_call_reuses_them(tiny):
     assert {d: (Path(d) / "done.json").stat().st_mtime_ns for d in dirs} == stamp
 
 
+def test_a_complete_multirun_is_stamped_and_not_rerun(tiny, tmp_path):
+    """Every multirun of the tiny profile finished and left its stamp; the stamp holds for the
+    same command and sources, and not once a run it lists is gone or renamed by another
+    config hash, nor for another command."""
+    out, _, _, _ = tiny
+    stamps = sorted((out / "analysis").glob("*.complete.json"))
+    names = {s.name.removesuffix(".log.complete.json") for s in stamps}
+    assert {f"{sw}-tiny" for sw in ("divergence_study", "divergence_study_substeps",
+                                    "solver_convergence", "solver_speed",
+                                    "receding_speed")} <= names
+    assert {f"divergence_rlpy-{k}_divergence_rlpy-tiny" for k in ("exact", "rlpy")} <= names
+    stamp = out / "analysis" / "solver_speed-tiny.log.complete.json"
+    st = json.loads(stamp.read_text())
+    sweep_dir = out / "solver_runs" / "solver_speed-tiny"
+    assert len(st["runs"]) == 2
+    assert analysis_all._stamp_holds(stamp, st["key"], sweep_dir)
+    other = {**st["key"], "command": [*st["key"]["command"], "measure.iterations=2"]}
+    assert not analysis_all._stamp_holds(stamp, other, sweep_dir)
+    assert not analysis_all._stamp_holds(stamp, {**st["key"], "sources": "x"}, sweep_dir)
+    copy = tmp_path / "stamp.json"
+    name = next(iter(st["runs"]))
+    copy.write_text(json.dumps({**st, "runs": {**st["runs"], name: "00000000"}}))
+    assert not analysis_all._stamp_holds(copy, st["key"], sweep_dir)
+    copy.write_text(json.dumps({**st, "runs": {**st["runs"], "gone_1234abcd": "1234abcd"}}))
+    assert not analysis_all._stamp_holds(copy, st["key"], sweep_dir)
+
+
 def test_a_script_runs_on_its_own(tiny):
     out, _, _, _ = tiny
     manifest = json.loads((out / "analysis" / "manifest-tiny.json").read_text())
