@@ -324,20 +324,28 @@ def test_real_window_under_xvfb_drag_and_screenshot(x_tools, library_file, tmp_p
         assert st["distance"] < d_drop  # it heads for the new target
         xdo("key", "space")  # pause, so the screenshot matches the status
         st = wait_for(lambda s: s["paused"], "the pause key", timeout=20)
-        time.sleep(0.3)
-        st = json.loads(status.read_text())
         shot = tmp_path / "screen.xwd"
-        subprocess.run([xwd, "-root", "-silent", "-display", display, "-out", str(shot)],
-                       check=True, timeout=30)
-        img = read_xwd(shot).astype(int)
 
-        def near(p, rgb, r) -> int:
+        def near(img, p, rgb, r) -> int:
             x, y = screen(p)
             patch = img[max(y - r, 0): y + r + 1, max(x - r, 0): x + r + 1]
             return int((np.abs(patch - rgb).sum(-1) < 60).sum())
 
-        assert near(st["target"], TARGET_RGB, 18) > 20, "no target ring at the dragged point"
-        assert near(st["nose"], SWIMMER_RGB, 12) > 10, "no swimmer at its nose"
+        # paused, the picture settles on the status's last frame; on a loaded machine the
+        # canvas may be drawn a while after the status is written, so look again until then
+        deadline = time.monotonic() + 15
+        while True:
+            time.sleep(0.3)
+            st = json.loads(status.read_text())
+            subprocess.run([xwd, "-root", "-silent", "-display", display, "-out", str(shot)],
+                           check=True, timeout=30)
+            img = read_xwd(shot).astype(int)
+            ring, body = near(img, st["target"], TARGET_RGB, 18), near(img, st["nose"],
+                                                                       SWIMMER_RGB, 12)
+            if (ring > 20 and body > 10) or time.monotonic() > deadline:
+                break
+        assert ring > 20, "no target ring at the dragged point"
+        assert body > 10, "no swimmer at its nose"
         xdo("key", "q")
         assert app.wait(timeout=30) == 0
     finally:
