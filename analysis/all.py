@@ -1,7 +1,7 @@
 """Regenerate every figure: run the experiments they need (reusing finished runs), then
 every figure script, then ``docs/results.md``.
 
-    python -m analysis.all            # the default profile: ~30-40 min on 2 cores
+    python -m analysis.all            # the default profile: ~1 h 45 min on 2 cores
     python -m analysis.all --quick    # a few minutes: fewer, shorter runs
     python -m analysis.all --profile full   # the presets at full size (hours)
     python -m analysis.all --no-run --only fig1b   # redraw one figure from the last runs
@@ -101,9 +101,9 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver={"solver_convergence": ("measure.problems=4",)}),
-    # ~2.5 h on 2 cores from scratch, most of it the divergence study (about 50 min: 3, 5,
-    # 10 links x 3 library seeds) and the RLPy variant's four studies (about 1 h, measured on
-    # 2026-12-20 with other jobs running); 240 receding steps for time to target.
+    # ~1 h 45 min on 2 cores from scratch (measured 2026-12-24 with tests running beside it):
+    # the divergence study 70 min, the RLPy/GRL variant's four sweeps 31 min, the rest a few
+    # minutes; 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
