@@ -456,9 +456,7 @@ class MeasureConfig:
     def __post_init__(self) -> None:
         require(self.table in MEASURE_TABLES, "measure.table", f"must be one of "
                 f"{list(MEASURE_TABLES)}", self.table)
-        for name in ("problems", "iterations", "horizon", "steps"):
-            require(getattr(self, name) >= 1, f"measure.{name}", "must be >= 1",
-                    getattr(self, name))
+        require_at_least_one(self, "measure", "problems", "iterations", "horizon", "steps")
 
 
 @dataclass
