@@ -112,7 +112,7 @@ def test_a_complete_multirun_is_stamped_and_not_rerun(tiny, tmp_path):
     stamp = out / "analysis" / "solver_speed-tiny.log.complete.json"
     st = json.loads(stamp.read_text())
     sweep_dir = out / "solver_runs" / "solver_speed-tiny"
-    assert len(st["runs"]) == 2
+    assert len(st["runs"]) == 4  # links 3, 4 x both Q-models
     assert analysis_all._stamp_holds(stamp, st["key"], sweep_dir)
     other = {**st["key"], "command": [*st["key"]["command"], "measure.iterations=2"]}
     assert not analysis_all._stamp_holds(stamp, other, sweep_dir)
