@@ -23,16 +23,13 @@
 #     python -m analysis.divergence_rlpy [--data RUN_OR_SWEEP_DIRS] [--figures docs/figures]
 
 # %%
-import json
-
 import matplotlib.pyplot as plt
 import pandas as pd
-import yaml
 
 from analysis import common
 from analysis import metrics as M
 from analysis.studies.divergence import sweep
-from experiments.readers import finished_runs
+from experiments.readers import finished_runs, read_done
 
 args = common.parse_args("divergence_rlpy", "the RLPy/GRL variant beside the exact equations")
 
@@ -44,23 +41,20 @@ VARIANTS = {("exact", "paper"): ("exact", "exact equations, eq. (8)"),
             ("rlpy", "paper"): ("rlpy_equations", "RLPy/GRL equations, eq. (8)")}
 
 
-def variant_of(run) -> tuple[str, str]:
-    """A run's (equations, reward form): its config's ``variant`` section (null: exact, eq. 8)."""
-    v = yaml.safe_load((run / "config.yaml").read_text()).get("variant") or {}
-    return v.get("equations", "exact"), v.get("reward_form", "paper")
-
-
+# each run's (equations, reward form) from its config's variant section (null: exact, eq. 8)
 runs: dict[tuple[str, str], list] = {}
+substeps = 1
 for run in finished_runs(args.data):
-    runs.setdefault(variant_of(run), []).append(run)
-frames, wall, substeps = [], {}, 1
+    cfg = common.run_config(run)
+    v = cfg.get("variant") or {}
+    runs.setdefault((v.get("equations", "exact"), v.get("reward_form", "paper")), []).append(run)
+    substeps = max(substeps, int(cfg["evaluate"].get("substeps") or 1))
+frames, wall = [], {}
 for v, rs in runs.items():
     key, name = VARIANTS[v]
     df = sweep.read(rs)
     frames.append(df[df.metric == "wrapped"].assign(variant=name, key=key))
-    wall[key] = sum(json.loads((r / "done.json").read_text()).get("wall_time_s", 0.0) for r in rs)
-    substeps = max(substeps, *(int(yaml.safe_load((r / "config.yaml").read_text())
-                                   ["evaluate"].get("substeps") or 1) for r in rs))
+    wall[key] = sum(read_done(r).get("wall_time_s", 0.0) for r in rs)
 if not frames:
     raise SystemExit("no finished variant runs to draw (python -m experiments.run -m "
                      "experiment=divergence_rlpy sweep=divergence_rlpy, or python -m analysis.all)")

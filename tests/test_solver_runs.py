@@ -8,7 +8,6 @@ leaves every other run's config hash as it was."""
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -72,7 +71,7 @@ def test_the_convergence_table_is_the_solvers_own_history(tmp_path, q_model):
         "solver_convergence", tmp_path, f"solver={q_model}"))), job="solver_runs")
     torch.set_num_threads(1)
     task, x0, U0 = problem(3, 2, 10)
-    res = solve(task, x0, U0, replace(settings(spec, 6)))
+    res = solve(task, x0, U0, settings(spec, 6))
     for b in range(2):
         rows = df[df.problem == b].sort_values("iteration")
         n = len(rows)

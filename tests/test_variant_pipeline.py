@@ -6,6 +6,8 @@ runs without the section hash as before it existed."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -16,7 +18,7 @@ from experiments.config import ConfigError, config_hash, receding_settings, run_
 from experiments.library_builder import trajectory_spec
 from experiments.store import key_of
 
-CONF = C.__file__.rsplit("/", 2)[0] + "/conf"
+CONF = str(Path(C.__file__).resolve().parents[1] / "conf")
 SMALL = ["swimmer.n_links=3", "library.size=1", "receding.horizon=10", "receding.steps=3",
          "runtime.store=null"]
 
