@@ -146,8 +146,8 @@ PROFILES: dict[str, Profile] = {
                                           "evaluate.substeps=2"),
             "divergence_study_raw": ("library.size=1,2", "evaluate.substeps=1,2"),
             "divergence_study_weights": ("library.size=2",)},
-        # the variant's torch-only equations: a short horizon, so that its two builds take
-        # about a second each (the test checks the four runs' plumbing, not their numbers)
+        # the variant: a short horizon, so that its builds take about a second each (the test
+        # checks the four runs' plumbing, not their numbers)
         variant={"common": ("receding.horizon=10", "receding.steps=6", "evaluate.episodes=8",
                             "evaluate.steps=40", "targets.jump_steps=[15,30]",
                             "swimmer.n_links=3", "library.size=1,2"),

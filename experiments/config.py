@@ -412,7 +412,7 @@ class VariantConfig:
     other run: the exact equations and eq. (8).
 
     equations: the swimmer's (``exact``: the Euler–Lagrange equations; ``rlpy``: the RLPy/GRL
-    ports', with their extra generalized force, on the torch backend only: slow);
+    ports', with their extra generalized force);
     reward_form: the receding-horizon reward's (``paper``: eq. (8); ``rlpy``: RLPy's
     ``|p|²/(|p| + 1)``). Both are in the trajectory store's keys.
     """

@@ -372,11 +372,9 @@ class TrajectoryLibrary:
         cols = self._periodic_columns(metric)
         if k == 1 and cols and q.device.type == "cpu" and not q.requires_grad:
             # the compiled loop (rhddp._nearest): the same distances, without the (Q, P)
-            # wrapped difference of every periodic column
-            from rhddp._nearest import nearest_wrapped
-
-            zt, sc, pe = self._columns()
-            return torch.from_numpy(nearest_wrapped(q.detach().numpy(), zt, sc, pe,
+            # wrapped difference of every periodic column, pruned by the bounds it kept from
+            # the last call (a closed loop's queries move a little per step)
+            return torch.from_numpy(self._tracked()(q.detach().numpy(),
                                                     torch.get_num_threads()))
         if not cols:
             dist = torch.cdist(q * s, self.z * s)
@@ -402,6 +400,15 @@ class TrajectoryLibrary:
                                       self.scale.detach().numpy().astype(z.dtype),
                                       self.period.detach().numpy().astype(z.dtype))
         return self._trees["columns"]
+
+    def _tracked(self):
+        """The compiled search that keeps bounds between calls
+        (:class:`rhddp._nearest.TrackedNearest`), made once per library."""
+        if "tracked" not in self._trees:
+            from rhddp._nearest import TrackedNearest
+
+            self._trees["tracked"] = TrackedNearest(*self._columns())
+        return self._trees["tracked"]
 
     def _nearest_kdtree(self, q: torch.Tensor, metric: str, k: int) -> torch.Tensor:
         tree = self._kdtree(metric)

@@ -87,3 +87,70 @@ def test_the_library_uses_it_for_k_1_and_agrees_with_the_tree():
     assert brute.tolist() == _torch_nearest(q, z, scale, period).tolist()
     assert torch.equal(lib.nearest(q, "kdtree", metric="wrapped"), brute)
     assert torch.equal(lib.nearest(q, "brute", metric="folded"), brute)
+
+
+def _closed_loop_queries(z, period, steps=60, Q=32, seed=3, dtype=F64):
+    """Queries that move as a closed loop's do: each row a random walk from a point near the
+    library (small steps), with a jump of every row at one step, a NaN row for a while, and
+    angles drifting many turns away."""
+    g = torch.Generator().manual_seed(seed)
+    x = z[torch.randint(0, z.shape[0], (Q,), generator=g)] + 0.3 * torch.randn(
+        Q, z.shape[1], generator=g, dtype=F64)
+    out = []
+    for t in range(steps):
+        x = x + 0.05 * torch.randn(x.shape, generator=g, dtype=F64)
+        if t == steps // 2:  # a target jump: every query moves far
+            x = x + 2.0 * torch.randn(x.shape, generator=g, dtype=F64)
+        q = x.clone()
+        q[:, period > 0] += 2 * math.pi * (t // 7)  # whole turns: the same points
+        if 10 <= t < 14:
+            q[5] = math.nan
+        out.append(q.to(dtype))
+    return out
+
+
+@pytest.mark.parametrize("dtype,threads", [(F64, 1), (F64, 2), (torch.float32, 1)])
+def test_the_tracked_search_is_the_exhaustive_one_call_after_call(dtype, threads):
+    """rhddp._nearest.TrackedNearest (the library's search for k = 1) keeps bounds from call
+    to call; at every call of a closed-loop-like sequence (small moves, a jump, a NaN row,
+    whole turns) its indices are nearest_wrapped's, and the torch search's where finite; a
+    batch of another size starts anew, and a pickled copy forgets its bounds."""
+    import pickle
+
+    from rhddp._nearest import TrackedNearest
+
+    _, _, z, scale, period = _data(P=400, Q=1, seed=4, dtype=dtype)
+    zt = np.ascontiguousarray(z.numpy().T)
+    tracked = TrackedNearest(zt, scale.numpy(), period.numpy())
+    for q in _closed_loop_queries(z.double(), period.double(), dtype=dtype):
+        want = nearest_wrapped(q.numpy(), zt, scale.numpy(), period.numpy())
+        assert tracked(q.numpy(), threads).tolist() == want.tolist()
+        ok = torch.isfinite(q).all(-1)
+        assert (want[ok.numpy()].tolist()
+                == _torch_nearest(q[ok], z, scale, period).tolist())
+    q = _closed_loop_queries(z.double(), period.double(), Q=7, steps=3, seed=9, dtype=dtype)
+    for qi in q:
+        assert (tracked(qi.numpy()).tolist()
+                == nearest_wrapped(qi.numpy(), zt, scale.numpy(), period.numpy()).tolist())
+    copy = pickle.loads(pickle.dumps(tracked))
+    assert copy._rows == -1
+    assert copy(q[-1].numpy()).tolist() == tracked(q[-1].numpy()).tolist()
+
+
+def test_the_library_search_follows_a_closed_loop_exactly():
+    """The library's k = 1 search through its tracked bounds, call after call, against the
+    plain Python ground truth (a few calls) and the torch search (all)."""
+    q, _, z, scale, period = _data(P=300, Q=1, seed=5)
+    P = z.shape[0]
+    lib = TrajectoryLibrary(z=z, u=torch.zeros(P, 4, dtype=F64),
+                            K=torch.zeros(P, 4, z.shape[1], dtype=F64),
+                            V0=torch.zeros(P, dtype=F64), Vz=torch.zeros_like(z),
+                            Vzz=torch.zeros(P, z.shape[1], z.shape[1], dtype=F64),
+                            trajectory=torch.zeros(P, dtype=torch.long), scale=scale,
+                            period=period)
+    for t, q in enumerate(_closed_loop_queries(z, period, steps=30, Q=16, seed=6)):
+        q = q[torch.isfinite(q).all(-1)]
+        got = lib.nearest(q, "brute", metric="folded")
+        assert got.tolist() == _torch_nearest(q, z, scale, period).tolist()
+        if t % 10 == 0:
+            assert got.tolist() == _python_nearest(q, z, scale, period)

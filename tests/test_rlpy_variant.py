@@ -16,6 +16,7 @@ import torch
 from test_substeps import passive_blowups
 
 from rhddp.swimmer import Swimmer, SwimmerTask
+from rhddp.swimmer.coordinates import to_internal
 from rhddp.swimmer.reward import target_reward, target_reward_derivatives
 
 F64 = torch.float64
@@ -127,19 +128,65 @@ def test_the_variant_energy_rate_is_the_power_of_its_extra_force():
         torch.testing.assert_close(rate, want, rtol=1e-10, atol=1e-10)
 
 
-def test_the_variant_is_named_non_default_and_torch_only():
+def test_the_variant_is_named_non_default():
     assert Swimmer(3).equations == "exact"
     sw = Swimmer(3, equations="rlpy")
-    assert sw.kernel is None  # the kernels are the exact equations
-    x, u = sw.straight_state(batch_shape=(20,)), torch.zeros(20, 2, dtype=F64)
-    x[:, sw.ANGVEL] = 1.0
-    ref = Swimmer(3, equations="rlpy", backend="torch")
-    assert torch.equal(sw.step(x, u), ref.step(x, u))
-    with pytest.raises(ValueError, match="equations"):
-        Swimmer(3, equations="rlpy", backend="numba")
+    assert sw.kernel is not None and sw.kernel.equations == "rlpy"
+    assert Swimmer(3).kernel.equations == "exact"
     with pytest.raises(ValueError, match="equations"):
         Swimmer(3, equations="matlab")
     assert "rlpy" in repr(sw)
+
+
+def _rlpy_states(sw, B, seed):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(B, sw.state_dim, generator=g, dtype=F64)
+    x[:, sw.ANGVEL] *= 3.0  # fast joints: the extra force grows with θ̇²
+    u = torch.randn(B, sw.action_dim, generator=g, dtype=F64)
+    return x, u
+
+
+@pytest.mark.parametrize("n_links,substeps", [(3, 1), (5, 1), (10, 1), (4, 3)])
+def test_the_compiled_variant_is_the_torch_variant(n_links, substeps):
+    """The kernel's ``equations="rlpy"`` (``G`` in the parameter rows after the exact ones)
+    against the torch equations (whose extra force the tests above check against its formula):
+    xdot, one step and internal steps, per sample (B = 3) and in SIMD blocks (B = 300), the
+    complex-step Jacobians against torch's forward-mode ones; the exact kernel differs."""
+    sw = Swimmer(n_links, equations="rlpy", substeps=substeps, backend="numba")
+    ref = Swimmer(n_links, equations="rlpy", substeps=substeps, backend="torch")
+    exact = Swimmer(n_links, substeps=substeps, backend="numba")
+    for B in (3, 300):
+        x, u = _rlpy_states(sw, B, seed=B + n_links)
+        torch.testing.assert_close(sw.dynamics(x, u), ref.dynamics(x, u), rtol=1e-11,
+                                   atol=1e-11)
+        torch.testing.assert_close(sw.step(x, u), ref.step(x, u), rtol=1e-11, atol=1e-11)
+        assert float((exact.dynamics(x, u) - ref.dynamics(x, u)).abs().max()) > 1e-3
+        z = to_internal(sw, x, torch.zeros(B, 2, dtype=F64))
+        torch.testing.assert_close(sw.step_internal(z, u), ref.step_internal(z, u),
+                                   rtol=1e-11, atol=1e-11)
+    x, u = _rlpy_states(sw, 12, seed=7)
+    got = sw.step_jacobians(x, u)
+    want = ref.step_jacobians(x, u)
+    for a, b in zip(got, want):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
+
+
+def test_the_variant_second_order_terms_come_from_torch():
+    """Full DDP's compiled second-order terms are the exact equations' reverse pass: an rlpy
+    swimmer's task takes torch's (the same as the torch backend's), and the compiled function
+    refuses an rlpy kernel by name."""
+    from rhddp.swimmer import kernel_adjoint
+
+    sw = Swimmer(3, equations="rlpy")
+    target = torch.tensor([2.0, 1.0], dtype=F64)
+    task = SwimmerTask(sw, target=target)
+    ref = SwimmerTask(Swimmer(3, equations="rlpy", backend="torch"), target=target)
+    x, u = _rlpy_states(sw, 4, seed=3)
+    lam = torch.randn(4, sw.state_dim, generator=torch.Generator().manual_seed(1), dtype=F64)
+    for a, b in zip(task.step_second_order(x, u, lam), ref.step_second_order(x, u, lam)):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
+    with pytest.raises(ValueError, match="rlpy"):
+        kernel_adjoint.step_second_order(sw.kernel, x.numpy(), u.numpy(), lam.numpy())
 
 
 def test_the_variant_blows_up_more_often_than_the_exact_equations():

@@ -21,7 +21,10 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
 def _kernel(swimmer: Swimmer, *tensors: Tensor):
     """The swimmer's compiled kernel (``Swimmer.kernel``) if it may take these tensors, else
-    None."""
+    None. The reverse pass of :mod:`rhddp.swimmer.kernel_adjoint` is the exact equations':
+    a swimmer with ``equations="rlpy"`` gets its second-order terms from torch."""
+    if swimmer.equations != "exact":
+        return None
     return swimmer.kernel if swimmer.uses_kernel(*tensors) else None
 
 

@@ -42,6 +42,9 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 _N_SCRATCH = 23
+#: Rows of the parameter layout ``P`` (module docstring); a ``P`` with more rows carries the
+#: ``equations="rlpy"`` variant's ``G`` (``d`` rows) after them.
+_N_PARAMS = 9
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -99,6 +102,24 @@ _BLOCKED_MIN_BATCH = 10
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rlpy_extra_one(x, P, S, d):
+    """The ``equations="rlpy"`` variant's extra generalized force on each angle,
+    ``θ̇_i (sin θ_i Σ_k G_ik cos θ_k θ̇_k − cos θ_i Σ_k G_ik sin θ_k θ̇_k)``
+    (:func:`rhddp.swimmer.dynamics.rlpy_extra_force`; ``G`` in ``P``'s rows after the first
+    :data:`_N_PARAMS`), into ``S[19]`` (free until the back substitution). Needs ``S[0]``,
+    ``S[1]``: cos θ, sin θ."""
+    for i in range(d):
+        gc = 0.0 * S[0, 0]  # of x's type (complex under the complex step)
+        gs = 0.0 * S[0, 0]
+        for k in range(d):
+            g = P[_N_PARAMS + i, k]
+            wk = x[4 + d + k]
+            gc += g * (S[0, k] * wk)
+            gs += g * (S[1, k] * wk)
+        S[19, i] = x[4 + d + i] * (S[1, i] * gc - S[0, i] * gs)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _f_one(x, u, P, mu, total_mass, out, S):
     """xdot for one swimmer: x (n,), u (m,), writes out (n,). S: scratch (_N_SCRATCH, d).
 
@@ -113,6 +134,9 @@ def _f_one(x, u, P, mu, total_mass, out, S):
     v1 = x[3 + d]
     for i in range(d):
         S[1, i], S[0, i] = sincos(x[2 + i])
+    rlpy = P.shape[0] > _N_PARAMS
+    if rlpy:  # the variant's extra force on each angle (module docstring), into row 19
+        _rlpy_extra_one(x, P, S, d)
     # centre velocities relative to link 1's centre: x_{i+1} − x_i = ½ l_i t̂_i + ½ l_{i+1} t̂_{i+1}
     S[5, 0] = 0.0
     S[6, 0] = 0.0
@@ -140,6 +164,8 @@ def _f_one(x, u, P, mu, total_mass, out, S):
         tau_hi = u[i] if i < J else 0.0
         tau_lo = u[i - 1] if i > 0 else 0.0
         S[4, i] = tau_hi - tau_lo - P[7, i] * w
+        if rlpy:
+            S[4, i] = S[4, i] + S[19, i]
         S[11, i] = P[2, i] * S[1, i] * S[1, i]
         S[12, i] = -P[2, i] * S[1, i] * S[0, i]
         S[13, i] = P[2, i] * S[0, i] * S[0, i]
@@ -432,7 +458,14 @@ class Kernel:
     """Binds the compiled kernels to one swimmer's parameters (float64 and float32)."""
 
     def __init__(self, params: np.ndarray, mu: np.ndarray, total_mass: float, dt: float,
-                 substeps: int = 1):
+                 substeps: int = 1, G: np.ndarray | None = None):
+        #: ``"exact"``, or ``"rlpy"`` where ``G`` (the variant's ``(d, d)`` matrix,
+        #: :func:`rhddp.swimmer.dynamics.rlpy_extra_force`) is given: it rides in ``P``'s rows
+        #: after the first :data:`_N_PARAMS`. The second-order (adjoint) kernels take exact
+        #: swimmers only.
+        self.equations = "exact" if G is None else "rlpy"
+        if G is not None:
+            params = np.vstack((params, np.asarray(G, dtype=np.float64)))
         self.params = {np.float64: params.astype(np.float64), np.float32: params.astype(np.float32)}
         self.mu = {np.float64: mu.astype(np.float64), np.float32: mu.astype(np.float32)}
         self.total_mass = float(total_mass)
@@ -441,11 +474,15 @@ class Kernel:
         self.sub_dt = self.dt / self.substeps  # the compiled functions' ``dt``: one substep
 
     @classmethod
-    def of(cls, constants, dt: float, substeps: int = 1) -> Kernel:
+    def of(cls, constants, dt: float, substeps: int = 1, equations: str = "exact") -> Kernel:
         """The kernel of a swimmer's constants (:class:`rhddp.swimmer.constants.SwimmerConstants`:
-        its ``kernel_params``, ``mass_fraction`` and ``total_mass``), control period ``dt``."""
+        its ``kernel_params``, ``mass_fraction`` and ``total_mass``; its ``G`` for
+        ``equations="rlpy"``), control period ``dt``."""
+        if equations not in ("exact", "rlpy"):
+            raise ValueError(f"equations must be 'exact' or 'rlpy', got {equations!r}")
+        G = constants.G.detach().to("cpu").double().numpy() if equations == "rlpy" else None
         return cls(constants.kernel_params, constants.mass_fraction, constants.total_mass, dt,
-                   substeps)
+                   substeps, G)
 
     def _bounds(self, batch: int) -> np.ndarray:
         threads = _threads() if batch >= _PARALLEL_MIN_BATCH else 1
@@ -590,6 +627,26 @@ _BLOCK = 128
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _rlpy_extra_block(x, P, S, L, d, i):
+    """:func:`_rlpy_extra_one` for link ``i`` of a block, added to its joint torques
+    ``S[4 d + i]``; ``S[19 d + i]``, ``S[20 d + i]`` (free until the back substitution) hold
+    the two sums."""
+    rc, rs = 19 * d + i, 20 * d + i
+    for b in range(L):
+        S[rc, b] = 0.0
+        S[rs, b] = 0.0
+    for k in range(d):
+        g = P[_N_PARAMS + i, k]
+        for b in range(L):
+            wk = x[4 + d + k, b]
+            S[rc, b] += g * (S[k, b] * wk)
+            S[rs, b] += g * (S[d + k, b] * wk)
+    r4 = 4 * d + i
+    for b in range(L):
+        S[r4, b] += x[4 + d + i, b] * (S[d + i, b] * S[rc, b] - S[i, b] * S[rs, b])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _f_block(x, u, P, mu, total_mass, out, S, L):
     """xdot for the first ``L`` columns of ``x (n, _BLOCK)``, ``u (m, _BLOCK)`` into ``out``.
 
@@ -640,6 +697,8 @@ def _f_block(x, u, P, mu, total_mass, out, S, L):
         else:
             for b in range(L):
                 S[r4, b] = u[i, b] - u[i - 1, b]
+        if P.shape[0] > _N_PARAMS:
+            _rlpy_extra_block(x, P, S, L, d, i)
         inv_m, beta, h, half_l = P[1, i], P[2, i], P[3, i], P[4, i]
         kn, kt, rot = P[5, i], P[6, i], P[7, i]
         for b in range(L):  # drag forces (few store streams per loop: LLVM vectorizes it)

@@ -471,6 +471,12 @@ def step_vjp(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *, internal:
     return Zb, Ub
 
 
+def _check_exact(kernel) -> None:
+    if getattr(kernel, "equations", "exact") != "exact":
+        raise ValueError(f"the compiled second-order terms are the exact equations'; this "
+                         f"kernel's equations are {kernel.equations!r} (use torch)")
+
+
 def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
                       internal: bool = False, blocked: bool = True
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -480,6 +486,7 @@ def step_second_order(kernel, X: np.ndarray, U: np.ndarray, Lam: np.ndarray, *,
     and its reverse pass (module docstring); the Jacobian is the forward pass's, free.
     ``blocked``: in SIMD blocks of samples (:mod:`rhddp.swimmer.kernel_adjoint_block`), else
     one column at a time (the per-sample reference, the same arithmetic)."""
+    _check_exact(kernel)
     X, U, Lam = (np.ascontiguousarray(a, dtype=np.float64) for a in (X, U, Lam))
     B, n = X.shape
     D = n + U.shape[1]
@@ -515,6 +522,7 @@ def second_order_sweep(kernel, X: np.ndarray, U: np.ndarray, r_tilde: np.ndarray
     steps ``X (B, N, n)``, ``U (B, N, m)``, the reward's ``r_tilde (B, N, size, size)``,
     ``Vt_N (B, 1+n, 1+n)``, ``mu (B,)`` -> ``(W, Vt_all, y0, info)``
     (:class:`rhddp.ddp.backward.FusedSweep`). One thread."""
+    _check_exact(kernel)
     from rhddp.swimmer.kernel_adjoint_block import _second_order_sweep
 
     c = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731

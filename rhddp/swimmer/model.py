@@ -40,7 +40,7 @@ BACKENDS = ("auto", "torch", "numba")
 
 #: ``"exact"``: the Euler–Lagrange equations of docs/design.md §2 (the default, the paper's);
 #: ``"rlpy"``: the RLPy/GRL ports' equations, with an extra generalized force (the class
-#: docstring), torch backend only.
+#: docstring), on both backends.
 EQUATIONS = ("exact", "rlpy")
 
 _DTYPES = (torch.float32, torch.float64)
@@ -99,8 +99,8 @@ class Swimmer(SwimmerGeometry):
             (``P_ik = B_ik l_k``). Nothing else changes (the centre of mass, drag, torques).
             These equations do not conserve energy (drag-free, zero torque, 3 links, 2 s: the
             kinetic energy changed by factors 0.54 to 2.42 over 32 random starts,
-            docs/design.md §2). They run on the torch backend only: with
-            ``"rlpy"``, ``backend="auto"`` uses torch and ``backend="numba"`` is refused.
+            docs/design.md §2). Both backends compute them; the compiled second-order
+            terms of full DDP (:mod:`rhddp.swimmer.hooks_second_order`) come from torch.
         dtype: ``torch.float64`` or ``torch.float32``; inputs must match it.
         backend: ``"auto"`` (default) steps plain CPU tensors with the compiled numba kernel
             and anything that needs autograd or torch.func (``requires_grad``, ``vmap``,
@@ -147,9 +147,6 @@ class Swimmer(SwimmerGeometry):
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if backend == "numba" and _Kernel is None:
             raise ValueError("backend='numba' needs the numba package, which is not installed")
-        if backend == "numba" and equations != "exact":
-            raise ValueError(f"equations={equations!r} runs on the torch backend only; "
-                             "use backend='auto' or 'torch'")
         self.backend = backend
         self.n_links = d = n_links
         self.state_dim = 4 + 2 * d
@@ -170,14 +167,14 @@ class Swimmer(SwimmerGeometry):
         self.inertia = k.inertia
         self.total_mass = k.total_mass
         self._kernel = None
-        if _Kernel is not None and backend != "torch" and equations == "exact":
-            self._kernel = _Kernel.of(k, self.dt, self.substeps)
+        if _Kernel is not None and backend != "torch":
+            self._kernel = _Kernel.of(k, self.dt, self.substeps, equations)
 
     @property
     def kernel(self):
         """The compiled numba kernel (:class:`rhddp.swimmer.kernel.Kernel`) bound to this
-        swimmer's constants, or None (the torch backend, ``equations="rlpy"``, numba
-        missing). Whether it may take given tensors: :meth:`uses_kernel`."""
+        swimmer's constants and equations, or None (the torch backend, numba missing).
+        Whether it may take given tensors: :meth:`uses_kernel`."""
         return self._kernel
 
     def __repr__(self) -> str:

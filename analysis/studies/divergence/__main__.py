@@ -24,8 +24,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                     help="processes side by side (the joblib launcher; 1: one process)")
     ap.add_argument("--rlpy", action="store_true",
-                    help="the RLPy/GRL variant's sweeps instead (its equations run on the "
-                         "torch backend: slow)")
+                    help="the RLPy/GRL variant's sweeps instead")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s] %(message)s",
                         datefmt="%H:%M:%S")
