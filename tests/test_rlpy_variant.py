@@ -167,7 +167,7 @@ def test_the_compiled_variant_is_the_torch_variant(n_links, substeps):
     x, u = _rlpy_states(sw, 12, seed=7)
     got = sw.step_jacobians(x, u)
     want = ref.step_jacobians(x, u)
-    for a, b in zip(got, want):
+    for a, b in zip(got, want, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
 
 
@@ -183,7 +183,8 @@ def test_the_variant_second_order_terms_come_from_torch():
     ref = SwimmerTask(Swimmer(3, equations="rlpy", backend="torch"), target=target)
     x, u = _rlpy_states(sw, 4, seed=3)
     lam = torch.randn(4, sw.state_dim, generator=torch.Generator().manual_seed(1), dtype=F64)
-    for a, b in zip(task.step_second_order(x, u, lam), ref.step_second_order(x, u, lam)):
+    for a, b in zip(task.step_second_order(x, u, lam), ref.step_second_order(x, u, lam),
+                    strict=True):
         torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
     with pytest.raises(ValueError, match="rlpy"):
         kernel_adjoint.step_second_order(sw.kernel, x.numpy(), u.numpy(), lam.numpy())
