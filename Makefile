@@ -46,7 +46,7 @@ clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Every figure of docs/results.md from the pipeline's data (finished runs are reused):
-# ~1 h 45 min on 2 cores the first time (most of it the divergence study and its RLPy/GRL
+# ~1 h 25 min on 2 cores the first time (most of it the divergence study and its RLPy/GRL
 # variant, resumable); finished runs are reused and complete multiruns not restarted (a
 # second call: under a minute); `$(BIN)/python -m analysis.all --quick`: a few minutes.
 .PHONY: figures

@@ -112,7 +112,8 @@ def main() -> None:
         lines.append(f"| {size} | {new['points']:,} | "
                      + " | ".join(f"{g['seconds']:.2f}" for g in got.values())
                      + f" | {base['seconds'] / new['seconds']:.1f}x | {'yes' if same else 'NO'} |")
-        print(lines[-1], f"({time.perf_counter() - tic:.0f} s)", flush=True)
+        print(lines[-1], f"({time.perf_counter() - tic:.0f} s)",
+              "" if same else f"digests {base['digest']} {new['digest']}", flush=True)
     report([lines], args.threads, args.out)
 
 
