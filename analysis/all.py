@@ -1,7 +1,7 @@
 """Regenerate every figure: run the experiments they need (reusing finished runs), then
 every figure script, then ``docs/results.md``.
 
-    python -m analysis.all            # the default profile: ~1 h 45 min on 2 cores
+    python -m analysis.all            # the default profile: ~1 h 25 min on 2 cores
     python -m analysis.all --quick    # a few minutes: fewer, shorter runs
     python -m analysis.all --profile full   # the presets at full size (hours)
     python -m analysis.all --no-run --only fig1b   # redraw one figure from the last runs
