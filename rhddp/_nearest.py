@@ -19,41 +19,48 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, nogil=True, fastmath=False, inline="always")
+def _plain_pass(qi, zt, scale, period, acc):  # pragma: no cover - compiled
+    """Query ``qi``'s squared distance to every point into ``acc (P,)``: one pass per column
+    over all points (``zt (n, P)``, a point's column contiguous, so the loop over points
+    vectorizes); returns the first minimum's index."""
+    n, P = zt.shape
+    acc[:] = 0.0
+    for c in range(n):
+        qc = qi[c]
+        s2 = scale[c] * scale[c]
+        p = period[c]
+        row = zt[c]
+        if p > 0.0:
+            half = 0.5 * p
+            inv = 1.0 / p
+            for j in range(P):
+                # rhddp.library.wrapped_difference's form, with 1/p for the division: the
+                # same squared difference to rounding (either side of ±p/2 squares alike)
+                r = half - (qc - row[j])
+                r = r - p * math.floor(r * inv)
+                w = half - r
+                w = w + p if w <= -half else w
+                acc[j] += s2 * (w * w)
+        else:
+            for j in range(P):
+                d = qc - row[j]
+                acc[j] += s2 * (d * d)
+    best = acc[0]
+    arg = 0
+    for j in range(1, P):
+        if acc[j] < best:  # strict: ties keep the lower index, as argmin does
+            best = acc[j]
+            arg = j
+    return arg
+
+
 @numba.njit(cache=True, nogil=True, fastmath=False)
 def _nearest_range(q, zt, scale, period, out, lo, hi):  # pragma: no cover - compiled
-    """Queries ``lo … hi − 1``: one pass per column over all points (``zt (n, P)``, a point's
-    column contiguous, so the loop over points vectorizes), then the first minimum."""
-    n, P = zt.shape
-    acc = np.empty(P, dtype=zt.dtype)
+    """Queries ``lo … hi − 1``: :func:`_plain_pass` each."""
+    acc = np.empty(zt.shape[1], dtype=zt.dtype)
     for i in range(lo, hi):
-        acc[:] = 0.0
-        for c in range(n):
-            qc = q[i, c]
-            s2 = scale[c] * scale[c]
-            p = period[c]
-            row = zt[c]
-            if p > 0.0:
-                half = 0.5 * p
-                inv = 1.0 / p
-                for j in range(P):
-                    # rhddp.library.wrapped_difference's form, with 1/p for the division: the
-                    # same squared difference to rounding (either side of ±p/2 squares alike)
-                    r = half - (qc - row[j])
-                    r = r - p * math.floor(r * inv)
-                    w = half - r
-                    w = w + p if w <= -half else w
-                    acc[j] += s2 * (w * w)
-            else:
-                for j in range(P):
-                    d = qc - row[j]
-                    acc[j] += s2 * (d * d)
-        best = acc[0]
-        arg = 0
-        for j in range(1, P):
-            if acc[j] < best:  # strict: ties keep the lower index, as argmin does
-                best = acc[j]
-                arg = j
-        out[i] = arg
+        out[i] = _plain_pass(q[i], zt, scale, period, acc)
 
 
 def nearest_wrapped(q: np.ndarray, zt: np.ndarray, scale: np.ndarray, period: np.ndarray,
@@ -183,33 +190,8 @@ def _tracked_range(q, zt, zw, scale, period, order, zmax, eps, last_q, last_idx,
                             T = math.sqrt(best) * (1.0 + rel) + ab
                             T2 = T * T
                 out[i] = arg
-        if plain:  # _nearest_range's pass, its sums kept as bounds
-            acc[:] = 0.0
-            for c in range(n):
-                qc = qi[c]
-                sc2 = scale[c] * scale[c]
-                p = period[c]
-                row = zt[c]
-                if p > 0.0:
-                    h = 0.5 * p
-                    iv = 1.0 / p
-                    for j in range(P):
-                        r = h - (qc - row[j])
-                        r = r - p * math.floor(r * iv)
-                        w = h - r
-                        w = w + p if w <= -h else w
-                        acc[j] += sc2 * (w * w)
-                else:
-                    for j in range(P):
-                        d = qc - row[j]
-                        acc[j] += sc2 * (d * d)
-            best = acc[0]
-            arg = 0
-            for j in range(1, P):
-                if acc[j] < best:
-                    best = acc[j]
-                    arg = j
-            out[i] = arg
+        if plain:  # the plain pass, its sums kept as bounds
+            out[i] = _plain_pass(qi, zt, scale, period, acc)
             for j in range(P):
                 B[j] = math.sqrt(acc[j]) * (1.0 - rel) - ab
             fresh[i] = 0 if finite else 1

@@ -45,6 +45,17 @@ def _data(P=300, Q=40, n_links=5, seed=0, dtype=F64):
     return q.to(dtype), (q + turns).to(dtype), z.to(dtype), scale.to(dtype), period.to(dtype)
 
 
+def _library(z, scale, period):
+    """A library of the points ``z`` (zero policies and value models)."""
+    P, nz = z.shape
+    return TrajectoryLibrary(z=z, u=torch.zeros(P, 4, dtype=F64),
+                             K=torch.zeros(P, 4, nz, dtype=F64),
+                             V0=torch.zeros(P, dtype=F64), Vz=torch.zeros_like(z),
+                             Vzz=torch.zeros(P, nz, nz, dtype=F64),
+                             trajectory=torch.zeros(P, dtype=torch.long), scale=scale,
+                             period=period)
+
+
 def test_the_compiled_search_is_the_exhaustive_one():
     q, q_turned, z, scale, period = _data()
     zt = np.ascontiguousarray(z.numpy().T)
@@ -76,13 +87,7 @@ def test_ties_keep_the_lower_index_and_a_non_finite_query_gives_zero():
 
 def test_the_library_uses_it_for_k_1_and_agrees_with_the_tree():
     q, _, z, scale, period = _data(P=500, Q=64, seed=2)
-    P = z.shape[0]
-    lib = TrajectoryLibrary(z=z, u=torch.zeros(P, 4, dtype=F64),
-                            K=torch.zeros(P, 4, z.shape[1], dtype=F64),
-                            V0=torch.zeros(P, dtype=F64), Vz=torch.zeros_like(z),
-                            Vzz=torch.zeros(P, z.shape[1], z.shape[1], dtype=F64),
-                            trajectory=torch.zeros(P, dtype=torch.long), scale=scale,
-                            period=period)
+    lib = _library(z, scale, period)
     brute = lib.nearest(q, "brute", metric="wrapped")
     assert brute.tolist() == _torch_nearest(q, z, scale, period).tolist()
     assert torch.equal(lib.nearest(q, "kdtree", metric="wrapped"), brute)
@@ -141,13 +146,7 @@ def test_the_library_search_follows_a_closed_loop_exactly():
     """The library's k = 1 search through its tracked bounds, call after call, against the
     plain Python ground truth (a few calls) and the torch search (all)."""
     q, _, z, scale, period = _data(P=300, Q=1, seed=5)
-    P = z.shape[0]
-    lib = TrajectoryLibrary(z=z, u=torch.zeros(P, 4, dtype=F64),
-                            K=torch.zeros(P, 4, z.shape[1], dtype=F64),
-                            V0=torch.zeros(P, dtype=F64), Vz=torch.zeros_like(z),
-                            Vzz=torch.zeros(P, z.shape[1], z.shape[1], dtype=F64),
-                            trajectory=torch.zeros(P, dtype=torch.long), scale=scale,
-                            period=period)
+    lib = _library(z, scale, period)
     for t, q in enumerate(_closed_loop_queries(z, period, steps=30, Q=16, seed=6)):
         q = q[torch.isfinite(q).all(-1)]
         got = lib.nearest(q, "brute", metric="folded")
