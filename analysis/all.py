@@ -102,7 +102,8 @@ PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver={"solver_convergence": ("measure.problems=4",)}),
     # ~1 h 25 min on 2 cores from scratch (2026-12-24, with tests running beside it): the
-    # divergence study 70 min, the RLPy/GRL variant's four sweeps ~8 min, the rest a few minutes; 240 receding steps for time to target.
+    # divergence study 70 min, the RLPy/GRL variant's four sweeps ~8 min, the rest a few
+    # minutes; 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),
