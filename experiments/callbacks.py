@@ -65,17 +65,19 @@ def job_config(master: DictConfig, job: list[str]) -> DictConfig | None:
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    cfg = task_part(master)
     applied = set(master.hydra.overrides.task)  # the master config has these already
-    for ov in OverridesParser.create().parse_overrides([o for o in job if o not in applied]):
+    ovs = OverridesParser.create().parse_overrides([o for o in job if o not in applied])
+    for ov in ovs:  # read in the master itself: none of these keys is under hydra
         if ov.key_or_group.startswith("hydra") or not ov.is_force_add() and (
                 ov.is_add() or ov.is_delete()) or ov.package is not None:
             return None
-        key = ov.key_or_group
-        node = OmegaConf.select(cfg, key, default=_MISSING, throw_on_missing=False)
+        node = OmegaConf.select(master, ov.key_or_group, default=_MISSING,
+                                throw_on_missing=False)
         if node is _MISSING or isinstance(node, DictConfig):
             return None
-        OmegaConf.update(cfg, key, ov.value(), merge=False)
+    cfg = task_part(master)  # a copy (the one per job): the job's values go into it
+    for ov in ovs:
+        OmegaConf.update(cfg, ov.key_or_group, ov.value(), merge=False)
     return cfg
 
 
@@ -90,7 +92,7 @@ def _by_group_choice(master: DictConfig, job: list[str], loader, bases: dict) ->
 
     parsed = OverridesParser.create().parse_overrides(job)
     groups = tuple(o for o, p in zip(job, parsed, strict=True)
-                   if OmegaConf.select(task_part(master), p.key_or_group, default=_MISSING,
+                   if OmegaConf.select(master, p.key_or_group, default=_MISSING,
                                        throw_on_missing=False) is _MISSING
                    or p.is_add() or p.is_delete() or p.package is not None
                    or p.key_or_group.startswith("hydra"))
@@ -130,6 +132,34 @@ def one_line(exc: BaseException) -> str:
             parts.append(first[0])
         e = e.__cause__
     return ": ".join(parts) or type(exc).__name__
+
+
+#: The jobs (override tuples) whose configs :meth:`PipelineCallback.on_multirun_start` has
+#: composed and validated in this process.
+_VALIDATED: set[tuple[str, ...]] = set()
+
+
+def _skip_hydra_recomposition() -> None:
+    """Let Hydra's basic sweeper skip its own check of the jobs the callback has validated.
+
+    Before launching, ``BasicSweeper.sweep`` composes every job once more
+    (``validate_batch_is_legal``: does each compose?), ~0.2 s a job in the launching process
+    while the workers wait: 2.5 min for the divergence study's 810 jobs. The callback has
+    composed and validated each of them already, so the check keeps only the jobs it has not
+    seen (none of a basic sweep's; any other job is still composed, as Hydra does)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    if getattr(BasicSweeper.validate_batch_is_legal, "_rhddp", False):
+        return
+    hydra_check = BasicSweeper.validate_batch_is_legal
+
+    def validate_batch_is_legal(self, batch):
+        rest = [job for job in batch if tuple(job) not in _VALIDATED]
+        if rest:
+            hydra_check(self, rest)
+
+    validate_batch_is_legal._rhddp = True
+    BasicSweeper.validate_batch_is_legal = validate_batch_is_legal
 
 
 class PipelineCallback(Callback):
@@ -190,6 +220,8 @@ class PipelineCallback(Callback):
                                      "no job was started, nothing was written") from None
             if None not in names:
                 self._jobs = [sweep_dir / n for n in dict.fromkeys(names)]
+            _VALIDATED.update(tuple(job) for job in jobs)
+            _skip_hydra_recomposition()
             log.info("validated the configs of %d jobs in %.1f s", len(jobs),
                      time.perf_counter() - tic)
         try:

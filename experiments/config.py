@@ -54,6 +54,7 @@ from experiments.schema import (  # noqa: F401  (the public schema machinery, re
     require_seed,
     schema_of,
     task_part,
+    task_view,
     to_library,
     to_schema,
 )
@@ -587,8 +588,7 @@ def config_hash(cfg: DictConfig, length: int = 8) -> str:
 
     The resolved config without ``hydra`` and :data:`NON_RESULT_KEYS`, as sorted JSON.
     """
-    c = task_part(cfg)
-    data = OmegaConf.to_container(c, resolve=True, enum_to_str=True)
+    data = OmegaConf.to_container(task_view(cfg), resolve=True, enum_to_str=True)
     for key in NON_RESULT_KEYS:
         data.pop(key, None)
     for key in OPTIONAL_KEYS:

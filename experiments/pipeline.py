@@ -309,7 +309,10 @@ def blow_ups(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary, ev: Eval
     """Which episodes of ``ev`` also cross bounds ``evaluate.blow_up_factor`` times larger
     (or become non-finite): ``(E,)`` bool and the reasons. Simulated only when some episode
     crossed the ordinary bounds (a blow-up crosses them first, or is non-finite, which they
-    report too)."""
+    report too), and then only those episodes: an episode that stayed within the ordinary
+    bounds runs the same under larger ones. The diverged episodes alone must run as they did
+    in the whole batch up to their divergence (checked, state for state); where they do not,
+    all ``E`` are simulated again, as before (docs/design.md §6, "Blow-ups")."""
     E = ev.sim.diverged.shape[0]
     if not bool(ev.sim.diverged.any()):
         return np.zeros(E, dtype=bool), [""] * E
@@ -318,11 +321,43 @@ def blow_ups(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary, ev: Eval
     bounds = dataclasses.replace(b, max_torque=b.max_torque * f,
                                  max_angular_velocity=b.max_angular_velocity * f,
                                  max_energy=b.max_energy * f)
-    big = _episodes(dataclasses.replace(spec, evaluate=dataclasses.replace(
-        spec.evaluate, bounds=bounds)), swimmer, lib)
-    reasons = big.sim.reasons()
-    div = _np(big.sim.diverged).astype(bool)
-    return div, [r if d else "" for r, d in zip(reasons, div, strict=True)]
+    big_spec = dataclasses.replace(spec, evaluate=dataclasses.replace(spec.evaluate,
+                                                                      bounds=bounds))
+    rows = torch.nonzero(ev.sim.diverged).flatten()
+    # padded to a multiple of _BLOW_UP_ROWS plants (copies of the first, dropped after):
+    # torch's vectorized loops take a tensor's last few elements one by one, which rounds
+    # them differently, so a batch of 3 would not run as those 3 ran among 256
+    n = -(-len(rows) // _BLOW_UP_ROWS) * _BLOW_UP_ROWS
+    sim = None
+    if n < E:
+        padded = torch.cat((rows, rows[:1].expand(n - len(rows))))
+        sim = _simulate(big_spec, swimmer, lib, padded)
+    if sim is None or not _same_until_divergence(ev.sim, sim, rows):
+        rows, sim = torch.arange(E), _simulate(big_spec, swimmer, lib)
+    div = np.zeros(E, dtype=bool)
+    reasons = [""] * E
+    crossed = _np(sim.diverged).astype(bool)
+    for i, r, d in zip(_np(rows).tolist(), sim.reasons(), crossed, strict=False):
+        div[i], reasons[i] = d, (r if d else "")
+    return div, reasons
+
+
+#: :func:`blow_ups` simulates the diverged episodes again in batches of a multiple of this
+#: many plants (a multiple of every CPU vector width torch uses, in doubles)
+_BLOW_UP_ROWS = 32
+
+
+def _same_until_divergence(full, part, rows: torch.Tensor) -> bool:
+    """Whether the plants ``rows`` of simulation ``full``, simulated alone in ``part``, took
+    the same states and actions up to the step where ``full`` stopped them."""
+    R, T = len(rows), full.actions.shape[1]
+    stop = full.diverged_step[rows]
+    steps = torch.arange(T)[None, :] < stop[:, None]  # (R, T): the steps they were alive
+    states = torch.cat((torch.ones_like(steps[:, :1]), steps), 1)  # the state before each
+    return bool(torch.equal(torch.where(steps[..., None], full.actions[rows], 0),
+                            torch.where(steps[..., None], part.actions[:R], 0))
+                and torch.equal(torch.where(states[..., None], full.states[rows], 0),
+                                torch.where(states[..., None], part.states[:R], 0)))
 
 
 def weighted(lib: TrajectoryLibrary, weight: float) -> TrajectoryLibrary:
@@ -337,20 +372,38 @@ def weighted(lib: TrajectoryLibrary, weight: float) -> TrajectoryLibrary:
                              metadata=dict(lib.metadata))
 
 
-def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
-    lib = weighted(lib, spec.evaluate.target_weight)
+def _episode_seeds(spec: RunConfig) -> tuple[int, int]:
+    """The episodes' start and jump seeds, from ``evaluate.seed``."""
+    return tuple(int(s.generate_state(1)[0])
+                 for s in np.random.SeedSequence(spec.evaluate.seed).spawn(2))
+
+
+def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary,
+              rows: torch.Tensor | None = None):
+    """The ``evaluate`` episodes in closed loop (only the episodes ``rows`` of them, or None
+    where the target schedule cannot pick rows)."""
     ev = spec.evaluate
-    start_seed, jump_seed = (int(s.generate_state(1)[0])
-                             for s in np.random.SeedSequence(ev.seed).spawn(2))
+    start_seed, jump_seed = _episode_seeds(spec)
     x0, first = episode_starts(spec, swimmer, start_seed)
-    controller = LibraryController(lib, to_library(ev.limits), metric=ev.metric, k=ev.k)
-    sim = simulate(swimmer, controller, x0,
-                   target_schedule(spec, swimmer, first, jump_seed), ev.steps,
-                   bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
-                   progress=spec.runtime.progress)
+    schedule = target_schedule(spec, swimmer, first, jump_seed)
+    if rows is not None:
+        if not hasattr(schedule, "rows"):
+            return None
+        x0, schedule = x0[rows], schedule.rows(rows)
+    controller = LibraryController(weighted(lib, ev.target_weight), to_library(ev.limits),
+                                   metric=ev.metric, k=ev.k)
+    return simulate(swimmer, controller, x0, schedule, ev.steps,
+                    bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
+                    progress=spec.runtime.progress)
+
+
+def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
+    ev = spec.evaluate
+    sim = _simulate(spec, swimmer, lib)
+    x0, first = episode_starts(spec, swimmer, _episode_seeds(spec)[0])
     start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
-    return Evaluation(sim=sim, value=library_value(lib, sim.internal, sim.index, ev.metric),
-                      start_distance=start)
+    value = library_value(weighted(lib, ev.target_weight), sim.internal, sim.index, ev.metric)
+    return Evaluation(sim=sim, value=value, start_distance=start)
 
 
 def evaluation_summary(spec: RunConfig, ev: Evaluation) -> dict[str, Any]:

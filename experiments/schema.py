@@ -166,12 +166,20 @@ def task_part(cfg: DictConfig) -> DictConfig:
     return c
 
 
+def task_view(cfg: DictConfig) -> DictConfig:
+    """``cfg`` without its ``hydra`` node, for reading only: ``cfg`` itself when it has none
+    (a job's task config: no copy, which costs milliseconds per job of a large sweep), else
+    :func:`task_part`."""
+    return cfg if "hydra" not in cfg else task_part(cfg)
+
+
 def to_schema(cfg: DictConfig, schema: type, schema_name: str, config_file: str) -> Any:
     """``cfg`` (without its ``hydra`` node) as an instance of ``schema`` with every range check
     run (``__post_init__``); an OmegaConf error or a config of another type is a ConfigError.
     schema_name / config_file: how the schema is registered and the yaml that lists it."""
+    task = task_view(cfg)
     try:
-        obj = OmegaConf.to_object(task_part(cfg))
+        obj = OmegaConf.to_object(task)
     except ConfigError:
         raise
     except Exception as exc:  # an OmegaConf error (missing value, bad interpolation, ...)
@@ -179,7 +187,7 @@ def to_schema(cfg: DictConfig, schema: type, schema_name: str, config_file: str)
     if not isinstance(obj, schema):
         raise ConfigError(f"the config is not a {schema.__name__} (got {type(obj).__name__}); "
                           f"does {config_file} list {schema_name} first in its defaults?")
-    reject_unknown_keys(task_part(cfg), schema)
+    reject_unknown_keys(task, schema)
     return obj
 
 

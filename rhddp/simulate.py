@@ -18,6 +18,7 @@ from :mod:`rhddp.system`, the swimmer's bounds are :class:`rhddp.swimmer.Diverge
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -38,6 +39,11 @@ class TargetSchedule(Protocol):
         ...
 
 
+def _rows_of(a: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``a[index]`` for a per-plant ``(B, k)`` tensor; a shared ``(k,)`` one as it is."""
+    return a[index] if a.ndim == 2 else a
+
+
 @dataclass
 class FixedTargets:
     """The same target for the whole episode: ``targets (B, k)`` or ``(k,)``."""
@@ -49,6 +55,10 @@ class FixedTargets:
 
     def change_steps(self) -> list[int]:
         return [0]
+
+    def rows(self, index: torch.Tensor) -> FixedTargets:
+        """The schedule of the plants ``index`` alone (the same targets as in the batch)."""
+        return FixedTargets(_rows_of(self.targets, index))
 
 
 @dataclass
@@ -96,6 +106,16 @@ class JumpingTargets:
     def change_steps(self) -> list[int]:
         return [0, *self.jump_steps]
 
+    def rows(self, index: torch.Tensor) -> JumpingTargets:
+        """The schedule of the plants ``index`` alone: their jumps are the ones they get in
+        the whole batch (the offsets drawn for it), not a new draw for ``len(index)``."""
+        out = copy.copy(self)
+        out.initial = _rows_of(self.initial, index)
+        out.batch = int(index.numel())
+        out._offsets = self._offsets[index]
+        out._current = None
+        return out
+
 
 @dataclass
 class MovingTargets:
@@ -113,6 +133,10 @@ class MovingTargets:
 
     def change_steps(self) -> list[int]:
         return [0]
+
+    def rows(self, index: torch.Tensor) -> MovingTargets:
+        """The schedule of the plants ``index`` alone."""
+        return MovingTargets(_rows_of(self.centre, index), self.radius, self.speed, self.dt)
 
 
 # ---------------------------------------------------------------------- simulation

@@ -116,6 +116,60 @@ def test_blow_ups_are_the_episodes_that_also_cross_bounds_1000_times_larger():
     assert off.blow_up is None and torch.equal(off.sim.reason, ev.sim.reason)
 
 
+@pytest.mark.parametrize("alike", [True, False])
+def test_only_the_diverged_episodes_run_again_and_blow_ups_stay_the_same(monkeypatch, alike):
+    """Blow-ups re-simulate the diverged episodes alone (padded to a multiple of
+    ``_BLOW_UP_ROWS``), and the answer is the all-episodes ground truth; where the diverged
+    episodes would not run alone as they ran in the batch (``alike=False``: the check made
+    to fail), all of them run again and the answer is the same."""
+    over = ["evaluate.bounds.max_torque=10", "evaluate.episodes=64", "runtime.store=null"]
+    # bounds 5 % larger: some of the episodes that crossed the ordinary ones cross those too
+    spec = validate(cfg(*over, "evaluate.blow_up_factor=1.05"))
+    sw = make_swimmer(spec.swimmer)
+    lib, _ = pl.build(spec, sw)
+    batches = []
+    simulate_rows = pl._simulate
+
+    def spy(spec, swimmer, lib, rows=None):
+        batches.append(64 if rows is None else len(rows))
+        return simulate_rows(spec, swimmer, lib, rows)
+
+    monkeypatch.setattr(pl, "_simulate", spy)
+    if not alike:
+        monkeypatch.setattr(pl, "_same_until_divergence", lambda *a: False)
+    ev = pl.evaluate(spec, sw, lib)
+    crossed = int(ev.sim.diverged.sum())
+    assert 0 < crossed < pl._BLOW_UP_ROWS  # the case it is for
+    assert batches == ([64, pl._BLOW_UP_ROWS] if alike else [64, pl._BLOW_UP_ROWS, 64])
+    b = DivergenceBounds()
+    big = _episode_result(spec, sw, lib, DivergenceBounds(
+        max_torque=10.5, max_angular_velocity=1.05 * b.max_angular_velocity,
+        max_energy=1.05 * b.max_energy))
+    assert ev.blow_up.tolist() == big.diverged.tolist()
+    assert 0 < int(big.diverged.sum()) < crossed
+    assert ev.blow_up_reason == [r if d else "" for r, d in
+                                 zip(big.reasons(), big.diverged.tolist(), strict=True)]
+
+
+def test_a_schedule_of_some_rows_is_those_rows_schedule():
+    """``rows(index)`` of each target schedule: the targets the plants ``index`` get in the
+    whole batch (the jumps drawn for the batch, not anew)."""
+    from rhddp.simulate import FixedTargets, JumpingTargets, MovingTargets
+
+    sw = make_swimmer(validate(cfg()).swimmer)
+    x = sw.straight_state(batch_shape=(7,)) + 0.1 * torch.randn(7, sw.state_dim,
+                                                                 dtype=torch.float64)
+    nose = sw.nose(x)
+    idx = torch.tensor([5, 1, 6])
+    first = nose + torch.arange(14, dtype=torch.float64).reshape(7, 2)
+    for sched in (FixedTargets(first), FixedTargets(torch.tensor([1.0, 2.0])),
+                  JumpingTargets(first, jump_steps=(2, 4), batch=7, seed=3),
+                  MovingTargets(first, radius=2.0)):
+        part = sched.rows(idx)
+        for t in range(6):
+            assert torch.equal(sched(t, x, nose)[idx], part(t, x[idx], nose[idx])), (sched, t)
+
+
 def test_substeps_change_the_episodes_plant_not_the_library():
     spec = validate(cfg("evaluate.substeps=3", "runtime.store=null"))
     sw = make_swimmer(spec.swimmer)
