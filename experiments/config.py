@@ -76,13 +76,25 @@ RECORD_CHOICES = ("first", "outcomes")
 #: The library controller's metrics, default first: :data:`rhddp.library.METRICS` (restated
 #: so that this module stays torch-free; tests/test_periodic.py checks that they agree).
 LIBRARY_METRICS = ("folded", "wrapped", "raw")
+#: How refinement picks its training episodes (``library.refine_pick``; those of
+#: :func:`rhddp.refine.refine_library`'s ``pick``)
+REFINE_PICKS = ("worst", "random")
 
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
 NON_RESULT_KEYS = ("name", "out_dir", "runtime")
 #: Optional sections, null unless a run sets them: left out of the config hash while null, so
 #: that adding one leaves every earlier run's hash (and directory) as it was.
-OPTIONAL_KEYS = ("measure", "variant")
+OPTIONAL_KEYS = ("measure", "variant", "online")
+#: Keys added after runs had been made, with the value those runs had: left out of the
+#: config hash while they have it, so that every earlier run keeps its hash (and directory).
+LATER_KEYS = {("library", "refine_pick"): "worst", ("evaluate", "fold_from"): 0.6,
+              ("evaluate", "fold"): "fold"}
+#: The folded metric's fold shapes and default fold start (``evaluate.fold``,
+#: ``evaluate.fold_from``): :data:`rhddp.library.FOLDS` and :data:`rhddp.library.FOLD_FROM`,
+#: restated so that this module stays torch-free (tests/test_study_checks.py checks them)
+FOLDS = ("fold", "clip")
+FOLD_FROM = 0.6
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -224,6 +236,9 @@ class LibraryConfig:
     of the last target change before it failed (:func:`rhddp.refine.refine_library`). 0 here;
     ``experiment=divergence_paper`` sets 0.5 (docs/results.md, divergence vs. library size).
     ``refine_metric``: the metric of the controller whose failures place the refined starts.
+    ``refine_pick``: ``worst`` (the default: the worst training episodes) or ``random``
+    (uniformly drawn ones, from ``SeedSequence([seed, round])``: the control that tells whether
+    looking at the failures matters, ``python -m analysis.studies.divergence.refine_check``).
 
     ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
     refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
@@ -245,11 +260,14 @@ class LibraryConfig:
     refine_metric: str = LIBRARY_METRICS[0]
     grow: list[int] = field(default_factory=list)
     base: str = "ahead"
+    refine_pick: str = "worst"
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
         require(self.refine_metric in LIBRARY_METRICS, "library.refine_metric",
                 f"must be one of {list(LIBRARY_METRICS)}", self.refine_metric)
+        require(self.refine_pick in REFINE_PICKS, "library.refine_pick",
+                f"must be one of {list(REFINE_PICKS)}", self.refine_pick)
         require(all(isinstance(g, int) and not isinstance(g, bool) and g >= 1
                     for g in self.grow), "library.grow", "must be a list of sizes >= 1",
                 self.grow)
@@ -343,7 +361,10 @@ class EvaluateConfig:
     library stays the one built with ``swimmer.substeps`` (is a divergence the integrator's or
     the controller's?). target_weight: the weight of the target offset (the first two internal
     coordinates) in the controller's metric, times the library's own scale (1: unchanged; the
-    study's check of "the target offset dominates the nearest neighbour").
+    study's check of "the target offset dominates the nearest neighbour"). fold_from, fold:
+    the ``folded`` metric's fold (:func:`rhddp.library.folded_difference`: the policy's
+    relative-angle difference kept up to ``fold_from`` of a half turn, then brought back to 0
+    at half a turn, ``fold``, or held there, ``clip``; the study's fold check).
     """
 
     episodes: int = 16
@@ -361,9 +382,14 @@ class EvaluateConfig:
     blow_up_factor: float | None = None
     substeps: int | None = None
     target_weight: float = 1.0
+    fold_from: float = FOLD_FROM
+    fold: str = FOLDS[0]
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")
+        require(isinstance(self.fold_from, (int, float)) and 0.0 < self.fold_from < 1.0,
+                "evaluate.fold_from", "must lie in (0, 1)", self.fold_from)
+        require(self.fold in FOLDS, "evaluate.fold", f"must be one of {list(FOLDS)}", self.fold)
         require_positive(self, "evaluate", "target_weight")
         require(self.record in RECORD_CHOICES, "evaluate.record",
                 f"must be one of {list(RECORD_CHOICES)}", self.record)
@@ -428,6 +454,35 @@ class VariantConfig:
                 f"must be one of {list(REWARD_FORMS)}", self.reward_form)
 
 
+#: The outputs an ``online`` run can write: it builds no library.
+ONLINE_OUTPUTS = ("episodes", "steps")
+
+
+@dataclass
+class OnlineConfig:
+    """``online``: the episodes controlled by online receding-horizon DDP
+    (:class:`rhddp.mpc.MPCController`: the ``receding`` group's settings, re-solved at every
+    step, the ``evaluate.limits`` applied) instead of a library; no library is built
+    (``experiment=divergence_online``; null in every other run). About 30 times slower than a
+    library's episodes, so a run can take a slice of them: episodes ``first`` to ``first +
+    count − 1`` of the ``evaluate.episodes`` drawn (``count`` null: to the last). They are the
+    same episodes, starts and jumps, as those of a library run with the same ``evaluate`` and
+    ``targets`` (the tables' ``episode`` column numbers them in the whole set), so chunks in
+    a sweep over ``online.first`` add up to the whole set and compare with a library's
+    episode by episode.
+    """
+
+    first: int = 0
+    count: int | None = None
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.first, int) and not isinstance(self.first, bool)
+                and self.first >= 0, "online.first", "must be an integer >= 0", self.first)
+        require(self.count is None or (isinstance(self.count, int)
+                                       and not isinstance(self.count, bool) and self.count >= 1),
+                "online.count", "must be null or an integer >= 1", self.count)
+
+
 @dataclass
 class MeasureConfig:
     """``measure``: what a solver run measures (``python -m experiments.solver_runs``,
@@ -485,6 +540,7 @@ class RunConfig:
     outputs: list[str] = field(default_factory=lambda: list(OUTPUTS))
     measure: MeasureConfig | None = None
     variant: VariantConfig | None = None
+    online: OnlineConfig | None = None
 
     def __post_init__(self) -> None:
         bad = [o for o in self.outputs if o not in OUTPUTS]
@@ -494,6 +550,14 @@ class RunConfig:
                 "name", "must be a non-empty name without '/'", self.name)
         require_seed(self, "seed")
         require(bool(self.out_dir), "out_dir", "must be a directory", self.out_dir)
+        if self.online is not None:
+            o, E = self.online, self.evaluate.episodes
+            require(o.first < E, "online.first", f"must be < evaluate.episodes={E}", o.first)
+            require(o.count is None or o.first + o.count <= E, "online.count",
+                    f"must be <= evaluate.episodes - online.first = {E - o.first}", o.count)
+            bad = [x for x in self.outputs if x not in ONLINE_OUTPUTS]
+            require(not bad, "outputs", f"must be among {list(ONLINE_OUTPUTS)} in an online "
+                    "run (it builds no library)", list(self.outputs))
         late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
         require(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
                 list(self.targets.jump_steps))
@@ -594,6 +658,9 @@ def config_hash(cfg: DictConfig, length: int = 8) -> str:
     for key in OPTIONAL_KEYS:
         if data.get(key, 0) is None:
             del data[key]
+    for (section, key), value in LATER_KEYS.items():
+        if isinstance(data.get(section), dict) and data[section].get(key, value) == value:
+            data[section].pop(key, None)
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:length]
 

@@ -185,6 +185,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
             make = None if metric is None else (lambda lb: LibraryController(lb, metric=metric))
             lib, runs, rounds = refine_library(swimmer, lib, counts, episodes, settings,
                                                controller=make, seed=L.seed,
+                                               pick=getattr(L, "refine_pick", "worst"),
                                                progress=progress, solve=solver)
             res = concat_results(res, runs)
             for r, rd in enumerate(rounds):
@@ -242,7 +243,8 @@ def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, gr
             lib = lib.merge(runs.to_library(meta))
         lib_keys = keys[:1 + rest] + keys[1 + n_rest:1 + n_rest + have]
         xr, tr, rd = _refine_step(swimmer, lib, lib_keys, ref - have, episodes, episodes_spec,
-                                  r, metric, solver.store)
+                                  r, metric, solver.store, pick=getattr(L, "refine_pick",
+                                                                        "worst"), seed=L.seed)
         new = solver(xr, tr, refined_seeds(L.seed, r, ref - have))
         keys = keys + solver.keys[len(keys):]
         runs = new if runs is None else concat_results(runs, new)
@@ -255,17 +257,25 @@ def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, gr
 
 
 def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: int, episodes,
-                 episodes_spec, r: int, metric: str, store):
+                 episodes_spec, r: int, metric: str, store, *, pick: str = "worst",
+                 seed: int = 0):
     """One growth step's refined starts: the library controller (``metric``) on
-    ``episodes(r)``, the ``count`` worst episodes' starts (:func:`rhddp.refine.failure_starts`);
-    read from ``store`` when an earlier job chose them for the same library and episodes.
-    Returns ``(x0 (count, n), targets (count, 2), (reached, diverged))``."""
+    ``episodes(r)``, the ``count`` worst episodes' starts (:func:`rhddp.refine.failure_starts`;
+    ``pick="random"``: uniformly drawn episodes, ``SeedSequence([seed, r])``, as
+    :func:`rhddp.refine.refine_library` draws them); read from ``store`` when an earlier job
+    chose them for the same library, episodes and pick. Returns ``(x0 (count, n),
+    targets (count, 2), (reached, diverged))``."""
+    if pick not in ("worst", "random"):
+        raise ValueError(f"pick must be 'worst' or 'random', got {pick!r}")
+
     def choose(_rows=None):
         x0, targets, steps = episodes(r)
         sim = simulate(swimmer, LibraryController(lib, metric=metric), x0, targets, steps)
         m = sim.metrics(0.3)
         reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-        xs, ts, eps, at = failure_starts(sim, count)
+        order = (None if pick == "worst" else np.random.default_rng(
+            np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
+        xs, ts, eps, at = failure_starts(sim, count, order=order)
         return [{"x0": xs.numpy(), "targets": ts.numpy(), "episodes": eps, "at": at,
                  "reached": np.array(reached.mean()),
                  "diverged": np.array(sim.diverged.double().mean().item())}]
@@ -277,6 +287,8 @@ def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: in
 
         spec = {"kind": "refine_step", "library": lib_keys, "episodes": episodes_spec,
                 "round": int(r), "count": int(count), "metric": metric, "reach_radius": 0.3}
+        if pick != "worst":  # the worst picks' keys as they were before pick existed
+            spec = {**spec, "pick": pick, "pick_seed": int(seed)}
         got = store.compute([key_of(spec)], choose, specs=[spec])[0]
     dt = swimmer.dtype
     return (torch.from_numpy(got["x0"]).to(dt), torch.from_numpy(got["targets"]).to(dt),

@@ -281,17 +281,19 @@ class Evaluation:
     start_distance: np.ndarray
     blow_up: np.ndarray | None = None
     blow_up_reason: list[str] | None = None
+    #: the episodes' numbers in the whole set drawn (:func:`episode_ids`; None: 0 … E − 1)
+    episode: np.ndarray | None = None
 
 
 def library_value(lib: TrajectoryLibrary, z: torch.Tensor, index: torch.Tensor,
-                  metric: str = DEFAULT_METRIC) -> np.ndarray:
+                  metric: str = DEFAULT_METRIC, **fold: Any) -> np.ndarray:
     """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` at ``z (E, T, nz)`` for the nearest points ``j``
     (:meth:`TrajectoryLibrary.predict_value`, ``dz`` measured in the controller's metric)."""
     ok = index >= 0
     j = index.clamp(min=0)
     z = z.to(lib.z.dtype)
     z = torch.where(torch.isfinite(z), z, lib.z[j])  # a non-finite entry counts as dz = 0
-    v = lib.predict_value(z, j, metric)
+    v = lib.predict_value(z, j, metric, **fold)
     return _np(torch.where(ok, v, torch.full_like(v, math.nan)))
 
 
@@ -312,7 +314,7 @@ def blow_ups(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary, ev: Eval
     report too), and then only those episodes: an episode that stayed within the ordinary
     bounds runs the same under larger ones. The diverged episodes alone must run as they did
     in the whole batch up to their divergence (checked, state for state); where they do not,
-    all ``E`` are simulated again, as before (docs/design.md §6, "Blow-ups")."""
+    all ``E`` are simulated again, as before (docs/design.md §5, "Blow-ups")."""
     E = ev.sim.diverged.shape[0]
     if not bool(ev.sim.diverged.any()):
         return np.zeros(E, dtype=bool), [""] * E
@@ -378,32 +380,64 @@ def _episode_seeds(spec: RunConfig) -> tuple[int, int]:
                  for s in np.random.SeedSequence(spec.evaluate.seed).spawn(2))
 
 
-def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary,
+def episode_ids(spec: RunConfig) -> np.ndarray:
+    """The episodes a run simulates, numbered in the ``evaluate.episodes`` drawn: all of them,
+    or an ``online`` run's slice (:class:`experiments.config.OnlineConfig`)."""
+    E = spec.evaluate.episodes
+    if spec.online is None:
+        return np.arange(E)
+    first = spec.online.first
+    stop = E if spec.online.count is None else first + spec.online.count
+    return np.arange(first, stop)
+
+
+def _controller(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None):
+    """The episodes' controller: the library's (``evaluate.metric``, ``k``, ``target_weight``,
+    ``limits``), or an ``online`` run's receding-horizon DDP (``MPCController``)."""
+    ev = spec.evaluate
+    if spec.online is not None:
+        from rhddp.mpc import MPCController
+
+        return MPCController(swimmer, receding_settings(spec), to_library(ev.limits))
+    return LibraryController(weighted(lib, ev.target_weight), to_library(ev.limits),
+                             metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold)
+
+
+def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None,
               rows: torch.Tensor | None = None):
-    """The ``evaluate`` episodes in closed loop (only the episodes ``rows`` of them, or None
-    where the target schedule cannot pick rows)."""
+    """The run's episodes (:func:`episode_ids`) in closed loop, or only the episodes ``rows``
+    of them (None where the target schedule cannot pick rows)."""
     ev = spec.evaluate
     start_seed, jump_seed = _episode_seeds(spec)
     x0, first = episode_starts(spec, swimmer, start_seed)
     schedule = target_schedule(spec, swimmer, first, jump_seed)
+    pick = torch.from_numpy(episode_ids(spec))
+    if len(pick) < ev.episodes:
+        rows = pick if rows is None else pick[rows]
     if rows is not None:
         if not hasattr(schedule, "rows"):
             return None
         x0, schedule = x0[rows], schedule.rows(rows)
-    controller = LibraryController(weighted(lib, ev.target_weight), to_library(ev.limits),
-                                   metric=ev.metric, k=ev.k)
-    return simulate(swimmer, controller, x0, schedule, ev.steps,
+    return simulate(swimmer, _controller(spec, swimmer, lib), x0, schedule, ev.steps,
                     bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
                     progress=spec.runtime.progress)
 
 
-def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary) -> Evaluation:
+def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None) -> Evaluation:
     ev = spec.evaluate
     sim = _simulate(spec, swimmer, lib)
+    if sim is None:
+        raise ValueError(f"the {spec.targets.kind.value} target schedule cannot run a slice "
+                         "of its episodes (online.first, online.count)")
+    ids = episode_ids(spec)
     x0, first = episode_starts(spec, swimmer, _episode_seeds(spec)[0])
-    start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
-    value = library_value(weighted(lib, ev.target_weight), sim.internal, sim.index, ev.metric)
-    return Evaluation(sim=sim, value=value, start_distance=start)
+    start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))[ids]
+    if lib is None:  # online: no value model
+        value = np.full(tuple(sim.rewards.shape), math.nan)
+    else:
+        value = library_value(weighted(lib, ev.target_weight), sim.internal, sim.index,
+                              ev.metric, fold_from=ev.fold_from, fold=ev.fold)
+    return Evaluation(sim=sim, value=value, start_distance=start, episode=ids)
 
 
 def evaluation_summary(spec: RunConfig, ev: Evaluation) -> dict[str, Any]:
@@ -429,12 +463,14 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
     sim = ev.sim
     E, T = sim.rewards.shape
     m = sim.metrics(spec.evaluate.reach_radius)
+    ids = np.arange(E) if ev.episode is None else ev.episode
+    size = 0 if lib is None else len(lib)
     cols = {
-        "episode": np.arange(E), "steps": np.full(E, T), "start_distance": ev.start_distance,
+        "episode": ids, "steps": np.full(E, T), "start_distance": ev.start_distance,
         **{k: _np(m[k]) for k in ("final_distance", "final_speed", "time_to_target",
                                   "total_reward", "diverged", "diverged_time")},
         "diverged_step": _np(sim.diverged_step), "reason": sim.reasons(),
-        "library_points": np.full(E, len(lib)),
+        "library_points": np.full(E, size),
         "blow_up": np.zeros(E, dtype=bool) if ev.blow_up is None else ev.blow_up,
         "blow_up_reason": [""] * E if ev.blow_up_reason is None else ev.blow_up_reason,
     }
@@ -448,10 +484,11 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
     alive = _np(sim.alive)
     nose, tgt = _np(sim.noses[:, :T]), _np(sim.targets)
     idx = _np(sim.index)
-    traj = np.where(idx >= 0, _np(lib.trajectory)[np.clip(idx, 0, None)], -1)
+    traj = (np.full_like(idx, -1) if lib is None else
+            np.where(idx >= 0, _np(lib.trajectory)[np.clip(idx, 0, None)], -1))
     flat = lambda a: a.reshape(E * T, *a.shape[2:])  # noqa: E731
     cols = {
-        "episode": np.repeat(np.arange(E), T), "step": np.tile(np.arange(T), E),
+        "episode": np.repeat(ids, T), "step": np.tile(np.arange(T), E),
         "time": np.tile(np.arange(T) * swimmer.dt, E), "alive": flat(alive),
         "reward": flat(np.where(alive, _np(sim.rewards), np.nan)), "value": flat(ev.value),
         "nn_index": flat(idx), "nn_trajectory": flat(traj),
@@ -513,7 +550,8 @@ def write_recording(ctx: RunContext, spec: RunConfig, swimmer: Swimmer, *,
                     reward=_np(sim.rewards[k]), value=ev.value[pick], nn_index=_np(sim.index[k]),
                     alive=_np(sim.alive[k]), dt=swimmer.dt,
                     reach_radius=spec.evaluate.reach_radius,
-                    trail_steps=spec.evaluate.trail_steps, episode_ids=pick,
+                    trail_steps=spec.evaluate.trail_steps,
+                    episode_ids=pick if ev.episode is None else ev.episode[pick].tolist(),
                     reasons=[sim.reasons()[i] for i in pick],
                 )
     return path

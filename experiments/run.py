@@ -49,6 +49,8 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext, evaluate: bool = True) 
     pl.set_threads(spec.runtime.threads)
     pl.save_config(cfg, ctx)
     swimmer = run_swimmer(spec)
+    if spec.online is not None:
+        return _online(spec, ctx, swimmer)
     lib, res = pl.build(spec, swimmer)
     config = pl.config_columns(spec, ctx, horizon=spec.receding.horizon,
                                library_size=spec.library.size,
@@ -65,6 +67,22 @@ def _work(cfg: DictConfig, spec, ctx: rundir.RunContext, evaluate: bool = True) 
         paths["recording"] = pl.write_recording(
             ctx, spec, plant, res=res if "receding" in spec.outputs else None, lib=lib, ev=ev)
     return {**pl.build_summary(lib, res, swimmer), **ev_summary,
+            "outputs": {k: str(p.relative_to(ctx.dir)) for k, p in paths.items()}}
+
+
+def _online(spec, ctx: rundir.RunContext, swimmer) -> dict[str, Any]:
+    """An ``online`` run: its episodes under online receding-horizon DDP, no library."""
+    from experiments import pipeline as pl
+
+    config = pl.config_columns(spec, ctx, horizon=spec.receding.horizon, library_size=0,
+                               q_model=spec.solver.q_model.value)
+    plant = pl.episode_plant(spec, swimmer)
+    ev = pl.evaluate(spec, plant, None)
+    paths = pl.write_evaluation(ctx, config, spec, plant, None, ev)
+    if spec.runtime.record:
+        paths["recording"] = pl.write_recording(ctx, spec, plant, ev=ev)
+    return {**pl.evaluation_summary(spec, ev), "controller": "online",
+            "first_episode": int(ev.episode[0]),
             "outputs": {k: str(p.relative_to(ctx.dir)) for k, p in paths.items()}}
 
 

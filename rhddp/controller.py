@@ -31,7 +31,7 @@ from typing import Protocol
 
 import torch
 
-from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary, check_metric
+from rhddp.library import DEFAULT_METRIC, FOLD_FROM, FOLDS, TrajectoryLibrary, check_metric
 from rhddp.settings import Limits
 from rhddp.system import Rates
 
@@ -83,23 +83,31 @@ class LibraryController:
             :mod:`rhddp.library`; the library's ``scale`` weights each.
         k: 1, the nearest point; ``k > 1``: the point of highest predicted value among the
             ``k`` nearest (:meth:`TrajectoryLibrary.nearest`).
+        fold_from, fold: the ``"folded"`` metric's fold (:func:`rhddp.library.folded_difference`;
+            defaults :data:`rhddp.library.FOLD_FROM` and ``"fold"``).
     """
 
     def __init__(
         self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto",
-        *, metric: str = DEFAULT_METRIC, k: int = 1,
+        *, metric: str = DEFAULT_METRIC, k: int = 1, fold_from: float = FOLD_FROM,
+        fold: str = "fold",
     ) -> None:
         check_metric(metric, k)
+        if not 0.0 < float(fold_from) < 1.0 or fold not in FOLDS:
+            raise ValueError(f"fold_from must lie in (0, 1) and fold be one of {FOLDS}, got "
+                             f"{fold_from!r}, {fold!r}")
         self.library = library
         self.limits = limits
         self.method = method
         self.metric = metric
         self.k = int(k)
+        self.fold_from, self.fold = float(fold_from), fold
 
     def __call__(self, z: torch.Tensor) -> Control:
         lib = self.library
         z = z.to(lib.z.dtype)
-        j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k)
-        dz = lib.difference(z, j, self.metric)
+        j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k,
+                        fold_from=self.fold_from, fold=self.fold)
+        dz = lib.difference(z, j, self.metric, fold_from=self.fold_from, fold=self.fold)
         u = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
         return Control(u=apply_limits(u, z, self.limits, lib.rates), index=j)

@@ -88,6 +88,11 @@ DEFAULT_METRIC = METRICS[0]
 #: Where the ``"folded"`` metric's ``dz`` starts to fold back, as a share of a half period
 #: (chosen by the divergence study, docs/results.md; :mod:`analysis.studies.divergence.fold_check`).
 FOLD_FROM = 0.6
+#: How the ``"folded"`` metric bends a periodic difference beyond ``fold_from`` of a half
+#: period (:func:`folded_difference`): ``"fold"`` (the default: back linearly to 0 at a half
+#: period, continuous) or ``"clip"`` (held at ``±fold_from`` of a half period: bounded, but
+#: still jumping at a half period; the divergence study's alternative, docs/studies/divergence.md).
+FOLDS = ("fold", "clip")
 
 
 def check_metric(metric: str, k: int = 1) -> None:
@@ -141,21 +146,26 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
 
 
 def folded_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | float,
-                      fold_from: float = FOLD_FROM):
+                      fold_from: float = FOLD_FROM, fold: str = "fold"):
     """:func:`wrapped_difference` with each periodic coordinate folded: ``w`` where
     ``|w| <= c``, else ``sign(w) · c · (h − |w|) / (h − c)``, with ``h`` half the period and
     ``c = fold_from · h`` (``0 < fold_from < 1``). Continuous and ``period``-periodic in
     ``a``, 0 at a half period, at most ``c`` in size; identical to the wrapped difference
-    within ``c`` of ``b``."""
+    within ``c`` of ``b``. ``fold="clip"`` (:data:`FOLDS`): ``sign(w) · c`` beyond ``c``
+    instead (bounded like the fold, but jumping by ``2c`` at a half period)."""
     if not 0.0 < fold_from < 1.0:
         raise ValueError(f"fold_from must lie in (0, 1), got {fold_from!r}")
+    if fold not in FOLDS:
+        raise ValueError(f"fold must be one of {FOLDS}, got {fold!r}")
     w = wrapped_difference(a, b, period)
     period = torch.as_tensor(period, dtype=w.dtype, device=w.device)
     h = period / 2
     c = fold_from * h
-    fold = (period > 0) & (w.abs() > c)
+    out = (period > 0) & (w.abs() > c)
+    if fold == "clip":
+        return torch.where(out, torch.sign(w) * c, w)
     back = torch.sign(w) * c * (h - w.abs()) / torch.where(period > 0, h - c, torch.ones_like(h))
-    return torch.where(fold, back, w)
+    return torch.where(out, back, w)
 
 
 @dataclass
@@ -305,28 +315,31 @@ class TrajectoryLibrary:
                     )
 
     # ------------------------------------------------------------------ queries
-    def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = DEFAULT_METRIC):
+    def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = DEFAULT_METRIC, *,
+                   fold_from: float = FOLD_FROM, fold: str = "fold"):
         """``z − z_j`` as the policy and the value model see it: ``z (..., nz)`` and
         indices ``j (...)`` -> ``(..., nz)``: wrapped (:func:`wrapped_difference`), plain
-        under ``metric="raw"``, folded (:func:`folded_difference`) under ``"folded"``."""
+        under ``metric="raw"``, folded (:func:`folded_difference` with ``fold_from`` and
+        ``fold``) under ``"folded"``."""
         check_metric(metric)
         zj = self.z[j]
         if metric == "raw":
             return z - zj
         if metric == "folded":
-            return folded_difference(z, zj, self.period)
+            return folded_difference(z, zj, self.period, fold_from, fold)
         return wrapped_difference(z, zj, self.period)
 
     def predict_value(self, z: torch.Tensor, j: torch.Tensor,
-                      metric: str = DEFAULT_METRIC):
+                      metric: str = DEFAULT_METRIC, *, fold_from: float = FOLD_FROM,
+                      fold: str = "fold"):
         """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` with ``dz`` = :meth:`difference`:
         ``z (..., nz)``, ``j (...)`` -> ``(...,)``."""
-        dz = self.difference(z, j, metric)
+        dz = self.difference(z, j, metric, fold_from=fold_from, fold=fold)
         quad = (dz[..., None, :] @ self.Vzz[j] @ dz[..., :, None])[..., 0, 0]
         return self.V0[j] + (self.Vz[j] * dz).sum(-1) + 0.5 * quad
 
     def nearest(self, zq: torch.Tensor, method: str = "auto", *, metric: str = DEFAULT_METRIC,
-                k: int = 1) -> torch.Tensor:
+                k: int = 1, fold_from: float = FOLD_FROM, fold: str = "fold") -> torch.Tensor:
         """Indices of the nearest stored points: ``zq (..., nz)`` -> ``(...,)`` long.
 
         method: ``"brute"`` (batched distances), ``"kdtree"`` (scipy's cKDTree with
@@ -335,7 +348,8 @@ class TrajectoryLibrary:
         metric: ``"wrapped"``, ``"raw"`` or ``"folded"`` (module docstring; ``"folded"``
             searches as ``"wrapped"`` does), weighted by ``scale``.
         k: 1, the nearest point; ``k > 1``: among the ``k`` nearest (fewer if the library
-        is smaller), the point whose value model (:meth:`predict_value`) is highest at ``zq``.
+        is smaller), the point whose value model (:meth:`predict_value`, ``fold_from`` and
+        ``fold`` its ``"folded"`` metric's) is highest at ``zq``.
         Both methods are exact; ties resolve to the lower index in ``brute``.
         """
         check_metric(metric, k)
@@ -360,7 +374,8 @@ class TrajectoryLibrary:
         else:
             raise ValueError(f"method must be 'auto', 'brute' or 'kdtree', got {method!r}")
         if k > 1:  # (Q, k) candidates, nearest first: keep the highest predicted value
-            best = self.predict_value(q[:, None, :], idx, metric).argmax(-1)
+            best = self.predict_value(q[:, None, :], idx, metric, fold_from=fold_from,
+                                      fold=fold).argmax(-1)
             idx = idx.gather(1, best[:, None])[:, 0]
         return idx.reshape(batch)
 

@@ -138,6 +138,38 @@ def test_a_script_runs_on_its_own(tiny):
     assert json.loads((figs / "numbers.json").read_text())["fig1a"]["horizon"] == 40
 
 
+def test_online_ceiling_compares_online_and_library_on_the_same_episodes(tiny):
+    """The online diagnostic (analysis.studies.divergence.online_ceiling) on the tiny study:
+    an online pipeline run on episodes 2-4 of the tiny study's episodes, and the libraries'
+    reach on those same episodes, against the study's episodes table read directly."""
+    import numpy as np
+
+    from analysis.jobs import run_job
+    from analysis.studies.divergence import online_ceiling
+    from analysis.studies.divergence.sweep import sweep_dir
+    from experiments.readers import finished_runs, read_runs
+
+    out = tiny[0]
+    common = analysis_all.PROFILES["tiny"].divergence["common"]
+    run = run_job("run", [*online_ceiling.online_overrides(3, 2, 3, out), *common,
+                          "runtime.record=false"])
+    study = sweep_dir(out, "-tiny")
+    got = online_ceiling.compare([run], [study], 3)
+    assert (got["first_episode"], got["episodes"]) == (2, 3)
+    on = read_runs([run], "episodes")
+    assert on.episode.tolist() == [2, 3, 4]
+    assert got["online"]["reached"] == round(float(np.isfinite(on.time_to_target).mean()), 4)
+    ep = read_runs(finished_runs([study]), "episodes")
+    ep = ep[(ep.metric == "folded") & ep.torque_limit.isna() & ep.angular_velocity_limit.isna()
+            & (ep.substeps == 1) & (ep.target_weight == 1.0) & ep.episode.isin([2, 3, 4])
+            & (ep.n_links == 3)].drop_duplicates(["config_hash", "episode"])
+    assert set(got["library"]) == {str(s) for s in ep.library_size.unique()}
+    for size, g in ep.groupby("library_size"):
+        row = got["library"][str(size)]
+        assert row["episodes"] == len(g)
+        assert row["reached"] == round(float(np.isfinite(g.time_to_target).mean()), 4)
+
+
 @pytest.mark.parametrize("name", FIGURES)
 def test_scripts_are_percent_notebooks(name):
     jupytext = pytest.importorskip("jupytext")

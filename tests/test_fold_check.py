@@ -1,6 +1,7 @@
-"""analysis.studies.divergence.fold_check's policy variants (the diagnostic behind the folded
-metric's default): each variant's ``dz`` against hand-worked values, and bad variants named in
-the error."""
+"""The fold check's policy variants (analysis.studies.divergence.fold_check, the diagnostic
+behind the folded metric's default; ``evaluate.fold_from``, ``evaluate.fold``): each
+variant's ``dz`` against hand-worked values, the controller applying it, bad values named, and
+the study page's table against the check's files."""
 
 from __future__ import annotations
 
@@ -11,23 +12,16 @@ import pytest
 import torch
 from test_periodic import coiled_library
 
-from analysis.studies.divergence.fold_check import parse_variant, variant_library
-from rhddp.library import folded_difference, wrapped_difference
+from rhddp.controller import LibraryController
+from rhddp.library import FOLDS, folded_difference, wrapped_difference
 from rhddp.swimmer.coordinates import internal_slices
 
 F64 = torch.float64
 
 
-def test_parse_variant_accepts_the_three_kinds_and_names_a_bad_one():
-    assert parse_variant("wrapped") == ("wrapped", None)
-    assert parse_variant("folded:0.6") == ("folded", 0.6)
-    assert parse_variant("clipped:0.25") == ("clipped", 0.25)
-    for bad in ("folded", "wrapped:0.5", "sine:0.5", "folded:x", "clipped:1.5", "folded:0"):
-        with pytest.raises(ValueError, match=re.escape(repr(bad))):
-            parse_variant(bad)
-
-
-def test_variant_libraries_change_only_the_angle_part_of_dz():
+def test_the_fold_and_the_clip_change_only_the_angle_part_of_dz():
+    """The fold check's policy variants (``evaluate.fold_from``, ``evaluate.fold``) as the
+    library computes them, against hand-worked values; the search is the same."""
     d = 4
     lib = coiled_library(d, trajectories=3, points=20)
     rel = internal_slices(d)["REL_ANG"]
@@ -37,22 +31,42 @@ def test_variant_libraries_change_only_the_angle_part_of_dz():
     z[:, rel] += offsets
     z[:, 0] += 5.0  # a non-periodic coordinate far off: untouched by every variant
     w = wrapped_difference(z, lib.z[j], lib.period)
-    assert variant_library(lib, "wrapped", None) is lib
-    fo = variant_library(lib, "folded", 0.5).difference(z, j)
+    fo = lib.difference(z, j, "folded", fold_from=0.5)
     torch.testing.assert_close(fo, folded_difference(z, lib.z[j], lib.period, 0.5))
     # by hand: 0.3 stays, 2.0 -> (π/2)(π - 2)/(π/2), -2.9 -> -(π - 2.9)
     torch.testing.assert_close(fo[0, rel], torch.tensor([0.3, math.pi - 2.0, -(math.pi - 2.9)],
                                                         dtype=F64), rtol=0, atol=1e-12)
-    cl = variant_library(lib, "clipped", 0.5).difference(z, j)
+    cl = lib.difference(z, j, "folded", fold_from=0.5, fold="clip")
     torch.testing.assert_close(cl[0, rel], torch.tensor([0.3, math.pi / 2, -math.pi / 2],
                                                         dtype=F64), rtol=0, atol=1e-12)
     for dz in (fo, cl):
         torch.testing.assert_close(dz[:, 0], w[:, 0], rtol=0, atol=0)
         assert torch.equal(dz[:, rel.stop:], w[:, rel.stop:])
-    # the search is the library's own
+    # the default is the fold from FOLD_FROM
+    assert torch.equal(lib.difference(z, j), folded_difference(z, lib.z[j], lib.period))
+    # the controller applies its fold to the policy; the search is the library's own
     q = z + 0.01
-    assert torch.equal(variant_library(lib, "clipped", 0.5).nearest(q, metric="wrapped"),
-                       lib.nearest(q, metric="wrapped"))
+    for fold in FOLDS:
+        c = LibraryController(lib, fold_from=0.5, fold=fold)
+        out = c(q)
+        assert torch.equal(out.index, lib.nearest(q, metric="wrapped"))
+        dz = lib.difference(q, out.index, "folded", fold_from=0.5, fold=fold)
+        policy = lib.u[out.index] + (lib.K[out.index] @ dz[..., None])[..., 0]
+        torch.testing.assert_close(out.u, policy)
+    for bad in ({"fold": "sine"}, {"fold_from": 1.0}, {"fold_from": 0.0}):
+        with pytest.raises(ValueError, match="fold"):
+            LibraryController(lib, **bad)
+    with pytest.raises(ValueError, match="fold must be one of"):
+        folded_difference(z, lib.z[j], lib.period, 0.5, "sine")
+
+
+def test_the_pipeline_names_and_the_librarys_agree():
+    from experiments import config as C
+    from rhddp.library import FOLD_FROM
+
+    assert C.FOLDS == FOLDS and C.FOLD_FROM == FOLD_FROM
+    assert C.LATER_KEYS[("evaluate", "fold_from")] == FOLD_FROM
+    assert C.LATER_KEYS[("evaluate", "fold")] == FOLDS[0]
 
 
 def test_the_study_page_quotes_the_fold_check_files():

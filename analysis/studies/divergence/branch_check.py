@@ -1,116 +1,77 @@
 """Branch trajectories against rest starts on the divergence study's episodes
 (docs/studies/divergence.md): does a library whose extras partly start on other trajectories,
-swimming, reach and diverge differently from one whose extras all start at rest?
+swimming, reach and diverge differently from one whose extras all start at rest? Both are
+pipeline runs.
 
-    python -m analysis.studies.divergence.branch_check --links 10 [--seeds 0 1 2]
-        [--out outputs/analysis/branch-check]
+    python -m analysis.studies.divergence.branch_check [--links 5 10] [--out outputs]
+        [--no-run] [--results docs/results]
 
-For each library seed: the study's three base trajectories (target 5 m ahead, aside, behind)
-and 20 rest-start extras (:func:`.libraries.pooled` with sizes 1 and 21, 150
-receding steps, kept in ``<out>/lib_d<links>_s<seed>.npz``; the 20 are drawn anew, not the
-study's first 20 of 40), and 10 branch trajectories, each started on one of the first 10
-extras drawn uniformly (one :func:`rhddp.swimmer.tasks.branch_tasks` call, steps >= 20, seed
-``SeedSequence([seed, 1])``; ``<out>/branch_d<links>_s<seed>.npz``). This is the rule before
-:func:`rhddp.swimmer.tasks.branch_starts`, which ``build_library`` uses now (branch ``j`` on the
-first ``j + 1`` rest starts); it was kept so that the numbers in docs/studies/divergence.md
-reproduce.
-Per base, two libraries of 21 trajectories: *rest* (base + the 20 rest extras) and *branch*
-(base + the first 10 rest extras + the 10 branches), each on the study's 256 surprise-jump
-episodes, without limits and under the 2 rad/s angular-velocity limit. Writes
-``<out>/d<links>_s<seed>.json`` per seed (a finished seed is reused) and prints the pooled and
-per-seed tables as JSON.
+For each link count, library seed and base (ahead, aside, behind), two libraries of 21
+trajectories, without refinement: *rest*, the base and 20 rest starts
+(``sweep=divergence_check_rest``, :mod:`.checks`), and *branch*, the base, 10 rest starts and
+10 branches started on the rest starts' trajectories while they swim, each with a new target
+(``sweep=divergence_check_branch``, ``library.branch_fraction=0.5``,
+:func:`rhddp.swimmer.tasks.branch_starts`), each on the study's 256 surprise-jump episodes
+without limits and under the 2 rad/s angular-velocity limit (the folded metric). The sweeps
+run first (finished runs reused; ``--no-run``: read what has finished). Writes
+``<results>/branch_check_d<links>.json`` per link count (pooled over seeds and bases, and per
+seed; the study page quotes them) and prints them.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import time
 from pathlib import Path
 
-BASES = ("ahead", "aside", "behind")
+KINDS = {"rest": "divergence_check_rest", "branch": "divergence_check_branch"}
 
 
-def _branch_library(sw, st, lib_all, seed: int, path: Path):
-    import numpy as np
-    import torch
-
-    from rhddp.library import TrajectoryLibrary
-    from rhddp.receding import receding_horizon
-    from rhddp.swimmer.coordinates import from_internal
-    from rhddp.swimmer.system import swimmer_metadata
-    from rhddp.swimmer.tasks import branch_tasks
-
-    if path.is_file():
-        return TrajectoryLibrary.load(path)
-    # the first 10 rest extras' plant states, placed at the origin (the kept models are in
-    # internal coordinates, so the pose does not matter): (10, steps, n)
-    z = torch.stack([lib_all.z[lib_all.trajectory == j] for j in range(3, 13)])
-    x, _ = from_internal(sw, z.to(sw.dtype))
-    branch_seed = int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
-    xb, tb = branch_tasks(sw, x, 10, seed=branch_seed, min_step=20)
-    lib = receding_horizon(sw, xb, tb, st).to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
-    lib.save(path)
-    return lib
+def _pct(table: dict) -> dict:
+    return {k: {**v, "diverged_pct": round(100 * v["diverged"] / v["episodes"], 1),
+                "reached_pct": round(100 * v["reached"] / v["episodes"], 1)}
+            for k, v in table.items()}
 
 
-def run_seed(d: int, seed: int, out: Path) -> dict:
-    import torch
+def table(out: Path, links: int) -> dict:
+    """Pooled and per-seed counts at ``links`` links from the finished runs in ``out``."""
+    from analysis.studies.divergence import checks
 
-    from analysis.studies.divergence.episodes import run_episodes
-    from analysis.studies.divergence.libraries import pooled
-    from analysis.studies.divergence.study import LIMITS, Study
-
-    path = out / f"d{d}_s{seed}.json"
-    if path.is_file():
-        return json.loads(path.read_text())
-    torch.set_num_threads(1)
-    tic = time.perf_counter()
-    sw, spec, st, lib_all, _ = pooled(dataclasses.replace(Study(), sizes=(1, 21), branches=False),
-                                   d, seed, out)
-    blib = _branch_library(sw, st, lib_all, seed, out / f"branch_d{d}_s{seed}.npz")
-    rows = []
-    for bi, base in enumerate(BASES):
-        libs = {"rest": lib_all.subset([bi, *range(3, 23)]),
-                "branch": lib_all.subset([bi, *range(3, 13)]).merge(blib)}
-        for kind, lib in libs.items():
-            for label, torque, angvel in LIMITS[:2]:
-                e = run_episodes(spec, sw, lib, (label, torque, angvel), "wrapped")
-                rows.append({"base": base, "library": kind, "limits": label,
-                             "episodes": int(e["reached"].size),
-                             "diverged": int(e["diverged"].sum()),
-                             "reached": int(e["reached"].sum())})
-    res = {"links": d, "seed": seed, "rows": rows, "wall_s": round(time.perf_counter() - tic)}
-    path.write_text(json.dumps(res, indent=1))
-    return res
+    pooled: dict[str, dict] = {}
+    per_seed: dict[str, dict] = {}
+    for kind, name in KINDS.items():
+        f = checks.rows(name, out)
+        f = f[(f.n_links == links) & (f.metric == "folded")]
+        if f.empty:
+            raise SystemExit(f"branch_check: no finished {name} runs of {links} links in {out}")
+        for limits, g in f.groupby("limits"):
+            pooled[f"{kind}, {limits}"] = checks.summary(g)
+            for seed, gs in g.groupby("seed"):
+                per_seed.setdefault(str(int(seed)), {})[f"{kind}, {limits}"] = checks.summary(gs)
+    seeds = sorted(int(s) for s in per_seed)
+    return {"links": links, "seeds": seeds, "metric": "folded", "pooled": _pct(pooled),
+            "per_seed": {s: _pct(t) for s, t in per_seed.items()}}
 
 
 def main(argv: list[str] | None = None) -> None:
+    from analysis.studies.divergence import checks
+
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.branch_check",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--links", type=int, default=10)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--out", type=Path, default=Path("outputs/analysis/branch-check"))
+    ap.add_argument("--links", type=int, nargs="+", default=[5, 10])
+    ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
+    ap.add_argument("--no-run", action="store_true", help="read the finished runs only")
+    ap.add_argument("--results", type=Path, default=Path("docs/results"),
+                    help="where branch_check_d<links>.json go")
     a = ap.parse_args(argv)
-    a.out.mkdir(parents=True, exist_ok=True)
-    pooled_rows: dict[str, dict[str, int]] = {}
-    per_seed: dict[str, dict[str, dict[str, int]]] = {}
-    for seed in a.seeds:
-        for r in run_seed(a.links, seed, a.out)["rows"]:
-            key = f"{r['library']}, {r['limits']}"
-            for acc in (pooled_rows.setdefault(key, {}),
-                        per_seed.setdefault(str(seed), {}).setdefault(key, {})):
-                for k in ("episodes", "diverged", "reached"):
-                    acc[k] = acc.get(k, 0) + r[k]
-
-    def pct(table):
-        return {k: {**v, "diverged_pct": round(100 * v["diverged"] / v["episodes"], 1),
-                    "reached_pct": round(100 * v["reached"] / v["episodes"], 1)}
-                for k, v in table.items()}
-
-    print(json.dumps({"links": a.links, "seeds": a.seeds, "pooled": pct(pooled_rows),
-                      "per_seed": {s: pct(t) for s, t in per_seed.items()}}, indent=1))
+    out = a.out.resolve()
+    if not a.no_run:
+        checks.run(list(KINDS.values()), out)
+    a.results.mkdir(parents=True, exist_ok=True)
+    for d in a.links:
+        data = table(out, d)
+        (a.results / f"branch_check_d{d}.json").write_text(json.dumps(data, indent=1) + "\n")
+        print(json.dumps(data["pooled"], indent=1))
 
 
 if __name__ == "__main__":

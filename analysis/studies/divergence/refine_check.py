@@ -1,25 +1,26 @@
 """Does refinement help because it looks at failures? A check of the divergence study's
 refined libraries (docs/studies/divergence.md; docs/design.md §5, "Refined
-trajectories") against two alternatives on the same episodes.
+trajectories") against two alternatives on the same episodes, all of them pipeline runs.
 
-    python -m analysis.studies.divergence.refine_check [--links 3 5 10] [--seeds 0 1 2]
-        [--bases ahead ...] [--cache DIR] [--out docs/results/refine_check.json]
+    python -m analysis.studies.divergence.refine_check [--links 5 10] [--out outputs]
+        [--no-run] [--results docs/results]
 
-For each link count, library seed and base trajectory, three 21-trajectory libraries control
-the study's episodes (``experiment=divergence_paper``: 256 episodes, 400 steps, two surprise
-jumps; no limits):
+For each link count and library seed, base ahead, three 21-trajectory libraries control the
+study's episodes (``experiment=divergence_study``: 256 episodes, 400 steps, two surprise
+jumps; no limits, the folded metric):
 
-- ``rest``: the base and 20 rest starts (the study's library before refinement);
-- ``refined``: the study's own (:data:`.study.MAIN`): the base, 11 rest
-  starts and 9 refined trajectories started at the worst training episodes;
-- ``random``: the same schedule, but the refined starts at uniformly drawn training episodes
-  (``pick="random"``): closed-loop states with the task's targets, chosen blind.
+- ``rest``: the base and 20 rest starts (``sweep=divergence_check_rest``, :mod:`.checks`);
+- ``refined``: the study's own (its runs of size 21): the base, 11 rest starts and 9
+  refined trajectories started at the worst training episodes;
+- ``random``: the same growth, but the refined starts at uniformly drawn training episodes
+  (``sweep=divergence_check_random``, ``library.refine_pick=random``): closed-loop states
+  with the task's targets, chosen blind.
 
 If what matters is only that the extras start in closed-loop states with the task's targets,
 ``random`` does as well as ``refined``; if looking at the failures matters, it does not.
-The libraries come from the study's cache (``--cache``, its output directory; built there if
-missing). Each configuration's result is kept in ``<cache>/refine-check/`` (an interrupted
-check resumes); the summary JSON goes to ``--out``.
+The check's sweeps run first (finished runs reused; ``--no-run``: read what has finished);
+the study must have run. Writes ``<results>/refine_check_d<links>.json`` per link count (the
+study page quotes them) and prints the summaries.
 """
 
 from __future__ import annotations
@@ -32,77 +33,59 @@ KINDS = ("rest", "refined", "random")
 SIZE = 21
 
 
-def one(links: int, seed: int, base: int, cache: Path) -> dict:
-    """The three libraries' reached / diverged fractions for one configuration."""
-    from analysis.studies.divergence.episodes import run_episodes
-    from analysis.studies.divergence.libraries import base_library, pooled
-    from analysis.studies.divergence.study import LIMITS, MAIN, extras
+def table(out: Path, links: int, size: int = SIZE) -> dict:
+    """The check's rows and summary at ``links`` links and ``size`` trajectories from the
+    finished runs in ``out``."""
+    from analysis.studies.divergence import checks
 
-    study = MAIN
-    pool = pooled(study, links, seed, cache)
-    sw, spec = pool[:2]
-    nb = len(study.bases)
-    out = {"links": links, "seed": seed, "base": study.bases[base]}
-    for kind in KINDS:
-        if kind == "rest":
-            lib_all, ids = pool[3], list(range(nb, nb + SIZE - 1))
-        else:
-            lib_all, _ = base_library(study, links, seed, base, cache, pool,
-                                      pick="worst" if kind == "refined" else "random")
-            ids = extras(study, SIZE)
-        ep = run_episodes(spec, sw, lib_all.subset([base, *ids]), LIMITS[0], "wrapped")
-        out[kind] = {"reached": float(ep["reached"].mean()),
-                     "diverged": float(ep["diverged"].mean())}
-    return out
+    frames = {"rest": checks.rows("divergence_check_rest", out),
+              "refined": checks.study_rows(out),
+              "random": checks.rows("divergence_check_random", out)}
+    keep = {k: f[(f.n_links == links) & (f.library_size == size) & (f.limits == "none")
+                 & (f.metric == "folded")] for k, f in frames.items()}
+    rows = []
+    for (seed, base), _ in keep["random"].groupby(["seed", "base"]):
+        row = {"links": links, "seed": int(seed), "base": str(base)}
+        for kind in KINDS:
+            g = keep[kind][(keep[kind].seed == seed) & (keep[kind].base == base)]
+            if g.empty:
+                raise SystemExit(f"refine_check: no {kind} runs for {links} links, seed {seed}, "
+                                 f"base {base} in {out}")
+            row[kind] = {"reached": float(g.reached.mean()), "diverged": float(g.diverged.mean())}
+        rows.append(row)
+    if not rows:
+        raise SystemExit(f"refine_check: no finished divergence_check_random runs of {links} "
+                         f"links in {out}")
+    s = {k: {m: sum(r[k][m] for r in rows) / len(rows) for m in ("reached", "diverged")}
+         for k in KINDS}
+    s["refined_beats_rest"] = sum(r["refined"]["reached"] > r["rest"]["reached"] for r in rows)
+    s["refined_beats_random"] = sum(r["refined"]["reached"] > r["random"]["reached"]
+                                    for r in rows)
+    s["configurations"] = len(rows)
+    episodes = int(len(keep["refined"]) // max(len(keep["refined"].groupby(["seed", "base"])), 1))
+    return {"size": size, "episodes_per_configuration": episodes, "metric": "folded",
+            "rows": rows, "summary": {str(links): s}}
 
 
 def main(argv: list[str] | None = None) -> None:
-    import torch
-
-    from experiments.rundir import write_text
+    from analysis.studies.divergence import checks
 
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.refine_check",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--links", type=int, nargs="+", default=[3, 5, 10])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--bases", nargs="+", default=["ahead", "aside", "behind"],
-                    help="which of the study's base trajectories")
-    ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/divergence-study"))
-    ap.add_argument("--out", type=Path, default=Path("docs/results/refine_check.json"))
+    ap.add_argument("--links", type=int, nargs="+", default=[5, 10])
+    ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
+    ap.add_argument("--no-run", action="store_true", help="read the finished runs only")
+    ap.add_argument("--results", type=Path, default=Path("docs/results"),
+                    help="where refine_check_d<links>.json go")
     a = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    from analysis.studies.divergence.study import MAIN
-
-    keep = a.cache / "refine-check"
-    keep.mkdir(parents=True, exist_ok=True)
-    rows = []
+    out = a.out.resolve()
+    if not a.no_run:
+        checks.run(["divergence_check_rest", "divergence_check_random"], out)
+    a.results.mkdir(parents=True, exist_ok=True)
     for d in a.links:
-        for seed in a.seeds:
-            for bi, name in enumerate(MAIN.bases):
-                if name not in a.bases:
-                    continue
-                path = keep / f"d{d}_s{seed}_{name}.json"
-                if not path.is_file():
-                    write_text(path, json.dumps(one(d, seed, bi, a.cache)))
-                rows.append(json.loads(path.read_text()))
-                r = rows[-1]
-                print(f"{d} links, seed {seed}, {name}: " + ", ".join(
-                    f"{k} {100 * r[k]['reached']:.1f}% / {100 * r[k]['diverged']:.1f}%"
-                    for k in KINDS), flush=True)
-    summary = {}
-    for d in a.links:
-        sub = [r for r in rows if r["links"] == d]
-        summary[str(d)] = {k: {m: sum(r[k][m] for r in sub) / len(sub)
-                               for m in ("reached", "diverged")} for k in KINDS}
-        summary[str(d)]["refined_beats_rest"] = sum(
-            r["refined"]["reached"] > r["rest"]["reached"] for r in sub)
-        summary[str(d)]["refined_beats_random"] = sum(
-            r["refined"]["reached"] > r["random"]["reached"] for r in sub)
-        summary[str(d)]["configurations"] = len(sub)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps({"size": SIZE, "episodes_per_configuration": MAIN.episodes,
-                                 "rows": rows, "summary": summary}, indent=1) + "\n")
-    print(json.dumps(summary, indent=1))
+        data = table(out, d)
+        (a.results / f"refine_check_d{d}.json").write_text(json.dumps(data, indent=1) + "\n")
+        print(json.dumps(data["summary"], indent=1))
 
 
 if __name__ == "__main__":

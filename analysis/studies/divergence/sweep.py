@@ -92,7 +92,7 @@ def _frame(df: pd.DataFrame) -> pd.DataFrame:
         "reached": np.isfinite(df.time_to_target.to_numpy()),
         "final_distance": df.final_distance.to_numpy(), "blow_up": df.blow_up.to_numpy(bool),
         "blow_up_reason": _codes(df.blow_up_reason), "substeps": df.substeps.to_numpy(),
-        "target_weight": df.target_weight.to_numpy(),
+        "target_weight": df.target_weight.to_numpy(), "config_hash": df.config_hash.to_numpy(),
     })
 
 
