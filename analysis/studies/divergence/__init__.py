@@ -15,9 +15,17 @@ The study, in modules by role:
   or ``--rlpy`` the RLPy/GRL variant's, ``experiment=divergence_rlpy``: pipeline runs too).
 
 The diagnostics, one module and command each (``python -m
-analysis.studies.divergence.<name>``), use the study's public functions above:
-:mod:`.branch_check`, :mod:`.fold_check`, :mod:`.jump_crossings`, :mod:`.limit_rules`,
-:mod:`.limited_library`, :mod:`.refine_check`, :mod:`.online_ceiling`.
+analysis.studies.divergence.<name>``):
+
+- pipeline runs, read through :mod:`experiments.readers`: :mod:`.online_ceiling` (online
+  receding-horizon DDP, ``experiment=divergence_online``), :mod:`.refine_check`,
+  :mod:`.branch_check` and :mod:`.fold_check` (the sweeps of :mod:`.checks`,
+  ``sweep=divergence_check_*``);
+- still on the study's older machinery above (:mod:`.study`, :mod:`.libraries`,
+  :mod:`.episodes`, :mod:`.cache`), each needing something the pipeline does not have:
+  :mod:`.jump_crossings` (per-step records of chosen episodes), :mod:`.limit_rules` (limit
+  rules that act before a joint is fast) and :mod:`.limited_library` (trajectories swum
+  under the limit).
 """
 
 import os

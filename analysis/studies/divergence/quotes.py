@@ -148,9 +148,27 @@ def branch(results: Path) -> dict[str, Any]:
     return out
 
 
+def online(results: Path) -> dict[str, Any]:
+    """``online_ceiling_d{3,5,10}.json`` (:mod:`.online_ceiling`): online receding-horizon
+    DDP's reach and divergence on the study's episodes, and the libraries' on the same ones
+    (21 and 41 trajectories, seeds and bases pooled), in %."""
+    out: dict[str, Any] = {}
+    for d in (3, 5, 10):
+        data = _load(results, f"online_ceiling_d{d}")
+        lib = data["library"]
+        out[f"d{d}"] = {"episodes": data["episodes"],
+                        "reached": _pct(data["online"]["reached"]),
+                        "diverged": _pct(data["online"]["diverged"]),
+                        "minutes": round(data["online"]["seconds"] / 60),
+                        **{f"reached_{k}": _pct(lib[k]["reached"]) for k in ("1", "21", "41")},
+                        **{f"diverged_{k}": _pct(lib[k]["diverged"]) for k in ("1", "21", "41")}}
+    return out
+
+
 def numbers(results: Path) -> dict[str, Any]:
     """Every quoted value, under ``files``: ``{"files": {"crossings": {...}, ...}}``."""
     results = Path(results)
     return {"files": {"crossings": crossings(results), "limited": limited(results),
                       "fold": fold(results), "limit_rules": limit_rules(results),
-                      "refine": refine(results), "branch": branch(results)}}
+                      "refine": refine(results), "branch": branch(results),
+                      "online": online(results)}}
