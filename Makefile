@@ -46,9 +46,10 @@ clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Every figure of docs/results.md from the pipeline's data (finished runs are reused):
-# ~1 h 25 min on 2 cores the first time (most of it the divergence study and its RLPy/GRL
-# variant, resumable); finished runs are reused and complete multiruns not restarted (a
-# second call: under a minute); `$(BIN)/python -m analysis.all --quick`: a few minutes.
+# ~40 min on 2 cores the first time (38.9 min measured: most of it the divergence study and its
+# RLPy/GRL variant, resumable; docs/pipeline.md "Time per part"); finished runs are reused and
+# complete multiruns not restarted (a second call: under a minute);
+# `$(BIN)/python -m analysis.all --quick`: a few minutes.
 .PHONY: figures
 figures: $(STAMP)
 	TQDM_DISABLE=1 $(BIN)/python -m analysis.all

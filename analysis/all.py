@@ -1,7 +1,7 @@
 """Regenerate every figure: run the experiments they need (reusing finished runs), then
 every figure script, then ``docs/results.md``.
 
-    python -m analysis.all            # the default profile: ~1 h 25 min on 2 cores
+    python -m analysis.all            # the default profile: ~40 min on 2 cores
     python -m analysis.all --quick    # a few minutes: fewer, shorter runs
     python -m analysis.all --profile full   # the presets at full size (hours)
     python -m analysis.all --no-run --only fig1b   # redraw one figure from the last runs
@@ -101,9 +101,9 @@ class Profile:
 PROFILES: dict[str, Profile] = {
     # The presets as they are: the brief's full grid (hours on 2 cores).
     "full": Profile(suffix="-full", solver={"solver_convergence": ("measure.problems=4",)}),
-    # ~1 h 25 min on 2 cores from scratch (2026-12-24, with tests running beside it): the
-    # divergence study 70 min, the RLPy/GRL variant's four sweeps ~8 min, the rest a few
-    # minutes; 240 receding steps for time to target.
+    # 38.9 min on 2 cores from scratch (2026-12-24; docs/pipeline.md, "Time per part"): the
+    # divergence study 32.8 min, the RLPy/GRL variant's eight sweeps 4.5 min, the rest under
+    # 2 min; 240 receding steps for time to target.
     "default": Profile(
         suffix="",
         links=("experiment=links", "receding.steps=240", "evaluate.steps=300"),

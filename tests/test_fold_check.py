@@ -77,11 +77,11 @@ def test_the_study_page_quotes_the_fold_check_files():
 
     repo = Path(__file__).resolve().parents[1]
     runs = {}
-    for name in ("fold_check_d10_s0.json", "fold_check_d10_s0_base.json"):
-        runs.update(json.loads((repo / "docs" / "results" / name).read_text())["variants"])
+    runs.update(json.loads((repo / "docs" / "results" / "fold_check_d10_s0.json").read_text())[
+        "variants"])
     rows = {"wrapped": "wrapped", "folded from 0.75π": "folded:0.75",
             "folded from 0.6π (the default)": "folded:0.6", "folded from 0.5π": "folded:0.5",
-            "clipped at ±0.5π": "clipped:0.5"}
+            "clipped at ±0.75π": "clipped:0.75", "clipped at ±0.5π": "clipped:0.5"}
     page = (repo / "docs" / "studies" / "divergence.md").read_text()
     seen = 0
     for line in page.splitlines():

@@ -113,7 +113,7 @@ def test_the_checks_tables_are_their_runs_episodes(tmp_path):
         assert (row[kind]["reached"], row[kind]["diverged"]) == _direct(runs[kind]), kind
     br = branch_check.table(tmp_path, 3)
     for key, run in (("rest, none", "rest"), ("branch, none", "branch"),
-                     ("rest, angular velocity 2 rad/s", "rest_av")):
+                     ("rest, angular velocity 2 rad/s", "rest_av"), ("refined, none", "refined")):
         reached, diverged = _direct(runs[run])
         assert br["pooled"][key]["reached"] == round(8 * reached), key
         assert br["pooled"][key]["diverged"] == round(8 * diverged), key

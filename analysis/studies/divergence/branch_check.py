@@ -12,7 +12,8 @@ trajectories, without refinement: *rest*, the base and 20 rest starts
 10 branches started on the rest starts' trajectories while they swim, each with a new target
 (``sweep=divergence_check_branch``, ``library.branch_fraction=0.5``,
 :func:`rhddp.swimmer.tasks.branch_starts`), each on the study's 256 surprise-jump episodes
-without limits and under the 2 rad/s angular-velocity limit (the folded metric). The sweeps
+without limits and under the 2 rad/s angular-velocity limit (the folded metric); beside them
+the study's own refined libraries of 21 (``refined``). The sweeps
 run first (finished runs reused; ``--no-run``: read what has finished). Writes
 ``<results>/branch_check_d<links>.json`` per link count (pooled over seeds and bases, and per
 seed; the study page quotes them) and prints them.
@@ -39,15 +40,26 @@ def table(out: Path, links: int) -> dict:
 
     pooled: dict[str, dict] = {}
     per_seed: dict[str, dict] = {}
+    sizes: set[int] = set()
     for kind, name in KINDS.items():
         f = checks.rows(name, out)
         f = f[(f.n_links == links) & (f.metric == "folded")]
         if f.empty:
             raise SystemExit(f"branch_check: no finished {name} runs of {links} links in {out}")
+        sizes |= {int(v) for v in f.library_size.unique()}
         for limits, g in f.groupby("limits"):
             pooled[f"{kind}, {limits}"] = checks.summary(g)
             for seed, gs in g.groupby("seed"):
                 per_seed.setdefault(str(int(seed)), {})[f"{kind}, {limits}"] = checks.summary(gs)
+    # the study's own refined libraries of the same size, seeds and bases, for comparison
+    f = checks.study_rows(out)
+    f = f[(f.n_links == links) & (f.metric == "folded") & f.library_size.isin(sizes)
+          & f.seed.isin([int(s) for s in per_seed]) & f.limits.isin(
+              {k.split(", ", 1)[1] for k in pooled})]
+    for limits, g in f.groupby("limits"):
+        pooled[f"refined, {limits}"] = checks.summary(g)
+        for seed, gs in g.groupby("seed"):
+            per_seed[str(int(seed))][f"refined, {limits}"] = checks.summary(gs)
     seeds = sorted(int(s) for s in per_seed)
     return {"links": links, "seeds": seeds, "metric": "folded", "pooled": _pct(pooled),
             "per_seed": {s: _pct(t) for s, t in per_seed.items()}}

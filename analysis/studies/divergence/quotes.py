@@ -82,9 +82,8 @@ def limited(results: Path) -> dict[str, Any]:
 
 
 #: The fold check's rows as the page's table lists them: (variant key, file).
-FOLD_ROWS = (("wrapped", "fold_check_d10_s0_base"), ("folded:0.75", "fold_check_d10_s0"),
-             ("folded:0.6", "fold_check_d10_s0_base"), ("folded:0.5", "fold_check_d10_s0"),
-             ("clipped:0.5", "fold_check_d10_s0"))
+FOLD_ROWS = tuple((v, "fold_check_d10_s0") for v in (
+    "wrapped", "folded:0.75", "folded:0.6", "folded:0.5", "clipped:0.75", "clipped:0.5"))
 
 
 def fold(results: Path) -> dict[str, Any]:
@@ -98,6 +97,7 @@ def fold(results: Path) -> dict[str, Any]:
         out[key.replace(":", "_").replace(".", "_")] = {
             "none": v["none"]["diverged"], "limit": v[data["limit"]]["diverged"],
             "reached_21": _pct(v["none"]["by_size"]["21"]["reached_fraction"]),
+            "reached_21_limit": _pct(v[data["limit"]]["by_size"]["21"]["reached_fraction"]),
             "episodes": v["none"]["episodes"]}
     return out
 
@@ -139,12 +139,14 @@ def refine(results: Path) -> dict[str, Any]:
 
 def branch(results: Path) -> dict[str, Any]:
     """``branch_check_d{5,10}.json`` (:mod:`.branch_check`): branch against rest-start
-    extras, pooled over the seeds, reached and diverged (%), no limits."""
+    extras and the study's refined libraries, pooled over the seeds, reached and diverged (%),
+    no limits."""
     out: dict[str, Any] = {}
     for d in (5, 10):
         p = _load(results, f"branch_check_d{d}")["pooled"]
         out[f"d{d}"] = {f"{kind}_{m}": p[f"{kind}, none"][f"{m}_pct"]
-                        for kind in ("branch", "rest") for m in ("reached", "diverged")}
+                        for kind in ("branch", "rest", "refined")
+                        for m in ("reached", "diverged")}
     return out
 
 
