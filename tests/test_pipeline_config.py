@@ -229,3 +229,28 @@ def test_job_config_falls_back_for_group_choices():
     fast = job_config(cfg, ["experiment=tiny", "swimmer.n_links=5"])
     full = compose("config", overrides=["experiment=tiny", "swimmer.n_links=5"])
     assert config_hash(fast) == config_hash(full)
+
+
+def test_hydra_composes_again_only_the_jobs_the_callback_has_not_validated(monkeypatch):
+    """Hydra's basic sweeper composes every job once more before launching
+    (``validate_batch_is_legal``); after the pipeline callback validated a sweep's jobs it
+    skips those (``experiments.callbacks._skip_hydra_recomposition``), and still composes any
+    other job."""
+    from types import SimpleNamespace
+
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    import experiments.callbacks as cb
+
+    monkeypatch.setattr(cb, "_VALIDATED", {("a=1",), ("a=2",)})
+    cb._skip_hydra_recomposition()
+    cb._skip_hydra_recomposition()  # installed once
+    composed = []
+    loader = SimpleNamespace(load_sweep_config=lambda master_config, sweep_overrides:
+                             composed.append(sweep_overrides))
+    fake = SimpleNamespace(hydra_context=SimpleNamespace(config_loader=loader), config=object())
+    BasicSweeper.validate_batch_is_legal(fake, [["a=1"], ["a=3"], ["a=2"], ["b=1"]])
+    assert composed == [["a=3"], ["b=1"]]
+    composed.clear()
+    BasicSweeper.validate_batch_is_legal(fake, [["a=1"], ["a=2"]])
+    assert composed == []
