@@ -62,6 +62,7 @@ ALLOWED = (
     "seed 0", "seed 1", "seed 2", "at 5)", "at most 2 sweeps", "(1-2", "1-2,", "1–2",
     "take 2 sweeps", "over 100 steps", "2 shared cores", "back to 0", "linearly to 0",
     "+ 1)", "(→ 1", "limit 0 of the 21-trajectory episodes", "at most 2 DDP sweeps",
+    "41 trajectories", "10 rest starts and 10 branches",
 )
 
 CODE = re.compile(r"`[^`]*`")

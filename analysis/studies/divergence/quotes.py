@@ -28,6 +28,11 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
+def _se(p: float, n: int) -> str:
+    """The standard error of a fraction ``p`` of ``n`` episodes, in points."""
+    return f"{100 * (p * (1 - p) / n) ** 0.5:.1f}"
+
+
 def crossings(results: Path) -> dict[str, Any]:
     """``angvel_crossings_*.json`` (:mod:`.jump_crossings`): 10 links, seeds 0-2, at 2 and
     5 rad/s (seed 2 also at 10), and 5 links seed 2."""
@@ -98,7 +103,11 @@ def fold(results: Path) -> dict[str, Any]:
             "none": v["none"]["diverged"], "limit": v[data["limit"]]["diverged"],
             "reached_21": _pct(v["none"]["by_size"]["21"]["reached_fraction"]),
             "reached_21_limit": _pct(v[data["limit"]]["by_size"]["21"]["reached_fraction"]),
+            "episodes_21": v["none"]["by_size"]["21"]["episodes"],
             "episodes": v["none"]["episodes"]}
+    # the standard error (points) of the default's reach with 21 trajectories
+    d = _load(results, "fold_check_d10_s0")["variants"]["folded:0.6"]["none"]["by_size"]["21"]
+    out["se_21"], out["episodes_21"] = _se(d["reached_fraction"], d["episodes"]), d["episodes"]
     return out
 
 
@@ -133,7 +142,8 @@ def refine(results: Path) -> dict[str, Any]:
                for k in ("rest", "refined", "random")},
             "episodes": data["episodes_per_configuration"],
             "beats_rest": s["refined_beats_rest"], "beats_random": s["refined_beats_random"],
-            "configurations": s["configurations"]}
+            "configurations": s["configurations"], "se": _se(
+                s["refined"]["reached"], data["episodes_per_configuration"])}
     return out
 
 
@@ -158,7 +168,7 @@ def online(results: Path) -> dict[str, Any]:
     for d in (3, 5, 10):
         data = _load(results, f"online_ceiling_d{d}")
         lib = data["library"]
-        out[f"d{d}"] = {"episodes": data["episodes"],
+        out[f"d{d}"] = {"links": data["links"], "episodes": data["episodes"],
                         "reached": _pct(data["online"]["reached"]),
                         "diverged": _pct(data["online"]["diverged"]),
                         "minutes": round(data["online"]["seconds"] / 60),
