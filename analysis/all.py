@@ -186,13 +186,12 @@ def variant_commands(p: Profile, out: Path, *, jobs: int = 2
     experiment=divergence_rlpy sweep=<sweep>`` with the entry's ``variant.*`` and the profile's
     overrides, named ``divergence_rlpy-<key><suffix>``, on the joblib launcher with ``jobs``
     processes (1: the basic launcher)."""
-    launcher = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else [])
     return [(key, sw, [sys.executable, "-m", "experiments.run", "-m",
                        "experiment=divergence_rlpy", f"sweep={sw}",
                        *p.variant.get("common", ()), *p.variant.get(sw, ()),
                        f"variant.equations={eq}", f"variant.reward_form={rw}",
                        f"name=divergence_rlpy-{key}{p.suffix}", f"out_dir={out}",
-                       "runtime.threads=1", *launcher])
+                       "runtime.threads=1", *study_sweep.launcher(jobs)])
             for key, eq, rw in VARIANTS for sw in VARIANT_SWEEPS]
 
 
@@ -201,7 +200,7 @@ def run_variant(p: Profile, out: Path) -> dict[str, float]:
     processes as there are cores (``RHDDP_STUDY_JOBS``); finished runs are reused. Each
     multirun's log goes to ``<out>/analysis/divergence_rlpy-<key>_<sweep><suffix>.log``.
     Returns the seconds each variant took."""
-    jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
+    jobs = study_sweep.jobs()
     times: dict[str, float] = {}
     for key, sw, cmd in variant_commands(p, out, jobs=jobs):
         logs = out / "analysis" / f"divergence_rlpy-{key}_{sw}{p.suffix}.log"
@@ -348,7 +347,7 @@ def run_study(p: Profile, out: Path) -> dict[str, float]:
     with the profile's overrides, one after the other, each on as many processes as there are
     cores (``RHDDP_STUDY_JOBS`` sets another number); finished runs are reused. Each sweep's
     log goes to ``<out>/analysis/<sweep><suffix>.log``. Returns the seconds each sweep took."""
-    jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
+    jobs = study_sweep.jobs()
     common = p.divergence.get("common", ())
     times = {}
     for sw, cmd in zip(study_sweep.SWEEPS, study_sweep.commands((), p.suffix, out, jobs=jobs),

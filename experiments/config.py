@@ -76,9 +76,15 @@ RECORD_CHOICES = ("first", "outcomes")
 #: The library controller's metrics, default first: :data:`rhddp.library.METRICS` (restated
 #: so that this module stays torch-free; tests/test_periodic.py checks that they agree).
 LIBRARY_METRICS = ("folded", "wrapped", "raw")
-#: How refinement picks its training episodes (``library.refine_pick``; those of
-#: :func:`rhddp.refine.refine_library`'s ``pick``)
+#: How refinement picks its training episodes (``library.refine_pick``): those of
+#: :data:`rhddp.refine.PICKS`, restated so that this module stays torch-free
+#: (tests/test_study_checks.py checks that they agree)
 REFINE_PICKS = ("worst", "random")
+#: The folded metric's fold shapes and default fold start (``evaluate.fold``,
+#: ``evaluate.fold_from``): :data:`rhddp.library.FOLDS` and :data:`rhddp.library.FOLD_FROM`,
+#: restated likewise (tests/test_fold_check.py checks them)
+FOLDS = ("fold", "clip")
+FOLD_FROM = 0.6
 
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
@@ -88,13 +94,8 @@ NON_RESULT_KEYS = ("name", "out_dir", "runtime")
 OPTIONAL_KEYS = ("measure", "variant", "online")
 #: Keys added after runs had been made, with the value those runs had: left out of the
 #: config hash while they have it, so that every earlier run keeps its hash (and directory).
-LATER_KEYS = {("library", "refine_pick"): "worst", ("evaluate", "fold_from"): 0.6,
-              ("evaluate", "fold"): "fold"}
-#: The folded metric's fold shapes and default fold start (``evaluate.fold``,
-#: ``evaluate.fold_from``): :data:`rhddp.library.FOLDS` and :data:`rhddp.library.FOLD_FROM`,
-#: restated so that this module stays torch-free (tests/test_study_checks.py checks them)
-FOLDS = ("fold", "clip")
-FOLD_FROM = 0.6
+LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_from"): FOLD_FROM,
+              ("evaluate", "fold"): FOLDS[0]}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -260,7 +261,7 @@ class LibraryConfig:
     refine_metric: str = LIBRARY_METRICS[0]
     grow: list[int] = field(default_factory=list)
     base: str = "ahead"
-    refine_pick: str = "worst"
+    refine_pick: str = REFINE_PICKS[0]
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)

@@ -39,7 +39,7 @@ from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
-from rhddp.refine import Episodes, failure_starts, refine_library, refined_seeds
+from rhddp.refine import PICKS, Episodes, failure_starts, pick_order, refine_library, refined_seeds
 from rhddp.settings import RecedingSettings
 from rhddp.simulate import simulate
 from rhddp.swimmer.system import swimmer_metadata
@@ -185,7 +185,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
             make = None if metric is None else (lambda lb: LibraryController(lb, metric=metric))
             lib, runs, rounds = refine_library(swimmer, lib, counts, episodes, settings,
                                                controller=make, seed=L.seed,
-                                               pick=getattr(L, "refine_pick", "worst"),
+                                               pick=getattr(L, "refine_pick", PICKS[0]),
                                                progress=progress, solve=solver)
             res = concat_results(res, runs)
             for r, rd in enumerate(rounds):
@@ -233,6 +233,7 @@ def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, gr
     meta = swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)
     pool_lib = first.to_library(meta)
     metric = getattr(L, "refine_metric", None) or DEFAULT_METRIC
+    pick = getattr(L, "refine_pick", PICKS[0])
     runs, rounds = None, 0
     for r, (size, rest, ref) in enumerate(steps):
         have = 0 if runs is None else runs.X.shape[0]
@@ -243,8 +244,7 @@ def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, gr
             lib = lib.merge(runs.to_library(meta))
         lib_keys = keys[:1 + rest] + keys[1 + n_rest:1 + n_rest + have]
         xr, tr, rd = _refine_step(swimmer, lib, lib_keys, ref - have, episodes, episodes_spec,
-                                  r, metric, solver.store, pick=getattr(L, "refine_pick",
-                                                                        "worst"), seed=L.seed)
+                                  r, metric, solver.store, pick=pick, seed=L.seed)
         new = solver(xr, tr, refined_seeds(L.seed, r, ref - have))
         keys = keys + solver.keys[len(keys):]
         runs = new if runs is None else concat_results(runs, new)
@@ -265,17 +265,15 @@ def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: in
     :func:`rhddp.refine.refine_library` draws them); read from ``store`` when an earlier job
     chose them for the same library, episodes and pick. Returns ``(x0 (count, n),
     targets (count, 2), (reached, diverged))``."""
-    if pick not in ("worst", "random"):
-        raise ValueError(f"pick must be 'worst' or 'random', got {pick!r}")
+    pick_order(pick, seed, r, 0)  # a bad pick fails before any work
 
     def choose(_rows=None):
         x0, targets, steps = episodes(r)
         sim = simulate(swimmer, LibraryController(lib, metric=metric), x0, targets, steps)
         m = sim.metrics(0.3)
         reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-        order = (None if pick == "worst" else np.random.default_rng(
-            np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
-        xs, ts, eps, at = failure_starts(sim, count, order=order)
+        xs, ts, eps, at = failure_starts(sim, count,
+                                         order=pick_order(pick, seed, r, x0.shape[0]))
         return [{"x0": xs.numpy(), "targets": ts.numpy(), "episodes": eps, "at": at,
                  "reached": np.array(reached.mean()),
                  "diverged": np.array(sim.diverged.double().mean().item())}]

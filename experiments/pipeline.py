@@ -330,12 +330,11 @@ def blow_ups(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary, ev: Eval
     # torch's vectorized loops take a tensor's last few elements one by one, which rounds
     # them differently, so a batch of 3 would not run as those 3 ran among 256
     n = -(-len(rows) // _BLOW_UP_ROWS) * _BLOW_UP_ROWS
-    sim = None
-    if n < E:
-        padded = torch.cat((rows, rows[:1].expand(n - len(rows))))
-        sim = _simulate(big_spec, swimmer, lib, padded)
+    drawn = (_draw(big_spec, swimmer, torch.cat((rows, rows[:1].expand(n - len(rows)))))
+             if n < E else None)
+    sim = None if drawn is None else _simulate(big_spec, swimmer, lib, drawn)
     if sim is None or not _same_until_divergence(ev.sim, sim, rows):
-        rows, sim = torch.arange(E), _simulate(big_spec, swimmer, lib)
+        rows, sim = torch.arange(E), _simulate(big_spec, swimmer, lib, _draw(big_spec, swimmer))
     div = np.zeros(E, dtype=bool)
     reasons = [""] * E
     crossed = _np(sim.diverged).astype(bool)
@@ -403,21 +402,27 @@ def _controller(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None
                              metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold)
 
 
-def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None,
-              rows: torch.Tensor | None = None):
-    """The run's episodes (:func:`episode_ids`) in closed loop, or only the episodes ``rows``
-    of them (None where the target schedule cannot pick rows)."""
-    ev = spec.evaluate
+def _draw(spec: RunConfig, swimmer: Swimmer, rows: torch.Tensor | None = None):
+    """The run's episodes (:func:`episode_ids`), or the episodes ``rows`` of them: their starts
+    ``(E, n)``, first targets ``(E, 2)`` and target schedule; None where the schedule cannot
+    pick rows."""
     start_seed, jump_seed = _episode_seeds(spec)
     x0, first = episode_starts(spec, swimmer, start_seed)
     schedule = target_schedule(spec, swimmer, first, jump_seed)
     pick = torch.from_numpy(episode_ids(spec))
-    if len(pick) < ev.episodes:
+    if len(pick) < spec.evaluate.episodes:
         rows = pick if rows is None else pick[rows]
-    if rows is not None:
-        if not hasattr(schedule, "rows"):
-            return None
-        x0, schedule = x0[rows], schedule.rows(rows)
+    if rows is None:
+        return x0, first, schedule
+    if not hasattr(schedule, "rows"):
+        return None
+    return x0[rows], first[rows], schedule.rows(rows)
+
+
+def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None, drawn):
+    """The episodes ``drawn`` (:func:`_draw`) in closed loop."""
+    ev = spec.evaluate
+    x0, _, schedule = drawn
     return simulate(swimmer, _controller(spec, swimmer, lib), x0, schedule, ev.steps,
                     bounds=to_library(ev.bounds), cx=spec.reward.cx, cu=spec.reward.cu,
                     progress=spec.runtime.progress)
@@ -425,19 +430,19 @@ def _simulate(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None,
 
 def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None) -> Evaluation:
     ev = spec.evaluate
-    sim = _simulate(spec, swimmer, lib)
-    if sim is None:
+    drawn = _draw(spec, swimmer)
+    if drawn is None:
         raise ValueError(f"the {spec.targets.kind.value} target schedule cannot run a slice "
                          "of its episodes (online.first, online.count)")
-    ids = episode_ids(spec)
-    x0, first = episode_starts(spec, swimmer, _episode_seeds(spec)[0])
-    start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))[ids]
+    sim = _simulate(spec, swimmer, lib, drawn)
+    x0, first, _ = drawn
+    start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))
     if lib is None:  # online: no value model
         value = np.full(tuple(sim.rewards.shape), math.nan)
     else:
         value = library_value(weighted(lib, ev.target_weight), sim.internal, sim.index,
                               ev.metric, fold_from=ev.fold_from, fold=ev.fold)
-    return Evaluation(sim=sim, value=value, start_distance=start, episode=ids)
+    return Evaluation(sim=sim, value=value, start_distance=start, episode=episode_ids(spec))
 
 
 def evaluation_summary(spec: RunConfig, ev: Evaluation) -> dict[str, Any]:

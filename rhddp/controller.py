@@ -31,7 +31,14 @@ from typing import Protocol
 
 import torch
 
-from rhddp.library import DEFAULT_METRIC, FOLD_FROM, FOLDS, TrajectoryLibrary, check_metric
+from rhddp.library import (
+    DEFAULT_METRIC,
+    FOLD_FROM,
+    FOLDS,
+    TrajectoryLibrary,
+    check_fold,
+    check_metric,
+)
 from rhddp.settings import Limits
 from rhddp.system import Rates
 
@@ -90,12 +97,10 @@ class LibraryController:
     def __init__(
         self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto",
         *, metric: str = DEFAULT_METRIC, k: int = 1, fold_from: float = FOLD_FROM,
-        fold: str = "fold",
+        fold: str = FOLDS[0],
     ) -> None:
         check_metric(metric, k)
-        if not 0.0 < float(fold_from) < 1.0 or fold not in FOLDS:
-            raise ValueError(f"fold_from must lie in (0, 1) and fold be one of {FOLDS}, got "
-                             f"{fold_from!r}, {fold!r}")
+        check_fold(fold_from, fold)
         self.library = library
         self.limits = limits
         self.method = method

@@ -145,27 +145,33 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
     return torch.where(periodic, w, d)
 
 
+def check_fold(fold_from: float, fold: str) -> None:
+    """Raise ValueError, naming the value, unless ``0 < fold_from < 1`` and ``fold`` is one of
+    :data:`FOLDS` (:func:`folded_difference`'s parameters)."""
+    if not 0.0 < float(fold_from) < 1.0:
+        raise ValueError(f"fold_from must lie in (0, 1), got {fold_from!r}")
+    if fold not in FOLDS:
+        raise ValueError(f"fold must be one of {FOLDS}, got {fold!r}")
+
+
 def folded_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | float,
-                      fold_from: float = FOLD_FROM, fold: str = "fold"):
+                      fold_from: float = FOLD_FROM, fold: str = FOLDS[0]):
     """:func:`wrapped_difference` with each periodic coordinate folded: ``w`` where
     ``|w| <= c``, else ``sign(w) · c · (h − |w|) / (h − c)``, with ``h`` half the period and
     ``c = fold_from · h`` (``0 < fold_from < 1``). Continuous and ``period``-periodic in
     ``a``, 0 at a half period, at most ``c`` in size; identical to the wrapped difference
     within ``c`` of ``b``. ``fold="clip"`` (:data:`FOLDS`): ``sign(w) · c`` beyond ``c``
     instead (bounded like the fold, but jumping by ``2c`` at a half period)."""
-    if not 0.0 < fold_from < 1.0:
-        raise ValueError(f"fold_from must lie in (0, 1), got {fold_from!r}")
-    if fold not in FOLDS:
-        raise ValueError(f"fold must be one of {FOLDS}, got {fold!r}")
+    check_fold(fold_from, fold)
     w = wrapped_difference(a, b, period)
     period = torch.as_tensor(period, dtype=w.dtype, device=w.device)
     h = period / 2
     c = fold_from * h
-    out = (period > 0) & (w.abs() > c)
+    beyond = (period > 0) & (w.abs() > c)
     if fold == "clip":
-        return torch.where(out, torch.sign(w) * c, w)
+        return torch.where(beyond, torch.sign(w) * c, w)
     back = torch.sign(w) * c * (h - w.abs()) / torch.where(period > 0, h - c, torch.ones_like(h))
-    return torch.where(out, back, w)
+    return torch.where(beyond, back, w)
 
 
 @dataclass
@@ -316,7 +322,7 @@ class TrajectoryLibrary:
 
     # ------------------------------------------------------------------ queries
     def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = DEFAULT_METRIC, *,
-                   fold_from: float = FOLD_FROM, fold: str = "fold"):
+                   fold_from: float = FOLD_FROM, fold: str = FOLDS[0]):
         """``z − z_j`` as the policy and the value model see it: ``z (..., nz)`` and
         indices ``j (...)`` -> ``(..., nz)``: wrapped (:func:`wrapped_difference`), plain
         under ``metric="raw"``, folded (:func:`folded_difference` with ``fold_from`` and
@@ -331,7 +337,7 @@ class TrajectoryLibrary:
 
     def predict_value(self, z: torch.Tensor, j: torch.Tensor,
                       metric: str = DEFAULT_METRIC, *, fold_from: float = FOLD_FROM,
-                      fold: str = "fold"):
+                      fold: str = FOLDS[0]):
         """``V0_j + V_z,j·dz + ½ dzᵀ V_zz,j dz`` with ``dz`` = :meth:`difference`:
         ``z (..., nz)``, ``j (...)`` -> ``(...,)``."""
         dz = self.difference(z, j, metric, fold_from=fold_from, fold=fold)
@@ -339,7 +345,8 @@ class TrajectoryLibrary:
         return self.V0[j] + (self.Vz[j] * dz).sum(-1) + 0.5 * quad
 
     def nearest(self, zq: torch.Tensor, method: str = "auto", *, metric: str = DEFAULT_METRIC,
-                k: int = 1, fold_from: float = FOLD_FROM, fold: str = "fold") -> torch.Tensor:
+                k: int = 1, fold_from: float = FOLD_FROM, fold: str = FOLDS[0]
+                ) -> torch.Tensor:
         """Indices of the nearest stored points: ``zq (..., nz)`` -> ``(...,)`` long.
 
         method: ``"brute"`` (batched distances), ``"kdtree"`` (scipy's cKDTree with

@@ -61,6 +61,22 @@ def failure_order(sim: SimulationResult, reach_radius: float = 0.3) -> np.ndarra
     return np.lexsort((np.arange(div.size), key2, group))
 
 
+#: How refinement picks its training episodes (:func:`refine_library`'s ``pick``).
+PICKS = ("worst", "random")
+
+
+def pick_order(pick: str, seed: int, r: int, episodes: int) -> np.ndarray | None:
+    """The order in which round ``r`` takes its ``episodes`` training episodes: None for
+    ``pick="worst"`` (:func:`failure_order`'s), or a uniform permutation from
+    ``SeedSequence([seed, r])`` for ``pick="random"``; ValueError for another ``pick``."""
+    if pick not in PICKS:
+        raise ValueError(f"pick must be {' or '.join(map(repr, PICKS))}, got {pick!r}")
+    if pick == "worst":
+        return None
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(r)])).permutation(
+        episodes)
+
+
 def failure_starts(sim: SimulationResult, count: int, reach_radius: float = 0.3, *,
                    order: np.ndarray | None = None
                    ) -> tuple[torch.Tensor, torch.Tensor, np.ndarray, np.ndarray]:
@@ -136,8 +152,7 @@ def refine_library(
     for c in counts:
         if isinstance(c, bool) or not isinstance(c, int) or c < 0:
             raise ValueError(f"refinement counts must be ints >= 0, got {counts!r}")
-    if pick not in ("worst", "random"):
-        raise ValueError(f"pick must be 'worst' or 'random', got {pick!r}")
+    pick_order(pick, seed, 0, 0)  # a bad pick fails before any work
     if not len(library):
         raise ValueError("refine_library needs a library with at least one trajectory (its "
                          "controller finds the failures)")
@@ -154,8 +169,7 @@ def refine_library(
         sim = simulate(swimmer, make(library), x0, targets, steps, progress=progress)
         m = sim.metrics(reach_radius)
         reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-        order = (None if pick == "worst" else np.random.default_rng(
-            np.random.SeedSequence([int(seed), r])).permutation(x0.shape[0]))
+        order = pick_order(pick, seed, r, x0.shape[0])
         xs, ts, eps, at = failure_starts(sim, count, reach_radius, order=order)
         seeds = refined_seeds(seed, r, xs.shape[0])
         res = (receding_horizon(swimmer, xs, ts, st, task_seeds=seeds, progress=progress)

@@ -54,7 +54,13 @@ def test_each_checks_sweep_builds_its_libraries_apart_from_the_studys(name, expe
         assert spec.name == name != "divergence_study"
         assert spec.library.size == 21
         assert {k: getattr(spec.library, k) for k in expect} == expect
-    assert {name} == set(checks.CHECKS) & {name}
+    assert name in checks.CHECKS
+
+
+def test_the_pipeline_names_the_librarys_picks():
+    from rhddp.refine import PICKS
+
+    assert C.REFINE_PICKS == PICKS
 
 
 def test_refine_pick_random_moves_the_refined_starts_only():

@@ -130,9 +130,9 @@ def test_only_the_diverged_episodes_run_again_and_blow_ups_stay_the_same(monkeyp
     batches = []
     simulate_rows = pl._simulate
 
-    def spy(spec, swimmer, lib, rows=None):
-        batches.append(64 if rows is None else len(rows))
-        return simulate_rows(spec, swimmer, lib, rows)
+    def spy(spec, swimmer, lib, drawn):
+        batches.append(len(drawn[0]))
+        return simulate_rows(spec, swimmer, lib, drawn)
 
     monkeypatch.setattr(pl, "_simulate", spy)
     if not alike:

@@ -21,7 +21,6 @@ and :mod:`.fold_check` compare them with each other and with the study's own lib
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -36,9 +35,10 @@ def command(name: str, out: Path, jobs: int, extra: tuple[str, ...] = ()) -> lis
     the sweep's (a smaller check)."""
     if name not in CHECKS:
         raise ValueError(f"check must be one of {CHECKS}, got {name!r}")
-    launcher = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else [])
+    from analysis.studies.divergence.sweep import launcher
+
     return [sys.executable, "-m", "experiments.run", "-m", "experiment=divergence_study",
-            f"sweep={name}", *extra, f"out_dir={out}", "runtime.threads=1", *launcher]
+            f"sweep={name}", *extra, f"out_dir={out}", "runtime.threads=1", *launcher(jobs)]
 
 
 def sweep_dir(name: str, out: Path) -> Path:
@@ -49,8 +49,9 @@ def run(names, out: Path, jobs: int | None = None, extra: tuple[str, ...] = ()) 
     """Run (or reuse) the checks ``names`` (``extra`` overrides each); each multirun's log
     goes to ``<out>/analysis/<name>.log`` (:func:`analysis.all._multirun`)."""
     from analysis.all import _multirun
+    from analysis.studies.divergence import sweep
 
-    jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1)) if jobs is None else jobs
+    jobs = sweep.jobs() if jobs is None else jobs
     for name in names:
         _multirun(command(name, out, jobs, tuple(extra)), Path(out) / "analysis" / f"{name}.log",
                   f"the check {name}", sweep_dir(name, out))

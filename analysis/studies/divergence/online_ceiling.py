@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -61,11 +60,12 @@ def compare(online_dirs: list[Path], study_dirs: list[Path], links: int) -> dict
 def command(links: list[int], firsts: list[int], count: int, out: Path, jobs: int
             ) -> list[str]:
     """The online runs' multirun: every link count and chunk, ``jobs`` processes."""
-    launcher = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else [])
+    from analysis.studies.divergence.sweep import launcher
+
     return [sys.executable, "-m", "experiments.run", "-m", "experiment=divergence_online",
             "swimmer.n_links=" + ",".join(map(str, links)),
             "online.first=" + ",".join(map(str, firsts)), f"online.count={count}",
-            f"out_dir={out}", "runtime.threads=1", *launcher]
+            f"out_dir={out}", "runtime.threads=1", *launcher(jobs)]
 
 
 def online_runs(out: Path, links: int) -> list[Path]:
@@ -99,8 +99,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"no divergence-study runs in {out}/run: run the study first "
                          "(python -m analysis.studies.divergence)")
     if not a.no_run:
-        jobs = int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
-        _multirun(command(a.links, a.first, a.count, out, jobs),
+        _multirun(command(a.links, a.first, a.count, out, sweep.jobs()),
                   out / "analysis" / "divergence_online.log", "the online runs",
                   out / "run" / "divergence_online")
     for d in a.links:

@@ -36,16 +36,27 @@ SWEEPS = ("divergence_study", "divergence_study_weights", "divergence_study_raw"
 NAME = "divergence_study"
 
 
+def jobs() -> int:
+    """Processes side by side for the study's multiruns: ``RHDDP_STUDY_JOBS``, else one per
+    core."""
+    return int(os.environ.get("RHDDP_STUDY_JOBS", os.cpu_count() or 1))
+
+
+def launcher(jobs: int) -> list[str]:
+    """The launcher overrides of a multirun of ``jobs`` processes: the joblib launcher, or
+    (``jobs`` 1) the basic one, in one process."""
+    return ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else []
+
+
 def commands(overrides: Sequence[str], suffix: str, out: Path, *, jobs: int = 2
              ) -> list[list[str]]:
     """The four Hydra multiruns of a profile: ``python -m experiments.run -m
     experiment=divergence_study sweep=<each>`` with the profile's ``overrides``, named
     ``divergence_study<suffix>`` under ``out``, on the joblib launcher with ``jobs`` processes
     (1: the basic launcher, in one process)."""
-    launcher = (["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"] if jobs > 1 else [])
     return [[sys.executable, "-m", "experiments.run", "-m", f"experiment={NAME}",
              f"sweep={sw}", *overrides, f"name={NAME}{suffix}", f"out_dir={out}",
-             "runtime.threads=1", *launcher] for sw in SWEEPS]
+             "runtime.threads=1", *launcher(jobs)] for sw in SWEEPS]
 
 
 def sweep_dir(out: Path, suffix: str) -> Path:
