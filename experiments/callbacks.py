@@ -144,7 +144,7 @@ def _skip_hydra_recomposition() -> None:
 
     Before launching, ``BasicSweeper.sweep`` composes every job once more
     (``validate_batch_is_legal``: does each compose?), ~0.2 s a job in the launching process
-    while the workers wait: 2.5 min for the divergence study's 810 jobs. The callback has
+    while the workers wait (docs/performance.md, "The study's sweeps"). The callback has
     composed and validated each of them already, so the check keeps only the jobs it has not
     seen (none of a basic sweep's; any other job is still composed, as Hydra does)."""
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
