@@ -42,7 +42,6 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
-from analysis.studies import divergence as study
 from analysis.studies.divergence import sweep
 from experiments.library_builder import grow_schedule
 from rhddp.swimmer.divergence import Divergence
@@ -197,7 +196,7 @@ for _, r in metric_cmp.sort_values(["n_links", "library_size"]).iterrows():
 fold_rows = [f"| links | limits | library | diverged, {main_metric} | diverged, wrapped | "
              f"reached, {main_metric} | reached, wrapped |", "|---:|---|---:|---:|---:|---:|---:|"]
 fold_summary = {}
-SHORT = dict(zip((lim[0] for lim in study.LIMITS), ("none", "angvel", "torque"), strict=True))
+SHORT = dict(zip((lim[0] for lim in sweep.LIMITS), ("none", "angvel", "torque"), strict=True))
 if fold_cmp is not None:
     for _, r in fold_cmp.sort_values(by).iterrows():
         fold_rows.append(f"| {r.n_links} | {r.limits} | {r.library_size} | {r.k}/{r.n} | "

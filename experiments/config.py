@@ -85,6 +85,15 @@ REFINE_PICKS = ("worst", "random")
 #: restated likewise (tests/test_fold_check.py checks them)
 FOLDS = ("fold", "clip")
 FOLD_FROM = 0.6
+#: The angular-velocity limit's rules (``evaluate.limit_rule``), default first: those of
+#: :data:`rhddp.swimmer.limit_rules.RULES`, restated likewise (tests/test_limits_rules.py
+#: checks them)
+LIMIT_RULES = ("zero", "scaled", "lookahead")
+#: Which episodes the ``steps`` table holds (``evaluate.steps_of``), default first.
+STEPS_OF = ("all", "diverged", "torque")
+#: The torque (N m) over which ``evaluate.steps_of=torque`` keeps an episode's steps: the
+#: divergence bound's default (:class:`rhddp.swimmer.params.DivergenceBounds`).
+STEPS_TORQUE = DivergenceBounds().max_torque
 
 #: Top-level keys that do not change a run's results: left out of the config hash and of
 #: the run directory's name (see :func:`config_hash`).
@@ -95,7 +104,9 @@ OPTIONAL_KEYS = ("measure", "variant", "online")
 #: Keys added after runs had been made, with the value those runs had: left out of the
 #: config hash while they have it, so that every earlier run keeps its hash (and directory).
 LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_from"): FOLD_FROM,
-              ("evaluate", "fold"): FOLDS[0]}
+              ("evaluate", "fold"): FOLDS[0], ("evaluate", "limit_rule"): LIMIT_RULES[0],
+              ("evaluate", "steps_of"): STEPS_OF[0], ("evaluate", "steps_torque"): STEPS_TORQUE,
+              ("library", "limits"): {"torque": None, "angular_velocity": None}}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -184,16 +195,24 @@ RecedingConfig = schema_of(
     """)
 
 
-def _check_limits(self: Any) -> None:
-    for name in ("torque", "angular_velocity"):
-        v = getattr(self, name)
-        require(v is None or (math.isfinite(v) and v > 0), f"evaluate.limits.{name}",
-                "must be positive or null", v)
+def _limits_check(section: str):
+    def check(self: Any) -> None:
+        for name in ("torque", "angular_velocity"):
+            v = getattr(self, name)
+            require(v is None or (math.isfinite(v) and v > 0), f"{section}.{name}",
+                    "must be positive or null", v)
+
+    return check
 
 
 LimitsConfig = schema_of(
-    Limits, "LimitsConfig", check=_check_limits,
+    Limits, "LimitsConfig", check=_limits_check("evaluate.limits"),
     doc="Hard limits on the controller's output (:class:`rhddp.controller.Limits`); null: off.")
+
+LibraryLimitsConfig = schema_of(
+    Limits, "LibraryLimitsConfig", check=_limits_check("library.limits"),
+    doc="Limits on the control the library's trajectories are swum with "
+        "(:func:`rhddp.receding.receding_horizon`'s ``limits``); null: off.")
 
 
 def _check_bounds(self: Any) -> None:
@@ -241,6 +260,11 @@ class LibraryConfig:
     (uniformly drawn ones, from ``SeedSequence([seed, round])``: the control that tells whether
     looking at the failures matters, ``python -m analysis.studies.divergence.refine_check``).
 
+    ``limits``: the limits the trajectories are swum under (``receding_horizon(...,
+    limits=...)``: the planner unchanged, the plant given the limited first control, so every
+    stored state is one the limited swimmer reached); null (the default): none. They are
+    part of every trajectory's store key when set.
+
     ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
     refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
     new trajectories on the library of the steps before (:func:`experiments.library_builder.
@@ -262,6 +286,7 @@ class LibraryConfig:
     grow: list[int] = field(default_factory=list)
     base: str = "ahead"
     refine_pick: str = REFINE_PICKS[0]
+    limits: LibraryLimitsConfig = field(default_factory=LibraryLimitsConfig)
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
@@ -365,7 +390,13 @@ class EvaluateConfig:
     study's check of "the target offset dominates the nearest neighbour"). fold_from, fold:
     the ``folded`` metric's fold (:func:`rhddp.library.folded_difference`: the policy's
     relative-angle difference kept up to ``fold_from`` of a half turn, then brought back to 0
-    at half a turn, ``fold``, or held there, ``clip``; the study's fold check).
+    at half a turn, ``fold``, or held there, ``clip``; the study's fold check). limit_rule:
+    how the angular-velocity limit acts (:mod:`rhddp.swimmer.limit_rules`): ``zero`` (the
+    default, :func:`rhddp.controller.apply_limits`: a torque that speeds up a joint already
+    beyond the limit is zeroed), ``scaled`` or ``lookahead`` (rules that act before a joint is
+    fast; need ``evaluate.limits.angular_velocity``). steps_of: the episodes the ``steps``
+    table holds: ``all`` (the default), ``diverged`` or ``torque`` (those whose torque
+    crossed ``steps_torque`` N m at some step; default 100, the divergence bound's).
     """
 
     episodes: int = 16
@@ -385,9 +416,21 @@ class EvaluateConfig:
     target_weight: float = 1.0
     fold_from: float = FOLD_FROM
     fold: str = FOLDS[0]
+    limit_rule: str = LIMIT_RULES[0]
+    steps_of: str = STEPS_OF[0]
+    steps_torque: float = STEPS_TORQUE
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")
+        require(self.limit_rule in LIMIT_RULES, "evaluate.limit_rule",
+                f"must be one of {list(LIMIT_RULES)}", self.limit_rule)
+        require(self.limit_rule == LIMIT_RULES[0] or self.limits.angular_velocity is not None,
+                "evaluate.limit_rule", "is a rule of the angular-velocity limit: set "
+                "evaluate.limits.angular_velocity (or limits=angular_velocity) with it",
+                self.limit_rule)
+        require(self.steps_of in STEPS_OF, "evaluate.steps_of",
+                f"must be one of {list(STEPS_OF)}", self.steps_of)
+        require_positive(self, "evaluate", "steps_torque")
         require(isinstance(self.fold_from, (int, float)) and 0.0 < self.fold_from < 1.0,
                 "evaluate.fold_from", "must lie in (0, 1)", self.fold_from)
         require(self.fold in FOLDS, "evaluate.fold", f"must be one of {list(FOLDS)}", self.fold)
@@ -559,6 +602,9 @@ class RunConfig:
             bad = [x for x in self.outputs if x not in ONLINE_OUTPUTS]
             require(not bad, "outputs", f"must be among {list(ONLINE_OUTPUTS)} in an online "
                     "run (it builds no library)", list(self.outputs))
+            require(self.evaluate.limit_rule == LIMIT_RULES[0], "evaluate.limit_rule",
+                    "is the library controller's: an online run takes the default "
+                    f"{LIMIT_RULES[0]!r}", self.evaluate.limit_rule)
         late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
         require(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
                 list(self.targets.jump_steps))

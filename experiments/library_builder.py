@@ -3,19 +3,14 @@
 a :class:`~rhddp.library.TrajectoryLibrary` and its :class:`~rhddp.receding.RecedingResult`
 out (docs/design.md §5, "Trajectory libraries").
 
-Its callers: :func:`experiments.pipeline.build` (a run's library),
-:func:`experiments.interact.build.load_library` (the app's, cached), the divergence study
-(:mod:`analysis.studies.divergence.libraries`: several base tasks in one batch, libraries
-nested by size, cached) and ``benchmarks/bench_envs.py``.
+Its callers: :func:`experiments.pipeline.build` (a run's library, and through it every run
+of the divergence study), :func:`experiments.interact.build.load_library` (the app's,
+cached) and ``benchmarks/bench_envs.py``.
 
 - :func:`build`: ``library.size`` trajectories, the base one and ``size − 1`` seeded extras
   (:func:`rhddp.build_library`; ``library.branch_fraction`` of them branches), then
   ``library.refine_fraction`` of them refined in ``library.refine_rounds`` rounds
   (:func:`rhddp.refine.refine_library` on the caller's training episodes);
-- :func:`pool`: the same extras after several base tasks, in one batch (each base with the
-  extras is a library, :meth:`TrajectoryLibrary.subset`);
-- :func:`refine_nested`: the refined runs of one base of a pool, grown one size step at a
-  time, each step refining the library of that step's rest starts;
 - :func:`load_or_build`: a library read from its ``.npz`` when there is one, else built and
   saved there.
 
@@ -38,17 +33,14 @@ from experiments.schema import branch_count, refine_count, round_counts
 from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
-from rhddp.receding import RecedingResult, concat_results, receding_horizon
+from rhddp.receding import RecedingResult, concat_results
 from rhddp.refine import PICKS, Episodes, failure_starts, pick_order, refine_library, refined_seeds
-from rhddp.settings import RecedingSettings
+from rhddp.settings import Limits, RecedingSettings
 from rhddp.simulate import simulate
 from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import (
     BASES,
     base_task,
-    branch_min_step,
-    branch_seeds,
-    branch_starts,
     build_library,
     receding_solver,
     rest_seeds,
@@ -74,34 +66,55 @@ def system_spec(swimmer) -> dict[str, Any]:
 
 
 def trajectory_spec(swimmer, settings: RecedingSettings, x0: torch.Tensor,
-                    target: torch.Tensor, seed: int) -> dict[str, Any]:
+                    target: torch.Tensor, seed: int, limits: Limits | None = None
+                    ) -> dict[str, Any]:
     """The spec a stored trajectory is keyed by (:func:`experiments.store.key_of`): the
     swimmer (:func:`system_spec`), the receding settings (their ``seed`` aside: a task's cold
     start comes from its own ``seed``, :func:`rhddp.receding.task_noise`), the start ``x0 (n,)``,
-    the target ``(2,)`` and the noise seed."""
+    the target ``(2,)``, the noise seed and, only when some are active, the limits the
+    trajectory is swum under (so that a trajectory without limits keeps the key it had
+    before limits existed)."""
     import dataclasses
 
-    return {"kind": "receding_trajectory", "swimmer": system_spec(swimmer),
+    spec = {"kind": "receding_trajectory", "swimmer": system_spec(swimmer),
             "settings": dataclasses.replace(settings, seed=0), "x0": x0, "target": target,
             "noise_seed": int(seed)}
+    if limits is not None and limits.active:
+        spec["limits"] = {"torque": limits.torque, "angular_velocity": limits.angular_velocity}
+    return spec
+
+
+def library_limits(library: Any) -> Limits | None:
+    """The limits the trajectories of the ``library`` section (``library.limits``: a
+    :class:`rhddp.settings.Limits` or any object with its fields) are swum under; None when
+    none is active or the section has none."""
+    lim = getattr(library, "limits", None)
+    if lim is None:
+        return None
+    if not isinstance(lim, Limits):
+        lim = Limits(torque=lim.torque, angular_velocity=lim.angular_velocity)
+    return lim if lim.active else None
 
 
 class StoreSolver:
     """A :data:`rhddp.swimmer.tasks.Solve` through a trajectory store: the tasks it has are
     read, the others solved in one batch (:func:`rhddp.swimmer.tasks.receding_solver`) and
     filed, each at most once across concurrent jobs (:meth:`TrajectoryStore.compute`).
-    ``store=None``: solve everything. ``keys``: the store keys of every run solved so far, in
-    order (a refinement step's key names the library it refines by them)."""
+    ``store=None``: solve everything. ``limits``: the limits the trajectories are swum under
+    (:func:`rhddp.receding.receding_horizon`'s; part of their keys). ``keys``: the store keys
+    of every run solved so far, in order (a refinement step's key names the library it refines
+    by them)."""
 
     def __init__(self, swimmer, settings: RecedingSettings, store=None, *,
-                 progress: bool | None = False) -> None:
+                 progress: bool | None = False, limits: Limits | None = None) -> None:
         self.swimmer, self.settings, self.store = swimmer, settings, store
-        self._solve = receding_solver(swimmer, settings, progress=progress)
+        self.limits = limits if limits is not None and limits.active else None
+        self._solve = receding_solver(swimmer, settings, progress=progress, limits=self.limits)
         self.keys: list[str] = []
         self.computed = 0
 
     def specs(self, x0: torch.Tensor, targets: torch.Tensor, seeds) -> list[dict[str, Any]]:
-        return [trajectory_spec(self.swimmer, self.settings, x0[i], targets[i], s)
+        return [trajectory_spec(self.swimmer, self.settings, x0[i], targets[i], s, self.limits)
                 for i, s in enumerate(seeds)]
 
     def __call__(self, x0: torch.Tensor, targets: torch.Tensor, seeds) -> RecedingResult:
@@ -161,7 +174,8 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
     order base, rest starts (, branches), refined ones, ``res.X: (size, T + 1, n)``. The
     library's metadata also names its Q-model, receding seed, size and refinement."""
     L = library
-    solver = StoreSolver(swimmer, settings, store, progress=progress)
+    limits = library_limits(L)
+    solver = StoreSolver(swimmer, settings, store, progress=progress, limits=limits)
     base_angle = BASES[getattr(L, "base", "ahead")]
     grow = list(getattr(L, "grow", None) or ())
     if grow and L.refine_fraction > 0:
@@ -192,6 +206,9 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
                 log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
                          "%.0f%%; %d trajectories added", r, L.refine_episodes,
                          100 * rd.reached, 100 * rd.diverged, counts[r])
+    if limits is not None:
+        lib.metadata.update(swum_torque_limit=limits.torque,
+                            swum_angular_velocity_limit=limits.angular_velocity)
     lib.metadata.update(q_model=QModel(settings.ddp.q_model).value,
                         receding_seed=settings.seed, size=L.size, refined=refined,
                         refine_rounds=n_rounds, base=getattr(L, "base", "ahead"),
@@ -291,67 +308,6 @@ def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: in
     dt = swimmer.dtype
     return (torch.from_numpy(got["x0"]).to(dt), torch.from_numpy(got["targets"]).to(dt),
             (float(got["reached"]), float(got["diverged"])))
-
-
-def pool(swimmer, library: Any, settings: RecedingSettings, base_angles: Sequence[float],
-         ) -> tuple[TrajectoryLibrary, RecedingResult]:
-    """One batch of receding-horizon runs: a base task per entry of ``base_angles`` (rad from
-    straight ahead, target :data:`BASE_DISTANCE` from the nose,
-    :func:`rhddp.swimmer.tasks.base_task`) in that order, then the ``library.size − 1``
-    extras :func:`build` would draw for one base (``library.seed``, ``library.distance``;
-    ``library.branch_fraction`` of them branches, run in a second batch from the rest
-    starts' trajectories). No refinement (``library.refine_fraction`` is not read:
-    :func:`refine_nested`). The library's metadata is the swimmer's
-    (:func:`rhddp.swimmer.system.swimmer_metadata`); trajectory ids follow the runs: bases
-    ``0 … B−1``, rest starts, then branches."""
-    L = library
-    branches = branch_count(L.size, L.branch_fraction)
-    rest = L.size - 1 - branches
-    distance = tuple(L.distance)
-    bases = [base_task(swimmer, BASE_DISTANCE, a) for a in base_angles]
-    xs, ts = sample_tasks(swimmer, rest, seed=L.seed, distance=distance)
-    x0 = torch.cat([x for x, _ in bases] + [xs])
-    tg = torch.cat([t for _, t in bases] + [ts])
-    seeds = [int(settings.seed)] * len(bases) + rest_seeds(L.seed, rest)
-    res = receding_horizon(swimmer, x0, tg, settings, task_seeds=seeds)
-    if branches:
-        xb, tb = branch_starts(swimmer, res.X[len(bases):], branches, seed=L.seed,
-                               distance=distance, min_step=branch_min_step(settings.steps))
-        res = concat_results(res, receding_horizon(swimmer, xb, tb, settings,
-                                                   task_seeds=branch_seeds(L.seed, branches)))
-    return res.to_library(swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)), res
-
-
-def refine_nested(swimmer, pooled: TrajectoryLibrary, base: int, n_bases: int,
-                  steps: Sequence[tuple[int, int]], episodes: Episodes,
-                  settings: RecedingSettings, *, metric: str, pick: str = "worst",
-                  seed: int = 0, label: str = "") -> RecedingResult | None:
-    """The refined runs of base ``base`` of a :func:`pool` with ``n_bases`` bases, grown one
-    step at a time: step ``r`` with ``steps[r] = (n_rest, n_ref)`` refines the library of the
-    base, the first ``n_rest`` rest starts and the refined runs so far up to ``n_ref`` refined
-    runs in all (:func:`rhddp.refine.refine_library`, one round on ``episodes(r)``, the
-    controller :class:`~rhddp.controller.LibraryController` with ``metric``, ``pick``'s
-    random order from ``SeedSequence([seed, base, r])``); a step that adds none is skipped.
-    Returns the refined runs in step order (None if no step added any); ``label`` prefixes
-    each step's log line."""
-    meta = swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)
-    runs = None
-    for r, (n_rest, n_ref) in enumerate(steps):
-        have = 0 if runs is None else runs.X.shape[0]
-        if n_ref == have:
-            continue
-        lib = pooled.subset([base, *range(n_bases, n_bases + n_rest)])
-        if runs is not None:
-            lib = lib.merge(runs.to_library(meta))
-        _, new, rounds = refine_library(
-            swimmer, lib, [n_ref - have], lambda _k, r=r: episodes(r), settings, pick=pick,
-            controller=lambda lb: LibraryController(lb, metric=metric),
-            seed=int(np.random.SeedSequence([seed, base, r]).generate_state(1)[0]))
-        runs = new if runs is None else concat_results(runs, new)
-        log.info("%srefinement round %d: training episodes reached %.0f%%, diverged %.0f%%; "
-                 "%d trajectories added", label, r, 100 * rounds[0].reached,
-                 100 * rounds[0].diverged, n_ref - have)
-    return runs
 
 
 def load_or_build(path: str | Path | None, make: Callable[[], TrajectoryLibrary], *,

@@ -23,7 +23,14 @@ import torch
 from omegaconf import OmegaConf
 
 from experiments import library_builder
-from experiments.config import RunConfig, TargetKind, receding_settings, to_library
+from experiments.config import (
+    LIMIT_RULES,
+    STEPS_OF,
+    RunConfig,
+    TargetKind,
+    receding_settings,
+    to_library,
+)
 from experiments.rundir import RunContext, atomic_path
 from experiments.sinks import parquet_sink as pqs
 from rhddp.controller import LibraryController
@@ -392,14 +399,22 @@ def episode_ids(spec: RunConfig) -> np.ndarray:
 
 def _controller(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None):
     """The episodes' controller: the library's (``evaluate.metric``, ``k``, ``target_weight``,
-    ``limits``), or an ``online`` run's receding-horizon DDP (``MPCController``)."""
+    ``limits`` with ``limit_rule``), or an ``online`` run's receding-horizon DDP
+    (``MPCController``)."""
     ev = spec.evaluate
     if spec.online is not None:
         from rhddp.mpc import MPCController
 
         return MPCController(swimmer, receding_settings(spec), to_library(ev.limits))
-    return LibraryController(weighted(lib, ev.target_weight), to_library(ev.limits),
-                             metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold)
+    ruled = ev.limit_rule != LIMIT_RULES[0]
+    ctl = LibraryController(weighted(lib, ev.target_weight),
+                            None if ruled else to_library(ev.limits),
+                            metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold)
+    if not ruled:
+        return ctl
+    from rhddp.swimmer.limit_rules import RuledController
+
+    return RuledController(ctl, swimmer, to_library(ev.limits), ev.limit_rule)
 
 
 def _draw(spec: RunConfig, swimmer: Swimmer, rows: torch.Tensor | None = None):
@@ -485,6 +500,11 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
                                             pqs.make_table("episodes", config, cols))
     if "steps" not in spec.outputs:
         return paths
+    keep = steps_episodes(spec, ev)
+    if keep is not None:  # evaluate.steps_of: the steps of some episodes only
+        sim, ids = sim.rows(torch.from_numpy(keep)), ids[keep]
+        ev = dataclasses.replace(ev, value=ev.value[keep])
+        E = len(keep)
     X = sim.states[:, :T]
     alive = _np(sim.alive)
     nose, tgt = _np(sim.noses[:, :T]), _np(sim.targets)
@@ -508,6 +528,19 @@ def write_evaluation(ctx: RunContext, config: dict, spec: RunConfig, swimmer: Sw
     }
     paths["steps"] = pqs.write_table(ctx.dir, "steps", pqs.make_table("steps", config, cols))
     return paths
+
+
+def steps_episodes(spec: RunConfig, ev: Evaluation) -> np.ndarray | None:
+    """The rows of the episodes the ``steps`` table holds (``evaluate.steps_of``): None for
+    all, else those that diverged or (``torque``) whose torque crossed
+    ``evaluate.steps_torque`` at some step, in order."""
+    how = spec.evaluate.steps_of
+    if how == STEPS_OF[0]:
+        return None
+    if how == "diverged":
+        return np.flatnonzero(_np(ev.sim.diverged))
+    over = torch.nan_to_num(ev.sim.actions.abs(), nan=0.0).amax((1, 2))
+    return np.flatnonzero(_np(over > spec.evaluate.steps_torque))
 
 
 # ---------------------------------------------------------------------- recording

@@ -27,7 +27,8 @@ import pandas as pd
 from experiments.rundir import DONE
 from experiments.sinks.parquet_sink import TABLES, read_sweep, sweep_files
 
-__all__ = ["TABLES", "finished_runs", "read_done", "read_runs", "read_sweep", "sweep_files"]
+__all__ = ["TABLES", "finished_runs", "read_done", "read_runs", "read_sweep", "run_config",
+           "run_library", "sweep_files"]
 
 
 def finished_runs(paths: Iterable[str | os.PathLike]) -> list[Path]:
@@ -60,3 +61,39 @@ def read_done(run_dir: str | os.PathLike) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a finished run (no {DONE})")
     return json.loads(path.read_text())
+
+
+def run_config(run_dir: str | os.PathLike):
+    """A run's validated config (:class:`experiments.config.RunConfig`) from its
+    ``config.yaml``."""
+    from omegaconf import OmegaConf
+
+    from experiments.config import RunConfig, validate
+
+    path = Path(run_dir) / "config.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
+    return validate(OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(path)))
+
+
+def run_library(run_dir: str | os.PathLike, store: str | os.PathLike | None = None):
+    """A finished run's library and its swimmer: ``library.npz`` if the run wrote one, else
+    the library built again from the run's config through the trajectory store (``store``,
+    default the run's ``runtime.store``): a study run that kept only its episodes table reads
+    its trajectories back from the store; one that is missing there is computed again."""
+    import dataclasses
+
+    from experiments.config import run_swimmer
+    from experiments.pipeline import LIBRARY_FILE, build
+    from rhddp.library import TrajectoryLibrary
+
+    read_done(run_dir)
+    spec = run_config(run_dir)
+    swimmer = run_swimmer(spec)
+    path = Path(run_dir) / LIBRARY_FILE
+    if path.is_file():
+        return TrajectoryLibrary.load(path), swimmer
+    if store is not None:
+        spec = dataclasses.replace(spec, runtime=dataclasses.replace(spec.runtime,
+                                                                      store=str(store)))
+    return build(spec, swimmer)[0], swimmer

@@ -19,6 +19,7 @@ from :mod:`rhddp.system`, the swimmer's bounds are :class:`rhddp.swimmer.Diverge
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -173,6 +174,12 @@ class SimulationResult:
 
     def reasons(self) -> list[str]:
         return [Divergence(int(r)).message for r in self.reason]
+
+    def rows(self, index: torch.Tensor) -> SimulationResult:
+        """The records of the episodes ``index`` (a 1-D index tensor), in its order."""
+        pick = {f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)
+                if isinstance(getattr(self, f.name), torch.Tensor)}
+        return dataclasses.replace(self, **pick)
 
     def metrics(self, reach_radius: float = 0.3) -> dict[str, torch.Tensor]:
         """Per-episode metrics ``(B,)``.

@@ -12,8 +12,6 @@ from __future__ import annotations
 import pytest
 import torch
 
-from analysis.studies.divergence import Study, extras
-from analysis.studies.divergence.measure import run_one
 from experiments.config import ConfigError, LibraryConfig
 from experiments.schema import branch_count
 from rhddp.receding import RecedingSettings, concat_results, receding_horizon
@@ -151,28 +149,6 @@ def test_branch_starts_are_prefix_closed(source):
         assert bool((x5[j] == allowed).all(-1).any()), j
     # branch 0 can only start on run 0
     assert bool((x5[0] == res.X[0, 1:ST.steps]).all(-1).any())
-
-
-def test_study_extras_alternate_rest_and_branch_and_nest():
-    plain = Study(bases=("ahead", "behind"), sizes=(1, 6, 11), branches=False)
-    assert extras(plain, 6) == [2, 3, 4, 5, 6]
-    st = Study(bases=("ahead", "behind"), sizes=(1, 6, 11), branches=True)
-    # 10 extras for the largest library: rest ids 2-6, branch ids 7-11
-    assert extras(st, 1) == []
-    assert extras(st, 6) == [2, 7, 3, 8, 4]
-    assert extras(st, 11) == [2, 7, 3, 8, 4, 9, 5, 10, 6, 11]
-    for size in (6, 11):  # nested, with (size - 1) // 2 branches
-        assert extras(st, 11)[: size - 1] == extras(st, size)
-        assert sum(i >= 7 for i in extras(st, size)) == (size - 1) // 2
-
-
-def test_a_tiny_study_with_branches_runs(tmp_path):
-    st = Study(links=(3,), seeds=(0,), bases=("ahead",), sizes=(1, 3), receding_steps=24,
-               episodes=4, episode_steps=30, jump_steps=(10, 20), raw_metric=False,
-               substeps=1, weight_check=False, branches=True)
-    df = run_one(st, 3, 0, tmp_path)
-    assert set(df.library_size) == {1, 3} and (tmp_path / "lib_d3_s0_branches.npz").is_file()
-    assert len(df) == 2 * 3 * 4  # sizes x limits x episodes
 
 
 def test_the_pipeline_builds_its_default_share_of_branches():

@@ -78,7 +78,7 @@ def test_crossing_parts_names_the_block_the_switch_the_shape_and_the_jump():
 
 
 def test_over_limit_share_counts_points_with_a_fast_joint():
-    from analysis.studies.divergence.libraries import over_limit_share
+    from analysis.studies.divergence.jump_crossings import over_limit_share
 
     lib = _library()
     w = internal_slices(3)["ANGVEL"]

@@ -72,11 +72,11 @@ def test_no_limits_change_nothing():
 
 def test_the_dropped_predictive_rules_of_analysis_limit_rules():
     """The two rejected angular-velocity rules (docs/studies/divergence.md) do what
-    analysis/studies/divergence/limit_rules.py says: ``scaled`` only shrinks the torques and
+    rhddp/swimmer/limit_rules.py says: ``scaled`` only shrinks the torques and
     keeps every joint's next relative velocity within the limit (to the linearisation's
     accuracy); ``lookahead`` zeroes exactly the torques that the step would take past the
     limit."""
-    from analysis.studies.divergence.limit_rules import lookahead, scaled
+    from rhddp.swimmer.limit_rules import lookahead, scaled
     from rhddp.swimmer import Swimmer
     from rhddp.swimmer.coordinates import internal_dim, internal_slices
 

@@ -137,43 +137,6 @@ def test_refine_zero_counts_is_the_library_itself(swimmer3, tiny_library3, tiny_
     assert np.isnan(log[0].reached)
 
 
-def test_study_schedule_and_extras_nest_with_refined_trajectories():
-    from analysis.studies.divergence import Study, extras, schedule
-
-    st = Study(bases=("ahead", "behind"), sizes=(1, 6, 11, 21, 41), refine=True)
-    assert schedule(st) == [(1, 0, 0), (6, 3, 2), (11, 6, 4), (21, 11, 9), (41, 21, 19)]
-    # pooled ids: 2 bases, then 40 rest starts (ids 2-41), then the base's refined (42-)
-    assert extras(st, 1) == []
-    assert extras(st, 6) == [2, 3, 4, 42, 43]
-    big = extras(st, 41)
-    for size in (6, 11, 21):  # nested
-        assert set(extras(st, size)) <= set(big)
-        assert len(extras(st, size)) == size - 1
-    plain = Study(bases=("ahead", "behind"), sizes=(1, 6), refine=False)
-    assert schedule(plain) == [(1, 0, 0), (6, 5, 0)] and extras(plain, 6) == [2, 3, 4, 5, 6]
-    with pytest.raises(ValueError, match="not both"):
-        Study(branches=True, refine=True)
-
-
-def test_a_tiny_study_with_refinement_runs(tmp_path):
-    from analysis.studies.divergence import Study, extras
-    from analysis.studies.divergence.libraries import base_library
-    from analysis.studies.divergence.measure import run_one
-
-    st = Study(links=(3,), seeds=(0,), bases=("ahead",), sizes=(1, 3), receding_steps=24,
-               episodes=4, episode_steps=30, jump_steps=(10, 20), raw_metric=False,
-               substeps=1, weight_check=False, refine=True)
-    df = run_one(st, 3, 0, tmp_path)
-    assert set(df.library_size) == {1, 3} and len(df) == 2 * 3 * 4
-    cached = tmp_path / "lib_d3_s0_refined_ahead.npz"
-    assert cached.is_file()
-    # the size-3 library: base, the first rest start, one refined run (read from the cache)
-    lib, secs = base_library(st, 3, 0, 0, tmp_path)
-    assert secs == 0.0 and extras(st, 3) == [1, 3]
-    sub = lib.subset([0, *extras(st, 3)])
-    assert sub.n_trajectories == 3 and len(sub) == 3 * st.receding_steps
-
-
 def test_the_pipeline_builds_refined_trajectories_from_its_training_episodes():
     """library.refine_fraction: the first batch is the library without them (same base and
     rest starts), then the refined runs start exactly where refine_episodes' failures are."""

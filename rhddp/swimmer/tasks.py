@@ -21,7 +21,7 @@ import torch
 
 from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
-from rhddp.settings import RecedingSettings
+from rhddp.settings import Limits, RecedingSettings
 from rhddp.swimmer.system import swimmer_metadata
 
 #: The streams of :func:`task_seed`: rest starts, branches, refinement's training episodes
@@ -180,13 +180,15 @@ Solve = Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
 
 
 def receding_solver(swimmer, settings: RecedingSettings | None = None, *,
-                    progress: bool | None = False) -> Solve:
+                    progress: bool | None = False, limits: Limits | None = None) -> Solve:
     """The default :data:`Solve`: the tasks in one :func:`receding_horizon` batch, each run's
-    cold start from its own seed."""
+    cold start from its own seed; ``limits``: on the executed control (the trajectories swum
+    under them, :func:`receding_horizon`)."""
     st = RecedingSettings() if settings is None else settings
 
     def solve(x0, targets, seeds):
-        return receding_horizon(swimmer, x0, targets, st, task_seeds=seeds, progress=progress)
+        return receding_horizon(swimmer, x0, targets, st, task_seeds=seeds, progress=progress,
+                                limits=limits)
 
     return solve
 

@@ -10,7 +10,15 @@ from the study's):
 - ``divergence_check_random``: the study's growth, its refined starts at uniformly drawn
   training episodes (``library.refine_pick=random``);
 - ``divergence_check_fold``: the study's 10-link libraries of seed 0 with other folds of the
-  policy's angle difference (``evaluate.fold_from``, ``evaluate.fold``).
+  policy's angle difference (``evaluate.fold_from``, ``evaluate.fold``);
+- ``divergence_check_crossings``: the study's 10-link libraries under the angular-velocity
+  limit, with the study's bounds and with the torque bound lifted, the steps of the episodes
+  whose torque crossed 100 N m kept (:mod:`.jump_crossings`);
+- ``divergence_check_limit_rules`` and ``divergence_check_torque_substeps``: other rules of
+  the angular-velocity limit (``evaluate.limit_rule``), and torque-limited single
+  trajectories in 1 and 5 RK4 substeps (:mod:`.limit_rules`);
+- ``divergence_check_limited``: libraries swum under the angular-velocity limit
+  (``library.limits``) against the study's (:mod:`.limited_library`).
 
 :func:`run` runs (or resumes) them through the pipeline (``python -m experiments.run -m``,
 the joblib launcher, one process per core; a complete multirun is stamped as
@@ -27,7 +35,8 @@ from pathlib import Path
 import pandas as pd
 
 CHECKS = ("divergence_check_rest", "divergence_check_branch", "divergence_check_random",
-          "divergence_check_fold")
+          "divergence_check_fold", "divergence_check_crossings", "divergence_check_limit_rules",
+          "divergence_check_torque_substeps", "divergence_check_limited")
 
 
 def command(name: str, out: Path, jobs: int, extra: tuple[str, ...] = ()) -> list[str]:
@@ -55,6 +64,14 @@ def run(names, out: Path, jobs: int | None = None, extra: tuple[str, ...] = ()) 
     for name in names:
         _multirun(command(name, out, jobs, tuple(extra)), Path(out) / "analysis" / f"{name}.log",
                   f"the check {name}", sweep_dir(name, out))
+
+
+def runs(name: str, out: Path) -> list[tuple[Path, object]]:
+    """Check ``name``'s finished runs and their validated configs
+    (:func:`experiments.readers.run_config`), in order."""
+    from experiments.readers import finished_runs, run_config
+
+    return [(r, run_config(r)) for r in finished_runs([sweep_dir(name, out)])]
 
 
 def rows(name: str, out: Path, keys: tuple[str, ...] = ()) -> pd.DataFrame:

@@ -1,26 +1,27 @@
 """Would trajectories swum under the angular-velocity limit avoid the limit's torque crossings?
 A check of the divergence study's explanation (docs/studies/divergence.md: under the
 limit the body leaves the library's shapes, whose trajectories move joints faster than the
-limit allows) against its obvious remedy.
+limit allows) against its obvious remedy; all of it pipeline runs.
 
-    python -m analysis.studies.divergence.limited_library [--links 10] [--seeds 0 1 2]
-        [--rest 20] [--angular-velocity 2] [--cache DIR]
-        [--out docs/results/limited_library.json]
+    python -m analysis.studies.divergence.limited_library [--out outputs] [--no-run]
+        [--write docs/results/limited_library.json]
 
-For each library seed, two libraries of the base trajectory (target ahead) and the study's
-first ``--rest`` rest starts control the study's episodes (``experiment=divergence_paper``:
-256 episodes, 400 steps, two surprise jumps), with no limits and under the limit:
+For each library seed (0, 1, 2), two 10-link libraries of the base trajectory (target ahead)
+and the study's first 20 rest starts (no refinement) control the study's episodes, with no
+limits and under the limit (2 rad/s at the joints), with the folded and the wrapped policy
+(``sweep=divergence_check_limited``):
 
-- ``plain``: the study's own trajectories (its pooled cache), solved and swum without the
-  limit;
-- ``limited``: the same starts and targets, the receding-horizon run with the limit on the
-  executed torque (``receding_horizon(..., limits=Limits(angular_velocity=...))``: the
-  planner is unchanged, the plant gets the limited first control), so every stored state
-  is one the limited swimmer reached.
+- ``plain``: the study's own trajectories (from the trajectory store), swum without limits;
+- ``limited``: the same starts and targets swum under the limit (``library.limits.
+  angular_velocity=2``: :func:`rhddp.receding.receding_horizon` with ``limits``, the planner
+  unchanged, the plant given the limited first control), so every stored state is one the
+  limited swimmer reached.
 
 If the crossings come from library shapes the limited swimmer cannot follow, ``limited``
-crosses less under the limit. The limited library is kept in
-``<cache>/limited-library/``; each seed's result too (an interrupted check resumes).
+crosses less under the limit. Prints (and with ``--write`` writes) one JSON object: per
+seed and library, its points, the share of them at which a joint moves faster than the limit
+(:func:`.jump_crossings.over_limit_share`), and per policy and limit setting the diverged and
+reached counts. Finished runs are reused.
 """
 
 from __future__ import annotations
@@ -29,88 +30,64 @@ import argparse
 import json
 from pathlib import Path
 
-
-def libraries(links: int, seed: int, rest: int, limit: float, cache: Path):
-    """``(swimmer, spec, {"plain": library, "limited": library})`` of one seed."""
-    import torch
-
-    from analysis.studies.divergence.libraries import pooled
-    from analysis.studies.divergence.study import BASES, MAIN
-    from rhddp.library import TrajectoryLibrary
-    from rhddp.receding import receding_horizon
-    from rhddp.settings import Limits
-    from rhddp.swimmer.system import swimmer_metadata
-    from rhddp.swimmer.tasks import base_task, sample_tasks
-
-    study = MAIN
-    sw, spec, st, lib_all, _ = pooled(study, links, seed, cache)
-    nb = len(study.bases)
-    extras = len(lib_all.trajectory.unique()) - nb  # the study's rest starts
-    if not 0 <= rest <= extras:
-        raise ValueError(f"rest must be in [0, {extras}] (the study's rest starts), got {rest}")
-    plain = lib_all.subset([study.bases.index("ahead"), *range(nb, nb + rest)])
-    path = cache / "limited-library" / f"lib_d{links}_s{seed}_r{rest}_w{limit:g}.npz"
-    if path.is_file():
-        limited = TrajectoryLibrary.load(path)
-    else:
-        x0, tg = base_task(sw, 5.0, BASES["ahead"])
-        xs, ts = sample_tasks(sw, extras, seed=seed,
-                              distance=tuple(spec.library.distance))  # the study's draws
-        x0, tg = torch.cat([x0, xs[:rest]]), torch.cat([tg, ts[:rest]])
-        res = receding_horizon(sw, x0, tg, st, limits=Limits(angular_velocity=limit))
-        limited = res.to_library(swimmer_metadata(sw, cx=st.cx, cu=st.cu))
-        limited.save(path)
-    return sw, spec, {"plain": plain, "limited": limited}
+CHECK = "divergence_check_limited"
 
 
-def one(links: int, seed: int, rest: int, limit: float, cache: Path) -> dict:
-    """Both libraries' diverged / reached counts with no limits and under the limit."""
-    from analysis.studies.divergence.episodes import run_episodes
-    from analysis.studies.divergence.libraries import over_limit_share
-    from analysis.studies.divergence.study import LIMITS
+def table(out: Path) -> dict:
+    """The JSON object the module docstring describes, from the finished runs in ``out``."""
+    import numpy as np
 
-    sw, spec, libs = libraries(links, seed, rest, limit, cache)
-    out = {"links": links, "seed": seed, "rest": rest, "limit_rad_s": limit}
-    for name, lib in libs.items():
-        row = {"points": len(lib), "points_over_limit": round(over_limit_share(lib, limit), 3)}
-        for label, lims in (("none", LIMITS[0]), ("limit", ("angular velocity", None, limit))):
-            ep = run_episodes(spec, sw, lib, lims, "wrapped")
-            row[label] = {"diverged": int(ep["diverged"].sum()),
-                          "reached": int(ep["reached"].sum()), "episodes": len(ep["reached"])}
-        out[name] = row
-    return out
+    from analysis.studies.divergence import checks
+    from analysis.studies.divergence.jump_crossings import over_limit_share
+    from experiments.readers import read_runs, run_library
+
+    rows: dict = {}
+    limit = None
+    for r, c in checks.runs(CHECK, out):
+        swum = c.library.limits.angular_velocity
+        limit = limit or swum
+        row = rows.setdefault(c.library.seed, {"links": c.swimmer.n_links,
+                                               "seed": c.library.seed,
+                                               "rest": c.library.size - 1})
+        lib = row.setdefault("limited" if swum is not None else "plain", {})
+        ep = read_runs([r])
+        lim = "none" if c.evaluate.limits.angular_velocity is None else "limit"
+        lib.setdefault(c.evaluate.metric, {})[lim] = {
+            "diverged": int(ep.diverged.sum()),
+            "reached": int(np.isfinite(ep.time_to_target.to_numpy()).sum()),
+            "episodes": int(len(ep))}
+        if "points" not in lib:
+            library, _ = run_library(r)
+            lib["points"] = len(library)
+            lib["_library"] = library
+    if not rows or limit is None:
+        raise SystemExit(f"no finished runs of {CHECK} with both libraries in {out}: run it "
+                         "first")
+    for row in rows.values():
+        row["limit_rad_s"] = limit
+        for name in ("plain", "limited"):
+            lib = row[name]
+            lib["points_over_limit"] = round(over_limit_share(lib.pop("_library"), limit), 3)
+    return {"rows": [rows[s] for s in sorted(rows)]}
 
 
 def main(argv: list[str] | None = None) -> None:
-    import torch
-
-    from experiments.rundir import write_text
+    from analysis.studies.divergence import checks
 
     ap = argparse.ArgumentParser(prog="python -m analysis.studies.divergence.limited_library",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--links", type=int, default=10)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--rest", type=int, default=20, help="rest starts besides the base")
-    ap.add_argument("--angular-velocity", type=float, default=2.0)
-    ap.add_argument("--cache", type=Path, default=Path("outputs/analysis/divergence-study"))
-    ap.add_argument("--out", type=Path, default=Path("docs/results/limited_library.json"))
+    ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
+    ap.add_argument("--no-run", action="store_true", help="read the finished runs only")
+    ap.add_argument("--write", type=Path, default=None)
     a = ap.parse_args(argv)
-    if not a.angular_velocity > 0:
-        ap.error(f"--angular-velocity must be positive, got {a.angular_velocity}")
-    if a.rest < 0:
-        ap.error(f"--rest must be >= 0, got {a.rest}")
-    torch.set_num_threads(1)
-    keep = a.cache / "limited-library"
-    keep.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for seed in a.seeds:
-        path = keep / f"d{a.links}_s{seed}_r{a.rest}_w{a.angular_velocity:g}.json"
-        if not path.is_file():
-            write_text(path, json.dumps(one(a.links, seed, a.rest, a.angular_velocity, a.cache)))
-        rows.append(json.loads(path.read_text()))
-        print(json.dumps(rows[-1]), flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+    out = a.out.resolve()
+    if not a.no_run:
+        checks.run([CHECK], out)
+    text = json.dumps(table(out), indent=1)
+    print(text)
+    if a.write is not None:
+        a.write.parent.mkdir(parents=True, exist_ok=True)
+        a.write.write_text(text + "\n")
 
 
 if __name__ == "__main__":

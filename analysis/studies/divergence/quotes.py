@@ -75,15 +75,21 @@ def crossings(results: Path) -> dict[str, Any]:
 
 def limited(results: Path) -> dict[str, Any]:
     """``limited_library.json`` (:mod:`.limited_library`): per seed, the study's libraries
-    (``plain``) and those swum under the limit (``limited``)."""
+    (``plain``) and those swum under the limit (``limited``), with the wrapped policy (keys
+    ``<library>_<limit>_<count>``) and the folded one (``folded_<library>_<limit>_<count>``)."""
     rows = json.loads((results / "limited_library.json").read_text())["rows"]
-    get = lambda lib, lim, key: _slash(r[lib][lim][key] for r in rows)  # noqa: E731
-    return {
-        "episodes": rows[0]["plain"]["none"]["episodes"],
-        **{f"{lib}_{lim}_{key}": get(lib, lim, key) for lib in ("plain", "limited")
-           for lim in ("none", "limit") for key in ("diverged", "reached")},
-        "limited_over_limit": _slash(_pct(r["limited"]["points_over_limit"]) for r in rows),
-    }
+
+    def get(lib: str, metric: str, lim: str, key: str) -> str:
+        return _slash(r[lib][metric][lim][key] for r in rows)
+
+    out = {"episodes": rows[0]["plain"]["wrapped"]["none"]["episodes"],
+           "limited_over_limit": _slash(_pct(r["limited"]["points_over_limit"]) for r in rows),
+           "plain_over_limit": _slash(_pct(r["plain"]["points_over_limit"]) for r in rows)}
+    for metric, prefix in (("wrapped", ""), ("folded", "folded_")):
+        out.update({f"{prefix}{lib}_{lim}_{key}": get(lib, metric, lim, key)
+                    for lib in ("plain", "limited") for lim in ("none", "limit")
+                    for key in ("diverged", "reached")})
+    return out
 
 
 #: The fold check's rows as the page's table lists them: (variant key, file).
@@ -113,7 +119,8 @@ def fold(results: Path) -> dict[str, Any]:
 
 def limit_rules(results: Path) -> dict[str, Any]:
     """``limit_rules_d10.json`` (:mod:`.limit_rules`): each rule's reach over the library
-    sizes (min-max, %), and the one torque-limited divergence."""
+    sizes (min-max, %) and diverged episodes in all, and the torque-limited single
+    trajectories' divergences with 1 and with 5 RK4 substeps, all bases."""
     data = _load(results, "limit_rules_d10")
 
     def span(rule: str) -> str:
@@ -121,11 +128,14 @@ def limit_rules(results: Path) -> dict[str, Any]:
         return f"{min(r):.0f}-{max(r):.0f}"
 
     t = data["torque_limit_single_trajectory"]
-    return {"scaled": span("scaled"), "lookahead": span("lookahead"),
-            "pipeline": span("pipeline"), "sizes": ", ".join(data["rules"]["pipeline"]),
-            "torque_seed": t["seed"], "torque_base": t["base"],
-            "torque_diverged": len(t["diverged_1_substep"]),
-            "torque_diverged_substeps": len(t["diverged_5_substeps"])}
+    bases = t["bases"].values()
+    return {**{rule: span(rule) for rule in data["rules"]},
+            **{f"{rule}_diverged": sum(v["diverged"] for v in data["rules"][rule].values())
+               for rule in data["rules"]},
+            "sizes": ", ".join(data["rules"]["zero"]), "torque_seed": t["seed"],
+            "torque_bases": len(t["bases"]),
+            "torque_diverged": sum(len(b["diverged_1_substeps"]) for b in bases),
+            "torque_diverged_substeps": sum(len(b["diverged_5_substeps"]) for b in bases)}
 
 
 def refine(results: Path) -> dict[str, Any]:

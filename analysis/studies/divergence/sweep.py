@@ -10,7 +10,7 @@ the study's table read back from the runs' episodes tables through :mod:`experim
 
 The rows of :func:`read` (one per episode of a main-grid run): ``n_links``, ``seed`` (the
 library seed), ``base``, ``library_size``, ``metric``, ``limits`` (a label of
-:data:`analysis.studies.divergence.study.LIMITS`), ``episode``, ``diverged``, ``reason``
+:data:`LIMITS`), ``episode``, ``diverged``, ``reason``
 (a :class:`rhddp.system.Divergence` code), ``diverged_step``, ``reached``, ``final_distance``,
 ``blow_up``, ``blow_up_reason`` and, for the runs without limits in the folded metric, the
 same episodes' ``diverged_substeps`` and ``blow_up_substeps`` with the plant in 5 substeps.
@@ -34,6 +34,10 @@ SWEEPS = ("divergence_study", "divergence_study_weights", "divergence_study_raw"
           "divergence_study_substeps")
 #: The preset's name, the run directories' parent: ``<out_dir>/run/<NAME><suffix>/``.
 NAME = "divergence_study"
+#: The study's limit settings, ``(label, torque limit, joint angular-velocity limit)``: the
+#: ``limits`` group's ``none``, ``angular_velocity`` and ``torque`` (conf/limits/).
+LIMITS = (("none", None, None), ("angular velocity 2 rad/s", None, 2.0),
+          ("torque 10 N m", 10.0, None))
 
 
 def jobs() -> int:
@@ -64,8 +68,6 @@ def sweep_dir(out: Path, suffix: str) -> Path:
 
 
 def _limits_label(torque: float, angvel: float) -> str:
-    from analysis.studies.divergence.study import LIMITS
-
     for label, t, w in LIMITS:
         if ((t is None and math.isnan(torque)) or t == torque) and \
                 ((w is None and math.isnan(angvel)) or w == angvel):
@@ -136,7 +138,7 @@ def read_weights(dirs: Iterable[str | os.PathLike]) -> pd.DataFrame | None:
 
 
 def params(dirs: Iterable[str | os.PathLike]) -> dict:
-    """The study's parameters as :class:`analysis.studies.divergence.study.Study` names them:
+    """The study's parameters (the names the figure script and the pages read):
     its factors from the rows, its episodes and receding steps from a run's ``config.yaml``."""
     from experiments.readers import finished_runs
 

@@ -1,0 +1,134 @@
+"""The divergence study's limit diagnostics as pipeline runs (analysis.studies.divergence.
+jump_crossings, limit_rules, limited_library; docs/studies/divergence.md): their sweeps
+compose into the runs they name, and their JSON objects are what the runs' tables say, read
+directly (the ground truth), on a tiny study."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from analysis.jobs import run_job
+from analysis.studies.divergence import checks, jump_crossings, limit_rules, limited_library
+from experiments import config as C
+from experiments.callbacks import sweep_jobs
+from experiments.config import validate
+from experiments.readers import read_runs
+from rhddp.swimmer.divergence import Divergence
+
+TORQUE = Divergence.TORQUE.message
+CONF = str(Path(C.__file__).resolve().parents[1] / "conf")
+# the tiny profile's study (tests/test_study_checks.py), rest starts only
+TINY = ["experiment=divergence_study", "swimmer.n_links=3", "receding.steps=12",
+        "evaluate.episodes=8", "evaluate.steps=40", "targets.jump_steps=[15,30]",
+        "library.seed=0", "library.size=2", "library.refine_fraction=0", "library.grow=[]",
+        "runtime.record=false"]
+
+
+def cfg(*overrides: str):
+    with initialize_config_dir(version_base="1.3", config_dir=CONF):
+        return compose("config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize("name,count,expect", [
+    ("divergence_check_crossings", 90, {"evaluate.metric": "wrapped", "evaluate.steps_of": "torque",
+                                        "evaluate.limits.angular_velocity": 2.0}),
+    ("divergence_check_limit_rules", 12, {"evaluate.metric": "wrapped", "library.size": None,
+                                          "library.refine_fraction": 0.0}),
+    ("divergence_check_torque_substeps", 6, {"evaluate.limits.torque": 10.0,
+                                             "library.size": 1}),
+    ("divergence_check_limited", 24, {"library.size": 21, "library.refine_fraction": 0.0}),
+])
+def test_each_limit_checks_sweep_composes_its_runs(name, count, expect):
+    with initialize_config_dir(version_base="1.3", config_dir=CONF):
+        master = compose("config", overrides=["experiment=divergence_study", f"sweep={name}"],
+                         return_hydra_config=True)
+        jobs = sweep_jobs(master)
+    assert len(jobs) == count and name in checks.CHECKS
+    for job in jobs[:4]:
+        spec = validate(cfg("experiment=divergence_study", *job))
+        assert spec.name == name and spec.swimmer.n_links == 10
+        for key, want in expect.items():
+            v = spec
+            for part in key.split("."):
+                v = getattr(v, part)
+            assert want is None or v == want, key
+
+
+def _run(out: Path, name: str, *overrides: str) -> Path:
+    return run_job("run", [*TINY, f"name={name}", f"out_dir={out}", f"runtime.store={out}/store",
+                           *overrides])
+
+
+def test_jump_crossings_reads_what_its_runs_say(tmp_path):
+    """A low bound (10 N m) so that the tiny episodes cross it: the bounded runs' torque
+    divergences are exactly the lifted runs' first crossings."""
+    common = ["limits=angular_velocity", "evaluate.metric=wrapped", "evaluate.steps_of=torque",
+              "evaluate.steps_torque=10.0", "outputs=[episodes,steps]"]
+    runs = {}
+    for size in (1, 2):
+        for bound in (10.0, jump_crossings.LIFTED):
+            runs[size, bound] = _run(tmp_path, jump_crossings.CHECK, *common,
+                                     f"library.size={size}",
+                                     f"evaluate.bounds.max_torque={bound}")
+    got = jump_crossings.measure(tmp_path, 3, 0, 2.0, window=2, substeps=5, run=False)
+    bounded = [read_runs([runs[s, 10.0]]) for s in (1, 2)]
+    lifted = [read_runs([runs[s, jump_crossings.LIFTED]], "steps") for s in (1, 2)]
+    assert got["episodes"] == 16
+    assert got["diverged"] == sum(int(b.diverged.sum()) for b in bounded)
+    assert got["reached"] == sum(int(np.isfinite(b.time_to_target).sum()) for b in bounded)
+    torque = sum(int((b.reason == TORQUE).sum()) for b in bounded)
+    crossed = sum(st.episode.nunique() for st in lifted)
+    assert torque > 0 and got["reasons"].get("TORQUE", 0) == torque
+    assert got["torque_bound_lifted"]["crossed_episodes"] == crossed
+    assert got["first_crossing_step"]["crossings"] == crossed
+    peak = max(float(np.abs(np.stack(st.torque.to_numpy())).max()) for st in lifted)
+    assert got["torque_bound_lifted"]["max_torque"] == round(peak, 1)
+    # the crossings the runs say, step by step, are those the bounded runs diverged on
+    for b, st in zip(bounded, lifted, strict=True):
+        first = st[[np.abs(t).max() > 10.0 for t in st.torque]].groupby("episode").step.min()
+        div = b[b.reason == TORQUE].set_index("episode").diverged_step
+        assert set(div.index) <= set(first.index)
+        assert (first.loc[div.index] == div).all()
+
+
+def test_limit_rules_and_limited_library_read_what_their_runs_say(tmp_path):
+    for rule in ("zero", "scaled"):
+        for size in (1, 2):
+            _run(tmp_path, limit_rules.RULES_CHECK, "limits=angular_velocity",
+                 "evaluate.metric=wrapped", f"evaluate.limit_rule={rule}", f"library.size={size}")
+    for sub in (1, 5):
+        _run(tmp_path, limit_rules.TORQUE_CHECK, "limits=torque", "evaluate.metric=wrapped",
+             "library.size=1", f"evaluate.substeps={sub}")
+    got = limit_rules.table(tmp_path)
+    assert list(got["rules"]) == ["zero", "scaled"] and list(got["rules"]["zero"]) == ["1", "2"]
+    for rule, sizes in got["rules"].items():
+        for size, row in sizes.items():
+            ep = read_runs([checks.sweep_dir(limit_rules.RULES_CHECK, tmp_path)
+                            / next(d.name for d in checks.sweep_dir(
+                                limit_rules.RULES_CHECK, tmp_path).iterdir()
+                                if f"limit_rule={rule}" in d.name and f"size={size}," in d.name)])
+            assert row == {"reached": round(float(np.isfinite(ep.time_to_target).mean()), 4),
+                           "diverged": int(ep.diverged.sum()), "episodes": 8}
+    t = got["torque_limit_single_trajectory"]
+    assert list(t["bases"]) == ["ahead"]
+    assert set(t["bases"]["ahead"]) == {"diverged_1_substeps", "diverged_5_substeps"}
+
+    for swum in ("null", "2.0"):
+        for lim in ("none", "angular_velocity"):
+            _run(tmp_path, limited_library.CHECK, f"library.limits.angular_velocity={swum}",
+                 f"limits={lim}", "evaluate.metric=wrapped")
+    got = limited_library.table(tmp_path)
+    (row,) = got["rows"]
+    assert row["seed"] == 0 and row["rest"] == 1 and row["limit_rad_s"] == 2.0
+    for name in ("plain", "limited"):
+        assert row[name]["points"] == 2 * 12
+        assert 0.0 <= row[name]["points_over_limit"] <= 1.0
+        assert set(row[name]["wrapped"]) == {"none", "limit"}
+    runs = sorted(checks.sweep_dir(limited_library.CHECK, tmp_path).glob("*/done.json"))
+    total = sum(int(read_runs([p.parent]).diverged.sum()) for p in runs)
+    assert total == sum(row[n]["wrapped"][m]["diverged"] for n in ("plain", "limited")
+                        for m in ("none", "limit"))
