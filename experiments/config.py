@@ -45,6 +45,7 @@ from experiments.schema import (  # noqa: F401  (the public schema machinery, re
     ConfigError,
     branch_count,
     from_mapping,
+    grow_schedule,
     refine_count,
     require,
     require_at_least_one,
@@ -316,9 +317,15 @@ class LibraryConfig:
                 f"leaves no room: {b} branch + {r} refined trajectories > the size - 1 = "
                 f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
                 self.refine_fraction)
+        if self.grow and self.refine_fraction > 0:  # one round per size step
+            sched = grow_schedule(self.size, self.grow, self.refine_fraction)
+            added = [b[2] - a[2] for a, b in zip([(1, 0, 0), *sched[:-1]], sched, strict=True)]
+            r = max(added)
+            what = f"the {r} refined trajectories of the largest step of library.grow"
+        else:
+            what = f"the {r} refined trajectories"
         require(r <= self.refine_episodes, "library.refine_episodes",
-                f"must be >= the {r} refined trajectories (one start per training episode)",
-                self.refine_episodes)
+                f"must be >= {what} (one start per training episode)", self.refine_episodes)
 
 
 @dataclass

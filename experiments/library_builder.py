@@ -21,15 +21,14 @@ in the same order.
 from __future__ import annotations
 
 import logging
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from experiments.schema import branch_count, refine_count, round_counts
+from experiments.schema import branch_count, grow_schedule, refine_count, round_counts
 from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
@@ -214,21 +213,6 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
                         refine_rounds=n_rounds, base=getattr(L, "base", "ahead"),
                         trajectories_computed=solver.computed)
     return lib, res
-
-
-def grow_schedule(size: int, grow: Sequence[int], fraction: float) -> list[tuple[int, int, int]]:
-    """``(size, rest starts, refined)`` after each step of a library grown through the sizes
-    of ``grow`` below ``size``, then ``size``: a step up by ``Δ`` adds
-    ``⌊fraction · Δ⌋`` refined trajectories and the other ``Δ − ⌊fraction · Δ⌋`` as rest starts
-    (from 1, the base; ``grow=[6, 11, 21, 41]``, fraction 0.5: 6: 3/2, 11: 6/4, 21: 11/9,
-    41: 21/19)."""
-    out, rest, ref, prev = [], 0, 0, 1
-    for s in [*sorted({int(g) for g in grow if 1 < g < size}), size]:
-        step = s - prev
-        add = math.floor(fraction * step + 1e-12)
-        rest, ref, prev = rest + step - add, ref + add, s
-        out.append((s, rest, ref))
-    return out
 
 
 def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, grow,

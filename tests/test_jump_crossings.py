@@ -108,21 +108,27 @@ def test_study_page_quotes_the_crossing_files():
     first = [r["first_crossing_step"] for r in two]
     torque = [r["reasons"].get("TORQUE", 0) for r in two]
     total = sum(torque)
+    # every torque divergence is a crossing of the lifted runs, taken apart once
     assert [f["crossings"] for f in first] == torque
-    assert all(f["largest_part"] == {"REL_ANG": f["crossings"]} for f in first)
-    assert d5["first_crossing_step"]["largest_part"] == {"REL_ANG": d5["diverged"]}
-    assert all(f["shape_rad_over_pi_half"] == f["crossings"] for f in first)
+    assert [r["torque_bound_lifted"]["crossed_episodes"] for r in two] == torque
     after = [f["after_a_jump"] for f in first]
+    then = sum(r["torque_bound_lifted"]["crossed_then_diverged"] for r in two + [d5])
+    longest = max(r["torque_bound_lifted"]["longest_crossing_steps"] for r in two + [d5])
     quoted = [
         f"{slash(torque)} episodes crossed the torque bound",
-        f"at most {max(r['torque_bound_lifted']['max_torque'] for r in two)} N m",
-        f"In {total} of all {total}, and in {d5['diverged']} of the {d5['diverged']} at 5 links",
-        f"(median {slash(f['shape_rad_median'] for f in first)} rad at 10 links, "
-        f"{d5['first_crossing_step']['shape_rad_median']} at 5)",
-        f"{sum(after)} of the {total} ({slash(after)})",
-        f"{sum(f['switched_trajectory'] for f in first)} of the {total} and "
-        f"{d5['first_crossing_step']['switched_trajectory']} of the {d5['diverged']} at 5 links",
-        f"{slash(r['diverged'] for r in five)} episodes at 5 rad/s against "
+        f"for at most {longest} step (at most "
+        f"{max(r['torque_bound_lifted']['max_torque'] for r in two)} N m), and {then} of the "
+        f"{total} then cross another bound",
+        f"At 5 links (seed 2) {d5['reasons'].get('TORQUE', 0)} episodes crossed",
+        f"In {sum(f['largest_part'].get('REL_ANG', 0) for f in first)} of all {total} the "
+        "largest part",
+        f"in {sum(f['shape_rad_over_pi_half'] for f in first)} the body's shape is more than "
+        f"π/2 from the nearest point's in some joint (median "
+        f"{slash(f['shape_rad_median'] for f in first)} rad)",
+        f"{sum(after)} of the {total} ({slash(after)}) are on the step of a jump",
+        f"{sum(f['switched_trajectory'] for f in first)} of the {total} are on a step whose "
+        "nearest point",
+        f"{slash(r['diverged'] for r in five)} episodes diverged against "
         f"{slash(r['diverged'] for r in two)} at 2 rad/s",
         f"{slash(r['reached'] for r in five)} of 3840 against "
         f"{slash(r['reached'] for r in two)}",
@@ -130,16 +136,11 @@ def test_study_page_quotes_the_crossing_files():
         f"5 links seed 2: {100 * d5['library_points_over_limit']:.1f} %",
         f"over 5 rad/s are {share(five[:2])} %",
         f"{w10['diverged']} crossed and {w10['reached']} reached",
+        f"`blow_ups`: {slash(r['blow_ups'] for r in two)} for seeds 0 / 1 / 2 at 10 links",
+        f"`blow_ups_with_substeps`: {slash(r['blow_ups_with_substeps'] for r in two)})",
     ]
     for q in quoted:
         assert q in text, f"docs/studies/divergence.md should quote {q!r} (from the JSON files)"
-    assert all(r["torque_bound_lifted"]["crossed_then_diverged"] == 0 for r in two + [d5])
-    blown = [r["blow_ups"] for r in two]
-    assert f"`blow_ups`: {slash(blown)} for seeds 0 / 1 / 2 at 10 links" in text
-    assert blown == [1, 1, 0]
-    assert d5["blow_ups"] == 0
-    kept = [r["blow_ups_with_substeps"] for r in two]
-    assert f"`blow_ups_with_substeps`: {slash(kept)})" in text and kept == [0, 0, 0]
 
 
 def test_study_page_quotes_the_limited_library_file():
@@ -154,16 +155,25 @@ def test_study_page_quotes_the_limited_library_file():
     rows = json.loads((repo / "docs" / "results" / "limited_library.json").read_text())["rows"]
     assert [r["seed"] for r in rows] == [0, 1, 2]
     slash = lambda xs: " / ".join(str(x) for x in xs)  # noqa: E731
-    get = lambda lib, lim, key: slash(r[lib][lim][key] for r in rows)  # noqa: E731
+    get = lambda lib, lim, key, m="wrapped": slash(r[lib][m][lim][key] for r in rows)  # noqa: E731
     quoted = [
-        f"diverged in {get('limited', 'limit', 'diverged')} of 256 episodes (seeds 0 / 1 / 2) "
-        f"against {get('plain', 'limit', 'diverged')} for the study's",
-        f"reached the last target in {get('limited', 'limit', 'reached')} against "
-        f"{get('plain', 'limit', 'reached')}",
-        f"without limits they diverged in {get('limited', 'none', 'diverged')} against "
-        f"{get('plain', 'none', 'diverged')}",
+        f"{rows[0]['plain']['wrapped']['none']['episodes']} episodes each",
+        f"reached the last target in {get('limited', 'limit', 'reached', 'folded')} episodes "
+        f"against {get('plain', 'limit', 'reached', 'folded')} for the study's, and diverged in "
+        f"{get('limited', 'limit', 'diverged', 'folded')} against "
+        f"{get('plain', 'limit', 'diverged', 'folded')}",
+        f"without limits they reached {get('limited', 'none', 'reached', 'folded')} against "
+        f"{get('plain', 'none', 'reached', 'folded')} and diverged in "
+        f"{get('limited', 'none', 'diverged', 'folded')} against "
+        f"{get('plain', 'none', 'diverged', 'folded')}",
+        f"under the limit they reached {get('limited', 'limit', 'reached')} against "
+        f"{get('plain', 'limit', 'reached')} and diverged in "
+        f"{get('limited', 'limit', 'diverged')} against {get('plain', 'limit', 'diverged')}",
+        f"without limits they reached {get('limited', 'none', 'reached')} against "
+        f"{get('plain', 'none', 'reached')} and diverged in {get('limited', 'none', 'diverged')}",
         "points over 2 rad/s: "
-        + slash(f"{100 * r['limited']['points_over_limit']:.1f}" for r in rows) + " %",
+        + slash(f"{100 * r['limited']['points_over_limit']:.1f}" for r in rows) + " % of the "
+        "limited trajectories'",
     ]
     for q in quoted:
         assert q in text, (f"docs/studies/divergence.md should quote {q!r} (from "

@@ -70,7 +70,7 @@ def test_no_limits_change_nothing():
     assert torch.equal(apply_limits(u, z, None, D), u)
 
 
-def test_the_dropped_predictive_rules_of_analysis_limit_rules():
+def test_the_dropped_predictive_rules_of_rhddp_limit_rules():
     """The two rejected angular-velocity rules (docs/studies/divergence.md) do what
     rhddp/swimmer/limit_rules.py says: ``scaled`` only shrinks the torques and
     keeps every joint's next relative velocity within the limit (to the linearisation's

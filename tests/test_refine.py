@@ -186,6 +186,9 @@ def test_the_divergence_experiment_refines_half_its_extras():
      "library.refine_episodes must be >= the 10 refined"),
     (["library.size=5", "library.refine_fraction=1", "library.branch_fraction=1"],
      "leaves no room"),
+    # grown: one round per size step, so the largest step's refined count is what must fit
+    (["library.size=321", "library.refine_fraction=0.5", "library.grow=[41,161,321]"],
+     "library.refine_episodes must be >= the 80 refined trajectories of the largest step"),
 ])
 def test_the_pipeline_rejects_bad_refinement_settings(over, match):
     from analysis.jobs import compose_config
@@ -193,6 +196,17 @@ def test_the_pipeline_rejects_bad_refinement_settings(over, match):
 
     with pytest.raises(ConfigError, match=match):
         validate(compose_config("run", ["experiment=tiny", *over]))
+
+
+def test_a_grown_library_needs_training_episodes_for_its_largest_step_only():
+    from analysis.jobs import compose_config
+    from experiments.config import validate
+
+    # 160 refined in all, at most 20 per step of 40: fits 64 training episodes per round
+    grow = "library.grow=[6,11,21,41,81,121,161,201,241,281,321]"
+    spec = validate(compose_config("run", ["experiment=divergence_study", "library.size=321",
+                                           grow]))
+    assert spec.library.refine_episodes == 64
 
 
 def test_round_counts_split_evenly_without_empty_rounds():

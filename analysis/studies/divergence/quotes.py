@@ -47,18 +47,16 @@ def crossings(results: Path) -> dict[str, Any]:
         "torque": _slash(torque), "total": sum(torque),
         "angvel": _slash(r["reasons"].get("ANGULAR_VELOCITY", 0) for r in two),
         "max_torque_lifted": max(r["torque_bound_lifted"]["max_torque"] for r in two),
+        "longest": max(r["torque_bound_lifted"]["longest_crossing_steps"] for r in [*two, d5]),
+        "over_half_pi": sum(f["shape_rad_over_pi_half"] for f in first),
         "crossed_then_diverged": sum(r["torque_bound_lifted"]["crossed_then_diverged"]
                                      for r in [*two, d5]),
-        "d5": d5["diverged"],
-        "d5_rel_ang": d5["first_crossing_step"]["largest_part"].get("REL_ANG", 0),
+        "d5": d5["reasons"].get("TORQUE", 0),
         "rel_ang": sum(f["largest_part"].get("REL_ANG", 0) for f in first),
         "shape_median": _slash(f["shape_rad_median"] for f in first),
-        "d5_shape_median": d5["first_crossing_step"]["shape_rad_median"],
         "after_jump": _slash(f["after_a_jump"] for f in first),
         "after_jump_total": sum(f["after_a_jump"] for f in first),
-        "d5_after_jump": d5["first_crossing_step"]["after_a_jump"],
         "switched_total": sum(f["switched_trajectory"] for f in first),
-        "d5_switched": d5["first_crossing_step"]["switched_trajectory"],
         "over_2": _slash(_pct(r["library_points_over_limit"]) for r in two),
         "d5_over_2": _pct(d5["library_points_over_limit"]),
         "diverged_5": _slash(r["diverged"] for r in five),
@@ -129,13 +127,15 @@ def limit_rules(results: Path) -> dict[str, Any]:
 
     t = data["torque_limit_single_trajectory"]
     bases = t["bases"].values()
+    fine = max(int(k.split("_")[1]) for b in bases for k in b)  # diverged_<substeps>_substeps
     return {**{rule: span(rule) for rule in data["rules"]},
             **{f"{rule}_diverged": sum(v["diverged"] for v in data["rules"][rule].values())
                for rule in data["rules"]},
             "sizes": ", ".join(data["rules"]["zero"]), "torque_seed": t["seed"],
             "torque_bases": len(t["bases"]),
             "torque_diverged": sum(len(b["diverged_1_substeps"]) for b in bases),
-            "torque_diverged_substeps": sum(len(b["diverged_5_substeps"]) for b in bases)}
+            "torque_substeps": fine,
+            "torque_diverged_substeps": sum(len(b[f"diverged_{fine}_substeps"]) for b in bases)}
 
 
 def refine(results: Path) -> dict[str, Any]:
