@@ -76,9 +76,9 @@ def test_the_dropped_predictive_rules_of_rhddp_limit_rules():
     keeps every joint's next relative velocity within the limit (to the linearisation's
     accuracy); ``lookahead`` zeroes exactly the torques that the step would take past the
     limit."""
-    from rhddp.swimmer.limit_rules import lookahead, scaled
     from rhddp.swimmer import Swimmer
     from rhddp.swimmer.coordinates import internal_dim, internal_slices
+    from rhddp.swimmer.limit_rules import lookahead, scaled
 
     sw = Swimmer(3)
     s = internal_slices(3)["ANGVEL"]
