@@ -132,3 +132,29 @@ def test_limit_rules_and_limited_library_read_what_their_runs_say(tmp_path):
     total = sum(int(read_runs([p.parent]).diverged.sum()) for p in runs)
     assert total == sum(row[n]["wrapped"][m]["diverged"] for n in ("plain", "limited")
                         for m in ("none", "limit"))
+
+
+def test_library_growth_reads_the_study_and_the_growth_runs(tmp_path):
+    """analysis.studies.library_growth: the reach per library kind, limit and size is what
+    the runs' episodes tables say, the study's sizes and the grown ones in one table."""
+    from analysis.studies import library_growth
+
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]"]
+    want = {}
+    for name, size, swum in (("divergence_study", 2, "null"), ("library_growth", 3, "null"),
+                             ("library_growth", 3, "2.0")):
+        for lim in ("none", "angular_velocity"):
+            run = _run(tmp_path, name, *grow, f"library.size={size}", f"limits={lim}",
+                       f"library.limits.angular_velocity={swum}", "library.seed=1")
+            ep = read_runs([run])
+            kind = "plain" if swum == "null" else "swum_limited"
+            label = library_growth.LIMITS[lim != "none"]
+            want[kind, label, size] = (int(np.isfinite(ep.time_to_target).sum()),
+                                       int(ep.diverged.sum()))
+    _run(tmp_path, "library_growth", *grow, "library.size=3", "library.seed=0")  # not read
+    got = library_growth.table(tmp_path, 3, seeds=(1,))
+    assert {(r["kind"], r["limits"], r["size"]): (r["reached"], r["diverged"])
+            for r in got["rows"]} == want
+    assert all(r["episodes"] == 8 and list(r["seeds"]) == ["1"] for r in got["rows"])
+    md = library_growth.markdown(got)
+    assert md.count("\n| 3 |") == 1 and "swum_limited, none" in md

@@ -31,6 +31,9 @@ import json
 from pathlib import Path
 
 CHECK = "divergence_check_limited"
+#: The limit (rad/s) the check's libraries are swum under and its episodes run under; runs of
+#: the same sweep with another ``library.limits`` (a tighter or looser one) are not read.
+LIMIT = 2.0
 
 
 def table(out: Path) -> dict:
@@ -45,6 +48,8 @@ def table(out: Path) -> dict:
     limit = None
     for r, c in checks.runs(CHECK, out):
         swum = c.library.limits.angular_velocity
+        if swum not in (None, LIMIT) or c.evaluate.limits.angular_velocity not in (None, LIMIT):
+            continue
         limit = limit or swum
         row = rows.setdefault(c.library.seed, {"links": c.swimmer.n_links,
                                                "seed": c.library.seed,

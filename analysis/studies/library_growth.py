@@ -1,0 +1,124 @@
+"""Does a 10-link library keep getting better as it grows? The divergence study's libraries
+(sizes 1-41, ``sweep=divergence_study``) grown on along the same ladder to 81, 161 and 321
+trajectories (``sweep=library_growth``; half of each size step refined where the smaller
+library failed), and, with ``library.limits.angular_velocity=2``, libraries swum under the
+angular-velocity limit grown the same way; all of it pipeline runs, read back here
+(docs/studies/library_growth.md).
+
+    python -m experiments.run -m experiment=divergence_study sweep=library_growth
+    python -m experiments.run -m experiment=divergence_study sweep=library_growth \\
+        library.size=21,41,81 library.limits.angular_velocity=2.0
+    python -m analysis.studies.library_growth [--out outputs] [--links 10]
+        [--seeds 0 1] [--write docs/results/library_growth_d10.json]
+
+Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
+object: per library kind (``plain``: swum without limits; ``swum_limited``), limit setting
+of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
+256 episodes per seed that reached the last target and the diverged count, pooled over the
+library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
+libraries in the folded metric are read. Build and lookup times are
+``benchmarks/bench_library_growth.py``'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+GROWTH = "library_growth"
+LIMITS = ("none", "angular velocity 2 rad/s")
+
+
+def _kind(c) -> str:
+    return "plain" if c.library.limits.angular_velocity is None else "swum_limited"
+
+
+def _label(c) -> str:
+    return LIMITS[0] if c.evaluate.limits.angular_velocity is None else LIMITS[1]
+
+
+def runs(out: Path, links: int, seeds=(0, 1)) -> list[tuple[Path, object]]:
+    """The finished base-ahead, folded-metric runs at ``links`` and library ``seeds`` of the
+    study and of the growth sweep, with their configs."""
+    from analysis.studies.divergence import sweep
+    from experiments.readers import finished_runs, run_config
+
+    got = []
+    for r in finished_runs([sweep.sweep_dir(out, ""), Path(out) / "run" / GROWTH]):
+        c = run_config(r)
+        if (c.swimmer.n_links == links and c.library.base == "ahead" and c.library.seed in seeds
+                and c.evaluate.metric == "folded" and c.evaluate.limits.torque is None
+                and c.evaluate.substeps in (None, 1) and c.evaluate.target_weight == 1.0
+                and (c.evaluate.limits.angular_velocity in (None, 2.0))):
+            got.append((r, c))
+    return got
+
+
+def table(out: Path, links: int = 10, seeds=(0, 1)) -> dict:
+    """The JSON object the module docstring describes, from the finished runs in ``out``."""
+    import numpy as np
+
+    from experiments.readers import read_runs
+
+    rows: dict = {}
+    for r, c in runs(out, links, tuple(seeds)):
+        ep = read_runs([r])
+        key = (_kind(c), _label(c), c.library.size)
+        row = rows.setdefault(key, {"seeds": {}, "episodes": 0, "reached": 0, "diverged": 0})
+        reached = int(np.isfinite(ep.time_to_target.to_numpy()).sum())
+        row["seeds"][str(c.library.seed)] = round(reached / len(ep), 4)
+        row["episodes"] += len(ep)
+        row["reached"] += reached
+        row["diverged"] += int(ep.diverged.sum())
+    if not rows:
+        raise SystemExit(f"no finished runs at {links} links in {out}: run the sweeps first")
+    out_rows = [{"kind": k, "limits": lim, "size": size, **row,
+                 "reached_fraction": round(row["reached"] / row["episodes"], 4),
+                 "diverged_fraction": round(row["diverged"] / row["episodes"], 4)}
+                for (k, lim, size), row in sorted(rows.items())]
+    return {"links": links, "base": "ahead", "metric": "folded",
+            "seeds": [int(s) for s in seeds], "rows": out_rows}
+
+
+def markdown(data: dict) -> str:
+    """The reach table of ``data`` (:func:`table`): a row per size, a column per kind and
+    limit setting (reached %, diverged of the episodes)."""
+    cols = sorted({(r["kind"], r["limits"]) for r in data["rows"]})
+    sizes = sorted({r["size"] for r in data["rows"]})
+    get = {(r["kind"], r["limits"], r["size"]): r for r in data["rows"]}
+    head = "| size | " + " | ".join(f"{k}, {lim}" for k, lim in cols) + " |"
+    lines = [head, "|---:|" + "---:|" * len(cols)]
+    for s in sizes:
+        cells = []
+        for k, lim in cols:
+            r = get.get((k, lim, s))
+            cells.append("" if r is None else
+                         f"{100 * r['reached_fraction']:.1f} % ({r['diverged']} of "
+                         f"{r['episodes']})")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m analysis.studies.library_growth",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
+    ap.add_argument("--links", type=int, default=10)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--write", type=Path, default=None)
+    a = ap.parse_args(argv)
+    data = table(a.out.resolve(), a.links, a.seeds)
+    text = json.dumps(data, indent=1)
+    print(markdown(data))
+    if a.write is not None:
+        a.write.parent.mkdir(parents=True, exist_ok=True)
+        a.write.write_text(text + "\n")
+        a.write.with_suffix(".md").write_text(
+            f"<!-- Written by `python -m analysis.studies.library_growth --write {a.write}` "
+            "from the runs of sweep=divergence_study and sweep=library_growth. -->\n\n"
+            + markdown(data))
+
+
+if __name__ == "__main__":
+    main()
