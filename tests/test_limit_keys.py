@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from test_study_checks import cfg
 
 from analysis.jobs import run_job
 from experiments import config as C
@@ -36,12 +36,6 @@ from rhddp.swimmer.tasks import library_tasks
 TINY = ["experiment=tiny", "evaluate.episodes=6", "evaluate.steps=30", "runtime.record=false"]
 
 
-CONF = str(Path(C.__file__).resolve().parents[1] / "conf")
-
-
-def cfg(*overrides: str):
-    with initialize_config_dir(version_base="1.3", config_dir=CONF):
-        return compose("config", overrides=list(overrides))
 
 
 def test_the_pipeline_names_the_swimmers_rules():

@@ -10,27 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from test_study_checks import CONF, cfg
+from test_study_checks import TINY as STUDY_TINY
 
 from analysis.jobs import run_job
 from analysis.studies.divergence import checks, jump_crossings, limit_rules, limited_library
-from experiments import config as C
 from experiments.callbacks import sweep_jobs
 from experiments.config import validate
 from experiments.readers import read_runs
 from rhddp.swimmer.divergence import Divergence
 
 TORQUE = Divergence.TORQUE.message
-CONF = str(Path(C.__file__).resolve().parents[1] / "conf")
 # the tiny profile's study (tests/test_study_checks.py), rest starts only
-TINY = ["experiment=divergence_study", "swimmer.n_links=3", "receding.steps=12",
-        "evaluate.episodes=8", "evaluate.steps=40", "targets.jump_steps=[15,30]",
-        "library.seed=0", "library.size=2", "library.refine_fraction=0", "library.grow=[]",
-        "runtime.record=false"]
-
-
-def cfg(*overrides: str):
-    with initialize_config_dir(version_base="1.3", config_dir=CONF):
-        return compose("config", overrides=list(overrides))
+TINY = [o for o in STUDY_TINY if not o.startswith(("library.size=", "library.grow="))] + [
+    "library.size=2", "library.refine_fraction=0", "library.grow=[]"]
 
 
 @pytest.mark.parametrize("name,count,expect", [
@@ -105,12 +98,11 @@ def test_limit_rules_and_limited_library_read_what_their_runs_say(tmp_path):
              "library.size=1", f"evaluate.substeps={sub}")
     got = limit_rules.table(tmp_path)
     assert list(got["rules"]) == ["zero", "scaled"] and list(got["rules"]["zero"]) == ["1", "2"]
+    by = {(c.evaluate.limit_rule, str(c.library.size)): r
+          for r, c in checks.runs(limit_rules.RULES_CHECK, tmp_path)}
     for rule, sizes in got["rules"].items():
         for size, row in sizes.items():
-            ep = read_runs([checks.sweep_dir(limit_rules.RULES_CHECK, tmp_path)
-                            / next(d.name for d in checks.sweep_dir(
-                                limit_rules.RULES_CHECK, tmp_path).iterdir()
-                                if f"limit_rule={rule}" in d.name and f"size={size}," in d.name)])
+            ep = read_runs([by[rule, size]])
             assert row == {"reached": round(float(np.isfinite(ep.time_to_target).mean()), 4),
                            "diverged": int(ep.diverged.sum()), "episodes": 8}
     t = got["torque_limit_single_trajectory"]
