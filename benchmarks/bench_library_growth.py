@@ -14,9 +14,9 @@ is skipped. Per size:
   points, shifted), median of ``--repeats``;
 - ``control``: one :class:`rhddp.controller.LibraryController` call on the same states (the
   lookup, the policy and the folded difference), median of ``--repeats``;
-- ``episodes``: the study's 256 episodes of 400 steps in closed loop (one call of
-  :func:`experiments.pipeline.evaluate`, after one untimed call): what each refinement round
-  (64 such episodes) and each evaluation cost;
+- ``episodes``: the study's 256 episodes of 400 steps in closed loop without limits and
+  without the blow-up check (one call of :func:`experiments.pipeline.evaluate`, after one
+  untimed call): what each refinement round (64 such episodes) and each evaluation cost;
 
 and, independent of the size, ``per trajectory``: ``--trajectories`` new rest-start
 trajectories (150 receding steps, horizon 40) solved in one batch without the store, divided
@@ -28,6 +28,7 @@ run is printed beside the times.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -40,10 +41,16 @@ def _library(out: Path, links: int, seed: int, size: int):
 
     for sweep in ("divergence_study", "library_growth"):
         for r in finished_runs([out / "run" / sweep]):
+            if f"library.size={size}," not in r.name or f"library.seed={seed}," not in r.name:
+                continue  # (the run key names both; reading every config takes minutes)
             c = run_config(r)
             if (c.swimmer.n_links, c.library.seed, c.library.size, c.library.base) == \
                     (links, seed, size, "ahead") and c.library.limits.angular_velocity is None:
-                return run_library(r)[0], c
+                # the episodes without limits or the blow-up check (what the grid's plainest
+                # run does), whatever the run found first had
+                free = dataclasses.replace(c.evaluate.limits, torque=None, angular_velocity=None)
+                ev = dataclasses.replace(c.evaluate, blow_up_factor=None, limits=free)
+                return run_library(r)[0], dataclasses.replace(c, evaluate=ev)
     return None, None
 
 

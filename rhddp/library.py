@@ -71,10 +71,11 @@ _ARRAYS_V1 = _ARRAYS[:-1]
 #: ``method="auto"`` searches exhaustively up to this many points, with a KD-tree above: the
 #: torch search, and the compiled one for wrapped metrics with ``k = 1`` up to
 #: :data:`_COMPILED_BRUTE_MAX` (faster than the tree on closed-loop queries of the divergence
-#: study's libraries up to 6,150 points: ``benchmarks/bench_study_eval.py``,
-#: docs/performance.md).
+#: study's libraries up to 6,150 points, ``benchmarks/bench_study_eval.py``, and of the grown
+#: 10-link libraries up to 48,150 points, 5-6x at 12,150 and 24,150:
+#: ``benchmarks/bench_library_growth.py``, docs/performance.md).
 _BRUTE_FORCE_MAX = 2_000
-_COMPILED_BRUTE_MAX = 8_000
+_COMPILED_BRUTE_MAX = 50_000
 #: The metadata :meth:`TrajectoryLibrary.check_compatible` compares where both sides name
 #: them: the swimmer's parameters, the control period, the reward weights, another system's
 #: ``system`` name.
