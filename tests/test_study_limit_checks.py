@@ -29,7 +29,7 @@ TINY = [o for o in STUDY_TINY if not o.startswith(("library.size=", "library.gro
 @pytest.mark.parametrize("name,count,expect", [
     ("divergence_check_crossings", 90, {"evaluate.metric": "wrapped", "evaluate.steps_of": "torque",
                                         "evaluate.limits.angular_velocity": 2.0}),
-    ("divergence_check_limit_rules", 12, {"evaluate.metric": "wrapped", "library.size": None,
+    ("divergence_check_limit_rules", 12, {"evaluate.metric": "wrapped",
                                           "library.refine_fraction": 0.0}),
     ("divergence_check_torque_substeps", 6, {"evaluate.limits.torque": 10.0,
                                              "library.size": 1}),
@@ -48,7 +48,7 @@ def test_each_limit_checks_sweep_composes_its_runs(name, count, expect):
             v = spec
             for part in key.split("."):
                 v = getattr(v, part)
-            assert want is None or v == want, key
+            assert v == want, key
 
 
 def _run(out: Path, name: str, *overrides: str) -> Path:

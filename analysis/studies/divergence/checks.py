@@ -77,25 +77,17 @@ def runs(name: str, out: Path) -> list[tuple[Path, object]]:
 def rows(name: str, out: Path, keys: tuple[str, ...] = ()) -> pd.DataFrame:
     """Check ``name``'s episodes as the study's rows (one RK4 substep, target weight 1), with
     a column per dotted config key of ``keys`` (``evaluate.fold_from``: ``fold_from``) read
-    from each run's ``config.yaml``."""
-    import yaml
+    from each run's validated config (:func:`runs`)."""
+    import operator
 
     from analysis.studies.divergence import sweep
-    from experiments.readers import finished_runs, read_done
+    from experiments.readers import read_done
 
     df = sweep.read([sweep_dir(name, out)])
     if not keys:
         return df
-    by_hash = {}
-    for r in finished_runs([sweep_dir(name, out)]):
-        c = yaml.safe_load((r / "config.yaml").read_text())
-        vals = []
-        for k in keys:
-            v = c
-            for part in k.split("."):
-                v = v[part]
-            vals.append(v)
-        by_hash[read_done(r)["config_hash"]] = vals
+    by_hash = {read_done(r)["config_hash"]: [operator.attrgetter(k)(c) for k in keys]
+               for r, c in runs(name, out)}
     for i, k in enumerate(keys):
         df[k.rsplit(".", 1)[-1]] = [by_hash[h][i] for h in df.config_hash]
     return df

@@ -57,12 +57,6 @@ def _runs(out: Path, links: int, seed: int, angvel: float) -> list[tuple[Path, o
             and c.evaluate.limits.angular_velocity == angvel]
 
 
-def _substeps(c) -> int:
-    from experiments.pipeline import episode_substeps
-
-    return episode_substeps(c)
-
-
 def steps_sim(steps):
     """The per-step records :func:`crossing_parts` reads (``actions``, ``index``, ``internal``
     as ``(E, T, ·)`` tensors, and ``episode`` ids) from a ``steps`` table's rows."""
@@ -105,6 +99,7 @@ def measure(out: Path, links: int, seed: int, angvel: float, window: int, subste
     import torch
 
     from analysis.studies.divergence import checks
+    from experiments.pipeline import episode_substeps
     from experiments.readers import read_runs, run_library
     from rhddp.swimmer.divergence import Divergence
 
@@ -113,7 +108,7 @@ def measure(out: Path, links: int, seed: int, angvel: float, window: int, subste
     runs = _runs(out, links, seed, angvel)
     # the crossings are counted against the steps table's torque (the study's bound, 100 N m)
     bounded = [(r, c) for r, c in runs if c.evaluate.bounds.max_torque == c.evaluate.steps_torque
-               and _substeps(c) == 1]
+               and episode_substeps(c) == 1]
     lifted = [(r, c) for r, c in runs if c.evaluate.bounds.max_torque == LIFTED]
     if not bounded or len(bounded) != len(lifted):
         raise SystemExit(f"{CHECK}: {len(bounded)} runs with the study's bounds and "
@@ -146,7 +141,7 @@ def measure(out: Path, links: int, seed: int, angvel: float, window: int, subste
                                                 f"evaluate.substeps={substeps}",
                                                 f"library.base={base}", f"library.size={sizes}"))
         fine = {(c.library.base, c.library.size): r for r, c in _runs(out, links, seed, angvel)
-                if c.evaluate.bounds.max_torque == bound and _substeps(c) == substeps}
+                if c.evaluate.bounds.max_torque == bound and episode_substeps(c) == substeps}
         missing = [(b, s) for b, s, _ in blow_libs if (b, s) not in fine]
         if missing:
             raise SystemExit(f"{CHECK}: no runs in {substeps} substeps of the libraries "
