@@ -43,7 +43,7 @@ import numpy as np
 from analysis import common
 from analysis import metrics as M
 from analysis.studies.divergence import sweep
-from experiments.library_builder import grow_schedule
+from rhddp.settings import grow_schedule
 from rhddp.swimmer.divergence import Divergence
 
 args = common.parse_args("divergence", "divergence vs. library size")

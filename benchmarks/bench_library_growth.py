@@ -22,13 +22,15 @@ and, independent of the size, ``per trajectory``: ``--trajectories`` new rest-st
 trajectories (150 receding steps, horizon 40) solved in one batch without the store, divided
 by their number. A library of ``S`` trajectories grown through ``R`` size steps costs about
 ``S × per trajectory + R × (64/256) × episodes``. The 10-link kernel's RK4 throughput of this
-run is printed beside the times.
+run is printed beside the times. With ``--write FILE.md`` the numbers also go to
+``FILE.json`` (the growth figure's, ``analysis/library_growth.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
@@ -79,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     from rhddp.swimmer.tasks import library_tasks
 
     kernel = 1.0 / float(torch.tensor(step_times(Swimmer(10), False, 5)).median())
-    rows, spec = [], None
+    rows, spec, data = [], None, []
     for size in a.sizes:
         lib, c = _library(a.out.resolve(), a.links, a.seed, size)
         if lib is None:
@@ -99,6 +101,8 @@ def main(argv: list[str] | None = None) -> None:
         episodes = time.perf_counter() - tic
         rows.append(f"| {size} | {len(lib)} | {1e3 * look:.2f} | {1e3 * control:.2f} | "
                     f"{episodes:.1f} |")
+        data.append({"size": size, "points": len(lib), "lookup_ms": round(1e3 * look, 3),
+                     "control_ms": round(1e3 * control, 3), "episodes_s": round(episodes, 2)})
         print(rows[-1], flush=True)
     if spec is None:
         raise SystemExit(f"no finished runs of the sizes {a.sizes} under {a.out}/run")
@@ -118,6 +122,12 @@ def main(argv: list[str] | None = None) -> None:
     cmd = "python benchmarks/bench_library_growth.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
     report([[*head, "", f"Command: `{cmd}`"]], a.threads, a.write)
+    if a.write:
+        Path(a.write).with_suffix(".json").write_text(json.dumps({
+            "links": a.links, "seed": a.seed, "threads": a.threads, "kernel_steps_s": kernel,
+            "per_trajectory_s": round(per, 2), "trajectories": a.trajectories,
+            "receding_steps": st.steps, "horizon": st.horizon, "episodes": 256,
+            "rows": data, "command": cmd}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

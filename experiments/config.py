@@ -107,7 +107,8 @@ OPTIONAL_KEYS = ("measure", "variant", "online")
 LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_from"): FOLD_FROM,
               ("evaluate", "fold"): FOLDS[0], ("evaluate", "limit_rule"): LIMIT_RULES[0],
               ("evaluate", "steps_of"): STEPS_OF[0], ("evaluate", "steps_torque"): STEPS_TORQUE,
-              ("library", "limits"): {"torque": None, "angular_velocity": None}}
+              ("library", "limits"): {"torque": None, "angular_velocity": None},
+              ("evaluate", "targets"): None}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -404,6 +405,9 @@ class EvaluateConfig:
     fast; need ``evaluate.limits.angular_velocity``). steps_of: the episodes the ``steps``
     table holds: ``all`` (the default), ``diverged`` or ``torque`` (those whose torque
     crossed ``steps_torque`` N m at some step; default 100, the divergence bound's).
+    targets: the episodes' target schedule (a :class:`TargetsConfig`) where it differs from
+    ``targets``, which stays the schedule the library is refined on (its training episodes):
+    a library's reach on a schedule it was not trained for (null: ``targets``).
     """
 
     episodes: int = 16
@@ -426,6 +430,7 @@ class EvaluateConfig:
     limit_rule: str = LIMIT_RULES[0]
     steps_of: str = STEPS_OF[0]
     steps_torque: float = STEPS_TORQUE
+    targets: TargetsConfig | None = None
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")

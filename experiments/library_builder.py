@@ -28,22 +28,18 @@ from typing import Any
 import numpy as np
 import torch
 
-from experiments.schema import branch_count, grow_schedule, refine_count, round_counts
+from experiments.schema import branch_count, refine_count, round_counts
 from rhddp.controller import LibraryController
 from rhddp.ddp.settings import QModel
 from rhddp.library import DEFAULT_METRIC, TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results
-from rhddp.refine import PICKS, Episodes, failure_starts, pick_order, refine_library, refined_seeds
-from rhddp.settings import Limits, RecedingSettings
-from rhddp.simulate import simulate
+from rhddp.refine import PICKS, Episodes, StepStarts, refine_library, step_starts
+from rhddp.settings import Limits, RecedingSettings, RefineSettings
 from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import (
     BASES,
-    base_task,
     build_library,
     receding_solver,
-    rest_seeds,
-    sample_tasks,
 )
 
 log = logging.getLogger(__name__)
@@ -185,7 +181,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
         lib, res = build_library(
             swimmer, L.size - refined, settings, seed=L.seed, distance=tuple(L.distance),
             branches=branch_count(L.size, L.branch_fraction), base_angle=base_angle,
-            progress=progress, solve=solver,
+            refine=None, progress=progress, solve=solver,
         )
         counts = round_counts(refined, L.refine_rounds)
         n_rounds = len(counts)
@@ -217,81 +213,73 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
 
 def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, grow,
           base_angle: float):
-    """:func:`build` along :func:`grow_schedule` (one refinement round a step)."""
+    """:func:`build` along :func:`grow_schedule` (one refinement round a step): the public
+    :func:`rhddp.build_library` with the section's :class:`rhddp.settings.RefineSettings`, each
+    step's choice of starts read from the store when an earlier job made it
+    (:func:`_store_choice`)."""
     if branch_count(L.size, L.branch_fraction):
         raise ValueError("library.grow grows a library of rest starts and refined "
                          "trajectories: set library.branch_fraction=0 with it")
     if episodes is None:
         raise ValueError("library.grow with library.refine_fraction > 0 refines: pass the "
                          "training episodes (episodes=...)")
-    steps = grow_schedule(L.size, grow, L.refine_fraction)
-    n_rest = steps[-1][1]
-    x0, tg = base_task(swimmer, BASE_DISTANCE, base_angle)
-    xs, ts = sample_tasks(swimmer, n_rest, seed=L.seed, distance=tuple(L.distance))
-    first = solver(torch.cat((x0, xs)), torch.cat((tg, ts)),
-                   [int(settings.seed), *rest_seeds(L.seed, n_rest)])
-    keys = list(solver.keys)
-    meta = swimmer_metadata(swimmer, cx=settings.cx, cu=settings.cu)
-    pool_lib = first.to_library(meta)
-    metric = getattr(L, "refine_metric", None) or DEFAULT_METRIC
-    pick = getattr(L, "refine_pick", PICKS[0])
-    runs, rounds = None, 0
-    for r, (size, rest, ref) in enumerate(steps):
-        have = 0 if runs is None else runs.X.shape[0]
-        if ref == have:
-            continue
-        lib = pool_lib.subset(list(range(1 + rest)))
-        if runs is not None:
-            lib = lib.merge(runs.to_library(meta))
-        lib_keys = keys[:1 + rest] + keys[1 + n_rest:1 + n_rest + have]
-        xr, tr, rd = _refine_step(swimmer, lib, lib_keys, ref - have, episodes, episodes_spec,
-                                  r, metric, solver.store, pick=pick, seed=L.seed)
-        new = solver(xr, tr, refined_seeds(L.seed, r, ref - have))
-        keys = keys + solver.keys[len(keys):]
-        runs = new if runs is None else concat_results(runs, new)
-        rounds += 1
-        log.info("library growth to %d: %d training episodes reached %.0f%%, diverged %.0f%%; "
-                 "%d refined trajectories added", size, L.refine_episodes, 100 * rd[0],
-                 100 * rd[1], ref - have)
-    res = first if runs is None else concat_results(first, runs)
-    return res.to_library(meta), res, rounds, steps[-1][2]
+    refine = refine_settings(L, grow)
+    choose = _store_choice(swimmer, solver, episodes, episodes_spec, refine, L.seed)
+    lib, res = build_library(swimmer, L.size, settings, seed=L.seed,
+                             distance=tuple(L.distance), base_distance=BASE_DISTANCE,
+                             base_angle=base_angle, refine=refine, episodes=episodes,
+                             solve=solver, choose=choose)
+    steps = refine.schedule(L.size)
+    rounds = sum(1 for a, b in zip([(1, 0, 0), *steps[:-1]], steps, strict=True) if b[2] > a[2])
+    return lib, res, rounds, steps[-1][2]
 
 
-def _refine_step(swimmer, lib: TrajectoryLibrary, lib_keys: list[str], count: int, episodes,
-                 episodes_spec, r: int, metric: str, store, *, pick: str = "worst",
-                 seed: int = 0):
-    """One growth step's refined starts: the library controller (``metric``) on
-    ``episodes(r)``, the ``count`` worst episodes' starts (:func:`rhddp.refine.failure_starts`;
-    ``pick="random"``: uniformly drawn episodes, ``SeedSequence([seed, r])``, as
-    :func:`rhddp.refine.refine_library` draws them); read from ``store`` when an earlier job
-    chose them for the same library, episodes and pick. Returns ``(x0 (count, n),
-    targets (count, 2), (reached, diverged))``."""
-    pick_order(pick, seed, r, 0)  # a bad pick fails before any work
+def refine_settings(L, grow=None) -> RefineSettings:
+    """The :class:`rhddp.settings.RefineSettings` of a ``library`` section that grows
+    (``grow``: its sizes, default ``library.grow``)."""
+    return RefineSettings(fraction=L.refine_fraction,
+                          grow=tuple(int(g) for g in (L.grow if grow is None else grow)),
+                          episodes=L.refine_episodes,
+                          metric=getattr(L, "refine_metric", None) or DEFAULT_METRIC,
+                          pick=getattr(L, "refine_pick", PICKS[0]))
 
-    def choose(_rows=None):
-        x0, targets, steps = episodes(r)
-        sim = simulate(swimmer, LibraryController(lib, metric=metric), x0, targets, steps)
-        m = sim.metrics(0.3)
-        reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-        xs, ts, eps, at = failure_starts(sim, count,
-                                         order=pick_order(pick, seed, r, x0.shape[0]))
-        return [{"x0": xs.numpy(), "targets": ts.numpy(), "episodes": eps, "at": at,
-                 "reached": np.array(reached.mean()),
-                 "diverged": np.array(sim.diverged.double().mean().item())}]
 
-    if store is None or episodes_spec is None:
-        got = choose()[0]
-    else:
-        from experiments.store import key_of
+def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
+                  refine: RefineSettings, seed: int):
+    """The growth steps' choice of starts (:data:`rhddp.refine.Choose`): :func:`rhddp.refine.
+    step_starts`, read from ``solver``'s store when an earlier job chose them for the same
+    library (its trajectories' store keys), episodes and pick, else filed there."""
+    store = solver.store
 
-        spec = {"kind": "refine_step", "library": lib_keys, "episodes": episodes_spec,
-                "round": int(r), "count": int(count), "metric": metric, "reach_radius": 0.3}
-        if pick != "worst":  # the worst picks' keys as they were before pick existed
-            spec = {**spec, "pick": pick, "pick_seed": int(seed)}
-        got = store.compute([key_of(spec)], choose, specs=[spec])[0]
-    dt = swimmer.dtype
-    return (torch.from_numpy(got["x0"]).to(dt), torch.from_numpy(got["targets"]).to(dt),
-            (float(got["reached"]), float(got["diverged"])))
+    def choose(r: int, lib: TrajectoryLibrary, count: int, rows: list[int]) -> StepStarts:
+        def compute(_rows=None):
+            got = step_starts(swimmer, lib, count, episodes, r, metric=refine.metric,
+                              pick=refine.pick, seed=seed)
+            return [{"x0": got.x0.numpy(), "targets": got.targets.numpy(),
+                     "episodes": np.asarray(got.episodes), "at": np.asarray(got.steps),
+                     "reached": np.array(got.reached), "diverged": np.array(got.diverged)}]
+
+        if store is None or episodes_spec is None:
+            got = compute()[0]
+        else:
+            from experiments.store import key_of
+
+            spec = {"kind": "refine_step", "library": [solver.keys[i] for i in rows],
+                    "episodes": episodes_spec, "round": int(r), "count": int(count),
+                    "metric": refine.metric, "reach_radius": 0.3}
+            if refine.pick != "worst":  # the worst picks' keys as they were before pick existed
+                spec = {**spec, "pick": refine.pick, "pick_seed": int(seed)}
+            got = store.compute([key_of(spec)], compute, specs=[spec])[0]
+        dt = swimmer.dtype
+        log.info("library growth step %d: %d training episodes reached %.0f%%, diverged "
+                 "%.0f%%; %d refined trajectories added", r, refine.episodes,
+                 100 * float(got["reached"]), 100 * float(got["diverged"]), count)
+        return StepStarts(torch.from_numpy(got["x0"]).to(dt),
+                          torch.from_numpy(got["targets"]).to(dt), float(got["reached"]),
+                          float(got["diverged"]), [int(e) for e in np.asarray(got["episodes"])],
+                          [int(a) for a in np.asarray(got["at"])])
+
+    return choose
 
 
 def load_or_build(path: str | Path | None, make: Callable[[], TrajectoryLibrary], *,

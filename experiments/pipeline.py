@@ -75,7 +75,7 @@ def config_columns(spec: RunConfig, ctx: RunContext, *, horizon: int, library_si
         "run_id": ctx.run_id, "experiment": spec.name, "config_hash": ctx.config_hash,
         "n_links": spec.swimmer.n_links, "horizon": int(horizon),
         "library_size": int(library_size), "seed": spec.seed, "q_model": q_model,
-        "targets": spec.targets.kind.value, "torque_limit": lim.torque,
+        "targets": episode_spec(spec).targets.kind.value, "torque_limit": lim.torque,
         "angular_velocity_limit": lim.angular_velocity, "library_seed": spec.library.seed,
         "library_base": spec.library.base, "metric": spec.evaluate.metric,
         "substeps": episode_substeps(spec), "target_weight": spec.evaluate.target_weight,
@@ -227,24 +227,29 @@ def _write_plans(ctx: RunContext, config: dict, swimmer: Swimmer, res: RecedingR
 
 
 # ---------------------------------------------------------------------- evaluate
+def episode_spec(spec: RunConfig) -> RunConfig:
+    """``spec`` with ``targets`` the schedule of its evaluation episodes: ``evaluate.targets``
+    where set (a schedule the library was not refined on), else ``spec`` itself."""
+    tg = spec.evaluate.targets
+    return spec if tg is None else dataclasses.replace(spec, targets=tg)
+
+
 def episode_starts(spec: RunConfig, swimmer: Swimmer, seed: int):
     """Straight swimmers at rest and their first targets: ``(E, n)``, ``(E, 2)``."""
-    E, tg = spec.evaluate.episodes, spec.targets
-    g = torch.Generator().manual_seed(seed)
-    x0 = swimmer.straight_state(batch_shape=(E,))
-    lo, hi = tg.distance
-    r = lo + (hi - lo) * torch.rand(E, generator=g, dtype=torch.float64)
-    phi = (2 * torch.rand(E, generator=g, dtype=torch.float64) - 1) * tg.angle
-    # the nose points along −t̂_1 = (−1, 0) for a straight swimmer with heading 0
-    ahead = torch.stack((-torch.cos(phi), -torch.sin(phi)), -1)
-    return x0, swimmer.nose(x0) + (r[:, None] * ahead).to(swimmer.dtype)
+    from rhddp.swimmer.tasks import surprise_starts
+
+    tg = spec.targets
+    return surprise_starts(swimmer, spec.evaluate.episodes, seed=seed,
+                           distance=tuple(tg.distance), angle=tg.angle)
 
 
 def refine_episodes(spec: RunConfig, swimmer: Swimmer, seed: int):
     """The refinement rounds' training episodes (:data:`rhddp.refine.Episodes`): round ``r``
     draws ``library.refine_episodes`` episodes as :func:`evaluate` draws its own (starts,
     first targets and ``targets`` schedule, ``evaluate.steps`` steps), from
-    ``SeedSequence([seed, 2, r])`` instead of ``evaluate.seed``."""
+    ``SeedSequence([seed, 2, r])`` instead of ``evaluate.seed``: with the divergence study's
+    targets, :func:`rhddp.swimmer.tasks.jump_episodes`, the training episodes of
+    :func:`rhddp.build_library`'s default growth."""
     sp = dataclasses.replace(spec, evaluate=dataclasses.replace(
         spec.evaluate, episodes=spec.library.refine_episodes))
 
@@ -422,8 +427,9 @@ def _draw(spec: RunConfig, swimmer: Swimmer, rows: torch.Tensor | None = None):
     ``(E, n)``, first targets ``(E, 2)`` and target schedule; None where the schedule cannot
     pick rows."""
     start_seed, jump_seed = _episode_seeds(spec)
-    x0, first = episode_starts(spec, swimmer, start_seed)
-    schedule = target_schedule(spec, swimmer, first, jump_seed)
+    sp = episode_spec(spec)
+    x0, first = episode_starts(sp, swimmer, start_seed)
+    schedule = target_schedule(sp, swimmer, first, jump_seed)
     pick = torch.from_numpy(episode_ids(spec))
     if len(pick) < spec.evaluate.episodes:
         rows = pick if rows is None else pick[rows]
@@ -447,7 +453,8 @@ def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None) 
     ev = spec.evaluate
     drawn = _draw(spec, swimmer)
     if drawn is None:
-        raise ValueError(f"the {spec.targets.kind.value} target schedule cannot run a slice "
+        raise ValueError(f"the {episode_spec(spec).targets.kind.value} target schedule cannot "
+                         "run a slice "
                          "of its episodes (online.first, online.count)")
     sim = _simulate(spec, swimmer, lib, drawn)
     x0, first, _ = drawn

@@ -13,13 +13,15 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import field
 from functools import partial
 from typing import Any
 
 from hydra.errors import CompactHydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
+
+from rhddp.settings import grow_schedule  # noqa: F401 (re-exported: the config checks use it)
 
 
 class ConfigError(CompactHydraException, ValueError):
@@ -62,21 +64,6 @@ def refine_count(size: int, fraction: float) -> int:
     """Refined trajectories of a library of ``size``: ``floor(fraction · (size − 1))``
     (docs/design.md §5, "Refined trajectories")."""
     return branch_count(size, fraction)
-
-
-def grow_schedule(size: int, grow: Sequence[int], fraction: float) -> list[tuple[int, int, int]]:
-    """``(size, rest starts, refined)`` after each step of a library grown through the sizes
-    of ``grow`` below ``size``, then ``size``: a step up by ``Δ`` adds
-    ``⌊fraction · Δ⌋`` refined trajectories and the other ``Δ − ⌊fraction · Δ⌋`` as rest starts
-    (from 1, the base; ``grow=[6, 11, 21, 41]``, fraction 0.5: 6: 3/2, 11: 6/4, 21: 11/9,
-    41: 21/19)."""
-    out, rest, ref, prev = [], 0, 0, 1
-    for s in [*sorted({int(g) for g in grow if 1 < g < size}), size]:
-        step = s - prev
-        add = math.floor(fraction * step + 1e-12)
-        rest, ref, prev = rest + step - add, ref + add, s
-        out.append((s, rest, ref))
-    return out
 
 
 def round_counts(total: int, rounds: int) -> list[int]:

@@ -179,3 +179,93 @@ def refine_library(
         log.append(RefineRound(float(reached.mean()), float(sim.diverged.float().mean()),
                                eps.tolist(), at.tolist()))
     return library, runs, log
+
+
+@dataclass
+class StepStarts:
+    """A growth step's refined starts (:func:`step_starts`): ``x0 (count, n)``, ``targets
+    (count, 2)``, the training episodes' reached and diverged fractions, and the episodes
+    and steps the starts were taken at."""
+
+    x0: torch.Tensor
+    targets: torch.Tensor
+    reached: float
+    diverged: float
+    episodes: list[int]
+    steps: list[int]
+
+
+#: A growth step's choice of refined starts (:func:`grow_library`'s ``choose``):
+#: ``choose(r, library, count, rows)`` -> :class:`StepStarts` for step ``r`` on ``library``,
+#: whose trajectories are the rows ``rows`` of the growing library's runs (a trajectory store
+#: keys the choice by them, :mod:`experiments.library_builder`).
+Choose = Callable[[int, TrajectoryLibrary, int, list[int]], StepStarts]
+
+
+def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episodes, r: int,
+                *, metric: str = "folded", pick: str = "worst", seed: int = 0,
+                reach_radius: float = 0.3) -> StepStarts:
+    """One growth step's refined starts: the library controller (``metric``, no limits) on
+    ``episodes(r)``, then :func:`failure_starts` of the ``count`` worst (``pick="random"``:
+    :func:`pick_order`'s)."""
+    x0, targets, steps = episodes(r)
+    sim = simulate(swimmer, LibraryController(library, metric=metric), x0, targets, steps)
+    m = sim.metrics(reach_radius)
+    reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
+    xs, ts, eps, at = failure_starts(sim, count, reach_radius,
+                                     order=pick_order(pick, seed, r, x0.shape[0]))
+    return StepStarts(xs, ts, float(reached.mean()), float(sim.diverged.double().mean()),
+                      [int(e) for e in eps], [int(a) for a in at])
+
+
+def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int]],
+                 episodes: Episodes | None, settings: RecedingSettings | None = None, *,
+                 metric: str = "folded", pick: str = "worst", seed: int = 0,
+                 solve: Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
+                 | None = None, choose: Choose | None = None, progress: bool | None = False,
+                 ) -> tuple[RecedingResult, list[RefineRound]]:
+    """Grow a library along ``steps`` (:func:`rhddp.settings.grow_schedule`'s ``(size, rest
+    starts, refined)`` after each step), one refinement round per step (docs/design.md §5,
+    "Growing a library").
+
+    ``first``: the base and every rest start the largest step needs, ``1 + steps[-1][1]``
+    runs. Step ``r`` takes the base, its ``rest`` first rest starts and the refined runs so
+    far as the library, picks the step's new refined starts on ``episodes(r)``
+    (:func:`step_starts` with ``metric``, ``pick``, ``seed``; or ``choose``, :data:`Choose`)
+    and solves them (``solve(x0, targets, seeds)``, default
+    :func:`rhddp.receding.receding_horizon` with ``settings``) with :func:`refined_seeds`
+    ``(seed, r, count)``. So the libraries of a ladder are nested: the one of 21 holds the
+    first 11 rest starts and the refined runs of the steps up to 21, every one of them in the
+    one of 41. Returns the runs in the order base, rest starts, refined runs (step by step),
+    and a :class:`RefineRound` per step that added any."""
+    st = RecedingSettings() if settings is None else settings
+    n_rest = steps[-1][1] if steps else 0
+    if first.X.shape[0] != 1 + n_rest:
+        raise ValueError(f"first must hold the base and {n_rest} rest starts "
+                         f"({1 + n_rest} runs), got {first.X.shape[0]}")
+    if any(ref for _, _, ref in steps) and episodes is None and choose is None:
+        raise ValueError("growing with refined trajectories needs training episodes "
+                         "(episodes=...)")
+    if solve is None:
+        def solve(x0, targets, seeds):
+            return receding_horizon(swimmer, x0, targets, st, task_seeds=seeds,
+                                    progress=progress)
+    meta = as_system(swimmer).coordinates.metadata(st)
+    pool = first.to_library(meta)
+    runs: RecedingResult | None = None
+    log: list[RefineRound] = []
+    for r, (_, rest, ref) in enumerate(steps):
+        have = 0 if runs is None else runs.X.shape[0]
+        if ref == have:
+            continue
+        lib = pool.subset(list(range(1 + rest)))
+        if runs is not None:
+            lib = lib.merge(runs.to_library(meta))
+        rows = list(range(1 + rest)) + list(range(1 + n_rest, 1 + n_rest + have))
+        count = ref - have
+        got = (step_starts(swimmer, lib, count, episodes, r, metric=metric, pick=pick,
+                           seed=seed) if choose is None else choose(r, lib, count, rows))
+        new = solve(got.x0, got.targets, refined_seeds(seed, r, count))
+        runs = new if runs is None else concat_results(runs, new)
+        log.append(RefineRound(got.reached, got.diverged, got.episodes, got.steps))
+    return (first if runs is None else concat_results(first, runs)), log

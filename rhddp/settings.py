@@ -9,6 +9,7 @@ weights (:class:`RewardWeights`) are here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from rhddp.ddp.settings import DDPSettings, QModel
@@ -111,3 +112,79 @@ class Limits:
     @property
     def active(self) -> bool:
         return self.torque is not None or self.angular_velocity is not None
+
+
+# ---------------------------------------------------------------------- library growth
+#: The library sizes a growing library passes through (docs/design.md §5, "Growing a
+#: library"): 6, 11, 21, 41, then every 40 (81, 121, 161, …); :func:`growth_ladder`.
+LADDER_START = (6, 11, 21, 41)
+LADDER_STEP = 40
+
+
+def growth_ladder(size: int) -> list[int]:
+    """The sizes of the default ladder below ``size``: ``6, 11, 21, 41, 81, 121, …``
+    (:data:`LADDER_START`, then steps of :data:`LADDER_STEP`); a library grown along it to a
+    size on it holds the libraries of every smaller size on it."""
+    out = [s for s in LADDER_START if s < size]
+    s = LADDER_START[-1] + LADDER_STEP
+    while s < size:
+        out.append(s)
+        s += LADDER_STEP
+    return out
+
+
+def grow_schedule(size: int, grow, fraction: float) -> list[tuple[int, int, int]]:
+    """``(size, rest starts, refined)`` after each step of a library grown through the sizes
+    of ``grow`` below ``size``, then ``size``: a step up by ``Δ`` adds
+    ``⌊fraction · Δ⌋`` refined trajectories and the other ``Δ − ⌊fraction · Δ⌋`` as rest starts
+    (from 1, the base; ``grow=[6, 11, 21, 41]``, fraction 0.5: 6: 3/2, 11: 6/4, 21: 11/9,
+    41: 21/19)."""
+    out, rest, ref, prev = [], 0, 0, 1
+    for s in [*sorted({int(g) for g in grow if 1 < g < size}), size]:
+        step = s - prev
+        add = math.floor(fraction * step + 1e-12)
+        rest, ref, prev = rest + step - add, ref + add, s
+        out.append((s, rest, ref))
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class RefineSettings:
+    """How :func:`rhddp.swimmer.tasks.build_library` grows a library (docs/design.md §5,
+    "Growing a library"): through the sizes of ``grow`` below the size (None: the default
+    ladder, :func:`growth_ladder`), each step up by ``Δ`` adding ``⌊fraction · Δ⌋`` refined
+    trajectories (started where the library so far fails on ``episodes`` training episodes,
+    :func:`rhddp.refine.grow_library`) and the rest as rest starts. ``metric``: the metric of
+    the controller whose failures place the refined starts (:data:`rhddp.library.METRICS`);
+    ``pick``: ``"worst"`` (the worst training episodes) or ``"random"``
+    (:data:`rhddp.refine.PICKS`)."""
+
+    fraction: float = 0.5
+    grow: tuple[int, ...] | None = None
+    episodes: int = 64
+    metric: str = "folded"
+    pick: str = "worst"
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= float(self.fraction) < 1.0:
+            raise ValueError(f"refine fraction must lie in [0, 1), got {self.fraction!r}")
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or \
+                self.episodes < 1:
+            raise ValueError(f"refine episodes must be an int >= 1, got {self.episodes!r}")
+        if self.grow is not None:
+            bad = [g for g in self.grow if isinstance(g, bool) or not isinstance(g, int)
+                   or g < 1]
+            if bad:
+                raise ValueError(f"grow must hold sizes (ints >= 1), got {list(self.grow)!r}")
+
+    def schedule(self, size: int) -> list[tuple[int, int, int]]:
+        """:func:`grow_schedule` of a library of ``size`` trajectories; ValueError where a
+        step refines more trajectories than there are training episodes."""
+        grow = growth_ladder(size) if self.grow is None else list(self.grow)
+        steps = grow_schedule(size, grow, self.fraction)
+        added = max(b[2] - a[2] for a, b in zip([(1, 0, 0), *steps[:-1]], steps, strict=True))
+        if added > self.episodes:
+            raise ValueError(f"a growth step refines {added} trajectories, more than the "
+                             f"{self.episodes} training episodes (one start each): raise "
+                             f"episodes or add sizes to grow")
+        return steps

@@ -22,7 +22,7 @@ from analysis import results
 
 REPO = Path(__file__).resolve().parents[1]
 FIGURES = ["fig1a", "fig1b", "fig2a", "fig2b", "divergence", "divergence_rlpy", "sweeps",
-           "convergence", "links", "speed"]
+           "convergence", "links", "speed", "library_growth"]
 
 
 @pytest.fixture(scope="module")

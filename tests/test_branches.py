@@ -83,8 +83,9 @@ def test_branch_tasks_reject_states_that_are_not_runs(source):
 
 def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
     sw = Swimmer(3)
-    plain, rp = build_library(sw, 3, ST, seed=5)
-    lib, res = build_library(sw, 5, ST, seed=5, branches=2, min_step=1)
+    plain, rp = build_library(sw, 3, ST, seed=5, refine=None)
+    lib, res = build_library(sw, 5, ST, seed=5, branches=2, min_step=1,
+                               refine=None)
     assert res.X.shape[0] == 5 and lib.n_trajectories == 5
     assert len(lib) == 5 * ST.steps and lib.metadata["branches"] == 2
     # the first batch (base + size - 1 - branches rest starts) is the library without branches
@@ -104,9 +105,9 @@ def test_build_library_rejects_bad_branches():
     sw = Swimmer(3)
     for bad in (3, -1, True, 1.5):
         with pytest.raises(ValueError, match="branches must be an int in"):
-            build_library(sw, 3, ST, branches=bad)
+            build_library(sw, 3, ST, branches=bad, refine=None)
     with pytest.raises(ValueError, match="min_step must be in"):
-        build_library(sw, 3, ST, branches=1, min_step=ST.steps)
+        build_library(sw, 3, ST, branches=1, min_step=ST.steps, refine=None)
 
 
 def test_concat_results_rejects_different_lengths(source):
@@ -133,7 +134,7 @@ def test_branch_count(size, fraction, count):
 def test_default_min_step_fits_short_runs():
     assert branch_min_step(150) == 20 and branch_min_step(24) == 12 and branch_min_step(1) == 0
     sw = Swimmer(3)
-    lib, res = build_library(sw, 3, ST, seed=1, branches=1)  # 6 steps: from step 3
+    lib, res = build_library(sw, 3, ST, seed=1, branches=1, refine=None)  # 6 steps: from step 3
     src = res.X[1:2, 3:ST.steps].reshape(-1, sw.state_dim)
     assert bool((res.X[2, 0] == src).all(-1).any())
 

@@ -15,9 +15,10 @@ import torch
 import rhddp
 from experiments import library_builder
 from experiments.config import LibraryConfig
-from experiments.library_builder import StoreSolver, grow_schedule, trajectory_spec
+from experiments.library_builder import StoreSolver, trajectory_spec
 from experiments.store import TrajectoryStore, key_of
 from rhddp.receding import task_noise
+from rhddp.settings import grow_schedule
 from rhddp.simulate import FixedTargets
 from rhddp.swimmer.tasks import build_library, library_tasks, sample_tasks
 
@@ -49,8 +50,8 @@ def test_tasks_are_prefix_closed(n_links):
 
 def test_libraries_of_one_seed_are_nested():
     sw = rhddp.Swimmer(3)
-    _, small = build_library(sw, 3, ST, seed=1)
-    _, large = build_library(sw, 5, ST, seed=1)
+    _, small = build_library(sw, 3, ST, seed=1, refine=None)
+    _, large = build_library(sw, 5, ST, seed=1, refine=None)
     _same_runs(small, large, slice(0, 3))
 
 
@@ -110,12 +111,12 @@ def test_the_key_names_everything_a_trajectory_depends_on_but_the_settings_seed(
 
 def test_a_library_through_the_store_is_the_library_without_it(tmp_path):
     sw = rhddp.Swimmer(3)
-    _, ref = build_library(sw, 5, ST, seed=1)
+    _, ref = build_library(sw, 5, ST, seed=1, refine=None)
     first = StoreSolver(sw, ST, TrajectoryStore(tmp_path))
-    _, small = build_library(sw, 3, ST, seed=1, solve=first)
+    _, small = build_library(sw, 3, ST, seed=1, refine=None, solve=first)
     assert first.computed == 3
     again = StoreSolver(sw, ST, TrajectoryStore(tmp_path))
-    _, res = build_library(sw, 5, ST, seed=1, solve=again)
+    _, res = build_library(sw, 5, ST, seed=1, refine=None, solve=again)
     assert again.computed == 2  # the first three were filed by the smaller library
     _same_runs(res, ref)
     _same_runs(small, ref, slice(0, 3))

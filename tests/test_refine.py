@@ -35,7 +35,7 @@ def tiny_settings3():
 def tiny_library3(swimmer3, tiny_settings3):
     from rhddp.swimmer.tasks import build_library
 
-    return build_library(swimmer3, 2, tiny_settings3, seed=3)[0]
+    return build_library(swimmer3, 2, tiny_settings3, seed=3, refine=None)[0]
 
 
 def _sim(final_dist, reached_at, div_step, change_steps=(0, 4, 7)) -> SimulationResult:
@@ -153,7 +153,7 @@ def test_the_pipeline_builds_refined_trajectories_from_its_training_episodes():
     assert lib.metadata["refined"] == 2 and lib.metadata["refine_rounds"] == 2
     assert lib.metadata["size"] == 5 and res.X.shape[0] == 5 and lib.n_trajectories == 5
     first, _ = build_library(sw, 3, receding_settings(spec), seed=spec.library.seed,
-                             distance=tuple(spec.library.distance))
+                             distance=tuple(spec.library.distance), refine=None)
     assert torch.equal(lib.z[: len(first)], first.z)
     # round 0's start is a state of its training episodes
     x0, targets, steps = refine_episodes(spec, sw, spec.library.seed)(0)

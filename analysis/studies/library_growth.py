@@ -18,6 +18,16 @@ of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction 
 library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
 libraries in the folded metric are read. Build and lookup times are
 ``benchmarks/bench_library_growth.py``'s.
+
+``--schedule wide``: the same libraries on the second schedule's episodes
+(``+evaluate/targets=wide``, runs of ``sweep=library_growth_wide``), with online
+receding-horizon DDP on the same episodes (``experiment=divergence_online
+sweep=online_wide``) under ``online``::
+
+    python -m experiments.run -m experiment=divergence_study sweep=library_growth_wide
+    python -m experiments.run -m experiment=divergence_online sweep=online_wide
+    python -m analysis.studies.library_growth --schedule wide \
+        --write docs/results/library_growth_wide_d10.json
 """
 
 from __future__ import annotations
@@ -28,6 +38,10 @@ from pathlib import Path
 
 GROWTH = "library_growth"
 LIMITS = ("none", "angular velocity 2 rad/s")
+#: The episode schedules: the study's (``targets``) and the second one (``evaluate.targets``,
+#: conf/evaluate/targets/wide.yaml), with the sweeps whose runs hold them.
+SCHEDULES = {"study": ("divergence_study", GROWTH), "wide": ("library_growth_wide",)}
+ONLINE = {"wide": "online_wide"}
 
 
 def _kind(c) -> str:
@@ -38,15 +52,18 @@ def _label(c) -> str:
     return LIMITS[0] if c.evaluate.limits.angular_velocity is None else LIMITS[1]
 
 
-def runs(out: Path, links: int, seeds=(0, 1)) -> list[tuple[Path, object]]:
+def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
+         ) -> list[tuple[Path, object]]:
     """The finished base-ahead, folded-metric runs at ``links`` and library ``seeds`` of the
-    study and of the growth sweep, with their configs."""
-    from analysis.studies.divergence import sweep
+    ``schedule``'s sweeps (:data:`SCHEDULES`), with their configs."""
     from experiments.readers import finished_runs, run_config
 
     got = []
-    for r in finished_runs([sweep.sweep_dir(out, ""), Path(out) / "run" / GROWTH]):
+    wide = schedule != "study"
+    for r in finished_runs([Path(out) / "run" / name for name in SCHEDULES[schedule]]):
         c = run_config(r)
+        if (c.evaluate.targets is not None) != wide:
+            continue
         if (c.swimmer.n_links == links and c.library.base == "ahead" and c.library.seed in seeds
                 and c.evaluate.metric == "folded" and c.evaluate.limits.torque is None
                 and c.evaluate.substeps in (None, 1) and c.evaluate.target_weight == 1.0
@@ -55,14 +72,36 @@ def runs(out: Path, links: int, seeds=(0, 1)) -> list[tuple[Path, object]]:
     return got
 
 
-def table(out: Path, links: int = 10, seeds=(0, 1)) -> dict:
+def online(out: Path, links: int, schedule: str) -> dict | None:
+    """Online receding-horizon DDP on the ``schedule``'s episodes (:data:`ONLINE`): reached
+    and diverged counts over the finished chunks at ``links``, and how many distinct
+    episodes they cover; None without runs."""
+    import numpy as np
+
+    from experiments.readers import finished_runs, read_runs, run_config
+
+    if schedule not in ONLINE:
+        return None
+    dirs = [r for r in finished_runs([Path(out) / "run" / ONLINE[schedule]])
+            if run_config(r).swimmer.n_links == links]
+    if not dirs:
+        return None
+    ep = read_runs(dirs)
+    reached = int(np.isfinite(ep.time_to_target.to_numpy()).sum())
+    return {"episodes": len(ep), "reached": reached, "diverged": int(ep.diverged.sum()),
+            "reached_fraction": round(reached / len(ep), 4),
+            "diverged_fraction": round(float(ep.diverged.mean()), 4),
+            "distinct_episodes": int(ep.episode.nunique())}
+
+
+def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> dict:
     """The JSON object the module docstring describes, from the finished runs in ``out``."""
     import numpy as np
 
     from experiments.readers import read_runs
 
     rows: dict = {}
-    for r, c in runs(out, links, tuple(seeds)):
+    for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
         row = rows.setdefault(key, {"seeds": {}, "episodes": 0, "reached": 0, "diverged": 0})
@@ -77,8 +116,9 @@ def table(out: Path, links: int = 10, seeds=(0, 1)) -> dict:
                  "reached_fraction": round(row["reached"] / row["episodes"], 4),
                  "diverged_fraction": round(row["diverged"] / row["episodes"], 4)}
                 for (k, lim, size), row in sorted(rows.items())]
-    return {"links": links, "base": "ahead", "metric": "folded",
-            "seeds": [int(s) for s in seeds], "rows": out_rows}
+    return {"links": links, "base": "ahead", "metric": "folded", "schedule": schedule,
+            "seeds": [int(s) for s in seeds], "rows": out_rows,
+            "online": online(out, links, schedule)}
 
 
 def markdown(data: dict) -> str:
@@ -97,6 +137,11 @@ def markdown(data: dict) -> str:
                          f"{100 * r['reached_fraction']:.1f} % ({r['diverged']} of "
                          f"{r['episodes']})")
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    on = data.get("online")
+    if on:
+        lines += ["", f"Online receding-horizon DDP on the same episodes (no limits): "
+                  f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
+                  f"{on['episodes']} diverged."]
     return "\n".join(lines) + "\n"
 
 
@@ -106,17 +151,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--schedule", choices=sorted(SCHEDULES), default="study")
     ap.add_argument("--write", type=Path, default=None)
     a = ap.parse_args(argv)
-    data = table(a.out.resolve(), a.links, a.seeds)
+    data = table(a.out.resolve(), a.links, a.seeds, a.schedule)
     text = json.dumps(data, indent=1)
     print(markdown(data))
     if a.write is not None:
         a.write.parent.mkdir(parents=True, exist_ok=True)
         a.write.write_text(text + "\n")
         a.write.with_suffix(".md").write_text(
-            f"<!-- Written by `python -m analysis.studies.library_growth --write {a.write}` "
-            "from the runs of sweep=divergence_study and sweep=library_growth. -->\n\n"
+            f"<!-- Written by `python -m analysis.studies.library_growth --links {a.links} "
+            f"--schedule {a.schedule} --write {a.write}` from the runs of "
+            f"{', '.join('sweep=' + n for n in SCHEDULES[a.schedule])}. -->\n\n"
             + markdown(data))
 
 

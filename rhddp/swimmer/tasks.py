@@ -21,7 +21,7 @@ import torch
 
 from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
-from rhddp.settings import Limits, RecedingSettings
+from rhddp.settings import Limits, RecedingSettings, RefineSettings
 from rhddp.swimmer.system import swimmer_metadata
 
 #: The streams of :func:`task_seed`: rest starts, branches, refinement's training episodes
@@ -208,6 +208,66 @@ def library_tasks(swimmer, rest: int, settings: RecedingSettings, *, seed: int,
     return x0, tg, seeds
 
 
+#: The training episodes' schedule of :func:`jump_episodes` (the divergence study's surprise
+#: jumps, docs/design.md §5): first target 3-6 m from the nose in any direction, then at
+#: steps 150 and 250 a jump to 2-5 m from the nose within 1 rad of straight behind; 400 steps.
+JUMP_DISTANCE = (3.0, 6.0)
+JUMP_STEPS = (150, 250)
+JUMP_RADIUS = (2.0, 5.0)
+JUMP_ANGLE = 1.0
+JUMP_EPISODE_STEPS = 400
+#: :func:`task_seed`'s stream of refinement's training episodes.
+TRAINING = 2
+
+
+def surprise_starts(swimmer, count: int, *, seed: int,
+                    distance: tuple[float, float] = JUMP_DISTANCE, angle: float = math.pi
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Episode starts: ``count`` straight swimmers at rest ``(count, n)`` and their first
+    targets ``(count, 2)``, each at a distance uniform in ``distance`` from the nose, in a
+    direction uniform within ``±angle`` (rad) of straight ahead, from ``torch`` generator
+    ``seed`` (the pipeline's episodes, :func:`experiments.pipeline.episode_starts`)."""
+    g = torch.Generator().manual_seed(int(seed))
+    x0 = swimmer.straight_state(batch_shape=(count,))
+    lo, hi = distance
+    r = lo + (hi - lo) * torch.rand(count, generator=g, dtype=torch.float64)
+    phi = (2 * torch.rand(count, generator=g, dtype=torch.float64) - 1) * angle
+    # the nose points along −t̂_1 = (−1, 0) for a straight swimmer with heading 0
+    ahead = torch.stack((-torch.cos(phi), -torch.sin(phi)), -1)
+    return x0, swimmer.nose(x0) + (r[:, None] * ahead).to(swimmer.dtype)
+
+
+def jump_episodes(swimmer, count: int = 64, *, seed: int = 0,
+                  steps: int = JUMP_EPISODE_STEPS, distance: tuple[float, float] = JUMP_DISTANCE,
+                  angle: float = math.pi, jump_steps: tuple[int, ...] = JUMP_STEPS,
+                  jump_radius: tuple[float, float] = JUMP_RADIUS, jump_angle: float = JUMP_ANGLE):
+    """Refinement's training episodes (:data:`rhddp.refine.Episodes`): round ``r`` draws
+    ``count`` episodes of ``steps`` steps, :func:`surprise_starts` and
+    :class:`rhddp.simulate.JumpingTargets` (``jump_steps``, ``jump_radius``, ``jump_angle``),
+    from the two seeds ``SeedSequence([seed, 2, r]).spawn(2)`` (the pipeline's
+    :func:`experiments.pipeline.refine_episodes` with the divergence study's targets)."""
+    from rhddp.simulate import JumpingTargets
+
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"count (training episodes) must be an int >= 1, got {count!r}")
+
+    def episodes(r: int):
+        start_seed, jump_seed = (int(q.generate_state(1)[0]) for q in
+                                 np.random.SeedSequence([int(seed), TRAINING, int(r)]).spawn(2))
+        x0, first = surprise_starts(swimmer, count, seed=start_seed, distance=distance,
+                                    angle=angle)
+        return x0, JumpingTargets(first, jump_steps=tuple(jump_steps), batch=count,
+                                  seed=jump_seed, radius=tuple(jump_radius),
+                                  angle=jump_angle), steps
+
+    return episodes
+
+
+#: :func:`build_library`'s default growth: along the default ladder, half of each step refined
+#: on 64 training episodes (:class:`rhddp.settings.RefineSettings`).
+DEFAULT_REFINE = RefineSettings()
+
+
 def build_library(
     swimmer,
     size: int,
@@ -219,29 +279,54 @@ def build_library(
     base_angle: float = 0.0,
     branches: int = 0,
     min_step: int | None = None,
+    refine: RefineSettings | None = DEFAULT_REFINE,
+    episodes=None,
     progress: bool | None = False,
     solve: Solve | None = None,
+    choose=None,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
-    """A library of ``size`` receding-horizon trajectories: the base one (target
-    ``base_distance`` from the nose at ``base_angle`` from straight ahead, :func:`base_task`)
-    and ``size − 1 − branches`` from :func:`sample_tasks` (seeded), all run in one batch; then,
-    with ``branches > 0``, ``branches`` more in a second batch, started on the rest starts'
-    trajectories (on the base's when there are none) at steps ``>= min_step`` (default
-    :func:`branch_min_step`; :func:`branch_starts`: branch ``j`` on one of the first ``j + 1``,
-    seeded from ``seed``).
+    """A library of ``size`` receding-horizon trajectories, grown and refined by default.
+
+    The base trajectory (target ``base_distance`` from the nose at ``base_angle`` from
+    straight ahead, :func:`base_task`), rest starts (:func:`sample_tasks`, seeded) and, with
+    ``refine`` (the default, :data:`DEFAULT_REFINE`), refined trajectories: the library grows
+    through the sizes of ``refine.grow`` (the default ladder 6, 11, 21, 41, 81, 121, …) below
+    ``size``, then ``size``; each step up by ``Δ`` adds ``⌊refine.fraction · Δ⌋`` trajectories
+    started where the library so far fails on ``refine.episodes`` training episodes
+    (``episodes``, :data:`rhddp.refine.Episodes`; default :func:`jump_episodes` of ``seed``:
+    surprise jumps) and the rest as rest starts (:func:`rhddp.refine.grow_library`;
+    docs/design.md §5, "Growing a library"). The libraries of one seed at sizes on the ladder
+    are nested: the one of 21 is inside the one of 41.
+
+    ``refine=None``: the base and ``size − 1 − branches`` rest starts in one batch; then,
+    with ``branches > 0`` (``refine=None`` only), ``branches`` more in a second batch,
+    started on the rest starts' trajectories (on the base's when there are none) at steps
+    ``>= min_step`` (default :func:`branch_min_step`; :func:`branch_starts`: branch ``j`` on
+    one of the first ``j + 1``, seeded from ``seed``); these libraries are nested at every
+    size (with ``branches=0``).
+
     Every task has its own noise seed (the base ``settings.seed``, the others
-    :func:`rest_seeds` and :func:`branch_seeds`), so a trajectory does not depend on the batch
-    and the libraries of one seed are nested: the library of 21 is the first 21 trajectories
-    of the library of 41 (with ``branches=0``). ``solve``: how the batches are solved
-    (:data:`Solve`, default :func:`receding_solver`).
-    The result holds the runs in that order."""
+    :func:`rest_seeds`, :func:`branch_seeds` and :func:`rhddp.refine.refined_seeds`), so a
+    trajectory does not depend on the batch. ``solve``: how the batches are solved
+    (:data:`Solve`, default :func:`receding_solver`); ``choose``: a growth step's choice of
+    starts (:data:`rhddp.refine.Choose`; a trajectory store's). The result holds the runs in
+    the order base, rest starts, branches or refined runs."""
     st = RecedingSettings() if settings is None else settings
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise ValueError(f"library size must be an int >= 1, got {size!r}")
     if isinstance(branches, bool) or not isinstance(branches, int) or not 0 <= branches < size:
         raise ValueError(f"branches must be an int in [0, size) = [0, {size}) (the base "
                          f"trajectory is never a branch), got {branches!r}")
+    if refine is not None and not isinstance(refine, RefineSettings):
+        raise ValueError(f"refine must be a RefineSettings or None, got {refine!r}")
+    if refine is not None and refine.fraction > 0 and branches:
+        raise ValueError(f"branches={branches} needs refine=None (a grown library holds rest "
+                         "starts and refined trajectories)")
     solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve
+    if refine is not None and refine.fraction > 0:
+        return _grow(swimmer, size, st, refine, episodes, solve, choose, seed=seed,
+                     distance=distance, base_distance=base_distance, base_angle=base_angle,
+                     progress=progress)
     rest = size - 1 - branches
     min_step = branch_min_step(st.steps) if min_step is None else min_step
     if branches and not 0 <= min_step < st.steps:  # fail before the first batch
@@ -258,5 +343,30 @@ def build_library(
                                min_step=min_step)
         res = concat_results(res, solve(xb, tb, branch_seeds(seed, branches)))
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
-    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches)
+    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches,
+                refined=0)
+    return res.to_library(meta), res
+
+
+def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, episodes, solve,
+          choose, *, seed: int, distance, base_distance: float, base_angle: float,
+          progress) -> tuple[TrajectoryLibrary, RecedingResult]:
+    """:func:`build_library` with ``refine``: the base and every rest start in one batch,
+    then :func:`rhddp.refine.grow_library` along ``refine.schedule(size)``."""
+    from rhddp.library import check_metric
+    from rhddp.refine import grow_library, pick_order
+
+    check_metric(refine.metric)
+    pick_order(refine.pick, seed, 0, 0)  # a bad pick fails before any work
+    steps = refine.schedule(size)
+    if episodes is None:
+        episodes = jump_episodes(swimmer, refine.episodes, seed=seed)
+    x0, tg, seeds = library_tasks(swimmer, steps[-1][1], st, seed=seed, distance=distance,
+                                  base_distance=base_distance, base_angle=base_angle)
+    res, _ = grow_library(swimmer, solve(x0, tg, seeds), steps, episodes, st,
+                          metric=refine.metric, pick=refine.pick, seed=seed, solve=solve,
+                          choose=choose, progress=progress)
+    meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
+    meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=0,
+                refined=steps[-1][2], grow=[s for s, _, _ in steps])
     return res.to_library(meta), res

@@ -1,0 +1,223 @@
+# %% [markdown]
+# # Library growth: reach, divergence, build and lookup time against the library's size
+#
+# The growth curves of docs/studies/library_growth.md: libraries grown along the default
+# ladder (`rhddp.build_library`'s default, `sweep=library_growth`), on the divergence study's
+# episodes and on a second schedule (`+evaluate/targets=wide`), without limits and under the
+# angular-velocity limit (2 rad/s), against online receding-horizon DDP on the same episodes;
+# and what a larger library costs (`benchmarks/bench_library_growth.py`).
+#
+# No experiment is run here: the hours of runs behind it are read back into JSON files by
+# `python -m analysis.studies.library_growth` (and the benchmark), which this script draws:
+#
+#     python -m analysis.library_growth [--figures docs/figures]
+#
+# The verdict's rule: reach *grows monotonically* when no size step lowers it below the 95 %
+# Clopper–Pearson interval of the smaller size's reach (a drop inside the interval is noise).
+
+# %%
+import json
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from analysis import common
+from analysis import metrics as M
+from rhddp.settings import RefineSettings
+
+args = common.parse_args("library_growth", "Library growth curves", needs_data=False)
+#: the JSON files drawn: the study module's and the benchmark's (docs/results/)
+RESULTS = common.REPO / "docs" / "results"
+LIMITS = ("none", "angular velocity 2 rad/s")
+SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{}.json"}
+ONLINE_STUDY = "online_ceiling_d{}.json"
+
+
+def _read(name: str):
+    path = RESULTS / name
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def curves(links: int) -> dict:
+    """Per schedule and limit setting: sizes, reached, diverged and episodes (the plain
+    libraries, swum without limits), and online's reach on the schedule's episodes."""
+    out = {}
+    for sched, name in SCHEDULES.items():
+        data = _read(name.format(links))
+        if data is None:
+            continue
+        online = data.get("online")
+        if sched == "study":
+            ceil = _read(ONLINE_STUDY.format(links))
+            online = None if ceil is None else {
+                "reached_fraction": ceil["online"]["reached"],
+                "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"]}
+        for lim in LIMITS:
+            rows = sorted((r for r in data["rows"] if r["kind"] == "plain" and r["limits"] == lim),
+                          key=lambda r: r["size"])
+            if not rows:
+                continue
+            out[(sched, lim)] = {
+                "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
+                "diverged": [r["diverged"] for r in rows],
+                "episodes": [r["episodes"] for r in rows], "online": online}
+    return out
+
+
+def monotone(c: dict) -> tuple[bool, list]:
+    """Whether no size step drops below the smaller size's 95 % CP interval, and the dips."""
+    dips = []
+    for i in range(1, len(c["sizes"])):
+        lo, _ = M.clopper_pearson(c["reached"][i - 1], c["episodes"][i - 1])
+        if c["reached"][i] / c["episodes"][i] < lo:
+            dips.append([c["sizes"][i - 1], c["sizes"][i]])
+    return not dips, dips
+
+
+# %%
+C = {d: curves(d) for d in (10, 5)}
+STYLE = {("study", "none"): dict(color="tab:blue", marker="o"),
+         ("study", LIMITS[1]): dict(color="tab:blue", marker="s", mfc="white"),
+         ("wide", "none"): dict(color="tab:red", marker="o"),
+         ("wide", LIMITS[1]): dict(color="tab:red", marker="s", mfc="white")}
+LABEL = {"study": "study's episodes", "wide": "second schedule"}
+
+fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+for ax, d in zip(axes[0], (10, 5), strict=True):
+    for key, c in C[d].items():
+        n = np.asarray(c["episodes"])
+        k = np.asarray(c["reached"])
+        frac = k / n
+        ci = np.array([M.clopper_pearson(int(a), int(b)) for a, b in zip(k, n, strict=True)])
+        yerr = np.stack([frac - ci[:, 0], ci[:, 1] - frac])
+        lim = "no limit" if key[1] == "none" else "angular-velocity limit"
+        ax.errorbar(c["sizes"], 100 * frac, yerr=100 * yerr, capsize=3, lw=1.2, ms=5,
+                    ls="-" if key[1] == "none" else "--", label=f"{LABEL[key[0]]}, {lim}",
+                    **STYLE[key])
+        on = c["online"]
+        if on and key[1] == "none":
+            ax.axhline(100 * on["reached_fraction"], color=STYLE[key]["color"], lw=0.8, ls=":",
+                       label=f"online RH-DDP, {LABEL[key[0]]}")
+    ax.set_xscale("log")
+    ax.set_xlabel("library size (trajectories)")
+    ax.set_ylabel("reached the last target (%)")
+    ax.set_title(f"{d} links: reach (95 % CP intervals)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+
+ax = axes[1][0]
+for d, ls in ((10, "-"), (5, ":")):
+    for key, c in C[d].items():
+        frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
+        ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,
+                label=f"{d} links, {LABEL[key[0]]}, {'no limit' if key[1] == 'none' else 'limit'}",
+                **STYLE[key])
+ax.axhline(1.0, color="k", lw=0.8, ls=":", label="1 %")
+ax.set_xscale("log")
+ax.set_xlabel("library size (trajectories)")
+ax.set_ylabel("diverged (%)")
+ax.set_title("divergence", fontsize=10)
+ax.grid(alpha=0.3)
+ax.legend(fontsize=6, ncol=2)
+
+bench = _read("bench_library_growth.json")
+ax = axes[1][1]
+build = {}
+if bench is not None:
+    rows = bench["rows"]
+    sizes = np.array([r["size"] for r in rows], dtype=float)
+    eps = np.array([r["episodes_s"] for r in rows])
+    look = np.array([r["lookup_ms"] for r in rows])
+    per = bench["per_trajectory_s"]
+    for s in [r["size"] for r in rows]:
+        # each step's refinement runs a quarter of the 256 episodes on the library before it
+        steps = RefineSettings().schedule(s)
+        prev = [1] + [a for a, _, _ in steps[:-1]]
+        build[s] = s * per + sum(0.25 * float(np.interp(b, sizes, eps))
+                                 for b, (_, _, ref), before in
+                                 zip(prev, steps, [(0, 0, 0), *steps[:-1]], strict=True)
+                                 if ref > before[2])
+    ax.plot(list(build), np.array(list(build.values())) / 60, "k-o", ms=4,
+            label=f"build (min): {per:.1f} s per trajectory + refinement episodes")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("library size (trajectories)")
+    ax.set_ylabel("build time (min, one thread)")
+    ax2 = ax.twinx()
+    ax2.plot(sizes, look, "-s", color="tab:green", ms=4, label="lookup of 256 states (ms)")
+    ax2.set_yscale("log")
+    ax2.set_ylabel("lookup of 256 states (ms)", color="tab:green")
+    ax.set_title(f"cost (kernel {bench['kernel_steps_s']:.3g} RK4 steps/s in the benchmark's run)",
+                 fontsize=10)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+else:
+    ax.text(0.5, 0.5, "no benchmark file: python benchmarks/bench_library_growth.py --write "
+            "docs/results/bench_library_growth.md", ha="center", va="center", wrap=True,
+            fontsize=8)
+    ax.set_axis_off()
+fig.suptitle("Libraries grown along the default ladder (half of each step refined)")
+fig.tight_layout()
+paths = common.save(fig, args.figures, "library_growth")
+
+# %%
+numbers: dict = {"links": {}}
+for d, cs in C.items():
+    per = {}
+    for (sched, lim), c in cs.items():
+        ok, dips = monotone(c)
+        frac = [k / n for k, n in zip(c["reached"], c["episodes"], strict=True)]
+        on = c["online"]
+        per[f"{sched}_{'none' if lim == 'none' else 'limit'}"] = {
+            "sizes": c["sizes"], "reached": frac,
+            "diverged": [k / n for k, n in zip(c["diverged"], c["episodes"], strict=True)],
+            "largest": c["sizes"][-1], "reached_largest": frac[-1],
+            "diverged_largest": c["diverged"][-1] / c["episodes"][-1],
+            "episodes_largest": c["episodes"][-1],
+            "monotone": "yes" if ok else "no", "dips": dips,
+            "online_reached": None if on is None else on["reached_fraction"],
+            "beats_online": None if on is None else
+            ("yes" if frac[-1] > on["reached_fraction"] else "no"),
+        }
+    numbers["links"][str(d)] = per
+
+
+
+def table_md(cs: dict) -> str:
+    """Reach (diverged) per size, a column per schedule and limit setting; online last."""
+    keys = sorted(cs, key=lambda k: (k[0] != "study", k[1] != "none"))
+    sizes = sorted({s for c in cs.values() for s in c["sizes"]})
+    head = "| size | " + " | ".join(
+        f"{LABEL[k[0]]}, {'no limit' if k[1] == 'none' else 'limit'}" for k in keys) + " |"
+    lines = [head, "|---:|" + "---:|" * len(keys)]
+    for size in sizes:
+        cells = []
+        for k in keys:
+            c = cs[k]
+            if size in c["sizes"]:
+                i = c["sizes"].index(size)
+                cells.append(f"{100 * c['reached'][i] / c['episodes'][i]:.1f} % "
+                             f"({c['diverged'][i]} of {c['episodes'][i]})")
+            else:
+                cells.append("")
+        lines.append(f"| {size} | " + " | ".join(cells) + " |")
+    on = [f"{100 * cs[k]['online']['reached_fraction']:.1f} %" if cs[k]["online"] else ""
+          for k in keys]
+    lines.append("| online RH-DDP (no limit) | " + " | ".join(
+        o if k[1] == "none" else "" for o, k in zip(on, keys, strict=True)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+for d, cs in C.items():
+    if cs:
+        numbers["links"][str(d)]["table_md"] = table_md(cs)
+if bench is not None:
+    numbers["bench"] = {"per_trajectory_s": bench["per_trajectory_s"],
+                        "kernel_steps_s": bench["kernel_steps_s"],
+                        "build_min": {str(k): v / 60 for k, v in build.items()},
+                        "lookup_ms": {str(r["size"]): r["lookup_ms"] for r in bench["rows"]}}
+common.update_numbers(args.figures, "library_growth", numbers)
+print(json.dumps(common.clean(numbers), indent=1)[:3000])
+print("wrote", *paths)
