@@ -4,7 +4,8 @@
 # The growth curves of docs/studies/library_growth.md: libraries grown along the default
 # ladder (`rhddp.build_library`'s default, `sweep=library_growth`), on the divergence study's
 # episodes and on a second schedule (`+evaluate/targets=wide`), without limits and under the
-# angular-velocity limit (2 rad/s), against online receding-horizon DDP on the same episodes;
+# angular-velocity limit (2 rad/s), against online receding-horizon DDP on the same episodes,
+# and libraries refined on the second schedule itself (`sweep=library_growth_wide_trained`);
 # and what a larger library costs (`benchmarks/bench_library_growth.py`).
 #
 # No experiment is run here: the hours of runs behind it are read back into JSON files by
@@ -23,13 +24,16 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
-from rhddp.settings import RefineSettings
+from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
 
 args = common.parse_args("library_growth", "Library growth curves", needs_data=False)
 #: the JSON files drawn: the study module's and the benchmark's (docs/results/)
 RESULTS = common.REPO / "docs" / "results"
+#: the intervals' confidence (the verdict's rule, the error bars)
+CONFIDENCE = 0.95
 LIMITS = ("none", "angular velocity 2 rad/s")
-SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{}.json"}
+SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{}.json",
+             "wide_trained": "library_growth_wide_trained_d{}.json"}
 ONLINE_STUDY = "online_ceiling_d{}.json"
 
 
@@ -52,12 +56,12 @@ def curves(links: int) -> dict:
             online = None if ceil is None else {
                 "reached_fraction": ceil["online"]["reached"],
                 "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"]}
-        for lim in LIMITS:
-            rows = sorted((r for r in data["rows"] if r["kind"] == "plain" and r["limits"] == lim),
+        for kind, lim in [(k, li) for k in ("plain", "rest") for li in LIMITS]:
+            rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])
             if not rows:
                 continue
-            out[(sched, lim)] = {
+            out[(sched if kind == "plain" else f"{sched}:rest", lim)] = {
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
                 "episodes": [r["episodes"] for r in rows], "online": online}
@@ -68,7 +72,7 @@ def monotone(c: dict) -> tuple[bool, list]:
     """Whether no size step drops below the smaller size's 95 % CP interval, and the dips."""
     dips = []
     for i in range(1, len(c["sizes"])):
-        lo, _ = M.clopper_pearson(c["reached"][i - 1], c["episodes"][i - 1])
+        lo, _ = M.clopper_pearson(c["reached"][i - 1], c["episodes"][i - 1], CONFIDENCE)
         if c["reached"][i] / c["episodes"][i] < lo:
             dips.append([c["sizes"][i - 1], c["sizes"][i]])
     return not dips, dips
@@ -79,23 +83,36 @@ C = {d: curves(d) for d in (10, 5)}
 STYLE = {("study", "none"): dict(color="tab:blue", marker="o"),
          ("study", LIMITS[1]): dict(color="tab:blue", marker="s", mfc="white"),
          ("wide", "none"): dict(color="tab:red", marker="o"),
-         ("wide", LIMITS[1]): dict(color="tab:red", marker="s", mfc="white")}
-LABEL = {"study": "study's episodes", "wide": "second schedule"}
+         ("wide", LIMITS[1]): dict(color="tab:red", marker="s", mfc="white"),
+         ("wide_trained", "none"): dict(color="tab:green", marker="o"),
+         ("wide_trained", LIMITS[1]): dict(color="tab:green", marker="s", mfc="white"),
+         ("study:rest", "none"): dict(color="tab:gray", marker="^"),
+         ("study:rest", LIMITS[1]): dict(color="tab:gray", marker="^", mfc="white"),
+         ("wide:rest", "none"): dict(color="tab:orange", marker="^"),
+         ("wide:rest", LIMITS[1]): dict(color="tab:orange", marker="^", mfc="white")}
+LABEL = {"study": "study's episodes", "wide": "second schedule",
+         "wide_trained": "second schedule, refined on it",
+         "study:rest": "study's episodes, rest starts only",
+         "wide:rest": "second schedule, rest starts only"}
+ORDER = list(LABEL)
 
-fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+fig, axes = plt.subplots(2, 2, figsize=(13, 11))
 for ax, d in zip(axes[0], (10, 5), strict=True):
     for key, c in C[d].items():
+        if key[0].endswith(":rest") and key[1] != "none":
+            continue  # (in the tables: the plot shows the rest starts without limits)
         n = np.asarray(c["episodes"])
         k = np.asarray(c["reached"])
         frac = k / n
-        ci = np.array([M.clopper_pearson(int(a), int(b)) for a, b in zip(k, n, strict=True)])
+        ci = np.array([M.clopper_pearson(int(a), int(b), CONFIDENCE)
+                       for a, b in zip(k, n, strict=True)])
         yerr = np.stack([frac - ci[:, 0], ci[:, 1] - frac])
         lim = "no limit" if key[1] == "none" else "angular-velocity limit"
         ax.errorbar(c["sizes"], 100 * frac, yerr=100 * yerr, capsize=3, lw=1.2, ms=5,
                     ls="-" if key[1] == "none" else "--", label=f"{LABEL[key[0]]}, {lim}",
                     **STYLE[key])
         on = c["online"]
-        if on and key[1] == "none":
+        if on and key[1] == "none" and key[0] in ("study", "wide"):  # (the others': the same)
             ax.axhline(100 * on["reached_fraction"], color=STYLE[key]["color"], lw=0.8, ls=":",
                        label=f"online RH-DDP, {LABEL[key[0]]}")
     ax.set_xscale("log")
@@ -103,11 +120,13 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
     ax.set_ylabel("reached the last target (%)")
     ax.set_title(f"{d} links: reach (95 % CP intervals)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
 
 ax = axes[1][0]
 for d, ls in ((10, "-"), (5, ":")):
     for key, c in C[d].items():
+        if key[0].endswith(":rest") and key[1] != "none":
+            continue
         frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
         ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,
                 label=f"{d} links, {LABEL[key[0]]}, {'no limit' if key[1] == 'none' else 'limit'}",
@@ -118,7 +137,7 @@ ax.set_xlabel("library size (trajectories)")
 ax.set_ylabel("diverged (%)")
 ax.set_title("divergence", fontsize=10)
 ax.grid(alpha=0.3)
-ax.legend(fontsize=6, ncol=2)
+ax.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.13))
 
 bench = _read("bench_library_growth.json")
 ax = axes[1][1]
@@ -163,14 +182,31 @@ fig.tight_layout()
 paths = common.save(fig, args.figures, "library_growth")
 
 # %%
-numbers: dict = {"links": {}}
+def _schedule_text() -> str:
+    """The second schedule in words, from its config (conf/evaluate/targets/wide.yaml)."""
+    import yaml
+
+    w = yaml.safe_load((common.REPO / "conf" / "evaluate" / "targets" / "wide.yaml").read_text())
+    anywhere = lambda a: "anywhere" if a >= np.pi - 1e-9 else f"within {a:.2f} rad"  # noqa: E731
+    return (f"first target {w['distance'][0]:g}-{w['distance'][1]:g} m away "
+            f"{anywhere(w['angle'])}, jumps at steps {' and '.join(map(str, w['jump_steps']))} "
+            f"to {w['jump_radius'][0]:g}-{w['jump_radius'][1]:g} m from the nose "
+            f"{anywhere(w['jump_angle'])}")
+
+
+seeds = (_read(SCHEDULES["study"].format(10)) or {}).get("seeds", [])
+numbers: dict = {
+    "links": {}, "confidence": CONFIDENCE, "schedule_text": _schedule_text(),
+    "ladder_text": f"{', '.join(map(str, LADDER_START))}, then every {LADDER_STEP}",
+    "seeds_text": " and ".join(map(str, seeds)),
+    "refined_share": RefineSettings().fraction}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():
         ok, dips = monotone(c)
         frac = [k / n for k, n in zip(c["reached"], c["episodes"], strict=True)]
         on = c["online"]
-        per[f"{sched}_{'none' if lim == 'none' else 'limit'}"] = {
+        per[f"{sched.replace(':', '_')}_{'none' if lim == 'none' else 'limit'}"] = {
             "sizes": c["sizes"], "reached": frac,
             "diverged": [k / n for k, n in zip(c["diverged"], c["episodes"], strict=True)],
             "largest": c["sizes"][-1], "reached_largest": frac[-1],
@@ -186,8 +222,10 @@ for d, cs in C.items():
 
 
 def table_md(cs: dict) -> str:
-    """Reach (diverged) per size, a column per schedule and limit setting; online last."""
-    keys = sorted(cs, key=lambda k: (k[0] != "study", k[1] != "none"))
+    """Reach (diverged) per size, a column per schedule and limit setting (the rest starts'
+    without limits only); online last."""
+    keys = sorted((k for k in cs if not (k[0].endswith(":rest") and k[1] != "none")),
+                  key=lambda k: (ORDER.index(k[0]), k[1] != "none"))
     sizes = sorted({s for c in cs.values() for s in c["sizes"]})
     head = "| size | " + " | ".join(
         f"{LABEL[k[0]]}, {'no limit' if k[1] == 'none' else 'limit'}" for k in keys) + " |"
@@ -198,7 +236,7 @@ def table_md(cs: dict) -> str:
             c = cs[k]
             if size in c["sizes"]:
                 i = c["sizes"].index(size)
-                cells.append(f"{100 * c['reached'][i] / c['episodes'][i]:.1f} % "
+                cells.append(f"{100 * round(c['reached'][i] / c['episodes'][i], 4):.1f} % "
                              f"({c['diverged'][i]} of {c['episodes'][i]})")
             else:
                 cells.append("")

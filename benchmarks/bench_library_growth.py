@@ -48,10 +48,12 @@ def _library(out: Path, links: int, seed: int, size: int):
             c = run_config(r)
             if (c.swimmer.n_links, c.library.seed, c.library.size, c.library.base) == \
                     (links, seed, size, "ahead") and c.library.limits.angular_velocity is None:
-                # the episodes without limits or the blow-up check (what the grid's plainest
-                # run does), whatever the run found first had
+                # the study's episodes without limits or the blow-up check (what the grid's
+                # plainest run does), with the nearest point's controller, whatever the run
+                # found first had (evaluate.k, evaluate.targets)
                 free = dataclasses.replace(c.evaluate.limits, torque=None, angular_velocity=None)
-                ev = dataclasses.replace(c.evaluate, blow_up_factor=None, limits=free)
+                ev = dataclasses.replace(c.evaluate, blow_up_factor=None, limits=free, k=1,
+                                         targets=None)
                 return run_library(r)[0], dataclasses.replace(c, evaluate=ev)
     return None, None
 

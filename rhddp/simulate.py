@@ -92,6 +92,12 @@ class JumpingTargets:
         )
         self._offsets = torch.stack((r, phi), -1)
 
+    @property
+    def offsets(self) -> torch.Tensor:
+        """``(batch, len(jump_steps), 2)``: each jump's distance from the nose and angle from
+        straight behind, as drawn."""
+        return self._offsets
+
     def __call__(self, t, x, nose):
         if t == 0 or self._current is None:
             self._current = self.initial.to(x.dtype).expand(x.shape[0], 2).clone()

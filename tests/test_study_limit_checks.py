@@ -150,3 +150,49 @@ def test_library_growth_reads_the_study_and_the_growth_runs(tmp_path):
     assert all(r["episodes"] == 8 and list(r["seeds"]) == ["1"] for r in got["rows"])
     md = library_growth.markdown(got)
     assert md.count("\n| 3 |") == 1 and "swum_limited, none" in md
+
+
+def test_library_growth_on_the_second_schedule_groups_by_the_last_jump(tmp_path):
+    """``--schedule wide``: the runs with ``evaluate.targets`` (and only those), the rest-start
+    and ``evaluate.k`` libraries as kinds of their own, online on the same episodes, and the
+    groups by the last jump, checked against the steps table: the target's distance and
+    angle from straight behind the nose at the jump step."""
+    from analysis.studies import library_growth
+    from experiments.readers import run_config
+
+    wide = ["+evaluate/targets=wide", "evaluate.targets.jump_steps=[15,30]",
+            "evaluate.episodes=16"]
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2]",
+            "library.seed=1", "library.size=3"]
+    grown = _run(tmp_path, "library_growth_wide", *grow, *wide, "outputs=[episodes,steps]")
+    k2 = _run(tmp_path, "library_growth_wide", *grow, *wide, "evaluate.k=2")
+    rest = _run(tmp_path, "library_growth_rest", "library.seed=1", "library.size=3", *wide)
+    _run(tmp_path, "library_growth_rest", "library.seed=1", "library.size=3")  # study's: not read
+    online = run_job("run", [*TINY, *wide, "+online=default", "outputs=[episodes]",
+                             "name=online_wide", f"out_dir={tmp_path}", "runtime.record=false",
+                             f"runtime.store={tmp_path}/store"])
+    got = library_growth.table(tmp_path, 3, seeds=(1,), schedule="wide")
+    rows = {(r["kind"], r["size"]): r for r in got["rows"]}
+    assert set(rows) == {("plain", 3), ("plain_k2", 3), ("rest", 3)}
+    for run, kind in ((grown, "plain"), (k2, "plain_k2"), (rest, "rest")):
+        ep = read_runs([run])
+        assert rows[kind, 3]["reached"] == int(np.isfinite(ep.time_to_target).sum())
+    ep = read_runs([online])
+    assert got["online"]["reached"] == int(np.isfinite(ep.time_to_target).sum())
+    assert got["online"]["episodes"] == 16
+    # the groups from the steps table at the last jump (step 30)
+    st = read_runs([grown], "steps")
+    at = st[st.step == 30].sort_values("episode")
+    d = np.hypot(at.target_x - at.nose_x, at.target_y - at.nose_y).to_numpy()
+    th1 = np.array([s[2] for s in at.state])
+    ang = np.arctan2(at.target_y - at.nose_y, at.target_x - at.nose_x).to_numpy() - th1
+    phi = np.abs((ang + np.pi) % (2 * np.pi) - np.pi)
+    masks = library_growth.jump_groups(run_config(grown))
+    assert np.array_equal(masks["far"][at.episode], d > 4.5)
+    assert np.array_equal(masks["behind"][at.episode], phi < np.pi / 3)
+    assert np.array_equal(masks["ahead"][at.episode], phi > 2 * np.pi / 3)
+    hit = np.isfinite(read_runs([grown]).sort_values("episode").time_to_target.to_numpy())
+    g = rows["plain", 3]["by_last_jump"]
+    assert sum(g[n]["episodes"] for n in ("behind", "aside", "ahead")) == 16
+    assert g["far"]["reached"] == int(hit[d > 4.5].sum())
+    assert "| online RH-DDP |" in library_growth.markdown(got)

@@ -12,7 +12,9 @@ angular-velocity limit grown the same way; all of it pipeline runs, read back he
         [--seeds 0 1] [--write docs/results/library_growth_d10.json]
 
 Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
-object: per library kind (``plain``: swum without limits; ``swum_limited``), limit setting
+object: per library kind (``plain``: grown, swum without limits; ``swum_limited``; ``rest``:
+the base and rest starts alone, ``sweep=library_growth_rest``; ``_k4``: the controller taking the
+highest predicted value among the 4 nearest points, ``evaluate.k=4``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
 256 episodes per seed that reached the last target and the diverged count, pooled over the
 library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
@@ -22,30 +24,45 @@ libraries in the folded metric are read. Build and lookup times are
 ``--schedule wide``: the same libraries on the second schedule's episodes
 (``+evaluate/targets=wide``, runs of ``sweep=library_growth_wide``), with online
 receding-horizon DDP on the same episodes (``experiment=divergence_online
-sweep=online_wide``) under ``online``::
+sweep=online_wide``) under ``online``; ``--schedule wide_trained``: libraries refined on
+that schedule instead, on the same episodes (``sweep=library_growth_wide_trained``)::
 
     python -m experiments.run -m experiment=divergence_study sweep=library_growth_wide
     python -m experiments.run -m experiment=divergence_online sweep=online_wide
     python -m analysis.studies.library_growth --schedule wide \
         --write docs/results/library_growth_wide_d10.json
+    python -m experiments.run -m experiment=divergence_study sweep=library_growth_wide_trained
+    python -m analysis.studies.library_growth --schedule wide_trained \
+        --write docs/results/library_growth_wide_trained_d10.json
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
 GROWTH = "library_growth"
 LIMITS = ("none", "angular velocity 2 rad/s")
-#: The episode schedules: the study's (``targets``) and the second one (``evaluate.targets``,
-#: conf/evaluate/targets/wide.yaml), with the sweeps whose runs hold them.
-SCHEDULES = {"study": ("divergence_study", GROWTH), "wide": ("library_growth_wide",)}
-ONLINE = {"wide": "online_wide"}
+#: The episode schedules, with the sweeps whose runs hold them and whether those set
+#: ``evaluate.targets``: the study's (``targets``), the second one (conf/evaluate/targets/
+#: wide.yaml) on the study's libraries (``evaluate.targets``), and the second one with
+#: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes).
+SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest"), False),
+             "wide": (("library_growth_wide", "library_growth_rest"), True),
+             "wide_trained": (("library_growth_wide_trained",), False)}
+ONLINE = {"wide": "online_wide", "wide_trained": "online_wide"}
 
 
 def _kind(c) -> str:
-    return "plain" if c.library.limits.angular_velocity is None else "swum_limited"
+    """The library's kind (module docstring), ``_k<k>`` appended for a controller that takes
+    the highest predicted value among its ``k`` nearest points (``evaluate.k``)."""
+    if c.library.limits.angular_velocity is not None:
+        kind = "swum_limited"
+    else:
+        kind = "rest" if c.library.refine_fraction == 0 and c.library.size > 1 else "plain"
+    return kind if c.evaluate.k == 1 else f"{kind}_k{c.evaluate.k}"
 
 
 def _label(c) -> str:
@@ -59,10 +76,10 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
     from experiments.readers import finished_runs, run_config
 
     got = []
-    wide = schedule != "study"
-    for r in finished_runs([Path(out) / "run" / name for name in SCHEDULES[schedule]]):
+    sweeps, eval_targets = SCHEDULES[schedule]
+    for r in finished_runs([Path(out) / "run" / name for name in sweeps]):
         c = run_config(r)
-        if (c.evaluate.targets is not None) != wide:
+        if (c.evaluate.targets is not None) != eval_targets:
             continue
         if (c.swimmer.n_links == links and c.library.base == "ahead" and c.library.seed in seeds
                 and c.evaluate.metric == "folded" and c.evaluate.limits.torque is None
@@ -88,10 +105,64 @@ def online(out: Path, links: int, schedule: str) -> dict | None:
         return None
     ep = read_runs(dirs)
     reached = int(np.isfinite(ep.time_to_target.to_numpy()).sum())
-    return {"episodes": len(ep), "reached": reached, "diverged": int(ep.diverged.sum()),
-            "reached_fraction": round(reached / len(ep), 4),
-            "diverged_fraction": round(float(ep.diverged.mean()), 4),
-            "distinct_episodes": int(ep.episode.nunique())}
+    row = {"episodes": len(ep), "reached": reached, "diverged": int(ep.diverged.sum()),
+           "reached_fraction": round(reached / len(ep), 4),
+           "diverged_fraction": round(float(ep.diverged.mean()), 4),
+           "distinct_episodes": int(ep.episode.nunique())}
+    _add_groups(row, jump_groups(run_config(dirs[0])), ep)
+    return _fractions(row)
+
+
+#: The groups of an episode by its last target jump (:func:`jump_groups`): its direction
+#: from straight behind the nose (``behind`` within 60°, ``ahead`` beyond 120°, else
+#: ``aside``), and ``far``: more than 4.5 m from the nose.
+GROUPS = ("behind", "aside", "ahead", "far")
+
+
+def jump_groups(c) -> dict[str, object] | None:
+    """Per :data:`GROUPS` name, a boolean mask over the run ``c``'s drawn episodes (by
+    episode number); None for a schedule without jumps."""
+    import numpy as np
+
+    from experiments import pipeline as pl
+    from experiments.config import run_swimmer
+
+    x0, first, sched = pl._draw(dataclasses.replace(c, online=None), run_swimmer(c))
+    if not hasattr(sched, "offsets"):
+        return None
+    r, phi = sched.offsets[:, -1, 0].numpy(), np.abs(sched.offsets[:, -1, 1].numpy())
+    return {"behind": phi < np.pi / 3, "aside": (phi >= np.pi / 3) & (phi <= 2 * np.pi / 3),
+            "ahead": phi > 2 * np.pi / 3, "far": r > 4.5}
+
+
+def _groups_of(c, cache: dict):
+    from experiments import pipeline as pl
+
+    sp = pl.episode_spec(c)
+    key = json.dumps([dataclasses.asdict(sp.targets), c.evaluate.seed, c.evaluate.episodes,
+                      c.swimmer.n_links], default=str)
+    if key not in cache:
+        cache[key] = jump_groups(c)
+    return cache[key]
+
+
+def _add_groups(row: dict, groups, ep) -> None:
+    import numpy as np
+
+    if groups is None:
+        return
+    hit = np.isfinite(ep.time_to_target.to_numpy())
+    ids = ep.episode.to_numpy()
+    for name, mask in groups.items():
+        g = row.setdefault("by_last_jump", {}).setdefault(name, {"episodes": 0, "reached": 0})
+        g["episodes"] += int(mask[ids].sum())
+        g["reached"] += int((hit & mask[ids]).sum())
+
+
+def _fractions(row: dict) -> dict:
+    for g in row.get("by_last_jump", {}).values():
+        g["reached_fraction"] = round(g["reached"] / max(g["episodes"], 1), 4)
+    return row
 
 
 def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> dict:
@@ -101,6 +172,7 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
     from experiments.readers import read_runs
 
     rows: dict = {}
+    cache: dict = {}
     for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
@@ -110,15 +182,21 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
         row["episodes"] += len(ep)
         row["reached"] += reached
         row["diverged"] += int(ep.diverged.sum())
+        _add_groups(row, _groups_of(c, cache), ep)
     if not rows:
         raise SystemExit(f"no finished runs at {links} links in {out}: run the sweeps first")
-    out_rows = [{"kind": k, "limits": lim, "size": size, **row,
+    out_rows = [{"kind": k, "limits": lim, "size": size, **_fractions(row),
                  "reached_fraction": round(row["reached"] / row["episodes"], 4),
                  "diverged_fraction": round(row["diverged"] / row["episodes"], 4)}
                 for (k, lim, size), row in sorted(rows.items())]
     return {"links": links, "base": "ahead", "metric": "folded", "schedule": schedule,
             "seeds": [int(s) for s in seeds], "rows": out_rows,
             "online": online(out, links, schedule)}
+
+
+def _cell(g: dict) -> str:
+    """A group's reach and episode count (empty for a group without episodes)."""
+    return f"{100 * g['reached_fraction']:.1f} % ({g['episodes']})" if g["episodes"] else ""
 
 
 def markdown(data: dict) -> str:
@@ -137,7 +215,21 @@ def markdown(data: dict) -> str:
                          f"{100 * r['reached_fraction']:.1f} % ({r['diverged']} of "
                          f"{r['episodes']})")
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    grouped = [r for r in data["rows"] if r.get("by_last_jump") and r["limits"] == LIMITS[0]]
+    if grouped:
+        lines += ["", "Reached by the last jump (no limits; behind: within 60° of straight "
+                  "behind the nose, ahead: beyond 120°, far: more than 4.5 m away):", "",
+                  "| kind | size | " + " | ".join(GROUPS) + " |",
+                  "|---|---:|" + "---:|" * len(GROUPS)]
+        for r in grouped:
+            g = r["by_last_jump"]
+            lines.append(f"| {r['kind']} | {r['size']} | " + " | ".join(map(_cell, (
+                g[n] for n in GROUPS))) + " |")
     on = data.get("online")
+    if on and on.get("by_last_jump"):
+        g = on["by_last_jump"]
+        lines += ["", "| online RH-DDP | | " + " | ".join(map(_cell, (g[n] for n in GROUPS)))
+                  + " |"]
     if on:
         lines += ["", f"Online receding-horizon DDP on the same episodes (no limits): "
                   f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
@@ -163,7 +255,7 @@ def main(argv: list[str] | None = None) -> None:
         a.write.with_suffix(".md").write_text(
             f"<!-- Written by `python -m analysis.studies.library_growth --links {a.links} "
             f"--schedule {a.schedule} --write {a.write}` from the runs of "
-            f"{', '.join('sweep=' + n for n in SCHEDULES[a.schedule])}. -->\n\n"
+            f"{', '.join('sweep=' + n for n in SCHEDULES[a.schedule][0])}. -->\n\n"
             + markdown(data))
 
 
