@@ -35,6 +35,11 @@ LIMITS = ("none", "angular velocity 2 rad/s")
 SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{}.json",
              "wide_trained": "library_growth_wide_trained_d{}.json"}
 ONLINE_STUDY = "online_ceiling_d{}.json"
+#: The library kinds drawn (analysis.studies.library_growth's) and their keys' suffixes: the
+#: grown libraries, the rest starts alone, the grown ones with the target offset weighted 3
+#: in the controller's metric (``evaluate.target_weight=3``).
+TARGET_WEIGHT = 3
+KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3"}
 
 
 def _read(name: str):
@@ -56,12 +61,12 @@ def curves(links: int) -> dict:
             online = None if ceil is None else {
                 "reached_fraction": ceil["online"]["reached"],
                 "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"]}
-        for kind, lim in [(k, li) for k in ("plain", "rest") for li in LIMITS]:
+        for kind, lim in [(k, li) for k in KINDS for li in LIMITS]:
             rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])
             if not rows:
                 continue
-            out[(sched if kind == "plain" else f"{sched}:rest", lim)] = {
+            out[(sched if kind == "plain" else f"{sched}:{KINDS[kind]}", lim)] = {
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
                 "episodes": [r["episodes"] for r in rows], "online": online}
@@ -89,18 +94,24 @@ STYLE = {("study", "none"): dict(color="tab:blue", marker="o"),
          ("study:rest", "none"): dict(color="tab:gray", marker="^"),
          ("study:rest", LIMITS[1]): dict(color="tab:gray", marker="^", mfc="white"),
          ("wide:rest", "none"): dict(color="tab:orange", marker="^"),
-         ("wide:rest", LIMITS[1]): dict(color="tab:orange", marker="^", mfc="white")}
+         ("wide:rest", LIMITS[1]): dict(color="tab:orange", marker="^", mfc="white"),
+         ("study:w3", "none"): dict(color="tab:purple", marker="D"),
+         ("study:w3", LIMITS[1]): dict(color="tab:purple", marker="D", mfc="white"),
+         ("wide:w3", "none"): dict(color="tab:brown", marker="D"),
+         ("wide:w3", LIMITS[1]): dict(color="tab:brown", marker="D", mfc="white")}
 LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide_trained": "second schedule, refined on it",
          "study:rest": "study's episodes, rest starts only",
-         "wide:rest": "second schedule, rest starts only"}
+         "wide:rest": "second schedule, rest starts only",
+         "study:w3": "study's episodes, target weight 3",
+         "wide:w3": "second schedule, target weight 3"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))
 for ax, d in zip(axes[0], (10, 5), strict=True):
     for key, c in C[d].items():
-        if key[0].endswith(":rest") and key[1] != "none":
-            continue  # (in the tables: the plot shows the rest starts without limits)
+        if ":" in key[0] and key[1] != "none":
+            continue  # (in the tables: the plot shows the other kinds without limits)
         n = np.asarray(c["episodes"])
         k = np.asarray(c["reached"])
         frac = k / n
@@ -125,7 +136,7 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
 ax = axes[1][0]
 for d, ls in ((10, "-"), (5, ":")):
     for key, c in C[d].items():
-        if key[0].endswith(":rest") and key[1] != "none":
+        if ":" in key[0] and key[1] != "none":
             continue
         frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
         ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,
@@ -199,7 +210,7 @@ numbers: dict = {
     "links": {}, "confidence": CONFIDENCE, "schedule_text": _schedule_text(),
     "ladder_text": f"{', '.join(map(str, LADDER_START))}, then every {LADDER_STEP}",
     "seeds_text": " and ".join(map(str, seeds)),
-    "refined_share": RefineSettings().fraction}
+    "refined_share": RefineSettings().fraction, "target_weight": TARGET_WEIGHT}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():

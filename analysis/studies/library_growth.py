@@ -14,7 +14,8 @@ angular-velocity limit grown the same way; all of it pipeline runs, read back he
 Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
 object: per library kind (``plain``: grown, swum without limits; ``swum_limited``; ``rest``:
 the base and rest starts alone, ``sweep=library_growth_rest``; ``_k4``: the controller taking the
-highest predicted value among the 4 nearest points, ``evaluate.k=4``), limit setting
+highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: the target
+offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
 256 episodes per seed that reached the last target and the diverged count, pooled over the
 library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
@@ -57,12 +58,15 @@ ONLINE = {"wide": "online_wide", "wide_trained": "online_wide"}
 
 def _kind(c) -> str:
     """The library's kind (module docstring), ``_k<k>`` appended for a controller that takes
-    the highest predicted value among its ``k`` nearest points (``evaluate.k``)."""
+    the highest predicted value among its ``k`` nearest points (``evaluate.k``), ``_w<w>`` for
+    the target offset weighted ``w`` in its metric (``evaluate.target_weight``)."""
     if c.library.limits.angular_velocity is not None:
         kind = "swum_limited"
     else:
         kind = "rest" if c.library.refine_fraction == 0 and c.library.size > 1 else "plain"
-    return kind if c.evaluate.k == 1 else f"{kind}_k{c.evaluate.k}"
+    if c.evaluate.k != 1:
+        kind = f"{kind}_k{c.evaluate.k}"
+    return kind if c.evaluate.target_weight == 1.0 else f"{kind}_w{c.evaluate.target_weight:g}"
 
 
 def _label(c) -> str:
@@ -83,7 +87,7 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
             continue
         if (c.swimmer.n_links == links and c.library.base == "ahead" and c.library.seed in seeds
                 and c.evaluate.metric == "folded" and c.evaluate.limits.torque is None
-                and c.evaluate.substeps in (None, 1) and c.evaluate.target_weight == 1.0
+                and c.evaluate.substeps in (None, 1)
                 and (c.evaluate.limits.angular_velocity in (None, 2.0))):
             got.append((r, c))
     return got
