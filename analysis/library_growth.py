@@ -159,13 +159,14 @@ if bench is not None:
     eps = np.array([r["episodes_s"] for r in rows])
     look = np.array([r["lookup_ms"] for r in rows])
     per = bench["per_trajectory_s"]
+    share = RefineSettings().episodes / bench["episodes"]  # a step's training episodes
     for s in [r["size"] for r in rows]:
-        # each step's refinement runs a quarter of the 256 episodes on the library before it
+        # each step's refinement runs its training episodes on the library it refines: the
+        # base, the step's rest starts and the refined runs before it (rhddp.refine.grow_library)
         steps = RefineSettings().schedule(s)
-        prev = [1] + [a for a, _, _ in steps[:-1]]
-        build[s] = s * per + sum(0.25 * float(np.interp(b, sizes, eps))
-                                 for b, (_, _, ref), before in
-                                 zip(prev, steps, [(0, 0, 0), *steps[:-1]], strict=True)
+        build[s] = s * per + sum(share * float(np.interp(1 + rest + before[2], sizes, eps))
+                                 for (_, rest, ref), before in
+                                 zip(steps, [(1, 0, 0), *steps[:-1]], strict=True)
                                  if ref > before[2])
     ax.plot(list(build), np.array(list(build.values())) / 60, "k-o", ms=4,
             label=f"build (min): {per:.1f} s per trajectory + refinement episodes")

@@ -50,10 +50,10 @@ def _library(out: Path, links: int, seed: int, size: int):
                     (links, seed, size, "ahead") and c.library.limits.angular_velocity is None:
                 # the study's episodes without limits or the blow-up check (what the grid's
                 # plainest run does), with the nearest point's controller, whatever the run
-                # found first had (evaluate.k, evaluate.targets)
+                # found first had (evaluate.k, .targets, .target_weight, .metric)
                 free = dataclasses.replace(c.evaluate.limits, torque=None, angular_velocity=None)
                 ev = dataclasses.replace(c.evaluate, blow_up_factor=None, limits=free, k=1,
-                                         targets=None)
+                                         targets=None, target_weight=1.0, metric="folded")
                 return run_library(r)[0], dataclasses.replace(c, evaluate=ev)
     return None, None
 
@@ -128,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
         Path(a.write).with_suffix(".json").write_text(json.dumps({
             "links": a.links, "seed": a.seed, "threads": a.threads, "kernel_steps_s": kernel,
             "per_trajectory_s": round(per, 2), "trajectories": a.trajectories,
-            "receding_steps": st.steps, "horizon": st.horizon, "episodes": 256,
+            "receding_steps": st.steps, "horizon": st.horizon,
+            "episodes": spec.evaluate.episodes, "lookup_states": 256,
             "rows": data, "command": cmd}, indent=1) + "\n")
 
 

@@ -54,6 +54,7 @@ from experiments.schema import (  # noqa: F401  (the public schema machinery, re
     require_range,
     require_seed,
     schema_of,
+    step_refined,
     task_part,
     task_view,
     to_library,
@@ -269,7 +270,7 @@ class LibraryConfig:
 
     ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
     refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
-    new trajectories on the library of the steps before (:func:`experiments.library_builder.
+    new trajectories on the library of the steps before (:func:`rhddp.settings.
     grow_schedule`): with the same ``grow``, the library of 21 is inside the library of 41,
     so a sweep over ``library.size`` costs what its largest library costs (the trajectory
     store, ``runtime.store``, keeps every trajectory and step). Empty (the default):
@@ -319,9 +320,7 @@ class LibraryConfig:
                 f"{self.size - 1} extras (lower library.branch_fraction or refine_fraction)",
                 self.refine_fraction)
         if self.grow and self.refine_fraction > 0:  # one round per size step
-            sched = grow_schedule(self.size, self.grow, self.refine_fraction)
-            added = [b[2] - a[2] for a, b in zip([(1, 0, 0), *sched[:-1]], sched, strict=True)]
-            r = max(added)
+            r = max(step_refined(grow_schedule(self.size, self.grow, self.refine_fraction)))
             what = f"the {r} refined trajectories of the largest step of library.grow"
         else:
             what = f"the {r} refined trajectories"
@@ -354,20 +353,23 @@ class TargetsConfig:
     radius: float = 3.0
     speed: float = 0.1
 
-    def __post_init__(self) -> None:
-        require_range(self, "targets", "distance")
-        require_range(self, "targets", "jump_radius")
-        require(0 <= self.angle <= math.pi + 1e-9, "targets.angle", "must be in [0, pi]",
+    def check(self, prefix: str = "targets") -> None:
+        """Raise :class:`ConfigError` naming ``<prefix>.<key>`` for a bad value (the schedule
+        is ``targets`` or ``evaluate.targets``: :meth:`RunConfig.__post_init__` checks both)."""
+        require_range(self, prefix, "distance")
+        require_range(self, prefix, "jump_radius")
+        require(0 <= self.angle <= math.pi + 1e-9, f"{prefix}.angle", "must be in [0, pi]",
                 self.angle)
-        require(0 <= self.jump_angle <= math.pi + 1e-9, "targets.jump_angle",
+        require(0 <= self.jump_angle <= math.pi + 1e-9, f"{prefix}.jump_angle",
                 "must be in [0, pi]", self.jump_angle)
-        require_positive(self, "targets", "radius", "speed")
-        require(self.kind != TargetKind.jumps or len(self.jump_steps) > 0, "targets.jump_steps",
-                "must not be empty for targets.kind=jumps", list(self.jump_steps))
-        require(all(s >= 1 for s in self.jump_steps), "targets.jump_steps", "must be >= 1",
+        require_positive(self, prefix, "radius", "speed")
+        require(self.kind != TargetKind.jumps or len(self.jump_steps) > 0,
+                f"{prefix}.jump_steps", f"must not be empty for {prefix}.kind=jumps",
+                list(self.jump_steps))
+        require(all(s >= 1 for s in self.jump_steps), f"{prefix}.jump_steps", "must be >= 1",
                 list(self.jump_steps))
         # JumpingTargets draws one offset per listed step: a repeated step would waste one
-        require(len(set(self.jump_steps)) == len(self.jump_steps), "targets.jump_steps",
+        require(len(set(self.jump_steps)) == len(self.jump_steps), f"{prefix}.jump_steps",
                 "must not repeat a step", list(self.jump_steps))
 
 
@@ -617,9 +619,14 @@ class RunConfig:
             require(self.evaluate.limit_rule == LIMIT_RULES[0], "evaluate.limit_rule",
                     "is the library controller's: an online run takes the default "
                     f"{LIMIT_RULES[0]!r}", self.evaluate.limit_rule)
-        late = [s for s in self.targets.jump_steps if s >= self.evaluate.steps]
-        require(not late, "targets.jump_steps", f"must be < evaluate.steps={self.evaluate.steps}",
-                list(self.targets.jump_steps))
+        schedules = [("targets", self.targets)]
+        if self.evaluate.targets is not None:
+            schedules.append(("evaluate.targets", self.evaluate.targets))
+        for prefix, tg in schedules:
+            tg.check(prefix)
+            late = [s for s in tg.jump_steps if s >= self.evaluate.steps]
+            require(not late, f"{prefix}.jump_steps",
+                    f"must be < evaluate.steps={self.evaluate.steps}", list(tg.jump_steps))
 
 
 def register() -> None:

@@ -163,7 +163,8 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
 
     Without ``library.grow`` the base and rest starts (and branches) run in one batch, then
     the refined ones in ``library.refine_rounds`` rounds. With it, the library grows through
-    the sizes of ``grow`` below ``size`` and then ``size`` (:func:`grow_schedule`), one
+    the sizes of ``grow`` below ``size`` and then ``size``
+    (:func:`rhddp.settings.grow_schedule`), one
     refinement round per step on the library of the steps so far: the libraries of one
     ladder are nested, the one of 21 inside the one of 41. The result holds the runs in the
     order base, rest starts (, branches), refined ones, ``res.X: (size, T + 1, n)``. The
@@ -213,10 +214,10 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
 
 def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, grow,
           base_angle: float):
-    """:func:`build` along :func:`grow_schedule` (one refinement round a step): the public
-    :func:`rhddp.build_library` with the section's :class:`rhddp.settings.RefineSettings`, each
-    step's choice of starts read from the store when an earlier job made it
-    (:func:`_store_choice`)."""
+    """:func:`build` along :func:`rhddp.settings.grow_schedule` (one refinement round a
+    step): the public :func:`rhddp.build_library` with the section's
+    :class:`rhddp.settings.RefineSettings`, each step's choice of starts read from the store
+    when an earlier job made it (:func:`_store_choice`)."""
     if branch_count(L.size, L.branch_fraction):
         raise ValueError("library.grow grows a library of rest starts and refined "
                          "trajectories: set library.branch_fraction=0 with it")
@@ -229,9 +230,7 @@ def _grow(swimmer, L, settings, solver: StoreSolver, episodes, episodes_spec, gr
                              distance=tuple(L.distance), base_distance=BASE_DISTANCE,
                              base_angle=base_angle, refine=refine, episodes=episodes,
                              solve=solver, choose=choose)
-    steps = refine.schedule(L.size)
-    rounds = sum(1 for a, b in zip([(1, 0, 0), *steps[:-1]], steps, strict=True) if b[2] > a[2])
-    return lib, res, rounds, steps[-1][2]
+    return lib, res, lib.metadata["refine_rounds"], lib.metadata["refined"]
 
 
 def refine_settings(L, grow=None) -> RefineSettings:

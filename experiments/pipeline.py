@@ -254,8 +254,10 @@ def refine_episodes(spec: RunConfig, swimmer: Swimmer, seed: int):
         spec.evaluate, episodes=spec.library.refine_episodes))
 
     def episodes(r: int):
+        from rhddp.swimmer.tasks import TRAINING
+
         start_seed, jump_seed = (int(s.generate_state(1)[0]) for s in
-                                 np.random.SeedSequence([int(seed), 2, int(r)]).spawn(2))
+                                 np.random.SeedSequence([int(seed), TRAINING, int(r)]).spawn(2))
         x0, first = episode_starts(sp, swimmer, start_seed)
         return x0, target_schedule(sp, swimmer, first, jump_seed), sp.evaluate.steps
 

@@ -21,7 +21,10 @@ from typing import Any
 from hydra.errors import CompactHydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from rhddp.settings import grow_schedule  # noqa: F401 (re-exported: the config checks use it)
+from rhddp.settings import (  # noqa: F401 (re-exported: the config checks use them)
+    grow_schedule,
+    step_refined,
+)
 
 
 class ConfigError(CompactHydraException, ValueError):

@@ -153,11 +153,13 @@ class RefineSettings:
     """How :func:`rhddp.swimmer.tasks.build_library` grows a library (docs/design.md §5,
     "Growing a library"): through the sizes of ``grow`` below the size (None: the default
     ladder, :func:`growth_ladder`), each step up by ``Δ`` adding ``⌊fraction · Δ⌋`` refined
-    trajectories (started where the library so far fails on ``episodes`` training episodes,
-    :func:`rhddp.refine.grow_library`) and the rest as rest starts. ``metric``: the metric of
-    the controller whose failures place the refined starts (:data:`rhddp.library.METRICS`);
-    ``pick``: ``"worst"`` (the worst training episodes) or ``"random"``
-    (:data:`rhddp.refine.PICKS`)."""
+    trajectories (started where the library so far fails on its training episodes,
+    :func:`rhddp.refine.grow_library`) and the rest as rest starts. ``episodes``: how many
+    training episodes the default ones draw per step (:func:`rhddp.swimmer.tasks.
+    jump_episodes`; a caller's own ``episodes=`` are checked by what they draw). ``metric``:
+    the metric of the controller whose failures place the refined starts
+    (:data:`rhddp.library.METRICS`); ``pick``: ``"worst"`` (the worst training episodes) or
+    ``"random"`` (:data:`rhddp.refine.PICKS`)."""
 
     fraction: float = 0.5
     grow: tuple[int, ...] | None = None
@@ -175,16 +177,24 @@ class RefineSettings:
             bad = [g for g in self.grow if isinstance(g, bool) or not isinstance(g, int)
                    or g < 1]
             if bad:
-                raise ValueError(f"grow must hold sizes (ints >= 1), got {list(self.grow)!r}")
+                raise ValueError(f"grow must hold sizes (ints >= 1), got {bad!r} in "
+                                 f"{list(self.grow)!r}")
 
-    def schedule(self, size: int) -> list[tuple[int, int, int]]:
+    def schedule(self, size: int, available: int | None = None) -> list[tuple[int, int, int]]:
         """:func:`grow_schedule` of a library of ``size`` trajectories; ValueError where a
-        step refines more trajectories than there are training episodes."""
+        step refines more trajectories than there are training episodes (``available``, by
+        default :attr:`episodes`: one start each)."""
         grow = growth_ladder(size) if self.grow is None else list(self.grow)
         steps = grow_schedule(size, grow, self.fraction)
-        added = max(b[2] - a[2] for a, b in zip([(1, 0, 0), *steps[:-1]], steps, strict=True))
-        if added > self.episodes:
+        have = self.episodes if available is None else int(available)
+        added = max(step_refined(steps))
+        if added > have:
             raise ValueError(f"a growth step refines {added} trajectories, more than the "
-                             f"{self.episodes} training episodes (one start each): raise "
+                             f"{have} training episodes (one start each): draw more "
                              f"episodes or add sizes to grow")
         return steps
+
+
+def step_refined(steps: list[tuple[int, int, int]]) -> list[int]:
+    """How many refined trajectories each step of a :func:`grow_schedule` adds."""
+    return [b[2] - a[2] for a, b in zip([(1, 0, 0), *steps[:-1]], steps, strict=True)]

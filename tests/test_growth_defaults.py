@@ -185,8 +185,35 @@ def test_evaluate_targets_moves_the_episodes_not_the_training_episodes():
     assert np.array_equal(pl.build(plain, sw)[1].X.numpy(), pl.build(wide, sw)[1].X.numpy())
 
 
-def test_a_bad_evaluate_schedule_is_named():
+@pytest.mark.parametrize("extra,match", [
+    ((), r"evaluate\.targets\.jump_steps must not be empty"),
+    (("evaluate.targets.distance=[0.0,1.0]",), r"evaluate\.targets\.distance"),
+])
+def test_a_bad_evaluate_schedule_is_named(extra, match):
     from experiments.config import ConfigError
 
-    with pytest.raises(ConfigError, match="jump_steps"):
-        validate(_wide(jumps="[]"))
+    with pytest.raises(ConfigError, match=match):
+        validate(cfg(*TINY, "+evaluate/targets=wide", "evaluate.targets.jump_steps=[]"
+                     if not extra else "evaluate.targets.jump_steps=[10]", *extra))
+
+
+def test_an_evaluate_jump_after_the_episodes_end_is_refused():
+    from experiments.config import ConfigError
+
+    # the tiny episodes have 40 steps: a jump at 220 would never happen
+    with pytest.raises(ConfigError, match=r"evaluate\.targets\.jump_steps must be < "
+                                          r"evaluate\.steps=40"):
+        validate(cfg(*TINY, "+evaluate/targets=wide"))
+
+
+def test_the_callers_episodes_are_counted_before_any_solve(sw):
+    calls = []
+
+    def solve(x0, targets, seeds):
+        calls.append(len(seeds))
+        raise AssertionError("solved before the check")
+
+    with pytest.raises(ValueError, match="refines 5 trajectories, more than the 4 training"):
+        build_library(sw, 11, ST, refine=RefineSettings(grow=()), solve=solve,
+                      episodes=jump_episodes(sw, 4, seed=0, **EPISODES))
+    assert calls == []

@@ -216,7 +216,9 @@ JUMP_STEPS = (150, 250)
 JUMP_RADIUS = (2.0, 5.0)
 JUMP_ANGLE = 1.0
 JUMP_EPISODE_STEPS = 400
-#: :func:`task_seed`'s stream of refinement's training episodes.
+#: The seed stream of refinement's training episodes (beside :func:`task_seed`'s ``REST`` and
+#: ``BRANCH``): round ``r`` draws from ``SeedSequence([seed, TRAINING, r])``
+#: (:func:`jump_episodes`, :func:`experiments.pipeline.refine_episodes`).
 TRAINING = 2
 
 
@@ -325,8 +327,7 @@ def build_library(
     solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve
     if refine is not None and refine.fraction > 0:
         return _grow(swimmer, size, st, refine, episodes, solve, choose, seed=seed,
-                     distance=distance, base_distance=base_distance, base_angle=base_angle,
-                     progress=progress)
+                     distance=distance, base_distance=base_distance, base_angle=base_angle)
     rest = size - 1 - branches
     min_step = branch_min_step(st.steps) if min_step is None else min_step
     if branches and not 0 <= min_step < st.steps:  # fail before the first batch
@@ -350,7 +351,7 @@ def build_library(
 
 def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, episodes, solve,
           choose, *, seed: int, distance, base_distance: float, base_angle: float,
-          progress) -> tuple[TrajectoryLibrary, RecedingResult]:
+          ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """:func:`build_library` with ``refine``: the base and every rest start in one batch,
     then :func:`rhddp.refine.grow_library` along ``refine.schedule(size)``."""
     from rhddp.library import check_metric
@@ -358,15 +359,17 @@ def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, epis
 
     check_metric(refine.metric)
     pick_order(refine.pick, seed, 0, 0)  # a bad pick fails before any work
-    steps = refine.schedule(size)
     if episodes is None:
         episodes = jump_episodes(swimmer, refine.episodes, seed=seed)
+        steps = refine.schedule(size)
+    else:  # the caller's episodes: check against what they draw, before any solve
+        steps = refine.schedule(size, available=int(episodes(0)[0].shape[0]))
     x0, tg, seeds = library_tasks(swimmer, steps[-1][1], st, seed=seed, distance=distance,
                                   base_distance=base_distance, base_angle=base_angle)
-    res, _ = grow_library(swimmer, solve(x0, tg, seeds), steps, episodes, st,
-                          metric=refine.metric, pick=refine.pick, seed=seed, solve=solve,
-                          choose=choose, progress=progress)
+    res, rounds = grow_library(swimmer, solve(x0, tg, seeds), steps, episodes, st,
+                               metric=refine.metric, pick=refine.pick, seed=seed,
+                               solve=solve, choose=choose)
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=0,
-                refined=steps[-1][2], grow=[s for s, _, _ in steps])
+                refined=steps[-1][2], grow=[s for s, _, _ in steps], refine_rounds=len(rounds))
     return res.to_library(meta), res
