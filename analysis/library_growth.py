@@ -85,20 +85,13 @@ def monotone(c: dict) -> tuple[bool, list]:
 
 # %%
 C = {d: curves(d) for d in (10, 5)}
-STYLE = {("study", "none"): dict(color="tab:blue", marker="o"),
-         ("study", LIMITS[1]): dict(color="tab:blue", marker="s", mfc="white"),
-         ("wide", "none"): dict(color="tab:red", marker="o"),
-         ("wide", LIMITS[1]): dict(color="tab:red", marker="s", mfc="white"),
-         ("wide_trained", "none"): dict(color="tab:green", marker="o"),
-         ("wide_trained", LIMITS[1]): dict(color="tab:green", marker="s", mfc="white"),
-         ("study:rest", "none"): dict(color="tab:gray", marker="^"),
-         ("study:rest", LIMITS[1]): dict(color="tab:gray", marker="^", mfc="white"),
-         ("wide:rest", "none"): dict(color="tab:orange", marker="^"),
-         ("wide:rest", LIMITS[1]): dict(color="tab:orange", marker="^", mfc="white"),
-         ("study:w3", "none"): dict(color="tab:purple", marker="D"),
-         ("study:w3", LIMITS[1]): dict(color="tab:purple", marker="D", mfc="white"),
-         ("wide:w3", "none"): dict(color="tab:brown", marker="D"),
-         ("wide:w3", LIMITS[1]): dict(color="tab:brown", marker="D", mfc="white")}
+#: each curve's colour and marker; under the limit the marker is hollow
+LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
+        "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
+        "study:w3": ("tab:purple", "D"), "wide:w3": ("tab:brown", "D")}
+STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
+                        **({} if lim == "none" else {"mfc": "white"}))
+         for k, (c, m) in LOOK.items() for lim in LIMITS}
 LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide_trained": "second schedule, refined on it",
          "study:rest": "study's episodes, rest starts only",
