@@ -130,6 +130,8 @@ def test_the_studys_pipeline_library_is_build_librarys_default_growth():
     (dict(branches=1), "branches=1 needs refine=None"),
     (dict(refine=RefineSettings(metric="cosine")), "metric"),
     (dict(refine=RefineSettings(pick="best")), "pick"),
+    (dict(refine=None, episodes=lambda r: None), "episodes= and choose= are a grown"),
+    (dict(refine=RefineSettings(fraction=0.0), choose=lambda *a: None), "choose="),
 ])
 def test_bad_growth_arguments_are_named(sw, kwargs, match):
     with pytest.raises(ValueError, match=match):

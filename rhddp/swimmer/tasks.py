@@ -321,11 +321,15 @@ def build_library(
                          f"trajectory is never a branch), got {branches!r}")
     if refine is not None and not isinstance(refine, RefineSettings):
         raise ValueError(f"refine must be a RefineSettings or None, got {refine!r}")
+    grows = refine is not None and refine.fraction > 0
+    if not grows and (episodes is not None or choose is not None):
+        raise ValueError("episodes= and choose= are a grown library's (refine=RefineSettings"
+                         f"(fraction > 0)); got refine={refine!r}")
     if refine is not None and refine.fraction > 0 and branches:
         raise ValueError(f"branches={branches} needs refine=None (a grown library holds rest "
                          "starts and refined trajectories)")
     solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve
-    if refine is not None and refine.fraction > 0:
+    if grows:
         return _grow(swimmer, size, st, refine, episodes, solve, choose, seed=seed,
                      distance=distance, base_distance=base_distance, base_angle=base_angle)
     rest = size - 1 - branches
