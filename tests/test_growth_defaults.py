@@ -9,6 +9,8 @@ Ground truths: the ladder composed by hand from the lower-level primitives
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -219,3 +221,20 @@ def test_the_callers_episodes_are_counted_before_any_solve(sw):
         build_library(sw, 11, ST, refine=RefineSettings(grow=()), solve=solve,
                       episodes=jump_episodes(sw, 4, seed=0, **EPISODES))
     assert calls == []
+
+
+def test_the_default_training_schedule_is_the_studys():
+    """``jump_episodes``' defaults restate the divergence study's targets and episodes, and
+    ``RefineSettings``' the study's refinement: the public default is the study's library."""
+    from rhddp.swimmer import tasks
+
+    spec = validate(cfg("experiment=divergence_study"))
+    tg = spec.targets
+    assert (tuple(tg.distance), tg.angle) == (tasks.JUMP_DISTANCE, math.pi)
+    assert tuple(tg.jump_steps) == tasks.JUMP_STEPS and tg.jump_angle == tasks.JUMP_ANGLE
+    assert tuple(tg.jump_radius) == tasks.JUMP_RADIUS
+    assert spec.evaluate.steps == tasks.JUMP_EPISODE_STEPS
+    assert spec.library.refine_episodes == DEFAULT_REFINE.episodes
+    assert spec.library.refine_fraction == DEFAULT_REFINE.fraction
+    assert spec.library.refine_metric == DEFAULT_REFINE.metric
+    assert growth_ladder(42) == spec.library.grow
