@@ -24,6 +24,11 @@ by their number. A library of ``S`` trajectories grown through ``R`` size steps 
 ``S × per trajectory + R × (64/256) × episodes``. The 10-link kernel's RK4 throughput of this
 run is printed beside the times. With ``--write FILE.md`` the numbers also go to
 ``FILE.json`` (the growth figure's, ``analysis/library_growth.py``).
+
+``--kdtree-sizes``: for these sizes, the same episodes (without the pipeline's bounds) with
+the library's search forced to the KD-tree and left to ``method="auto"`` (the compiled
+search up to ``rhddp.library._COMPILED_BRUTE_MAX`` points), one timed call each, and
+whether both gave the same torques: why the compiled search serves the grown libraries.
 """
 
 from __future__ import annotations
@@ -58,6 +63,28 @@ def _library(out: Path, links: int, seed: int, size: int):
     return None, None
 
 
+def _search_methods(c, sw, lib, size: int) -> dict:
+    """The run's episodes with ``method="auto"`` and with ``method="kdtree"``: one timed call
+    each (after an untimed one with auto), and whether the torques agree."""
+    import torch
+
+    from experiments.pipeline import _draw
+    from rhddp.controller import LibraryController
+    from rhddp.simulate import simulate
+
+    x0, _, schedule = _draw(c, sw)
+    got = {}
+    for method in ("auto", "auto", "kdtree"):
+        ctl = LibraryController(lib, method=method, metric=c.evaluate.metric)
+        tic = time.perf_counter()
+        sim = simulate(sw, ctl, x0, schedule, c.evaluate.steps)
+        got[method] = (time.perf_counter() - tic, sim.actions)
+    return {"size": size, "points": len(lib), "auto_s": round(got["auto"][0], 2),
+            "kdtree_s": round(got["kdtree"][0], 2),
+            "same_torques": bool(torch.allclose(got["auto"][1], got["kdtree"][1], rtol=0.0,
+                                                atol=0.0, equal_nan=True))}
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--links", type=int, default=10)
@@ -67,6 +94,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--trajectories", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--kdtree-sizes", type=int, nargs="*", default=[])
     ap.add_argument("--write", default=None)
     a = ap.parse_args(argv)
     for name in ("trajectories", "repeats", "threads"):
@@ -83,7 +111,7 @@ def main(argv: list[str] | None = None) -> None:
     from rhddp.swimmer.tasks import library_tasks
 
     kernel = 1.0 / float(torch.tensor(step_times(Swimmer(10), False, 5)).median())
-    rows, spec, data = [], None, []
+    rows, spec, data, trees = [], None, [], []
     for size in a.sizes:
         lib, c = _library(a.out.resolve(), a.links, a.seed, size)
         if lib is None:
@@ -103,6 +131,9 @@ def main(argv: list[str] | None = None) -> None:
         episodes = time.perf_counter() - tic
         rows.append(f"| {size} | {len(lib)} | {1e3 * look:.2f} | {1e3 * control:.2f} | "
                     f"{episodes:.1f} |")
+        if size in a.kdtree_sizes:
+            trees.append(_search_methods(c, sw, lib, size))
+            print(trees[-1], flush=True)
         data.append({"size": size, "points": len(lib), "lookup_ms": round(1e3 * look, 3),
                      "control_ms": round(1e3 * control, 3), "episodes_s": round(episodes, 2)})
         print(rows[-1], flush=True)
@@ -121,6 +152,13 @@ def main(argv: list[str] | None = None) -> None:
             "states (ms) | 256 episodes of 400 steps (s) |", "|---:|---:|---:|---:|---:|",
             *rows, "", f"Per trajectory (a batch of {a.trajectories} rest starts, "
             f"{st.steps} receding steps, horizon {st.horizon}): {per:.1f} s."]
+    if trees:
+        head += ["", "The same episodes with the search forced to the KD-tree (no bounds, one "
+                 "timed call each):", "", "| trajectories | points | compiled search (s) | "
+                 "KD-tree (s) | KD-tree / compiled | same torques |", "|---:|---:|---:|---:|"
+                 "---:|---|", *(f"| {t['size']} | {t['points']} | {t['auto_s']:.1f} | "
+                               f"{t['kdtree_s']:.1f} | {t['kdtree_s'] / t['auto_s']:.1f} | "
+                               f"{t['same_torques']} |" for t in trees)]
     cmd = "python benchmarks/bench_library_growth.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
     report([[*head, "", f"Command: `{cmd}`"]], a.threads, a.write)
@@ -130,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
             "per_trajectory_s": round(per, 2), "trajectories": a.trajectories,
             "receding_steps": st.steps, "horizon": st.horizon,
             "episodes": spec.evaluate.episodes, "lookup_states": 256,
-            "rows": data, "command": cmd}, indent=1) + "\n")
+            "rows": data, "kdtree": trees, "command": cmd}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -247,15 +247,15 @@ def refine_episodes(spec: RunConfig, swimmer: Swimmer, seed: int):
     """The refinement rounds' training episodes (:data:`rhddp.refine.Episodes`): round ``r``
     draws ``library.refine_episodes`` episodes as :func:`evaluate` draws its own (starts,
     first targets and ``targets`` schedule, ``evaluate.steps`` steps), from
-    ``SeedSequence([seed, 2, r])`` instead of ``evaluate.seed``: with the divergence study's
-    targets, :func:`rhddp.swimmer.tasks.jump_episodes`, the training episodes of
+    ``SeedSequence([seed, TRAINING, r])`` instead of ``evaluate.seed``: with the divergence
+    study's targets, :func:`rhddp.swimmer.tasks.jump_episodes`, the training episodes of
     :func:`rhddp.build_library`'s default growth."""
+    from rhddp.swimmer.tasks import TRAINING
+
     sp = dataclasses.replace(spec, evaluate=dataclasses.replace(
         spec.evaluate, episodes=spec.library.refine_episodes))
 
     def episodes(r: int):
-        from rhddp.swimmer.tasks import TRAINING
-
         start_seed, jump_seed = (int(s.generate_state(1)[0]) for s in
                                  np.random.SeedSequence([int(seed), TRAINING, int(r)]).spawn(2))
         x0, first = episode_starts(sp, swimmer, start_seed)
@@ -456,8 +456,7 @@ def _episodes(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None) 
     drawn = _draw(spec, swimmer)
     if drawn is None:
         raise ValueError(f"the {episode_spec(spec).targets.kind.value} target schedule cannot "
-                         "run a slice "
-                         "of its episodes (online.first, online.count)")
+                         "run a slice of its episodes (online.first, online.count)")
     sim = _simulate(spec, swimmer, lib, drawn)
     x0, first, _ = drawn
     start = _np(torch.linalg.vector_norm(first - swimmer.nose(x0), dim=-1))

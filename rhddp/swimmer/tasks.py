@@ -325,7 +325,7 @@ def build_library(
     if not grows and (episodes is not None or choose is not None):
         raise ValueError("episodes= and choose= are a grown library's (refine=RefineSettings"
                          f"(fraction > 0)); got refine={refine!r}")
-    if refine is not None and refine.fraction > 0 and branches:
+    if grows and branches:
         raise ValueError(f"branches={branches} needs refine=None (a grown library holds rest "
                          "starts and refined trajectories)")
     solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve

@@ -99,7 +99,7 @@ def measure(out: Path, links: int, seed: int, angvel: float, window: int, subste
     import torch
 
     from analysis.studies.divergence import checks
-    from experiments.pipeline import episode_substeps
+    from experiments.pipeline import episode_spec, episode_substeps
     from experiments.readers import read_runs, run_library
     from rhddp.swimmer.divergence import Divergence
 
@@ -116,7 +116,7 @@ def measure(out: Path, links: int, seed: int, angvel: float, window: int, subste
                          f"{seed}, {angvel:g} rad/s: run it first (without --no-run)")
     spec = bounded[0][1]
     bound = spec.evaluate.steps_torque
-    jumps = np.asarray(spec.targets.jump_steps)
+    jumps = np.asarray(episode_spec(spec).targets.jump_steps)  # the episodes' schedule
     by_name = {d.message: d.name for d in Divergence}
     reasons, at_jump, total, episodes, reached = collections.Counter(), 0, 0, 0, 0
     blow_libs = []
