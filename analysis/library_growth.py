@@ -55,12 +55,15 @@ def curves(links: int) -> dict:
         data = _read(name.format(links))
         if data is None:
             continue
-        online = data.get("online")
-        if sched == "study":
+        # online RH-DDP on the same episodes, per limit setting (the study's without limits
+        # also from the divergence study's ceiling file, for JSON files written before it)
+        online = {LIMITS[0]: data.get("online"), LIMITS[1]: data.get("online_limited")}
+        if sched == "study" and online[LIMITS[0]] is None:
             ceil = _read(ONLINE_STUDY.format(links))
-            online = None if ceil is None else {
+            online[LIMITS[0]] = None if ceil is None else {
                 "reached_fraction": ceil["online"]["reached"],
-                "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"]}
+                "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"],
+                "diverged": round(ceil["online"]["diverged"] * ceil["episodes"])}
         for kind, lim in [(k, li) for k in KINDS for li in LIMITS]:
             rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])
@@ -69,7 +72,7 @@ def curves(links: int) -> dict:
             out[(sched if kind == "plain" else f"{sched}:{KINDS[kind]}", lim)] = {
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
-                "episodes": [r["episodes"] for r in rows], "online": online}
+                "episodes": [r["episodes"] for r in rows], "online": online[lim]}
     return out
 
 
@@ -116,9 +119,10 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
                     ls="-" if key[1] == "none" else "--", label=f"{LABEL[key[0]]}, {lim}",
                     **STYLE[key])
         on = c["online"]
-        if on and key[1] == "none" and key[0] in ("study", "wide"):  # (the others': the same)
-            ax.axhline(100 * on["reached_fraction"], color=STYLE[key]["color"], lw=0.8, ls=":",
-                       label=f"online RH-DDP, {LABEL[key[0]]}")
+        if on and key[0] in ("study", "wide"):  # (the other kinds': the same episodes)
+            ax.axhline(100 * on["reached_fraction"], color=STYLE[key]["color"], lw=0.8,
+                       ls=":" if key[1] == "none" else "-.",
+                       label=f"online RH-DDP, {LABEL[key[0]]}, {lim}")
     ax.set_xscale("log")
     ax.set_xlabel("library size (trajectories)")
     ax.set_ylabel("reached the last target (%)")
@@ -246,10 +250,9 @@ def table_md(cs: dict) -> str:
             else:
                 cells.append("")
         lines.append(f"| {size} | " + " | ".join(cells) + " |")
-    on = [f"{100 * cs[k]['online']['reached_fraction']:.1f} %" if cs[k]["online"] else ""
-          for k in keys]
-    lines.append("| online RH-DDP (no limit) | " + " | ".join(
-        o if k[1] == "none" else "" for o, k in zip(on, keys, strict=True)) + " |")
+    on = [f"{100 * cs[k]['online']['reached_fraction']:.1f} % ({cs[k]['online']['diverged']} "
+          f"of {cs[k]['online']['episodes']})" if cs[k]["online"] else "" for k in keys]
+    lines.append("| online RH-DDP (the column's limit setting) | " + " | ".join(on) + " |")
     return "\n".join(lines) + "\n"
 
 

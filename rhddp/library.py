@@ -75,7 +75,7 @@ _ARRAYS_V1 = _ARRAYS[:-1]
 #: 10-link libraries up to 48,150 points, ``benchmarks/bench_library_growth.py
 #: --kdtree-sizes``; docs/performance.md).
 _BRUTE_FORCE_MAX = 2_000
-_COMPILED_BRUTE_MAX = 50_000
+_COMPILED_BRUTE_MAX = 100_000
 #: The metadata :meth:`TrajectoryLibrary.check_compatible` compares where both sides name
 #: them: the swimmer's parameters, the control period, the reward weights, another system's
 #: ``system`` name.

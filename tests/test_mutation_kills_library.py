@@ -75,11 +75,11 @@ def test_a_period_below_one_is_still_periodic():
 
 @pytest.mark.parametrize("points, metric, k, method", [
     (2000, "raw", 1, "brute"), (2001, "raw", 1, "kdtree"), (2000, "wrapped", 2, "brute"),
-    (2001, "wrapped", 2, "kdtree"), (50000, "wrapped", 1, "brute"),
-    (50001, "folded", 1, "kdtree")])
+    (2001, "wrapped", 2, "kdtree"), (100000, "wrapped", 1, "brute"),
+    (100001, "folded", 1, "kdtree")])
 def test_auto_searches_by_brute_force_up_to_its_limits(monkeypatch, points, metric, k, method):
     """docs/design.md §5: the torch search up to 2000 points, the compiled one (a wrapped
-    metric, k = 1) up to 50000, the k-d tree above."""
+    metric, k = 1) up to 100000, the k-d tree above."""
     from test_library import make_library
 
     lib = make_library(points=points)

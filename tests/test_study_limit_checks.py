@@ -196,3 +196,28 @@ def test_library_growth_on_the_second_schedule_groups_by_the_last_jump(tmp_path)
     assert sum(g[n]["episodes"] for n in ("behind", "aside", "ahead")) == 16
     assert g["far"]["reached"] == int(hit[d > 4.5].sum())
     assert "| online RH-DDP |" in library_growth.markdown(got)
+
+
+def test_library_growth_reads_online_per_limit_setting(tmp_path):
+    """The study's schedule: ``online`` is online RH-DDP's runs without limits
+    (``divergence_online``), ``online_limited`` those under the angular-velocity limit
+    (``sweep=online_limited``), each what its own runs' episodes say, never pooled; runs of
+    other link counts are not read."""
+    from analysis.studies import library_growth
+
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2]",
+            "library.seed=1", "library.size=2"]
+    _run(tmp_path, "divergence_study", *grow)
+    base = [*TINY, "+online=default", "outputs=[episodes]", f"out_dir={tmp_path}",
+            "runtime.record=false", f"runtime.store={tmp_path}/store"]
+    free = run_job("run", [*base, "name=divergence_online"])
+    limited = run_job("run", [*base, "name=online_limited", "limits=angular_velocity"])
+    got = library_growth.table(tmp_path, 3, seeds=(1,))
+    for key, run in (("online", free), ("online_limited", limited)):
+        ep = read_runs([run])
+        assert got[key]["reached"] == int(np.isfinite(ep.time_to_target).sum())
+        assert got[key]["diverged"] == int(ep.diverged.sum())
+        assert got[key]["episodes"] == len(ep) == got[key]["distinct_episodes"]
+    assert library_growth.online(tmp_path, 4, "study") is None
+    md = library_growth.markdown(got)
+    assert "(no limits):" in md and f"({library_growth.LIMITS[1]}):" in md

@@ -20,7 +20,10 @@ of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction 
 256 episodes per seed that reached the last target and the diverged count, pooled over the
 library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
 libraries in the folded metric are read. Build and lookup times are
-``benchmarks/bench_library_growth.py``'s.
+``benchmarks/bench_library_growth.py``'s. ``online`` and ``online_limited``: online
+receding-horizon DDP on the same episodes without limits and under the angular-velocity
+limit (:data:`ONLINE`; the study's episodes: ``experiment=divergence_online
+sweep=divergence_online`` and ``sweep=online_limited``), None where not run.
 
 ``--schedule wide``: the same libraries on the second schedule's episodes
 (``+evaluate/targets=wide``, runs of ``sweep=library_growth_wide``), with online
@@ -53,7 +56,10 @@ LIMITS = ("none", "angular velocity 2 rad/s")
 SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest"), False),
              "wide": (("library_growth_wide", "library_growth_rest"), True),
              "wide_trained": (("library_growth_wide_trained",), False)}
-ONLINE = {"wide": "online_wide", "wide_trained": "online_wide"}
+#: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
+#: ``sweep=online_limited`` runs the study's under the angular-velocity limit).
+ONLINE = {"study": ("divergence_online", "online_limited"), "wide": ("online_wide",),
+          "wide_trained": ("online_wide",)}
 
 
 def _kind(c) -> str:
@@ -93,18 +99,20 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
     return got
 
 
-def online(out: Path, links: int, schedule: str) -> dict | None:
-    """Online receding-horizon DDP on the ``schedule``'s episodes (:data:`ONLINE`): reached
-    and diverged counts over the finished chunks at ``links``, and how many distinct
-    episodes they cover; None without runs."""
+def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dict | None:
+    """Online receding-horizon DDP on the ``schedule``'s episodes (:data:`ONLINE`) under the
+    limit setting ``limits`` (:data:`LIMITS`): reached and diverged counts over the finished
+    chunks at ``links``, and how many distinct episodes they cover; None without runs."""
     import numpy as np
 
     from experiments.readers import finished_runs, read_runs, run_config
 
-    if schedule not in ONLINE:
-        return None
-    dirs = [r for r in finished_runs([Path(out) / "run" / ONLINE[schedule]])
-            if run_config(r).swimmer.n_links == links]
+    dirs = []
+    for r in finished_runs([Path(out) / "run" / name for name in ONLINE[schedule]]):
+        c = run_config(r)
+        if (c.swimmer.n_links == links and _label(c) == limits
+                and c.evaluate.limits.torque is None and c.evaluate.substeps in (None, 1)):
+            dirs.append(r)
     if not dirs:
         return None
     ep = read_runs(dirs)
@@ -195,7 +203,8 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
                 for (k, lim, size), row in sorted(rows.items())]
     return {"links": links, "base": "ahead", "metric": "folded", "schedule": schedule,
             "seeds": [int(s) for s in seeds], "rows": out_rows,
-            "online": online(out, links, schedule)}
+            "online": online(out, links, schedule),
+            "online_limited": online(out, links, schedule, LIMITS[1])}
 
 
 def _cell(g: dict) -> str:
@@ -234,10 +243,12 @@ def markdown(data: dict) -> str:
         g = on["by_last_jump"]
         lines += ["", "| online RH-DDP | | " + " | ".join(map(_cell, (g[n] for n in GROUPS)))
                   + " |"]
-    if on:
-        lines += ["", f"Online receding-horizon DDP on the same episodes (no limits): "
-                  f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
-                  f"{on['episodes']} diverged."]
+    for key, words in (("online", "no limits"), ("online_limited", LIMITS[1])):
+        on = data.get(key)
+        if on:
+            lines += ["", f"Online receding-horizon DDP on the same episodes ({words}): "
+                      f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
+                      f"{on['episodes']} diverged."]
     return "\n".join(lines) + "\n"
 
 
