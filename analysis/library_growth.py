@@ -72,7 +72,9 @@ def curves(links: int) -> dict:
             out[(sched if kind == "plain" else f"{sched}:{KINDS[kind]}", lim)] = {
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
-                "episodes": [r["episodes"] for r in rows], "online": online[lim]}
+                "episodes": [r["episodes"] for r in rows], "online": online[lim],
+                # reach on the episodes online was run on (where it was run on a part)
+                "on_online": [r.get("on_online_episodes") for r in rows]}
     return out
 
 
@@ -215,6 +217,8 @@ for d, cs in C.items():
         ok, dips = monotone(c)
         frac = [k / n for k, n in zip(c["reached"], c["episodes"], strict=True)]
         on = c["online"]
+        last = c["on_online"][-1]
+        same = last["reached_fraction"] if last else frac[-1]
         per[f"{sched.replace(':', '_')}_{'none' if lim == 'none' else 'limit'}"] = {
             "sizes": c["sizes"], "reached": frac,
             "diverged": [k / n for k, n in zip(c["diverged"], c["episodes"], strict=True)],
@@ -223,8 +227,11 @@ for d, cs in C.items():
             "episodes_largest": c["episodes"][-1],
             "monotone": "yes" if ok else "no", "dips": dips,
             "online_reached": None if on is None else on["reached_fraction"],
+            "online_episodes": None if on is None else on["episodes"],
+            # on the episodes online was run on, where known
+            "reached_largest_on_online": same,
             "beats_online": None if on is None else
-            ("yes" if frac[-1] > on["reached_fraction"] else "no"),
+            ("yes" if same > on["reached_fraction"] else "no"),
         }
     numbers["links"][str(d)] = per
 

@@ -72,7 +72,7 @@ _ARRAYS_V1 = _ARRAYS[:-1]
 #: torch search, and the compiled one for wrapped metrics with ``k = 1`` up to
 #: :data:`_COMPILED_BRUTE_MAX` (faster than the tree on closed-loop queries of the divergence
 #: study's libraries up to 6,150 points, ``benchmarks/bench_study_eval.py``, and of the grown
-#: 10-link libraries up to 48,150 points, ``benchmarks/bench_library_growth.py
+#: 10-link libraries up to 96,150 points, ``benchmarks/bench_library_growth.py
 #: --kdtree-sizes``; docs/performance.md).
 _BRUTE_FORCE_MAX = 2_000
 _COMPILED_BRUTE_MAX = 100_000

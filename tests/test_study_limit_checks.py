@@ -207,17 +207,28 @@ def test_library_growth_reads_online_per_limit_setting(tmp_path):
 
     grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2]",
             "library.seed=1", "library.size=2"]
-    _run(tmp_path, "divergence_study", *grow)
+    lib = {lim: _run(tmp_path, "divergence_study", *grow, f"limits={lim}")
+           for lim in ("none", "angular_velocity")}
     base = [*TINY, "+online=default", "outputs=[episodes]", f"out_dir={tmp_path}",
             "runtime.record=false", f"runtime.store={tmp_path}/store"]
     free = run_job("run", [*base, "name=divergence_online"])
-    limited = run_job("run", [*base, "name=online_limited", "limits=angular_velocity"])
+    # under the limit online on a part of the episodes: the rows' reach on that part too
+    limited = run_job("run", [*base, "name=online_limited", "limits=angular_velocity",
+                              "online.first=2", "online.count=5"])
     got = library_growth.table(tmp_path, 3, seeds=(1,))
-    for key, run in (("online", free), ("online_limited", limited)):
+    rows = {r["limits"]: r for r in got["rows"]}
+    for key, run, lim in (("online", free, "none"), ("online_limited", limited,
+                                                     "angular_velocity")):
         ep = read_runs([run])
         assert got[key]["reached"] == int(np.isfinite(ep.time_to_target).sum())
         assert got[key]["diverged"] == int(ep.diverged.sum())
         assert got[key]["episodes"] == len(ep) == got[key]["distinct_episodes"]
+        mine = read_runs([lib[lim]])
+        mine = mine[mine.episode.isin(ep.episode)]
+        row = rows[library_growth.LIMITS[lim != "none"]]["on_online_episodes"]
+        assert row["episodes"] == len(mine) == len(ep)
+        assert row["reached"] == int(np.isfinite(mine.time_to_target).sum())
+    assert got["online_limited"]["episodes"] == 5
     assert library_growth.online(tmp_path, 4, "study") is None
     md = library_growth.markdown(got)
     assert "(no limits):" in md and f"({library_growth.LIMITS[1]}):" in md

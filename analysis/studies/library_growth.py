@@ -99,13 +99,10 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
     return got
 
 
-def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dict | None:
-    """Online receding-horizon DDP on the ``schedule``'s episodes (:data:`ONLINE`) under the
-    limit setting ``limits`` (:data:`LIMITS`): reached and diverged counts over the finished
-    chunks at ``links``, and how many distinct episodes they cover; None without runs."""
-    import numpy as np
-
-    from experiments.readers import finished_runs, read_runs, run_config
+def online_runs(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> list[Path]:
+    """The finished online runs (:data:`ONLINE`) on the ``schedule``'s episodes at ``links``
+    under the limit setting ``limits`` (:data:`LIMITS`)."""
+    from experiments.readers import finished_runs, run_config
 
     dirs = []
     for r in finished_runs([Path(out) / "run" / name for name in ONLINE[schedule]]):
@@ -113,6 +110,18 @@ def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dic
         if (c.swimmer.n_links == links and _label(c) == limits
                 and c.evaluate.limits.torque is None and c.evaluate.substeps in (None, 1)):
             dirs.append(r)
+    return dirs
+
+
+def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dict | None:
+    """Online receding-horizon DDP on the ``schedule``'s episodes (:func:`online_runs`):
+    reached and diverged counts over the finished chunks, and how many distinct episodes
+    they cover; None without runs."""
+    import numpy as np
+
+    from experiments.readers import read_runs, run_config
+
+    dirs = online_runs(out, links, schedule, limits)
     if not dirs:
         return None
     ep = read_runs(dirs)
@@ -121,6 +130,10 @@ def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dic
            "reached_fraction": round(reached / len(ep), 4),
            "diverged_fraction": round(float(ep.diverged.mean()), 4),
            "distinct_episodes": int(ep.episode.nunique())}
+    t = ep.time_to_target.to_numpy()
+    if np.isfinite(t).any():  # seconds from the last jump to within the reach radius
+        row["time_to_target_s"] = {q: round(float(np.percentile(t[np.isfinite(t)], p)), 3)
+                                   for q, p in (("median", 50), ("p90", 90), ("max", 100))}
     _add_groups(row, jump_groups(run_config(dirs[0])), ep)
     return _fractions(row)
 
@@ -185,6 +198,12 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
 
     rows: dict = {}
     cache: dict = {}
+    # the episodes online was run on per limit setting: each row's reach on those alone too
+    # (``on_online_episodes``), for online measured on a part of them
+    ids = {}
+    for lim in LIMITS:
+        dirs = online_runs(out, links, schedule, lim)
+        ids[lim] = set(int(e) for e in read_runs(dirs).episode) if dirs else None
     for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
@@ -195,6 +214,15 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
         row["reached"] += reached
         row["diverged"] += int(ep.diverged.sum())
         _add_groups(row, _groups_of(c, cache), ep)
+        if ids[_label(c)] is not None:
+            on = row.setdefault("on_online_episodes", {"episodes": 0, "reached": 0})
+            sub = ep[ep.episode.isin(ids[_label(c)])]
+            on["episodes"] += len(sub)
+            on["reached"] += int(np.isfinite(sub.time_to_target.to_numpy()).sum())
+    for row in rows.values():
+        if "on_online_episodes" in row:
+            on = row["on_online_episodes"]
+            on["reached_fraction"] = round(on["reached"] / max(on["episodes"], 1), 4)
     if not rows:
         raise SystemExit(f"no finished runs at {links} links in {out}: run the sweeps first")
     out_rows = [{"kind": k, "limits": lim, "size": size, **_fractions(row),
@@ -243,12 +271,25 @@ def markdown(data: dict) -> str:
         g = on["by_last_jump"]
         lines += ["", "| online RH-DDP | | " + " | ".join(map(_cell, (g[n] for n in GROUPS)))
                   + " |"]
-    for key, words in (("online", "no limits"), ("online_limited", LIMITS[1])):
+    for key, lim, words in (("online", LIMITS[0], "no limits"),
+                            ("online_limited", LIMITS[1], LIMITS[1])):
         on = data.get(key)
-        if on:
-            lines += ["", f"Online receding-horizon DDP on the same episodes ({words}): "
-                      f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
-                      f"{on['episodes']} diverged."]
+        if not on:
+            continue
+        lines += ["", f"Online receding-horizon DDP on the same episodes ({words}): "
+                  f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
+                  f"{on['episodes']} diverged ({on['distinct_episodes']} distinct episodes)"
+                  + ("." if "time_to_target_s" not in on else
+                     "; seconds from the last jump to the target: median "
+                     f"{on['time_to_target_s']['median']:g}, 90th percentile "
+                     f"{on['time_to_target_s']['p90']:g}, longest "
+                     f"{on['time_to_target_s']['max']:g}.")]
+        mine = [r for r in data["rows"] if r["kind"] == "plain" and r["limits"] == lim
+                and "on_online_episodes" in r]
+        if mine:
+            lines.append("On those episodes the grown libraries reached: " + ", ".join(
+                f"{r['size']}: {100 * r['on_online_episodes']['reached_fraction']:.1f} %"
+                for r in mine) + ".")
     return "\n".join(lines) + "\n"
 
 
