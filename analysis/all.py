@@ -379,7 +379,7 @@ def run_scripts(manifest: dict[str, list[str]], figures: Path, manifest_path: Pa
         if only and script not in only:
             continue
         argv = [f"analysis.{script}", "--figures", str(figures), "--manifest", str(manifest_path)]
-        if manifest[script]:
+        if manifest.get(script):  # (a manifest from before the script: no data)
             argv += ["--data", *manifest[script]]
         tic = time.perf_counter()
         saved = sys.argv

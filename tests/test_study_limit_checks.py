@@ -148,6 +148,17 @@ def test_library_growth_reads_the_study_and_the_growth_runs(tmp_path):
     assert {(r["kind"], r["limits"], r["size"]): (r["reached"], r["diverged"])
             for r in got["rows"]} == want
     assert all(r["episodes"] == 8 and list(r["seeds"]) == ["1"] for r in got["rows"])
+    for r in got["rows"]:
+        run = _run(tmp_path, "library_growth" if r["size"] == 3 else "divergence_study", *grow,
+                   f"library.size={r['size']}", "library.seed=1",
+                   "limits=" + ("none" if r["limits"] == library_growth.LIMITS[0]
+                                else "angular_velocity"),
+                   "library.limits.angular_velocity=" + ("2.0" if r["kind"] == "swum_limited"
+                                                         else "null"))
+        ep = read_runs([run])
+        miss = ep[~np.isfinite(ep.time_to_target) & ~ep.diverged].final_distance
+        assert r["missed_final_distance_m"] == (round(float(miss.median()), 3) if len(miss)
+                                                else None)
     md = library_growth.markdown(got)
     assert md.count("\n| 3 |") == 1 and "swum_limited, none" in md
 

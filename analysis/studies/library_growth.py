@@ -18,7 +18,9 @@ highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: t
 offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
 256 episodes per seed that reached the last target and the diverged count, pooled over the
-library seeds ``--seeds`` (default 0 1, those of the growth sweep). Only the base-ahead
+library seeds ``--seeds`` (default 0 1, those of the growth sweep), and the median final
+distance of the episodes that missed without diverging (``missed_final_distance_m``). Only
+the base-ahead
 libraries in the folded metric are read. Build and lookup times are
 ``benchmarks/bench_library_growth.py``'s. ``online`` and ``online_limited``: online
 receding-horizon DDP on the same episodes without limits and under the angular-velocity
@@ -213,6 +215,8 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
         row["episodes"] += len(ep)
         row["reached"] += reached
         row["diverged"] += int(ep.diverged.sum())
+        missed = ~np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
+        row.setdefault("_missed_distance", []).extend(ep.final_distance.to_numpy()[missed])
         _add_groups(row, _groups_of(c, cache), ep)
         if ids[_label(c)] is not None:
             on = row.setdefault("on_online_episodes", {"episodes": 0, "reached": 0})
@@ -220,6 +224,10 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
             on["episodes"] += len(sub)
             on["reached"] += int(np.isfinite(sub.time_to_target.to_numpy()).sum())
     for row in rows.values():
+        # how far from the last target the missed (not diverged) episodes ended
+        missed = row.pop("_missed_distance")
+        row["missed_final_distance_m"] = (round(float(np.median(missed)), 3) if missed
+                                          else None)
         if "on_online_episodes" in row:
             on = row["on_online_episodes"]
             on["reached_fraction"] = round(on["reached"] / max(on["episodes"], 1), 4)
