@@ -34,7 +34,6 @@ CONFIDENCE = 0.95
 LIMITS = ("none", "angular velocity 2 rad/s")
 SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{}.json",
              "wide_trained": "library_growth_wide_trained_d{}.json"}
-ONLINE_STUDY = "online_ceiling_d{}.json"
 #: The library kinds drawn (analysis.studies.library_growth's) and their keys' suffixes: the
 #: grown libraries, the rest starts alone, the grown ones with the target offset weighted 3
 #: in the controller's metric (``evaluate.target_weight=3``).
@@ -55,15 +54,8 @@ def curves(links: int) -> dict:
         data = _read(name.format(links))
         if data is None:
             continue
-        # online RH-DDP on the same episodes, per limit setting (the study's without limits
-        # also from the divergence study's ceiling file, for JSON files written before it)
+        # online RH-DDP on the same episodes, per limit setting
         online = {LIMITS[0]: data.get("online"), LIMITS[1]: data.get("online_limited")}
-        if sched == "study" and online[LIMITS[0]] is None:
-            ceil = _read(ONLINE_STUDY.format(links))
-            online[LIMITS[0]] = None if ceil is None else {
-                "reached_fraction": ceil["online"]["reached"],
-                "diverged_fraction": ceil["online"]["diverged"], "episodes": ceil["episodes"],
-                "diverged": round(ceil["online"]["diverged"] * ceil["episodes"])}
         for kind, lim in [(k, li) for k in KINDS for li in LIMITS]:
             rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])

@@ -156,6 +156,7 @@ def test_library_growth_reads_the_study_and_the_growth_runs(tmp_path):
                    "library.limits.angular_velocity=" + ("2.0" if r["kind"] == "swum_limited"
                                                          else "null"))
         ep = read_runs([run])
+        assert r.get("diverged_reasons", {}) == ep.reason[ep.diverged].value_counts().to_dict()
         miss = ep[~np.isfinite(ep.time_to_target) & ~ep.diverged].final_distance
         assert r["missed_final_distance_m"] == (round(float(miss.median()), 3) if len(miss)
                                                 else None)
@@ -240,6 +241,7 @@ def test_library_growth_reads_online_per_limit_setting(tmp_path):
         assert row["episodes"] == len(mine) == len(ep)
         assert row["reached"] == int(np.isfinite(mine.time_to_target).sum())
     assert got["online_limited"]["episodes"] == 5
-    assert library_growth.online(tmp_path, 4, "study") is None
+    assert library_growth.online(library_growth.online_runs(tmp_path, 4, "study")) is None
+    assert "_episodes" not in got["online"] and "_episodes" not in got["online_limited"]
     md = library_growth.markdown(got)
     assert "(no limits):" in md and f"({library_growth.LIMITS[1]}):" in md

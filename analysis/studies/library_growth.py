@@ -21,7 +21,8 @@ of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction 
 library seeds ``--seeds`` (default 0 1, those of the growth sweep), and the median final
 distance of the episodes that missed without diverging (``missed_final_distance_m``). Only
 the base-ahead
-libraries in the folded metric are read. Build and lookup times are
+libraries in the folded metric are read. ``diverged_reasons``: the diverged episodes per
+reason (the episodes table's ``reason``). Build and lookup times are
 ``benchmarks/bench_library_growth.py``'s. ``online`` and ``online_limited``: online
 receding-horizon DDP on the same episodes without limits and under the angular-velocity
 limit (:data:`ONLINE`; the study's episodes: ``experiment=divergence_online
@@ -115,15 +116,14 @@ def online_runs(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -
     return dirs
 
 
-def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dict | None:
-    """Online receding-horizon DDP on the ``schedule``'s episodes (:func:`online_runs`):
-    reached and diverged counts over the finished chunks, and how many distinct episodes
-    they cover; None without runs."""
+def online(dirs: list[Path]) -> dict | None:
+    """Online receding-horizon DDP's runs ``dirs`` (:func:`online_runs`): reached and
+    diverged counts over the finished chunks, how many distinct episodes they cover and the
+    time to the target; None without runs."""
     import numpy as np
 
     from experiments.readers import read_runs, run_config
 
-    dirs = online_runs(out, links, schedule, limits)
     if not dirs:
         return None
     ep = read_runs(dirs)
@@ -131,7 +131,8 @@ def online(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> dic
     row = {"episodes": len(ep), "reached": reached, "diverged": int(ep.diverged.sum()),
            "reached_fraction": round(reached / len(ep), 4),
            "diverged_fraction": round(float(ep.diverged.mean()), 4),
-           "distinct_episodes": int(ep.episode.nunique())}
+           "distinct_episodes": int(ep.episode.nunique()),
+           "_episodes": [int(e) for e in ep.episode]}  # (table's, not written)
     t = ep.time_to_target.to_numpy()
     if np.isfinite(t).any():  # seconds from the last jump to within the reach radius
         row["time_to_target_s"] = {q: round(float(np.percentile(t[np.isfinite(t)], p)), 3)
@@ -200,12 +201,11 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
 
     rows: dict = {}
     cache: dict = {}
-    # the episodes online was run on per limit setting: each row's reach on those alone too
-    # (``on_online_episodes``), for online measured on a part of them
-    ids = {}
-    for lim in LIMITS:
-        dirs = online_runs(out, links, schedule, lim)
-        ids[lim] = set(int(e) for e in read_runs(dirs).episode) if dirs else None
+    # online per limit setting, and the episodes it was run on: each row's reach on those
+    # alone too (``on_online_episodes``), for online measured on a part of them
+    on_rows = {lim: online(online_runs(out, links, schedule, lim)) for lim in LIMITS}
+    ids = {lim: None if on is None else set(on.pop("_episodes"))
+           for lim, on in on_rows.items()}
     for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
@@ -215,6 +215,9 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
         row["episodes"] += len(ep)
         row["reached"] += reached
         row["diverged"] += int(ep.diverged.sum())
+        for why in ep.reason[ep.diverged.to_numpy()]:
+            row.setdefault("diverged_reasons", {}).setdefault(why, 0)
+            row["diverged_reasons"][why] += 1
         missed = ~np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
         row.setdefault("_missed_distance", []).extend(ep.final_distance.to_numpy()[missed])
         _add_groups(row, _groups_of(c, cache), ep)
@@ -239,8 +242,7 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
                 for (k, lim, size), row in sorted(rows.items())]
     return {"links": links, "base": "ahead", "metric": "folded", "schedule": schedule,
             "seeds": [int(s) for s in seeds], "rows": out_rows,
-            "online": online(out, links, schedule),
-            "online_limited": online(out, links, schedule, LIMITS[1])}
+            "online": on_rows[LIMITS[0]], "online_limited": on_rows[LIMITS[1]]}
 
 
 def _cell(g: dict) -> str:
