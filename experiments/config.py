@@ -109,7 +109,7 @@ LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_fr
               ("evaluate", "fold"): FOLDS[0], ("evaluate", "limit_rule"): LIMIT_RULES[0],
               ("evaluate", "steps_of"): STEPS_OF[0], ("evaluate", "steps_torque"): STEPS_TORQUE,
               ("library", "limits"): {"torque": None, "angular_velocity": None},
-              ("evaluate", "targets"): None}
+              ("evaluate", "targets"): None, ("library", "refine_limits"): []}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -218,6 +218,12 @@ LibraryLimitsConfig = schema_of(
         "(:func:`rhddp.receding.receding_horizon`'s ``limits``); null: off.")
 
 
+RefineLimitsConfig = schema_of(
+    Limits, "RefineLimitsConfig", check=_limits_check("library.refine_limits"),
+    doc="Limits of one simulation of the refinement training episodes "
+        "(:class:`rhddp.settings.RefineSettings`' ``limits``); null: off.")
+
+
 def _check_bounds(self: Any) -> None:
     require_positive(self, "evaluate.bounds", "max_torque", "max_angular_velocity", "max_energy")
 
@@ -268,6 +274,12 @@ class LibraryConfig:
     stored state is one the limited swimmer reached); null (the default): none. They are
     part of every trajectory's store key when set.
 
+    ``refine_limits``: the limits the growth steps' training episodes are run under, each
+    entry one simulation of them, a step's refined starts split among the entries
+    (:class:`rhddp.settings.RefineSettings`' ``limits``; the trajectories are still swum under
+    ``limits``); empty (the default): one simulation without limits. Set, it is part of every
+    step's store key.
+
     ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
     refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
     new trajectories on the library of the steps before (:func:`rhddp.settings.
@@ -290,6 +302,7 @@ class LibraryConfig:
     base: str = "ahead"
     refine_pick: str = REFINE_PICKS[0]
     limits: LibraryLimitsConfig = field(default_factory=LibraryLimitsConfig)
+    refine_limits: list[RefineLimitsConfig] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)

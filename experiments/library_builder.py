@@ -178,6 +178,10 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
         lib, res, n_rounds, refined = _grow(swimmer, L, settings, solver, episodes,
                                             episodes_spec, grow, base_angle)
     else:
+        if refine_limits(L) != (None,) and refine_count(L.size, L.refine_fraction):
+            raise ValueError(f"library.refine_limits={limits_spec(refine_limits(L))} sets the "
+                             "limits of growth steps' training episodes: set library.grow "
+                             "with it")
         refined = refine_count(L.size, L.refine_fraction)
         lib, res = build_library(
             swimmer, L.size - refined, settings, seed=L.seed, distance=tuple(L.distance),
@@ -240,7 +244,27 @@ def refine_settings(L, grow=None) -> RefineSettings:
                           grow=tuple(int(g) for g in (L.grow if grow is None else grow)),
                           episodes=L.refine_episodes,
                           metric=getattr(L, "refine_metric", None) or DEFAULT_METRIC,
-                          pick=getattr(L, "refine_pick", PICKS[0]))
+                          pick=getattr(L, "refine_pick", PICKS[0]),
+                          limits=refine_limits(L))
+
+
+def refine_limits(library: Any) -> tuple[Limits | None, ...]:
+    """The limit settings of the ``library`` section's refinement training episodes
+    (``library.refine_limits``: a list of limits, each a :class:`rhddp.settings.Limits` or
+    any object with its fields); ``(None,)``, no limits, when the list is empty or absent."""
+    out = []
+    for lim in getattr(library, "refine_limits", None) or ():
+        if not isinstance(lim, Limits):
+            lim = Limits(torque=lim.torque, angular_velocity=lim.angular_velocity)
+        out.append(lim if lim.active else None)
+    return tuple(out) or (None,)
+
+
+def limits_spec(limits: tuple[Limits | None, ...]) -> list[dict[str, Any] | None]:
+    """``limits`` as plain data (a store key's, a library's metadata)."""
+    return [None if lim is None else {"torque": lim.torque,
+                                      "angular_velocity": lim.angular_velocity}
+            for lim in limits]
 
 
 def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
@@ -253,7 +277,7 @@ def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
     def choose(r: int, lib: TrajectoryLibrary, count: int, rows: list[int]) -> StepStarts:
         def compute(_rows=None):
             got = step_starts(swimmer, lib, count, episodes, r, metric=refine.metric,
-                              pick=refine.pick, seed=seed)
+                              pick=refine.pick, seed=seed, limits=refine.limits)
             return [{"x0": got.x0.numpy(), "targets": got.targets.numpy(),
                      "episodes": np.asarray(got.episodes), "at": np.asarray(got.steps),
                      "reached": np.array(got.reached), "diverged": np.array(got.diverged)}]
@@ -268,6 +292,8 @@ def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
                     "metric": refine.metric, "reach_radius": 0.3}
             if refine.pick != "worst":  # the worst picks' keys as they were before pick existed
                 spec = {**spec, "pick": refine.pick, "pick_seed": int(seed)}
+            if refine.limits != (None,):  # and the unlimited ones' as before limits existed
+                spec = {**spec, "limits": limits_spec(refine.limits)}
             got = store.compute([key_of(spec)], compute, specs=[spec])[0]
         dt = swimmer.dtype
         log.info("library growth step %d: %d training episodes reached %.0f%%, diverged "

@@ -26,7 +26,7 @@ import torch
 from rhddp.controller import LibraryController
 from rhddp.library import TrajectoryLibrary
 from rhddp.receding import RecedingResult, concat_results, receding_horizon
-from rhddp.settings import RecedingSettings
+from rhddp.settings import Limits, RecedingSettings, RefineSettings
 from rhddp.simulate import SimulationResult, TargetSchedule, simulate
 from rhddp.system import as_system
 
@@ -204,18 +204,33 @@ Choose = Callable[[int, TrajectoryLibrary, int, list[int]], StepStarts]
 
 def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episodes, r: int,
                 *, metric: str = "folded", pick: str = "worst", seed: int = 0,
-                reach_radius: float = 0.3) -> StepStarts:
-    """One growth step's refined starts: the library controller (``metric``, no limits) on
-    ``episodes(r)``, then :func:`failure_starts` of the ``count`` worst (``pick="random"``:
-    :func:`pick_order`'s)."""
+                reach_radius: float = 0.3,
+                limits: tuple[Limits | None, ...] = (None,)) -> StepStarts:
+    """One growth step's refined starts: the library controller (``metric``) on
+    ``episodes(r)`` under each of ``limits`` (None: no limits), then :func:`failure_starts`
+    of the worst (``pick="random"``: :func:`pick_order`'s) of each, ``count`` split among the
+    settings as :meth:`rhddp.settings.RefineSettings.split` does; the starts in the order of
+    ``limits``. The reached and diverged fractions are the means over the settings run (a
+    setting given no start is not run)."""
     x0, targets, steps = episodes(r)
-    sim = simulate(swimmer, LibraryController(library, metric=metric), x0, targets, steps)
-    m = sim.metrics(reach_radius)
-    reached = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
-    xs, ts, eps, at = failure_starts(sim, count, reach_radius,
-                                     order=pick_order(pick, seed, r, x0.shape[0]))
-    return StepStarts(xs, ts, float(reached.mean()), float(sim.diverged.double().mean()),
-                      [int(e) for e in eps], [int(a) for a in at])
+    split = RefineSettings(limits=tuple(limits)).split(count)
+    order = pick_order(pick, seed, r, x0.shape[0])
+    parts, reached, diverged = [], [], []
+    for lim, c in zip(RefineSettings(limits=tuple(limits)).limits, split, strict=True):
+        if c == 0 and parts:
+            continue
+        sim = simulate(swimmer, LibraryController(library, limits=lim, metric=metric), x0,
+                       targets, steps)
+        m = sim.metrics(reach_radius)
+        ok = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
+        reached.append(float(ok.mean()))
+        diverged.append(float(sim.diverged.double().mean()))
+        parts.append(failure_starts(sim, c, reach_radius, order=order))
+    xs = torch.cat([p[0] for p in parts])
+    ts = torch.cat([p[1] for p in parts])
+    eps = [int(e) for p in parts for e in p[2]]
+    at = [int(a) for p in parts for a in p[3]]
+    return StepStarts(xs, ts, float(np.mean(reached)), float(np.mean(diverged)), eps, at)
 
 
 def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int]],
@@ -223,6 +238,7 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
                  metric: str = "folded", pick: str = "worst", seed: int = 0,
                  solve: Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
                  | None = None, choose: Choose | None = None, progress: bool | None = False,
+                 limits: tuple[Limits | None, ...] = (None,),
                  ) -> tuple[RecedingResult, list[RefineRound]]:
     """Grow a library along ``steps`` (:func:`rhddp.settings.grow_schedule`'s ``(size, rest
     starts, refined)`` after each step), one refinement round per step (docs/design.md §5,
@@ -231,7 +247,8 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
     ``first``: the base and every rest start the largest step needs, ``1 + steps[-1][1]``
     runs. Step ``r`` takes the base, its ``rest`` first rest starts and the refined runs so
     far as the library, picks the step's new refined starts on ``episodes(r)``
-    (:func:`step_starts` with ``metric``, ``pick``, ``seed``; or ``choose``, :data:`Choose`)
+    (:func:`step_starts` with ``metric``, ``pick``, ``seed``, ``limits``; or ``choose``,
+    :data:`Choose`)
     and solves them (``solve(x0, targets, seeds)``, default
     :func:`rhddp.receding.receding_horizon` with ``settings``) with :func:`refined_seeds`
     ``(seed, r, count)``. So the libraries of a ladder are nested: the one of 21 holds the
@@ -264,7 +281,8 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
         rows = list(range(1 + rest)) + list(range(1 + n_rest, 1 + n_rest + have))
         count = ref - have
         got = (step_starts(swimmer, lib, count, episodes, r, metric=metric, pick=pick,
-                           seed=seed) if choose is None else choose(r, lib, count, rows))
+                           seed=seed, limits=limits) if choose is None
+               else choose(r, lib, count, rows))
         new = solve(got.x0, got.targets, refined_seeds(seed, r, count))
         runs = new if runs is None else concat_results(runs, new)
         log.append(RefineRound(got.reached, got.diverged, got.episodes, got.steps))

@@ -159,13 +159,19 @@ class RefineSettings:
     jump_episodes`; a caller's own ``episodes=`` are checked by what they draw). ``metric``:
     the metric of the controller whose failures place the refined starts
     (:data:`rhddp.library.METRICS`); ``pick``: ``"worst"`` (the worst training episodes) or
-    ``"random"`` (:data:`rhddp.refine.PICKS`)."""
+    ``"random"`` (:data:`rhddp.refine.PICKS`). ``limits``: the limit settings that controller
+    runs the training episodes under, one simulation each, a step's refined starts split
+    among them (:meth:`split`; the trajectories themselves are swum as the library's are);
+    ``(None,)``, the default: no limits. ``(None, Limits(angular_velocity=2.0))`` places
+    half of them where the library fails without limits and half where it fails under the
+    angular-velocity limit (docs/design.md §5, "Growing a library")."""
 
     fraction: float = 0.5
     grow: tuple[int, ...] | None = None
     episodes: int = 64
     metric: str = "folded"
     pick: str = "worst"
+    limits: tuple[Limits | None, ...] = (None,)
 
     def __post_init__(self) -> None:
         if not 0.0 <= float(self.fraction) < 1.0:
@@ -179,6 +185,20 @@ class RefineSettings:
             if bad:
                 raise ValueError(f"grow must hold sizes (ints >= 1), got {bad!r} in "
                                  f"{list(self.grow)!r}")
+        lims = self.limits
+        if not isinstance(lims, tuple | list) or not lims or \
+                not all(lim is None or isinstance(lim, Limits) for lim in lims):
+            raise ValueError(f"refine limits must be a non-empty tuple of Limits or None, got "
+                             f"{lims!r}")
+        # an inactive Limits is no limit: one spelling per setting
+        object.__setattr__(self, "limits", tuple(
+            None if lim is None or not lim.active else lim for lim in lims))
+
+    def split(self, count: int) -> list[int]:
+        """How many of a step's ``count`` refined starts each of :attr:`limits` places:
+        ``count // n`` each, the first ``count % n`` settings one more."""
+        n = len(self.limits)
+        return [count // n + (1 if i < count % n else 0) for i in range(n)]
 
     def schedule(self, size: int, available: int | None = None) -> list[tuple[int, int, int]]:
         """:func:`grow_schedule` of a library of ``size`` trajectories; ValueError where a

@@ -1,0 +1,178 @@
+"""Refinement trained under limits (docs/design.md §5, "Growing a library"):
+``RefineSettings.limits`` runs each growth step's training episodes under every limit
+setting it names and splits the step's refined starts among them; the pipeline's
+``library.refine_limits`` is the same, a store key of its own.
+
+Ground truths: the ladder composed by hand from the primitives (:func:`library_tasks`,
+:func:`receding_horizon`, :func:`simulate` with a limited :class:`LibraryController`,
+:func:`failure_starts`, :func:`refined_seeds`); the pipeline's library built without a store;
+the default configuration's hash and store keys from before the key existed."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from test_study_checks import TINY, cfg
+
+from experiments import library_builder
+from experiments import pipeline as pl
+from experiments.config import ConfigError, config_hash, receding_settings, run_swimmer, validate
+from rhddp.controller import LibraryController
+from rhddp.receding import RecedingSettings, concat_results, receding_horizon
+from rhddp.refine import failure_starts, refined_seeds, step_starts
+from rhddp.settings import Limits, RefineSettings, grow_schedule
+from rhddp.simulate import simulate
+from rhddp.swimmer import Swimmer
+from rhddp.swimmer.system import swimmer_metadata
+from rhddp.swimmer.tasks import build_library, jump_episodes, library_tasks
+
+ST = RecedingSettings(horizon=12, steps=6)
+EPISODES = dict(steps=40, jump_steps=(15, 30))
+SLOW = Limits(angular_velocity=0.5)  # slow enough for 3 links' training episodes to differ
+MIXED = (None, SLOW)
+MIXED_CFG = "library.refine_limits=[{angular_velocity: null},{angular_velocity: 0.5}]"
+
+
+@pytest.fixture(scope="module")
+def sw():
+    return Swimmer(3)
+
+
+def _by_hand(sw, size, grow, n_episodes, seed, limits):
+    """The grown library's runs: per step, the training episodes simulated under each limit
+    setting, the step's refined starts split among them (the first takes the odd one), the
+    worst of each setting's episodes first, the settings' starts in their order."""
+    steps = grow_schedule(size, grow, 0.5)
+    n_rest = steps[-1][1]
+    x0, tg, seeds = library_tasks(sw, n_rest, ST, seed=seed)
+    first = receding_horizon(sw, x0, tg, ST, task_seeds=seeds)
+    meta = swimmer_metadata(sw, cx=ST.cx, cu=ST.cu)
+    episodes = jump_episodes(sw, n_episodes, seed=seed, **EPISODES)
+    refined = None
+    for r, (_, rest, ref) in enumerate(steps):
+        have = 0 if refined is None else refined.X.shape[0]
+        if ref == have:
+            continue
+        lib = first.to_library(meta).subset(range(1 + rest))
+        if refined is not None:
+            lib = lib.merge(refined.to_library(meta))
+        xe, te, T = episodes(r)
+        count = ref - have
+        n = len(limits)
+        xs, ts = [], []
+        for i, lim in enumerate(limits):
+            c = count // n + (1 if i < count % n else 0)
+            if c:
+                sim = simulate(sw, LibraryController(lib, limits=lim), xe, te, T)
+                a, b, _, _ = failure_starts(sim, c)
+                xs.append(a)
+                ts.append(b)
+        new = receding_horizon(sw, torch.cat(xs), torch.cat(ts), ST,
+                               task_seeds=refined_seeds(seed, r, count))
+        refined = new if refined is None else concat_results(refined, new)
+    return concat_results(first, refined)
+
+
+def test_refinement_under_limits_is_the_ladder_composed_by_hand(sw):
+    eps = jump_episodes(sw, 8, seed=2, **EPISODES)
+    lib, res = build_library(sw, 11, ST, seed=2, episodes=eps,
+                             refine=RefineSettings(grow=(3, 6), episodes=8, limits=MIXED))
+    ref = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=MIXED)
+    assert torch.equal(res.X, ref.X) and torch.equal(res.U, ref.U)
+    assert lib.metadata["refine_limits"] == [None, {"torque": None, "angular_velocity": 0.5}]
+    # the limited simulations placed starts of their own: not the unlimited ladder's
+    _, plain = build_library(sw, 11, ST, seed=2, episodes=eps,
+                             refine=RefineSettings(grow=(3, 6), episodes=8))
+    assert torch.equal(plain.X[:6], res.X[:6])  # base and rest starts untouched
+    assert not torch.equal(plain.X[6:], res.X[6:])
+    only = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=(SLOW,))
+    _, lim = build_library(sw, 11, ST, seed=2, episodes=eps,
+                           refine=RefineSettings(grow=(3, 6), episodes=8, limits=(SLOW,)))
+    assert torch.equal(lim.X, only.X)
+
+
+def test_the_default_refines_without_limits(sw):
+    assert RefineSettings().limits == (None,)
+    assert RefineSettings(limits=(Limits(),)).limits == (None,)  # inactive is no limit
+    eps = jump_episodes(sw, 8, seed=1, **EPISODES)
+    lib, res = build_library(sw, 6, ST, seed=1, episodes=eps,
+                             refine=RefineSettings(grow=(3,), episodes=8, limits=(None,)))
+    assert torch.equal(res.X, _by_hand(sw, 6, [3], 8, seed=1, limits=(None,)).X)
+    assert "refine_limits" not in lib.metadata
+
+
+def test_step_starts_reports_the_mean_over_the_settings(sw):
+    lib, _ = build_library(sw, 3, ST, seed=0, refine=None)
+    eps = jump_episodes(sw, 8, seed=0, **EPISODES)
+    both = step_starts(sw, lib, 3, eps, 0, limits=MIXED)
+    a = step_starts(sw, lib, 2, eps, 0)
+    b = step_starts(sw, lib, 1, eps, 0, limits=(SLOW,))
+    assert torch.equal(both.x0, torch.cat([a.x0, b.x0]))
+    assert both.episodes == a.episodes + b.episodes and both.steps == a.steps + b.steps
+    assert both.reached == pytest.approx((a.reached + b.reached) / 2)
+    assert both.diverged == pytest.approx((a.diverged + b.diverged) / 2)
+    # one start: only the first setting is simulated
+    one = step_starts(sw, lib, 1, eps, 0, limits=MIXED)
+    first = step_starts(sw, lib, 1, eps, 0)
+    assert torch.equal(one.x0, first.x0) and one.reached == first.reached
+
+
+@pytest.mark.parametrize("count,n,want", [(5, 2, [3, 2]), (1, 2, [1, 0]), (4, 1, [4]),
+                                           (7, 3, [3, 2, 2])])
+def test_a_steps_starts_are_split_among_the_settings(count, n, want):
+    assert RefineSettings(limits=(None,) * n).split(count) == want
+
+
+@pytest.mark.parametrize("limits", [(), ("angular_velocity",), None, (None, 2.0)])
+def test_bad_refine_limits_are_named(limits):
+    with pytest.raises(ValueError, match="refine limits must be a non-empty tuple"):
+        RefineSettings(limits=limits)
+
+
+# ---------------------------------------------------------------------- the pipeline
+def test_the_pipelines_refine_limits_are_build_librarys(tmp_path):
+    spec = validate(cfg(*TINY, "runtime.store=null", "library.size=11", "library.grow=[3,6]",
+                        MIXED_CFG))
+    sw = run_swimmer(spec)
+    lib, res = pl.build(spec, sw)
+    ref_lib, ref = build_library(
+        sw, 11, receding_settings(spec), seed=spec.library.seed,
+        refine=RefineSettings(grow=(3, 6), episodes=spec.library.refine_episodes, limits=MIXED),
+        episodes=pl.refine_episodes(spec, sw, spec.library.seed))
+    assert torch.equal(res.X, ref.X) and torch.equal(lib.z, ref_lib.z)
+    # through a store, filed under keys of their own: a default build after it reads none of
+    # the limited steps (it is the default built without a store)
+    store = f"runtime.store={tmp_path / 'store'}"
+    over = (*TINY, store, "library.size=11", "library.grow=[3,6]")
+    mixed = validate(cfg(*over, MIXED_CFG))
+    _, stored = pl.build(mixed, sw)
+    assert torch.equal(stored.X, res.X)
+    _, plain = pl.build(validate(cfg(*over)), sw)
+    _, fresh = pl.build(validate(cfg(*TINY, "runtime.store=null", "library.size=11",
+                                     "library.grow=[3,6]")), sw)
+    assert torch.equal(plain.X, fresh.X) and not torch.equal(plain.X, res.X)
+    again, _ = pl.build(mixed, sw)  # everything from the store now
+    assert again.metadata["trajectories_computed"] == 0
+
+
+def test_refine_limits_hash_as_before_them_when_empty():
+    c = cfg("experiment=divergence_study", "limits=angular_velocity")
+    bare = OmegaConf.create(OmegaConf.to_container(c, resolve=True))
+    del bare.library["refine_limits"]
+    assert config_hash(c) == config_hash(bare)
+    assert config_hash(cfg("experiment=divergence_study", MIXED_CFG)) != config_hash(
+        cfg("experiment=divergence_study"))
+
+
+def test_a_bad_refine_limit_is_named():
+    with pytest.raises(ConfigError, match=r"library\.refine_limits\.angular_velocity"):
+        validate(cfg(*TINY, "library.refine_limits=[{angular_velocity: -1.0}]"))
+
+
+def test_refine_limits_without_growth_are_refused():
+    spec = validate(cfg(*TINY, "runtime.store=null", "library.grow=[]", "library.size=5",
+                        MIXED_CFG))
+    with pytest.raises(ValueError, match=r"library\.refine_limits=.*set library\.grow"):
+        pl.build(spec, run_swimmer(spec))
+    assert library_builder.refine_limits(spec.library) == MIXED
