@@ -245,3 +245,51 @@ def test_library_growth_reads_online_per_limit_setting(tmp_path):
     assert "_episodes" not in got["online"] and "_episodes" not in got["online_limited"]
     md = library_growth.markdown(got)
     assert "(no limits):" in md and f"({library_growth.LIMITS[1]}):" in md
+
+
+def test_library_growth_names_the_refinement_trained_under_limits(tmp_path):
+    """``library.refine_limits`` runs are kinds of their own (``_trained_mixed``,
+    ``_trained_limited``), never pooled with the libraries refined without limits."""
+    from analysis.studies import library_growth
+
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
+            "library.size=3", "library.seed=1"]
+    mixed = "library.refine_limits=[{angular_velocity: null},{angular_velocity: 2.0}]"
+    limited = "library.refine_limits=[{angular_velocity: 2.0}]"
+    want = {}
+    for name, extra, kind in (("library_growth", (), "plain"),
+                              ("library_growth_mixed", (mixed,), "plain_trained_mixed"),
+                              ("library_growth_limited", (limited,
+                               "library.limits.angular_velocity=2.0"),
+                               "swum_limited_trained_limited")):
+        ep = read_runs([_run(tmp_path, name, *grow, *extra)])
+        want[kind] = int(np.isfinite(ep.time_to_target).sum())
+    got = library_growth.table(tmp_path, 3, seeds=(1,))
+    assert {r["kind"]: r["reached"] for r in got["rows"]} == want
+
+
+def test_limit_following_resimulates_the_runs_episodes(tmp_path):
+    """analysis.studies.limit_following simulates a run's episodes again from its library: the
+    outcomes are the run's episodes table's, no torque is zeroed without limits, and the
+    distances are those of the chosen points."""
+    from analysis.studies import limit_following
+
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
+            "library.size=3", "library.seed=1"]
+    for lim in ("none", "angular_velocity"):
+        run = _run(tmp_path, "library_growth", *grow, f"limits={lim}")
+        ep = read_runs([run]).sort_values("episode")
+        got = limit_following.episode_measures(run)
+        reached = np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
+        assert np.array_equal(got["reached"], reached)
+        assert np.array_equal(got["diverged"], ep.diverged.to_numpy())
+        alive = ~got["diverged"]
+        assert (got["distance"][alive] > 0).all()
+        if lim == "none":
+            assert (got["zeroed"][alive] == 0).all()
+        else:
+            assert (got["zeroed"][alive] > 0).any()
+    data = limit_following.table(tmp_path, sizes=(3,), seeds=(1,), links=3)
+    assert {(r["kind"], r["limits"]) for r in data["rows"]} == {
+        ("plain", lab) for lab in ("none", "angular velocity 2 rad/s")}
+    assert all(r["episodes"] == 8 for r in data["rows"])

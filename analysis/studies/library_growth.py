@@ -13,7 +13,10 @@ angular-velocity limit grown the same way; all of it pipeline runs, read back he
 
 Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
 object: per library kind (``plain``: grown, swum without limits; ``swum_limited``; ``rest``:
-the base and rest starts alone, ``sweep=library_growth_rest``; ``_k4``: the controller taking the
+the base and rest starts alone, ``sweep=library_growth_rest``; ``_trained_mixed``: half of
+each step's refined starts placed where the library fails under the angular-velocity limit
+(``library.refine_limits``, ``sweep=library_growth_mixed``), ``_trained_limited``: all of them
+(``sweep=library_growth_limited``); ``_k4``: the controller taking the
 highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: the target
 offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
@@ -56,7 +59,8 @@ LIMITS = ("none", "angular velocity 2 rad/s")
 #: ``evaluate.targets``: the study's (``targets``), the second one (conf/evaluate/targets/
 #: wide.yaml) on the study's libraries (``evaluate.targets``), and the second one with
 #: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes).
-SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest"), False),
+SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
+                        "library_growth_mixed", "library_growth_limited"), False),
              "wide": (("library_growth_wide", "library_growth_rest"), True),
              "wide_trained": (("library_growth_wide_trained",), False)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
@@ -73,6 +77,10 @@ def _kind(c) -> str:
         kind = "swum_limited"
     else:
         kind = "rest" if c.library.refine_fraction == 0 and c.library.size > 1 else "plain"
+    trained = [lim.angular_velocity is not None or lim.torque is not None
+               for lim in c.library.refine_limits]
+    if trained:
+        kind = f"{kind}_trained_{'limited' if all(trained) else 'mixed'}"
     if c.evaluate.k != 1:
         kind = f"{kind}_k{c.evaluate.k}"
     return kind if c.evaluate.target_weight == 1.0 else f"{kind}_w{c.evaluate.target_weight:g}"
