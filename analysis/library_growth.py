@@ -36,9 +36,14 @@ SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{
              "wide_trained": "library_growth_wide_trained_d{}.json"}
 #: The library kinds drawn (analysis.studies.library_growth's) and their keys' suffixes: the
 #: grown libraries, the rest starts alone, the grown ones with the target offset weighted 3
-#: in the controller's metric (``evaluate.target_weight=3``).
+#: in the controller's metric (``evaluate.target_weight=3``), those with half the refined
+#: starts placed under the angular-velocity limit (``sweep=library_growth_mixed``) and those
+#: swum and refined under it (``sweep=library_growth_limited``).
 TARGET_WEIGHT = 3
-KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3"}
+KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
+         "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited"}
+#: the curves drawn under the limit too (the other kinds' limited reach is in the tables)
+LIMITED_DRAWN = ("study", "wide", "wide_trained", "study:mixed", "study:limited")
 
 
 def _read(name: str):
@@ -85,7 +90,8 @@ C = {d: curves(d) for d in (10, 5)}
 #: each curve's colour and marker; under the limit the marker is hollow
 LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
         "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
-        "study:w3": ("tab:purple", "D"), "wide:w3": ("tab:brown", "D")}
+        "study:w3": ("tab:purple", "D"), "wide:w3": ("tab:brown", "D"),
+        "study:mixed": ("tab:cyan", "v"), "study:limited": ("tab:olive", "P")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -94,13 +100,15 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "study:rest": "study's episodes, rest starts only",
          "wide:rest": "second schedule, rest starts only",
          "study:w3": "study's episodes, target weight 3",
-         "wide:w3": "second schedule, target weight 3"}
+         "wide:w3": "second schedule, target weight 3",
+         "study:mixed": "study's episodes, half refined under the limit",
+         "study:limited": "study's episodes, swum and refined under the limit"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))
 for ax, d in zip(axes[0], (10, 5), strict=True):
     for key, c in C[d].items():
-        if ":" in key[0] and key[1] != "none":
+        if key[1] != "none" and key[0] not in LIMITED_DRAWN:
             continue  # (in the tables: the plot shows the other kinds without limits)
         n = np.asarray(c["episodes"])
         k = np.asarray(c["reached"])
@@ -127,7 +135,7 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
 ax = axes[1][0]
 for d, ls in ((10, "-"), (5, ":")):
     for key, c in C[d].items():
-        if ":" in key[0] and key[1] != "none":
+        if key[1] != "none" and key[0] not in LIMITED_DRAWN:
             continue
         frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
         ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,

@@ -176,3 +176,59 @@ def test_refine_limits_without_growth_are_refused():
     with pytest.raises(ValueError, match=r"library\.refine_limits=.*set library\.grow"):
         pl.build(spec, run_swimmer(spec))
     assert library_builder.refine_limits(spec.library) == MIXED
+
+
+# ---------------------------------------------------------------------- build_library(limits=)
+def test_build_library_limits_swims_and_refines_under_them(sw):
+    """``limits=``: every trajectory ``receding_horizon(..., limits=...)`` of its task and the
+    refined starts placed where the library fails under them: the ladder composed by hand with
+    the limited solver and refinement."""
+    from rhddp.swimmer.tasks import receding_solver
+
+    eps = jump_episodes(sw, 8, seed=2, **EPISODES)
+    refine = RefineSettings(grow=(3, 6), episodes=8)
+    lib, res = build_library(sw, 11, ST, seed=2, episodes=eps, refine=refine, limits=SLOW)
+    ref, ref_res = build_library(sw, 11, ST, seed=2, episodes=eps, solve=receding_solver(
+        sw, ST, limits=SLOW), refine=RefineSettings(grow=(3, 6), episodes=8, limits=(SLOW,)))
+    assert torch.equal(res.X, ref_res.X) and torch.equal(res.U, ref_res.U)
+    assert torch.equal(lib.z, ref.z)
+    assert lib.metadata["swum_angular_velocity_limit"] == 0.5
+    assert lib.metadata["swum_torque_limit"] is None
+    # the base trajectory is receding_horizon under the limits itself
+    x0, tg, seeds = library_tasks(sw, 0, ST, seed=2)
+    base = receding_horizon(sw, x0, tg, ST, task_seeds=seeds, limits=SLOW)
+    assert torch.equal(res.X[:1], base.X)
+    _, free = build_library(sw, 11, ST, seed=2, episodes=eps, refine=refine)
+    assert not torch.equal(free.X, res.X)  # the limits changed the library
+    # a refine that names its own limits keeps them
+    _, mixed = build_library(sw, 11, ST, seed=2, episodes=eps, limits=SLOW,
+                             refine=RefineSettings(grow=(3, 6), episodes=8, limits=MIXED))
+    assert torch.equal(mixed.X[:6], res.X[:6]) and not torch.equal(mixed.X[6:], res.X[6:])
+    # without refinement: the rest starts swum under the limits
+    lib0, res0 = build_library(sw, 3, ST, seed=2, refine=None, limits=SLOW)
+    x0, tg, seeds = library_tasks(sw, 2, ST, seed=2)
+    assert torch.equal(res0.X, receding_horizon(sw, x0, tg, ST, task_seeds=seeds,
+                                                limits=SLOW).X)
+    assert lib0.metadata["swum_angular_velocity_limit"] == 0.5
+
+
+def test_the_pipelines_limited_library_is_build_librarys_limits():
+    spec = validate(cfg(*TINY, "runtime.store=null", "library.size=11", "library.grow=[3,6]",
+                        "library.limits.angular_velocity=0.5",
+                        "library.refine_limits=[{angular_velocity: 0.5}]"))
+    sw = run_swimmer(spec)
+    lib, res = pl.build(spec, sw)
+    ref_lib, ref = build_library(
+        sw, 11, receding_settings(spec), seed=spec.library.seed, limits=SLOW,
+        refine=RefineSettings(grow=(3, 6), episodes=spec.library.refine_episodes),
+        episodes=pl.refine_episodes(spec, sw, spec.library.seed))
+    assert torch.equal(res.X, ref.X) and torch.equal(lib.z, ref_lib.z)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(limits=2.0), "limits must be a Limits or None, got 2.0"),
+    (dict(limits=SLOW, solve=lambda *a: None), "limits= swims the trajectories"),
+])
+def test_bad_build_limits_are_named(sw, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        build_library(sw, 3, ST, refine=None, **kwargs)

@@ -13,6 +13,7 @@ Shapes: ``n = 4 + 2d`` absolute states, targets ``(…, 2)`` world points.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -286,6 +287,7 @@ def build_library(
     progress: bool | None = False,
     solve: Solve | None = None,
     choose=None,
+    limits: Limits | None = None,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
     """A library of ``size`` receding-horizon trajectories, grown and refined by default.
 
@@ -312,8 +314,22 @@ def build_library(
     trajectory does not depend on the batch. ``solve``: how the batches are solved
     (:data:`Solve`, default :func:`receding_solver`); ``choose``: a growth step's choice of
     starts (:data:`rhddp.refine.Choose`; a trajectory store's). The result holds the runs in
-    the order base, rest starts, branches or refined runs."""
+    the order base, rest starts, branches or refined runs.
+
+    ``limits``: the limits the library is to run under (:class:`rhddp.settings.Limits`; None:
+    none). Every trajectory is swum under them (the default ``solve``,
+    :func:`receding_solver` with ``limits``) and, where ``refine`` leaves its ``limits`` at
+    the default, refinement places its starts where the library fails under them
+    (``RefineSettings.limits = (limits,)``): a library of the limited swimmer throughout
+    (docs/studies/library_growth.md, "Refinement trained under the limit")."""
     st = RecedingSettings() if settings is None else settings
+    if limits is not None and not isinstance(limits, Limits):
+        raise ValueError(f"limits must be a Limits or None, got {limits!r}")
+    limits = limits if limits is not None and limits.active else None
+    if limits is not None and solve is not None:
+        raise ValueError("limits= swims the trajectories with the default solver; a solve= "
+                         "of your own must apply the limits itself (receding_solver(..., "
+                         "limits=...)) and leave limits= unset")
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise ValueError(f"library size must be an int >= 1, got {size!r}")
     if isinstance(branches, bool) or not isinstance(branches, int) or not 0 <= branches < size:
@@ -328,10 +344,15 @@ def build_library(
     if grows and branches:
         raise ValueError(f"branches={branches} needs refine=None (a grown library holds rest "
                          "starts and refined trajectories)")
-    solve = receding_solver(swimmer, st, progress=progress) if solve is None else solve
+    if limits is not None and grows and refine.limits == (None,):
+        refine = dataclasses.replace(refine, limits=(limits,))
+    solve = (receding_solver(swimmer, st, progress=progress, limits=limits) if solve is None
+             else solve)
     if grows:
-        return _grow(swimmer, size, st, refine, episodes, solve, choose, seed=seed,
-                     distance=distance, base_distance=base_distance, base_angle=base_angle)
+        lib, res = _grow(swimmer, size, st, refine, episodes, solve, choose, seed=seed,
+                         distance=distance, base_distance=base_distance,
+                         base_angle=base_angle)
+        return _swum(lib, limits), res
     rest = size - 1 - branches
     min_step = branch_min_step(st.steps) if min_step is None else min_step
     if branches and not 0 <= min_step < st.steps:  # fail before the first batch
@@ -350,7 +371,16 @@ def build_library(
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=branches,
                 refined=0)
-    return res.to_library(meta), res
+    return _swum(res.to_library(meta), limits), res
+
+
+def _swum(lib: TrajectoryLibrary, limits: Limits | None) -> TrajectoryLibrary:
+    """``lib`` with the limits its trajectories were swum under in its metadata (the
+    pipeline's keys, :func:`experiments.library_builder.build`)."""
+    if limits is not None:
+        lib.metadata.update(swum_torque_limit=limits.torque,
+                            swum_angular_velocity_limit=limits.angular_velocity)
+    return lib
 
 
 def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, episodes, solve,
