@@ -293,3 +293,46 @@ def test_limit_following_resimulates_the_runs_episodes(tmp_path):
     assert {(r["kind"], r["limits"]) for r in data["rows"]} == {
         ("plain", lab) for lab in ("none", "angular velocity 2 rad/s")}
     assert all(r["episodes"] == 8 for r in data["rows"])
+
+
+def test_library_union_evaluates_the_merged_libraries(tmp_path):
+    """analysis.studies.library_union: the default library merged with the limited swimmer's
+    of the same size and seed, on each run's own episodes, is the merged library's controller
+    simulated directly."""
+    import torch
+
+    from analysis.studies import library_union
+    from experiments import pipeline as pl
+    from experiments.config import run_swimmer
+    from experiments.readers import run_config, run_library
+    from rhddp.controller import LibraryController
+    from rhddp.settings import Limits
+    from rhddp.simulate import simulate
+
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
+            "library.size=3", "library.seed=1"]
+    limited = ["library.refine_limits=[{angular_velocity: 2.0}]",
+               "library.limits.angular_velocity=2.0"]
+    runs = {}
+    for lim in ("none", "angular_velocity"):
+        runs["plain", lim] = _run(tmp_path, "library_growth", *grow, f"limits={lim}")
+        runs["limited", lim] = _run(tmp_path, "library_growth_limited", *grow, *limited,
+                                    f"limits={lim}")
+    data = library_union.table(tmp_path, sizes=(3,), seeds=(1,), links=3)
+    assert len(data["runs"]) == 2 and len(data["rows"]) == 2
+    for row in data["runs"]:
+        lim = "none" if row["limits"] == "none" else "angular_velocity"
+        spec = run_config(runs["plain", lim])
+        a, _ = run_library(runs["plain", lim], tmp_path / "store")
+        b, _ = run_library(runs["limited", lim], tmp_path / "store")
+        merged = a.merge(b)
+        sw = run_swimmer(spec)
+        x0, _, schedule = pl._draw(spec, sw)
+        limits = None if lim == "none" else Limits(angular_velocity=2.0)
+        sim = simulate(sw, LibraryController(merged, limits=limits, metric="folded"), x0,
+                       schedule, spec.evaluate.steps)
+        m = sim.metrics(spec.evaluate.reach_radius)
+        assert row["reached"] == int((torch.isfinite(m["time_to_target"]) & ~sim.diverged).sum())
+        assert row["diverged"] == int(sim.diverged.sum())
+        assert row["points"] == len(a) + len(b) == 2 * 3 * 12
+        assert 0.0 <= row["other_share"] <= 1.0
