@@ -272,7 +272,9 @@ class LibraryConfig:
     ``limits``: the limits the trajectories are swum under (``receding_horizon(...,
     limits=...)``: the planner unchanged, the plant given the limited first control, so every
     stored state is one the limited swimmer reached); null (the default): none. They are
-    part of every trajectory's store key when set.
+    part of every trajectory's store key when set. Refinement still places its starts where
+    the library fails without limits unless ``refine_limits`` names them too (what
+    :func:`rhddp.swimmer.tasks.build_library`'s ``limits=`` does).
 
     ``refine_limits``: the limits the growth steps' training episodes are run under, each
     entry one simulation of them, a step's refined starts split among the entries
@@ -315,6 +317,13 @@ class LibraryConfig:
                 self.grow)
         require(self.base in BASE_NAMES, "library.base", f"must be one of {list(BASE_NAMES)}",
                 self.base)
+        require(not self.refine_limits or bool(self.grow), "library.refine_limits",
+                "sets the limits of growth steps' training episodes: set library.grow with it",
+                self.refine_limits)
+        lims = [(lim.torque, lim.angular_velocity) for lim in self.refine_limits]
+        lims = [(None, None) if lim == (None, None) else lim for lim in lims]
+        require(len(set(lims)) == len(lims), "library.refine_limits",
+                "names a limit setting twice", self.refine_limits)
         require(not (self.grow and self.branch_fraction > 0), "library.grow",
                 "grows rest starts and refined trajectories: set library.branch_fraction=0 "
                 "with it", self.grow)

@@ -205,19 +205,22 @@ Choose = Callable[[int, TrajectoryLibrary, int, list[int]], StepStarts]
 def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episodes, r: int,
                 *, metric: str = "folded", pick: str = "worst", seed: int = 0,
                 reach_radius: float = 0.3,
-                limits: tuple[Limits | None, ...] = (None,)) -> StepStarts:
+                limits: tuple[Limits | None, ...] | None = (None,)) -> StepStarts:
     """One growth step's refined starts: the library controller (``metric``) on
-    ``episodes(r)`` under each of ``limits`` (None: no limits), then :func:`failure_starts`
-    of the worst (``pick="random"``: :func:`pick_order`'s) of each, ``count`` split among the
-    settings as :meth:`rhddp.settings.RefineSettings.split` does; the starts in the order of
-    ``limits``. The reached and diverged fractions are the means over the settings run (a
-    setting given no start is not run)."""
+    ``episodes(r)`` under each of ``limits`` (None: no limits; ``limits=None``: ``(None,)``),
+    then :func:`failure_starts` of the worst (``pick="random"``: :func:`pick_order`'s) of each,
+    ``count`` split among the settings as :meth:`rhddp.settings.RefineSettings.split` does; the
+    starts in the order of ``limits``. A later setting passes over a start (state and target)
+    an earlier one took, for instance an episode that failed before any limit acted, and takes
+    its next one (it repeats one only when it has no other). A setting given no start is not
+    simulated, except the first; the reached and diverged fractions are the means over the
+    settings simulated."""
+    settings = RefineSettings(limits=(None,) if limits is None else tuple(limits))
     x0, targets, steps = episodes(r)
-    split = RefineSettings(limits=tuple(limits)).split(count)
     order = pick_order(pick, seed, r, x0.shape[0])
-    parts, reached, diverged = [], [], []
-    for lim, c in zip(RefineSettings(limits=tuple(limits)).limits, split, strict=True):
-        if c == 0 and parts:
+    xs, ts, eps, at, reached, diverged = [], [], [], [], [], []
+    for lim, c in zip(settings.limits, settings.split(count), strict=True):
+        if c == 0 and xs:
             continue
         sim = simulate(swimmer, LibraryController(library, limits=lim, metric=metric), x0,
                        targets, steps)
@@ -225,12 +228,23 @@ def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episo
         ok = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
         reached.append(float(ok.mean()))
         diverged.append(float(sim.diverged.double().mean()))
-        parts.append(failure_starts(sim, c, reach_radius, order=order))
-    xs = torch.cat([p[0] for p in parts])
-    ts = torch.cat([p[1] for p in parts])
-    eps = [int(e) for p in parts for e in p[2]]
-    at = [int(a) for p in parts for a in p[3]]
-    return StepStarts(xs, ts, float(np.mean(reached)), float(np.mean(diverged)), eps, at)
+        # every episode's start, worst first: the first c not taken yet
+        cx, ct, ce, cs = failure_starts(sim, sim.states.shape[0], reach_radius, order=order)
+        fresh = [i for i in range(cx.shape[0])
+                 if not any(torch.equal(cx[i], x) and torch.equal(ct[i], t)
+                            for x, t in zip(xs, ts, strict=True))]
+        take = (fresh + [i for i in range(cx.shape[0]) if i not in fresh])[:c]
+        for i in take:
+            xs.append(cx[i])
+            ts.append(ct[i])
+            eps.append(int(ce[i]))
+            at.append(int(cs[i]))
+    if not xs:  # count 0: empty starts of the right shapes
+        none = failure_starts(sim, 0, reach_radius)
+        return StepStarts(none[0], none[1], float(np.mean(reached)), float(np.mean(diverged)),
+                          [], [])
+    return StepStarts(torch.stack(xs), torch.stack(ts), float(np.mean(reached)),
+                      float(np.mean(diverged)), eps, at)
 
 
 def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int]],

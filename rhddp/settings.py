@@ -191,8 +191,11 @@ class RefineSettings:
             raise ValueError(f"refine limits must be a non-empty tuple of Limits or None, got "
                              f"{lims!r}")
         # an inactive Limits is no limit: one spelling per setting
-        object.__setattr__(self, "limits", tuple(
-            None if lim is None or not lim.active else lim for lim in lims))
+        lims = tuple(None if lim is None or not lim.active else lim for lim in lims)
+        twice = [lim for i, lim in enumerate(lims) if lim in lims[:i]]
+        if twice:
+            raise ValueError(f"refine limits name a setting twice: {twice[0]!r} in {lims!r}")
+        object.__setattr__(self, "limits", lims)
 
     def split(self, count: int) -> list[int]:
         """How many of a step's ``count`` refined starts each of :attr:`limits` places:

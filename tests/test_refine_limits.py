@@ -65,10 +65,14 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
             c = count // n + (1 if i < count % n else 0)
             if c:
                 sim = simulate(sw, LibraryController(lib, limits=lim), xe, te, T)
-                a, b, _, _ = failure_starts(sim, c)
-                xs.append(a)
-                ts.append(b)
-        new = receding_horizon(sw, torch.cat(xs), torch.cat(ts), ST,
+                a, b, _, _ = failure_starts(sim, xe.shape[0])
+                # a start an earlier setting took is passed over
+                new = [j for j in range(a.shape[0]) if not any(
+                    torch.equal(a[j], x) and torch.equal(b[j], t) for x, t in zip(xs, ts))]
+                for j in new[:c]:
+                    xs.append(a[j])
+                    ts.append(b[j])
+        new = receding_horizon(sw, torch.stack(xs), torch.stack(ts), ST,
                                task_seeds=refined_seeds(seed, r, count))
         refined = new if refined is None else concat_results(refined, new)
     return concat_results(first, refined)
@@ -102,7 +106,9 @@ def test_the_default_refines_without_limits(sw):
     assert "refine_limits" not in lib.metadata
 
 
-def test_step_starts_reports_the_mean_over_the_settings(sw):
+def test_step_starts_reports_the_mean_over_the_settings(sw, monkeypatch):
+    import rhddp.refine as refine_module
+
     lib, _ = build_library(sw, 3, ST, seed=0, refine=None)
     eps = jump_episodes(sw, 8, seed=0, **EPISODES)
     both = step_starts(sw, lib, 3, eps, 0, limits=MIXED)
@@ -113,20 +119,48 @@ def test_step_starts_reports_the_mean_over_the_settings(sw):
     assert both.reached == pytest.approx((a.reached + b.reached) / 2)
     assert both.diverged == pytest.approx((a.diverged + b.diverged) / 2)
     # one start: only the first setting is simulated
+    calls = []
+
+    def counted(swimmer, controller, *args, **kwargs):
+        calls.append(controller.limits)
+        return simulate(swimmer, controller, *args, **kwargs)
+
+    monkeypatch.setattr(refine_module, "simulate", counted)
     one = step_starts(sw, lib, 1, eps, 0, limits=MIXED)
+    assert calls == [None]
     first = step_starts(sw, lib, 1, eps, 0)
     assert torch.equal(one.x0, first.x0) and one.reached == first.reached
+    assert one.diverged == first.diverged
+
+
+def test_a_later_setting_passes_over_the_starts_an_earlier_one_took(sw):
+    """A limit that never acts simulates the same episodes: the second setting's starts are
+    then the next worst, not the first setting's again."""
+    lib, _ = build_library(sw, 3, ST, seed=0, refine=None)
+    eps = jump_episodes(sw, 8, seed=0, **EPISODES)
+    never = Limits(angular_velocity=1e6)
+    both = step_starts(sw, lib, 4, eps, 0, limits=(None, never))
+    worst = step_starts(sw, lib, 4, eps, 0)
+    assert torch.equal(both.x0, worst.x0) and torch.equal(both.targets, worst.targets)
+    assert both.episodes == worst.episodes and len(set(both.episodes)) == 4
 
 
 @pytest.mark.parametrize("count,n,want", [(5, 2, [3, 2]), (1, 2, [1, 0]), (4, 1, [4]),
                                            (7, 3, [3, 2, 2])])
 def test_a_steps_starts_are_split_among_the_settings(count, n, want):
-    assert RefineSettings(limits=(None,) * n).split(count) == want
+    three = (None, Limits(angular_velocity=1.0), Limits(angular_velocity=2.0))
+    assert RefineSettings(limits=three[:n]).split(count) == want
 
 
 @pytest.mark.parametrize("limits", [(), ("angular_velocity",), None, (None, 2.0)])
 def test_bad_refine_limits_are_named(limits):
     with pytest.raises(ValueError, match="refine limits must be a non-empty tuple"):
+        RefineSettings(limits=limits)
+
+
+@pytest.mark.parametrize("limits", [(SLOW, Limits(angular_velocity=0.5)), (None, Limits())])
+def test_a_setting_named_twice_is_refused(limits):
+    with pytest.raises(ValueError, match="refine limits name a setting twice"):
         RefineSettings(limits=limits)
 
 
@@ -170,12 +204,20 @@ def test_a_bad_refine_limit_is_named():
         validate(cfg(*TINY, "library.refine_limits=[{angular_velocity: -1.0}]"))
 
 
-def test_refine_limits_without_growth_are_refused():
-    spec = validate(cfg(*TINY, "runtime.store=null", "library.grow=[]", "library.size=5",
-                        MIXED_CFG))
-    with pytest.raises(ValueError, match=r"library\.refine_limits=.*set library\.grow"):
-        pl.build(spec, run_swimmer(spec))
+@pytest.mark.parametrize("extra,match", [
+    (("library.grow=[]", MIXED_CFG), "set library.grow with it"),
+    (("library.refine_limits=[{angular_velocity: 0.5},{angular_velocity: 0.5}]",),
+     "names a limit setting twice"),
+])
+def test_bad_refine_limits_configs_are_named(extra, match):
+    with pytest.raises(ConfigError, match=r"library\.refine_limits .*" + match):
+        validate(cfg(*TINY, *extra))
+
+
+def test_refine_limits_are_read_as_the_settings():
+    spec = validate(cfg(*TINY, MIXED_CFG))
     assert library_builder.refine_limits(spec.library) == MIXED
+    assert library_builder.refine_limits(validate(cfg(*TINY)).library) == (None,)
 
 
 # ---------------------------------------------------------------------- build_library(limits=)

@@ -250,29 +250,47 @@ def test_library_growth_reads_online_per_limit_setting(tmp_path):
 def test_library_growth_names_the_refinement_trained_under_limits(tmp_path):
     """``library.refine_limits`` runs are kinds of their own (``_trained_mixed``,
     ``_trained_limited``), never pooled with the libraries refined without limits."""
-    from analysis.studies import library_growth
+    import torch
 
-    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
-            "library.size=3", "library.seed=1"]
+    from analysis.studies import library_growth
+    from experiments.readers import run_library
+
+    # 1 -> 5 -> 9: two refined trajectories a step, one for each of two settings
+    grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[5]",
+            "library.size=9", "library.seed=1"]
     mixed = "library.refine_limits=[{angular_velocity: null},{angular_velocity: 2.0}]"
     limited = "library.refine_limits=[{angular_velocity: 2.0}]"
-    want = {}
+    want, libs = {}, {}
     for name, extra, kind in (("library_growth", (), "plain"),
                               ("library_growth_mixed", (mixed,), "plain_trained_mixed"),
                               ("library_growth_limited", (limited,
                                "library.limits.angular_velocity=2.0"),
                                "swum_limited_trained_limited")):
-        ep = read_runs([_run(tmp_path, name, *grow, *extra)])
+        run = _run(tmp_path, name, *grow, *extra)
+        ep = read_runs([run])
         want[kind] = int(np.isfinite(ep.time_to_target).sum())
+        libs[kind] = run_library(run)[0]
     got = library_growth.table(tmp_path, 3, seeds=(1,))
     assert {r["kind"]: r["reached"] for r in got["rows"]} == want
+    # the refined trajectories differ with the limits their starts were placed under (the
+    # base and 4 rest starts, 12 points each, do not)
+    assert torch.equal(libs["plain"].z[:60], libs["plain_trained_mixed"].z[:60])
+    assert not torch.equal(libs["plain"].z, libs["plain_trained_mixed"].z)
 
 
 def test_limit_following_resimulates_the_runs_episodes(tmp_path):
     """analysis.studies.limit_following simulates a run's episodes again from its library: the
     outcomes are the run's episodes table's, no torque is zeroed without limits, and the
     distances are those of the chosen points."""
+    import torch
+
     from analysis.studies import limit_following
+    from experiments import pipeline as pl
+    from experiments.readers import run_config, run_library
+    from rhddp.controller import LibraryController
+    from rhddp.library import FOLD_FROM, FOLDS, folded_difference
+    from rhddp.settings import Limits
+    from rhddp.simulate import simulate
 
     grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
             "library.size=3", "library.seed=1"]
@@ -280,11 +298,24 @@ def test_limit_following_resimulates_the_runs_episodes(tmp_path):
         run = _run(tmp_path, "library_growth", *grow, f"limits={lim}")
         ep = read_runs([run]).sort_values("episode")
         got = limit_following.episode_measures(run)
-        reached = np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
-        assert np.array_equal(got["reached"], reached)
+        assert np.array_equal(got["reached"], np.isfinite(ep.time_to_target.to_numpy()))
         assert np.array_equal(got["diverged"], ep.diverged.to_numpy())
         alive = ~got["diverged"]
         assert (got["distance"][alive] > 0).all()
+        # one episode by hand: the chosen point's weighted, folded distance after the jump
+        spec = run_config(run)
+        lib, sw = run_library(run)
+        x0, _, schedule = pl._draw(spec, sw)
+        limits = None if lim == "none" else Limits(angular_velocity=2.0)
+        sim = simulate(sw, LibraryController(lib, limits=limits, metric="folded"), x0,
+                       schedule, spec.evaluate.steps)
+        e = int(np.flatnonzero(alive)[0])
+        t0 = max(s for s in sim.change_steps if s < spec.evaluate.steps)
+        steps = [t for t in range(t0, spec.evaluate.steps) if bool(sim.alive[e, t])]
+        d = [float(torch.linalg.vector_norm(lib.scale * folded_difference(
+            sim.internal[e, t], lib.z[sim.index[e, t]], lib.period, FOLD_FROM, FOLDS[0])))
+             for t in steps]
+        assert got["distance"][e] == pytest.approx(float(torch.tensor(d, dtype=torch.float64).median()), rel=1e-9)
         if lim == "none":
             assert (got["zeroed"][alive] == 0).all()
         else:
@@ -335,4 +366,5 @@ def test_library_union_evaluates_the_merged_libraries(tmp_path):
         assert row["reached"] == int((torch.isfinite(m["time_to_target"]) & ~sim.diverged).sum())
         assert row["diverged"] == int(sim.diverged.sum())
         assert row["points"] == len(a) + len(b) == 2 * 3 * 12
-        assert 0.0 <= row["other_share"] <= 1.0
+        theirs = (sim.index >= len(a)) & sim.alive
+        assert row["other_share"] == round(float(theirs.sum() / sim.alive.sum()), 4)

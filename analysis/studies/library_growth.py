@@ -79,7 +79,7 @@ def _kind(c) -> str:
         kind = "rest" if c.library.refine_fraction == 0 and c.library.size > 1 else "plain"
     trained = [lim.angular_velocity is not None or lim.torque is not None
                for lim in c.library.refine_limits]
-    if trained:
+    if any(trained):
         kind = f"{kind}_trained_{'limited' if all(trained) else 'mixed'}"
     if c.evaluate.k != 1:
         kind = f"{kind}_k{c.evaluate.k}"

@@ -26,10 +26,12 @@ import numpy as np
 KINDS = ("plain", "swum_limited_trained_limited")
 
 
-def evaluate(run_dir: Path, other_dir: Path) -> dict:
+def evaluate(run_dir: Path, other_dir: Path, store: Path | None = None) -> dict:
     """The episodes of the run in ``run_dir`` with its library merged with the library of
     ``other_dir``: reached, diverged and the share of steps whose chosen point is the other
-    library's."""
+    library's. ``reached``: came within the reach radius of the last target, as
+    :mod:`analysis.studies.library_growth` counts it; ``store``: the trajectory store both
+    libraries are read from (default each run's ``runtime.store``)."""
     import torch
 
     from experiments import pipeline as pl
@@ -37,23 +39,23 @@ def evaluate(run_dir: Path, other_dir: Path) -> dict:
     from experiments.readers import run_config, run_library
 
     spec = run_config(run_dir)
-    store = Path(run_dir).parents[2] / "store"
     lib, _ = run_library(run_dir, store)
     other, _ = run_library(other_dir, store)
     merged = lib.merge(other)
     ev = pl._episodes(spec, run_swimmer(spec), merged)
     sim = ev.sim
     m = sim.metrics(spec.evaluate.reach_radius)
-    reached = torch.isfinite(m["time_to_target"]) & ~sim.diverged
+    reached = torch.isfinite(m["time_to_target"])
     alive = sim.alive
     theirs = (sim.index >= len(lib)) & alive
     return {"episodes": int(reached.numel()), "reached": int(reached.sum()),
             "diverged": int(sim.diverged.sum()),
-            "other_share": round(float(theirs.sum() / alive.sum()), 4),
+            "other_share": round(float(theirs.sum() / max(int(alive.sum()), 1)), 4),
             "points": len(merged)}
 
 
-def table(out: Path, sizes=(81, 161), seeds=(0, 1), links: int = 10) -> dict:
+def table(out: Path, sizes=(81, 161), seeds=(0, 1), links: int = 10,
+          store: Path | None = None) -> dict:
     from analysis.studies.library_growth import _kind, _label, runs
 
     by: dict[tuple, Path] = {}
@@ -66,7 +68,7 @@ def table(out: Path, sizes=(81, 161), seeds=(0, 1), links: int = 10) -> dict:
         other = by.get((KINDS[1], lim, size, seed))
         if k != KINDS[0] or other is None:
             continue
-        rows.append({"limits": lim, "size": size, "seed": seed, **evaluate(r, other)})
+        rows.append({"limits": lim, "size": size, "seed": seed, **evaluate(r, other, store)})
     pooled = {}
     for row in rows:
         p = pooled.setdefault((row["limits"], row["size"]), {
@@ -100,9 +102,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[81, 161])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--links", type=int, default=10)
+    ap.add_argument("--store", type=Path, default=None,
+                    help="the trajectory store (default: each run's runtime.store)")
     ap.add_argument("--write", type=Path, default=None)
     a = ap.parse_args(argv)
-    data = table(a.out.resolve(), tuple(a.sizes), tuple(a.seeds), a.links)
+    data = table(a.out.resolve(), tuple(a.sizes), tuple(a.seeds), a.links, a.store)
     print(markdown(data))
     if a.write is not None:
         a.write.parent.mkdir(parents=True, exist_ok=True)

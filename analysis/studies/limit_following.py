@@ -10,7 +10,7 @@ last target jump, per episode:
   torque (the controller's output before the limit differs from the action applied).
 
 Pooled over the runs' library seeds, split by episodes that reached the last target and those
-that missed (diverged ones left out). A library the limited swimmer cannot follow shows a
+that missed (diverged ones left out of both). A library the limited swimmer cannot follow shows a
 larger ``distance`` under the limit than without it, and more zeroed steps where it missed.
 
     python -m analysis.studies.limit_following [--out outputs] [--links 10] [--sizes 81 161 321]
@@ -29,9 +29,12 @@ import numpy as np
 KINDS = ("plain", "plain_trained_mixed", "swum_limited", "swum_limited_trained_limited")
 
 
-def episode_measures(run_dir: Path) -> dict:
+def episode_measures(run_dir: Path, store: Path | None = None) -> dict:
     """Per episode of the run in ``run_dir``: reached, diverged, the median distance to the
-    chosen point and the fraction of zeroed steps after the last jump (module docstring)."""
+    chosen point and the fraction of zeroed steps after the last jump (module docstring).
+    ``reached``: came within the reach radius of the last target (diverged or not, as
+    :mod:`analysis.studies.library_growth` counts it); ``store``: the trajectory store the
+    library is read from (default the run's ``runtime.store``)."""
     import torch
 
     from experiments import pipeline as pl
@@ -39,12 +42,13 @@ def episode_measures(run_dir: Path) -> dict:
     from experiments.readers import run_config, run_library
 
     spec = run_config(run_dir)
-    lib, _ = run_library(run_dir, Path(run_dir).parents[2] / "store")
+    lib, _ = run_library(run_dir, store)
     sw = run_swimmer(spec)
     ev = pl._episodes(spec, sw, lib)
     sim = ev.sim
     m = sim.metrics(spec.evaluate.reach_radius)
-    start = max(sim.change_steps)
+    T = sim.actions.shape[1]
+    start = max([s for s in sim.change_steps if s < T], default=0)
     z, j = sim.internal[:, start:], sim.index[:, start:]
     e = spec.evaluate
     dz = lib.difference(z, j, e.metric, fold_from=e.fold_from, fold=e.fold)
@@ -56,7 +60,7 @@ def episode_measures(run_dir: Path) -> dict:
            for b in range(dist.shape[0])]
     zer = [float(zeroed[b][alive[b]].double().mean()) if alive[b].any() else float("nan")
            for b in range(dist.shape[0])]
-    reached = torch.isfinite(m["time_to_target"]) & ~sim.diverged
+    reached = torch.isfinite(m["time_to_target"])
     return {"reached": reached.numpy(), "diverged": sim.diverged.numpy(),
             "distance": np.asarray(med), "zeroed": np.asarray(zer)}
 
@@ -64,7 +68,8 @@ def episode_measures(run_dir: Path) -> dict:
 def _summary(parts: list[dict]) -> dict:
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     out = {"episodes": int(cat["reached"].size)}
-    for name, sel in (("reached", cat["reached"]), ("missed", ~cat["reached"] & ~cat["diverged"])):
+    for name, sel in (("reached", cat["reached"] & ~cat["diverged"]),
+                      ("missed", ~cat["reached"] & ~cat["diverged"])):
         out[name] = {"episodes": int(sel.sum()),
                      "distance_median": round(float(np.nanmedian(cat["distance"][sel])), 3)
                      if sel.any() else None,
@@ -74,7 +79,8 @@ def _summary(parts: list[dict]) -> dict:
     return out
 
 
-def table(out: Path, sizes=(81, 161, 321), seeds=(0, 1), links: int = 10) -> dict:
+def table(out: Path, sizes=(81, 161, 321), seeds=(0, 1), links: int = 10,
+          store: Path | None = None) -> dict:
     from analysis.studies.library_growth import _kind, _label, runs
 
     groups: dict[tuple, list[dict]] = {}
@@ -82,8 +88,8 @@ def table(out: Path, sizes=(81, 161, 321), seeds=(0, 1), links: int = 10) -> dic
         kind = _kind(c)
         if kind in KINDS and c.library.size in sizes:
             groups.setdefault((kind, _label(c), c.library.size), []).append(
-                episode_measures(r))
-    rows = [{"kind": k, "limits": lim, "size": s, "seeds": len(p), **_summary(p)}
+                episode_measures(r, store))
+    rows = [{"kind": k, "limits": lim, "size": s, "runs": len(p), **_summary(p)}
             for (k, lim, s), p in sorted(groups.items())]
     return {"links": links, "sizes": list(sizes), "seeds": list(seeds), "rows": rows}
 
@@ -108,9 +114,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[81, 161, 321])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--links", type=int, default=10)
+    ap.add_argument("--store", type=Path, default=None,
+                    help="the trajectory store (default: each run's runtime.store)")
     ap.add_argument("--write", type=Path, default=None)
     a = ap.parse_args(argv)
-    data = table(a.out.resolve(), tuple(a.sizes), tuple(a.seeds), a.links)
+    data = table(a.out.resolve(), tuple(a.sizes), tuple(a.seeds), a.links, a.store)
     print(markdown(data))
     if a.write is not None:
         a.write.parent.mkdir(parents=True, exist_ok=True)
