@@ -68,7 +68,8 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
                 a, b, _, _ = failure_starts(sim, xe.shape[0])
                 # a start an earlier setting took is passed over
                 new = [j for j in range(a.shape[0]) if not any(
-                    torch.equal(a[j], x) and torch.equal(b[j], t) for x, t in zip(xs, ts))]
+                    torch.equal(a[j], x) and torch.equal(b[j], t)
+                    for x, t in zip(xs, ts, strict=True))]
                 for j in new[:c]:
                     xs.append(a[j])
                     ts.append(b[j])

@@ -315,7 +315,8 @@ def test_limit_following_resimulates_the_runs_episodes(tmp_path):
         d = [float(torch.linalg.vector_norm(lib.scale * folded_difference(
             sim.internal[e, t], lib.z[sim.index[e, t]], lib.period, FOLD_FROM, FOLDS[0])))
              for t in steps]
-        assert got["distance"][e] == pytest.approx(float(torch.tensor(d, dtype=torch.float64).median()), rel=1e-9)
+        want = float(torch.tensor(d, dtype=torch.float64).median())
+        assert got["distance"][e] == pytest.approx(want, rel=1e-9)
         if lim == "none":
             assert (got["zeroed"][alive] == 0).all()
         else:

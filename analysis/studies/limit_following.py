@@ -97,13 +97,15 @@ def table(out: Path, sizes=(81, 161, 321), seeds=(0, 1), links: int = 10,
 def markdown(data: dict) -> str:
     lines = ["| kind | limits | size | distance, reached | distance, missed | zeroed, reached "
              "| zeroed, missed |", "|---|---|---:|---:|---:|---:|---:|"]
+    def f(r, g, k):
+        v = r[g][k]
+        return "" if v is None else f"{v:.3f}"
+
     for r in data["rows"]:
-        def f(g, k):
-            v = r[g][k]
-            return "" if v is None else f"{v:.3f}"
-        lines.append(f"| {r['kind']} | {r['limits']} | {r['size']} | {f('reached', 'distance_median')} "
-                     f"| {f('missed', 'distance_median')} | {f('reached', 'zeroed_mean')} "
-                     f"| {f('missed', 'zeroed_mean')} |")
+        lines.append(f"| {r['kind']} | {r['limits']} | {r['size']} "
+                     f"| {f(r, 'reached', 'distance_median')} "
+                     f"| {f(r, 'missed', 'distance_median')} | {f(r, 'reached', 'zeroed_mean')} "
+                     f"| {f(r, 'missed', 'zeroed_mean')} |")
     return "\n".join(lines) + "\n"
 
 
