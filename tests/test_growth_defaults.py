@@ -36,9 +36,10 @@ def sw():
     return Swimmer(3)
 
 
-def _by_hand(sw, size, grow, n_episodes, seed):
+def _by_hand(sw, size, grow, n_episodes, seed, starts=None):
     """The grown library's runs composed from the primitives: the base and every rest start
-    in one batch, then per step the worst training episodes of the library so far."""
+    in one batch, then per step the worst training episodes of the library so far
+    (``starts(lib, x0, targets, steps, count)``: a step's starts chosen otherwise)."""
     steps = grow_schedule(size, grow, 0.5)
     n_rest = steps[-1][1]
     x0, tg, seeds = library_tasks(sw, n_rest, ST, seed=seed)
@@ -54,8 +55,11 @@ def _by_hand(sw, size, grow, n_episodes, seed):
         if refined is not None:
             lib = lib.merge(refined.to_library(meta))
         xe, te, T = episodes(r)
-        sim = simulate(sw, LibraryController(lib), xe, te, T)
-        xs, ts, _, _ = failure_starts(sim, ref - have)
+        if starts is None:
+            sim = simulate(sw, LibraryController(lib), xe, te, T)
+            xs, ts, _, _ = failure_starts(sim, ref - have)
+        else:
+            xs, ts = starts(lib, xe, te, T, ref - have)
         new = receding_horizon(sw, xs, ts, ST, task_seeds=refined_seeds(seed, r, ref - have))
         refined = new if refined is None else concat_results(refined, new)
     return first if refined is None else concat_results(first, refined)

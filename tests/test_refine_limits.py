@@ -13,22 +13,21 @@ from __future__ import annotations
 import pytest
 import torch
 from omegaconf import OmegaConf
+from test_growth_defaults import EPISODES, ST
+from test_growth_defaults import _by_hand as by_hand
 from test_study_checks import TINY, cfg
 
 from experiments import library_builder
 from experiments import pipeline as pl
 from experiments.config import ConfigError, config_hash, receding_settings, run_swimmer, validate
 from rhddp.controller import LibraryController
-from rhddp.receding import RecedingSettings, concat_results, receding_horizon
-from rhddp.refine import failure_starts, refined_seeds, step_starts
-from rhddp.settings import Limits, RefineSettings, grow_schedule
+from rhddp.receding import receding_horizon
+from rhddp.refine import failure_starts, step_starts
+from rhddp.settings import Limits, RefineSettings
 from rhddp.simulate import simulate
 from rhddp.swimmer import Swimmer
-from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import build_library, jump_episodes, library_tasks
 
-ST = RecedingSettings(horizon=12, steps=6)
-EPISODES = dict(steps=40, jump_steps=(15, 30))
 SLOW = Limits(angular_velocity=0.5)  # slow enough for 3 links' training episodes to differ
 MIXED = (None, SLOW)
 MIXED_CFG = "library.refine_limits=[{angular_velocity: null},{angular_velocity: 0.5}]"
@@ -40,25 +39,11 @@ def sw():
 
 
 def _by_hand(sw, size, grow, n_episodes, seed, limits):
-    """The grown library's runs: per step, the training episodes simulated under each limit
-    setting, the step's refined starts split among them (the first takes the odd one), the
-    worst of each setting's episodes first, the settings' starts in their order."""
-    steps = grow_schedule(size, grow, 0.5)
-    n_rest = steps[-1][1]
-    x0, tg, seeds = library_tasks(sw, n_rest, ST, seed=seed)
-    first = receding_horizon(sw, x0, tg, ST, task_seeds=seeds)
-    meta = swimmer_metadata(sw, cx=ST.cx, cu=ST.cu)
-    episodes = jump_episodes(sw, n_episodes, seed=seed, **EPISODES)
-    refined = None
-    for r, (_, rest, ref) in enumerate(steps):
-        have = 0 if refined is None else refined.X.shape[0]
-        if ref == have:
-            continue
-        lib = first.to_library(meta).subset(range(1 + rest))
-        if refined is not None:
-            lib = lib.merge(refined.to_library(meta))
-        xe, te, T = episodes(r)
-        count = ref - have
+    """The grown library's runs (:func:`test_growth_defaults._by_hand`) with each step's
+    training episodes simulated under each limit setting, the step's refined starts split
+    among them (the first takes the odd one), the worst of each setting's episodes first,
+    passing over a start an earlier setting took, the settings' starts in their order."""
+    def starts(lib, xe, te, T, count):
         n = len(limits)
         xs, ts = [], []
         for i, lim in enumerate(limits):
@@ -66,17 +51,15 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
             if c:
                 sim = simulate(sw, LibraryController(lib, limits=lim), xe, te, T)
                 a, b, _, _ = failure_starts(sim, xe.shape[0])
-                # a start an earlier setting took is passed over
                 new = [j for j in range(a.shape[0]) if not any(
                     torch.equal(a[j], x) and torch.equal(b[j], t)
                     for x, t in zip(xs, ts, strict=True))]
                 for j in new[:c]:
                     xs.append(a[j])
                     ts.append(b[j])
-        new = receding_horizon(sw, torch.stack(xs), torch.stack(ts), ST,
-                               task_seeds=refined_seeds(seed, r, count))
-        refined = new if refined is None else concat_results(refined, new)
-    return concat_results(first, refined)
+        return torch.stack(xs), torch.stack(ts)
+
+    return by_hand(sw, size, grow, n_episodes, seed, starts=starts)
 
 
 def test_refinement_under_limits_is_the_ladder_composed_by_hand(sw):

@@ -16,8 +16,6 @@ trajectory store (:func:`experiments.readers.run_library`).
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -96,24 +94,9 @@ def markdown(data: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m analysis.studies.library_union",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[81, 161])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    ap.add_argument("--links", type=int, default=10)
-    ap.add_argument("--store", type=Path, default=None,
-                    help="the trajectory store (default: each run's runtime.store)")
-    ap.add_argument("--write", type=Path, default=None)
-    a = ap.parse_args(argv)
-    data = table(a.out.resolve(), tuple(a.sizes), tuple(a.seeds), a.links, a.store)
-    print(markdown(data))
-    if a.write is not None:
-        a.write.parent.mkdir(parents=True, exist_ok=True)
-        a.write.write_text(json.dumps(data, indent=1) + "\n")
-        a.write.with_suffix(".md").write_text(
-            f"<!-- Written by `python -m analysis.studies.library_union --sizes "
-            f"{' '.join(map(str, a.sizes))} --write {a.write}`. -->\n\n" + markdown(data))
+    from analysis.studies.limit_following import cli
+
+    cli("analysis.studies.library_union", __doc__, table, markdown, [81, 161], argv)
 
 
 if __name__ == "__main__":

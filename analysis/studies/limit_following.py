@@ -109,11 +109,14 @@ def markdown(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m analysis.studies.limit_following",
-                                 description=__doc__.split("\n\n")[0])
+def cli(module: str, doc: str, table, markdown, sizes: list[int],
+        argv: list[str] | None = None) -> None:
+    """The command line of this module and :mod:`analysis.studies.library_union`:
+    ``table(out, sizes, seeds, links, store)`` printed as ``markdown`` and, with ``--write``,
+    written as JSON with the markdown beside it (``.md``)."""
+    ap = argparse.ArgumentParser(prog=f"python -m {module}", description=doc.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("outputs"), help="the pipeline's out_dir")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[81, 161, 321])
+    ap.add_argument("--sizes", type=int, nargs="+", default=list(sizes))
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--links", type=int, default=10)
     ap.add_argument("--store", type=Path, default=None,
@@ -126,8 +129,12 @@ def main(argv: list[str] | None = None) -> None:
         a.write.parent.mkdir(parents=True, exist_ok=True)
         a.write.write_text(json.dumps(data, indent=1) + "\n")
         a.write.with_suffix(".md").write_text(
-            f"<!-- Written by `python -m analysis.studies.limit_following --sizes "
+            f"<!-- Written by `python -m {module} --sizes "
             f"{' '.join(map(str, a.sizes))} --write {a.write}`. -->\n\n" + markdown(data))
+
+
+def main(argv: list[str] | None = None) -> None:
+    cli("analysis.studies.limit_following", __doc__, table, markdown, [81, 161, 321], argv)
 
 
 if __name__ == "__main__":
