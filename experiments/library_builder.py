@@ -20,6 +20,7 @@ in the same order.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -40,6 +41,7 @@ from rhddp.swimmer.tasks import (
     BASES,
     build_library,
     receding_solver,
+    swum_metadata,
 )
 
 log = logging.getLogger(__name__)
@@ -206,9 +208,7 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
                 log.info("refinement round %d: %d training episodes reached %.0f%%, diverged "
                          "%.0f%%; %d trajectories added", r, L.refine_episodes,
                          100 * rd.reached, 100 * rd.diverged, counts[r])
-    if limits is not None:
-        lib.metadata.update(swum_torque_limit=limits.torque,
-                            swum_angular_velocity_limit=limits.angular_velocity)
+    lib.metadata.update(swum_metadata(limits))
     lib.metadata.update(q_model=QModel(settings.ddp.q_model).value,
                         receding_seed=settings.seed, size=L.size, refined=refined,
                         refine_rounds=n_rounds, base=getattr(L, "base", "ahead"),
@@ -262,9 +262,7 @@ def refine_limits(library: Any) -> tuple[Limits | None, ...]:
 
 def limits_spec(limits: tuple[Limits | None, ...]) -> list[dict[str, Any] | None]:
     """``limits`` as plain data (a store key's, a library's metadata)."""
-    return [None if lim is None else {"torque": lim.torque,
-                                      "angular_velocity": lim.angular_velocity}
-            for lim in limits]
+    return [None if lim is None else dataclasses.asdict(lim) for lim in limits]
 
 
 def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,

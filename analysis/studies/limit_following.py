@@ -56,13 +56,13 @@ def episode_measures(run_dir: Path, store: Path | None = None) -> dict:
     free = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
     zeroed = (free != sim.actions[:, start:]).any(-1)
     alive = sim.alive[:, start:]
-    med = [float(dist[b][alive[b]].median()) if alive[b].any() else float("nan")
-           for b in range(dist.shape[0])]
-    zer = [float(zeroed[b][alive[b]].double().mean()) if alive[b].any() else float("nan")
-           for b in range(dist.shape[0])]
+    nan = torch.full_like(dist, float("nan"))
+    # per episode over its alive steps (NaN for an episode dead before the last jump)
+    med = torch.where(alive, dist, nan).nanmedian(dim=1).values
+    zer = torch.where(alive, zeroed.to(dist.dtype), nan).nanmean(dim=1)
     reached = torch.isfinite(m["time_to_target"])
     return {"reached": reached.numpy(), "diverged": sim.diverged.numpy(),
-            "distance": np.asarray(med), "zeroed": np.asarray(zer)}
+            "distance": med.numpy(), "zeroed": zer.numpy()}
 
 
 def _summary(parts: list[dict]) -> dict:

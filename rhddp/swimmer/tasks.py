@@ -374,12 +374,17 @@ def build_library(
     return _swum(res.to_library(meta), limits), res
 
 
+def swum_metadata(limits: Limits | None) -> dict:
+    """A library's metadata keys naming the limits its trajectories were swum under (none
+    for None): this function's and the pipeline's (:func:`experiments.library_builder.build`)."""
+    if limits is None:
+        return {}
+    return {"swum_torque_limit": limits.torque,
+            "swum_angular_velocity_limit": limits.angular_velocity}
+
+
 def _swum(lib: TrajectoryLibrary, limits: Limits | None) -> TrajectoryLibrary:
-    """``lib`` with the limits its trajectories were swum under in its metadata (the
-    pipeline's keys, :func:`experiments.library_builder.build`)."""
-    if limits is not None:
-        lib.metadata.update(swum_torque_limit=limits.torque,
-                            swum_angular_velocity_limit=limits.angular_velocity)
+    lib.metadata.update(swum_metadata(limits))
     return lib
 
 
@@ -407,7 +412,6 @@ def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, epis
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=0,
                 refined=steps[-1][2], grow=[s for s, _, _ in steps], refine_rounds=len(rounds))
     if refine.limits != (None,):  # a default library's metadata as it was before
-        meta.update(refine_limits=[None if lim is None else
-                                   {"torque": lim.torque, "angular_velocity": lim.angular_velocity}
+        meta.update(refine_limits=[None if lim is None else dataclasses.asdict(lim)
                                    for lim in refine.limits])
     return res.to_library(meta), res
