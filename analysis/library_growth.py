@@ -38,12 +38,17 @@ SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{
 #: grown libraries, the rest starts alone, the grown ones with the target offset weighted 3
 #: in the controller's metric (``evaluate.target_weight=3``), those with half the refined
 #: starts placed under the angular-velocity limit (``sweep=library_growth_mixed``) and those
-#: swum and refined under it (``sweep=library_growth_limited``).
+#: swum and refined under it (``sweep=library_growth_limited``); the grown libraries and those
+#: of the limited swimmer with the controller's default gain cap (``sweep=library_growth_capped``,
+#: ``library_growth_limited_capped``; on the second schedule ``library_growth_wide_capped``,
+#: ``library_growth_limited_wide_capped``).
 TARGET_WEIGHT = 3
 KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
-         "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited"}
+         "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited",
+         "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped"}
 #: the curves drawn under the limit too (the other kinds' limited reach is in the tables)
-LIMITED_DRAWN = ("study", "wide", "wide_trained", "study:mixed", "study:limited")
+LIMITED_DRAWN = ("study", "wide", "wide_trained", "study:mixed", "study:limited",
+                 "study:capped", "wide:capped", "study:limited_capped", "wide:limited_capped")
 
 
 def _read(name: str):
@@ -91,7 +96,9 @@ C = {d: curves(d) for d in (10, 5)}
 LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
         "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
         "study:w3": ("tab:purple", "D"), "wide:w3": ("tab:brown", "D"),
-        "study:mixed": ("tab:cyan", "v"), "study:limited": ("tab:olive", "P")}
+        "study:mixed": ("tab:cyan", "v"), "study:limited": ("tab:olive", "P"),
+        "study:capped": ("navy", "X"), "wide:capped": ("darkred", "X"),
+        "study:limited_capped": ("darkgreen", "*"), "wide:limited_capped": ("magenta", "*")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -102,7 +109,11 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "study:w3": "study's episodes, target weight 3",
          "wide:w3": "second schedule, target weight 3",
          "study:mixed": "study's episodes, half refined under the limit",
-         "study:limited": "study's episodes, swum and refined under the limit"}
+         "study:limited": "study's episodes, swum and refined under the limit",
+         "study:capped": "study's episodes, gain cap (the default)",
+         "wide:capped": "second schedule, gain cap (the default)",
+         "study:limited_capped": "study's episodes, swum under the limit, gain cap",
+         "wide:limited_capped": "second schedule, swum under the limit, gain cap"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))

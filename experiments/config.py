@@ -87,6 +87,9 @@ REFINE_PICKS = ("worst", "random")
 #: restated likewise (tests/test_fold_check.py checks them)
 FOLDS = ("fold", "clip")
 FOLD_FROM = 0.6
+#: The library controller's default gain cap (``evaluate.gain_cap``):
+#: :data:`rhddp.library.GAIN_CAP`, restated likewise (tests/test_gain_cap.py checks it)
+GAIN_CAP = 10.0
 #: The angular-velocity limit's rules (``evaluate.limit_rule``), default first: those of
 #: :data:`rhddp.swimmer.limit_rules.RULES`, restated likewise (tests/test_limits_rules.py
 #: checks them)
@@ -109,7 +112,8 @@ LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_fr
               ("evaluate", "fold"): FOLDS[0], ("evaluate", "limit_rule"): LIMIT_RULES[0],
               ("evaluate", "steps_of"): STEPS_OF[0], ("evaluate", "steps_torque"): STEPS_TORQUE,
               ("library", "limits"): {"torque": None, "angular_velocity": None},
-              ("evaluate", "targets"): None, ("library", "refine_limits"): []}
+              ("evaluate", "targets"): None, ("library", "refine_limits"): [],
+              ("evaluate", "gain_cap"): None}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -431,7 +435,10 @@ class EvaluateConfig:
     crossed ``steps_torque`` N m at some step; default 100, the divergence bound's).
     targets: the episodes' target schedule (a :class:`TargetsConfig`) where it differs from
     ``targets``, which stays the schedule the library is refined on (its training episodes):
-    a library's reach on a schedule it was not trained for (null: ``targets``).
+    a library's reach on a schedule it was not trained for (null: ``targets``). gain_cap: no
+    library point's gain acts with a spectral norm above ``gain_cap`` times the library's
+    median (:class:`rhddp.controller.LibraryController`; default 10, null: the gains as
+    stored; runs made before the key existed had null).
     """
 
     episodes: int = 16
@@ -455,9 +462,14 @@ class EvaluateConfig:
     steps_of: str = STEPS_OF[0]
     steps_torque: float = STEPS_TORQUE
     targets: TargetsConfig | None = None
+    gain_cap: float | None = GAIN_CAP
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")
+        g = self.gain_cap
+        require(g is None or (isinstance(g, int | float) and not isinstance(g, bool)
+                              and math.isfinite(g) and g >= 1.0), "evaluate.gain_cap",
+                "must be null (no cap) or a finite number >= 1", g)
         require(self.limit_rule in LIMIT_RULES, "evaluate.limit_rule",
                 f"must be one of {list(LIMIT_RULES)}", self.limit_rule)
         require(self.limit_rule == LIMIT_RULES[0] or self.limits.angular_velocity is not None,

@@ -406,7 +406,7 @@ def episode_ids(spec: RunConfig) -> np.ndarray:
 
 def _controller(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None):
     """The episodes' controller: the library's (``evaluate.metric``, ``k``, ``target_weight``,
-    ``limits`` with ``limit_rule``), or an ``online`` run's receding-horizon DDP
+    ``gain_cap``, ``limits`` with ``limit_rule``), or an ``online`` run's receding-horizon DDP
     (``MPCController``)."""
     ev = spec.evaluate
     if spec.online is not None:
@@ -416,7 +416,8 @@ def _controller(spec: RunConfig, swimmer: Swimmer, lib: TrajectoryLibrary | None
     ruled = ev.limit_rule != LIMIT_RULES[0]
     ctl = LibraryController(weighted(lib, ev.target_weight),
                             None if ruled else to_library(ev.limits),
-                            metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold)
+                            metric=ev.metric, k=ev.k, fold_from=ev.fold_from, fold=ev.fold,
+                            gain_cap=ev.gain_cap)
     if not ruled:
         return ctl
     from rhddp.swimmer.limit_rules import RuledController

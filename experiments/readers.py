@@ -65,7 +65,8 @@ def read_done(run_dir: str | os.PathLike) -> dict[str, Any]:
 
 def run_config(run_dir: str | os.PathLike):
     """A run's validated config (:class:`experiments.config.RunConfig`) from its
-    ``config.yaml``."""
+    ``config.yaml``; a key added after the run was made (:data:`experiments.config.LATER_KEYS`)
+    reads as the value such runs had, not today's default."""
     from omegaconf import OmegaConf
 
     from experiments.config import RunConfig, validate
@@ -73,7 +74,13 @@ def run_config(run_dir: str | os.PathLike):
     path = Path(run_dir) / "config.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml)")
-    return validate(OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(path)))
+    from experiments.config import LATER_KEYS
+
+    saved = OmegaConf.load(path)
+    for (section, key), value in LATER_KEYS.items():  # a run made before the key existed
+        if section in saved and key not in saved[section]:
+            saved[section][key] = value
+    return validate(OmegaConf.merge(OmegaConf.structured(RunConfig), saved))
 
 
 def run_library(run_dir: str | os.PathLike, store: str | os.PathLike | None = None):

@@ -35,8 +35,10 @@ from rhddp.library import (
     DEFAULT_METRIC,
     FOLD_FROM,
     FOLDS,
+    GAIN_CAP,
     TrajectoryLibrary,
     check_fold,
+    check_gain_cap,
     check_metric,
 )
 from rhddp.settings import Limits
@@ -77,7 +79,8 @@ def apply_limits(u: torch.Tensor, z: torch.Tensor, limits: Limits | None,
 
 
 class LibraryController:
-    """``u = u_j + K_j (z − z_j)`` for the nearest stored point ``j``, batched over plants.
+    """``u = u_j + c_j K_j (z − z_j)`` for the nearest stored point ``j``, batched over plants;
+    ``c_j = min(1, gain_cap · median_i |K_i|₂ / |K_j|₂)`` (1 at all but a few points).
 
     Args:
         library: the trajectory library.
@@ -92,21 +95,31 @@ class LibraryController:
             ``k`` nearest (:meth:`TrajectoryLibrary.nearest`).
         fold_from, fold: the ``"folded"`` metric's fold (:func:`rhddp.library.folded_difference`;
             defaults :data:`rhddp.library.FOLD_FROM` and ``"fold"``).
+        gain_cap: no point's gain acts with a spectral norm above ``gain_cap`` times the
+            library's median (:meth:`TrajectoryLibrary.gain_factors`; default
+            :data:`rhddp.library.GAIN_CAP`, None: the stored gains as they are). A receding
+            solve now and then ends with a gain 10-1000 times its neighbours' on the same
+            trajectory; used as far from its point as the nearest neighbour is, it commands
+            torques beyond the divergence bound (docs/design.md §5, "Gain cap").
     """
 
     def __init__(
         self, library: TrajectoryLibrary, limits: Limits | None = None, method: str = "auto",
         *, metric: str = DEFAULT_METRIC, k: int = 1, fold_from: float = FOLD_FROM,
-        fold: str = FOLDS[0],
+        fold: str = FOLDS[0], gain_cap: float | None = GAIN_CAP,
     ) -> None:
         check_metric(metric, k)
         check_fold(fold_from, fold)
+        check_gain_cap(gain_cap)
         self.library = library
         self.limits = limits
         self.method = method
         self.metric = metric
         self.k = int(k)
         self.fold_from, self.fold = float(fold_from), fold
+        self.gain_cap = None if gain_cap is None else float(gain_cap)
+        self._factor = library.gain_factors(self.gain_cap)
+        self._capped = bool((self._factor < 1).any())
 
     def __call__(self, z: torch.Tensor) -> Control:
         lib = self.library
@@ -114,5 +127,8 @@ class LibraryController:
         j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k,
                         fold_from=self.fold_from, fold=self.fold)
         dz = lib.difference(z, j, self.metric, fold_from=self.fold_from, fold=self.fold)
-        u = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
+        fb = (lib.K[j] @ dz[..., None])[..., 0]
+        if self._capped:
+            fb = fb * self._factor[j][..., None]
+        u = lib.u[j] + fb
         return Control(u=apply_limits(u, z, self.limits, lib.rates), index=j)

@@ -146,6 +146,22 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
     return torch.where(periodic, w, d)
 
 
+#: The library controller's default gain cap (docs/design.md §5, "Gain cap"): no point's gain
+#: norm above ``GAIN_CAP`` times the library's median gain norm.
+GAIN_CAP = 10.0
+
+
+def check_gain_cap(cap) -> None:
+    """A gain cap (:meth:`TrajectoryLibrary.gain_factors`) is None or a finite number >= 1."""
+    if cap is None:
+        return
+    ok = (isinstance(cap, int | float) and not isinstance(cap, bool) and math.isfinite(cap)
+          and cap >= 1.0)
+    if not ok:
+        raise ValueError(f"gain cap must be None (no cap) or a finite number >= 1 (a "
+                         f"multiple of the library's median gain norm), got {cap!r}")
+
+
 def check_fold(fold_from: float, fold: str) -> None:
     """Raise ValueError, naming the value, unless ``0 < fold_from < 1`` and ``fold`` is one of
     :data:`FOLDS` (:func:`folded_difference`'s parameters)."""
@@ -320,6 +336,27 @@ class TrajectoryLibrary:
                     raise ValueError(
                         f"library was built for {key}={b!r}, but {key}={a!r} was requested"
                     )
+
+    def gain_factors(self, cap: float | None = None) -> torch.Tensor:
+        """Per-point factors ``(P,)`` in ``(0, 1]`` that bring every gain's spectral norm
+        ``|K_j|₂`` down to at most ``cap`` times the library's median ``|K_j|₂``
+        (docs/design.md §5, "Gain cap"): ``min(1, cap · median / |K_j|₂)``. Ones when ``cap``
+        is None or the median gain is 0 (a library of open-loop points). The norms are
+        computed once per library."""
+        if cap is None:
+            return self.z.new_ones(self.z.shape[0])
+        check_gain_cap(cap)
+        norms = self._trees.get("gain_norms")
+        if norms is None:
+            norms = (torch.linalg.matrix_norm(self.K, ord=2) if self.K.numel() else
+                     self.K.new_zeros(self.K.shape[0]))
+            self._trees["gain_norms"] = norms
+        if not norms.numel():
+            return norms.new_ones(0)
+        bound = float(cap) * float(norms.median())
+        if bound <= 0.0:
+            return torch.ones_like(norms)
+        return (bound / norms.clamp(min=torch.finfo(norms.dtype).tiny)).clamp(max=1.0)
 
     # ------------------------------------------------------------------ queries
     def difference(self, z: torch.Tensor, j: torch.Tensor, metric: str = DEFAULT_METRIC, *,

@@ -136,7 +136,8 @@ def refine_library(
     """Grow ``library`` by ``sum(counts)`` refined trajectories, ``counts[r]`` in round ``r``.
 
     Round ``r`` runs the current library's controller (``controller(library)``, default
-    :class:`rhddp.controller.LibraryController` with no limits) on ``episodes(r)``, takes
+    :class:`rhddp.controller.LibraryController` with no limits and no gain cap) on
+    ``episodes(r)``, takes
     :func:`failure_starts` of the result and runs :func:`rhddp.receding.receding_horizon` from
     them (``settings``), then adds those runs to the library. ``pick="random"`` takes
     uniformly drawn episodes instead of the worst (from ``SeedSequence([seed, r])``): the
@@ -156,7 +157,8 @@ def refine_library(
     if not len(library):
         raise ValueError("refine_library needs a library with at least one trajectory (its "
                          "controller finds the failures)")
-    make = controller or (lambda lib: LibraryController(lib))
+    # training episodes run the stored gains as they are (docs/design.md §5, "Gain cap")
+    make = controller or (lambda lib: LibraryController(lib, gain_cap=None))
     meta = as_system(swimmer).coordinates.metadata(st)
     library.check_compatible(meta)
     runs: RecedingResult | None = None
@@ -206,7 +208,7 @@ def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episo
                 *, metric: str = "folded", pick: str = "worst", seed: int = 0,
                 reach_radius: float = 0.3,
                 limits: tuple[Limits | None, ...] | None = (None,)) -> StepStarts:
-    """One growth step's refined starts: the library controller (``metric``) on
+    """One growth step's refined starts: the library controller (``metric``, no gain cap) on
     ``episodes(r)`` under each of ``limits`` (None: no limits; ``limits=None``: ``(None,)``),
     then :func:`failure_starts` of the worst (``pick="random"``: :func:`pick_order`'s) of each,
     ``count`` split among the settings as :meth:`rhddp.settings.RefineSettings.split` does; the
@@ -222,8 +224,8 @@ def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episo
     for lim, c in zip(settings.limits, settings.split(count), strict=True):
         if c == 0 and xs:
             continue
-        sim = simulate(swimmer, LibraryController(library, limits=lim, metric=metric), x0,
-                       targets, steps)
+        sim = simulate(swimmer, LibraryController(library, limits=lim, metric=metric,
+                                                  gain_cap=None), x0, targets, steps)
         m = sim.metrics(reach_radius)
         ok = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
         reached.append(float(ok.mean()))

@@ -16,7 +16,10 @@ object: per library kind (``plain``: grown, swum without limits; ``swum_limited`
 the base and rest starts alone, ``sweep=library_growth_rest``; ``_trained_mixed``: half of
 each step's refined starts placed where the library fails under the angular-velocity limit
 (``library.refine_limits``, ``sweep=library_growth_mixed``), ``_trained_limited``: all of them
-(``sweep=library_growth_limited``); ``_k4``: the controller taking the
+(``sweep=library_growth_limited``); ``_capped``: the controller's default gain cap,
+``evaluate.gain_cap=10`` (``sweep=library_growth_capped``, ``library_growth_limited_capped``
+and, on the second schedule, ``library_growth_wide_capped``,
+``library_growth_limited_wide_capped``); ``_k4``: the controller taking the
 highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: the target
 offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
@@ -60,8 +63,11 @@ LIMITS = ("none", "angular velocity 2 rad/s")
 #: wide.yaml) on the study's libraries (``evaluate.targets``), and the second one with
 #: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes).
 SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
-                        "library_growth_mixed", "library_growth_limited"), False),
-             "wide": (("library_growth_wide", "library_growth_rest"), True),
+                        "library_growth_mixed", "library_growth_limited",
+                        "library_growth_capped", "library_growth_limited_capped"), False),
+             "wide": (("library_growth_wide", "library_growth_rest",
+                       "library_growth_wide_capped", "library_growth_limited_wide_capped"),
+                      True),
              "wide_trained": (("library_growth_wide_trained",), False)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
 #: ``sweep=online_limited`` runs the study's under the angular-velocity limit).
@@ -72,7 +78,8 @@ ONLINE = {"study": ("divergence_online", "online_limited"), "wide": ("online_wid
 def _kind(c) -> str:
     """The library's kind (module docstring), ``_k<k>`` appended for a controller that takes
     the highest predicted value among its ``k`` nearest points (``evaluate.k``), ``_w<w>`` for
-    the target offset weighted ``w`` in its metric (``evaluate.target_weight``)."""
+    the target offset weighted ``w`` in its metric (``evaluate.target_weight``), ``_capped``
+    for a controller with a gain cap (``evaluate.gain_cap``)."""
     if c.library.limits.angular_velocity is not None:
         kind = "swum_limited"
     else:
@@ -83,7 +90,9 @@ def _kind(c) -> str:
         kind = f"{kind}_trained_{'limited' if all(trained) else 'mixed'}"
     if c.evaluate.k != 1:
         kind = f"{kind}_k{c.evaluate.k}"
-    return kind if c.evaluate.target_weight == 1.0 else f"{kind}_w{c.evaluate.target_weight:g}"
+    if c.evaluate.target_weight != 1.0:
+        kind = f"{kind}_w{c.evaluate.target_weight:g}"
+    return kind if c.evaluate.gain_cap is None else f"{kind}_capped"
 
 
 def _label(c) -> str:

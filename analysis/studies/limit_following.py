@@ -53,7 +53,8 @@ def episode_measures(run_dir: Path, store: Path | None = None) -> dict:
     e = spec.evaluate
     dz = lib.difference(z, j, e.metric, fold_from=e.fold_from, fold=e.fold)
     dist = torch.linalg.vector_norm(lib.scale * dz, dim=-1)
-    free = lib.u[j] + (lib.K[j] @ dz[..., None])[..., 0]
+    fb = (lib.K[j] @ dz[..., None])[..., 0] * lib.gain_factors(e.gain_cap)[j][..., None]
+    free = lib.u[j] + fb  # the controller's output before the limit
     zeroed = (free != sim.actions[:, start:]).any(-1)
     alive = sim.alive[:, start:]
     nan = torch.full_like(dist, float("nan"))

@@ -24,3 +24,6 @@ targets:
   distance: [3.0, 6.0]
   jump_steps: [150, 250]
   jump_angle: 1.0
+evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null

@@ -27,6 +27,8 @@ targets:
   jump_steps: [150, 250]
   jump_angle: 1.0
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   seed: 0
   blow_up_factor: 1000
   record: outcomes

@@ -31,6 +31,8 @@ targets:
   jump_steps: [150, 250]
   jump_angle: 1.0
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   # the same episodes for every library seed (seed=... would move them)
   seed: 0
   blow_up_factor: 1000

@@ -11,6 +11,8 @@ name: fig1
 swimmer:
   n_links: 3
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   episodes: 1
   steps: 200
   record_episodes: 1

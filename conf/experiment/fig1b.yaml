@@ -18,6 +18,8 @@ library:
   size: 4
   distance: [15.0, 25.0]
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   episodes: 1
   steps: 50
   record_episodes: 1

@@ -15,6 +15,8 @@ targets:
   distance: [5.0, 5.0]
   angle: 3.141592653589793
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   episodes: 8
   steps: 300
   record_episodes: 8

@@ -16,6 +16,8 @@ targets:
   distance: [5.0, 5.0]
   angle: 0.0
 evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
   episodes: 1
   steps: 400
   record_episodes: 1

@@ -7,3 +7,6 @@ measure:
   table: receding_speed
   horizon: 40
   steps: 6
+evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null

@@ -9,3 +9,6 @@ measure:
   problems: 2
   iterations: 100
   horizon: 40
+evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null

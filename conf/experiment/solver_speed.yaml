@@ -8,3 +8,6 @@ measure:
   problems: 1
   iterations: 3
   horizon: 40
+evaluate:
+  # the gains as stored, as when these runs were made (the default caps them: docs/pipeline.md)
+  gain_cap: null
