@@ -91,7 +91,9 @@ def monotone(c: dict) -> tuple[bool, list]:
 
 
 # %%
-C = {d: curves(d) for d in (10, 5)}
+#: 10 and 5 links drawn; 4 and 3 links (the default's limited libraries from 4 links on,
+#: docs/design.md §5 "A library of the limited swimmer") in the numbers and tables only
+C = {d: curves(d) for d in (10, 5, 4, 3)}
 #: each curve's colour and marker; under the limit the marker is hollow
 LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
         "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
@@ -180,6 +182,16 @@ if bench is not None:
                                  if ref > before[2])
     ax.plot(list(build), np.array(list(build.values())) / 60, "k-o", ms=4,
             label=f"build (min): {per:.1f} s per trajectory + refinement episodes")
+    limited = _read("bench_limited_build.json")
+    ratio = None if limited is None else next(
+        (r["ratio"] for r in limited["rows"] if r["links"] == bench["links"]), None)
+    if ratio is not None:
+        # the default from 4 links on swims its trajectories under the limit: the same
+        # build with each trajectory's time times the limited / unlimited ratio measured by
+        # benchmarks/bench_limited_build.py (the refinement episodes' time unchanged)
+        build_limited = {s: b + s * per * (ratio - 1) for s, b in build.items()}
+        ax.plot(list(build_limited), np.array(list(build_limited.values())) / 60, "k--^",
+                ms=4, label=f"swum under the limit (the default): {ratio:.2f}× per trajectory")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("library size (trajectories)")
@@ -235,6 +247,7 @@ for d, cs in C.items():
             "diverged": [k / n for k, n in zip(c["diverged"], c["episodes"], strict=True)],
             "largest": c["sizes"][-1], "reached_largest": frac[-1],
             "diverged_largest": c["diverged"][-1] / c["episodes"][-1],
+            "diverged_max": max(k / n for k, n in zip(c["diverged"], c["episodes"], strict=True)),
             "episodes_largest": c["episodes"][-1],
             "monotone": "yes" if ok else "no", "dips": dips,
             "online_reached": None if on is None else on["reached_fraction"],
@@ -279,6 +292,9 @@ for d, cs in C.items():
         numbers["links"][str(d)]["table_md"] = table_md(cs)
 if bench is not None:
     numbers["bench"] = {"per_trajectory_s": bench["per_trajectory_s"],
+                        "limited_ratio": ratio,
+                        "build_limited_min": None if ratio is None else
+                        {str(k): v / 60 for k, v in build_limited.items()},
                         "kernel_steps_s": bench["kernel_steps_s"],
                         "build_min": {str(k): v / 60 for k, v in build.items()},
                         "lookup_ms": {str(r["size"]): r["lookup_ms"] for r in bench["rows"]}}

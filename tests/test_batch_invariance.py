@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import rhddp
-from rhddp.swimmer.tasks import sample_tasks
+from rhddp.swimmer.tasks import library_tasks, sample_tasks
 
 FIELDS = ("X", "Z", "U", "k", "K", "V0", "Vz", "Vzz", "sweeps", "status")
 
@@ -31,3 +31,15 @@ def test_a_trajectory_is_the_same_alone_and_in_any_batch(n_links):
     for j, i in enumerate(order):
         for f in FIELDS:
             assert torch.equal(getattr(other, f)[j], getattr(batch, f)[i]), (i, f)
+
+
+@pytest.mark.xfail(strict=True, reason="known: from 4 tasks a batch's trajectories differ from "
+                   "the same tasks solved alone at rounding level (2.3e-8 in the first step's "
+                   "state at 5 links; source not found, docs/design.md §5 'Task seeds')")
+def test_a_trajectory_is_the_same_alone_and_in_a_batch_of_four():
+    sw = rhddp.Swimmer(5)
+    st = rhddp.RecedingSettings(steps=2, seed=0)
+    x0, tg, seeds = library_tasks(sw, 3, st, seed=10_000)  # the base and 3 rest starts
+    batch = rhddp.receding_horizon(sw, x0, tg, st, task_seeds=seeds)
+    alone = rhddp.receding_horizon(sw, x0[1:2], tg[1:2], st, task_seeds=seeds[1:2])
+    assert torch.equal(batch.X[1], alone.X[0])

@@ -15,6 +15,7 @@ import torch
 from experiments.config import ConfigError, LibraryConfig
 from experiments.schema import branch_count
 from rhddp.receding import RecedingSettings, concat_results, receding_horizon
+from rhddp.settings import Limits
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.tasks import (
     base_task,
@@ -83,8 +84,8 @@ def test_branch_tasks_reject_states_that_are_not_runs(source):
 
 def test_library_with_branches_keeps_the_rest_starts_and_adds_branches():
     sw = Swimmer(3)
-    plain, rp = build_library(sw, 3, ST, seed=5, refine=None)
-    lib, res = build_library(sw, 5, ST, seed=5, branches=2, min_step=1,
+    plain, rp = build_library(sw, 3, ST, limits=Limits(), seed=5, refine=None)
+    lib, res = build_library(sw, 5, ST, limits=Limits(), seed=5, branches=2, min_step=1,
                                refine=None)
     assert res.X.shape[0] == 5 and lib.n_trajectories == 5
     assert len(lib) == 5 * ST.steps and lib.metadata["branches"] == 2

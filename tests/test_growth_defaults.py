@@ -21,7 +21,7 @@ from experiments.config import config_hash, receding_settings, run_swimmer, vali
 from rhddp.controller import LibraryController
 from rhddp.receding import RecedingSettings, concat_results, receding_horizon
 from rhddp.refine import failure_starts, refined_seeds
-from rhddp.settings import RefineSettings, grow_schedule, growth_ladder
+from rhddp.settings import Limits, RefineSettings, grow_schedule, growth_ladder
 from rhddp.simulate import simulate
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.system import swimmer_metadata
@@ -77,7 +77,7 @@ def test_the_default_ladder_is_the_studys_continued_every_40():
 
 def test_build_library_grows_by_default_as_the_ladder_composed_by_hand(sw):
     refine = RefineSettings(grow=(3, 6), episodes=8)
-    lib, res = build_library(sw, 11, ST, seed=2, refine=refine,
+    lib, res = build_library(sw, 11, ST, limits=Limits(), seed=2, refine=refine,
                              episodes=jump_episodes(sw, 8, seed=2, **EPISODES))
     ref = _by_hand(sw, 11, [3, 6], 8, seed=2)
     assert torch.equal(res.X, ref.X) and torch.equal(res.U, ref.U)
@@ -98,7 +98,7 @@ def test_libraries_on_the_ladder_are_nested(sw):
 
 
 def test_without_refinement_it_is_the_base_and_rest_starts(sw):
-    lib, res = build_library(sw, 3, ST, seed=1, refine=None)
+    lib, res = build_library(sw, 3, ST, limits=Limits(), seed=1, refine=None)
     x0, tg, seeds = library_tasks(sw, 2, ST, seed=1)
     ref = receding_horizon(sw, x0, tg, ST, task_seeds=seeds)
     assert torch.equal(res.X, ref.X) and lib.metadata["refined"] == 0
@@ -124,7 +124,7 @@ def test_the_studys_pipeline_library_is_build_librarys_default_growth():
     st = receding_settings(spec)
     refine = RefineSettings(grow=(3, 6), episodes=spec.library.refine_episodes)
     ref, ref_res = build_library(
-        sw, 11, st, seed=spec.library.seed, refine=refine,
+        sw, 11, st, limits=Limits(), seed=spec.library.seed, refine=refine,
         episodes=jump_episodes(sw, spec.library.refine_episodes, seed=spec.library.seed,
                                steps=spec.evaluate.steps,
                                jump_steps=tuple(spec.targets.jump_steps)))

@@ -13,6 +13,7 @@ import torch
 from experiments import library_builder
 from experiments.config import LibraryConfig
 from rhddp.receding import RecedingSettings
+from rhddp.settings import Limits
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.system import swimmer_metadata
 from rhddp.swimmer.tasks import build_library
@@ -33,7 +34,7 @@ def _same(a, b) -> None:
 def test_build_is_build_library_with_the_section_and_names_how_it_was_built(sw):
     section = LibraryConfig(size=3, seed=4, distance=[1.0, 4.0])
     lib, res = library_builder.build(sw, section, ST)
-    ref, ref_res = build_library(sw, 3, ST, seed=4, distance=(1.0, 4.0),
+    ref, ref_res = build_library(sw, 3, ST, limits=Limits(), seed=4, distance=(1.0, 4.0),
                                   refine=None)
     _same(lib, ref)
     assert torch.equal(res.X, ref_res.X)

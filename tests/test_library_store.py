@@ -18,7 +18,7 @@ from experiments.config import LibraryConfig
 from experiments.library_builder import StoreSolver, trajectory_spec
 from experiments.store import TrajectoryStore, key_of
 from rhddp.receding import task_noise
-from rhddp.settings import grow_schedule
+from rhddp.settings import Limits, grow_schedule
 from rhddp.simulate import FixedTargets
 from rhddp.swimmer.tasks import build_library, library_tasks, sample_tasks
 
@@ -111,7 +111,7 @@ def test_the_key_names_everything_a_trajectory_depends_on_but_the_settings_seed(
 
 def test_a_library_through_the_store_is_the_library_without_it(tmp_path):
     sw = rhddp.Swimmer(3)
-    _, ref = build_library(sw, 5, ST, seed=1, refine=None)
+    _, ref = build_library(sw, 5, ST, limits=Limits(), seed=1, refine=None)
     first = StoreSolver(sw, ST, TrajectoryStore(tmp_path))
     _, small = build_library(sw, 3, ST, seed=1, refine=None, solve=first)
     assert first.computed == 3

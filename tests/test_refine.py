@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from rhddp.refine import failure_order, failure_starts, refine_library, refined_seeds
+from rhddp.settings import Limits
 from rhddp.simulate import JumpingTargets, SimulationResult
 from rhddp.swimmer.divergence import Divergence
 
@@ -152,8 +153,9 @@ def test_the_pipeline_builds_refined_trajectories_from_its_training_episodes():
     lib, res = build(spec, sw)
     assert lib.metadata["refined"] == 2 and lib.metadata["refine_rounds"] == 2
     assert lib.metadata["size"] == 5 and res.X.shape[0] == 5 and lib.n_trajectories == 5
-    first, _ = build_library(sw, 3, receding_settings(spec), seed=spec.library.seed,
-                             distance=tuple(spec.library.distance), refine=None)
+    first, _ = build_library(sw, 3, receding_settings(spec), limits=Limits(),
+                             seed=spec.library.seed, distance=tuple(spec.library.distance),
+                             refine=None)
     assert torch.equal(lib.z[: len(first)], first.z)
     # round 0's start is a state of its training episodes
     x0, targets, steps = refine_episodes(spec, sw, spec.library.seed)(0)

@@ -23,7 +23,7 @@ from experiments.config import ConfigError, config_hash, receding_settings, run_
 from rhddp.controller import LibraryController
 from rhddp.receding import receding_horizon
 from rhddp.refine import failure_starts, step_starts
-from rhddp.settings import Limits, RefineSettings
+from rhddp.settings import Limits, RecedingSettings, RefineSettings
 from rhddp.simulate import simulate
 from rhddp.swimmer import Swimmer
 from rhddp.swimmer.tasks import build_library, jump_episodes, library_tasks
@@ -64,18 +64,18 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
 
 def test_refinement_under_limits_is_the_ladder_composed_by_hand(sw):
     eps = jump_episodes(sw, 8, seed=2, **EPISODES)
-    lib, res = build_library(sw, 11, ST, seed=2, episodes=eps,
+    lib, res = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
                              refine=RefineSettings(grow=(3, 6), episodes=8, limits=MIXED))
     ref = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=MIXED)
     assert torch.equal(res.X, ref.X) and torch.equal(res.U, ref.U)
     assert lib.metadata["refine_limits"] == [None, {"torque": None, "angular_velocity": 0.5}]
     # the limited simulations placed starts of their own: not the unlimited ladder's
-    _, plain = build_library(sw, 11, ST, seed=2, episodes=eps,
+    _, plain = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
                              refine=RefineSettings(grow=(3, 6), episodes=8))
     assert torch.equal(plain.X[:6], res.X[:6])  # base and rest starts untouched
     assert not torch.equal(plain.X[6:], res.X[6:])
     only = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=(SLOW,))
-    _, lim = build_library(sw, 11, ST, seed=2, episodes=eps,
+    _, lim = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
                            refine=RefineSettings(grow=(3, 6), episodes=8, limits=(SLOW,)))
     assert torch.equal(lim.X, only.X)
 
@@ -84,7 +84,7 @@ def test_the_default_refines_without_limits(sw):
     assert RefineSettings().limits == (None,)
     assert RefineSettings(limits=(Limits(),)).limits == (None,)  # inactive is no limit
     eps = jump_episodes(sw, 8, seed=1, **EPISODES)
-    lib, res = build_library(sw, 6, ST, seed=1, episodes=eps,
+    lib, res = build_library(sw, 6, ST, limits=Limits(), seed=1, episodes=eps,
                              refine=RefineSettings(grow=(3,), episodes=8, limits=(None,)))
     assert torch.equal(res.X, _by_hand(sw, 6, [3], 8, seed=1, limits=(None,)).X)
     assert "refine_limits" not in lib.metadata
@@ -155,7 +155,7 @@ def test_the_pipelines_refine_limits_are_build_librarys(tmp_path):
     sw = run_swimmer(spec)
     lib, res = pl.build(spec, sw)
     ref_lib, ref = build_library(
-        sw, 11, receding_settings(spec), seed=spec.library.seed,
+        sw, 11, receding_settings(spec), limits=Limits(), seed=spec.library.seed,
         refine=RefineSettings(grow=(3, 6), episodes=spec.library.refine_episodes, limits=MIXED),
         episodes=pl.refine_episodes(spec, sw, spec.library.seed))
     assert torch.equal(res.X, ref.X) and torch.equal(lib.z, ref_lib.z)
@@ -224,7 +224,7 @@ def test_build_library_limits_swims_and_refines_under_them(sw):
     x0, tg, seeds = library_tasks(sw, 0, ST, seed=2)
     base = receding_horizon(sw, x0, tg, ST, task_seeds=seeds, limits=SLOW)
     assert torch.equal(res.X[:1], base.X)
-    _, free = build_library(sw, 11, ST, seed=2, episodes=eps, refine=refine)
+    _, free = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps, refine=refine)
     assert not torch.equal(free.X, res.X)  # the limits changed the library
     # a refine that names its own limits keeps them
     _, mixed = build_library(sw, 11, ST, seed=2, episodes=eps, limits=SLOW,
@@ -236,6 +236,38 @@ def test_build_library_limits_swims_and_refines_under_them(sw):
     assert torch.equal(res0.X, receding_horizon(sw, x0, tg, ST, task_seeds=seeds,
                                                 limits=SLOW).X)
     assert lib0.metadata["swum_angular_velocity_limit"] == 0.5
+
+
+def test_by_default_build_library_swims_under_the_2_rad_s_limit_from_4_links_on(sw):
+    """The default ``limits``: :func:`default_limits` (2 rad/s on the joints from 4 links on,
+    none at 3) with the default solver, the same library as those limits given; with a
+    ``solve`` of the caller's, no limits (that solver swims the trajectories)."""
+    from rhddp.swimmer.tasks import (
+        LIBRARY_LIMITS,
+        LIMITED_FROM_LINKS,
+        default_limits,
+        receding_solver,
+    )
+
+    assert LIBRARY_LIMITS == Limits(angular_velocity=2.0) and LIMITED_FROM_LINKS == 4
+    assert default_limits(Swimmer(3)) == Limits()
+    assert all(default_limits(Swimmer(d)) == LIBRARY_LIMITS for d in (4, 5, 10))
+    sw4 = Swimmer(4)
+    st = RecedingSettings(horizon=8, steps=4)
+    lib, res = build_library(sw4, 2, st, seed=2, refine=None)
+    ref, ref_res = build_library(sw4, 2, st, seed=2, refine=None,
+                                 limits=Limits(angular_velocity=2.0))
+    assert torch.equal(res.X, ref_res.X) and torch.equal(lib.z, ref.z)
+    assert lib.metadata["swum_angular_velocity_limit"] == 2.0
+    _, free = build_library(sw4, 2, st, seed=2, refine=None, limits=Limits())
+    assert not torch.equal(free.X, res.X)
+    _, own = build_library(sw4, 2, st, seed=2, refine=None, solve=receding_solver(sw4, st))
+    assert torch.equal(own.X, free.X)
+    # 3 links: none by default
+    _, three = build_library(sw, 2, ST, seed=2, refine=None)
+    _, three_free = build_library(sw, 2, ST, seed=2, refine=None, limits=Limits())
+    assert torch.equal(three.X, three_free.X)
+    assert LIBRARY_LIMITS == Limits(angular_velocity=2.0)  # the default was not mutated
 
 
 def test_the_pipelines_limited_library_is_build_librarys_limits():

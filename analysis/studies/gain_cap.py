@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -165,8 +166,8 @@ def main(argv: list[str] | None = None) -> None:
         a.write.parent.mkdir(parents=True, exist_ok=True)
         a.write.write_text(json.dumps(data, indent=1) + "\n")
         a.write.with_suffix(".md").write_text(
-            f"<!-- Written by `python -m analysis.studies.gain_cap --sizes "
-            f"{' '.join(map(str, a.sizes))} --write {a.write}`. -->\n\n" + text)
+            f"<!-- Written by `python -m analysis.studies.gain_cap "
+            f"{' '.join(sys.argv[1:] if argv is None else argv)}`. -->\n\n" + text)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,11 @@ angular-velocity limit grown the same way; all of it pipeline runs, read back he
     python -m experiments.run -m experiment=divergence_study sweep=library_growth \\
         library.size=21,41,81 library.limits.angular_velocity=2.0
     python -m analysis.studies.library_growth [--out outputs] [--links 10]
-        [--seeds 0 1] [--write docs/results/library_growth_d10.json]
+        [--seeds 0 1] [--write docs/results/library_growth_d10.json [--keep]]
+
+``--keep``: the rows of ``--write``'s earlier file whose library kind and limit setting the
+runs in ``--out`` have none of are kept as they were (and named under ``kept``), for sweeps
+whose runs are no longer on this machine; the runs' own kinds replace the file's.
 
 Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
 object: per library kind (``plain``: grown, swum without limits; ``swum_limited``; ``rest``:
@@ -262,6 +266,26 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
             "online": on_rows[LIMITS[0]], "online_limited": on_rows[LIMITS[1]]}
 
 
+def keep_rows(data: dict, old: dict) -> dict:
+    """``data`` (:func:`table`) with the rows of ``old`` (an earlier file of the same links
+    and schedule) whose kind and limit setting ``data`` has none of, and ``old``'s online
+    results where ``data`` has none; ``kept`` names the kinds kept ("kind, limits")."""
+    for key in ("links", "schedule"):
+        if old.get(key) != data[key]:
+            raise SystemExit(f"--keep: the file's {key} is {old.get(key)!r}, these runs' "
+                             f"{data[key]!r}")
+    have = {(r["kind"], r["limits"]) for r in data["rows"]}
+    kept = [r for r in old["rows"] if (r["kind"], r["limits"]) not in have]
+    out = dict(data, rows=sorted(data["rows"] + kept,
+                                 key=lambda r: (r["kind"], r["limits"], r["size"])))
+    for key in ("online", "online_limited"):
+        if out.get(key) is None and old.get(key) is not None:
+            out[key] = old[key]
+    out["kept"] = sorted({f"{r['kind']}, {r['limits']}" for r in kept}
+                         | set(old.get("kept", ())) - {f"{k}, {lim}" for k, lim in have})
+    return out
+
+
 def _cell(g: dict) -> str:
     """A group's reach and episode count (empty for a group without episodes)."""
     return f"{100 * g['reached_fraction']:.1f} % ({g['episodes']})" if g["episodes"] else ""
@@ -328,8 +352,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--schedule", choices=sorted(SCHEDULES), default="study")
     ap.add_argument("--write", type=Path, default=None)
+    ap.add_argument("--keep", action="store_true",
+                    help="keep the rows of --write's file whose kind and limit setting these "
+                         "runs do not have (and its online rows where these have none)")
     a = ap.parse_args(argv)
+    if a.keep and a.write is None:
+        ap.error("--keep keeps the rows of --write's file: name the file with --write")
     data = table(a.out.resolve(), a.links, a.seeds, a.schedule)
+    if a.keep and a.write.is_file():
+        data = keep_rows(data, json.loads(a.write.read_text()))
     text = json.dumps(data, indent=1)
     print(markdown(data))
     if a.write is not None:
@@ -337,8 +368,10 @@ def main(argv: list[str] | None = None) -> None:
         a.write.write_text(text + "\n")
         a.write.with_suffix(".md").write_text(
             f"<!-- Written by `python -m analysis.studies.library_growth --links {a.links} "
-            f"--schedule {a.schedule} --write {a.write}` from the runs of "
-            f"{', '.join('sweep=' + n for n in SCHEDULES[a.schedule][0])}. -->\n\n"
+            f"--schedule {a.schedule} --write {a.write}{' --keep' if a.keep else ''}` from "
+            f"the runs of {', '.join('sweep=' + n for n in SCHEDULES[a.schedule][0])}"
+            + (f"; rows kept from the file's earlier version (their runs not here): "
+               f"{', '.join(data['kept'])}" if data.get("kept") else "") + ". -->\n\n"
             + markdown(data))
 
 

@@ -269,6 +269,23 @@ def jump_episodes(swimmer, count: int = 64, *, seed: int = 0,
 #: :func:`build_library`'s default growth: along the default ladder, half of each step refined
 #: on 64 training episodes (:class:`rhddp.settings.RefineSettings`).
 DEFAULT_REFINE = RefineSettings()
+#: The limits :func:`build_library` swims a library of :data:`LIMITED_FROM_LINKS` or more links
+#: under by default, and places its refined starts under: the paper's 2 rad/s angular-velocity
+#: limit (docs/design.md §5, "A library of the limited swimmer"). ``limits=Limits()``: none.
+LIBRARY_LIMITS = Limits(angular_velocity=2.0)
+#: From this many links on, :func:`build_library` swims under :data:`LIBRARY_LIMITS` by
+#: default: at 4, 5 and 10 links such libraries reached the last target as often or more often
+#: than the ones swum without limits, with and without the limit; at 3 links less often
+#: without it (docs/studies/library_growth.md, "Gain cap; libraries of the limited swimmer").
+LIMITED_FROM_LINKS = 4
+
+
+def default_limits(swimmer) -> Limits:
+    """:func:`build_library`'s default limits for ``swimmer``: :data:`LIBRARY_LIMITS` from
+    :data:`LIMITED_FROM_LINKS` links on, none (``Limits()``) below."""
+    if int(swimmer.n_links) >= LIMITED_FROM_LINKS:
+        return dataclasses.replace(LIBRARY_LIMITS)
+    return Limits()
 
 
 def build_library(
@@ -289,7 +306,8 @@ def build_library(
     choose=None,
     limits: Limits | None = None,
 ) -> tuple[TrajectoryLibrary, RecedingResult]:
-    """A library of ``size`` receding-horizon trajectories, grown and refined by default.
+    """A library of ``size`` receding-horizon trajectories, grown and refined by default, and
+    from 4 links on swum under the 2 rad/s angular-velocity limit by default.
 
     The base trajectory (target ``base_distance`` from the nose at ``base_angle`` from
     straight ahead, :func:`base_task`), rest starts (:func:`sample_tasks`, seeded) and, with
@@ -316,16 +334,23 @@ def build_library(
     starts (:data:`rhddp.refine.Choose`; a trajectory store's). The result holds the runs in
     the order base, rest starts, branches or refined runs.
 
-    ``limits``: the limits the library is to run under (:class:`rhddp.settings.Limits`; None:
-    none). Every trajectory is swum under them (the default ``solve``,
-    :func:`receding_solver` with ``limits``) and, where ``refine`` leaves its ``limits`` at
-    the default, refinement places its starts where the library fails under them
-    (``RefineSettings.limits = (limits,)``): a library of the limited swimmer throughout
-    (docs/studies/library_growth.md, "Refinement trained under the limit")."""
+    ``limits``: the limits the library's trajectories are swum under
+    (:class:`rhddp.settings.Limits`). Every trajectory is swum under them (the default
+    ``solve``, :func:`receding_solver` with ``limits``) and, where ``refine`` leaves its
+    ``limits`` at the default, refinement places its starts where the library fails under
+    them (``RefineSettings.limits = (limits,)``): a library of the limited swimmer
+    throughout. None (the default): :func:`default_limits` (the 2 rad/s angular-velocity
+    limit from 4 links on, none at 3) with the default ``solve``; none with a ``solve`` of
+    your own (it swims the trajectories). ``Limits()``: none. From 4 links on such libraries
+    reach as often or more often than the ones swum without limits, with and without the
+    limit (docs/design.md §5, "A library of the limited swimmer";
+    docs/studies/library_growth.md)."""
     st = RecedingSettings() if settings is None else settings
     if limits is not None and not isinstance(limits, Limits):
         raise ValueError(f"limits must be a Limits or None, got {limits!r}")
-    limits = limits if limits is not None and limits.active else None
+    if limits is None:
+        limits = default_limits(swimmer) if solve is None else Limits()
+    limits = limits if limits.active else None
     if limits is not None and solve is not None:
         raise ValueError("limits= swims the trajectories with the default solver; a solve= "
                          "of your own must apply the limits itself (receding_solver(..., "

@@ -1,0 +1,62 @@
+"""analysis.studies.library_growth's ``--keep``: rows of the earlier file whose kind and limit
+setting the new runs lack are kept as they were, the runs' own rows replace the file's, and a
+file of other links or another schedule is refused naming both."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from analysis.studies import library_growth as lg
+
+
+def _row(kind, limits, size, reached):
+    return {"kind": kind, "limits": limits, "size": size, "reached": reached,
+            "episodes": 512, "diverged": 0}
+
+
+def _data(rows, online=None, links=10, schedule="study"):
+    return {"links": links, "schedule": schedule, "rows": rows, "online": online,
+            "online_limited": None}
+
+
+def test_keep_rows_keeps_the_kinds_the_runs_lack_and_replaces_the_rest():
+    old = _data([_row("plain", "none", 6, 300), _row("plain", "none", 11, 310),
+                 _row("capped", "none", 6, 1)], online={"episodes": 256})
+    new = _data([_row("capped", "none", 6, 400), _row("capped", "none", 11, 410)])
+    got = lg.keep_rows(new, old)
+    by = {(r["kind"], r["size"]): r["reached"] for r in got["rows"]}
+    assert by == {("plain", 6): 300, ("plain", 11): 310, ("capped", 6): 400,
+                  ("capped", 11): 410}
+    assert got["kept"] == ["plain, none"]
+    assert got["online"] == {"episodes": 256}  # the runs had no online rows of their own
+
+
+def test_keep_rows_forgets_a_kept_kind_once_its_runs_are_back():
+    old = _data([_row("plain", "none", 6, 300)])
+    old["kept"] = ["plain, none"]
+    got = lg.keep_rows(_data([_row("plain", "none", 6, 333)]), old)
+    assert got["kept"] == [] and got["rows"][0]["reached"] == 333
+
+
+@pytest.mark.parametrize("key, value", [("links", 5), ("schedule", "wide")])
+def test_keep_rows_refuses_another_file(key, value):
+    old = _data([], **{key: value})
+    with pytest.raises(SystemExit, match=f"file's {key} is {value!r}"):
+        lg.keep_rows(_data([]), old)
+
+
+def test_keep_needs_write(capsys):
+    with pytest.raises(SystemExit) as e:
+        lg.main(["--keep"])
+    assert e.value.code != 0 and "--write" in capsys.readouterr().err
+
+
+def test_no_runs_leave_the_file_as_it_was(tmp_path):
+    # no runs at all: the error names the missing runs, and the file is left as it was
+    f = tmp_path / "g.json"
+    f.write_text(json.dumps(_data([_row("plain", "none", 6, 300)])))
+    with pytest.raises(SystemExit, match="no finished runs"):
+        lg.main(["--out", str(tmp_path), "--write", str(f), "--keep"])
+    assert json.loads(f.read_text())["rows"][0]["reached"] == 300
