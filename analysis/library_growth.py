@@ -24,7 +24,9 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
+from rhddp.library import GAIN_CAP
 from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
+from rhddp.swimmer.tasks import LIMITED_FROM_LINKS
 
 args = common.parse_args("library_growth", "Library growth curves", needs_data=False)
 #: the JSON files drawn: the study module's and the benchmark's (docs/results/)
@@ -46,9 +48,11 @@ TARGET_WEIGHT = 3
 KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
          "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited",
          "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped"}
-#: the curves drawn under the limit too (the other kinds' limited reach is in the tables)
-LIMITED_DRAWN = ("study", "wide", "wide_trained", "study:mixed", "study:limited",
-                 "study:capped", "wide:capped", "study:limited_capped", "wide:limited_capped")
+#: the curves drawn (the others are in the results page's tables): the libraries swum without
+#: limits, and the default from 4 links on, swum under the limit with the gain cap
+DRAWN = ("study", "wide", "study:capped", "study:limited_capped", "wide:limited_capped")
+#: the curves drawn under the limit too
+LIMITED_DRAWN = ("study", "wide", "study:limited_capped", "wide:limited_capped")
 
 
 def _read(name: str):
@@ -112,17 +116,17 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide:w3": "second schedule, target weight 3",
          "study:mixed": "study's episodes, half refined under the limit",
          "study:limited": "study's episodes, swum and refined under the limit",
-         "study:capped": "study's episodes, gain cap (the default)",
-         "wide:capped": "second schedule, gain cap (the default)",
-         "study:limited_capped": "study's episodes, swum under the limit, gain cap",
-         "wide:limited_capped": "second schedule, swum under the limit, gain cap"}
+         "study:capped": "study's episodes, gain cap",
+         "wide:capped": "second schedule, gain cap",
+         "study:limited_capped": "study's episodes, swum under the limit, gain cap (the default)",
+         "wide:limited_capped": "second schedule, swum under the limit, gain cap (the default)"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))
 for ax, d in zip(axes[0], (10, 5), strict=True):
     for key, c in C[d].items():
-        if key[1] != "none" and key[0] not in LIMITED_DRAWN:
-            continue  # (in the tables: the plot shows the other kinds without limits)
+        if key[0] not in DRAWN or (key[1] != "none" and key[0] not in LIMITED_DRAWN):
+            continue  # (in the tables)
         n = np.asarray(c["episodes"])
         k = np.asarray(c["reached"])
         frac = k / n
@@ -148,7 +152,7 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
 ax = axes[1][0]
 for d, ls in ((10, "-"), (5, ":")):
     for key, c in C[d].items():
-        if key[1] != "none" and key[0] not in LIMITED_DRAWN:
+        if key[0] not in DRAWN or (key[1] != "none" and key[0] not in LIMITED_DRAWN):
             continue
         frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
         ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,
@@ -233,7 +237,10 @@ numbers: dict = {
     "links": {}, "confidence": CONFIDENCE, "schedule_text": _schedule_text(),
     "ladder_text": f"{', '.join(map(str, LADDER_START))}, then every {LADDER_STEP}",
     "seeds_text": " and ".join(map(str, seeds)),
-    "refined_share": RefineSettings().fraction, "target_weight": TARGET_WEIGHT}
+    "refined_share": RefineSettings().fraction, "target_weight": TARGET_WEIGHT,
+    # build_library's defaults the results page names: limits from this many links on, the
+    # controller's gain cap
+    "limited_from_links": LIMITED_FROM_LINKS, "gain_cap": GAIN_CAP}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():

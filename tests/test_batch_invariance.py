@@ -33,9 +33,10 @@ def test_a_trajectory_is_the_same_alone_and_in_any_batch(n_links):
             assert torch.equal(getattr(other, f)[j], getattr(batch, f)[i]), (i, f)
 
 
-@pytest.mark.xfail(strict=True, reason="known: from 4 tasks a batch's trajectories differ from "
-                   "the same tasks solved alone at rounding level (2.3e-8 in the first step's "
-                   "state at 5 links; source not found, docs/design.md §5 'Task seeds')")
+@pytest.mark.xfail(strict=True, reason="known: SwimmerGeometry.nose's (B, d) @ (d,) product "
+                   "takes other last bits from B = 4 on (and under a limit the model cache's "
+                   "all-or-nothing shift couples a batch's problems): docs/design.md §5 "
+                   "'Task seeds'")
 def test_a_trajectory_is_the_same_alone_and_in_a_batch_of_four():
     sw = rhddp.Swimmer(5)
     st = rhddp.RecedingSettings(steps=2, seed=0)

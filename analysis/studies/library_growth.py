@@ -367,11 +367,12 @@ def main(argv: list[str] | None = None) -> None:
         a.write.parent.mkdir(parents=True, exist_ok=True)
         a.write.write_text(text + "\n")
         a.write.with_suffix(".md").write_text(
-            f"<!-- Written by `python -m analysis.studies.library_growth --links {a.links} "
+            f"<!-- Written by `python -m analysis.studies.library_growth "
+            f"{'' if a.out == Path('outputs') else f'--out {a.out} '}--links {a.links} "
             f"--schedule {a.schedule} --write {a.write}{' --keep' if a.keep else ''}` from "
             f"the runs of {', '.join('sweep=' + n for n in SCHEDULES[a.schedule][0])}"
             + (f"; rows kept from the file's earlier version (their runs not here): "
-               f"{', '.join(data['kept'])}" if data.get("kept") else "") + ". -->\n\n"
+               f"{'; '.join(data['kept'])}" if data.get("kept") else "") + ". -->\n\n"
             + markdown(data))
 
 

@@ -274,9 +274,10 @@ DEFAULT_REFINE = RefineSettings()
 #: limit (docs/design.md §5, "A library of the limited swimmer"). ``limits=Limits()``: none.
 LIBRARY_LIMITS = Limits(angular_velocity=2.0)
 #: From this many links on, :func:`build_library` swims under :data:`LIBRARY_LIMITS` by
-#: default: at 4, 5 and 10 links such libraries reached the last target as often or more often
-#: than the ones swum without limits, with and without the limit; at 3 links less often
-#: without it (docs/studies/library_growth.md, "Gain cap; libraries of the limited swimmer").
+#: default: at 4, 5 and 10 links such libraries reached the last target more often under the
+#: limit than the ones swum without limits, and without it no more than 0.4 points less often
+#: from 21 trajectories on; at 3 links 4-8 points less often without it
+#: (docs/studies/library_growth.md, "Gain cap; libraries of the limited swimmer").
 LIMITED_FROM_LINKS = 4
 
 
@@ -341,9 +342,8 @@ def build_library(
     them (``RefineSettings.limits = (limits,)``): a library of the limited swimmer
     throughout. None (the default): :func:`default_limits` (the 2 rad/s angular-velocity
     limit from 4 links on, none at 3) with the default ``solve``; none with a ``solve`` of
-    your own (it swims the trajectories). ``Limits()``: none. From 4 links on such libraries
-    reach as often or more often than the ones swum without limits, with and without the
-    limit (docs/design.md §5, "A library of the limited swimmer";
+    your own (it swims the trajectories). ``Limits()``: none. Why from 4 links on:
+    :data:`LIMITED_FROM_LINKS` (docs/design.md §5, "A library of the limited swimmer";
     docs/studies/library_growth.md)."""
     st = RecedingSettings() if settings is None else settings
     if limits is not None and not isinstance(limits, Limits):
