@@ -36,9 +36,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", default=None)
     a = ap.parse_args(argv)
-    for name in ("trajectories", "steps", "repeats", "threads"):
+    for name in ("trajectories", "repeats", "threads"):
         if getattr(a, name) < 1:
             ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if a.steps < 2:  # (the warm re-solves are steps 1 on)
+        ap.error(f"--steps must be >= 2, got {a.steps}")
+    if a.write is not None and not a.write.endswith(".md"):
+        ap.error(f"--write takes a markdown file (its JSON goes beside it), got {a.write!r}")
     for d in a.links:
         if not 3 <= d <= 10:
             ap.error(f"--links takes 3 to 10 links, got {d}")

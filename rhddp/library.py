@@ -339,8 +339,9 @@ class TrajectoryLibrary:
 
     def gain_factors(self, cap: float | None = None) -> torch.Tensor:
         """Per-point factors ``(P,)`` in ``(0, 1]`` that bring every gain's spectral norm
-        ``|K_j|₂`` down to at most ``cap`` times the library's median ``|K_j|₂``
-        (docs/design.md §5, "Gain cap"): ``min(1, cap · median / |K_j|₂)``. Ones when ``cap``
+        ``|K_j|₂`` down to at most ``cap`` times the library's median ``|K_j|₂`` (for an even
+        count the lower of the two middle norms, :func:`torch.median`'s; docs/design.md §5,
+        "Gain cap"): ``min(1, cap · median / |K_j|₂)``. Ones when ``cap``
         is None or the median gain is 0 (a library of open-loop points). The norms are
         computed once per library."""
         if cap is None:

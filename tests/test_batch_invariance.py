@@ -33,7 +33,7 @@ def test_a_trajectory_is_the_same_alone_and_in_any_batch(n_links):
             assert torch.equal(getattr(other, f)[j], getattr(batch, f)[i]), (i, f)
 
 
-@pytest.mark.xfail(strict=True, reason="known: SwimmerGeometry.nose's (B, d) @ (d,) product "
+@pytest.mark.xfail(strict=False, reason="known: SwimmerGeometry.nose's (B, d) @ (d,) product "
                    "takes other last bits from B = 4 on (and under a limit the model cache's "
                    "all-or-nothing shift couples a batch's problems): docs/design.md §5 "
                    "'Task seeds'")

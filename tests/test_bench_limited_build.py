@@ -4,6 +4,7 @@ naming the value, and a tiny run writes both settings' times, their ratio and sw
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from benchmark_modules import load
@@ -13,12 +14,15 @@ bench = load("bench_limited_build")
 
 @pytest.mark.parametrize("argv, word", [(["--trajectories", "0"], "--trajectories"),
                                         (["--links", "2"], "--links"),
-                                        (["--repeats", "-1"], "--repeats")])
+                                        (["--repeats", "-1"], "--repeats"),
+                                        (["--steps", "1"], "--steps"),
+                                        (["--write", "b.json"], "--write")])
 def test_bad_arguments_exit_naming_the_value(argv, word, capsys):
     with pytest.raises(SystemExit) as e:
         bench.main(argv)
     assert e.value.code != 0
-    assert word in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert word in err and f"got {argv[1]!r}".replace("'", "") in err.replace("'", "")
 
 
 def test_a_tiny_run_writes_both_settings(tmp_path):
@@ -32,6 +36,6 @@ def test_a_tiny_run_writes_both_settings(tmp_path):
     assert all(v > 0 for v in row["per_trajectory_s"].values())
     assert row["ratio"] == pytest.approx(row["per_trajectory_s"]["limited"]
                                          / row["per_trajectory_s"]["none"], rel=0.05, abs=0.006)
-    # every warm re-solve takes at least one sweep or none (already converged)
-    assert all(v >= 0 for v in row["mean_warm_sweeps"].values())
+    # the warm re-solves' mean sweeps are numbers (steps 1 on exist with --steps >= 2)
+    assert all(math.isfinite(v) for v in row["mean_warm_sweeps"].values())
     assert "| 3 |" in out.read_text()

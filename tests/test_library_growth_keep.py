@@ -60,3 +60,9 @@ def test_no_runs_leave_the_file_as_it_was(tmp_path):
     with pytest.raises(SystemExit, match="no finished runs"):
         lg.main(["--out", str(tmp_path), "--write", str(f), "--keep"])
     assert json.loads(f.read_text())["rows"][0]["reached"] == 300
+
+
+def test_keep_rows_refuses_a_file_of_other_seeds():
+    old = dict(_data([]), seeds=[2, 3])
+    with pytest.raises(SystemExit, match=r"file's seeds is \[2, 3\]"):
+        lg.keep_rows(dict(_data([]), seeds=[0, 1]), old)

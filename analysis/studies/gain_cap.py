@@ -61,7 +61,10 @@ def outliers(store: Path, links: int, factors=FACTORS) -> list[dict]:
     for lim, parts in sorted(groups.items()):
         norm = np.concatenate([p[0] for p in parts])
         status = np.concatenate([p[1] for p in parts])
-        rel = np.concatenate([p[0] / max(float(np.median(p[0])), 1e-300) for p in parts])
+        # a trajectory whose median gain is 0 (open-loop points) has no outliers, as
+        # gain_factors leaves such a library alone
+        rel = np.concatenate([p[0] / float(np.median(p[0])) if float(np.median(p[0])) > 0
+                              else np.zeros_like(p[0]) for p in parts])
         row = {"limits": json.loads(lim), "trajectories": len(parts), "points": int(norm.size),
                "norm_median": round(float(np.median(norm)), 3),
                "norm_p999": round(float(np.quantile(norm, 0.999)), 3),
@@ -159,7 +162,7 @@ def main(argv: list[str] | None = None) -> None:
     store = (a.store or out / "store").resolve()
     data = {"links": a.links, "sizes": a.sizes, "seeds": a.seeds,
             "outliers": outliers(store, a.links),
-            "caps": caps(out, a.links, set(a.sizes), a.seeds, a.caps, a.store)}
+            "caps": caps(out, a.links, set(a.sizes), a.seeds, a.caps, store)}
     text = markdown(data)
     print(text)
     if a.write is not None:

@@ -83,7 +83,8 @@ def _kind(c) -> str:
     """The library's kind (module docstring), ``_k<k>`` appended for a controller that takes
     the highest predicted value among its ``k`` nearest points (``evaluate.k``), ``_w<w>`` for
     the target offset weighted ``w`` in its metric (``evaluate.target_weight``), ``_capped``
-    for a controller with a gain cap (``evaluate.gain_cap``)."""
+    for a controller with the default gain cap (``evaluate.gain_cap`` of
+    :data:`rhddp.library.GAIN_CAP`), ``_cap<κ>`` for another."""
     if c.library.limits.angular_velocity is not None:
         kind = "swum_limited"
     else:
@@ -96,7 +97,12 @@ def _kind(c) -> str:
         kind = f"{kind}_k{c.evaluate.k}"
     if c.evaluate.target_weight != 1.0:
         kind = f"{kind}_w{c.evaluate.target_weight:g}"
-    return kind if c.evaluate.gain_cap is None else f"{kind}_capped"
+    from rhddp.library import GAIN_CAP
+
+    cap = c.evaluate.gain_cap
+    if cap is None:
+        return kind
+    return f"{kind}_capped" if float(cap) == GAIN_CAP else f"{kind}_cap{float(cap):g}"
 
 
 def _label(c) -> str:
@@ -270,8 +276,8 @@ def keep_rows(data: dict, old: dict) -> dict:
     """``data`` (:func:`table`) with the rows of ``old`` (an earlier file of the same links
     and schedule) whose kind and limit setting ``data`` has none of, and ``old``'s online
     results where ``data`` has none; ``kept`` names the kinds kept ("kind, limits")."""
-    for key in ("links", "schedule"):
-        if old.get(key) != data[key]:
+    for key in ("links", "schedule", "seeds"):
+        if key in old and old.get(key) != data[key]:
             raise SystemExit(f"--keep: the file's {key} is {old.get(key)!r}, these runs' "
                              f"{data[key]!r}")
     have = {(r["kind"], r["limits"]) for r in data["rows"]}

@@ -330,7 +330,8 @@ def build_library(
 
     Every task has its own noise seed (the base ``settings.seed``, the others
     :func:`rest_seeds`, :func:`branch_seeds` and :func:`rhddp.refine.refined_seeds`), so a
-    trajectory does not depend on the batch. ``solve``: how the batches are solved
+    trajectory does not depend on the other tasks of its batch (bitwise only in batches of up
+    to 3: docs/design.md §5, "Task seeds"). ``solve``: how the batches are solved
     (:data:`Solve`, default :func:`receding_solver`); ``choose``: a growth step's choice of
     starts (:data:`rhddp.refine.Choose`; a trajectory store's). The result holds the runs in
     the order base, rest starts, branches or refined runs.
