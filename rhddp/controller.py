@@ -126,9 +126,17 @@ class LibraryController:
         z = z.to(lib.z.dtype)
         j = lib.nearest(z, method=self.method, metric=self.metric, k=self.k,
                         fold_from=self.fold_from, fold=self.fold)
-        dz = lib.difference(z, j, self.metric, fold_from=self.fold_from, fold=self.fold)
+        return Control(u=apply_limits(self.action(z, j), z, self.limits, lib.rates), index=j)
+
+    def action(self, z: torch.Tensor, j: torch.Tensor,
+               dz: torch.Tensor | None = None) -> torch.Tensor:
+        """The action before the limits at states ``z (..., nz)`` with chosen points ``j``:
+        ``u_j + c_j K_j dz``, ``dz`` the controller's difference ``z − z_j`` (computed when
+        not given)."""
+        lib = self.library
+        if dz is None:
+            dz = lib.difference(z, j, self.metric, fold_from=self.fold_from, fold=self.fold)
         fb = (lib.K[j] @ dz[..., None])[..., 0]
         if self._capped:
             fb = fb * self._factor[j][..., None]
-        u = lib.u[j] + fb
-        return Control(u=apply_limits(u, z, self.limits, lib.rates), index=j)
+        return lib.u[j] + fb

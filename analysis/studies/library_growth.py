@@ -97,7 +97,7 @@ def _kind(c) -> str:
         kind = f"{kind}_k{c.evaluate.k}"
     if c.evaluate.target_weight != 1.0:
         kind = f"{kind}_w{c.evaluate.target_weight:g}"
-    from rhddp.library import GAIN_CAP
+    from experiments.config import GAIN_CAP  # (rhddp.library's, restated torch-free)
 
     cap = c.evaluate.gain_cap
     if cap is None:
@@ -287,8 +287,9 @@ def keep_rows(data: dict, old: dict) -> dict:
     for key in ("online", "online_limited"):
         if out.get(key) is None and old.get(key) is not None:
             out[key] = old[key]
-    out["kept"] = sorted({f"{r['kind']}, {r['limits']}" for r in kept}
-                         | set(old.get("kept", ())) - {f"{k}, {lim}" for k, lim in have})
+    # this file's kept kinds, and those the earlier file kept that these runs do not replace
+    earlier = set(old.get("kept", ())) - {f"{k}, {lim}" for k, lim in have}
+    out["kept"] = sorted({f"{r['kind']}, {r['limits']}" for r in kept} | earlier)
     return out
 
 

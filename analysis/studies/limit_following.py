@@ -40,6 +40,7 @@ def episode_measures(run_dir: Path, store: Path | None = None) -> dict:
     from experiments import pipeline as pl
     from experiments.config import run_swimmer
     from experiments.readers import run_config, run_library
+    from rhddp.controller import LibraryController
 
     spec = run_config(run_dir)
     lib, _ = run_library(run_dir, store)
@@ -53,8 +54,9 @@ def episode_measures(run_dir: Path, store: Path | None = None) -> dict:
     e = spec.evaluate
     dz = lib.difference(z, j, e.metric, fold_from=e.fold_from, fold=e.fold)
     dist = torch.linalg.vector_norm(lib.scale * dz, dim=-1)
-    fb = (lib.K[j] @ dz[..., None])[..., 0] * lib.gain_factors(e.gain_cap)[j][..., None]
-    free = lib.u[j] + fb  # the controller's output before the limit
+    ctl = LibraryController(lib, metric=e.metric, fold_from=e.fold_from, fold=e.fold,
+                            gain_cap=e.gain_cap)
+    free = ctl.action(z, j, dz)  # the controller's output before the limit
     zeroed = (free != sim.actions[:, start:]).any(-1)
     alive = sim.alive[:, start:]
     nan = torch.full_like(dist, float("nan"))
