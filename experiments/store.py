@@ -59,7 +59,7 @@ from filelock import FileLock
 log = logging.getLogger(__name__)
 
 #: Bump when a change of the code changes the numbers an entry holds for the same spec.
-RESULT_VERSION = 1
+RESULT_VERSION = 2  # 2: batch-invariant nose and per-problem model shift (docs/design.md §5)
 
 Arrays = dict[str, np.ndarray]
 

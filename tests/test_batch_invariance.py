@@ -33,14 +33,23 @@ def test_a_trajectory_is_the_same_alone_and_in_any_batch(n_links):
             assert torch.equal(getattr(other, f)[j], getattr(batch, f)[i]), (i, f)
 
 
-@pytest.mark.xfail(strict=False, reason="known: SwimmerGeometry.nose's (B, d) @ (d,) product "
-                   "takes other last bits from B = 4 on (and under a limit the model cache's "
-                   "all-or-nothing shift couples a batch's problems): docs/design.md §5 "
-                   "'Task seeds'")
-def test_a_trajectory_is_the_same_alone_and_in_a_batch_of_four():
+@pytest.mark.parametrize("limited", [False, True])
+def test_a_trajectory_is_the_same_alone_and_in_larger_batches(limited):
+    """Batches of 4 and 7 (a BLAS ``(B, d) @ (d,)`` product in the nose changed its last bits
+    from B = 4 on), and under the angular-velocity limit, where a problem whose limited plant
+    leaves its plan has its model rebuilt while the others' are shifted (docs/design.md §5
+    "Task seeds")."""
     sw = rhddp.Swimmer(5)
-    st = rhddp.RecedingSettings(steps=2, seed=0)
-    x0, tg, seeds = library_tasks(sw, 3, st, seed=10_000)  # the base and 3 rest starts
-    batch = rhddp.receding_horizon(sw, x0, tg, st, task_seeds=seeds)
-    alone = rhddp.receding_horizon(sw, x0[1:2], tg[1:2], st, task_seeds=seeds[1:2])
-    assert torch.equal(batch.X[1], alone.X[0])
+    st = rhddp.RecedingSettings(steps=12, seed=0)
+    limits = rhddp.Limits(angular_velocity=2.0) if limited else None
+    x0, tg, seeds = library_tasks(sw, 6, st, seed=10_000)  # the base and 6 rest starts
+    batch = rhddp.receding_horizon(sw, x0, tg, st, limits=limits, task_seeds=seeds)
+    four = rhddp.receding_horizon(sw, x0[3:], tg[3:], st, limits=limits, task_seeds=seeds[3:])
+    for i in (1, 5):
+        alone = rhddp.receding_horizon(sw, x0[i:i + 1], tg[i:i + 1], st, limits=limits,
+                                       task_seeds=seeds[i:i + 1])
+        for f in FIELDS:
+            assert torch.equal(getattr(batch, f)[i], getattr(alone, f)[0]), (i, f)
+    for j in range(4):
+        for f in FIELDS:
+            assert torch.equal(getattr(four, f)[j], getattr(batch, f)[3 + j]), (j, f)

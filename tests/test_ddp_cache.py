@@ -97,6 +97,39 @@ def test_cache_misses_when_the_start_or_the_problem_differs(solved):
     assert cache.shifted_model(task, st, X1, shift(res.U), cloud) is not None
 
 
+def test_a_disturbed_problem_is_rebuilt_alone_and_the_others_keep_their_shift(solved):
+    """Problem by problem: in a batch of two, the problem whose start left its plan is flagged
+    stale (the solver builds it), the other's rows are those of its shift alone, bit for bit;
+    and a problem the last solve left stale is not carried over."""
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model="collocation", max_iterations=30)
+    cloud = CollocationCloud.cached(9, 2, scale=torch.tensor(1e-3), pattern="minimal",
+                                    dtype=torch.float64)
+    z2, U2 = z.expand(2, -1).clone(), U0.expand(2, -1, -1).clone()
+    pair, one = ModelCache(), ModelCache()
+    res = solve(task, z2, U2, st, cache=pair)
+    solve(task, z, U0, st, cache=one)
+    U1 = shift(res.U)
+    start = res.X[:, 1].clone()
+    start[1] += 1e-4  # the second problem's plant left its plan
+    X1, _, _ = rollout(task, start, U1)
+    shifted = pair.shifted_model(task, st, X1, U1, cloud)
+    assert shifted is not None and pair.stale.tolist() == [False, True] and pair.rebuilt == 1
+    alone = one.shifted_model(task, st, X1[:1], U1[:1], cloud)
+    assert one.stale.tolist() == [False]
+    for name in alone._timed:
+        assert torch.equal(getattr(shifted, name)[:1], getattr(alone, name)), name
+    # both disturbed: nothing to carry
+    start[0] += 1e-4
+    X2, _, _ = rollout(task, start, U1)
+    assert pair.shifted_model(task, st, X2, U1, cloud) is None and pair.stale is None
+    # a problem stored as not valid (its nominal moved after its last model) is stale
+    pair.store(task, st, res.X, res.U, pair._entry.model, valid=torch.tensor([True, False]))
+    X3, _, _ = rollout(task, res.X[:, 1], U1)
+    assert pair.shifted_model(task, st, X3, U1, cloud) is not None
+    assert pair.stale.tolist() == [False, True]
+
+
 def _moved(solved, jump):
     """A solved plan and the next warm start with the target moved by ``jump`` (world frame)."""
     sw, task, x, tg, z, U0 = solved
@@ -157,7 +190,7 @@ def test_a_moved_target_is_not_carried_without_the_target_affine_data(solved):
     body[:, :, 5] += 1e-4  # a relative angle: not the target
     Xb, _, _ = rollout(task, body[:, 0], U1)
     assert cache.shifted_model(task, st, Xb, U1, cloud) is None
-    cache._entry[-1].rot = None  # as a model from the generic cloud has
+    cache._entry.model.rot = None  # as a model from the generic cloud has
     assert cache.shifted_model(task, st, X1, U1, cloud) is None
     assert cache.misses == 2 and cache.retargets == 0
 

@@ -149,14 +149,15 @@ def decrease_regularization(s: Iterate, mask: Tensor, st: DDPSettings) -> None:
 def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
                          cache: ModelCache | None) -> None:
     """Rule 1: the Q-model at the nominal. On the first iteration the cache's shifted model
-    may serve; afterwards only the running problems whose nominal moved are rebuilt (all of
+    may serve (the problems it flags stale are built); afterwards only the running problems
+    whose nominal moved are rebuilt (all of
     them when the problem is not :class:`~rhddp.ddp.problem.Restrictable`). A problem whose
     model data are non-finite stops with NON_FINITE."""
     running = s.running
     if s.model is None and cache is not None:
         s.model = cache.shifted_model(problem, st, s.X, s.U, context)
-        if s.model is not None:
-            s.stale[:] = False
+        if s.model is not None:  # the problems whose nominal did not repeat are built below
+            s.stale.copy_(cache.stale)
     need = running & s.stale
     if s.model is None:
         s.model = build_model(problem, s.X, s.U, st, context, s.kernels)
@@ -384,10 +385,10 @@ def solve(
                accepted=accepted, running=running)
 
     if cache is not None:
-        if s.model is None or bool(s.stale.any()):  # a nominal moved after the last model
+        if s.model is None:
             cache.clear()
-        else:
-            cache.store(problem, st, s.X, s.U, s.model)
+        else:  # a problem whose nominal moved after the last model is not carried over
+            cache.store(problem, st, s.X, s.U, s.model, valid=~s.stale)
     return _result(s, J0)
 
 

@@ -16,12 +16,13 @@ and ``Bt (d, d)``: its constants' ``nose_row`` and ``Bt`` (:mod:`rhddp.swimmer.c
 The sines, cosines and the reward's square root are the exceptions: torch's (MKL VML)
 functions and libm's differ in the last bit for a fraction of a percent of arguments, so
 :class:`Workspace` still calls torch for them, writing in place into buffers the compiled loops
-read: three operations per step for all swimmers. Torch's dot products and sums round in an
-order that depends on their length and on its BLAS and CPU (the batched ``(B, d) @ (d,)``
-even differs from its one-row product for ``d >= 5`` here); the compiled loops follow the
-one-row order, checked against torch once per swimmer (:func:`one_row_dot_matches`,
+read: three operations per step for all swimmers. Torch's sums round in an order that depends
+on their length and on its CPU (vector width); the compiled loops follow torch's order for a
+row, checked against torch once per swimmer (:func:`one_row_dot_matches`,
 :func:`one_row_sum_matches`), so that each row of a batch is bit for bit the single
-environment's; where the check fails, torch's batched operations are kept.
+environment's; where the check fails, torch's operations are kept. (The nose is an elementwise
+product and a row sum, not a BLAS ``(B, d) @ (d,)`` product, whose last bits change with ``B``:
+docs/design.md §5 "Task seeds".)
 
 The divergence rules are not here: :func:`prepare` and :func:`finish` call the compiled checks of
 :mod:`rhddp.swimmer.divergence`, the ones every other caller uses.
@@ -111,32 +112,26 @@ def angles(x, ang):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _dot_row(c, a, d):
-    """``c[:d] · a`` in the order of torch's one-row product ``(1, d) @ (d,)`` as MKL's dot
-    kernel runs it on this machine (found by probing, checked by :func:`one_row_dot_matches`):
-    the first two products summed, then blocks of 8 into four two-lane accumulators combined
-    as ``((e0 + e1) + (e2 + e3)) + ((o0 + o1) + (o2 + o3))``, then the rest in order; no fused
-    multiply-adds. (For ``d <= 9`` this is the plain sum in order.)"""
-    s = c[0] * a[0]
-    if d == 1:
-        return s
-    s = s + c[1] * a[1]
-    k = 2
-    if d - k >= 8:
-        e0, o0 = s + c[2] * a[2], 0.0 + c[3] * a[3]
-        e1, o1 = 0.0 + c[4] * a[4], 0.0 + c[5] * a[5]
-        e2, o2 = 0.0 + c[6] * a[6], 0.0 + c[7] * a[7]
-        e3, o3 = 0.0 + c[8] * a[8], 0.0 + c[9] * a[9]
-        k = 10
-        while d - k >= 8:
-            e0, o0 = e0 + c[k] * a[k], o0 + c[k + 1] * a[k + 1]
-            e1, o1 = e1 + c[k + 2] * a[k + 2], o1 + c[k + 3] * a[k + 3]
-            e2, o2 = e2 + c[k + 4] * a[k + 4], o2 + c[k + 5] * a[k + 5]
-            e3, o3 = e3 + c[k + 6] * a[k + 6], o3 + c[k + 7] * a[k + 7]
-            k += 8
-        s = ((e0 + e1) + (e2 + e3)) + ((o0 + o1) + (o2 + o3))
-    for j in range(k, d):
-        s = s + c[j] * a[j]
-    return s
+    """``(c[:d] * a).sum()`` in the order of torch's elementwise product and sum over a
+    contiguous row of ``d < 16`` (``SwimmerGeometry.nose``; the order of :func:`_sum_squares`,
+    checked by :func:`one_row_dot_matches`): the products rounded, lane ``j`` summing products
+    ``j, j + 4, …`` of the whole four-lane vectors, the tail summed first, then lanes 0-3."""
+    nvec = d // 4
+    p0 = p1 = p2 = p3 = 0.0
+    for i in range(nvec):
+        k = 4 * i
+        p0 += c[k] * a[k]
+        p1 += c[k + 1] * a[k + 1]
+        p2 += c[k + 2] * a[k + 2]
+        p3 += c[k + 3] * a[k + 3]
+    f = 0.0
+    for k in range(4 * nvec, d):
+        f += c[k] * a[k]
+    if nvec > 0:  # row_sum's partial sums 1-3 (empty) added to partial 0
+        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
+        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
+        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
+    return (((f + p0) + p1) + p2) + p3
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -153,19 +148,23 @@ _DOT_CHECKED: dict[tuple, bool] = {}
 
 
 def one_row_dot_matches(a: torch.Tensor, probes: int = 64) -> bool:
-    """Whether :func:`_dot_row` equals torch's one-row product ``(1, d) @ a`` bit for bit on
-    ``probes`` rows of cosines of random angles (seeded). The order of torch's product is its
-    BLAS's (MKL's kernel depends on the CPU and on ``a``'s address), so this is checked, once
-    per ``a``: where it fails, :class:`Workspace` keeps torch's batched product, whose rows
-    can then differ from the one-swimmer results in the last bit (for ``d >= 5`` here)."""
+    """Whether :func:`_dot_row` equals torch's ``(c * a).sum(-1)`` of one row ``(1, d)``
+    (``SwimmerGeometry.nose``) bit for bit on ``probes`` rows of cosines of random angles
+    (seeded), once per ``a``: torch's summation order is its kernel's (vector width by CPU, a
+    cascade for long rows); where it differs, :class:`Workspace` keeps torch's operations
+    (whose rows are the one-row results too: the product is elementwise, the sum row by
+    row)."""
     key = (a.data_ptr(), a.numpy().tobytes())
     if key not in _DOT_CHECKED:
         d = a.shape[0]
-        th = torch.from_numpy(np.random.default_rng(0).uniform(-4.0, 4.0, (probes, 1, d)))
-        c = torch.cos(th)
-        ref = torch.stack([(row @ a)[0] for row in c]).numpy()
-        mine = np.array([_dot_row(row[0].numpy(), a.numpy(), d) for row in c])
-        _DOT_CHECKED[key] = bool(np.array_equal(ref, mine))
+        ok = d < 16
+        if ok:
+            th = torch.from_numpy(np.random.default_rng(0).uniform(-4.0, 4.0, (probes, 1, d)))
+            c = torch.cos(th)
+            ref = torch.stack([(row * a).sum(-1)[0] for row in c]).numpy()
+            mine = np.array([_dot_row(row[0].numpy(), a.numpy(), d) for row in c])
+            ok = bool(np.array_equal(ref, mine))
+        _DOT_CHECKED[key] = ok
     return _DOT_CHECKED[key]
 
 
@@ -217,20 +216,23 @@ class Workspace:
         self._a = nose_row
         self._a_np = nose_row.numpy()
         self._own_dot = one_row_dot_matches(nose_row)
+        self._prod = None if self._own_dot else torch.empty(B, d, dtype=nose_row.dtype)
         self.own_sum = one_row_sum_matches(m)
 
     def trig(self) -> None:
         """``c``, ``s`` of ``ang`` and ``nose = (cos θ · a, sin θ · a)`` with ``a`` the swimmer's
         ``constants.nose_row`` (``SwimmerGeometry.nose``), torch's functions (module
-        docstring); the two products row by row in torch's one-row order (:func:`nose_rows`) where
-        :func:`one_row_dot_matches`, else torch's batched product."""
+        docstring); the two products and sums row by row in torch's order (:func:`nose_rows`)
+        where :func:`one_row_dot_matches`, else torch's elementwise product and row sum."""
         torch.cos(self._ang, out=self._c)
         torch.sin(self._ang, out=self._s)
         if self._own_dot:
             nose_rows(self.c, self.s, self._a_np, self.nose)
         else:
-            torch.mv(self._c_abs, self._a, out=self._nose_c)
-            torch.mv(self._s_abs, self._a, out=self._nose_s)
+            torch.mul(self._c_abs, self._a, out=self._prod)
+            torch.sum(self._prod, -1, out=self._nose_c)
+            torch.mul(self._s_abs, self._a, out=self._prod)
+            torch.sum(self._prod, -1, out=self._nose_s)
 
     def reward_terms(self) -> None:
         """After :func:`prepare`: ``q[1] = sqrt(|p|² + 1)`` and, unless :func:`prepare` did it

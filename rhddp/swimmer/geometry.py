@@ -43,9 +43,12 @@ class SwimmerGeometry:
         if check:
             self._check_geometry(x)
         # x_1 − ½ l_1 t̂_1 = x_cm + Σ_j (B_1j l_j − ½ l_1 δ_1j) t̂_j: one row of B, not all centres
+        # an elementwise product and a row sum: each row's bits do not depend on the batch's
+        # size, unlike a BLAS (B, d) @ (d,) product's (docs/design.md §5 "Task seeds")
         th = x[..., self.ANG]
         a = self.constants.nose_row
-        return x[..., self.POS] + torch.stack((torch.cos(th) @ a, torch.sin(th) @ a), dim=-1)
+        return x[..., self.POS] + torch.stack(((torch.cos(th) * a).sum(-1),
+                                               (torch.sin(th) * a).sum(-1)), dim=-1)
 
     def link_velocities(self, x: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """Velocities of the link centres ``ẋ_i``: ``(..., d, 2)``."""

@@ -81,10 +81,7 @@ def sample_tasks(
     r = distance[0] + (distance[1] - distance[0]) * draws[:, d]
     phi = (draws[:, d + 1] * 2 - 1) * torch.pi
     off = (r[:, None] * torch.stack((phi.cos(), phi.sin()), -1)).to(swimmer.dtype)
-    # the nose task by task: a batched nose can differ in the last bit with the batch's size
-    nose = (torch.cat([swimmer.nose(x[j:j + 1]) for j in range(count)]) if count else
-            torch.zeros(0, 2, dtype=swimmer.dtype))
-    return x, nose + off
+    return x, swimmer.nose(x) + off
 
 
 def branch_tasks(
