@@ -41,18 +41,22 @@ SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{
 #: in the controller's metric (``evaluate.target_weight=3``), those with half the refined
 #: starts placed under the angular-velocity limit (``sweep=library_growth_mixed``) and those
 #: swum and refined under it (``sweep=library_growth_limited``); the grown libraries and those
-#: of the limited swimmer with the controller's default gain cap (``sweep=library_growth_capped``,
+#: of the limited swimmer with a gain cap of 10 (``sweep=library_growth_capped``,
 #: ``library_growth_limited_capped``; on the second schedule ``library_growth_wide_capped``,
-#: ``library_growth_limited_wide_capped``).
+#: ``library_growth_limited_wide_capped``); ``build_library``'s defaults with the default cap
+#: of 5: from 4 links the limited swimmer's (``sweep=library_growth_limited_cap5``, on the
+#: second schedule ``library_growth_limited_wide_cap5``), at 3 links the grown libraries
+#: (``sweep=library_growth_cap5``).
 TARGET_WEIGHT = 3
 KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
          "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited",
-         "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped"}
+         "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped",
+         "plain_cap5": "cap5", "swum_limited_trained_limited_cap5": "limited_cap5"}
 #: the curves drawn (the others are in the results page's tables): the libraries swum without
-#: limits, and the default from 4 links on, swum under the limit with the gain cap
-DRAWN = ("study", "wide", "study:capped", "study:limited_capped", "wide:limited_capped")
+#: limits, and the default from 4 links on, swum under the limit with the gain cap of 5
+DRAWN = ("study", "wide", "study:capped", "study:limited_cap5", "wide:limited_cap5")
 #: the curves drawn under the limit too
-LIMITED_DRAWN = ("study", "wide", "study:limited_capped", "wide:limited_capped")
+LIMITED_DRAWN = ("study", "wide", "study:limited_cap5", "wide:limited_cap5")
 
 
 def _read(name: str):
@@ -104,7 +108,9 @@ LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("
         "study:w3": ("tab:purple", "D"), "wide:w3": ("tab:brown", "D"),
         "study:mixed": ("tab:cyan", "v"), "study:limited": ("tab:olive", "P"),
         "study:capped": ("navy", "X"), "wide:capped": ("darkred", "X"),
-        "study:limited_capped": ("darkgreen", "*"), "wide:limited_capped": ("magenta", "*")}
+        "study:limited_capped": ("olivedrab", "P"), "wide:limited_capped": ("orchid", "P"),
+        "study:cap5": ("steelblue", "X"),
+        "study:limited_cap5": ("darkgreen", "*"), "wide:limited_cap5": ("magenta", "*")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -116,10 +122,13 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide:w3": "second schedule, target weight 3",
          "study:mixed": "study's episodes, half refined under the limit",
          "study:limited": "study's episodes, swum and refined under the limit",
-         "study:capped": "study's episodes, gain cap",
-         "wide:capped": "second schedule, gain cap",
-         "study:limited_capped": "study's episodes, swum under the limit, gain cap (the default)",
-         "wide:limited_capped": "second schedule, swum under the limit, gain cap (the default)"}
+         "study:capped": "study's episodes, gain cap 10",
+         "wide:capped": "second schedule, gain cap 10",
+         "study:limited_capped": "study's episodes, swum under the limit, gain cap 10",
+         "wide:limited_capped": "second schedule, swum under the limit, gain cap 10",
+         "study:cap5": "study's episodes, gain cap 5 (the default at 3 links)",
+         "study:limited_cap5": "study's episodes, swum under the limit, gain cap 5 (the default)",
+         "wide:limited_cap5": "second schedule, swum under the limit, gain cap 5 (the default)"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))

@@ -89,7 +89,7 @@ FOLDS = ("fold", "clip")
 FOLD_FROM = 0.6
 #: The library controller's default gain cap (``evaluate.gain_cap``):
 #: :data:`rhddp.library.GAIN_CAP`, restated likewise (tests/test_gain_cap.py checks it)
-GAIN_CAP = 10.0
+GAIN_CAP = 5.0
 #: The angular-velocity limit's rules (``evaluate.limit_rule``), default first: those of
 #: :data:`rhddp.swimmer.limit_rules.RULES`, restated likewise (tests/test_limits_rules.py
 #: checks them)
@@ -113,7 +113,7 @@ LATER_KEYS = {("library", "refine_pick"): REFINE_PICKS[0], ("evaluate", "fold_fr
               ("evaluate", "steps_of"): STEPS_OF[0], ("evaluate", "steps_torque"): STEPS_TORQUE,
               ("library", "limits"): {"torque": None, "angular_velocity": None},
               ("evaluate", "targets"): None, ("library", "refine_limits"): [],
-              ("evaluate", "gain_cap"): None}
+              ("evaluate", "gain_cap"): None, ("library", "refine_gain_cap"): None}
 #: The swimmer's equations and the receding reward's forms (``variant``): those of
 #: :class:`rhddp.swimmer.Swimmer` and :class:`rhddp.settings.RecedingSettings`, restated so
 #: that this module stays torch-free (tests/test_variant_pipeline.py checks that they agree).
@@ -286,6 +286,10 @@ class LibraryConfig:
     ``limits``); empty (the default): one simulation without limits. Set, it is part of every
     step's store key.
 
+    ``refine_gain_cap``: the gain cap of the controller that runs the growth steps' training
+    episodes (:class:`rhddp.settings.RefineSettings`' ``gain_cap``); null (the default): the
+    stored gains as they are. Set, it is part of every step's store key.
+
     ``grow``: library sizes to grow through (the ones below ``size``, then ``size``), one
     refinement round per step, each refining ``⌊refine_fraction · Δ⌋`` of the step's ``Δ``
     new trajectories on the library of the steps before (:func:`rhddp.settings.
@@ -309,9 +313,14 @@ class LibraryConfig:
     refine_pick: str = REFINE_PICKS[0]
     limits: LibraryLimitsConfig = field(default_factory=LibraryLimitsConfig)
     refine_limits: list[RefineLimitsConfig] = field(default_factory=list)
+    refine_gain_cap: float | None = None
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
+        g = self.refine_gain_cap
+        require(g is None or (isinstance(g, int | float) and not isinstance(g, bool)
+                              and math.isfinite(g) and g >= 1.0), "library.refine_gain_cap",
+                "must be null or a finite number >= 1", g)
         require(self.refine_metric in LIBRARY_METRICS, "library.refine_metric",
                 f"must be one of {list(LIBRARY_METRICS)}", self.refine_metric)
         require(self.refine_pick in REFINE_PICKS, "library.refine_pick",

@@ -246,7 +246,8 @@ def refine_settings(L, grow=None) -> RefineSettings:
                           episodes=L.refine_episodes,
                           metric=getattr(L, "refine_metric", None) or DEFAULT_METRIC,
                           pick=getattr(L, "refine_pick", PICKS[0]),
-                          limits=refine_limits(L))
+                          limits=refine_limits(L),
+                          gain_cap=getattr(L, "refine_gain_cap", None))
 
 
 def refine_limits(library: Any) -> tuple[Limits | None, ...]:
@@ -276,7 +277,8 @@ def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
     def choose(r: int, lib: TrajectoryLibrary, count: int, rows: list[int]) -> StepStarts:
         def compute(_rows=None):
             got = step_starts(swimmer, lib, count, episodes, r, metric=refine.metric,
-                              pick=refine.pick, seed=seed, limits=refine.limits)
+                              pick=refine.pick, seed=seed, limits=refine.limits,
+                              gain_cap=refine.gain_cap)
             return [{"x0": got.x0.numpy(), "targets": got.targets.numpy(),
                      "episodes": np.asarray(got.episodes), "at": np.asarray(got.steps),
                      "reached": np.array(got.reached), "diverged": np.array(got.diverged)}]
@@ -293,6 +295,8 @@ def _store_choice(swimmer, solver: StoreSolver, episodes, episodes_spec,
                 spec = {**spec, "pick": refine.pick, "pick_seed": int(seed)}
             if refine.limits != (None,):  # and the unlimited ones' as before limits existed
                 spec = {**spec, "limits": limits_spec(refine.limits)}
+            if refine.gain_cap is not None:  # and the uncapped ones' as before the cap
+                spec = {**spec, "gain_cap": float(refine.gain_cap)}
             got = store.compute([key_of(spec)], compute, specs=[spec])[0]
         dt = swimmer.dtype
         log.info("library growth step %d: %d training episodes reached %.0f%%, diverged "

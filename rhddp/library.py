@@ -148,7 +148,7 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
 
 #: The library controller's default gain cap (docs/design.md §5, "Gain cap"): no point's gain
 #: norm above ``GAIN_CAP`` times the library's median gain norm.
-GAIN_CAP = 10.0
+GAIN_CAP = 5.0
 
 
 def check_gain_cap(cap) -> None:

@@ -207,8 +207,10 @@ Choose = Callable[[int, TrajectoryLibrary, int, list[int]], StepStarts]
 def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episodes, r: int,
                 *, metric: str = "folded", pick: str = "worst", seed: int = 0,
                 reach_radius: float = 0.3,
-                limits: tuple[Limits | None, ...] | None = (None,)) -> StepStarts:
-    """One growth step's refined starts: the library controller (``metric``, no gain cap) on
+                limits: tuple[Limits | None, ...] | None = (None,),
+                gain_cap: float | None = None) -> StepStarts:
+    """One growth step's refined starts: the library controller (``metric``, ``gain_cap``:
+    None, the default, no gain cap) on
     ``episodes(r)`` under each of ``limits`` (None: no limits; ``limits=None``: ``(None,)``),
     then :func:`failure_starts` of the worst (``pick="random"``: :func:`pick_order`'s) of each,
     ``count`` split among the settings as :meth:`rhddp.settings.RefineSettings.split` does; the
@@ -225,7 +227,7 @@ def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episo
         if c == 0 and xs:
             continue
         sim = simulate(swimmer, LibraryController(library, limits=lim, metric=metric,
-                                                  gain_cap=None), x0, targets, steps)
+                                                  gain_cap=gain_cap), x0, targets, steps)
         m = sim.metrics(reach_radius)
         ok = np.isfinite(m["time_to_target"].numpy()) & ~sim.diverged.numpy()
         reached.append(float(ok.mean()))
@@ -254,7 +256,7 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
                  metric: str = "folded", pick: str = "worst", seed: int = 0,
                  solve: Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
                  | None = None, choose: Choose | None = None, progress: bool | None = False,
-                 limits: tuple[Limits | None, ...] = (None,),
+                 limits: tuple[Limits | None, ...] = (None,), gain_cap: float | None = None,
                  ) -> tuple[RecedingResult, list[RefineRound]]:
     """Grow a library along ``steps`` (:func:`rhddp.settings.grow_schedule`'s ``(size, rest
     starts, refined)`` after each step), one refinement round per step (docs/design.md §5,
@@ -263,7 +265,8 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
     ``first``: the base and every rest start the largest step needs, ``1 + steps[-1][1]``
     runs. Step ``r`` takes the base, its ``rest`` first rest starts and the refined runs so
     far as the library, picks the step's new refined starts on ``episodes(r)``
-    (:func:`step_starts` with ``metric``, ``pick``, ``seed``, ``limits``; or ``choose``,
+    (:func:`step_starts` with ``metric``, ``pick``, ``seed``, ``limits``, ``gain_cap``; or
+    ``choose``,
     :data:`Choose`)
     and solves them (``solve(x0, targets, seeds)``, default
     :func:`rhddp.receding.receding_horizon` with ``settings``) with :func:`refined_seeds`
@@ -297,7 +300,7 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
         rows = list(range(1 + rest)) + list(range(1 + n_rest, 1 + n_rest + have))
         count = ref - have
         got = (step_starts(swimmer, lib, count, episodes, r, metric=metric, pick=pick,
-                           seed=seed, limits=limits) if choose is None
+                           seed=seed, limits=limits, gain_cap=gain_cap) if choose is None
                else choose(r, lib, count, rows))
         new = solve(got.x0, got.targets, refined_seeds(seed, r, count))
         runs = new if runs is None else concat_results(runs, new)

@@ -164,7 +164,9 @@ class RefineSettings:
     among them (:meth:`split`; the trajectories themselves are swum as the library's are);
     ``(None,)``, the default: no limits. ``(None, Limits(angular_velocity=2.0))`` places
     half of them where the library fails without limits and half where it fails under the
-    angular-velocity limit (docs/design.md §5, "Growing a library")."""
+    angular-velocity limit (docs/design.md §5, "Growing a library"). ``gain_cap``: that
+    controller's gain cap (:class:`rhddp.controller.LibraryController`'s ``gain_cap``; None,
+    the default: the stored gains as they are)."""
 
     fraction: float = 0.5
     grow: tuple[int, ...] | None = None
@@ -172,8 +174,13 @@ class RefineSettings:
     metric: str = "folded"
     pick: str = "worst"
     limits: tuple[Limits | None, ...] = (None,)
+    gain_cap: float | None = None
 
     def __post_init__(self) -> None:
+        g = self.gain_cap
+        if g is not None and (isinstance(g, bool) or not isinstance(g, int | float)
+                              or not math.isfinite(g) or g < 1.0):
+            raise ValueError(f"refine gain_cap must be None or a finite number >= 1, got {g!r}")
         if not 0.0 <= float(self.fraction) < 1.0:
             raise ValueError(f"refine fraction must lie in [0, 1), got {self.fraction!r}")
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or \

@@ -39,7 +39,7 @@ def _library_with_norms(norms, n_links=3, seed=0):
 
 
 def test_the_pipeline_restates_the_library_default():
-    assert C.GAIN_CAP == GAIN_CAP == 10.0
+    assert C.GAIN_CAP == GAIN_CAP == 5.0
     assert LibraryController(make_library()).gain_cap == GAIN_CAP
 
 
@@ -68,7 +68,7 @@ def test_the_controller_scales_only_the_feedback_of_the_capped_point():
     capped = LibraryController(lib, metric="raw")(z)
     plain = LibraryController(lib, metric="raw", gain_cap=None)(z)
     assert capped.index.tolist() == plain.index.tolist() == [0, 1, 2, 3, 4]
-    c = torch.tensor([1, 1, 1, 1, 10 / 50], dtype=F64)
+    c = torch.tensor([1, 1, 1, 1, GAIN_CAP / 50], dtype=F64)  # the default cap
     by_hand = lib.u + c[:, None] * (lib.K @ dz[..., None])[..., 0]
     torch.testing.assert_close(capped.u, by_hand)
     torch.testing.assert_close(plain.u, lib.u + (lib.K @ dz[..., None])[..., 0])
@@ -87,8 +87,8 @@ def test_a_planted_outlier_gain_diverges_without_the_cap_and_not_with_it():
     """Three links, straight at rest, target 3 m away; nine library points along the target
     offset's first coordinate, 2 apart, the query 0.5 from point 4. Every gain is small but
     point 4's, 1000 times the others: uncapped, its feedback commands 500 N m at once, past
-    the 100 N m divergence bound; capped at 10 times the median it commands 5 N m and the
-    torques stay bounded for 40 steps."""
+    the 100 N m divergence bound; capped at the default 5 times the median it commands
+    2.5 N m and the torques stay bounded for 40 steps."""
     from rhddp.system import as_system
 
     sw = Swimmer(3)
@@ -107,8 +107,9 @@ def test_a_planted_outlier_gain_diverges_without_the_cap_and_not_with_it():
     first = LibraryController(lib, metric="raw", gain_cap=None)(zq[None])
     assert int(first.index) == 4
     torch.testing.assert_close(first.u, torch.full((1, 2), 500.0, dtype=F64))
+    # capped at GAIN_CAP times the median: c = GAIN_CAP / 1000 of the 1000 · 0.5
     torch.testing.assert_close(LibraryController(lib, metric="raw")(zq[None]).u,
-                               torch.full((1, 2), 5.0, dtype=F64))
+                               torch.full((1, 2), 0.5 * GAIN_CAP, dtype=F64))
     free = simulate(sw, LibraryController(lib, metric="raw", gain_cap=None), x0,
                     FixedTargets(target), 40)
     capped = simulate(sw, LibraryController(lib, metric="raw"), x0, FixedTargets(target), 40)
@@ -151,10 +152,12 @@ def test_runs_before_the_key_hash_and_read_as_uncapped(tmp_path):
 
 # ---------------------------------------------------------------- the study's reading of it
 def test_the_growth_study_keeps_capped_runs_apart_and_the_cap_study_reproduces_a_run(tmp_path):
-    """A tiny study run with ``evaluate.gain_cap=10`` is the kind ``plain_capped``, never
-    pooled with the uncapped run of the same library; analysis.studies.gain_cap's uncapped
-    re-simulation of the uncapped run gives that run's own episodes table, and its cap-10
-    re-simulation the capped run's; its outlier count is the store's gains counted by hand."""
+    """A tiny study run with ``evaluate.gain_cap=10`` is the kind ``plain_capped``, one with
+    the default cap of 5 ``plain_cap5``, never pooled with the uncapped run of the same
+    library; analysis.studies.gain_cap's uncapped re-simulation of the uncapped run gives
+    that run's own episodes table, its cap-10 re-simulation the capped run's, and the cap-5
+    run re-simulated with its own cap (``kinds=``) itself; its outlier count is the store's
+    gains of the current result version counted by hand."""
     import numpy as np
     from test_study_limit_checks import _run
 
@@ -164,12 +167,12 @@ def test_the_growth_study_keeps_capped_runs_apart_and_the_cap_study_reproduces_a
     grow = ["library.refine_fraction=0.5", "library.refine_episodes=8", "library.grow=[2,3]",
             "library.size=3", "library.seed=1"]
     runs = {cap: _run(tmp_path, "library_growth", *grow, f"evaluate.gain_cap={cap}")
-            for cap in ("null", "10")}
+            for cap in ("null", "10", "5")}
     eps = {cap: read_runs([r]) for cap, r in runs.items()}
     got = library_growth.table(tmp_path, 3, seeds=(1,))
     by_kind = {r["kind"]: r for r in got["rows"]}
-    assert set(by_kind) == {"plain", "plain_capped"}
-    for cap, kind in (("null", "plain"), ("10", "plain_capped")):
+    assert set(by_kind) == {"plain", "plain_capped", "plain_cap5"}
+    for cap, kind in (("null", "plain"), ("10", "plain_capped"), ("5", "plain_cap5")):
         assert by_kind[kind]["episodes"] == len(eps[cap])
         assert by_kind[kind]["reached"] == int(np.isfinite(eps[cap].time_to_target).sum())
     rows = gain_cap.caps(tmp_path, 3, {3}, (1,), [None, 10.0])
@@ -178,6 +181,10 @@ def test_the_growth_study_keeps_capped_runs_apart_and_the_cap_study_reproduces_a
         assert r["episodes"] == len(eps[cap])
         assert r["reached"] == int(np.isfinite(eps[cap].time_to_target).sum())
         assert r["diverged"] == int(eps[cap].diverged.sum())
+    (own,) = gain_cap.caps(tmp_path, 3, {3}, (1,), [5.0], kinds=("plain_cap5",))
+    assert own["kind"] == "plain_cap5" and own["episodes"] == len(eps["5"])
+    assert own["reached"] == int(np.isfinite(eps["5"].time_to_target).sum())
+    assert own["diverged"] == int(eps["5"].diverged.sum())
     # outliers: by hand over the store's entries
     norms = []
     for npz in sorted((tmp_path / "store").glob("objects/*/*.npz")):
@@ -191,3 +198,5 @@ def test_the_growth_study_keeps_capped_runs_apart_and_the_cap_study_reproduces_a
     for o in row["outliers"]:
         assert o["points"] == int((rel > o["factor"]).sum())
     assert "| plain | none | 3 | 10 |" in gain_cap.markdown({"outliers": [row], "caps": rows})
+    # entries of another result version are not counted
+    assert gain_cap.outliers(tmp_path / "store", 3, version=1) == []

@@ -56,7 +56,7 @@ def _by_hand(sw, size, grow, n_episodes, seed, starts=None):
             lib = lib.merge(refined.to_library(meta))
         xe, te, T = episodes(r)
         if starts is None:
-            sim = simulate(sw, LibraryController(lib), xe, te, T)
+            sim = simulate(sw, LibraryController(lib, gain_cap=None), xe, te, T)  # uncapped
             xs, ts, _, _ = failure_starts(sim, ref - have)
         else:
             xs, ts = starts(lib, xe, te, T, ref - have)

@@ -119,7 +119,7 @@ def test_refine_round_adds_the_runs_started_at_the_failures(swimmer3, tiny_libra
                                   radius=(2.0, 3.0), angle=1.0), 12
 
     grown, runs, log = refine_library(sw, lib, [2], episodes, st)
-    sim = simulate(sw, LibraryController(lib), *episodes(0))
+    sim = simulate(sw, LibraryController(lib, gain_cap=None), *episodes(0))  # as refinement
     xs, ts, eps, steps = failure_starts(sim, 2)
     assert log[0].episodes == eps.tolist() and log[0].steps == steps.tolist()
     assert torch.equal(runs.X[:, 0], xs)

@@ -49,7 +49,7 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
         for i, lim in enumerate(limits):
             c = count // n + (1 if i < count % n else 0)
             if c:
-                sim = simulate(sw, LibraryController(lib, limits=lim), xe, te, T)
+                sim = simulate(sw, LibraryController(lib, limits=lim, gain_cap=None), xe, te, T)
                 a, b, _, _ = failure_starts(sim, xe.shape[0])
                 new = [j for j in range(a.shape[0]) if not any(
                     torch.equal(a[j], x) and torch.equal(b[j], t)

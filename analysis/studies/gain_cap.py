@@ -9,12 +9,13 @@ Two measurements:
   the DDP status of the re-solves that produced them against all re-solves'
   (:class:`rhddp.ddp.result.DDPStatus`);
 - ``caps``: finished runs of the growth sweeps made without a cap (``evaluate.gain_cap:
-  null``), their episodes simulated again from the same library, controller and limits with
+  null``; ``--kinds`` names others, e.g. the default's runs with a cap of 5), their episodes simulated again from the same library, controller and limits with
   each cap of ``--caps`` (``none``: the stored gains, which reproduces the run): reached and
   diverged per library kind, limit setting, size and cap, pooled over the library seeds.
 
     python -m analysis.studies.gain_cap [--out outputs] [--links 10] [--sizes 81 321]
-        [--caps none 5 10 20 50] [--write docs/results/gain_cap.json]
+        [--caps none 5 10 20 50] [--kinds plain swum_limited_trained_limited]
+        [--write docs/results/gain_cap.json]
 """
 
 from __future__ import annotations
@@ -41,13 +42,21 @@ def _status_names() -> list[str]:
     return [s.name.lower() for s in DDPStatus]
 
 
-def outliers(store: Path, links: int, factors=FACTORS) -> list[dict]:
+def outliers(store: Path, links: int, factors=FACTORS, version: int | None = None
+             ) -> list[dict]:
     """Per limits the trajectories were swum under: points, gain-norm quantiles and, per
-    factor, the outliers and their re-solves' statuses (module docstring)."""
+    factor, the outliers and their re-solves' statuses (module docstring), of the store's
+    entries of the code's result version ``version`` (default: the current,
+    :data:`experiments.store.RESULT_VERSION`)."""
+    from experiments.store import RESULT_VERSION
+
+    version = RESULT_VERSION if version is None else version
     names = _status_names()
     groups: dict[str, list] = {}
     for js in sorted(Path(store).glob("objects/*/*.json")):
         meta = json.loads(js.read_text())
+        if meta.get("result_version", 1) != version:
+            continue
         spec = meta.get("spec", {})
         if spec.get("kind") != "receding_trajectory" or \
                 spec.get("swimmer", {}).get("n_links") != links:
@@ -82,8 +91,8 @@ def outliers(store: Path, links: int, factors=FACTORS) -> list[dict]:
     return rows
 
 
-def caps(out: Path, links: int, sizes, seeds, cap_values, store: Path | None = None
-         ) -> list[dict]:
+def caps(out: Path, links: int, sizes, seeds, cap_values, store: Path | None = None,
+         kinds=KINDS) -> list[dict]:
     """Reached and diverged per kind, limit setting, size and cap (module docstring)."""
     import torch
 
@@ -95,7 +104,7 @@ def caps(out: Path, links: int, sizes, seeds, cap_values, store: Path | None = N
     cells: dict[tuple, dict] = {}
     for r, c in runs(out, links, tuple(seeds), "study"):
         kind = _kind(c)
-        if kind not in KINDS or c.library.size not in sizes:
+        if kind not in kinds or c.library.size not in sizes:
             continue
         spec = run_config(r)
         lib, _ = run_library(r, store)
@@ -156,13 +165,19 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[81, 321])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--caps", type=_cap, nargs="+", default=[None, 5.0, 10.0, 20.0, 50.0])
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS),
+                    help="the runs' library kinds re-simulated (analysis.studies.library_growth's "
+                         "_kind; e.g. swum_limited_trained_limited_cap5: the default's runs)")
     ap.add_argument("--write", type=Path, default=None)
     a = ap.parse_args(argv)
     out = a.out.resolve()
     store = (a.store or out / "store").resolve()
+    from experiments.store import RESULT_VERSION
+
     data = {"links": a.links, "sizes": a.sizes, "seeds": a.seeds,
-            "outliers": outliers(store, a.links),
-            "caps": caps(out, a.links, set(a.sizes), a.seeds, a.caps, store)}
+            "result_version": RESULT_VERSION, "outliers": outliers(store, a.links),
+            "kinds": a.kinds,
+            "caps": caps(out, a.links, set(a.sizes), a.seeds, a.caps, store, tuple(a.kinds))}
     text = markdown(data)
     print(text)
     if a.write is not None:

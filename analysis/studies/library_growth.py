@@ -20,10 +20,14 @@ object: per library kind (``plain``: grown, swum without limits; ``swum_limited`
 the base and rest starts alone, ``sweep=library_growth_rest``; ``_trained_mixed``: half of
 each step's refined starts placed where the library fails under the angular-velocity limit
 (``library.refine_limits``, ``sweep=library_growth_mixed``), ``_trained_limited``: all of them
-(``sweep=library_growth_limited``); ``_capped``: the controller's default gain cap,
+(``sweep=library_growth_limited``); ``_capped``: the controller with a gain cap of 10,
 ``evaluate.gain_cap=10`` (``sweep=library_growth_capped``, ``library_growth_limited_capped``
 and, on the second schedule, ``library_growth_wide_capped``,
-``library_growth_limited_wide_capped``); ``_k4``: the controller taking the
+``library_growth_limited_wide_capped``), ``_cap<κ>`` with another cap, ``_cap5`` the default
+(``sweep=library_growth_limited_cap5``, ``library_growth_cap5``; on the second schedule
+``library_growth_limited_wide_cap5``); ``_refcap5``: refinement's training episodes run with
+the gain cap of 5 (``library.refine_gain_cap``, ``sweep=library_growth_limited_cap5_refcap``);
+``_k4``: the controller taking the
 highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: the target
 offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
@@ -61,6 +65,9 @@ import json
 from pathlib import Path
 
 GROWTH = "library_growth"
+#: The gain cap the kind ``_capped`` names: the first capped sweeps' (``sweep=*_capped``), the
+#: default before :data:`rhddp.library.GAIN_CAP` became 5 (docs/design.md §5, "Gain cap")
+CAPPED = 10.0
 LIMITS = ("none", "angular velocity 2 rad/s")
 #: The episode schedules, with the sweeps whose runs hold them and whether those set
 #: ``evaluate.targets``: the study's (``targets``), the second one (conf/evaluate/targets/
@@ -68,9 +75,13 @@ LIMITS = ("none", "angular velocity 2 rad/s")
 #: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes).
 SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
                         "library_growth_mixed", "library_growth_limited",
-                        "library_growth_capped", "library_growth_limited_capped"), False),
+                        "library_growth_capped", "library_growth_limited_capped",
+                        "library_growth_cap5", "library_growth_limited_cap5",
+                        "library_growth_limited_cap5_refcap"), False),
              "wide": (("library_growth_wide", "library_growth_rest",
-                       "library_growth_wide_capped", "library_growth_limited_wide_capped"),
+                       "library_growth_wide_capped", "library_growth_limited_wide_capped",
+                       "library_growth_limited_wide_cap5",
+                       "library_growth_limited_wide_cap5_refcap"),
                       True),
              "wide_trained": (("library_growth_wide_trained",), False)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
@@ -83,8 +94,8 @@ def _kind(c) -> str:
     """The library's kind (module docstring), ``_k<k>`` appended for a controller that takes
     the highest predicted value among its ``k`` nearest points (``evaluate.k``), ``_w<w>`` for
     the target offset weighted ``w`` in its metric (``evaluate.target_weight``), ``_capped``
-    for a controller with the default gain cap (``evaluate.gain_cap`` of
-    :data:`rhddp.library.GAIN_CAP`), ``_cap<κ>`` for another."""
+    for a controller with a gain cap of 10 (:data:`CAPPED`, the first capped sweeps'),
+    ``_cap<κ>`` for another (``_cap5``: the default, :data:`rhddp.library.GAIN_CAP`)."""
     if c.library.limits.angular_velocity is not None:
         kind = "swum_limited"
     else:
@@ -93,16 +104,17 @@ def _kind(c) -> str:
                for lim in c.library.refine_limits]
     if any(trained):
         kind = f"{kind}_trained_{'limited' if all(trained) else 'mixed'}"
+    refcap = getattr(c.library, "refine_gain_cap", None)
+    if refcap is not None:
+        kind = f"{kind}_refcap{float(refcap):g}"
     if c.evaluate.k != 1:
         kind = f"{kind}_k{c.evaluate.k}"
     if c.evaluate.target_weight != 1.0:
         kind = f"{kind}_w{c.evaluate.target_weight:g}"
-    from experiments.config import GAIN_CAP  # (rhddp.library's, restated torch-free)
-
     cap = c.evaluate.gain_cap
     if cap is None:
         return kind
-    return f"{kind}_capped" if float(cap) == GAIN_CAP else f"{kind}_cap{float(cap):g}"
+    return f"{kind}_capped" if float(cap) == CAPPED else f"{kind}_cap{float(cap):g}"
 
 
 def _label(c) -> str:

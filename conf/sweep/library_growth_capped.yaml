@@ -1,6 +1,6 @@
 # @package _global_
-# The default ladder with the library controller's default gain cap (evaluate.gain_cap: 10,
-# docs/design.md §5 "Gain cap"), 32 runs at 10 links:
+# The default ladder with the library controller's gain cap of 10 (evaluate.gain_cap: 10, the
+# default before 5; docs/design.md §5 "Gain cap"), 32 runs at 10 links:
 #   python -m experiments.run -m experiment=divergence_study sweep=library_growth_capped
 # The same libraries as sweep=library_growth and the 481/641 runs beside it (every
 # trajectory and refinement step from the trajectory store; refinement's training episodes run

@@ -1,8 +1,8 @@
 # @package _global_
 # Libraries of the limited swimmer (sweep=library_growth_limited: every trajectory swum and
 # every refined start placed under the 2 rad/s angular-velocity limit) with the library
-# controller's default gain cap (evaluate.gain_cap: 10, docs/design.md §5 "Gain cap"),
-# 28 runs at 10 links:
+# controller's gain cap of 10 (evaluate.gain_cap: 10, the default before 5; docs/design.md §5
+# "Gain cap"), 28 runs at 10 links:
 #   python -m experiments.run -m experiment=divergence_study sweep=library_growth_limited_capped
 name: library_growth_limited_capped
 library:

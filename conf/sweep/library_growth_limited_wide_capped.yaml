@@ -1,6 +1,7 @@
 # @package _global_
 # Libraries of the limited swimmer (sweep=library_growth_limited_capped's) on the second
-# schedule (+evaluate/targets=wide), with the default gain cap, 28 runs at 10 links:
+# schedule (+evaluate/targets=wide), with a gain cap of 10 (the default before 5), 28 runs at
+# 10 links:
 #   python -m experiments.run -m experiment=divergence_study sweep=library_growth_limited_wide_capped
 defaults:
   - /evaluate/targets: wide

@@ -1,7 +1,7 @@
 # @package _global_
 # The second schedule (sweep=library_growth_wide's episodes, +evaluate/targets=wide) with the
-# library controller's default gain cap (evaluate.gain_cap: 10, docs/design.md §5 "Gain cap"),
-# 32 runs at 10 links:
+# library controller's gain cap of 10 (evaluate.gain_cap: 10, the default before 5;
+# docs/design.md §5 "Gain cap"), 32 runs at 10 links:
 #   python -m experiments.run -m experiment=divergence_study sweep=library_growth_wide_capped
 defaults:
   - /evaluate/targets: wide

@@ -430,11 +430,14 @@ def _grow(swimmer, size: int, st: RecedingSettings, refine: RefineSettings, epis
                                   base_distance=base_distance, base_angle=base_angle)
     res, rounds = grow_library(swimmer, solve(x0, tg, seeds), steps, episodes, st,
                                metric=refine.metric, pick=refine.pick, seed=seed,
-                               solve=solve, choose=choose, limits=refine.limits)
+                               solve=solve, choose=choose, limits=refine.limits,
+                               gain_cap=refine.gain_cap)
     meta = swimmer_metadata(swimmer, cx=st.cx, cu=st.cu)
     meta.update(horizon=st.horizon, steps=st.steps, size=size, seed=seed, branches=0,
                 refined=steps[-1][2], grow=[s for s, _, _ in steps], refine_rounds=len(rounds))
     if refine.limits != (None,):  # a default library's metadata as it was before
         meta.update(refine_limits=[None if lim is None else dataclasses.asdict(lim)
                                    for lim in refine.limits])
+    if refine.gain_cap is not None:  # likewise
+        meta.update(refine_gain_cap=float(refine.gain_cap))
     return res.to_library(meta), res
