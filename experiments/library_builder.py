@@ -198,8 +198,9 @@ def build(swimmer, library: Any, settings: RecedingSettings, *,
                                  f"{refined} trajectories: pass their training episodes "
                                  "(episodes=...)")
             metric = getattr(L, "refine_metric", None)
-            make = None if metric is None else (lambda lb: LibraryController(lb, metric=metric,
-                                                                              gain_cap=None))
+            cap = getattr(L, "refine_gain_cap", None)
+            make = None if metric is None and cap is None else (
+                lambda lb: LibraryController(lb, metric=metric or DEFAULT_METRIC, gain_cap=cap))
             lib, runs, rounds = refine_library(swimmer, lib, counts, episodes, settings,
                                                controller=make, seed=L.seed,
                                                pick=getattr(L, "refine_pick", PICKS[0]),

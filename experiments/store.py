@@ -59,7 +59,9 @@ from filelock import FileLock
 log = logging.getLogger(__name__)
 
 #: Bump when a change of the code changes the numbers an entry holds for the same spec.
-RESULT_VERSION = 2  # 2: batch-invariant nose and per-problem model shift (docs/design.md §5)
+#: 3: a batch-invariant nose, the model cache shifting problem by problem and keeping its own
+#: copy of the nominal (docs/design.md §5, "Task seeds")
+RESULT_VERSION = 3
 
 Arrays = dict[str, np.ndarray]
 

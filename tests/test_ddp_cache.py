@@ -130,6 +130,46 @@ def test_a_disturbed_problem_is_rebuilt_alone_and_the_others_keep_their_shift(so
     assert pair.stale.tolist() == [False, True]
 
 
+def test_the_cache_keeps_its_own_copy_of_the_nominal(solved):
+    """A caller may change a result's tensors in place (a restart of a stationary plan does,
+    rhddp.receding._cold_solve): the stored nominal, what the next solve is checked against,
+    stays the one the model was built at."""
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model="collocation", max_iterations=30)
+    cache = ModelCache()
+    res = solve(task, z, U0, st, cache=cache)
+    X0, U0_ = res.X.clone(), res.U.clone()
+    res.X[0] += 1.0
+    res.U[0] += 1.0
+    assert torch.equal(cache._entry.X, X0) and torch.equal(cache._entry.U, U0_)
+
+
+def test_a_problem_that_cannot_be_restricted_keeps_the_others_shifted_rows(solved, monkeypatch):
+    """Without a restriction (``take_problems`` None) the solver builds every row and keeps
+    the shifted ones of the problems whose nominal repeated: the re-solve is bitwise the one
+    with restricted rebuilds."""
+    import rhddp.ddp.solver as solver
+
+    sw, task, x, tg, z, U0 = solved
+    st = DDPSettings(q_model="collocation", max_iterations=30)
+    z2, U2 = z.expand(2, -1).clone(), U0.expand(2, -1, -1).clone()
+
+    def resolve():
+        cache = ModelCache()
+        res = solve(task, z2, U2, st, cache=cache)
+        start = res.X[:, 1].clone()
+        start[0] *= 1 + 1e-12  # within the cache's rtol: shifted, which a rebuild is not bitwise
+        start[1] += 1e-4  # the second problem's plant left its plan
+        return solve(task, start, shift(res.U), st, cache=cache), cache
+
+    restricted, c1 = resolve()
+    monkeypatch.setattr(solver, "take_problems", lambda problem, idx: None)
+    whole, c2 = resolve()
+    assert c1.hits == c2.hits == 1 and c1.rebuilt == c2.rebuilt == 1
+    for name in ("X", "U", "K", "Vxx", "total_reward", "iterations"):
+        assert torch.equal(getattr(whole, name), getattr(restricted, name)), name
+
+
 def _moved(solved, jump):
     """A solved plan and the next warm start with the target moved by ``jump`` (world frame)."""
     sw, task, x, tg, z, U0 = solved

@@ -9,9 +9,11 @@ Two measurements:
   the DDP status of the re-solves that produced them against all re-solves'
   (:class:`rhddp.ddp.result.DDPStatus`);
 - ``caps``: finished runs of the growth sweeps made without a cap (``evaluate.gain_cap:
-  null``; ``--kinds`` names others, e.g. the default's runs with a cap of 5), their episodes simulated again from the same library, controller and limits with
-  each cap of ``--caps`` (``none``: the stored gains, which reproduces the run): reached and
-  diverged per library kind, limit setting, size and cap, pooled over the library seeds.
+  null``; ``--kinds`` names others, e.g. the default's runs with a cap of 5), their episodes
+  simulated again from the same library (read back through the trajectory store, computed
+  again where the store lacks it), controller and limits with each cap of ``--caps``
+  (``none``: the stored gains; the run's own cap reproduces the run): reached and diverged
+  per library kind, limit setting, size and cap, pooled over the library seeds.
 
     python -m analysis.studies.gain_cap [--out outputs] [--links 10] [--sizes 81 321]
         [--caps none 5 10 20 50] [--kinds plain swum_limited_trained_limited]

@@ -75,10 +75,12 @@ class ModelCache:
 
     def store(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, model,
               valid: Tensor | None = None) -> None:
-        """Keep ``model``, the Q-model at ``(X, U)``; ``valid (B,)`` bool: the problems whose
-        rows are (a solve whose last accepted step was not followed by a model leaves that
-        problem's rows at its previous nominal); None: all."""
-        self._entry = _Entry(self._key(problem, st), problem, X, U, model, valid)
+        """Keep ``model``, the Q-model at ``(X, U)`` (copies of ``X`` and ``U``: a caller may
+        change its result's tensors in place, as a restart of a stationary plan does);
+        ``valid (B,)`` bool: the problems whose rows are that (the solver's: all but a stopped
+        problem's rows it flagged stale and never built); None: all."""
+        self._entry = _Entry(self._key(problem, st), problem, X.clone(), U.clone(), model,
+                             valid)
 
     def shifted_model(self, problem: Problem, st: DDPSettings, X: Tensor, U: Tensor, cloud):
         """The model at ``(X, U)`` from the stored one, or None when it applies to no problem

@@ -150,9 +150,9 @@ def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
                          cache: ModelCache | None) -> None:
     """Rule 1: the Q-model at the nominal. On the first iteration the cache's shifted model
     may serve (the problems it flags stale are built); afterwards only the running problems
-    whose nominal moved are rebuilt (all of
-    them when the problem is not :class:`~rhddp.ddp.problem.Restrictable`). A problem whose
-    model data are non-finite stops with NON_FINITE."""
+    whose nominal moved are rebuilt (when the problem is not
+    :class:`~rhddp.ddp.problem.Restrictable`, all of them are built and the others' rows
+    kept). A problem whose model data are non-finite stops with NON_FINITE."""
     running = s.running
     if s.model is None and cache is not None:
         s.model = cache.shifted_model(problem, st, s.X, s.U, context)
@@ -161,6 +161,7 @@ def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
     need = running & s.stale
     if s.model is None:
         s.model = build_model(problem, s.X, s.U, st, context, s.kernels)
+        s.stale[:] = False
     elif bool(need.any()):
         sub = None
         if not bool(need.all()):
@@ -169,9 +170,15 @@ def build_or_reuse_model(s: Iterate, problem: Problem, st: DDPSettings, context,
         if sub is not None:
             # a restriction keeps the step (the kernels were recorded on one row)
             s.model.assign(idx, build_model(sub, s.X[idx], s.U[idx], st, context, s.kernels))
-        else:
-            s.model = build_model(problem, s.X, s.U, st, context, s.kernels)
-    s.stale[:] = False
+            s.stale[need] = False  # (a stopped problem's rows stay stale: never carried over)
+        else:  # built in full; the problems that needed no rebuild keep their rows (a cache's
+            # shifted ones), so that what a problem gets does not depend on the others
+            full = build_model(problem, s.X, s.U, st, context, s.kernels)
+            keep = (~need).nonzero().squeeze(1)
+            if len(keep):
+                full.assign(keep, s.model.take(keep))
+            s.model = full
+            s.stale[:] = False
     s.stop(running & ~s.model.finite, DDPStatus.NON_FINITE)
 
 
