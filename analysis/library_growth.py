@@ -46,12 +46,14 @@ SCHEDULES = {"study": "library_growth_d{}.json", "wide": "library_growth_wide_d{
 #: ``library_growth_limited_wide_capped``); ``build_library``'s defaults with the default cap
 #: of 5: from 4 links the limited swimmer's (``sweep=library_growth_limited_cap5``, on the
 #: second schedule ``library_growth_limited_wide_cap5``), at 3 links the grown libraries
-#: (``sweep=library_growth_cap5``).
+#: (``sweep=library_growth_cap5``); the default refined by the capped controller
+#: (``library.refine_gain_cap=5``, ``sweep=library_growth_limited_cap5_refcap``).
 TARGET_WEIGHT = 3
 KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
          "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited",
          "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped",
-         "plain_cap5": "cap5", "swum_limited_trained_limited_cap5": "limited_cap5"}
+         "plain_cap5": "cap5", "swum_limited_trained_limited_cap5": "limited_cap5",
+         "swum_limited_trained_limited_refcap5_cap5": "limited_refcap5"}
 #: the curves drawn (the others are in the results page's tables): the libraries swum without
 #: limits, and the default from 4 links on, swum under the limit with the gain cap of 5
 DRAWN = ("study", "wide", "study:capped", "study:limited_cap5", "wide:limited_cap5")
@@ -110,7 +112,8 @@ LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("
         "study:capped": ("navy", "X"), "wide:capped": ("darkred", "X"),
         "study:limited_capped": ("olivedrab", "P"), "wide:limited_capped": ("orchid", "P"),
         "study:cap5": ("steelblue", "X"),
-        "study:limited_cap5": ("darkgreen", "*"), "wide:limited_cap5": ("magenta", "*")}
+        "study:limited_cap5": ("darkgreen", "*"), "wide:limited_cap5": ("magenta", "*"),
+        "study:limited_refcap5": ("black", "h"), "wide:limited_refcap5": ("gray", "h")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -128,7 +131,9 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide:limited_capped": "second schedule, swum under the limit, gain cap 10",
          "study:cap5": "study's episodes, gain cap 5 (the default at 3 links)",
          "study:limited_cap5": "study's episodes, swum under the limit, gain cap 5 (the default)",
-         "wide:limited_cap5": "second schedule, swum under the limit, gain cap 5 (the default)"}
+         "wide:limited_cap5": "second schedule, swum under the limit, gain cap 5 (the default)",
+         "study:limited_refcap5": "study's episodes, the default refined by the capped controller",
+         "wide:limited_refcap5": "second schedule, the default refined by the capped controller"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))

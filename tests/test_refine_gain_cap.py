@@ -3,9 +3,10 @@
 controller capped at ``κ`` (None, the default: the stored gains as they are); the pipeline's
 ``library.refine_gain_cap`` is the same, a store key of its own.
 
-Ground truths: the ladder composed by hand from the primitives with a capped
-:class:`LibraryController` choosing the starts; the pipeline's library built without a store;
-the default configuration's hash from before the key existed."""
+Ground truths: the pipeline's library is ``build_library``'s (itself the ladder composed by
+hand with a capped :class:`LibraryController` choosing the starts, in
+tests/test_refine_limits.py), built without a store; the default configuration's hash from
+before the key existed."""
 
 from __future__ import annotations
 
@@ -14,49 +15,19 @@ import math
 import pytest
 import torch
 from omegaconf import OmegaConf
-from test_growth_defaults import EPISODES, ST
-from test_growth_defaults import _by_hand as by_hand
 from test_study_checks import TINY, cfg
 
 from experiments import pipeline as pl
 from experiments.config import ConfigError, config_hash, receding_settings, run_swimmer, validate
-from rhddp.controller import LibraryController
-from rhddp.refine import failure_starts
 from rhddp.settings import Limits, RefineSettings
-from rhddp.simulate import simulate
-from rhddp.swimmer import Swimmer
-from rhddp.swimmer.tasks import build_library, jump_episodes
+from rhddp.swimmer.tasks import build_library
 
 CAP = 1.0  # the tightest cap: every gain above the library's median brought down to it
 
 
-@pytest.fixture(scope="module")
-def sw():
-    return Swimmer(3)
-
-
-def _capped_by_hand(sw, size, grow, n_episodes, seed, cap):
-    def starts(lib, xe, te, T, count):
-        sim = simulate(sw, LibraryController(lib, gain_cap=cap), xe, te, T)
-        xs, ts, _, _ = failure_starts(sim, count)
-        return xs, ts
-
-    return by_hand(sw, size, grow, n_episodes, seed, starts=starts)
-
-
-def test_refinement_with_a_gain_cap_is_the_ladder_composed_by_hand(sw):
-    eps = jump_episodes(sw, 8, seed=2, **EPISODES)
-    lib, res = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
-                             refine=RefineSettings(grow=(3, 6), episodes=8, gain_cap=CAP))
-    ref = _capped_by_hand(sw, 11, [3, 6], 8, seed=2, cap=CAP)
-    assert torch.equal(res.X, ref.X) and torch.equal(res.U, ref.U)
-    assert lib.metadata["refine_gain_cap"] == CAP
-    # the capped controller failed elsewhere: not the uncapped ladder's refined starts
-    plain_lib, plain = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
-                                     refine=RefineSettings(grow=(3, 6), episodes=8))
-    assert torch.equal(plain.X[:6], res.X[:6])  # base and rest starts untouched
-    assert not torch.equal(plain.X[6:], res.X[6:])
-    assert "refine_gain_cap" not in plain_lib.metadata and RefineSettings().gain_cap is None
+def test_the_default_refines_with_the_stored_gains():
+    assert RefineSettings().gain_cap is None
+    assert validate(cfg(*TINY)).library.refine_gain_cap is None
 
 
 @pytest.mark.parametrize("bad", [0.5, 0.0, -1.0, math.nan, math.inf, True, "5"])

@@ -38,18 +38,20 @@ def sw():
     return Swimmer(3)
 
 
-def _by_hand(sw, size, grow, n_episodes, seed, limits):
+def _by_hand(sw, size, grow, n_episodes, seed, limits, gain_cap=None):
     """The grown library's runs (:func:`test_growth_defaults._by_hand`) with each step's
-    training episodes simulated under each limit setting, the step's refined starts split
-    among them (the first takes the odd one), the worst of each setting's episodes first,
-    passing over a start an earlier setting took, the settings' starts in their order."""
+    training episodes simulated under each limit setting (by the controller capped at
+    ``gain_cap``), the step's refined starts split among them (the first takes the odd one),
+    the worst of each setting's episodes first, passing over a start an earlier setting took,
+    the settings' starts in their order."""
     def starts(lib, xe, te, T, count):
         n = len(limits)
         xs, ts = [], []
         for i, lim in enumerate(limits):
             c = count // n + (1 if i < count % n else 0)
             if c:
-                sim = simulate(sw, LibraryController(lib, limits=lim, gain_cap=None), xe, te, T)
+                sim = simulate(sw, LibraryController(lib, limits=lim, gain_cap=gain_cap), xe, te,
+                               T)
                 a, b, _, _ = failure_starts(sim, xe.shape[0])
                 new = [j for j in range(a.shape[0]) if not any(
                     torch.equal(a[j], x) and torch.equal(b[j], t)
@@ -62,18 +64,27 @@ def _by_hand(sw, size, grow, n_episodes, seed, limits):
     return by_hand(sw, size, grow, n_episodes, seed, starts=starts)
 
 
-def test_refinement_under_limits_is_the_ladder_composed_by_hand(sw):
+@pytest.mark.parametrize("given,meta", [
+    ({"limits": MIXED}, {"refine_limits": [None, {"torque": None, "angular_velocity": 0.5}]}),
+    # refinement by the capped controller (tests/test_refine_gain_cap.py); 1: the tightest cap
+    ({"gain_cap": 1.0}, {"refine_gain_cap": 1.0}),
+])
+def test_refinement_under_limits_or_a_cap_is_the_ladder_composed_by_hand(sw, given, meta):
     eps = jump_episodes(sw, 8, seed=2, **EPISODES)
     lib, res = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
-                             refine=RefineSettings(grow=(3, 6), episodes=8, limits=MIXED))
-    ref = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=MIXED)
+                             refine=RefineSettings(grow=(3, 6), episodes=8, **given))
+    ref = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=given.get("limits", (None,)),
+                   gain_cap=given.get("gain_cap"))
     assert torch.equal(res.X, ref.X) and torch.equal(res.U, ref.U)
-    assert lib.metadata["refine_limits"] == [None, {"torque": None, "angular_velocity": 0.5}]
-    # the limited simulations placed starts of their own: not the unlimited ladder's
-    _, plain = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
-                             refine=RefineSettings(grow=(3, 6), episodes=8))
+    assert {k: lib.metadata[k] for k in meta} == meta
+    # the limited (capped) simulations placed starts of their own: not the default ladder's
+    plain_lib, plain = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
+                                     refine=RefineSettings(grow=(3, 6), episodes=8))
     assert torch.equal(plain.X[:6], res.X[:6])  # base and rest starts untouched
     assert not torch.equal(plain.X[6:], res.X[6:])
+    assert not set(meta) & set(plain_lib.metadata)
+    if "limits" not in given:
+        return
     only = _by_hand(sw, 11, [3, 6], 8, seed=2, limits=(SLOW,))
     _, lim = build_library(sw, 11, ST, limits=Limits(), seed=2, episodes=eps,
                            refine=RefineSettings(grow=(3, 6), episodes=8, limits=(SLOW,)))
