@@ -24,6 +24,7 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
+from analysis.studies.library_growth import CAPPED
 from rhddp.library import GAIN_CAP
 from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
 from rhddp.swimmer.tasks import LIMITED_FROM_LINKS
@@ -254,7 +255,9 @@ numbers: dict = {
     "refined_share": RefineSettings().fraction, "target_weight": TARGET_WEIGHT,
     # build_library's defaults the results page names: limits from this many links on, the
     # controller's gain cap
-    "limited_from_links": LIMITED_FROM_LINKS, "gain_cap": GAIN_CAP}
+    "limited_from_links": LIMITED_FROM_LINKS, "gain_cap": GAIN_CAP,
+    # the cap of the first capped sweeps (analysis.studies.library_growth's kind _capped)
+    "capped_gain_cap": CAPPED}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():

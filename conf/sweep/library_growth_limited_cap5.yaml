@@ -1,9 +1,7 @@
 # @package _global_
 # build_library's default at 10 links (docs/design.md §5, "A library of the limited swimmer"):
-# libraries of the limited swimmer (every trajectory swum and every refined start placed under
-# the 2 rad/s angular-velocity limit) with the library controller's default gain cap
-# (evaluate.gain_cap: 5, docs/design.md §5 "Gain cap"), on the divergence study's episodes,
-# 28 runs at 10 links:
+# every trajectory swum and every refined start placed under the 2 rad/s limit, the default
+# gain cap (evaluate.gain_cap: 5), the divergence study's episodes, 28 runs at 10 links:
 #   python -m experiments.run -m experiment=divergence_study sweep=library_growth_limited_cap5
 name: library_growth_limited_cap5
 library:
