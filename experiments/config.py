@@ -61,7 +61,7 @@ from experiments.schema import (  # noqa: F401  (the public schema machinery, re
     to_schema,
 )
 from rhddp.ddp.settings import DDPSettings, QModel
-from rhddp.settings import Limits, RecedingSettings, default_ddp
+from rhddp.settings import Limits, RecedingSettings, default_ddp, valid_gain_cap
 from rhddp.swimmer.params import DivergenceBounds, RewardWeights, SwimmerParams
 
 #: Link counts the pipeline accepts (the paper's range).
@@ -317,10 +317,8 @@ class LibraryConfig:
 
     def __post_init__(self) -> None:
         require(self.size >= 1, "library.size", "must be >= 1", self.size)
-        g = self.refine_gain_cap
-        require(g is None or (isinstance(g, int | float) and not isinstance(g, bool)
-                              and math.isfinite(g) and g >= 1.0), "library.refine_gain_cap",
-                "must be null or a finite number >= 1", g)
+        require(valid_gain_cap(self.refine_gain_cap), "library.refine_gain_cap",
+                "must be null or a finite number >= 1", self.refine_gain_cap)
         require(self.refine_metric in LIBRARY_METRICS, "library.refine_metric",
                 f"must be one of {list(LIBRARY_METRICS)}", self.refine_metric)
         require(self.refine_pick in REFINE_PICKS, "library.refine_pick",
@@ -475,10 +473,8 @@ class EvaluateConfig:
 
     def __post_init__(self) -> None:
         require_at_least_one(self, "evaluate", "episodes", "steps", "k")
-        g = self.gain_cap
-        require(g is None or (isinstance(g, int | float) and not isinstance(g, bool)
-                              and math.isfinite(g) and g >= 1.0), "evaluate.gain_cap",
-                "must be null (no cap) or a finite number >= 1", g)
+        require(valid_gain_cap(self.gain_cap), "evaluate.gain_cap",
+                "must be null (no cap) or a finite number >= 1", self.gain_cap)
         require(self.limit_rule in LIMIT_RULES, "evaluate.limit_rule",
                 f"must be one of {list(LIMIT_RULES)}", self.limit_rule)
         require(self.limit_rule == LIMIT_RULES[0] or self.limits.angular_velocity is not None,

@@ -63,6 +63,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from rhddp.settings import check_gain_cap
+
 FORMAT_VERSION = 2
 #: Older formats :meth:`TrajectoryLibrary.load` reads (module docstring).
 READABLE_FORMATS = (1, 2)
@@ -149,17 +151,6 @@ def wrapped_difference(a: torch.Tensor, b: torch.Tensor, period: torch.Tensor | 
 #: The library controller's default gain cap (docs/design.md §5, "Gain cap"): no point's gain
 #: norm above ``GAIN_CAP`` times the library's median gain norm.
 GAIN_CAP = 5.0
-
-
-def check_gain_cap(cap) -> None:
-    """A gain cap (:meth:`TrajectoryLibrary.gain_factors`) is None or a finite number >= 1."""
-    if cap is None:
-        return
-    ok = (isinstance(cap, int | float) and not isinstance(cap, bool) and math.isfinite(cap)
-          and cap >= 1.0)
-    if not ok:
-        raise ValueError(f"gain cap must be None (no cap) or a finite number >= 1 (a "
-                         f"multiple of the library's median gain norm), got {cap!r}")
 
 
 def check_fold(fold_from: float, fold: str) -> None:

@@ -209,16 +209,15 @@ def step_starts(swimmer, library: TrajectoryLibrary, count: int, episodes: Episo
                 reach_radius: float = 0.3,
                 limits: tuple[Limits | None, ...] | None = (None,),
                 gain_cap: float | None = None) -> StepStarts:
-    """One growth step's refined starts: the library controller (``metric``, ``gain_cap``:
-    None, the default, no gain cap) on
-    ``episodes(r)`` under each of ``limits`` (None: no limits; ``limits=None``: ``(None,)``),
-    then :func:`failure_starts` of the worst (``pick="random"``: :func:`pick_order`'s) of each,
-    ``count`` split among the settings as :meth:`rhddp.settings.RefineSettings.split` does; the
-    starts in the order of ``limits``. A later setting passes over a start (state and target)
-    an earlier one took, for instance an episode that failed before any limit acted, and takes
-    its next one (it repeats one only when it has no other). A setting given no start is not
-    simulated, except the first; the reached and diverged fractions are the means over the
-    settings simulated."""
+    """One growth step's refined starts: the library controller (``metric``; ``gain_cap``, None by
+    default: no cap) on ``episodes(r)`` under each of ``limits`` (None: no limits;
+    ``limits=None``: ``(None,)``), then :func:`failure_starts` of the worst (``pick="random"``:
+    :func:`pick_order`'s) of each, ``count`` split among the settings as
+    :meth:`rhddp.settings.RefineSettings.split` does; the starts in the order of ``limits``. A
+    later setting passes over a start (state and target) an earlier one took, for instance an
+    episode that failed before any limit acted, and takes its next one (it repeats one only when
+    it has no other). A setting given no start is not simulated, except the first; the reached
+    and diverged fractions are the means over the settings simulated."""
     settings = RefineSettings(limits=(None,) if limits is None else tuple(limits))
     x0, targets, steps = episodes(r)
     order = pick_order(pick, seed, r, x0.shape[0])
@@ -266,9 +265,7 @@ def grow_library(swimmer, first: RecedingResult, steps: list[tuple[int, int, int
     runs. Step ``r`` takes the base, its ``rest`` first rest starts and the refined runs so
     far as the library, picks the step's new refined starts on ``episodes(r)``
     (:func:`step_starts` with ``metric``, ``pick``, ``seed``, ``limits``, ``gain_cap``; or
-    ``choose``,
-    :data:`Choose`)
-    and solves them (``solve(x0, targets, seeds)``, default
+    ``choose``, :data:`Choose`) and solves them (``solve(x0, targets, seeds)``, default
     :func:`rhddp.receding.receding_horizon` with ``settings``) with :func:`refined_seeds`
     ``(seed, r, count)``. So the libraries of a ladder are nested: the one of 21 holds the
     first 11 rest starts and the refined runs of the steps up to 21, every one of them in the

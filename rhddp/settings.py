@@ -15,6 +15,21 @@ from dataclasses import dataclass, field
 from rhddp.ddp.settings import DDPSettings, QModel
 
 
+def valid_gain_cap(cap) -> bool:
+    """Whether ``cap`` is a gain cap (:class:`rhddp.controller.LibraryController`'s
+    ``gain_cap``): None (no cap) or a finite number >= 1 (not a bool)."""
+    return cap is None or (isinstance(cap, int | float) and not isinstance(cap, bool)
+                           and math.isfinite(cap) and cap >= 1.0)
+
+
+def check_gain_cap(cap) -> None:
+    """A gain cap (:meth:`rhddp.library.TrajectoryLibrary.gain_factors`) is None or a finite
+    number >= 1 (:func:`valid_gain_cap`); ValueError naming it otherwise."""
+    if not valid_gain_cap(cap):
+        raise ValueError(f"gain cap must be None (no cap) or a finite number >= 1 (a "
+                         f"multiple of the library's median gain norm), got {cap!r}")
+
+
 @dataclass(kw_only=True)
 class RewardWeights:
     """The weights of the reward, paper eq. (8) (docs/design.md §3):
@@ -177,10 +192,9 @@ class RefineSettings:
     gain_cap: float | None = None
 
     def __post_init__(self) -> None:
-        g = self.gain_cap
-        if g is not None and (isinstance(g, bool) or not isinstance(g, int | float)
-                              or not math.isfinite(g) or g < 1.0):
-            raise ValueError(f"refine gain_cap must be None or a finite number >= 1, got {g!r}")
+        if not valid_gain_cap(self.gain_cap):
+            raise ValueError(f"refine gain_cap must be None or a finite number >= 1, got "
+                             f"{self.gain_cap!r}")
         if not 0.0 <= float(self.fraction) < 1.0:
             raise ValueError(f"refine fraction must lie in [0, 1), got {self.fraction!r}")
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or \

@@ -76,24 +76,8 @@ def prepare(u, z, lim, max_torque, U, reason, q, own_sum):
 def _sum_squares(U, b, m):
     """``(U[b] * U[b]).sum()`` in the order of torch's sum over a contiguous row of
     ``m < 16`` (its ``vectorized_inner_sum`` with four-lane vectors, checked by
-    :func:`one_row_sum_matches`): lane ``j`` sums entries ``j, j + 4, …`` of the whole vectors
-    (then three zero partial sums), the tail ``4⌊m/4⌋ …`` is summed first, then lanes 0-3."""
-    nvec = m // 4
-    p0 = p1 = p2 = p3 = 0.0
-    for i in range(nvec):
-        k = 4 * i
-        p0 += U[b, k] * U[b, k]
-        p1 += U[b, k + 1] * U[b, k + 1]
-        p2 += U[b, k + 2] * U[b, k + 2]
-        p3 += U[b, k + 3] * U[b, k + 3]
-    f = 0.0
-    for k in range(4 * nvec, m):
-        f += U[b, k] * U[b, k]
-    if nvec > 0:  # row_sum's partial sums 1-3 (empty) added to partial 0
-        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
-        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
-        p0, p1, p2, p3 = p0 + 0.0, p1 + 0.0, p2 + 0.0, p3 + 0.0
-    return (((f + p0) + p1) + p2) + p3
+    :func:`one_row_sum_matches`): :func:`_dot_row` of the row with itself."""
+    return _dot_row(U[b], U[b], m)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -113,8 +97,9 @@ def angles(x, ang):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _dot_row(c, a, d):
     """``(c[:d] * a).sum()`` in the order of torch's elementwise product and sum over a
-    contiguous row of ``d < 16`` (``SwimmerGeometry.nose``; the order of :func:`_sum_squares`,
-    checked by :func:`one_row_dot_matches`): the products rounded, lane ``j`` summing products
+    contiguous row of ``d < 16`` (its ``vectorized_inner_sum`` with four-lane vectors;
+    ``SwimmerGeometry.nose`` and, with ``a = c``, :func:`_sum_squares`; checked by
+    :func:`one_row_dot_matches`): the products rounded, lane ``j`` summing products
     ``j, j + 4, …`` of the whole four-lane vectors, the tail summed first, then lanes 0-3."""
     nvec = d // 4
     p0 = p1 = p2 = p3 = 0.0
