@@ -27,7 +27,8 @@ and, on the second schedule, ``library_growth_wide_capped``,
 (``sweep=library_growth_limited_cap5``, ``library_growth_cap5``; on the second schedule
 ``library_growth_limited_wide_cap5``); ``_refcap5``: refinement's training episodes run with
 the gain cap of 5 (``library.refine_gain_cap``, ``sweep=library_growth_limited_cap5_refcap``);
-``_k4``: the controller taking the
+``_h80``: every trajectory solved at a receding horizon of 80 steps instead of 40
+(``sweep=library_growth_limited_cap5_h80``); ``_k4``: the controller taking the
 highest predicted value among the 4 nearest points, ``evaluate.k=4``; ``_w3``: the target
 offset weighted 3 in the metric, ``evaluate.target_weight=3``), limit setting
 of the episodes (``none``, ``angular velocity 2 rad/s``) and size, the fraction of the study's
@@ -69,25 +70,35 @@ GROWTH = "library_growth"
 #: default before :data:`rhddp.library.GAIN_CAP` became 5 (docs/design.md §5, "Gain cap")
 CAPPED = 10.0
 LIMITS = ("none", "angular velocity 2 rad/s")
+#: The divergence study's receding horizon (conf/experiment/divergence_study.yaml): a library
+#: solved at another is of kind ``_h<N>`` (``sweep=library_growth_limited_cap5_h80``)
+STUDY_HORIZON = 40
 #: The episode schedules, with the sweeps whose runs hold them and whether those set
 #: ``evaluate.targets``: the study's (``targets``), the second one (conf/evaluate/targets/
 #: wide.yaml) on the study's libraries (``evaluate.targets``), and the second one with
-#: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes).
+#: libraries refined on it (``wide_trained``: it is their ``targets``; the same episodes), and
+#: the study's episodes on libraries refined on the second schedule (``study_wide_trained``:
+#: ``+evaluate/targets=study``, conf/evaluate/targets/study.yaml).
 SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
                         "library_growth_mixed", "library_growth_limited",
                         "library_growth_capped", "library_growth_limited_capped",
                         "library_growth_cap5", "library_growth_limited_cap5",
-                        "library_growth_limited_cap5_refcap"), False),
+                        "library_growth_limited_cap5_refcap",
+                        "library_growth_limited_cap5_h80"), False),
              "wide": (("library_growth_wide", "library_growth_rest",
                        "library_growth_wide_capped", "library_growth_limited_wide_capped",
                        "library_growth_limited_wide_cap5",
-                       "library_growth_limited_wide_cap5_refcap"),
+                       "library_growth_limited_wide_cap5_refcap",
+                       "library_growth_limited_cap5_h80"),
                       True),
-             "wide_trained": (("library_growth_wide_trained",), False)}
+             "wide_trained": (("library_growth_wide_trained",
+                               "library_growth_limited_wide_trained_cap5"), False),
+             "study_wide_trained": (("library_growth_limited_wide_trained_cap5",), True)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
 #: ``sweep=online_limited`` runs the study's under the angular-velocity limit).
 ONLINE = {"study": ("divergence_online", "online_limited"), "wide": ("online_wide",),
-          "wide_trained": ("online_wide",)}
+          "wide_trained": ("online_wide",),
+          "study_wide_trained": ("divergence_online", "online_limited")}
 
 
 def _kind(c) -> str:
@@ -95,7 +106,9 @@ def _kind(c) -> str:
     the highest predicted value among its ``k`` nearest points (``evaluate.k``), ``_w<w>`` for
     the target offset weighted ``w`` in its metric (``evaluate.target_weight``), ``_capped``
     for a controller with a gain cap of 10 (:data:`CAPPED`, the first capped sweeps'),
-    ``_cap<κ>`` for another (``_cap5``: the default, :data:`rhddp.library.GAIN_CAP`)."""
+    ``_cap<κ>`` for another (``_cap5``: the default, :data:`rhddp.library.GAIN_CAP`);
+    ``_h<N>`` for trajectories solved at a receding horizon ``N`` other than
+    :data:`STUDY_HORIZON`, ``_refcap<κ>`` for refinement by a controller capped at ``κ``."""
     if c.library.limits.angular_velocity is not None:
         kind = "swum_limited"
     else:
@@ -107,6 +120,8 @@ def _kind(c) -> str:
     refcap = getattr(c.library, "refine_gain_cap", None)
     if refcap is not None:
         kind = f"{kind}_refcap{float(refcap):g}"
+    if c.receding.horizon != STUDY_HORIZON:
+        kind = f"{kind}_h{c.receding.horizon}"
     if c.evaluate.k != 1:
         kind = f"{kind}_k{c.evaluate.k}"
     if c.evaluate.target_weight != 1.0:
