@@ -24,9 +24,10 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
-from analysis.studies.library_growth import CAPPED
+from analysis.studies.library_growth import CAPPED, STUDY_HORIZON
 from rhddp.library import GAIN_CAP
 from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
+from rhddp.swimmer.params import SwimmerParams
 from rhddp.swimmer.tasks import LIMITED_FROM_LINKS
 
 args = common.parse_args("library_growth", "Library growth curves", needs_data=False)
@@ -54,12 +55,16 @@ KINDS = {"plain": "", "rest": "rest", f"plain_w{TARGET_WEIGHT}": "w3",
          "plain_trained_mixed": "mixed", "swum_limited_trained_limited": "limited",
          "plain_capped": "capped", "swum_limited_trained_limited_capped": "limited_capped",
          "plain_cap5": "cap5", "swum_limited_trained_limited_cap5": "limited_cap5",
-         "swum_limited_trained_limited_refcap5_cap5": "limited_refcap5"}
+         "swum_limited_trained_limited_refcap5_cap5": "limited_refcap5",
+         "swum_limited_trained_limited_h80_cap5": "limited_h80"}
 #: the curves drawn (the others are in the results page's tables): the libraries swum without
-#: limits, and the default from 4 links on, swum under the limit with the gain cap of 5
-DRAWN = ("study", "wide", "study:capped", "study:limited_cap5", "wide:limited_cap5")
+#: limits, the default from 4 links on, swum under the limit with the gain cap of 5, and the
+#: same solved at horizon 80
+DRAWN = ("study", "wide", "study:capped", "study:limited_cap5", "wide:limited_cap5",
+         "study:limited_h80", "wide:limited_h80")
 #: the curves drawn under the limit too
-LIMITED_DRAWN = ("study", "wide", "study:limited_cap5", "wide:limited_cap5")
+LIMITED_DRAWN = ("study", "wide", "study:limited_cap5", "wide:limited_cap5",
+                 "study:limited_h80", "wide:limited_h80")
 
 
 def _read(name: str):
@@ -114,7 +119,9 @@ LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("
         "study:limited_capped": ("olivedrab", "P"), "wide:limited_capped": ("orchid", "P"),
         "study:cap5": ("steelblue", "X"),
         "study:limited_cap5": ("darkgreen", "*"), "wide:limited_cap5": ("magenta", "*"),
-        "study:limited_refcap5": ("black", "h"), "wide:limited_refcap5": ("gray", "h")}
+        "study:limited_refcap5": ("black", "h"), "wide:limited_refcap5": ("gray", "h"),
+        "study:limited_h80": ("darkorange", "d"), "wide:limited_h80": ("teal", "d"),
+        "wide_trained:limited_cap5": ("limegreen", "*")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -134,7 +141,10 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "study:limited_cap5": "study's episodes, swum under the limit, gain cap 5 (the default)",
          "wide:limited_cap5": "second schedule, swum under the limit, gain cap 5 (the default)",
          "study:limited_refcap5": "study's episodes, the default refined by the capped controller",
-         "wide:limited_refcap5": "second schedule, the default refined by the capped controller"}
+         "wide:limited_refcap5": "second schedule, the default refined by the capped controller",
+         "study:limited_h80": "study's episodes, the default solved at horizon 80",
+         "wide:limited_h80": "second schedule, the default solved at horizon 80",
+         "wide_trained:limited_cap5": "second schedule, the default refined on it"}
 ORDER = list(LABEL)
 
 fig, axes = plt.subplots(2, 2, figsize=(13, 11))
@@ -247,6 +257,15 @@ def _schedule_text() -> str:
             f"{anywhere(w['jump_angle'])}")
 
 
+def _long_horizon() -> int:
+    """The receding horizon of the long-horizon sweep
+    (conf/sweep/library_growth_limited_cap5_h80.yaml)."""
+    import yaml
+
+    conf = common.REPO / "conf" / "sweep" / "library_growth_limited_cap5_h80.yaml"
+    return int(yaml.safe_load(conf.read_text())["receding"]["horizon"])
+
+
 seeds = (_read(SCHEDULES["study"].format(10)) or {}).get("seeds", [])
 numbers: dict = {
     "links": {}, "confidence": CONFIDENCE, "schedule_text": _schedule_text(),
@@ -257,7 +276,10 @@ numbers: dict = {
     # controller's gain cap
     "limited_from_links": LIMITED_FROM_LINKS, "gain_cap": GAIN_CAP,
     # the cap of the first capped sweeps (analysis.studies.library_growth's kind _capped)
-    "capped_gain_cap": CAPPED}
+    "capped_gain_cap": CAPPED,
+    # the study's receding horizon (steps and seconds) and the long-horizon sweep's
+    "study_horizon": STUDY_HORIZON, "study_horizon_s": STUDY_HORIZON * SwimmerParams().dt,
+    "long_horizon": _long_horizon()}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():

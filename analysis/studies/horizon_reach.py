@@ -10,8 +10,9 @@ ahead), each task from its own noise seed (0, 1, …), ``--steps`` receding step
 limits and under the 2 rad/s angular-velocity limit (``--limits``). Per task it reports the
 distance left at a few steps, the first step within ``REACH`` m of the target (the
 episodes' reach radius; None if never) and the mean approach speed (metres of distance
-closed per second) up to it, and the wall time of the batch beside the kernel's throughput
-(``benchmarks/bench_swimmer.py``'s RK4 steps per second on one thread, measured here).
+closed per second) up to it; the JSON file also holds each batch's wall time beside the
+batched torch swimmer step's throughput measured in the same process (``kernel_steps_per_s``,
+RK4 steps per second of a batch of 256 on one thread; a machine's load moves both).
 
     python -m analysis.studies.horizon_reach [--links 10] [--horizons 40 80]
         [--distances 6 8] [--angles 0 45 90] [--steps 180]
@@ -83,7 +84,8 @@ def run(links: int, horizon: int, steps: int, distances, angles, limit: float | 
 
 
 def kernel_throughput(links: int) -> float:
-    """RK4 steps per second of the batched swimmer kernel on this machine now (batch 256)."""
+    """RK4 steps per second of the batched torch swimmer step (``Swimmer.step``, batch 256,
+    one thread) on this machine now."""
     import torch
 
     from rhddp.swimmer import Swimmer
@@ -103,8 +105,7 @@ def markdown(data: dict) -> str:
     steps = [s for s in REPORT_STEPS if s <= data["steps"]]
     out = [f"<!-- Written by `{data['command']}`. -->", "",
            f"{data['links']} links, from rest, {data['steps']} receding steps "
-           f"({data['steps'] * data['dt']:g} s); kernel {data['kernel_steps_per_s']:.3g} RK4 "
-           "steps/s on one thread when measured.", "",
+           f"({data['steps'] * data['dt']:g} s), each task from its own noise seed.", "",
            "| " + " | ".join(["horizon", "limits", "target", *(f"left at {s}" for s in steps),
                               "first within 0.3 m", "approach m/s"]) + " |",
            "|---:|---|---|" + "---:|" * (len(steps) + 2)]
@@ -115,11 +116,9 @@ def markdown(data: dict) -> str:
                        f"{r['angle_deg']:g}° | "
                        + "".join(f"{r['left_m'][str(s)]:.2f} m | " for s in steps)
                        + f"{first} | {r['approach_m_per_s']:.2f} |")
-    out += ["", "| horizon | limits | tasks reached | wall time of the batch |",
-            "|---:|---|---:|---:|"]
+    out += ["", "| horizon | limits | tasks reached |", "|---:|---|---:|"]
     for b in data["runs"]:
-        out.append(f"| {b['horizon']} | {b['limits']} | {b['reached']} of {len(b['tasks'])} "
-                   f"| {b['wall_s']:.0f} s |")
+        out.append(f"| {b['horizon']} | {b['limits']} | {b['reached']} of {len(b['tasks'])} |")
     return "\n".join(out) + "\n"
 
 
