@@ -82,6 +82,12 @@ def curves(links: int) -> dict:
             continue
         # online RH-DDP on the same episodes, per limit setting
         online = {LIMITS[0]: data.get("online"), LIMITS[1]: data.get("online_limited")}
+        # and at other receding horizons (analysis.studies.library_growth.online_key)
+        longer = {lim: sorted(((on["horizon"], on) for key, on in data.items()
+                               if key.startswith("online_") and isinstance(on, dict)
+                               and "horizon" in on and (key.startswith("online_limited"))
+                               == (lim == LIMITS[1])), key=lambda t: t[0])
+                  for lim in LIMITS}
         for kind, lim in [(k, li) for k in KINDS for li in LIMITS]:
             rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])
@@ -91,6 +97,7 @@ def curves(links: int) -> dict:
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
                 "episodes": [r["episodes"] for r in rows], "online": online[lim],
+                "online_longer": longer[lim],
                 # reach on the episodes online was run on (where it was run on a part)
                 "on_online": [r.get("on_online_episodes") for r in rows]}
     return out
@@ -147,10 +154,29 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "wide_trained:limited_cap5": "second schedule, the default refined on it"}
 ORDER = list(LABEL)
 
-fig, axes = plt.subplots(2, 2, figsize=(13, 11))
-for ax, d in zip(axes[0], (10, 5), strict=True):
+def _short(key: str) -> str:
+    """A curve's label without the schedule its panel names."""
+    text = LABEL[key]
+    for sched in ("study's episodes", "second schedule"):
+        if text.startswith(sched):
+            text = text[len(sched):].lstrip(", ")
+    return text or "swum without limits, no gain cap (the default before)"
+
+
+#: the reach panels: (links, schedules, title)
+PANELS = ((10, ("study",), "10 links, the study's episodes"),
+          (10, ("wide", "wide_trained"), "10 links, the second schedule"),
+          (5, ("study", "wide"), "5 links, both schedules"))
+
+
+def _drawn(key) -> bool:
+    return key[0] in DRAWN and (key[1] == "none" or key[0] in LIMITED_DRAWN)
+
+
+fig, axes = plt.subplots(2, 3, figsize=(19, 11))
+for ax, (d, scheds, title) in zip(axes[0], PANELS, strict=True):
     for key, c in C[d].items():
-        if key[0] not in DRAWN or (key[1] != "none" and key[0] not in LIMITED_DRAWN):
+        if not _drawn(key) or key[0].split(":")[0] not in scheds:
             continue  # (in the tables)
         n = np.asarray(c["episodes"])
         k = np.asarray(c["reached"])
@@ -158,41 +184,48 @@ for ax, d in zip(axes[0], (10, 5), strict=True):
         ci = np.array([M.clopper_pearson(int(a), int(b), CONFIDENCE)
                        for a, b in zip(k, n, strict=True)])
         yerr = np.stack([frac - ci[:, 0], ci[:, 1] - frac])
-        lim = "no limit" if key[1] == "none" else "angular-velocity limit"
+        lim = "no limit" if key[1] == "none" else "limit"
+        label = _short(key[0]) if d == 10 else LABEL[key[0]]
         ax.errorbar(c["sizes"], 100 * frac, yerr=100 * yerr, capsize=3, lw=1.2, ms=5,
-                    ls="-" if key[1] == "none" else "--", label=f"{LABEL[key[0]]}, {lim}",
+                    ls="-" if key[1] == "none" else "--", label=f"{label}; {lim}",
                     **STYLE[key])
+        if key[0] not in ("study", "wide"):  # (the other kinds': the same episodes)
+            continue
+        where = "" if d == 10 else f", {LABEL[key[0]]}"
         on = c["online"]
-        if on and key[0] in ("study", "wide"):  # (the other kinds': the same episodes)
+        if on:
             ax.axhline(100 * on["reached_fraction"], color=STYLE[key]["color"], lw=0.8,
                        ls=":" if key[1] == "none" else "-.",
-                       label=f"online RH-DDP, {LABEL[key[0]]}, {lim}")
+                       label=f"online RH-DDP (horizon {STUDY_HORIZON}){where}; {lim}")
+        for h, on_h in c["online_longer"]:
+            ax.axhline(100 * on_h["reached_fraction"], color=LOOK[f"{key[0]}:limited_h80"][0],
+                       lw=1.0, ls=":" if key[1] == "none" else "-.",
+                       label=f"online RH-DDP (horizon {h}){where}; {lim}")
     ax.set_xscale("log")
     ax.set_xlabel("library size (trajectories)")
     ax.set_ylabel("reached the last target (%)")
-    ax.set_title(f"{d} links: reach (95 % CP intervals)", fontsize=10)
+    ax.set_title(f"{title}: reach (95 % CP intervals)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
+    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=1)
 
-ax = axes[1][0]
-for d, ls in ((10, "-"), (5, ":")):
+for ax, d in zip(axes[1][:2], (10, 5), strict=True):
     for key, c in C[d].items():
-        if key[0] not in DRAWN or (key[1] != "none" and key[0] not in LIMITED_DRAWN):
+        if not _drawn(key):
             continue
         frac = np.asarray(c["diverged"]) / np.asarray(c["episodes"])
-        ax.plot(c["sizes"], 100 * frac, ls=ls, lw=1.2, ms=4,
-                label=f"{d} links, {LABEL[key[0]]}, {'no limit' if key[1] == 'none' else 'limit'}",
+        ax.plot(c["sizes"], 100 * frac, ls="-" if key[1] == "none" else "--", lw=1.2, ms=4,
+                label=f"{LABEL[key[0]]}; {'no limit' if key[1] == 'none' else 'limit'}",
                 **STYLE[key])
-ax.axhline(1.0, color="k", lw=0.8, ls=":", label="1 %")
-ax.set_xscale("log")
-ax.set_xlabel("library size (trajectories)")
-ax.set_ylabel("diverged (%)")
-ax.set_title("divergence", fontsize=10)
-ax.grid(alpha=0.3)
-ax.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.13))
+    ax.axhline(1.0, color="k", lw=0.8, ls=":", label="1 %")
+    ax.set_xscale("log")
+    ax.set_xlabel("library size (trajectories)")
+    ax.set_ylabel("diverged (%)")
+    ax.set_title(f"{d} links: diverged", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, ncol=1, loc="upper center", bbox_to_anchor=(0.5, -0.17))
 
 bench = _read("bench_library_growth.json")
-ax = axes[1][1]
+ax = axes[1][2]
 build = {}
 if bench is not None:
     rows = bench["rows"]

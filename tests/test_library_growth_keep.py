@@ -66,3 +66,30 @@ def test_keep_rows_refuses_a_file_of_other_seeds():
     old = dict(_data([]), seeds=[2, 3])
     with pytest.raises(SystemExit, match=r"file's seeds is \[2, 3\]"):
         lg.keep_rows(dict(_data([]), seeds=[0, 1]), old)
+
+
+def test_keep_rows_keeps_online_at_another_horizon_the_runs_lack():
+    old = _data([_row("plain", "none", 6, 300)], online={"episodes": 256})
+    old["online_h80"] = {"episodes": 256, "horizon": 80}
+    new = _data([_row("plain", "none", 6, 333)])
+    got = lg.keep_rows(new, old)
+    assert got["online_h80"] == {"episodes": 256, "horizon": 80}
+    new["online_h80"] = {"episodes": 32, "horizon": 80}
+    assert lg.keep_rows(new, old)["online_h80"] == {"episodes": 32, "horizon": 80}
+
+
+@pytest.mark.parametrize("limits, horizon, key", [
+    (lg.LIMITS[0], lg.STUDY_HORIZON, "online"), (lg.LIMITS[1], lg.STUDY_HORIZON, "online_limited"),
+    (lg.LIMITS[0], 80, "online_h80"), (lg.LIMITS[1], 80, "online_limited_h80")])
+def test_online_key_names_the_horizon_only_when_not_the_study_one(limits, horizon, key):
+    assert lg.online_key(limits, horizon) == key
+
+
+def test_markdown_names_online_at_another_horizon():
+    data = _data([dict(_row("plain", "none", 6, 300), reached_fraction=300 / 512,
+                       diverged_fraction=0.0)])
+    data["online_h80"] = {"episodes": 256, "reached": 250, "diverged": 1,
+                          "reached_fraction": 250 / 256, "distinct_episodes": 256,
+                          "horizon": 80}
+    text = lg.markdown(data)
+    assert "(no limits, horizon 80): 97.7 % reached, 1 of 256 diverged" in text

@@ -41,7 +41,9 @@ reason (the episodes table's ``reason``). Build and lookup times are
 ``benchmarks/bench_library_growth.py``'s. ``online`` and ``online_limited``: online
 receding-horizon DDP on the same episodes without limits and under the angular-velocity
 limit (:data:`ONLINE`; the study's episodes: ``experiment=divergence_online
-sweep=divergence_online`` and ``sweep=online_limited``), None where not run.
+sweep=divergence_online`` and ``sweep=online_limited``), None where not run; online at
+another receding horizon ``N`` under ``online_h<N>`` and ``online_limited_h<N>`` where run
+(the second schedule at 80: ``sweep=online_wide_h80``).
 
 ``--schedule wide``: the same libraries on the second schedule's episodes
 (``+evaluate/targets=wide``, runs of ``sweep=library_growth_wide``), with online
@@ -95,9 +97,11 @@ SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
                                "library_growth_limited_wide_trained_cap5"), False),
              "study_wide_trained": (("library_growth_limited_wide_trained_cap5",), True)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
-#: ``sweep=online_limited`` runs the study's under the angular-velocity limit).
-ONLINE = {"study": ("divergence_online", "online_limited"), "wide": ("online_wide",),
-          "wide_trained": ("online_wide",),
+#: ``sweep=online_limited`` runs the study's under the angular-velocity limit; at the study's
+#: horizon and, ``sweep=online_wide_h80``, at 80).
+ONLINE = {"study": ("divergence_online", "online_limited"),
+          "wide": ("online_wide", "online_wide_h80"),
+          "wide_trained": ("online_wide", "online_wide_h80"),
           "study_wide_trained": ("divergence_online", "online_limited")}
 
 
@@ -156,18 +160,38 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
     return got
 
 
-def online_runs(out: Path, links: int, schedule: str, limits: str = LIMITS[0]) -> list[Path]:
+def online_runs(out: Path, links: int, schedule: str, limits: str = LIMITS[0],
+                horizon: int = STUDY_HORIZON) -> list[Path]:
     """The finished online runs (:data:`ONLINE`) on the ``schedule``'s episodes at ``links``
-    under the limit setting ``limits`` (:data:`LIMITS`)."""
+    under the limit setting ``limits`` (:data:`LIMITS`) at receding horizon ``horizon``."""
     from experiments.readers import finished_runs, run_config
 
     dirs = []
     for r in finished_runs([Path(out) / "run" / name for name in ONLINE[schedule]]):
         c = run_config(r)
         if (c.swimmer.n_links == links and _label(c) == limits
+                and c.receding.horizon == horizon
                 and c.evaluate.limits.torque is None and c.evaluate.substeps in (None, 1)):
             dirs.append(r)
     return dirs
+
+
+def online_horizons(out: Path, links: int, schedule: str) -> list[int]:
+    """The receding horizons other than :data:`STUDY_HORIZON` of the finished online runs on
+    the ``schedule``'s episodes at ``links``."""
+    from experiments.readers import finished_runs, run_config
+
+    got = [run_config(r) for r in finished_runs([Path(out) / "run" / n
+                                                 for n in ONLINE[schedule]])]
+    return sorted({c.receding.horizon for c in got if c.swimmer.n_links == links}
+                  - {STUDY_HORIZON})
+
+
+def online_key(limits: str, horizon: int = STUDY_HORIZON) -> str:
+    """The key of :func:`table`'s online result under ``limits`` at ``horizon``: ``online``,
+    ``online_limited``, with ``_h<N>`` for a horizon other than :data:`STUDY_HORIZON`."""
+    key = "online" if limits == LIMITS[0] else "online_limited"
+    return key if horizon == STUDY_HORIZON else f"{key}_h{horizon}"
 
 
 def online(dirs: list[Path]) -> dict | None:
@@ -256,10 +280,18 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
     rows: dict = {}
     cache: dict = {}
     # online per limit setting, and the episodes it was run on: each row's reach on those
-    # alone too (``on_online_episodes``), for online measured on a part of them
+    # alone too (``on_online_episodes``), for online measured on a part of them; online at
+    # other horizons under their own keys (:func:`online_key`)
     on_rows = {lim: online(online_runs(out, links, schedule, lim)) for lim in LIMITS}
     ids = {lim: None if on is None else set(on.pop("_episodes"))
            for lim, on in on_rows.items()}
+    longer = {}
+    for h in online_horizons(out, links, schedule):
+        for lim in LIMITS:
+            on = online(online_runs(out, links, schedule, lim, h))
+            if on is not None:
+                on.pop("_episodes")
+                longer[online_key(lim, h)] = dict(on, horizon=h)
     for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
@@ -296,7 +328,7 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
                 for (k, lim, size), row in sorted(rows.items())]
     return {"links": links, "base": "ahead", "metric": "folded", "schedule": schedule,
             "seeds": [int(s) for s in seeds], "rows": out_rows,
-            "online": on_rows[LIMITS[0]], "online_limited": on_rows[LIMITS[1]]}
+            "online": on_rows[LIMITS[0]], "online_limited": on_rows[LIMITS[1]], **longer}
 
 
 def keep_rows(data: dict, old: dict) -> dict:
@@ -311,7 +343,7 @@ def keep_rows(data: dict, old: dict) -> dict:
     kept = [r for r in old["rows"] if (r["kind"], r["limits"]) not in have]
     out = dict(data, rows=sorted(data["rows"] + kept,
                                  key=lambda r: (r["kind"], r["limits"], r["size"])))
-    for key in ("online", "online_limited"):
+    for key in [k for k in old if k.startswith("online")]:
         if out.get(key) is None and old.get(key) is not None:
             out[key] = old[key]
     # this file's kept kinds, and those the earlier file kept that these runs do not replace
@@ -356,11 +388,21 @@ def markdown(data: dict) -> str:
         g = on["by_last_jump"]
         lines += ["", "| online RH-DDP | | " + " | ".join(map(_cell, (g[n] for n in GROUPS)))
                   + " |"]
+    horizons = sorted({on["horizon"] for k, on in data.items()
+                       if k.startswith("online_") and isinstance(on, dict) and "horizon" in on})
     for key, lim, words in (("online", LIMITS[0], "no limits"),
-                            ("online_limited", LIMITS[1], LIMITS[1])):
+                            ("online_limited", LIMITS[1], LIMITS[1]),
+                            *((online_key(lim, h), lim, f"{words}, horizon {h}")
+                              for h in horizons
+                              for lim, words in ((LIMITS[0], "no limits"),
+                                                 (LIMITS[1], LIMITS[1])))):
         on = data.get(key)
         if not on:
             continue
+        if key != "online" and on.get("by_last_jump"):
+            g = on["by_last_jump"]
+            lines += ["", f"| online RH-DDP, {words} | | "
+                      + " | ".join(map(_cell, (g[n] for n in GROUPS))) + " |"]
         lines += ["", f"Online receding-horizon DDP on the same episodes ({words}): "
                   f"{100 * on['reached_fraction']:.1f} % reached, {on['diverged']} of "
                   f"{on['episodes']} diverged ({on['distinct_episodes']} distinct episodes)"
@@ -370,7 +412,7 @@ def markdown(data: dict) -> str:
                      f"{on['time_to_target_s']['p90']:g}, longest "
                      f"{on['time_to_target_s']['max']:g}.")]
         mine = [r for r in data["rows"] if r["kind"] == "plain" and r["limits"] == lim
-                and "on_online_episodes" in r]
+                and "on_online_episodes" in r and key in ("online", "online_limited")]
         if mine:
             lines.append("On those episodes the grown libraries reached: " + ", ".join(
                 f"{r['size']}: {100 * r['on_online_episodes']['reached_fraction']:.1f} %"
