@@ -28,7 +28,7 @@ from analysis.studies.library_growth import CAPPED, STUDY_HORIZON
 from rhddp.library import GAIN_CAP
 from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
 from rhddp.swimmer.params import SwimmerParams
-from rhddp.swimmer.tasks import LIMITED_FROM_LINKS
+from rhddp.swimmer.tasks import LIMITED_FROM_LINKS, LONG_HORIZON, LONG_HORIZON_FROM_LINKS
 
 args = common.parse_args("library_growth", "Library growth curves", needs_data=False)
 #: the JSON files drawn: the study module's and the benchmark's (docs/results/)
@@ -145,13 +145,17 @@ LABEL = {"study": "study's episodes", "wide": "second schedule",
          "study:limited_capped": "study's episodes, swum under the limit, gain cap 10",
          "wide:limited_capped": "second schedule, swum under the limit, gain cap 10",
          "study:cap5": "study's episodes, gain cap 5 (the default at 3 links)",
-         "study:limited_cap5": "study's episodes, swum under the limit, gain cap 5 (the default)",
-         "wide:limited_cap5": "second schedule, swum under the limit, gain cap 5 (the default)",
+         "study:limited_cap5": ("study's episodes, swum under the limit, gain cap 5, horizon 40 "
+                          f"(the default below {LONG_HORIZON_FROM_LINKS} links)"),
+         "wide:limited_cap5": ("second schedule, swum under the limit, gain cap 5, horizon 40 "
+                         f"(the default below {LONG_HORIZON_FROM_LINKS} links)"),
          "study:limited_refcap5": "study's episodes, the default refined by the capped controller",
          "wide:limited_refcap5": "second schedule, the default refined by the capped controller",
-         "study:limited_h80": "study's episodes, the default solved at horizon 80",
-         "wide:limited_h80": "second schedule, the default solved at horizon 80",
-         "wide_trained:limited_cap5": "second schedule, the default refined on it"}
+         "study:limited_h80": ("study's episodes, swum under the limit, gain cap 5, horizon 80 "
+                          f"(the default from {LONG_HORIZON_FROM_LINKS} links on)"),
+         "wide:limited_h80": ("second schedule, swum under the limit, gain cap 5, horizon 80 "
+                         f"(the default from {LONG_HORIZON_FROM_LINKS} links on)"),
+         "wide_trained:limited_cap5": "second schedule, horizon 40, refined on it"}
 ORDER = list(LABEL)
 
 def _short(key: str) -> str:
@@ -206,7 +210,7 @@ for ax, (d, scheds, title) in zip(axes[0], PANELS, strict=True):
     ax.set_ylabel("reached the last target (%)")
     ax.set_title(f"{title}: reach (95 % CP intervals)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.17), ncol=1)
+    ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.21), ncol=1)
 
 for ax, d in zip(axes[1][:2], (10, 5), strict=True):
     for key, c in C[d].items():
@@ -222,7 +226,7 @@ for ax, d in zip(axes[1][:2], (10, 5), strict=True):
     ax.set_ylabel("diverged (%)")
     ax.set_title(f"{d} links: diverged", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6, ncol=1, loc="upper center", bbox_to_anchor=(0.5, -0.17))
+    ax.legend(fontsize=6, ncol=1, loc="upper center", bbox_to_anchor=(0.5, -0.21))
 
 bench = _read("bench_library_growth.json")
 ax = axes[1][2]
@@ -312,7 +316,9 @@ numbers: dict = {
     "capped_gain_cap": CAPPED,
     # the study's receding horizon (steps and seconds) and the long-horizon sweep's
     "study_horizon": STUDY_HORIZON, "study_horizon_s": STUDY_HORIZON * SwimmerParams().dt,
-    "long_horizon": _long_horizon()}
+    "long_horizon": _long_horizon(),
+    # build_library's horizon from LONG_HORIZON_FROM_LINKS links on (rhddp.swimmer.tasks)
+    "library_long_horizon": LONG_HORIZON, "long_horizon_from_links": LONG_HORIZON_FROM_LINKS}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():
@@ -335,6 +341,11 @@ for d, cs in C.items():
             "reached_largest_on_online": same,
             "beats_online": None if on is None else
             ("yes" if same > on["reached_fraction"] else "no"),
+            # online at other receding horizons on the same episodes (all of them)
+            **{f"online_h{h}_reached": o["reached_fraction"] for h, o in c["online_longer"]},
+            **{f"beats_online_h{h}": "yes" if frac[-1] > o["reached_fraction"] else "no"
+               for h, o in c["online_longer"] if o["distinct_episodes"] == c["episodes"][-1]
+               // max(len(seeds), 1)},
         }
     numbers["links"][str(d)] = per
 

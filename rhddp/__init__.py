@@ -44,6 +44,7 @@ _EXPORTS = {
     "receding_horizon": "rhddp.receding",
     "RecedingSettings": "rhddp.settings",
     "build_library": "rhddp.swimmer.tasks",
+    "library_settings": "rhddp.swimmer.tasks",
     "refine_library": "rhddp.refine",
     "MPCController": "rhddp.mpc",
     "TrajectoryLibrary": "rhddp.library",

@@ -242,3 +242,32 @@ def test_the_default_training_schedule_is_the_studys():
     assert spec.library.refine_fraction == DEFAULT_REFINE.fraction
     assert spec.library.refine_metric == DEFAULT_REFINE.metric
     assert growth_ladder(42) == spec.library.grow
+
+
+def test_library_settings_lengthen_the_horizon_from_the_long_horizon_links_on():
+    from rhddp.swimmer.tasks import LONG_HORIZON, LONG_HORIZON_FROM_LINKS, library_settings
+
+    assert library_settings(Swimmer(LONG_HORIZON_FROM_LINKS - 1)) == RecedingSettings()
+    assert LONG_HORIZON == 2 * RecedingSettings().horizon  # 4 s, the paper's 2 s doubled
+    for d in (LONG_HORIZON_FROM_LINKS, 10):
+        assert library_settings(Swimmer(d)) == RecedingSettings(horizon=LONG_HORIZON)
+    # other fields change, the swimmer's horizon stays; a horizon given is the caller's
+    assert library_settings(Swimmer(10), steps=150) == RecedingSettings(horizon=LONG_HORIZON,
+                                                                        steps=150)
+    assert library_settings(Swimmer(10), horizon=30).horizon == 30
+    with pytest.raises(ValueError, match="not a RecedingSettings field: horizn"):
+        library_settings(Swimmer(10), horizn=30)
+
+
+def test_build_library_without_settings_solves_at_the_swimmers_library_horizon(sw, monkeypatch):
+    # the long horizon moved down to 3 links (and shortened, for speed): a library built
+    # without settings is solved at it, one built with settings at those
+    from rhddp.swimmer import tasks
+
+    monkeypatch.setattr(tasks, "LONG_HORIZON_FROM_LINKS", 3)
+    monkeypatch.setattr(tasks, "LONG_HORIZON", 9)
+    assert tasks.library_settings(sw).horizon == 9
+    lib, res = build_library(sw, 1, refine=None)
+    assert lib.metadata["horizon"] == 9 and lib.metadata["steps"] == RecedingSettings().steps
+    lib, _ = build_library(sw, 1, ST, refine=None)
+    assert lib.metadata["horizon"] == ST.horizon

@@ -93,3 +93,24 @@ def test_markdown_names_online_at_another_horizon():
                           "horizon": 80}
     text = lg.markdown(data)
     assert "(no limits, horizon 80): 97.7 % reached, 1 of 256 diverged" in text
+
+
+def test_online_runs_alone_update_a_kept_file(tmp_path, monkeypatch):
+    # no library runs but online ones: with --keep the file's rows stay and online is added;
+    # without an earlier file there is nothing to keep, and the missing runs are named
+    on = {"episodes": 256, "reached": 256, "diverged": 0, "reached_fraction": 1.0,
+          "distinct_episodes": 256, "_episodes": list(range(256))}
+    monkeypatch.setattr(lg, "online_horizons", lambda out, links, schedule: [80])
+    monkeypatch.setattr(lg, "online_runs", lambda out, links, schedule, lim, h=40:
+                        ["run"] if (h, lim) == (80, lg.LIMITS[0]) else [])
+    monkeypatch.setattr(lg, "online", lambda dirs: dict(on, _episodes=list(on["_episodes"]))
+                        if dirs else None)
+    f = tmp_path / "g.json"
+    row = dict(_row("plain", "none", 6, 300), reached_fraction=300 / 512, diverged_fraction=0.0)
+    f.write_text(json.dumps(dict(_data([row]), seeds=[0, 1])))
+    lg.main(["--out", str(tmp_path), "--write", str(f), "--keep"])
+    got = json.loads(f.read_text())
+    assert got["rows"][0]["reached"] == 300 and got["online_h80"]["reached_fraction"] == 1.0
+    assert got["online_h80"]["horizon"] == 80 and "_episodes" not in got["online_h80"]
+    with pytest.raises(SystemExit, match="no finished runs"):
+        lg.main(["--out", str(tmp_path), "--write", str(tmp_path / "new.json"), "--keep"])

@@ -13,7 +13,9 @@ angular-velocity limit grown the same way; all of it pipeline runs, read back he
 
 ``--keep``: the rows of ``--write``'s earlier file whose library kind and limit setting the
 runs in ``--out`` have none of are kept as they were (and named under ``kept``), for sweeps
-whose runs are no longer on this machine; the runs' own kinds replace the file's.
+whose runs are no longer on this machine; the runs' own kinds replace the file's. With
+``--keep`` and online runs alone (no library runs), the file's rows all stay and the online
+results are added or replaced.
 
 Prints (and with ``--write`` writes, with a markdown table beside it, ``.md``) one JSON
 object: per library kind (``plain``: grown, swum without limits; ``swum_limited``; ``rest``:
@@ -271,8 +273,10 @@ def _fractions(row: dict) -> dict:
     return row
 
 
-def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> dict:
-    """The JSON object the module docstring describes, from the finished runs in ``out``."""
+def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study",
+          online_only: bool = False) -> dict:
+    """The JSON object the module docstring describes, from the finished runs in ``out``;
+    ``online_only``: without library runs, online results alone (for ``--keep``)."""
     import numpy as np
 
     from experiments.readers import read_runs
@@ -320,7 +324,8 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study") -> 
         if "on_online_episodes" in row:
             on = row["on_online_episodes"]
             on["reached_fraction"] = round(on["reached"] / max(on["episodes"], 1), 4)
-    if not rows:
+    found_online = any(on is not None for on in on_rows.values()) or longer
+    if not rows and not (online_only and found_online):
         raise SystemExit(f"no finished runs at {links} links in {out}: run the sweeps first")
     out_rows = [{"kind": k, "limits": lim, "size": size, **_fractions(row),
                  "reached_fraction": round(row["reached"] / row["episodes"], 4),
@@ -434,7 +439,8 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     if a.keep and a.write is None:
         ap.error("--keep keeps the rows of --write's file: name the file with --write")
-    data = table(a.out.resolve(), a.links, a.seeds, a.schedule)
+    data = table(a.out.resolve(), a.links, a.seeds, a.schedule,
+                 online_only=a.keep and a.write.is_file())
     if a.keep and a.write.is_file():
         data = keep_rows(data, json.loads(a.write.read_text()))
     text = json.dumps(data, indent=1)

@@ -58,6 +58,7 @@ _EXPORTS = {
     "branch_starts": ".tasks",
     "branch_min_step": ".tasks",
     "build_library": ".tasks",
+    "library_settings": ".tasks",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -177,12 +177,40 @@ def base_task(swimmer, distance: float = 5.0, angle: float = 0.0
 Solve = Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
 
 
+#: The receding horizon (steps of ``dt``) of :func:`build_library`'s trajectories from
+#: :data:`LONG_HORIZON_FROM_LINKS` links on (:func:`library_settings`): 4 s, twice the paper's
+#: 2 s (:class:`rhddp.settings.RecedingSettings`' default, kept below). At 10 links a
+#: receding-horizon run at 2 s closes on a target 6-8 m away at 0.4-0.7 m/s, at 4 s at
+#: 1.0-1.8 m/s; a library solved at 4 s reached targets that jump far away far more often, and
+#: at 5 links, where 2 s already swims fast, no more often (docs/studies/library_growth.md,
+#: "far targets, and the horizon" and "the horizon by link count").
+LONG_HORIZON = 80
+#: From this many links on :func:`build_library` solves its trajectories at
+#: :data:`LONG_HORIZON` by default.
+LONG_HORIZON_FROM_LINKS = 7
+
+
+def library_settings(swimmer, **changes) -> RecedingSettings:
+    """:func:`build_library`'s receding settings for ``swimmer`` when it is given none:
+    :class:`rhddp.settings.RecedingSettings`' defaults with the horizon :data:`LONG_HORIZON`
+    from :data:`LONG_HORIZON_FROM_LINKS` links on, then ``changes`` (any of its fields:
+    ``library_settings(sw, steps=150)`` keeps the swimmer's default horizon and sets the
+    rest)."""
+    fields = {f.name for f in dataclasses.fields(RecedingSettings)}
+    bad = sorted(set(changes) - fields)
+    if bad:
+        raise ValueError(f"library_settings: not a RecedingSettings field: {', '.join(bad)}")
+    if int(swimmer.n_links) >= LONG_HORIZON_FROM_LINKS:
+        changes = {"horizon": LONG_HORIZON, **changes}
+    return RecedingSettings(**changes)
+
+
 def receding_solver(swimmer, settings: RecedingSettings | None = None, *,
                     progress: bool | None = False, limits: Limits | None = None) -> Solve:
     """The default :data:`Solve`: the tasks in one :func:`receding_horizon` batch, each run's
     cold start from its own seed; ``limits``: on the executed control (the trajectories swum
-    under them, :func:`receding_horizon`)."""
-    st = RecedingSettings() if settings is None else settings
+    under them, :func:`receding_horizon`); ``settings`` None: :func:`library_settings`."""
+    st = library_settings(swimmer) if settings is None else settings
 
     def solve(x0, targets, seeds):
         return receding_horizon(swimmer, x0, targets, st, task_seeds=seeds, progress=progress,
@@ -307,6 +335,11 @@ def build_library(
     """A library of ``size`` receding-horizon trajectories, grown and refined by default, and
     from 4 links on swum under the 2 rad/s angular-velocity limit by default.
 
+    ``settings``: the trajectories' receding settings; None: :func:`library_settings` (the
+    horizon of :data:`LONG_HORIZON` = 4 s from :data:`LONG_HORIZON_FROM_LINKS` links on, the
+    paper's 2 s below; ``library_settings(swimmer, steps=150)`` changes other fields and keeps
+    that horizon).
+
     The base trajectory (target ``base_distance`` from the nose at ``base_angle`` from
     straight ahead, :func:`base_task`), rest starts (:func:`sample_tasks`, seeded) and, with
     ``refine`` (the default, :data:`DEFAULT_REFINE`), refined trajectories: the library grows
@@ -343,7 +376,7 @@ def build_library(
     your own (it swims the trajectories). ``Limits()``: none. Why from 4 links on:
     :data:`LIMITED_FROM_LINKS` (docs/design.md §5, "A library of the limited swimmer";
     docs/studies/library_growth.md)."""
-    st = RecedingSettings() if settings is None else settings
+    st = library_settings(swimmer) if settings is None else settings
     if limits is not None and not isinstance(limits, Limits):
         raise ValueError(f"limits must be a Limits or None, got {limits!r}")
     if limits is None:
