@@ -114,9 +114,11 @@ def monotone(c: dict) -> tuple[bool, list]:
 
 
 # %%
-#: 10 and 5 links drawn; 4 and 3 links (the default's limited libraries from 4 links on,
-#: docs/design.md §5 "A library of the limited swimmer") in the numbers and tables only
-C = {d: curves(d) for d in (10, 5, 4, 3)}
+#: 10 and 5 links drawn; 7 links (where build_library's long horizon starts,
+#: rhddp.swimmer.tasks.LONG_HORIZON_FROM_LINKS), 4 and 3 links (the default's limited
+#: libraries from 4 links on, docs/design.md §5 "A library of the limited swimmer") in the
+#: numbers and tables only
+C = {d: curves(d) for d in (10, 7, 5, 4, 3)}
 #: each curve's colour and marker; under the limit the marker is hollow
 LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
         "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
@@ -318,7 +320,11 @@ numbers: dict = {
     "study_horizon": STUDY_HORIZON, "study_horizon_s": STUDY_HORIZON * SwimmerParams().dt,
     "long_horizon": _long_horizon(),
     # build_library's horizon from LONG_HORIZON_FROM_LINKS links on (rhddp.swimmer.tasks)
-    "library_long_horizon": LONG_HORIZON, "long_horizon_from_links": LONG_HORIZON_FROM_LINKS}
+    "library_long_horizon": LONG_HORIZON, "long_horizon_from_links": LONG_HORIZON_FROM_LINKS,
+    # the measured link count just below it, and the unmeasured ones from it to 10
+    "links_below_long": max((d for d in C if C[d] and d < LONG_HORIZON_FROM_LINKS), default=None),
+    "unmeasured_long_links_text": " and ".join(
+        str(d) for d in range(LONG_HORIZON_FROM_LINKS, 10) if not C.get(d)) or "none"}
 for d, cs in C.items():
     per = {}
     for (sched, lim), c in cs.items():
