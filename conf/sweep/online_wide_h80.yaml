@@ -1,11 +1,11 @@
 # @package _global_
-# Online receding-horizon DDP at a horizon of 80 steps (4 s) on sweep=library_growth_wide's
-# episodes (the second schedule), all 256 in chunks of 32 at 10 links (8 runs, each ~10 min
-# on one core): the online counterpart of sweep=library_growth_limited_cap5_h80, to compare a
-# library solved at horizon 80 with online RH-DDP at the same horizon
-# (docs/studies/library_growth.md, "far targets, and the horizon"):
+# Online receding-horizon DDP at a horizon of 80 steps (4 s) on the second schedule's episodes
+# (sweep=library_growth_wide's), all 256 in chunks of 32 at 10 links (8 runs):
 #   python -m experiments.run -m experiment=divergence_online sweep=online_wide_h80
-# Its own name, so that the horizon-40 online rows (sweep=online_wide) never pool it.
+# Each chunk took 15-20 min with two running side by side on the 2 cores. The online
+# counterpart of sweep=library_growth_limited_cap5_h80 (docs/studies/library_growth.md,
+# "online RH-DDP at horizon 80"). Its own name, so that the horizon-40 online rows
+# (sweep=online_wide) never pool it.
 defaults:
   - /evaluate/targets: wide
 
