@@ -24,7 +24,7 @@ import numpy as np
 
 from analysis import common
 from analysis import metrics as M
-from analysis.studies.library_growth import CAPPED, STUDY_HORIZON
+from analysis.studies.library_growth import CAPPED, STUDY_HORIZON, online_key
 from rhddp.library import GAIN_CAP
 from rhddp.settings import LADDER_START, LADDER_STEP, RefineSettings
 from rhddp.swimmer.params import SwimmerParams
@@ -82,12 +82,11 @@ def curves(links: int) -> dict:
             continue
         # online RH-DDP on the same episodes, per limit setting
         online = {LIMITS[0]: data.get("online"), LIMITS[1]: data.get("online_limited")}
-        # and at other receding horizons (analysis.studies.library_growth.online_key)
-        longer = {lim: sorted(((on["horizon"], on) for key, on in data.items()
-                               if key.startswith("online_") and isinstance(on, dict)
-                               and "horizon" in on and (key.startswith("online_limited"))
-                               == (lim == LIMITS[1])), key=lambda t: t[0])
-                  for lim in LIMITS}
+        # and at other receding horizons, (horizon, result) (online_key's keys)
+        horizons = sorted({on["horizon"] for on in data.values()
+                           if isinstance(on, dict) and "horizon" in on})
+        longer = {lim: [(h, data[online_key(lim, h)]) for h in horizons
+                        if data.get(online_key(lim, h))] for lim in LIMITS}
         for kind, lim in [(k, li) for k in KINDS for li in LIMITS]:
             rows = sorted((r for r in data["rows"] if r["kind"] == kind and r["limits"] == lim),
                           key=lambda r: r["size"])
@@ -97,7 +96,7 @@ def curves(links: int) -> dict:
                 "sizes": [r["size"] for r in rows], "reached": [r["reached"] for r in rows],
                 "diverged": [r["diverged"] for r in rows],
                 "episodes": [r["episodes"] for r in rows], "online": online[lim],
-                "online_longer": longer[lim],
+                "online_longer": longer[lim], "seeds": len(rows[-1]["seeds"]),
                 # reach on the episodes online was run on (where it was run on a part)
                 "on_online": [r.get("on_online_episodes") for r in rows]}
     return out
@@ -129,8 +128,7 @@ LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("
         "study:cap5": ("steelblue", "X"),
         "study:limited_cap5": ("darkgreen", "*"), "wide:limited_cap5": ("magenta", "*"),
         "study:limited_refcap5": ("black", "h"), "wide:limited_refcap5": ("gray", "h"),
-        "study:limited_h80": ("darkorange", "d"), "wide:limited_h80": ("teal", "d"),
-        "wide_trained:limited_cap5": ("limegreen", "*")}
+        "study:limited_h80": ("darkorange", "d"), "wide:limited_h80": ("teal", "d")}
 STYLE = {(k, lim): dict(color=c, marker=m if lim == "none" else ("s" if m == "o" else m),
                         **({} if lim == "none" else {"mfc": "white"}))
          for k, (c, m) in LOOK.items() for lim in LIMITS}
@@ -350,8 +348,8 @@ for d, cs in C.items():
             # online at other receding horizons on the same episodes (all of them)
             **{f"online_h{h}_reached": o["reached_fraction"] for h, o in c["online_longer"]},
             **{f"beats_online_h{h}": "yes" if frac[-1] > o["reached_fraction"] else "no"
-               for h, o in c["online_longer"] if o["distinct_episodes"] == c["episodes"][-1]
-               // max(len(seeds), 1)},
+               for h, o in c["online_longer"]
+               if o["distinct_episodes"] * c["seeds"] == c["episodes"][-1]},
         }
     numbers["links"][str(d)] = per
 

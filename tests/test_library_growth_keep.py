@@ -100,11 +100,9 @@ def test_online_runs_alone_update_a_kept_file(tmp_path, monkeypatch):
     # without an earlier file there is nothing to keep, and the missing runs are named
     on = {"episodes": 256, "reached": 256, "diverged": 0, "reached_fraction": 1.0,
           "distinct_episodes": 256, "_episodes": list(range(256))}
-    monkeypatch.setattr(lg, "online_horizons", lambda out, links, schedule: [80])
-    monkeypatch.setattr(lg, "online_runs", lambda out, links, schedule, lim, h=40:
-                        ["run"] if (h, lim) == (80, lg.LIMITS[0]) else [])
-    monkeypatch.setattr(lg, "online", lambda dirs: dict(on, _episodes=list(on["_episodes"]))
-                        if dirs else None)
+    monkeypatch.setattr(lg, "online_runs",
+                        lambda out, links, schedule: {(lg.LIMITS[0], 80): ["run"]})
+    monkeypatch.setattr(lg, "online", lambda dirs: dict(on, _episodes=list(on["_episodes"])))
     f = tmp_path / "g.json"
     row = dict(_row("plain", "none", 6, 300), reached_fraction=300 / 512, diverged_fraction=0.0)
     f.write_text(json.dumps(dict(_data([row]), seeds=[0, 1])))

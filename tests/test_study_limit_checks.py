@@ -241,7 +241,7 @@ def test_library_growth_reads_online_per_limit_setting(tmp_path):
         assert row["episodes"] == len(mine) == len(ep)
         assert row["reached"] == int(np.isfinite(mine.time_to_target).sum())
     assert got["online_limited"]["episodes"] == 5
-    assert library_growth.online(library_growth.online_runs(tmp_path, 4, "study")) is None
+    assert library_growth.online_runs(tmp_path, 4, "study") == {}  # none at 4 links
     assert "_episodes" not in got["online"] and "_episodes" not in got["online_limited"]
     md = library_growth.markdown(got)
     assert "(no limits):" in md and f"({library_growth.LIMITS[1]}):" in md

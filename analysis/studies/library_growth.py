@@ -162,31 +162,18 @@ def runs(out: Path, links: int, seeds=(0, 1), schedule: str = "study"
     return got
 
 
-def online_runs(out: Path, links: int, schedule: str, limits: str = LIMITS[0],
-                horizon: int = STUDY_HORIZON) -> list[Path]:
-    """The finished online runs (:data:`ONLINE`) on the ``schedule``'s episodes at ``links``
-    under the limit setting ``limits`` (:data:`LIMITS`) at receding horizon ``horizon``."""
+def online_runs(out: Path, links: int, schedule: str) -> dict[tuple[str, int], list[Path]]:
+    """The finished online runs (:data:`ONLINE`) on the ``schedule``'s episodes at ``links``,
+    by limit setting (:data:`LIMITS`) and receding horizon."""
     from experiments.readers import finished_runs, run_config
 
-    dirs = []
+    dirs: dict[tuple[str, int], list[Path]] = {}
     for r in finished_runs([Path(out) / "run" / name for name in ONLINE[schedule]]):
         c = run_config(r)
-        if (c.swimmer.n_links == links and _label(c) == limits
-                and c.receding.horizon == horizon
-                and c.evaluate.limits.torque is None and c.evaluate.substeps in (None, 1)):
-            dirs.append(r)
+        if (c.swimmer.n_links == links and c.evaluate.limits.torque is None
+                and c.evaluate.substeps in (None, 1)):
+            dirs.setdefault((_label(c), c.receding.horizon), []).append(r)
     return dirs
-
-
-def online_horizons(out: Path, links: int, schedule: str) -> list[int]:
-    """The receding horizons other than :data:`STUDY_HORIZON` of the finished online runs on
-    the ``schedule``'s episodes at ``links``."""
-    from experiments.readers import finished_runs, run_config
-
-    got = [run_config(r) for r in finished_runs([Path(out) / "run" / n
-                                                 for n in ONLINE[schedule]])]
-    return sorted({c.receding.horizon for c in got if c.swimmer.n_links == links}
-                  - {STUDY_HORIZON})
 
 
 def online_key(limits: str, horizon: int = STUDY_HORIZON) -> str:
@@ -286,16 +273,14 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study",
     # online per limit setting, and the episodes it was run on: each row's reach on those
     # alone too (``on_online_episodes``), for online measured on a part of them; online at
     # other horizons under their own keys (:func:`online_key`)
-    on_rows = {lim: online(online_runs(out, links, schedule, lim)) for lim in LIMITS}
+    found = {(lim, h): online(dirs) for (lim, h), dirs in online_runs(out, links, schedule).items()}
+    on_rows = {lim: found.pop((lim, STUDY_HORIZON), None) for lim in LIMITS}
     ids = {lim: None if on is None else set(on.pop("_episodes"))
            for lim, on in on_rows.items()}
     longer = {}
-    for h in online_horizons(out, links, schedule):
-        for lim in LIMITS:
-            on = online(online_runs(out, links, schedule, lim, h))
-            if on is not None:
-                on.pop("_episodes")
-                longer[online_key(lim, h)] = dict(on, horizon=h)
+    for (lim, h), on in sorted(found.items()):
+        on.pop("_episodes")
+        longer[online_key(lim, h)] = dict(on, horizon=h)
     for r, c in runs(out, links, tuple(seeds), schedule):
         ep = read_runs([r])
         key = (_kind(c), _label(c), c.library.size)
@@ -393,8 +378,8 @@ def markdown(data: dict) -> str:
         g = on["by_last_jump"]
         lines += ["", "| online RH-DDP | | " + " | ".join(map(_cell, (g[n] for n in GROUPS)))
                   + " |"]
-    horizons = sorted({on["horizon"] for k, on in data.items()
-                       if k.startswith("online_") and isinstance(on, dict) and "horizon" in on})
+    horizons = sorted({on["horizon"] for on in data.values()
+                       if isinstance(on, dict) and "horizon" in on})
     for key, lim, words in (("online", LIMITS[0], "no limits"),
                             ("online_limited", LIMITS[1], LIMITS[1]),
                             *((online_key(lim, h), lim, f"{words}, horizon {h}")

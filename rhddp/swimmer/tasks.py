@@ -179,12 +179,9 @@ Solve = Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
 
 #: The receding horizon (steps of ``dt``) of :func:`build_library`'s trajectories from
 #: :data:`LONG_HORIZON_FROM_LINKS` links on (:func:`library_settings`): 4 s, twice the paper's
-#: 2 s (:class:`rhddp.settings.RecedingSettings`' default, kept below). At 10 links a
-#: receding-horizon run at 2 s closes on a target 6-8 m away at 0.4-0.7 m/s, at 4 s at
-#: 1.0-1.8 m/s; a library solved at 4 s reached targets that jump far away far more often. At
-#: 5 links such libraries reached the last target less often, at 7 about as often on targets
-#: that jump anywhere and less often on the study's (docs/studies/library_growth.md, "far
-#: targets, and the horizon" and "the horizon by link count").
+#: 2 s (:class:`rhddp.settings.RecedingSettings`' default, kept below). At 10 links a 2 s
+#: horizon swims too slowly for targets that jump far away (docs/design.md §5, "The library's
+#: horizon").
 LONG_HORIZON = 80
 #: From this many links on :func:`build_library` solves its trajectories at
 #: :data:`LONG_HORIZON` by default: past 7, where it did not pay, and short of 10, where it did
