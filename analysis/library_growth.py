@@ -117,7 +117,7 @@ def monotone(c: dict) -> tuple[bool, list]:
 #: rhddp.swimmer.tasks.LONG_HORIZON_FROM_LINKS), 4 and 3 links (the default's limited
 #: libraries from 4 links on, docs/design.md §5 "A library of the limited swimmer") in the
 #: numbers and tables only
-C = {d: curves(d) for d in (10, 7, 5, 4, 3)}
+C = {d: curves(d) for d in (10, 8, 7, 5, 4, 3)}
 #: each curve's colour and marker; under the limit the marker is hollow
 LOOK = {"study": ("tab:blue", "o"), "wide": ("tab:red", "o"), "wide_trained": ("tab:green", "o"),
         "study:rest": ("tab:gray", "^"), "wide:rest": ("tab:orange", "^"),
@@ -202,9 +202,12 @@ for ax, (d, scheds, title) in zip(axes[0], PANELS, strict=True):
                        ls=":" if key[1] == "none" else "-.",
                        label=f"online RH-DDP (horizon {STUDY_HORIZON}){where}; {lim}")
         for h, on_h in c["online_longer"]:
+            # (of the schedule's episodes, where run on a part of them)
+            part = ("" if on_h["distinct_episodes"] * c["seeds"] == c["episodes"][-1] else
+                    f", {on_h['distinct_episodes']} of {c['episodes'][-1] // c['seeds']} episodes")
             ax.axhline(100 * on_h["reached_fraction"], color=LOOK[f"{key[0]}:limited_h80"][0],
                        lw=1.0, ls=":" if key[1] == "none" else "-.",
-                       label=f"online RH-DDP (horizon {h}){where}; {lim}")
+                       label=f"online RH-DDP (horizon {h}{part}){where}; {lim}")
     ax.set_xscale("log")
     ax.set_xlabel("library size (trajectories)")
     ax.set_ylabel("reached the last target (%)")

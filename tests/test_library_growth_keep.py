@@ -112,3 +112,35 @@ def test_online_runs_alone_update_a_kept_file(tmp_path, monkeypatch):
     assert got["online_h80"]["horizon"] == 80 and "_episodes" not in got["online_h80"]
     with pytest.raises(SystemExit, match="no finished runs"):
         lg.main(["--out", str(tmp_path), "--write", str(tmp_path / "new.json"), "--keep"])
+
+
+def test_without_limits_pairs_the_episodes_both_ran_on():
+    inf = float("inf")
+    # episodes 0-3 under the limit, 1-4 without: 1, 2, 3 shared; 2 lost to the limit
+    limited = {"_times": {0: 1.0, 1: 3.0, 2: inf, 3: 8.0}}
+    free = {"_times": {1: 2.0, 2: 1.5, 3: 2.0, 4: 9.0}}
+    w = lg.without_limits(limited, free)
+    assert w == {"episodes": 3, "reached_limited": 2, "reached_free": 3, "lost_to_limit": 1,
+                 "gained_under_limit": 0, "time_ratio_median": 2.75}  # median of 1.5 and 4
+
+
+def test_limited_online_carries_the_comparison_and_drops_its_times(tmp_path, monkeypatch):
+    times = {(lg.LIMITS[0], 80): {0: 2.0, 1: 2.0}, (lg.LIMITS[1], 80): {0: 3.0, 1: float("nan")}}
+
+    def fake_online(dirs):
+        t = times[dirs[0]]
+        reached = sum(v == v and v != float("inf") for v in t.values())
+        return {"episodes": 2, "reached": reached, "diverged": 0,
+                "reached_fraction": reached / 2, "distinct_episodes": 2,
+                "_episodes": list(t), "_times": dict(t)}
+
+    monkeypatch.setattr(lg, "online_runs", lambda out, links, schedule: {k: [k] for k in times})
+    monkeypatch.setattr(lg, "online", fake_online)
+    data = lg.table(tmp_path, schedule="wide", online_only=True)
+    lim = data[lg.online_key(lg.LIMITS[1], 80)]
+    assert lim["without_limits"] == {"episodes": 2, "reached_limited": 1, "reached_free": 2,
+                                     "lost_to_limit": 1, "gained_under_limit": 0,
+                                     "time_ratio_median": 1.5}
+    assert "_times" not in lim and "_times" not in data[lg.online_key(lg.LIMITS[0], 80)]
+    assert "without_limits" not in data[lg.online_key(lg.LIMITS[0], 80)]
+    assert "1 reached without limits were missed under it" in lg.markdown(data)

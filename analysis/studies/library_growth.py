@@ -45,7 +45,10 @@ receding-horizon DDP on the same episodes without limits and under the angular-v
 limit (:data:`ONLINE`; the study's episodes: ``experiment=divergence_online
 sweep=divergence_online`` and ``sweep=online_limited``), None where not run; online at
 another receding horizon ``N`` under ``online_h<N>`` and ``online_limited_h<N>`` where run
-(the second schedule at 80: ``sweep=online_wide_h80``).
+(the second schedule at 80: ``sweep=online_wide_h80``, and under the limit
+``sweep=online_wide_limited_h80``). An online result under the limit where online without
+limits ran at the same horizon carries ``without_limits`` (:func:`without_limits`): the two
+on the episodes both ran on.
 
 ``--schedule wide``: the same libraries on the second schedule's episodes
 (``+evaluate/targets=wide``, runs of ``sweep=library_growth_wide``), with online
@@ -100,10 +103,10 @@ SCHEDULES = {"study": (("divergence_study", GROWTH, "library_growth_rest",
              "study_wide_trained": (("library_growth_limited_wide_trained_cap5",), True)}
 #: The sweeps of online receding-horizon DDP on each schedule's episodes (both limit settings:
 #: ``sweep=online_limited`` runs the study's under the angular-velocity limit; at the study's
-#: horizon and, ``sweep=online_wide_h80``, at 80).
+#: horizon and, ``sweep=online_wide_h80`` and ``sweep=online_wide_limited_h80``, at 80).
 ONLINE = {"study": ("divergence_online", "online_limited"),
-          "wide": ("online_wide", "online_wide_h80"),
-          "wide_trained": ("online_wide", "online_wide_h80"),
+          "wide": ("online_wide", "online_wide_h80", "online_wide_limited_h80"),
+          "wide_trained": ("online_wide", "online_wide_h80", "online_wide_limited_h80"),
           "study_wide_trained": ("divergence_online", "online_limited")}
 
 
@@ -199,13 +202,39 @@ def online(dirs: list[Path]) -> dict | None:
            "reached_fraction": round(reached / len(ep), 4),
            "diverged_fraction": round(float(ep.diverged.mean()), 4),
            "distinct_episodes": int(ep.episode.nunique()),
-           "_episodes": [int(e) for e in ep.episode]}  # (table's, not written)
+           "_episodes": [int(e) for e in ep.episode],  # (table's, not written)
+           "_times": dict(zip((int(e) for e in ep.episode),
+                              (float(x) for x in ep.time_to_target), strict=True))}
     t = ep.time_to_target.to_numpy()
+    missed = ~np.isfinite(t) & ~ep.diverged.to_numpy()
+    if missed.any():  # how far from the last target the missed (not diverged) ones ended
+        row["missed_final_distance_m"] = round(float(np.median(
+            ep.final_distance.to_numpy()[missed])), 3)
     if np.isfinite(t).any():  # seconds from the last jump to within the reach radius
         row["time_to_target_s"] = {q: round(float(np.percentile(t[np.isfinite(t)], p)), 3)
                                    for q, p in (("median", 50), ("p90", 90), ("max", 100))}
     _add_groups(row, jump_groups(run_config(dirs[0])), ep)
     return _fractions(row)
+
+
+def without_limits(limited: dict, free: dict) -> dict:
+    """Online RH-DDP under a limit (``limited``, :func:`online`'s row before its private keys
+    are dropped) against online without limits at the same horizon (``free``) on the
+    episodes both were run on: each one's reach there, how many episodes reached without
+    limits were missed under the limit, and the median ratio of the two times to the target
+    over the episodes both reached (under the limit / without)."""
+    import numpy as np
+
+    a, b = limited["_times"], free["_times"]  # episode -> seconds (inf or NaN: missed)
+    both = sorted(set(a) & set(b))
+    ta, tb = np.array([a[e] for e in both]), np.array([b[e] for e in both])
+    hit_a, hit_b = np.isfinite(ta), np.isfinite(tb)
+    out = {"episodes": len(both), "reached_limited": int(hit_a.sum()),
+           "reached_free": int(hit_b.sum()), "lost_to_limit": int((hit_b & ~hit_a).sum()),
+           "gained_under_limit": int((hit_a & ~hit_b).sum())}
+    if (hit_a & hit_b).any():
+        out["time_ratio_median"] = round(float(np.median(ta[hit_a & hit_b] / tb[hit_a & hit_b])), 3)
+    return out
 
 
 #: The groups of an episode by its last target jump (:func:`jump_groups`): its direction
@@ -274,6 +303,11 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study",
     # alone too (``on_online_episodes``), for online measured on a part of them; online at
     # other horizons under their own keys (:func:`online_key`)
     found = {(lim, h): online(dirs) for (lim, h), dirs in online_runs(out, links, schedule).items()}
+    for (lim, h), on in found.items():
+        if lim != LIMITS[0] and (LIMITS[0], h) in found:
+            on["without_limits"] = without_limits(on, found[LIMITS[0], h])
+    for on in found.values():
+        on.pop("_times", None)
     on_rows = {lim: found.pop((lim, STUDY_HORIZON), None) for lim in LIMITS}
     ids = {lim: None if on is None else set(on.pop("_episodes"))
            for lim, on in on_rows.items()}
@@ -401,6 +435,15 @@ def markdown(data: dict) -> str:
                      f"{on['time_to_target_s']['median']:g}, 90th percentile "
                      f"{on['time_to_target_s']['p90']:g}, longest "
                      f"{on['time_to_target_s']['max']:g}.")]
+        if on.get("without_limits"):
+            w = on["without_limits"]
+            lines.append(
+                f"On the {w['episodes']} episodes online was run on both with and without "
+                f"limits: {w['reached_free']} reached without limits, {w['reached_limited']} "
+                f"under the limit; {w['lost_to_limit']} reached without limits were missed "
+                f"under it ({w['gained_under_limit']} the other way)"
+                + (f"; time to the target under the limit over without, median "
+                   f"{w['time_ratio_median']:g}." if "time_ratio_median" in w else "."))
         mine = [r for r in data["rows"] if r["kind"] == "plain" and r["limits"] == lim
                 and "on_online_episodes" in r and key in ("online", "online_limited")]
         if mine:
