@@ -324,6 +324,9 @@ numbers: dict = {
     "library_long_horizon": LONG_HORIZON, "long_horizon_from_links": LONG_HORIZON_FROM_LINKS,
     # the measured link count just below it, and the unmeasured ones from it to 10
     "links_below_long": max((d for d in C if C[d] and d < LONG_HORIZON_FROM_LINKS), default=None),
+    # and the measured one below that, past 5 links (which has its own sentence)
+    "links_below_long_next": ([None] + [d for d in sorted(C)
+                                        if C[d] and 5 < d < LONG_HORIZON_FROM_LINKS])[-2:][0],
     "unmeasured_long_links_text": " and ".join(
         str(d) for d in range(LONG_HORIZON_FROM_LINKS, 10) if not C.get(d)) or "none"}
 for d, cs in C.items():
@@ -350,6 +353,10 @@ for d, cs in C.items():
             ("yes" if same > on["reached_fraction"] else "no"),
             # online at other receding horizons on the same episodes (all of them)
             **{f"online_h{h}_reached": o["reached_fraction"] for h, o in c["online_longer"]},
+            **{f"online_h{h}_episodes": o["distinct_episodes"] for h, o in c["online_longer"]},
+            # under a limit: against online without limits at the same horizon, same episodes
+            **{f"online_h{h}_{k}": o["without_limits"][k] for h, o in c["online_longer"]
+               if "without_limits" in o for k in ("lost_to_limit", "time_ratio_median")},
             **{f"beats_online_h{h}": "yes" if frac[-1] > o["reached_fraction"] else "no"
                for h, o in c["online_longer"]
                if o["distinct_episodes"] * c["seeds"] == c["episodes"][-1]},

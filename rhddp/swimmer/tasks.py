@@ -184,9 +184,9 @@ Solve = Callable[[torch.Tensor, torch.Tensor, list[int]], RecedingResult]
 #: horizon").
 LONG_HORIZON = 80
 #: From this many links on :func:`build_library` solves its trajectories at
-#: :data:`LONG_HORIZON` by default: past 7, where it did not pay, and short of 10, where it did
-#: (8 and 9 links were not measured).
-LONG_HORIZON_FROM_LINKS = 8
+#: :data:`LONG_HORIZON` by default: past 7 and 8, where it did not pay, and short of 10, where
+#: it did (9 links was not measured; docs/design.md §5, "The library's horizon").
+LONG_HORIZON_FROM_LINKS = 9
 
 
 def library_settings(swimmer, **changes) -> RecedingSettings:
