@@ -260,7 +260,18 @@ if bench is not None:
         # benchmarks/bench_limited_build.py (the refinement episodes' time unchanged)
         build_limited = {s: b + s * per * (ratio - 1) for s, b in build.items()}
         ax.plot(list(build_limited), np.array(list(build_limited.values())) / 60, "k--^",
-                ms=4, label=f"swum under the limit (the default): {ratio:.2f}× per trajectory")
+                ms=4, label=(f"swum under the limit, horizon {STUDY_HORIZON} (the default below "
+                             f"{LONG_HORIZON_FROM_LINKS} links): {ratio:.2f}× per trajectory"))
+    horizon = _read("bench_library_horizon.json")
+    h_ratio = None if horizon is None or ratio is None else next(
+        (r["ratio"] for r in horizon["rows"] if r["links"] == bench["links"]), None)
+    if h_ratio is not None:
+        # and from LONG_HORIZON_FROM_LINKS links on at LONG_HORIZON: each trajectory's time
+        # under the limit times the long / short ratio of benchmarks/bench_library_horizon.py
+        build_long = {s: b + s * per * (ratio * h_ratio - 1) for s, b in build.items()}
+        ax.plot(list(build_long), np.array(list(build_long.values())) / 60, "k:d", ms=4,
+                label=(f"under the limit, horizon {LONG_HORIZON} (the default from "
+                       f"{LONG_HORIZON_FROM_LINKS} links on): {h_ratio:.2f}× more"))
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("library size (trajectories)")
@@ -399,6 +410,9 @@ if bench is not None:
                         "limited_ratio": ratio,
                         "build_limited_min": None if ratio is None else
                         {str(k): v / 60 for k, v in build_limited.items()},
+                        "horizon_ratio": h_ratio,
+                        "build_long_min": None if h_ratio is None else
+                        {str(k): v / 60 for k, v in build_long.items()},
                         "kernel_steps_s": bench["kernel_steps_s"],
                         "build_min": {str(k): v / 60 for k, v in build.items()},
                         "lookup_ms": {str(r["size"]): r["lookup_ms"] for r in bench["rows"]}}

@@ -1,6 +1,7 @@
 """Helpers shared by the receding-horizon benchmarks (``bench_receding.py``,
 ``bench_controller.py``, ``bench_deadline.py``, ``bench_receding_breakdown.py``,
-``bench_qmodels.py``, ``bench_components.py``).
+``bench_qmodels.py``, ``bench_components.py``) and the library-trajectory benchmarks
+(``bench_limited_build.py``, ``bench_library_horizon.py``).
 
 Imports of ``rhddp`` stay inside the functions: ``bench_deadline.py`` runs its episodes in
 subprocesses that import ``rhddp`` from another git revision's tree, where this module's
@@ -111,3 +112,40 @@ def report(sections: Sequence[Sequence[str]], threads: int, out: str | None) -> 
         with open(out, "w") as fh:
             fh.write(text + "\n")
     return text
+
+
+def trajectory_args(doc: str, argv: list[str] | None, *, links: list[int], trajectories: int):
+    """The parsed arguments of the benchmarks that time library trajectories
+    (``bench_limited_build.py``, ``bench_library_horizon.py``): ``--links``,
+    ``--trajectories``, ``--steps``, ``--repeats``, ``--threads``, ``--seed`` and ``--write``
+    (a markdown file, its JSON beside it); bad values exit naming them."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--links", type=int, nargs="+", default=links)
+    ap.add_argument("--trajectories", type=int, default=trajectories)
+    ap.add_argument("--steps", type=int, default=150)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--write", default=None)
+    a = ap.parse_args(argv)
+    for name in ("trajectories", "repeats", "threads"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if a.steps < 2:  # (the warm re-solves are steps 1 on)
+        ap.error(f"--steps must be >= 2, got {a.steps}")
+    if a.write is not None and not a.write.endswith(".md"):
+        ap.error(f"--write takes a markdown file (its JSON goes beside it), got {a.write!r}")
+    for d in a.links:
+        if not 3 <= d <= 10:
+            ap.error(f"--links takes 3 to 10 links, got {d}")
+    return a
+
+
+def write_json_beside(out_md: str, data: dict) -> None:
+    """``data`` as JSON beside the markdown report ``out_md`` (its suffix ``.json``)."""
+    import json
+    from pathlib import Path
+
+    Path(out_md).with_suffix(".json").write_text(json.dumps(data, indent=1) + "\n")

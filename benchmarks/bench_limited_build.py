@@ -17,35 +17,16 @@ The 10-link kernel's RK4 throughput of this run is printed beside the times.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 import sys
 import time
 
-from _common import report, set_threads, step_times
+from _common import report, set_threads, step_times, trajectory_args, write_json_beside
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--links", type=int, nargs="+", default=[4, 5, 10])
-    ap.add_argument("--trajectories", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=150)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--write", default=None)
-    a = ap.parse_args(argv)
-    for name in ("trajectories", "repeats", "threads"):
-        if getattr(a, name) < 1:
-            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
-    if a.steps < 2:  # (the warm re-solves are steps 1 on)
-        ap.error(f"--steps must be >= 2, got {a.steps}")
-    if a.write is not None and not a.write.endswith(".md"):
-        ap.error(f"--write takes a markdown file (its JSON goes beside it), got {a.write!r}")
-    for d in a.links:
-        if not 3 <= d <= 10:
-            ap.error(f"--links takes 3 to 10 links, got {d}")
+    a = trajectory_args(__doc__, argv, links=[4, 5, 10], trajectories=4)
     set_threads(a.threads)
     import torch
 
@@ -92,13 +73,9 @@ def main(argv: list[str] | None = None) -> None:
         sys.argv[1:] if argv is None else argv)
     report([[*lines, "", f"Command: `{cmd}`"]], a.threads, a.write)
     if a.write:
-        import json
-        from pathlib import Path
-
-        Path(a.write).with_suffix(".json").write_text(json.dumps({
+        write_json_beside(a.write, {
             "kernel_steps_s": kernel, "threads": a.threads, "trajectories": a.trajectories,
-            "steps": a.steps, "repeats": a.repeats, "rows": rows, "command": cmd},
-            indent=1) + "\n")
+            "steps": a.steps, "repeats": a.repeats, "rows": rows, "command": cmd})
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
-"""The limited-build benchmark (benchmarks/bench_limited_build.py): its bad input is refused
-naming the value, and a tiny run writes both settings' times, their ratio and sweeps."""
+"""The limited-build benchmark (benchmarks/bench_limited_build.py): its bad input, and the
+library-horizon benchmark's (benchmarks/bench_library_horizon.py, the same arguments:
+``_common.trajectory_args``), is refused naming the value, and a tiny run writes both
+settings' times, their ratio and sweeps."""
 
 from __future__ import annotations
 
@@ -12,14 +14,17 @@ from benchmark_modules import load
 bench = load("bench_limited_build")
 
 
+@pytest.mark.parametrize("module", ["bench_limited_build", "bench_library_horizon"])
 @pytest.mark.parametrize("argv, word", [(["--trajectories", "0"], "--trajectories"),
                                         (["--links", "2"], "--links"),
+                                        (["--links", "11"], "--links"),
                                         (["--repeats", "-1"], "--repeats"),
+                                        (["--threads", "0"], "--threads"),
                                         (["--steps", "1"], "--steps"),
                                         (["--write", "b.json"], "--write")])
-def test_bad_arguments_exit_naming_the_value(argv, word, capsys):
+def test_bad_arguments_exit_naming_the_value(module, argv, word, capsys):
     with pytest.raises(SystemExit) as e:
-        bench.main(argv)
+        load(module).main(argv)
     assert e.value.code != 0
     err = capsys.readouterr().err
     assert word in err and f"got {argv[1]!r}".replace("'", "") in err.replace("'", "")
