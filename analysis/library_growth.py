@@ -102,6 +102,12 @@ def curves(links: int) -> dict:
     return out
 
 
+def covers_all(on: dict, c: dict) -> bool:
+    """Whether the online result ``on`` ran on every episode the curve ``c``'s libraries
+    were swum on (each library seed swims the same episodes)."""
+    return on["distinct_episodes"] * c["seeds"] == c["episodes"][-1]
+
+
 def monotone(c: dict) -> tuple[bool, list]:
     """Whether no size step drops below the smaller size's 95 % CP interval, and the dips."""
     dips = []
@@ -113,8 +119,8 @@ def monotone(c: dict) -> tuple[bool, list]:
 
 
 # %%
-#: 10 and 5 links drawn; 7 links (where build_library's long horizon starts,
-#: rhddp.swimmer.tasks.LONG_HORIZON_FROM_LINKS), 4 and 3 links (the default's limited
+#: 10 and 5 links drawn; 8 and 7 links (just below where build_library's long horizon
+#: starts, rhddp.swimmer.tasks.LONG_HORIZON_FROM_LINKS), 4 and 3 links (the default's limited
 #: libraries from 4 links on, docs/design.md §5 "A library of the limited swimmer") in the
 #: numbers and tables only
 C = {d: curves(d) for d in (10, 8, 7, 5, 4, 3)}
@@ -203,7 +209,7 @@ for ax, (d, scheds, title) in zip(axes[0], PANELS, strict=True):
                        label=f"online RH-DDP (horizon {STUDY_HORIZON}){where}; {lim}")
         for h, on_h in c["online_longer"]:
             # (of the schedule's episodes, where run on a part of them)
-            part = ("" if on_h["distinct_episodes"] * c["seeds"] == c["episodes"][-1] else
+            part = ("" if covers_all(on_h, c) else
                     f", {on_h['distinct_episodes']} of {c['episodes'][-1] // c['seeds']} episodes")
             ax.axhline(100 * on_h["reached_fraction"], color=LOOK[f"{key[0]}:limited_h80"][0],
                        lw=1.0, ls=":" if key[1] == "none" else "-.",
@@ -318,6 +324,8 @@ def _long_horizon() -> int:
 
 
 seeds = (_read(SCHEDULES["study"].format(10)) or {}).get("seeds", [])
+#: the link counts measured between 5 and the long horizon's, ascending
+BELOW_LONG = [d for d in sorted(C) if C[d] and 5 < d < LONG_HORIZON_FROM_LINKS]
 numbers: dict = {
     "links": {}, "confidence": CONFIDENCE, "schedule_text": _schedule_text(),
     "ladder_text": f"{', '.join(map(str, LADDER_START))}, then every {LADDER_STEP}",
@@ -333,11 +341,10 @@ numbers: dict = {
     "long_horizon": _long_horizon(),
     # build_library's horizon from LONG_HORIZON_FROM_LINKS links on (rhddp.swimmer.tasks)
     "library_long_horizon": LONG_HORIZON, "long_horizon_from_links": LONG_HORIZON_FROM_LINKS,
-    # the measured link count just below it, and the unmeasured ones from it to 10
-    "links_below_long": max((d for d in C if C[d] and d < LONG_HORIZON_FROM_LINKS), default=None),
-    # and the measured one below that, past 5 links (which has its own sentence)
-    "links_below_long_next": ([None] + [d for d in sorted(C)
-                                        if C[d] and 5 < d < LONG_HORIZON_FROM_LINKS])[-2:][0],
+    # the two measured link counts just below it (past 5 links, which has its own sentence)
+    "links_below_long": BELOW_LONG[-1] if BELOW_LONG else None,
+    "links_below_long_next": BELOW_LONG[-2] if len(BELOW_LONG) > 1 else None,
+    # and the unmeasured ones from it to 10
     "unmeasured_long_links_text": " and ".join(
         str(d) for d in range(LONG_HORIZON_FROM_LINKS, 10) if not C.get(d)) or "none"}
 for d, cs in C.items():
@@ -369,8 +376,7 @@ for d, cs in C.items():
             **{f"online_h{h}_{k}": o["without_limits"][k] for h, o in c["online_longer"]
                if "without_limits" in o for k in ("lost_to_limit", "time_ratio_median")},
             **{f"beats_online_h{h}": "yes" if frac[-1] > o["reached_fraction"] else "no"
-               for h, o in c["online_longer"]
-               if o["distinct_episodes"] * c["seeds"] == c["episodes"][-1]},
+               for h, o in c["online_longer"] if covers_all(o, c)},
         }
     numbers["links"][str(d)] = per
 
@@ -411,6 +417,10 @@ if bench is not None:
                         "build_limited_min": None if ratio is None else
                         {str(k): v / 60 for k, v in build_limited.items()},
                         "horizon_ratio": h_ratio,
+                        # at the largest size of the 10-link horizon-80 ladder
+                        "build_long_min_largest": None if h_ratio is None else build_long.get(
+                            numbers["links"]["10"].get("wide_limited_h80_none", {}).get(
+                                "largest"), float("nan")) / 60,
                         "build_long_min": None if h_ratio is None else
                         {str(k): v / 60 for k, v in build_long.items()},
                         "kernel_steps_s": bench["kernel_steps_s"],

@@ -206,15 +206,22 @@ def online(dirs: list[Path]) -> dict | None:
            "_times": dict(zip((int(e) for e in ep.episode),
                               (float(x) for x in ep.time_to_target), strict=True))}
     t = ep.time_to_target.to_numpy()
-    missed = ~np.isfinite(t) & ~ep.diverged.to_numpy()
-    if missed.any():  # how far from the last target the missed (not diverged) ones ended
-        row["missed_final_distance_m"] = round(float(np.median(
-            ep.final_distance.to_numpy()[missed])), 3)
+    if len(missed := missed_distances(ep)):
+        row["missed_final_distance_m"] = round(float(np.median(missed)), 3)
     if np.isfinite(t).any():  # seconds from the last jump to within the reach radius
         row["time_to_target_s"] = {q: round(float(np.percentile(t[np.isfinite(t)], p)), 3)
                                    for q, p in (("median", 50), ("p90", 90), ("max", 100))}
     _add_groups(row, jump_groups(run_config(dirs[0])), ep)
     return _fractions(row)
+
+
+def missed_distances(ep):
+    """How far from the last target the episodes of the table ``ep`` that missed it without
+    diverging ended (m)."""
+    import numpy as np
+
+    missed = ~np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
+    return ep.final_distance.to_numpy()[missed]
 
 
 def without_limits(limited: dict, free: dict) -> dict:
@@ -327,8 +334,7 @@ def table(out: Path, links: int = 10, seeds=(0, 1), schedule: str = "study",
         for why in ep.reason[ep.diverged.to_numpy()]:
             row.setdefault("diverged_reasons", {}).setdefault(why, 0)
             row["diverged_reasons"][why] += 1
-        missed = ~np.isfinite(ep.time_to_target.to_numpy()) & ~ep.diverged.to_numpy()
-        row.setdefault("_missed_distance", []).extend(ep.final_distance.to_numpy()[missed])
+        row.setdefault("_missed_distance", []).extend(missed_distances(ep))
         _add_groups(row, _groups_of(c, cache), ep)
         if ids[_label(c)] is not None:
             on = row.setdefault("on_online_episodes", {"episodes": 0, "reached": 0})

@@ -3,6 +3,8 @@
 # (2 rad/s) on the second schedule's episodes (sweep=library_growth_wide's), all 256 in chunks
 # of 32 at 10 links (8 runs):
 #   python -m experiments.run -m experiment=divergence_online sweep=online_wide_limited_h80
+# Each chunk took about an hour, two side by side on 2 cores (10-link torch step ~0.85e6 RK4
+# steps/s on one thread there, docs/studies/library_growth.md); finished chunks are skipped.
 # The ceiling under the limit that the default's libraries under the limit
 # (sweep=library_growth_limited_cap5_h80 +evaluate/targets=wide) are measured against
 # (docs/studies/library_growth.md, "the gap under the limit"). Its own name, so that the
